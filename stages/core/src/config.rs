@@ -1,0 +1,465 @@
+//! The site configuration common to all stages, and span-aware TOML section parsing.
+//!
+//! Every error names the config file and, where the TOML parser or a value points at a place,
+//! its `line:column`. Unknown keys are errors (`deny_unknown_fields` everywhere) and the
+//! message suggests the closest valid key.
+
+use serde::de::{DeserializeOwned, IgnoredAny, MapAccess, Visitor};
+use serde::{Deserialize, Serialize};
+use std::fmt;
+use std::marker::PhantomData;
+use std::path::{Path, PathBuf};
+use toml::Spanned;
+
+/// A configuration error with file and, when known, line and column (1-based).
+#[derive(Debug, Clone, thiserror::Error)]
+pub enum ConfigError {
+    /// An error at a place in the file.
+    #[error("{file}:{line}:{column}: {message}")]
+    At {
+        /// The config file.
+        file: PathBuf,
+        /// 1-based line.
+        line: usize,
+        /// 1-based column.
+        column: usize,
+        /// What is wrong and how to fix it.
+        message: String,
+    },
+    /// An error about the file as a whole.
+    #[error("{file}: {message}")]
+    File {
+        /// The config file.
+        file: PathBuf,
+        /// What is wrong and how to fix it.
+        message: String,
+    },
+}
+
+/// The raw text of a config file plus its path, for span-aware parsing.
+#[derive(Debug, Clone)]
+pub struct ConfigDoc {
+    /// Path of the file (as given).
+    pub path: PathBuf,
+    /// Its text.
+    pub text: String,
+}
+
+impl ConfigDoc {
+    /// Read a config file.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|e| ConfigError::File {
+            file: path.to_path_buf(),
+            message: format!("cannot read the config file: {e}"),
+        })?;
+        Ok(ConfigDoc {
+            path: path.to_path_buf(),
+            text,
+        })
+    }
+
+    /// A document from text (tests, `init`).
+    pub fn from_text(path: &Path, text: &str) -> Self {
+        ConfigDoc {
+            path: path.to_path_buf(),
+            text: text.to_string(),
+        }
+    }
+
+    /// The folder relative paths resolve against.
+    pub fn base_dir(&self) -> PathBuf {
+        match self.path.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+            _ => PathBuf::from("."),
+        }
+    }
+
+    /// 1-based (line, column) of a byte offset.
+    pub fn line_col(&self, offset: usize) -> (usize, usize) {
+        let offset = offset.min(self.text.len());
+        let before = &self.text.as_bytes()[..offset];
+        let line = before.iter().filter(|&&b| b == b'\n').count() + 1;
+        let line_start = before
+            .iter()
+            .rposition(|&b| b == b'\n')
+            .map_or(0, |p| p + 1);
+        let column = String::from_utf8_lossy(&before[line_start..])
+            .chars()
+            .count()
+            + 1;
+        (line, column)
+    }
+
+    /// An error at byte `offset`.
+    pub fn error_at(&self, offset: usize, message: impl Into<String>) -> ConfigError {
+        let (line, column) = self.line_col(offset);
+        ConfigError::At {
+            file: self.path.clone(),
+            line,
+            column,
+            message: message.into(),
+        }
+    }
+
+    fn from_toml_error(&self, e: toml::de::Error) -> ConfigError {
+        let message = improve_message(e.message());
+        match e.span() {
+            Some(span) => self.error_at(span.start, message),
+            None => ConfigError::File {
+                file: self.path.clone(),
+                message,
+            },
+        }
+    }
+
+    /// Top-level keys with the byte offset of each key.
+    pub fn top_level_keys(&self) -> Result<Vec<(String, usize)>, ConfigError> {
+        let table = toml::de::DeTable::parse(&self.text).map_err(|e| self.from_toml_error(e))?;
+        Ok(table
+            .get_ref()
+            .iter()
+            .map(|(k, _)| (k.get_ref().to_string(), k.span().start))
+            .collect())
+    }
+
+    /// Deserialize one top-level section (`[name]` or `[[name]]`) into `P`; `None` when absent.
+    /// Errors carry the line and column of the offending value or key.
+    pub fn section<P: DeserializeOwned>(&self, name: &str) -> Result<Option<P>, ConfigError> {
+        let de = toml::de::Deserializer::parse(&self.text).map_err(|e| self.from_toml_error(e))?;
+        serde::Deserializer::deserialize_map(
+            de,
+            SectionVisitor::<P> {
+                name,
+                _p: PhantomData,
+            },
+        )
+        .map_err(|e| self.from_toml_error(e))
+    }
+
+    /// Check that every top-level key is one of `allowed`; suggest the closest otherwise.
+    pub fn check_top_level(&self, allowed: &[&str]) -> Result<(), ConfigError> {
+        for (key, offset) in self.top_level_keys()? {
+            if !allowed.contains(&key.as_str()) {
+                let hint = closest(&key, allowed.iter().copied())
+                    .map(|c| format!("; did you mean `{c}`?"))
+                    .unwrap_or_default();
+                return Err(self.error_at(
+                    offset,
+                    format!(
+                        "unknown section `{key}`{hint} (valid sections: {})",
+                        allowed.join(", ")
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+struct SectionVisitor<'n, P> {
+    name: &'n str,
+    _p: PhantomData<P>,
+}
+
+impl<'de, P: DeserializeOwned> Visitor<'de> for SectionVisitor<'_, P> {
+    type Value = Option<P>;
+
+    fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+        write!(f, "a TOML document")
+    }
+
+    fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<Self::Value, A::Error> {
+        let mut out = None;
+        while let Some(key) = map.next_key::<String>()? {
+            if key == self.name {
+                out = Some(map.next_value::<P>()?);
+            } else {
+                map.next_value::<IgnoredAny>()?;
+            }
+        }
+        Ok(out)
+    }
+}
+
+/// The closest candidate by normalised Levenshtein similarity (≥ 0.5), if any.
+pub fn closest<'a>(key: &str, candidates: impl Iterator<Item = &'a str>) -> Option<&'a str> {
+    candidates
+        .map(|c| (strsim::normalized_levenshtein(key, c), c))
+        .filter(|(s, _)| *s >= 0.5)
+        .max_by(|a, b| a.0.total_cmp(&b.0))
+        .map(|(_, c)| c)
+}
+
+/// Add "did you mean" to serde's unknown-field messages.
+fn improve_message(msg: &str) -> String {
+    let msg = msg.trim_end();
+    let Some(rest) = msg.strip_prefix("unknown field `") else {
+        return msg.to_string();
+    };
+    let Some(end) = rest.find('`') else {
+        return msg.to_string();
+    };
+    let key = &rest[..end];
+    let expected: Vec<&str> = rest[end + 1..]
+        .split('`')
+        .enumerate()
+        .filter(|(i, _)| i % 2 == 1)
+        .map(|(_, s)| s)
+        .collect();
+    match closest(key, expected.iter().copied()) {
+        Some(c) => format!("{msg}; did you mean `{c}`?"),
+        None => msg.to_string(),
+    }
+}
+
+/// `[site]`: where the survey is.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Site {
+    /// Site name (used in report titles).
+    pub name: String,
+    /// Local NED frame origin latitude (WGS84), degrees.
+    pub origin_lat_deg: f64,
+    /// Local NED frame origin longitude (WGS84), degrees.
+    pub origin_lon_deg: f64,
+    /// Projected CRS for exported grids, e.g. `EPSG:32615`.
+    pub crs: String,
+}
+
+/// `simulate = { scenario, session, seed }` in a session: generate the bundle.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimulateSpec {
+    /// Built-in scenario name (`demo`, `monterrey`) or a path to a scenario TOML.
+    pub scenario: String,
+    /// Session name inside the scenario.
+    pub session: String,
+    /// RNG seed.
+    #[serde(default = "default_seed")]
+    pub seed: u64,
+}
+
+fn default_seed() -> u64 {
+    1
+}
+
+/// One `[[sessions]]` entry.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Session {
+    /// Session name: letters, digits, `-`, `_`, `.`; unique in the config.
+    pub name: Spanned<String>,
+    /// A survey bundle folder (relative to the config file).
+    #[serde(default)]
+    pub path: Option<Spanned<PathBuf>>,
+    /// Generate the bundle with the simulator instead of reading `path`.
+    #[serde(default)]
+    pub simulate: Option<SimulateSpec>,
+    /// Free label grouping sessions (e.g. `pre`, `post`); epochs order by first appearance.
+    pub epoch: String,
+}
+
+impl Session {
+    /// The session name.
+    pub fn name(&self) -> &str {
+        self.name.get_ref()
+    }
+}
+
+/// `[output]`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Output {
+    /// Output folder (relative to the config file).
+    pub dir: Spanned<PathBuf>,
+}
+
+/// The parsed, validated site configuration with paths resolved against the config folder.
+#[derive(Debug, Clone)]
+pub struct SiteConfig {
+    /// `[site]`.
+    pub site: Site,
+    /// `[[sessions]]`, with `path` resolved.
+    pub sessions: Vec<Session>,
+    /// Resolved output folder.
+    pub output_dir: PathBuf,
+    /// The document it came from.
+    pub doc: ConfigDoc,
+}
+
+impl SiteConfig {
+    /// Parse and validate the common sections of `doc`.
+    pub fn from_doc(doc: &ConfigDoc) -> Result<Self, ConfigError> {
+        let missing = |what: &str| ConfigError::File {
+            file: doc.path.clone(),
+            message: format!("missing required section `{what}`; see docs/config.md"),
+        };
+        let site: Site = doc.section("site")?.ok_or_else(|| missing("[site]"))?;
+        if !(-90.0..=90.0).contains(&site.origin_lat_deg)
+            || !(-180.0..=360.0).contains(&site.origin_lon_deg)
+        {
+            return Err(ConfigError::File {
+                file: doc.path.clone(),
+                message:
+                    "[site] origin_lat_deg must be in [-90, 90] and origin_lon_deg in [-180, 360]"
+                        .into(),
+            });
+        }
+        let mut sessions: Vec<Session> = doc
+            .section("sessions")?
+            .ok_or_else(|| missing("[[sessions]]"))?;
+        if sessions.is_empty() {
+            return Err(missing("[[sessions]]"));
+        }
+        let base = doc.base_dir();
+        let mut seen = std::collections::BTreeSet::new();
+        for s in &mut sessions {
+            let name = s.name.get_ref().clone();
+            let at = s.name.span().start;
+            if name.is_empty()
+                || !name
+                    .chars()
+                    .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'))
+                || name.starts_with('.')
+            {
+                return Err(doc.error_at(
+                    at,
+                    format!(
+                        "session name `{name}` must be non-empty and use only letters, digits, '-', '_' and '.'"
+                    ),
+                ));
+            }
+            if !seen.insert(name.clone()) {
+                return Err(doc.error_at(at, format!("session name `{name}` is used twice")));
+            }
+            match (&s.path, &s.simulate) {
+                (Some(_), Some(_)) => {
+                    return Err(doc.error_at(
+                        at,
+                        format!("session `{name}` gives both `path` and `simulate`; keep one"),
+                    ));
+                }
+                (None, None) => {
+                    return Err(doc.error_at(
+                        at,
+                        format!(
+                            "session `{name}` needs `path` (a bundle folder) or `simulate = {{ scenario, session, seed }}`"
+                        ),
+                    ));
+                }
+                _ => {}
+            }
+            if let Some(p) = &mut s.path {
+                let span = p.span();
+                let resolved = base.join(p.get_ref());
+                *p = Spanned::new(span, resolved);
+            }
+        }
+        let output: Output = doc.section("output")?.ok_or_else(|| missing("[output]"))?;
+        let output_dir = base.join(output.dir.get_ref());
+        Ok(SiteConfig {
+            site,
+            sessions,
+            output_dir,
+            doc: doc.clone(),
+        })
+    }
+
+    /// Look a session up by name.
+    pub fn session(&self, name: &str) -> Option<&Session> {
+        self.sessions.iter().find(|s| s.name() == name)
+    }
+
+    /// Epoch labels in order of first appearance.
+    pub fn epochs(&self) -> Vec<String> {
+        let mut out: Vec<String> = Vec::new();
+        for s in &self.sessions {
+            if !out.contains(&s.epoch) {
+                out.push(s.epoch.clone());
+            }
+        }
+        out
+    }
+}
+
+/// The names of the common sections (stages add theirs).
+pub const COMMON_SECTIONS: [&str; 3] = ["site", "sessions", "output"];
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const GOOD: &str = r#"
+[site]
+name = "t"
+origin_lat_deg = 27.5
+origin_lon_deg = -93.4
+crs = "EPSG:32615"
+
+[[sessions]]
+name = "pre"
+path = "b/pre"
+epoch = "pre"
+
+[output]
+dir = "out"
+"#;
+
+    fn doc(t: &str) -> ConfigDoc {
+        ConfigDoc::from_text(Path::new("/cfg/site.toml"), t)
+    }
+
+    #[test]
+    fn parses_and_resolves() {
+        let c = SiteConfig::from_doc(&doc(GOOD)).unwrap();
+        assert_eq!(c.output_dir, PathBuf::from("/cfg/out"));
+        assert_eq!(
+            c.sessions[0].path.as_ref().unwrap().get_ref(),
+            &PathBuf::from("/cfg/b/pre")
+        );
+    }
+
+    #[test]
+    fn unknown_key_has_line_and_suggestion() {
+        let t = GOOD.replace("origin_lon_deg", "origin_lng_deg");
+        let e = SiteConfig::from_doc(&doc(&t)).unwrap_err().to_string();
+        assert!(e.starts_with("/cfg/site.toml:5:1:"), "{e}");
+        assert!(e.contains("did you mean `origin_lon_deg`"), "{e}");
+    }
+
+    #[test]
+    fn wrong_type_has_line() {
+        let t = GOOD.replace("27.5", "\"north\"");
+        let e = SiteConfig::from_doc(&doc(&t)).unwrap_err().to_string();
+        assert!(e.contains(":4:"), "{e}");
+    }
+
+    #[test]
+    fn missing_required() {
+        let t = GOOD.replace("epoch = \"pre\"", "");
+        let e = SiteConfig::from_doc(&doc(&t)).unwrap_err().to_string();
+        assert!(e.contains("epoch"), "{e}");
+        let e = SiteConfig::from_doc(&doc("[site]\nname='x'\n"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("origin_lat_deg"), "{e}");
+    }
+
+    #[test]
+    fn top_level_unknown_section() {
+        let t = format!("{GOOD}\n[outptu]\nx=1\n");
+        let e = doc(&t)
+            .check_top_level(&COMMON_SECTIONS)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("did you mean `output`"), "{e}");
+        assert!(e.contains(":16:2:"), "{e}");
+    }
+
+    #[test]
+    fn duplicate_session() {
+        let t = format!("{GOOD}\n[[sessions]]\nname = \"pre\"\npath = \"x\"\nepoch = \"p\"\n");
+        let e = SiteConfig::from_doc(&doc(&t)).unwrap_err().to_string();
+        assert!(e.contains("used twice"), "{e}");
+    }
+}

@@ -1,0 +1,30 @@
+//! # seachange-core
+//!
+//! The pieces every seachange stage shares, and nothing stage-specific:
+//!
+//! * [`frames`] — rotations in the project's conventions. The world frame is local NED at the
+//!   site origin; the body frame is x forward, y starboard, z down. Attitude is ZYX Euler:
+//!   `world_from_body = Rz(heading) · Ry(pitch) · Rx(roll)`.
+//! * [`geodesy`] — exact WGS84 geodetic ↔ ECEF ↔ local NED conversion (no map projection: the
+//!   UTM grid is rotated from true north by the meridian convergence, heading is true).
+//! * [`state`] — the layout of the 12-D vehicle state shared by navigation and the graph solver.
+//! * [`series`] — time-series lookup and interpolation (linear and angle-aware).
+//! * [`columns`] — a small deterministic binary columnar file used for artifacts between stages.
+//! * [`grid`] — a north/east raster with metre cells.
+//! * [`config`] — the site configuration common to all stages, and span-aware section parsing
+//!   that reports `file:line:column` and the closest valid key.
+//! * [`stage`] — the uniform stage interface the pipeline engine drives.
+//! * [`atomic`] — write-to-temp-then-rename helpers so nothing half-written looks valid.
+
+pub mod atomic;
+pub mod columns;
+pub mod config;
+pub mod error;
+pub mod frames;
+pub mod geodesy;
+pub mod grid;
+pub mod series;
+pub mod stage;
+pub mod state;
+
+pub use error::CoreError;

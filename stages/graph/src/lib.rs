@@ -1,0 +1,1 @@
+//! Factor-graph solver: sparse Levenberg-Marquardt on faer, factors, robust kernels, marginals, g2o.

@@ -1,0 +1,1 @@
+//! Bathymetric gridding, self-consistency and GeoTIFF export.

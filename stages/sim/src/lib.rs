@@ -1,0 +1,1 @@
+//! Survey simulator with ground truth: terrain, trajectory, sensors, multibeam ray casting.

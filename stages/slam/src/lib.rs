@@ -1,0 +1,1 @@
+//! Submap SLAM: georeferencing, submaps, terrain registration, graph assembly and solve.

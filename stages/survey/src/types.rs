@@ -1,0 +1,328 @@
+//! The in-memory survey data model: one [`Bundle`] per dive session, struct-of-arrays time
+//! series per sensor with `time_s` in UTC seconds since the UNIX epoch, sorted ascending.
+//!
+//! This is the contract between ingest (which fills it from a bundle folder), the simulator
+//! (which produces it and writes it as a bundle folder) and navigation/SLAM (which read it).
+//! Angles are kept in degrees exactly as in the files; consumers convert.
+
+use seachange_core::stage::Warning;
+use serde::{Deserialize, Serialize};
+
+/// Attitude: nav/attitude.csv.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Attitude {
+    /// Time, s.
+    pub time_s: Vec<f64>,
+    /// Roll, degrees.
+    pub roll_deg: Vec<f64>,
+    /// Pitch, degrees.
+    pub pitch_deg: Vec<f64>,
+    /// Heading (true, clockwise from north), degrees in [0, 360].
+    pub heading_deg: Vec<f64>,
+}
+
+/// DVL bottom-track velocity in the DVL frame: nav/dvl.csv.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Dvl {
+    /// Time, s.
+    pub time_s: Vec<f64>,
+    /// Velocity along DVL x, m/s (NaN without bottom lock).
+    pub vx_mps: Vec<f64>,
+    /// Velocity along DVL y, m/s (NaN without bottom lock).
+    pub vy_mps: Vec<f64>,
+    /// Velocity along DVL z, m/s (NaN without bottom lock).
+    pub vz_mps: Vec<f64>,
+    /// Bottom lock flag.
+    pub bottom_lock: Vec<bool>,
+}
+
+/// Absolute pressure at the depth sensor: nav/depth.csv.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Depth {
+    /// Time, s.
+    pub time_s: Vec<f64>,
+    /// Absolute pressure (including atmosphere), dbar.
+    pub pressure_dbar: Vec<f64>,
+}
+
+/// USBL fixes of the vehicle's transponder: nav/usbl.csv.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Usbl {
+    /// Time, s.
+    pub time_s: Vec<f64>,
+    /// WGS84 latitude, degrees.
+    pub lat_deg: Vec<f64>,
+    /// WGS84 longitude, degrees.
+    pub lon_deg: Vec<f64>,
+    /// Depth below the vertical datum, m.
+    pub depth_m: Vec<f64>,
+}
+
+/// LBL slant ranges: nav/lbl.csv.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Lbl {
+    /// Time, s.
+    pub time_s: Vec<f64>,
+    /// Index into `beacon_ids` for each row.
+    pub beacon: Vec<u32>,
+    /// Slant range from the vehicle's LBL transducer to the beacon, m.
+    pub range_m: Vec<f64>,
+    /// Beacon ids as written in the file, sorted; `beacon[i]` indexes this.
+    pub beacon_ids: Vec<String>,
+}
+
+/// Multibeam soundings grouped by ping: sonar/pings.parquet or sonar/pings.csv.
+///
+/// Ping `p` owns soundings `ping_start[p] .. ping_start[p + 1]`, sorted by beam.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Pings {
+    /// Ping times, s, strictly increasing.
+    pub ping_time_s: Vec<f64>,
+    /// Offsets into the sounding arrays; length `pings + 1`.
+    pub ping_start: Vec<u32>,
+    /// Beam number of each sounding.
+    pub beam: Vec<u32>,
+    /// Beam angle in the sonar frame from +z toward +y (starboard), degrees.
+    pub angle_deg: Vec<f32>,
+    /// Slant range from the acoustic centre, m.
+    pub range_m: Vec<f32>,
+}
+
+impl Pings {
+    /// Number of pings.
+    pub fn len(&self) -> usize {
+        self.ping_time_s.len()
+    }
+
+    /// True when there are no pings.
+    pub fn is_empty(&self) -> bool {
+        self.ping_time_s.is_empty()
+    }
+
+    /// Number of soundings.
+    pub fn soundings(&self) -> usize {
+        self.beam.len()
+    }
+
+    /// Sounding index range of ping `p`.
+    pub fn range_of(&self, p: usize) -> std::ops::Range<usize> {
+        self.ping_start[p] as usize..self.ping_start[p + 1] as usize
+    }
+}
+
+/// Tide: env/tide.csv.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Tide {
+    /// Time, s.
+    pub time_s: Vec<f64>,
+    /// Sea-surface height above the vertical datum, m.
+    pub height_m: Vec<f64>,
+}
+
+/// Barometric pressure at the sea surface: env/barometer.csv.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Barometer {
+    /// Time, s.
+    pub time_s: Vec<f64>,
+    /// Atmospheric pressure, hPa.
+    pub pressure_hpa: Vec<f64>,
+}
+
+/// A CTD profile: env/ctd.csv (sorted by pressure).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Ctd {
+    /// Sea pressure, dbar.
+    pub pressure_dbar: Vec<f64>,
+    /// In-situ temperature, °C.
+    pub temperature_c: Vec<f64>,
+    /// Practical salinity, PSU.
+    pub salinity_psu: Vec<f64>,
+}
+
+/// A sensor's placement on the vehicle.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SensorMount {
+    /// Position of the sensor in the body frame (x fwd, y stbd, z down), m.
+    #[serde(default)]
+    pub lever_arm_m: [f64; 3],
+    /// body_from_sensor as ZYX [roll, pitch, yaw], degrees.
+    #[serde(default)]
+    pub mount_rpy_deg: [f64; 3],
+}
+
+impl Default for SensorMount {
+    fn default() -> Self {
+        SensorMount {
+            lever_arm_m: [0.0; 3],
+            mount_rpy_deg: [0.0; 3],
+        }
+    }
+}
+
+/// `[sensors]` of session.toml.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Sensors {
+    /// DVL.
+    #[serde(default)]
+    pub dvl: SensorMount,
+    /// Multibeam sonar.
+    #[serde(default)]
+    pub sonar: SensorMount,
+    /// Pressure depth sensor.
+    #[serde(default)]
+    pub depth: SensorMount,
+    /// USBL transponder.
+    #[serde(default)]
+    pub usbl: SensorMount,
+    /// LBL transducer.
+    #[serde(default)]
+    pub lbl: SensorMount,
+}
+
+/// `[sonar]` of session.toml (informational).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SonarInfo {
+    /// Beams per ping.
+    #[serde(default = "default_beams")]
+    pub beams: u32,
+    /// Fan width, degrees.
+    #[serde(default = "default_fov")]
+    pub fov_deg: f64,
+}
+
+fn default_beams() -> u32 {
+    256
+}
+fn default_fov() -> f64 {
+    90.0
+}
+
+impl Default for SonarInfo {
+    fn default() -> Self {
+        SonarInfo {
+            beams: default_beams(),
+            fov_deg: default_fov(),
+        }
+    }
+}
+
+/// `[noise]` of session.toml: 1-σ sensor noise. Defaults follow the ROV Hercules suite
+/// (Octans attitude, RDI DVL, Paroscientific depth, Tracklink USBL, BlueView MB1350).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Noise {
+    /// Roll and pitch, degrees.
+    pub roll_pitch_deg: f64,
+    /// Heading, degrees.
+    pub heading_deg: f64,
+    /// DVL per-axis white velocity noise, m/s.
+    pub dvl_mps: f64,
+    /// DVL scale-factor uncertainty (fraction).
+    pub dvl_scale: f64,
+    /// Depth, m.
+    pub depth_m: f64,
+    /// USBL horizontal and vertical position, m.
+    pub usbl_m: f64,
+    /// LBL range, m.
+    pub lbl_m: f64,
+    /// Multibeam range, m.
+    pub range_m: f64,
+}
+
+impl Default for Noise {
+    fn default() -> Self {
+        Noise {
+            roll_pitch_deg: 0.01,
+            heading_deg: 0.1,
+            dvl_mps: 0.003,
+            dvl_scale: 0.003,
+            depth_m: 0.02,
+            usbl_m: 10.0,
+            lbl_m: 0.2,
+            range_m: 0.02,
+        }
+    }
+}
+
+/// One `[[lbl.beacons]]` entry: the approximate (uncalibrated) beacon position.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BeaconSpec {
+    /// Beacon id as used in nav/lbl.csv.
+    pub id: String,
+    /// WGS84 latitude, degrees.
+    pub lat_deg: f64,
+    /// WGS84 longitude, degrees.
+    pub lon_deg: f64,
+    /// Depth below the vertical datum, m.
+    pub depth_m: f64,
+    /// 1-σ uncertainty of the given position, m.
+    #[serde(default = "default_beacon_sigma")]
+    pub sigma_m: f64,
+}
+
+fn default_beacon_sigma() -> f64 {
+    5.0
+}
+
+/// `[lbl]` of session.toml.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LblSection {
+    /// Beacons.
+    #[serde(default)]
+    pub beacons: Vec<BeaconSpec>,
+}
+
+/// session.toml.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SessionMeta {
+    /// Session name.
+    pub name: String,
+    /// Vehicle (informational).
+    #[serde(default)]
+    pub vehicle: Option<String>,
+    /// Sensor mounts.
+    #[serde(default)]
+    pub sensors: Sensors,
+    /// Sonar description.
+    #[serde(default)]
+    pub sonar: SonarInfo,
+    /// Noise overrides.
+    #[serde(default)]
+    pub noise: Noise,
+    /// LBL beacons.
+    #[serde(default)]
+    pub lbl: LblSection,
+}
+
+/// Everything one dive session holds, validated and repaired.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Bundle {
+    /// session.toml.
+    pub meta: SessionMeta,
+    /// Attitude series.
+    pub attitude: Attitude,
+    /// DVL series.
+    pub dvl: Dvl,
+    /// Depth (pressure) series.
+    pub depth: Depth,
+    /// USBL fixes, when present.
+    pub usbl: Option<Usbl>,
+    /// LBL ranges, when present.
+    pub lbl: Option<Lbl>,
+    /// Multibeam pings.
+    pub pings: Pings,
+    /// Tide, when present.
+    pub tide: Option<Tide>,
+    /// Barometric pressure, when present.
+    pub barometer: Option<Barometer>,
+    /// CTD profile, when present.
+    pub ctd: Option<Ctd>,
+    /// Non-fatal problems found and repaired while reading.
+    pub warnings: Vec<Warning>,
+}
