@@ -101,7 +101,7 @@ impl ConfigDoc {
         }
     }
 
-    fn from_toml_error(&self, e: toml::de::Error) -> ConfigError {
+    fn toml_error(&self, e: toml::de::Error) -> ConfigError {
         let message = improve_message(e.message());
         match e.span() {
             Some(span) => self.error_at(span.start, message),
@@ -114,7 +114,7 @@ impl ConfigDoc {
 
     /// Top-level keys with the byte offset of each key.
     pub fn top_level_keys(&self) -> Result<Vec<(String, usize)>, ConfigError> {
-        let table = toml::de::DeTable::parse(&self.text).map_err(|e| self.from_toml_error(e))?;
+        let table = toml::de::DeTable::parse(&self.text).map_err(|e| self.toml_error(e))?;
         Ok(table
             .get_ref()
             .iter()
@@ -125,7 +125,7 @@ impl ConfigDoc {
     /// Deserialize one top-level section (`[name]` or `[[name]]`) into `P`; `None` when absent.
     /// Errors carry the line and column of the offending value or key.
     pub fn section<P: DeserializeOwned>(&self, name: &str) -> Result<Option<P>, ConfigError> {
-        let de = toml::de::Deserializer::parse(&self.text).map_err(|e| self.from_toml_error(e))?;
+        let de = toml::de::Deserializer::parse(&self.text).map_err(|e| self.toml_error(e))?;
         serde::Deserializer::deserialize_map(
             de,
             SectionVisitor::<P> {
@@ -133,7 +133,7 @@ impl ConfigDoc {
                 _p: PhantomData,
             },
         )
-        .map_err(|e| self.from_toml_error(e))
+        .map_err(|e| self.toml_error(e))
     }
 
     /// Check that every top-level key is one of `allowed`; suggest the closest otherwise.

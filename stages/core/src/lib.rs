@@ -11,6 +11,7 @@
 //! * [`series`] — time-series lookup and interpolation (linear and angle-aware).
 //! * [`columns`] — a small deterministic binary columnar file used for artifacts between stages.
 //! * [`grid`] — a north/east raster with metre cells.
+//! * [`navtable`] — the navigation CSV of the output contract.
 //! * [`config`] — the site configuration common to all stages, and span-aware section parsing
 //!   that reports `file:line:column` and the closest valid key.
 //! * [`stage`] — the uniform stage interface the pipeline engine drives.
@@ -23,6 +24,7 @@ pub mod error;
 pub mod frames;
 pub mod geodesy;
 pub mod grid;
+pub mod navtable;
 pub mod series;
 pub mod stage;
 pub mod state;
