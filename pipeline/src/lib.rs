@@ -1,1 +1,31 @@
-//! The pipeline engine and CLI.
+//! # seachange-pipeline
+//!
+//! The declarative pipeline engine. It knows nothing about specific stages: a binary hands it a
+//! list of [`seachange_core::stage::Stage`] implementations, and the engine
+//!
+//! 1. parses the config ([`plan`]): common sections, each stage's typed section (unknown keys
+//!    are errors with `line:column` and a suggestion), and every stage's instances;
+//! 2. builds the DAG (per-session chains and cross-session nodes), rejecting dangling inputs
+//!    and cycles, in a stable topological order;
+//! 3. computes a cache key per node ([`cache`]):
+//!    `BLAKE3("seachange-cache-v1" ‖ stage ‖ version ‖ canonical(params) ‖ canonical(context)
+//!    ‖ sorted(input node keys) ‖ sorted(input file content hashes))`, where file hashes come
+//!    from a stat cache (size, mtime_ns, inode → hash) so unchanged large files are not reread;
+//! 4. runs what is not cached ([`engine`]) on a rayon pool of `--jobs` threads (stages' own
+//!    rayon work shares that pool, so nothing is oversubscribed), each into a temporary folder
+//!    renamed into place only on success — a failed, panicking or killed stage leaves nothing
+//!    that looks like a valid artifact;
+//! 5. publishes requested files into the output tree atomically and writes `summary.json` and
+//!    `provenance.json` with deterministic key order.
+
+pub mod cache;
+pub mod engine;
+pub mod error;
+pub mod explain;
+pub mod init;
+pub mod plan;
+pub mod progress;
+pub mod provenance;
+pub mod registry;
+
+pub use error::PipelineError;

@@ -1,1 +1,281 @@
-fn main() {}
+//! The `seachange` command-line tool. Exit codes: 0 ok, 1 processing failure, 2 usage or
+//! config error.
+
+use anyhow::Context;
+use clap::{Parser, Subcommand};
+use seachange_pipeline::engine::{Outcome, RunOptions, RunReport};
+use seachange_pipeline::progress::ProgressMode;
+use seachange_pipeline::{PipelineError, engine, init, plan, registry};
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(
+    name = "seachange",
+    version,
+    about = "Repeated ROV multibeam surveys to trustworthy change maps"
+)]
+struct Cli {
+    /// Only print errors.
+    #[arg(short, long, global = true)]
+    quiet: bool,
+    /// More logging (repeat for more).
+    #[arg(short, long, global = true, action = clap::ArgAction::Count)]
+    verbose: u8,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run the pipeline of a config (only what changed since the last run).
+    Run {
+        /// The config file.
+        config: PathBuf,
+        /// Concurrent workers (default: number of cores).
+        #[arg(long, default_value_t = 0)]
+        jobs: usize,
+        /// Rerun this stage regardless of the cache (repeatable).
+        #[arg(long)]
+        force: Vec<String>,
+        /// Print what would run and why, without running.
+        #[arg(long)]
+        dry_run: bool,
+    },
+    /// Explain, for each stage, whether it would run and why.
+    Status {
+        /// The config file.
+        config: PathBuf,
+    },
+    /// Check the config and every input it names without processing.
+    Validate {
+        /// The config file.
+        config: PathBuf,
+    },
+    /// Write a commented config template listing every key with its default and unit.
+    Init {
+        /// Folder to write `seachange.toml` into.
+        dir: PathBuf,
+    },
+    /// Remove cache entries that no current stage references.
+    Clean {
+        /// The config file.
+        config: PathBuf,
+    },
+}
+
+fn progress_mode(quiet: bool) -> ProgressMode {
+    if quiet {
+        ProgressMode::Quiet
+    } else if std::io::stderr().is_terminal() {
+        ProgressMode::Bars
+    } else {
+        ProgressMode::Lines
+    }
+}
+
+fn print_decisions(report: &RunReport) {
+    for n in &report.nodes {
+        let what = match n.outcome {
+            Outcome::Cached => "cached".to_string(),
+            Outcome::WouldRun => format!("would run: {}", n.status.why),
+            Outcome::Ran => format!("ran ({}) in {:.2} s", n.status.why, n.wall_s),
+            Outcome::Failed => format!("FAILED: {}", n.error.as_deref().unwrap_or("")),
+            Outcome::Skipped => "skipped (an upstream stage failed)".to_string(),
+        };
+        println!("{:<32} {what}", n.status.id.to_string());
+    }
+}
+
+fn cmd_run(config: &Path, opts: RunOptions, quiet: bool) -> Result<(), PipelineError> {
+    let stages = registry::default_stages();
+    let plan = plan::load(config, &stages)?;
+    let dry = opts.dry_run;
+    let report = engine::run(&plan, &opts)?;
+    if !quiet || dry {
+        print_decisions(&report);
+    }
+    if !dry && !quiet {
+        let ran = report.with_outcome(Outcome::Ran).len();
+        let cached = report.with_outcome(Outcome::Cached).len();
+        println!(
+            "{ran} ran, {cached} cached in {:.1} s; outputs in {}",
+            report.wall_s,
+            plan.site.output_dir.display()
+        );
+        let html = plan.site.output_dir.join("report.html");
+        if html.is_file() {
+            println!("report: {}", html.display());
+        }
+    }
+    Ok(())
+}
+
+fn cmd_validate(config: &Path) -> Result<bool, PipelineError> {
+    let stages = registry::default_stages();
+    let plan = plan::load(config, &stages)?;
+    for s in &plan.site.sessions {
+        if let Some(p) = &s.path
+            && !p.get_ref().is_dir()
+        {
+            return Err(plan
+                .site
+                .doc
+                .error_at(
+                    p.span().start,
+                    format!(
+                        "session `{}`: bundle folder {} does not exist",
+                        s.name(),
+                        p.get_ref().display()
+                    ),
+                )
+                .into());
+        }
+    }
+    let mut ok = true;
+    for node in &plan.nodes {
+        let st = plan.stage(node);
+        match st.validate(&plan.site, &node.instance, &plan.params[node.stage_index]) {
+            Ok(ws) if ws.is_empty() => println!("{:<32} ok", node.id.to_string()),
+            Ok(ws) => {
+                println!("{:<32} ok, {} warning(s)", node.id.to_string(), ws.len());
+                for w in ws {
+                    let file = w.file.map(|f| format!("{f}: ")).unwrap_or_default();
+                    let lines = if w.first_lines.is_empty() {
+                        String::new()
+                    } else {
+                        format!(" (lines {:?})", w.first_lines)
+                    };
+                    println!("    warning [{}] {file}{}{lines}", w.code, w.message);
+                }
+            }
+            Err(e) => {
+                ok = false;
+                println!("{:<32} ERROR: {e}", node.id.to_string());
+            }
+        }
+    }
+    Ok(ok)
+}
+
+fn cmd_clean(config: &Path) -> Result<usize, PipelineError> {
+    let stages = registry::default_stages();
+    let plan = plan::load(config, &stages)?;
+    let stat = seachange_pipeline::cache::StatCache::load(&plan.site.output_dir);
+    let statuses = engine::decide(&plan, &stat, &[])?;
+    let keep: std::collections::BTreeSet<PathBuf> =
+        statuses.into_iter().map(|s| s.artifact).collect();
+    let root = seachange_pipeline::cache::cache_dir(&plan.site.output_dir).join("artifacts");
+    let mut removed = 0;
+    let Ok(stage_dirs) = std::fs::read_dir(&root) else {
+        return Ok(0);
+    };
+    for st in stage_dirs.flatten() {
+        for scope in std::fs::read_dir(st.path()).into_iter().flatten().flatten() {
+            for key in std::fs::read_dir(scope.path())
+                .into_iter()
+                .flatten()
+                .flatten()
+            {
+                let p = key.path();
+                if !keep.contains(&p) && std::fs::remove_dir_all(&p).is_ok() {
+                    removed += 1;
+                }
+            }
+        }
+    }
+    Ok(removed)
+}
+
+fn exit_for(e: &PipelineError) -> ExitCode {
+    eprintln!("error: {e}");
+    ExitCode::from(e.exit_code() as u8)
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let level = if cli.quiet {
+        "error"
+    } else {
+        match cli.verbose {
+            0 => "warn",
+            1 => "info",
+            2 => "debug",
+            _ => "trace",
+        }
+    };
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(level)),
+        )
+        .with_writer(std::io::stderr)
+        .try_init();
+    let result: anyhow::Result<ExitCode> = (|| match cli.command {
+        Command::Run {
+            config,
+            jobs,
+            force,
+            dry_run,
+        } => {
+            let opts = RunOptions {
+                jobs,
+                force,
+                dry_run,
+                progress: progress_mode(cli.quiet),
+            };
+            Ok(match cmd_run(&config, opts, cli.quiet) {
+                Ok(()) => ExitCode::SUCCESS,
+                Err(e) => exit_for(&e),
+            })
+        }
+        Command::Status { config } => {
+            let opts = RunOptions {
+                dry_run: true,
+                ..RunOptions::default()
+            };
+            Ok(match cmd_run(&config, opts, cli.quiet) {
+                Ok(()) => ExitCode::SUCCESS,
+                Err(e) => exit_for(&e),
+            })
+        }
+        Command::Validate { config } => Ok(match cmd_validate(&config) {
+            Ok(true) => {
+                println!("valid");
+                ExitCode::SUCCESS
+            }
+            Ok(false) => ExitCode::from(1),
+            Err(e) => exit_for(&e),
+        }),
+        Command::Init { dir } => {
+            std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+            let path = dir.join("seachange.toml");
+            if path.exists() {
+                eprintln!("error: {} exists; not overwriting it", path.display());
+                return Ok(ExitCode::from(2));
+            }
+            let text = init::template(&registry::default_stages());
+            seachange_core::atomic::write_atomic(&path, text.as_bytes())?;
+            println!("wrote {}", path.display());
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Clean { config } => Ok(match cmd_clean(&config) {
+            Ok(n) => {
+                println!(
+                    "removed {n} unreferenced cache entr{}",
+                    if n == 1 { "y" } else { "ies" }
+                );
+                ExitCode::SUCCESS
+            }
+            Err(e) => exit_for(&e),
+        }),
+    })();
+    match result {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(1)
+        }
+    }
+}

@@ -1,0 +1,145 @@
+//! `summary.json` and `provenance.json`.
+
+use crate::engine::{Outcome, RunReport};
+use crate::plan::Plan;
+use serde_json::{Map, Value, json};
+
+/// The JSON value with every object's keys sorted (deterministic files).
+pub fn sorted(v: &Value) -> Value {
+    match v {
+        Value::Object(m) => {
+            let mut keys: Vec<&String> = m.keys().collect();
+            keys.sort();
+            let mut out = Map::new();
+            for k in keys {
+                out.insert(k.clone(), sorted(&m[k]));
+            }
+            Value::Object(out)
+        }
+        Value::Array(a) => Value::Array(a.iter().map(sorted).collect()),
+        other => other.clone(),
+    }
+}
+
+/// Merge every node's summary entries: per-session under `sessions.<name>`, site-wide at the
+/// top level, other scopes under `scopes.<scope>`.
+pub fn summary(plan: &Plan, nodes: &[crate::engine::NodeResult]) -> Value {
+    use std::collections::BTreeMap;
+    let mut top: Map<String, Value> = Map::new();
+    let mut sessions: BTreeMap<String, Map<String, Value>> = BTreeMap::new();
+    let mut scopes: BTreeMap<String, Map<String, Value>> = BTreeMap::new();
+    top.insert("site".into(), json!(plan.site.site.name));
+    for s in &plan.site.sessions {
+        sessions
+            .entry(s.name().to_string())
+            .or_default()
+            .insert("epoch".into(), json!(s.epoch));
+    }
+    for (nr, node) in nodes.iter().zip(&plan.nodes) {
+        let Some(rec) = &nr.record else { continue };
+        let target = match &node.instance.session {
+            Some(s) => sessions.entry(s.clone()).or_default(),
+            None if node.id.scope == seachange_core::stage::SITE_SCOPE => &mut top,
+            None => scopes.entry(node.id.scope.clone()).or_default(),
+        };
+        for (k, v) in &rec.summary {
+            target.insert(k.clone(), v.clone());
+        }
+    }
+    top.insert(
+        "sessions".into(),
+        Value::Object(
+            sessions
+                .into_iter()
+                .map(|(k, v)| (k, Value::Object(v)))
+                .collect(),
+        ),
+    );
+    if !scopes.is_empty() {
+        top.insert(
+            "scopes".into(),
+            Value::Object(
+                scopes
+                    .into_iter()
+                    .map(|(k, v)| (k, Value::Object(v)))
+                    .collect(),
+            ),
+        );
+    }
+    sorted(&Value::Object(top))
+}
+
+/// The provenance record of a run.
+pub fn provenance(plan: &Plan, report: &RunReport, jobs: usize) -> Value {
+    let mut stages = Vec::new();
+    let mut files = Map::new();
+    for nr in &report.nodes {
+        for (f, h) in &nr.status.key_inputs.files {
+            files.insert(f.clone(), json!(h));
+        }
+        let warnings = nr
+            .record
+            .as_ref()
+            .map(|r| serde_json::to_value(&r.warnings).unwrap_or(Value::Null))
+            .unwrap_or(Value::Array(Vec::new()));
+        stages.push(json!({
+            "node": nr.status.id.to_string(),
+            "stage": nr.status.id.stage,
+            "scope": nr.status.id.scope,
+            "version": nr.status.key_inputs.version,
+            "key": nr.status.key,
+            "outcome": nr.outcome,
+            "why": nr.status.why.to_string(),
+            "wall_s": nr.wall_s,
+            "peak_rss_bytes": nr.peak_rss_bytes,
+            "warnings": warnings,
+            "error": nr.error,
+        }));
+    }
+    let mut params = Map::new();
+    for (s, p) in plan.stages.iter().zip(&plan.params) {
+        if let Some(sec) = s.section() {
+            params.insert(sec.to_string(), p.clone());
+        }
+    }
+    let sessions: Vec<Value> = plan
+        .site
+        .sessions
+        .iter()
+        .map(|s| {
+            json!({
+                "name": s.name(),
+                "epoch": s.epoch,
+                "path": s.path.as_ref().map(|p| p.get_ref().display().to_string()),
+                "simulate": s.simulate,
+            })
+        })
+        .collect();
+    let now = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs_f64())
+        .unwrap_or(0.0);
+    let counts = json!({
+        "ran": report.with_outcome(Outcome::Ran).len(),
+        "cached": report.with_outcome(Outcome::Cached).len(),
+        "failed": report.with_outcome(Outcome::Failed).len(),
+        "skipped": report.with_outcome(Outcome::Skipped).len(),
+    });
+    sorted(&json!({
+        "seachange_version": env!("CARGO_PKG_VERSION"),
+        "git_commit": option_env!("SEACHANGE_GIT_COMMIT"),
+        "config_file": plan.site.doc.path.display().to_string(),
+        "resolved_config": {
+            "site": plan.site.site,
+            "sessions": sessions,
+            "output": { "dir": plan.site.output_dir.display().to_string() },
+            "params": params,
+        },
+        "input_files": files,
+        "stages": stages,
+        "counts": counts,
+        "jobs": jobs,
+        "finished_unix_s": now,
+        "wall_s": report.wall_s,
+    }))
+}
