@@ -1,0 +1,8 @@
+#!/usr/bin/env bash
+# Sets up a fresh Debian machine (system packages), builds seachange in release mode and runs
+# the demo end to end: simulate → ingest → navigation → SLAM → grids → report.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/setup.sh
+cargo build --release --locked -p seachange-pipeline
+./target/release/seachange run configs/demo.toml "$@"
