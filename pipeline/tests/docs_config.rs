@@ -24,5 +24,8 @@ fn every_config_key_is_documented() {
             missing.push(format!("[{section}] {key}"));
         }
     }
-    assert!(missing.is_empty(), "undocumented in docs/config.md: {missing:#?}");
+    assert!(
+        missing.is_empty(),
+        "undocumented in docs/config.md: {missing:#?}"
+    );
 }
