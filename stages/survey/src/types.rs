@@ -108,6 +108,43 @@ impl Pings {
     pub fn range_of(&self, p: usize) -> std::ops::Range<usize> {
         self.ping_start[p] as usize..self.ping_start[p + 1] as usize
     }
+
+    /// Check that offsets and arrays fit together: all sounding arrays have the same length,
+    /// `ping_start` has `pings + 1` non-decreasing entries from 0 to the sounding count (an
+    /// empty `ping_start` is accepted when there are neither pings nor soundings). After this
+    /// returns `Ok`, [`Pings::range_of`] cannot go out of bounds for `p < len()`.
+    pub fn check_layout(&self) -> Result<(), String> {
+        let n = self.beam.len();
+        if self.angle_deg.len() != n || self.range_m.len() != n {
+            return Err(format!(
+                "beam, angle_deg and range_m have {}, {} and {} values; they must be equal",
+                n,
+                self.angle_deg.len(),
+                self.range_m.len()
+            ));
+        }
+        if self.ping_start.is_empty() && self.ping_time_s.is_empty() && n == 0 {
+            return Ok(());
+        }
+        if self.ping_start.len() != self.ping_time_s.len() + 1 {
+            return Err(format!(
+                "ping_start has {} entries for {} pings; it needs pings + 1",
+                self.ping_start.len(),
+                self.ping_time_s.len()
+            ));
+        }
+        if self.ping_start.first() != Some(&0)
+            || self.ping_start.last().map(|&l| l as usize) != Some(n)
+        {
+            return Err(format!(
+                "ping_start must run from 0 to the sounding count {n}"
+            ));
+        }
+        if self.ping_start.windows(2).any(|w| w[1] < w[0]) {
+            return Err("ping_start must be non-decreasing".into());
+        }
+        Ok(())
+    }
 }
 
 /// Tide: env/tide.csv.

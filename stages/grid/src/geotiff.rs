@@ -1,0 +1,365 @@
+//! GeoTIFF export through GDAL: named float32 bands, NaN nodata, north-up, CRS from OSR.
+//!
+//! Grids in this crate are row-major with row 0 at the *south* edge; GeoTIFFs are north-up, so
+//! rows are written in reverse. The geotransform is
+//! `[east0, cell, 0, north0 + rows·cell, 0, −cell]` (pixel corners, `AREA_OR_POINT=Area`).
+//! Files are written under a temporary name in the same folder and renamed into place, so a
+//! crash never leaves a half-written `.tif` under the final name.
+
+use crate::GridError;
+use crate::bathy::BathyGrid;
+use crate::projection::ProjectedFrame;
+use gdal::raster::{Buffer, RasterCreationOptions};
+use gdal::spatial_ref::SpatialRef;
+use gdal::{DriverManager, Metadata};
+use seachange_core::grid::{Grid, GridSpec};
+use std::path::Path;
+
+/// One band to write: a description (shown by QGIS/gdalinfo), a unit and south-first data.
+#[derive(Debug, Clone, Copy)]
+pub struct Band<'a> {
+    /// Band description, e.g. `elevation_m (positive up, = -depth)`.
+    pub description: &'a str,
+    /// Unit written as band metadata `UNIT` (e.g. `m`, `count`).
+    pub unit: &'a str,
+    /// Values, row-major, row 0 south, `rows × cols` of them; NaN = no data.
+    pub data: &'a [f32],
+}
+
+/// Descriptions of the bathymetry bands, in band order.
+pub const BATHY_BANDS: [&str; 4] = [
+    "elevation_m (positive up = -depth, vertical datum of the survey)",
+    "std_m (standard deviation of soundings)",
+    "count (soundings per cell)",
+    "uncertainty_m (1-sigma: max(rms sounding sigma, std))",
+];
+
+/// Write named float32 bands on `spec` (projected coordinates of `frame`) to `path`.
+pub fn write_geotiff(
+    path: &Path,
+    spec: &GridSpec,
+    frame: &ProjectedFrame,
+    bands: &[Band<'_>],
+) -> Result<(), GridError> {
+    let shown = path.display().to_string();
+    if bands.is_empty() {
+        return Err(GridError::Input(format!("{shown}: no bands to write")));
+    }
+    if spec.rows == 0 || spec.cols == 0 {
+        return Err(GridError::Input(format!("{shown}: empty grid")));
+    }
+    for b in bands {
+        if b.data.len() != spec.len() {
+            return Err(GridError::Input(format!(
+                "{shown}: band `{}` has {} values, the grid {} × {} = {}",
+                b.description,
+                b.data.len(),
+                spec.rows,
+                spec.cols,
+                spec.len()
+            )));
+        }
+    }
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().to_string())
+        .unwrap_or_else(|| "grid.tif".to_string());
+    let tmp = path.with_file_name(format!(".{name}.tmp-{}", std::process::id()));
+    let result = write_to(&tmp, &shown, spec, frame, bands);
+    match result {
+        Ok(()) => std::fs::rename(&tmp, path).map_err(|source| {
+            let _ = std::fs::remove_file(&tmp);
+            GridError::Io {
+                path: path.to_path_buf(),
+                source,
+            }
+        }),
+        Err(e) => {
+            let _ = std::fs::remove_file(&tmp);
+            Err(e)
+        }
+    }
+}
+
+fn write_to(
+    tmp: &Path,
+    shown: &str,
+    spec: &GridSpec,
+    frame: &ProjectedFrame,
+    bands: &[Band<'_>],
+) -> Result<(), GridError> {
+    let driver = DriverManager::get_driver_by_name("GTiff")
+        .map_err(GridError::gdal("GTiff driver not available"))?;
+    let options: RasterCreationOptions = [
+        "COMPRESS=DEFLATE",
+        "PREDICTOR=3",
+        "TILED=YES",
+        "BIGTIFF=IF_SAFER",
+    ]
+    .into_iter()
+    .collect();
+    let mut ds = driver
+        .create_with_band_type_with_options::<f32, _>(
+            tmp,
+            spec.cols,
+            spec.rows,
+            bands.len(),
+            &options,
+        )
+        .map_err(GridError::gdal(format!("creating {shown}")))?;
+    let srs = SpatialRef::from_wkt(&frame.crs_wkt).map_err(|e| GridError::Crs {
+        crs: frame.crs.clone(),
+        message: format!("WKT does not parse: {e}"),
+    })?;
+    ds.set_spatial_ref(&srs)
+        .map_err(GridError::gdal(format!("setting the CRS of {shown}")))?;
+    let top = spec.north0_m + spec.rows as f64 * spec.cell_m;
+    ds.set_geo_transform(&[spec.east0_m, spec.cell_m, 0.0, top, 0.0, -spec.cell_m])
+        .map_err(GridError::gdal(format!(
+            "setting the geotransform of {shown}"
+        )))?;
+    ds.set_metadata_item("AREA_OR_POINT", "Area", "")
+        .map_err(GridError::gdal(format!("metadata of {shown}")))?;
+    for (i, b) in bands.iter().enumerate() {
+        let mut band = ds
+            .rasterband(i + 1)
+            .map_err(GridError::gdal(format!("band {} of {shown}", i + 1)))?;
+        band.set_description(b.description)
+            .map_err(GridError::gdal(format!(
+                "band {} description of {shown}",
+                i + 1
+            )))?;
+        band.set_metadata_item("UNIT", b.unit, "")
+            .map_err(GridError::gdal(format!("band {} unit of {shown}", i + 1)))?;
+        band.set_no_data_value(Some(f64::NAN))
+            .map_err(GridError::gdal(format!("band {} nodata of {shown}", i + 1)))?;
+        let mut north_up = Vec::with_capacity(spec.len());
+        for r in (0..spec.rows).rev() {
+            if let Some(row) = b.data.get(r * spec.cols..(r + 1) * spec.cols) {
+                north_up.extend_from_slice(row);
+            }
+        }
+        let mut buf = Buffer::new((spec.cols, spec.rows), north_up);
+        band.write((0, 0), (spec.cols, spec.rows), &mut buf)
+            .map_err(GridError::gdal(format!(
+                "writing band {} of {shown}",
+                i + 1
+            )))?;
+    }
+    ds.close()
+        .map_err(GridError::gdal(format!("closing {shown}")))?;
+    Ok(())
+}
+
+/// Write `bathymetry_<method>.tif`: elevation (−depth; median if computed, else mean), std,
+/// count and uncertainty as float32 bands.
+pub fn write_bathymetry_geotiff(
+    path: &Path,
+    grid: &BathyGrid,
+    frame: &ProjectedFrame,
+) -> Result<(), GridError> {
+    let elevation = grid.elevation_m();
+    let count: Vec<f32> = grid
+        .count
+        .iter()
+        .map(|&c| if c == 0 { f32::NAN } else { c as f32 })
+        .collect();
+    let bands = [
+        Band {
+            description: BATHY_BANDS[0],
+            unit: "m",
+            data: &elevation,
+        },
+        Band {
+            description: BATHY_BANDS[1],
+            unit: "m",
+            data: &grid.std_m,
+        },
+        Band {
+            description: BATHY_BANDS[2],
+            unit: "count",
+            data: &count,
+        },
+        Band {
+            description: BATHY_BANDS[3],
+            unit: "m",
+            data: &grid.uncertainty_m,
+        },
+    ];
+    write_geotiff(path, &grid.spec, frame, &bands)
+}
+
+/// Description of the consistency band.
+pub const CONSISTENCY_BAND: &str =
+    "consistency_m (worst-case disagreement between submaps, Roman & Singh)";
+
+/// Write `consistency_<method>.tif`: one float32 band in metres.
+pub fn write_consistency_geotiff(
+    path: &Path,
+    grid: &Grid<f32>,
+    frame: &ProjectedFrame,
+) -> Result<(), GridError> {
+    write_geotiff(
+        path,
+        &grid.spec,
+        frame,
+        &[Band {
+            description: CONSISTENCY_BAND,
+            unit: "m",
+            data: &grid.data,
+        }],
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bathy::{GridParams, grid_soundings};
+    use crate::soundings::Soundings;
+    use gdal::Dataset;
+    use seachange_core::geodesy::LocalFrame;
+
+    #[test]
+    fn bathymetry_round_trip_through_gdal() {
+        let local = LocalFrame::new(27.52, -93.47);
+        let frame = ProjectedFrame::fit(&local, "EPSG:32615", [-5.0, -5.0, 5.0, 5.0]).unwrap();
+        let mut pts = Soundings::default();
+        // A ramp in north so that north-up ordering is visible: depth = 100 − 0.1·n.
+        for i in 0..40 {
+            for j in 0..30 {
+                let (n, e) = (-1.0 + i as f64 * 0.05 + 0.01, -0.7 + j as f64 * 0.05 + 0.01);
+                pts.push([n, e, 100.0 - 0.1 * n], 0.02, 0);
+            }
+        }
+        let g = grid_soundings(
+            &pts,
+            &frame,
+            &GridParams {
+                cell_m: 0.1,
+                ..GridParams::default()
+            },
+        )
+        .unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("bathymetry_dr.tif");
+        write_bathymetry_geotiff(&path, &g, &frame).unwrap();
+        let leftovers: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
+        assert_eq!(leftovers.len(), 1, "temp file left behind");
+        // Byte-identical when written again (no timestamps in the file).
+        let again = dir.path().join("again.tif");
+        write_bathymetry_geotiff(&again, &g, &frame).unwrap();
+        assert_eq!(
+            std::fs::read(&path).unwrap(),
+            std::fs::read(&again).unwrap()
+        );
+        std::fs::remove_file(&again).unwrap();
+
+        let ds = Dataset::open(&path).unwrap();
+        assert_eq!(ds.raster_count(), 4);
+        assert_eq!(ds.raster_size(), (g.spec.cols, g.spec.rows));
+        let srs = ds.spatial_ref().unwrap();
+        assert_eq!(srs.auth_code().unwrap(), 32615);
+        let gt = ds.geo_transform().unwrap();
+        assert!((gt[0] - g.spec.east0_m).abs() < 1e-9);
+        assert!((gt[1] - 0.1).abs() < 1e-12 && gt[2] == 0.0 && gt[4] == 0.0);
+        assert!((gt[5] + 0.1).abs() < 1e-12);
+        assert!((gt[3] - (g.spec.north0_m + g.spec.rows as f64 * 0.1)).abs() < 1e-9);
+        for (i, d) in BATHY_BANDS.iter().enumerate() {
+            let b = ds.rasterband(i + 1).unwrap();
+            assert_eq!(&b.description().unwrap(), d);
+            assert!(b.no_data_value().unwrap().is_nan());
+        }
+        let elev = ds
+            .rasterband(1)
+            .unwrap()
+            .read_as::<f32>((0, 0), ds.raster_size(), ds.raster_size(), None)
+            .unwrap();
+        let count = ds
+            .rasterband(3)
+            .unwrap()
+            .read_as::<f32>((0, 0), ds.raster_size(), ds.raster_size(), None)
+            .unwrap();
+        let want = g.elevation_m();
+        let (cols, rows) = ds.raster_size();
+        let mut finite = 0;
+        for r in 0..rows {
+            for c in 0..cols {
+                let file = elev.data()[r * cols + c];
+                let mem = want[(rows - 1 - r) * cols + c];
+                assert!(file.to_bits() == mem.to_bits(), "row {r} col {c}");
+                let n = count.data()[r * cols + c];
+                let m = g.count[(rows - 1 - r) * cols + c];
+                assert!((m == 0 && n.is_nan()) || n == m as f32);
+                if file.is_finite() {
+                    finite += 1;
+                }
+            }
+        }
+        assert!(finite > 50);
+        // North-up: the top row is shallower (elevation higher) than the bottom row, and the
+        // top-left pixel's centre maps to a geographic point north of the bottom-left one.
+        let top: Vec<f32> = elev.data()[..cols]
+            .iter()
+            .copied()
+            .filter(|v| v.is_finite())
+            .collect();
+        let bot: Vec<f32> = elev.data()[(rows - 1) * cols..]
+            .iter()
+            .copied()
+            .filter(|v| v.is_finite())
+            .collect();
+        assert!(!top.is_empty() && !bot.is_empty());
+        assert!(top[0] > bot[0], "{} {}", top[0], bot[0]);
+    }
+
+    #[test]
+    fn generic_bands_and_bad_sizes() {
+        let frame = ProjectedFrame::fit(
+            &LocalFrame::new(-33.0, 151.0),
+            "EPSG:32756",
+            [0.0, 0.0, 1.0, 1.0],
+        )
+        .unwrap();
+        let spec = GridSpec {
+            north0_m: 6_347_000.0,
+            east0_m: 334_000.0,
+            cell_m: 0.5,
+            rows: 2,
+            cols: 3,
+        };
+        let d = [1.0f32, 2.0, 3.0, 4.0, f32::NAN, -6.0];
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("change.tif");
+        write_geotiff(
+            &p,
+            &spec,
+            &frame,
+            &[Band {
+                description: "change_m",
+                unit: "m",
+                data: &d,
+            }],
+        )
+        .unwrap();
+        let ds = Dataset::open(&p).unwrap();
+        let b = ds.rasterband(1).unwrap();
+        assert_eq!(b.description().unwrap(), "change_m");
+        assert_eq!(b.metadata_item("UNIT", "").as_deref(), Some("m"));
+        let v = b.read_as::<f32>((0, 0), (3, 2), (3, 2), None).unwrap();
+        // row 0 of the file is the north row = data row 1.
+        assert_eq!(v.data()[0], 4.0);
+        assert!(v.data()[1].is_nan() && v.data()[2] == -6.0 && v.data()[3] == 1.0);
+        let bad = write_geotiff(
+            &dir.path().join("bad.tif"),
+            &spec,
+            &frame,
+            &[Band {
+                description: "x",
+                unit: "m",
+                data: &d[..5],
+            }],
+        );
+        assert!(matches!(bad, Err(GridError::Input(_))));
+        assert!(!dir.path().join("bad.tif").exists());
+    }
+}

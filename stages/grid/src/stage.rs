@@ -1,0 +1,439 @@
+//! The `grid` pipeline stage: per session and navigation method, the bathymetry and
+//! self-consistency GeoTIFFs and their summary statistics.
+
+use crate::bathy::{GridParams, grid_soundings};
+use crate::consistency::{ConsistencyParams, consistency};
+use crate::geotiff::{write_bathymetry_geotiff, write_consistency_geotiff};
+use crate::projection::ProjectedFrame;
+use crate::sounding_sigma::{SigmaModel, add_slope_term, soundings_for};
+use crate::stats::stats;
+use crate::submaps::{read_submaps_csv, submap_of_pings};
+use seachange_core::config::{ConfigDoc, ConfigError, SiteConfig};
+use seachange_core::geodesy::LocalFrame;
+use seachange_core::navtable::NavTable;
+use seachange_core::stage::{
+    Instance, NodeId, ParamDoc, Stage, StageContext, StageError, Warning, default_typed,
+    resolve_typed,
+};
+use serde::{Deserialize, Serialize};
+use serde_json::json;
+
+/// The navigation methods the stage knows, and where their tables come from.
+pub const METHODS: [&str; 3] = ["dr", "aided", "slam"];
+
+/// Parameters of `[grid]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GridStageParams {
+    /// Cell size, m.
+    pub cell_m: f64,
+    /// Navigation methods to grid.
+    pub methods: Vec<String>,
+    /// Elevation band from the per-cell median (else the mean).
+    pub median: bool,
+    /// Submap length used when the SLAM stage gives no submaps.csv, s.
+    pub submap_chunk_s: f64,
+    /// Seed of the consistency draws.
+    pub seed: u64,
+    /// Refuse grids with more cells than this.
+    pub max_cells: usize,
+    /// The consistency metric.
+    pub consistency: ConsistencyParams,
+}
+
+impl Default for GridStageParams {
+    fn default() -> Self {
+        GridStageParams {
+            cell_m: 0.05,
+            methods: METHODS.iter().map(|s| s.to_string()).collect(),
+            median: true,
+            submap_chunk_s: 60.0,
+            seed: 1,
+            max_cells: GridParams::default().max_cells,
+            consistency: ConsistencyParams::default(),
+        }
+    }
+}
+
+impl GridStageParams {
+    /// Check values (a message naming the key on failure).
+    pub fn check(&self) -> Result<(), String> {
+        if !(self.cell_m > 0.0 && self.cell_m.is_finite()) {
+            return Err(format!(
+                "cell_m = {}: must be a positive number of metres (e.g. 0.05)",
+                self.cell_m
+            ));
+        }
+        if self.methods.is_empty() {
+            return Err(
+                "methods is empty: list at least one of \"dr\", \"aided\", \"slam\"".into(),
+            );
+        }
+        for (i, m) in self.methods.iter().enumerate() {
+            if !METHODS.contains(&m.as_str()) {
+                return Err(format!(
+                    "methods: unknown method `{m}` (known: dr, aided, slam)"
+                ));
+            }
+            if self.methods[..i].contains(m) {
+                return Err(format!("methods: `{m}` listed twice"));
+            }
+        }
+        if !(self.submap_chunk_s > 0.0 && self.submap_chunk_s.is_finite()) {
+            return Err(format!(
+                "submap_chunk_s = {}: must be positive",
+                self.submap_chunk_s
+            ));
+        }
+        let c = &self.consistency;
+        if c.samples_per_submap == 0 || c.draws == 0 || c.min_points == 0 {
+            return Err(
+                "consistency.samples_per_submap, .draws and .min_points must be ≥ 1".into(),
+            );
+        }
+        Ok(())
+    }
+}
+
+/// Documentation of every key of `[grid]`.
+pub const PARAM_DOCS: [ParamDoc; 10] = [
+    ParamDoc {
+        key: "cell_m",
+        unit: "m",
+        help: "grid cell size in the site's projected CRS (0.05 default; 0.025 supported)",
+    },
+    ParamDoc {
+        key: "methods",
+        unit: "",
+        help: "navigation methods to grid: any of \"dr\", \"aided\", \"slam\"",
+    },
+    ParamDoc {
+        key: "median",
+        unit: "",
+        help: "elevation band from the per-cell median (true) or mean (false)",
+    },
+    ParamDoc {
+        key: "submap_chunk_s",
+        unit: "s",
+        help: "submap length for consistency when the SLAM stage wrote no submaps.csv",
+    },
+    ParamDoc {
+        key: "seed",
+        unit: "",
+        help: "seed of the random draws of the consistency metric",
+    },
+    ParamDoc {
+        key: "max_cells",
+        unit: "",
+        help: "refuse grids with more cells than this (memory guard)",
+    },
+    ParamDoc {
+        key: "consistency.samples_per_submap",
+        unit: "",
+        help: "soundings sampled per submap per cell per draw",
+    },
+    ParamDoc {
+        key: "consistency.draws",
+        unit: "",
+        help: "random draws averaged per cell",
+    },
+    ParamDoc {
+        key: "consistency.min_points",
+        unit: "",
+        help: "soundings a submap needs in a cell to count as covering it",
+    },
+    ParamDoc {
+        key: "consistency.distance",
+        unit: "",
+        help: "\"vertical\" (|dz| to the horizontally nearest point) or \"3d\" (nearest point in 3-D)",
+    },
+];
+
+/// The `grid` stage.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct GridStage;
+
+fn nav_file(ctx: &StageContext<'_>, method: &str) -> Result<std::path::PathBuf, StageError> {
+    Ok(if method == "slam" {
+        ctx.input("slam")?.join("navigation_slam.csv")
+    } else {
+        ctx.input("navigation")?
+            .join(format!("navigation_{method}.csv"))
+    })
+}
+
+impl Stage for GridStage {
+    fn name(&self) -> &'static str {
+        "grid"
+    }
+
+    fn version(&self) -> u32 {
+        1
+    }
+
+    fn about(&self) -> &'static str {
+        "bathymetry and self-consistency GeoTIFFs per session and navigation method"
+    }
+
+    fn section(&self) -> Option<&'static str> {
+        Some("grid")
+    }
+
+    fn default_params(&self) -> serde_json::Value {
+        default_typed::<GridStageParams>()
+    }
+
+    fn param_docs(&self) -> &'static [ParamDoc] {
+        &PARAM_DOCS
+    }
+
+    fn resolve_params(&self, doc: &ConfigDoc) -> Result<serde_json::Value, ConfigError> {
+        let v = resolve_typed::<GridStageParams>(doc, "grid")?;
+        let p: GridStageParams =
+            serde_json::from_value(v.clone()).map_err(|e| ConfigError::File {
+                file: doc.path.clone(),
+                message: format!("[grid]: {e}"),
+            })?;
+        p.check().map_err(|m| ConfigError::File {
+            file: doc.path.clone(),
+            message: format!("[grid] {m}"),
+        })?;
+        Ok(v)
+    }
+
+    fn instances(&self, site: &SiteConfig) -> Result<Vec<Instance>, ConfigError> {
+        Ok(site
+            .sessions
+            .iter()
+            .map(|s| {
+                let n = s.name();
+                Instance::session(
+                    n,
+                    vec![
+                        NodeId::new("ingest", n),
+                        NodeId::new("navigation", n),
+                        NodeId::new("slam", n),
+                    ],
+                    Vec::new(),
+                )
+            })
+            .collect())
+    }
+
+    fn run(&self, ctx: &mut StageContext<'_>) -> Result<(), StageError> {
+        let p: GridStageParams = ctx.params()?;
+        p.check().map_err(StageError::Params)?;
+        let session = ctx.session()?.name().to_string();
+        let bundle = seachange_survey::artifact::read_ingested(ctx.input("ingest")?)
+            .map_err(StageError::failed)?;
+        // Navigation tables of the methods present.
+        let mut navs: Vec<(String, NavTable)> = Vec::new();
+        for m in &p.methods {
+            let path = nav_file(ctx, m)?;
+            if !path.exists() {
+                ctx.warn(
+                    Warning::new(
+                        "grid_method_missing",
+                        format!("session {session}: no {m} navigation; its grids are skipped"),
+                    )
+                    .in_file(path.display().to_string()),
+                );
+                continue;
+            }
+            let nav = NavTable::read_csv(&path).map_err(StageError::failed)?;
+            navs.push((m.clone(), nav));
+        }
+        // Submap of each ping.
+        let submaps_path = ctx.input("slam")?.join("submaps.csv");
+        let spans = if submaps_path.exists() {
+            read_submaps_csv(&submaps_path).map_err(StageError::failed)?
+        } else {
+            ctx.warn(
+                Warning::new(
+                    "submaps_missing",
+                    format!(
+                        "session {session}: no submaps.csv; consistency uses fixed {} s submaps",
+                        p.submap_chunk_s
+                    ),
+                )
+                .in_file(submaps_path.display().to_string()),
+            );
+            Vec::new()
+        };
+        let ping_submap = submap_of_pings(&bundle.pings.ping_time_s, &spans, p.submap_chunk_s);
+        // One projected frame for all methods: the extent of all tracks ± the longest range.
+        let reach = bundle
+            .pings
+            .range_m
+            .iter()
+            .copied()
+            .filter(|r| r.is_finite())
+            .fold(0.0f32, f32::max) as f64;
+        let mut ext = [
+            f64::INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NEG_INFINITY,
+        ];
+        for (_, nav) in &navs {
+            for (&n, &e) in nav.north_m.iter().zip(&nav.east_m) {
+                if n.is_finite() && e.is_finite() {
+                    ext = [ext[0].min(n), ext[1].min(e), ext[2].max(n), ext[3].max(e)];
+                }
+            }
+        }
+        let mut summary_cons = serde_json::Map::new();
+        let mut summary_cells = serde_json::Map::new();
+        if navs.is_empty() || !ext.iter().all(|v| v.is_finite()) {
+            ctx.warn(Warning::new(
+                "grid_nothing",
+                format!("session {session}: no navigation to grid with"),
+            ));
+            ctx.summary("consistency_m", json!(summary_cons));
+            return Ok(());
+        }
+        let ext = [
+            ext[0] - reach,
+            ext[1] - reach,
+            ext[2] + reach,
+            ext[3] + reach,
+        ];
+        let site = &ctx.site.site;
+        let local = LocalFrame::new(site.origin_lat_deg, site.origin_lon_deg);
+        let frame = ProjectedFrame::fit(&local, &site.crs, ext).map_err(StageError::failed)?;
+        ctx.summary(
+            "grid_projection",
+            json!({
+                "crs": frame.crs,
+                "affine_residual_m": frame.residual_m,
+                "true_north_azimuth_deg": frame.true_north_azimuth_deg(),
+                "scale_factor": frame.scale_factor(),
+            }),
+        );
+        let noise = SigmaModel {
+            range_m: bundle.meta.noise.range_m,
+            roll_pitch_deg: bundle.meta.noise.roll_pitch_deg,
+            heading_deg: bundle.meta.noise.heading_deg,
+        };
+        let total = navs.len() as u64;
+        for (done, (m, nav)) in navs.iter().enumerate() {
+            ctx.progress(done as u64, total);
+            let (mut pts, sigma_h, outside) = soundings_for(
+                &bundle.pings,
+                &bundle.meta.sensors.sonar,
+                nav,
+                &noise,
+                &ping_submap,
+            )
+            .map_err(StageError::failed)?;
+            if outside > 0 {
+                ctx.warn(Warning::new(
+                    "pings_outside_navigation",
+                    format!(
+                        "session {session}, {m}: {outside} pings fall outside the navigation time span and are not gridded"
+                    ),
+                ).with_lines(outside as u64, Vec::new()));
+            }
+            add_slope_term(&mut pts, &sigma_h, &frame, p.cell_m, p.max_cells)
+                .map_err(StageError::failed)?;
+            drop(sigma_h);
+            let g = grid_soundings(
+                &pts,
+                &frame,
+                &GridParams {
+                    cell_m: p.cell_m,
+                    median: p.median,
+                    max_cells: p.max_cells,
+                },
+            )
+            .map_err(StageError::failed)?;
+            let c = consistency(&pts, &frame, &g.spec, &p.consistency, p.seed)
+                .map_err(StageError::failed)?;
+            let bathy_name = format!("bathymetry_{m}.tif");
+            let cons_name = format!("consistency_{m}.tif");
+            write_bathymetry_geotiff(&ctx.artifact_dir.join(&bathy_name), &g, &frame)
+                .map_err(StageError::failed)?;
+            write_consistency_geotiff(&ctx.artifact_dir.join(&cons_name), &c, &frame)
+                .map_err(StageError::failed)?;
+            ctx.publish(&bathy_name, &format!("sessions/{session}/{bathy_name}"));
+            ctx.publish(&cons_name, &format!("sessions/{session}/{cons_name}"));
+            let st = stats(&c);
+            let num = |v: f64| {
+                if v.is_finite() {
+                    json!(v)
+                } else {
+                    serde_json::Value::Null
+                }
+            };
+            summary_cons.insert(
+                m.clone(),
+                json!({ "median": num(st.median), "rms": num(st.rms), "p95": num(st.p95) }),
+            );
+            summary_cells.insert(
+                m.clone(),
+                json!({
+                    "rows": g.spec.rows,
+                    "cols": g.spec.cols,
+                    "cell_m": g.spec.cell_m,
+                    "occupied": g.occupied_cells(),
+                    "consistency_cells": st.cells,
+                    "soundings_gridded": g.soundings_used,
+                }),
+            );
+        }
+        ctx.progress(total, total);
+        ctx.summary("consistency_m", serde_json::Value::Object(summary_cons));
+        ctx.summary("grid_cells", serde_json::Value::Object(summary_cells));
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::consistency::Distance;
+    use std::path::Path;
+
+    fn resolve(extra: &str) -> Result<GridStageParams, ConfigError> {
+        let text = format!("[site]\nname = \"x\"\n\n{extra}");
+        let doc = ConfigDoc::from_text(Path::new("site.toml"), &text);
+        let v = GridStage.resolve_params(&doc)?;
+        Ok(serde_json::from_value(v).unwrap())
+    }
+
+    #[test]
+    fn params_defaults_nested_keys_and_errors() {
+        let p = resolve("").unwrap();
+        assert_eq!(p, GridStageParams::default());
+        let p = resolve("[grid]\ncell_m = 0.025\nmethods = [\"slam\"]\n\n[grid.consistency]\ndistance = \"3d\"\ndraws = 2\n").unwrap();
+        assert_eq!(p.cell_m, 0.025);
+        assert_eq!(p.methods, vec!["slam"]);
+        assert_eq!(p.consistency.distance, Distance::ThreeD);
+        assert_eq!(p.consistency.draws, 2);
+        let e = resolve("[grid]\nmethods = [\"gps\"]\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("gps"), "{e}");
+        let e = resolve("[grid]\ncell_m = -1.0\n").unwrap_err().to_string();
+        assert!(e.contains("cell_m"), "{e}");
+        let e = resolve("[grid.consistency]\ndrows = 2\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("drows"), "{e}");
+        // Every key of the defaults is documented.
+        let v = GridStage.default_params();
+        let mut keys = Vec::new();
+        for (k, val) in v.as_object().unwrap() {
+            match val.as_object() {
+                Some(o) => keys.extend(o.keys().map(|s| format!("{k}.{s}"))),
+                None => keys.push(k.clone()),
+            }
+        }
+        for k in keys {
+            assert!(
+                PARAM_DOCS.iter().any(|d| d.key == k),
+                "undocumented key {k}"
+            );
+        }
+    }
+}

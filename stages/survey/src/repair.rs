@@ -1,0 +1,333 @@
+//! Validation and repair of a [`RawTable`]: drop rows with missing values, check value rules
+//! (errors naming file, line/row and column), sort, drop duplicates, list time gaps.
+//! Every repair is recorded as a [`Warning`] with a count and the first few locations.
+
+use crate::error::SurveyError;
+use crate::table::RawTable;
+use seachange_core::stage::Warning;
+use std::cmp::Ordering;
+
+/// How many line numbers a warning lists.
+pub const FIRST_LINES: usize = 5;
+
+fn first(lines: impl IntoIterator<Item = u32>) -> Vec<u64> {
+    let mut v: Vec<u64> = lines.into_iter().map(u64::from).collect();
+    v.sort_unstable();
+    v.truncate(FIRST_LINES);
+    v
+}
+
+fn plural(n: usize, one: &str, many: &str) -> String {
+    if n == 1 {
+        format!("1 {one}")
+    } else {
+        format!("{n} {many}")
+    }
+}
+
+/// Keep only the records where `keep[i]`.
+pub(crate) fn retain(t: &mut RawTable, keep: &[bool]) {
+    for c in &mut t.cols {
+        let mut k = keep.iter();
+        c.retain(|_| k.next().copied().unwrap_or(false));
+    }
+    let mut k = keep.iter();
+    t.lines.retain(|_| k.next().copied().unwrap_or(false));
+}
+
+/// Warn about ragged CSV lines, then drop records with missing values unless `allowed(t, row,
+/// mask)` says the missing fields are acceptable.
+pub(crate) fn drop_missing(
+    t: &mut RawTable,
+    warnings: &mut Vec<Warning>,
+    allowed: impl Fn(&RawTable, usize, u64) -> bool,
+) {
+    if !t.ragged.is_empty() {
+        warnings.push(
+            Warning::new(
+                "ragged_rows",
+                format!(
+                    "{}: {} a different number of fields than the header and {} dropped",
+                    t.rel,
+                    plural(t.ragged.len(), "line has", "lines have"),
+                    if t.ragged.len() == 1 { "was" } else { "were" }
+                ),
+            )
+            .in_file(&t.rel)
+            .with_lines(t.ragged.len() as u64, first(t.ragged.iter().copied())),
+        );
+    }
+    let mut keep = vec![true; t.rows()];
+    let mut dropped = Vec::new();
+    let mut cols = 0u64;
+    for &(row, mask) in &t.missing {
+        if !allowed(t, row, mask)
+            && let Some(k) = keep.get_mut(row)
+        {
+            *k = false;
+            dropped.push(t.lines.get(row).copied().unwrap_or(0));
+            cols |= mask;
+        }
+    }
+    t.missing.clear();
+    if dropped.is_empty() {
+        return;
+    }
+    let names: Vec<&str> = t
+        .names
+        .iter()
+        .enumerate()
+        .filter(|(j, _)| cols & (1 << j) != 0)
+        .map(|(_, n)| *n)
+        .collect();
+    warnings.push(
+        Warning::new(
+            "missing_values",
+            format!(
+                "{}: {} with missing values (empty fields in {}) dropped",
+                t.rel,
+                plural(dropped.len(), "row", "rows"),
+                names.join(", ")
+            ),
+        )
+        .in_file(&t.rel)
+        .with_lines(dropped.len() as u64, first(dropped.iter().copied())),
+    );
+    retain(t, &keep);
+}
+
+/// A value rule for one column.
+#[derive(Debug, Clone, Copy)]
+pub(crate) enum Rule {
+    /// A finite time.
+    Time,
+    /// Any finite value.
+    Finite,
+    /// Finite or NaN (NaN already vetted as allowed).
+    FiniteOrNan,
+    /// Finite in `[lo, hi]`, with a description of the quantity and its unit.
+    Within(f64, f64, &'static str, &'static str),
+    /// Finite and ≥ 0 (and ≤ max), with a description and unit.
+    NonNegative(f64, &'static str, &'static str),
+    /// 0 or 1.
+    Flag,
+    /// A non-negative integer that fits u32.
+    Index,
+}
+
+fn value_text(v: f64) -> String {
+    format!("{v}")
+}
+
+/// Check `rule` on column `col` of every record; the first violation is an error.
+pub(crate) fn check(t: &RawTable, col: usize, rule: Rule) -> Result<(), SurveyError> {
+    let Some(values) = t.cols.get(col) else {
+        return Ok(());
+    };
+    let bad = |v: f64| -> Option<String> {
+        match rule {
+            Rule::Time => (!v.is_finite()).then(|| {
+                format!(
+                    "non-finite time `{}`; times must be finite UTC seconds since the UNIX epoch",
+                    value_text(v)
+                )
+            }),
+            Rule::Finite => {
+                (!v.is_finite()).then(|| format!("non-finite value `{}`", value_text(v)))
+            }
+            Rule::FiniteOrNan => v
+                .is_infinite()
+                .then(|| format!("non-finite value `{}`", value_text(v))),
+            Rule::Within(lo, hi, what, unit) => {
+                if !v.is_finite() {
+                    Some(format!("non-finite {what} `{}`", value_text(v)))
+                } else if v < lo || v > hi {
+                    Some(format!(
+                        "{what} {} is outside [{lo}, {hi}] {unit}",
+                        value_text(v)
+                    ))
+                } else {
+                    None
+                }
+            }
+            Rule::NonNegative(max, what, unit) => {
+                if !v.is_finite() {
+                    Some(format!("non-finite {what} `{}`", value_text(v)))
+                } else if v < 0.0 {
+                    Some(format!(
+                        "negative {what} {} {unit}; it must be ≥ 0",
+                        value_text(v)
+                    ))
+                } else if v > max {
+                    Some(format!(
+                        "{what} {} {unit} is larger than the maximum {max} {unit}",
+                        value_text(v)
+                    ))
+                } else {
+                    None
+                }
+            }
+            Rule::Flag => (v != 0.0 && v != 1.0)
+                .then(|| format!("`{}` is not a flag; use 1 or 0", value_text(v))),
+            Rule::Index => (!(v >= 0.0 && v <= f64::from(u32::MAX) && v.fract() == 0.0))
+                .then(|| format!("`{}` is not a non-negative integer", value_text(v))),
+        }
+    };
+    for (row, &v) in values.iter().enumerate() {
+        if let Some(msg) = bad(v) {
+            return Err(t.err(row, col, msg));
+        }
+    }
+    Ok(())
+}
+
+/// Sort by the first `key_cols` columns (stable, so equal keys keep file order) and drop
+/// records whose key repeats an earlier one: exact duplicates and conflicting rows are
+/// reported separately. Rows out of order in column 0 are reported when `warn_order`.
+pub(crate) fn sort_dedupe(
+    t: &mut RawTable,
+    key_cols: usize,
+    key_desc: &str,
+    warn_order: bool,
+    warnings: &mut Vec<Warning>,
+) {
+    let n = t.rows();
+    if n == 0 || key_cols == 0 || key_cols > t.cols.len() {
+        return;
+    }
+    let key_cmp = |cols: &[Vec<f64>], a: usize, b: usize| -> Ordering {
+        for c in &cols[..key_cols] {
+            match c[a].total_cmp(&c[b]) {
+                Ordering::Equal => continue,
+                o => return o,
+            }
+        }
+        Ordering::Equal
+    };
+    let t0 = &t.cols[0];
+    let late: Vec<u32> = (1..n)
+        .filter(|&i| t0[i] < t0[i - 1])
+        .map(|i| t.lines[i])
+        .collect();
+    let needs_sort = (1..n).any(|i| key_cmp(&t.cols, i - 1, i) != Ordering::Less);
+    if !needs_sort {
+        return;
+    }
+    if warn_order && !late.is_empty() {
+        warnings.push(
+            Warning::new(
+                "rows_out_of_order",
+                format!(
+                    "{}: {} out of time order; all rows were sorted by time",
+                    t.rel,
+                    plural(late.len(), "row was", "rows were")
+                ),
+            )
+            .in_file(&t.rel)
+            .with_lines(late.len() as u64, first(late.iter().copied())),
+        );
+    }
+    let sorted = (1..n).all(|i| key_cmp(&t.cols, i - 1, i) != Ordering::Greater);
+    if !sorted {
+        let mut perm: Vec<u32> = (0..n as u32).collect();
+        perm.sort_by(|&a, &b| key_cmp(&t.cols, a as usize, b as usize));
+        for c in &mut t.cols {
+            let old = std::mem::take(c);
+            *c = perm.iter().map(|&i| old[i as usize]).collect();
+        }
+        let old = std::mem::take(&mut t.lines);
+        t.lines = perm.iter().map(|&i| old[i as usize]).collect();
+    }
+    let mut keep = vec![true; n];
+    let mut dups = Vec::new();
+    let mut conflicts = Vec::new();
+    let mut head = 0usize;
+    for i in 1..n {
+        if key_cmp(&t.cols, head, i) != Ordering::Equal {
+            head = i;
+            continue;
+        }
+        keep[i] = false;
+        let same = t
+            .cols
+            .iter()
+            .all(|c| c[head].to_bits() == c[i].to_bits() || (c[head].is_nan() && c[i].is_nan()));
+        if same {
+            dups.push(t.lines[i]);
+        } else {
+            conflicts.push(t.lines[i]);
+        }
+    }
+    if !dups.is_empty() {
+        warnings.push(
+            Warning::new(
+                "duplicate_rows",
+                format!(
+                    "{}: {} dropped",
+                    t.rel,
+                    plural(dups.len(), "exact duplicate row", "exact duplicate rows")
+                ),
+            )
+            .in_file(&t.rel)
+            .with_lines(dups.len() as u64, first(dups.iter().copied())),
+        );
+    }
+    if !conflicts.is_empty() {
+        warnings.push(
+            Warning::new(
+                "conflicting_rows",
+                format!(
+                    "{}: {} the {key_desc} of an earlier row with different values and {} dropped (the earlier row was kept)",
+                    t.rel,
+                    plural(conflicts.len(), "row repeats", "rows repeat"),
+                    if conflicts.len() == 1 { "was" } else { "were" }
+                ),
+            )
+            .in_file(&t.rel)
+            .with_lines(conflicts.len() as u64, first(conflicts.iter().copied())),
+        );
+    }
+    if !dups.is_empty() || !conflicts.is_empty() {
+        retain(t, &keep);
+    }
+}
+
+/// List the gaps longer than `threshold_s` between consecutive (sorted) times in column 0.
+pub(crate) fn gaps(t: &RawTable, threshold_s: f64, warnings: &mut Vec<Warning>) {
+    if !(threshold_s > 0.0 && threshold_s.is_finite()) {
+        return;
+    }
+    let Some(time) = t.cols.first() else {
+        return;
+    };
+    let mut at = Vec::new();
+    let mut largest = (0.0f64, 0.0f64);
+    for i in 1..time.len() {
+        let dt = time[i] - time[i - 1];
+        if dt > threshold_s {
+            at.push(t.lines[i]);
+            if dt > largest.0 {
+                largest = (dt, time[i - 1]);
+            }
+        }
+    }
+    if at.is_empty() {
+        return;
+    }
+    warnings.push(
+        Warning::new(
+            "time_gaps",
+            format!(
+                "{}: {} longer than {threshold_s} s (largest {:.3} s, after time {}); the {} listed {} the first after each gap",
+                t.rel,
+                plural(at.len(), "gap", "gaps"),
+                largest.0,
+                largest.1,
+                t.unit(),
+                if at.len() == 1 { "is" } else { "are" }
+            ),
+        )
+        .in_file(&t.rel)
+        .with_lines(at.len() as u64, first(at.iter().copied())),
+    );
+}
