@@ -1,0 +1,176 @@
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+//! Navigation accuracy against simulated truth: the crate's own synthetic survey (fast, always
+//! run) and the project simulator's demo scenario (`#[ignore]`, run with `--ignored`).
+
+use nalgebra::Matrix2;
+use seachange_core::frames::wrap_pi;
+use seachange_core::geodesy::LocalFrame;
+use seachange_nav::{Mode, NavParams, NavSolution, run_navigation};
+use seachange_survey::Bundle;
+
+#[derive(Debug)]
+struct Accuracy {
+    distance_m: f64,
+    drift_final_pct: f64,
+    drift_max_pct: f64,
+    horizontal_rms_m: f64,
+    depth_bias_m: f64,
+    depth_rms_about_bias_m: f64,
+    heading_bias_deg: f64,
+    heading_rms_about_bias_deg: f64,
+    nees_horizontal: f64,
+}
+
+/// Truth as (time, [n, e, d, roll, pitch, heading]).
+fn evaluate(sol: &NavSolution, truth: &dyn Fn(f64) -> Option<[f64; 6]>) -> Accuracy {
+    let mut e0: Option<[f64; 2]> = None;
+    let mut prev: Option<[f64; 6]> = None;
+    let (mut dist, mut drift_max, mut drift_final) = (0.0, 0.0_f64, 0.0);
+    let (mut h2, mut nees, mut n) = (0.0, 0.0, 0usize);
+    let mut dz = Vec::new();
+    let mut dh = Vec::new();
+    for ((t, x), p) in sol.time_s.iter().zip(&sol.state).zip(&sol.covariance) {
+        let Some(tr) = truth(*t) else { continue };
+        if let Some(pv) = prev {
+            dist += ((tr[0] - pv[0]).powi(2) + (tr[1] - pv[1]).powi(2)).sqrt();
+        }
+        prev = Some(tr);
+        let e = [x[0] - tr[0], x[1] - tr[1]];
+        let base = *e0.get_or_insert(e);
+        let drift = ((e[0] - base[0]).powi(2) + (e[1] - base[1]).powi(2)).sqrt();
+        drift_max = drift_max.max(drift);
+        drift_final = drift;
+        h2 += e[0] * e[0] + e[1] * e[1];
+        let ph = Matrix2::new(p[(0, 0)], p[(0, 1)], p[(1, 0)], p[(1, 1)]);
+        let ev = nalgebra::Vector2::new(e[0], e[1]);
+        nees += (ev.transpose() * ph.try_inverse().unwrap() * ev)[(0, 0)];
+        n += 1;
+        dz.push(x[2] - tr[2]);
+        dh.push(wrap_pi(x[5] - tr[5]));
+    }
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    let rms_about = |v: &[f64]| {
+        let m = mean(v);
+        (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / v.len() as f64).sqrt()
+    };
+    Accuracy {
+        distance_m: dist,
+        drift_final_pct: 100.0 * drift_final / dist,
+        drift_max_pct: 100.0 * drift_max / dist,
+        horizontal_rms_m: (h2 / n as f64).sqrt(),
+        depth_bias_m: mean(&dz),
+        depth_rms_about_bias_m: rms_about(&dz),
+        heading_bias_deg: mean(&dh).to_degrees(),
+        heading_rms_about_bias_deg: rms_about(&dh).to_degrees(),
+        nees_horizontal: nees / n as f64,
+    }
+}
+
+fn report(name: &str, a: &Accuracy, sol: &NavSolution) {
+    println!(
+        "{name}: distance {:.1} m | drift final {:.3} % max {:.3} % of distance | horiz RMS {:.3} m | \
+         depth bias {:+.4} m, RMS about bias {:.4} m | heading bias {:+.4}°, RMS about bias {:.4}° | \
+         mean horiz NEES {:.2} | usbl used {} rejected {} | lbl used {} rejected {}",
+        a.distance_m,
+        a.drift_final_pct,
+        a.drift_max_pct,
+        a.horizontal_rms_m,
+        a.depth_bias_m,
+        a.depth_rms_about_bias_m,
+        a.heading_bias_deg,
+        a.heading_rms_about_bias_deg,
+        a.nees_horizontal,
+        sol.stats.usbl_used,
+        sol.stats.usbl_rejected,
+        sol.stats.lbl_used,
+        sol.stats.lbl_rejected
+    );
+}
+
+fn run_both(
+    bundle: &Bundle,
+    frame: &LocalFrame,
+    truth: &dyn Fn(f64) -> Option<[f64; 6]>,
+) -> (Accuracy, Accuracy) {
+    let params = NavParams::default();
+    let dr = run_navigation(bundle, frame, &params, Mode::Dr).unwrap();
+    let ai = run_navigation(bundle, frame, &params, Mode::Aided).unwrap();
+    let a = evaluate(&dr, truth);
+    let b = evaluate(&ai, truth);
+    report("dr", &a, &dr);
+    report("aided", &b, &ai);
+    (a, b)
+}
+
+#[test]
+fn synthetic_survey_accuracy() {
+    use seachange_nav::synth::{SynthConfig, T_START, generate, true_state};
+    let cfg = SynthConfig {
+        duration_s: 1200.0,
+        seed: 3,
+        dropouts_s: vec![(100.0, 12.0), (500.0, 8.0)],
+        ..SynthConfig::default()
+    };
+    let (bundle, _) = generate(&cfg);
+    let frame = LocalFrame::new(cfg.origin_deg.0, cfg.origin_deg.1);
+    let c2 = cfg.clone();
+    let truth = move |t: f64| {
+        let x = true_state(&c2, t - T_START);
+        Some([x[0], x[1], x[2], x[3], x[4], x[5]])
+    };
+    let (dr, ai) = run_both(&bundle, &frame, &truth);
+    // Depth after corrections: ≤ 3 cm RMS around the constant sensor bias; the bias is found.
+    assert!(dr.depth_rms_about_bias_m <= 0.03, "{dr:?}");
+    assert!((dr.depth_bias_m - cfg.depth_bias_m).abs() < 0.02, "{dr:?}");
+    // Heading: the attitude sensor's bias shows up, its noise is averaged.
+    assert!(
+        (dr.heading_bias_deg - cfg.heading_bias_deg).abs() < 0.05,
+        "{dr:?}"
+    );
+    assert!(dr.heading_rms_about_bias_deg < 0.1, "{dr:?}");
+    // DR drift: scale 0.2 %, misalignment + heading bias 0.1° (dropouts on straight lines).
+    assert!(dr.drift_max_pct < 0.5, "{dr:?}");
+    // Aided: consistent with the LBL/USBL noise.
+    assert!(ai.horizontal_rms_m < 2.0, "{ai:?}");
+    // Calibrated DR uncertainty (one georeferencing draw: loose bounds).
+    assert!(
+        dr.nees_horizontal > 0.2 && dr.nees_horizontal < 8.0,
+        "{dr:?}"
+    );
+}
+
+#[test]
+#[ignore = "simulates the demo scenario (tens of seconds)"]
+fn demo_scenario_accuracy() {
+    let sc = seachange_sim::Scenario::builtin("demo").unwrap();
+    let frame = LocalFrame::new(sc.site.origin_lat_deg, sc.site.origin_lon_deg);
+    for session in ["pre-large", "pre-small", "post"] {
+        let (bundle, truth) = seachange_sim::simulate_session(&sc, session, 1).unwrap();
+        println!("== {session}: biases {:?}", truth.biases);
+        let tr = |t: f64| {
+            truth.pose_at(t).map(|p| {
+                [
+                    p.north_m,
+                    p.east_m,
+                    p.down_m,
+                    p.roll_rad,
+                    p.pitch_rad,
+                    p.heading_rad,
+                ]
+            })
+        };
+        let t0 = std::time::Instant::now();
+        let (dr, ai) = run_both(&bundle, &frame, &tr);
+        println!(
+            "   (both modes in {:.2} s, debug build)",
+            t0.elapsed().as_secs_f64()
+        );
+        assert!(dr.depth_rms_about_bias_m <= 0.03, "{dr:?}");
+        for a in [&dr, &ai] {
+            assert!(
+                a.nees_horizontal > 1.0 && a.nees_horizontal < 4.0,
+                "{session}: {a:?}"
+            );
+        }
+    }
+}
