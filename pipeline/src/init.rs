@@ -207,3 +207,52 @@ pub fn all_keys(stages: &[Box<dyn Stage>]) -> Vec<(String, String)> {
     }
     keys
 }
+
+/// Markdown reference tables of every stage section (key, unit, default, meaning), as kept in
+/// docs/config.md between the `<!-- stage-sections -->` markers.
+pub fn markdown_reference(stages: &[Box<dyn Stage>]) -> String {
+    fn walk(prefix: &str, v: &Value, out: &mut Vec<(String, Value)>) {
+        if let Value::Object(m) = v {
+            for (k, v) in m {
+                let dotted = if prefix.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{prefix}.{k}")
+                };
+                if v.is_object() {
+                    walk(&dotted, v, out);
+                } else {
+                    out.push((dotted, v.clone()));
+                }
+            }
+        }
+    }
+    let mut md = String::new();
+    for st in stages {
+        let Some(section) = st.section() else {
+            continue;
+        };
+        md.push_str(&format!(
+            "## `[{section}]` (optional)\n\n{} — stage `{}`.\n\n| key | unit | default | meaning |\n|---|---|---|---|\n",
+            st.about(),
+            st.name()
+        ));
+        let mut keys = Vec::new();
+        walk("", &st.default_params(), &mut keys);
+        for (k, v) in keys {
+            let d = doc_for(st.param_docs(), &k);
+            let default = match &v {
+                Value::Null => "unset".to_string(),
+                other => toml_scalar(other).unwrap_or_else(|| other.to_string()),
+            };
+            md.push_str(&format!(
+                "| `{k}` | {} | `{}` | {} |\n",
+                d.map(|d| d.unit).unwrap_or(""),
+                default.replace('|', "\\|"),
+                d.map(|d| d.help).unwrap_or("").replace('|', "\\|")
+            ));
+        }
+        md.push('\n');
+    }
+    md
+}

@@ -21,6 +21,7 @@
 pub mod cache;
 pub mod engine;
 pub mod error;
+pub mod evaluate;
 pub mod explain;
 pub mod init;
 pub mod plan;

@@ -63,6 +63,57 @@ enum Command {
         /// The config file.
         config: PathBuf,
     },
+    /// Write simulated survey bundles (with truth/) for every session of a scenario.
+    Simulate {
+        /// Built-in scenario name (`demo`, `monterrey`) or a scenario TOML file.
+        scenario: String,
+        /// Output folder; each session goes to OUT/<session>/.
+        #[arg(long)]
+        out: PathBuf,
+        /// RNG seed.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
+    /// Navigation and bathymetry errors of the last run against simulated truth.
+    Evaluate {
+        /// The config file.
+        config: PathBuf,
+    },
+    /// Factor-graph tools.
+    Graph {
+        #[command(subcommand)]
+        command: GraphCommand,
+    },
+}
+
+#[derive(Subcommand)]
+enum GraphCommand {
+    /// Optimise a 3-D pose graph in g2o format (VERTEX_SE3:QUAT, EDGE_SE3:QUAT).
+    Solve {
+        /// Input g2o file.
+        input: PathBuf,
+        /// Output g2o file with the optimised vertices.
+        #[arg(long)]
+        output: PathBuf,
+        /// Initial values: the file's (odometry) or chordal rotation averaging.
+        #[arg(long, value_enum, default_value_t = InitArg::Odometry)]
+        init: InitArg,
+        /// Levenberg–Marquardt or Gauss–Newton.
+        #[arg(long, value_enum, default_value_t = SolverArg::Lm)]
+        solver: SolverArg,
+    },
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum InitArg {
+    Odometry,
+    Chordal,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum SolverArg {
+    Lm,
+    Gn,
 }
 
 fn progress_mode(quiet: bool) -> ProgressMode {
@@ -270,6 +321,62 @@ fn main() -> ExitCode {
             }
             Err(e) => exit_for(&e),
         }),
+        Command::Simulate {
+            scenario,
+            out,
+            seed,
+        } => {
+            let summaries = seachange_sim::simulate_cli(&scenario, &out, seed)?;
+            for s in summaries {
+                println!(
+                    "{:<12} epoch {:<6} {:>8} pings {:>10} soundings {:>8.0} s  → {}",
+                    s.session,
+                    s.epoch,
+                    s.pings,
+                    s.soundings,
+                    s.duration_s,
+                    out.join(&s.session).display()
+                );
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Evaluate { config } => {
+            let stages = registry::default_stages();
+            let plan = match plan::load(&config, &stages) {
+                Ok(p) => p,
+                Err(e) => return Ok(exit_for(&e)),
+            };
+            let evals = match seachange_pipeline::evaluate::evaluate(&plan) {
+                Ok(v) => v,
+                Err(e) => return Ok(exit_for(&e)),
+            };
+            print!("{}", seachange_pipeline::evaluate::format_table(&evals));
+            let path = plan.site.output_dir.join("evaluation.json");
+            seachange_core::atomic::write_json_atomic(&path, &evals)?;
+            println!("wrote {}", path.display());
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Graph {
+            command:
+                GraphCommand::Solve {
+                    input,
+                    output,
+                    init,
+                    solver,
+                },
+        } => {
+            let init = match init {
+                InitArg::Odometry => seachange_graph::cli::Init::Odometry,
+                InitArg::Chordal => seachange_graph::cli::Init::Chordal,
+            };
+            let method = match solver {
+                SolverArg::Lm => seachange_graph::solve::Method::Lm,
+                SolverArg::Gn => seachange_graph::solve::Method::Gn,
+            };
+            let report = seachange_graph::cli::solve_g2o_cli(&input, &output, init, method)?;
+            print!("{report}");
+            Ok(ExitCode::SUCCESS)
+        }
     })();
     match result {
         Ok(code) => code,

@@ -32,7 +32,7 @@ fn init_writes_a_template_that_names_every_section() {
     assert_eq!(v.status.code(), Some(2));
     let err = String::from_utf8_lossy(&v.stderr);
     assert!(
-        err.contains("seachange.toml:") && err.contains("does not exist"),
+        err.contains("seachange.toml:12:") && err.contains("bundles/pre"),
         "{err}"
     );
 }

@@ -1,1 +1,55 @@
-//! Factor-graph solver: sparse Levenberg-Marquardt on faer, factors, robust kernels, marginals, g2o.
+//! Factor-graph solver: sparse Levenberg–Marquardt on faer, the project's factors, robust
+//! kernels, graduated non-convexity, marginals, chordal initialisation and g2o I/O.
+//!
+//! # Problem
+//!
+//! Minimise `F(x) = ½ Σᵢ ρᵢ(|Wᵢ eᵢ(x)|²)` over variables living on manifolds — 12-D vehicle
+//! states (`seachange_core::state` layout, plain increments, angle residuals wrapped), SE(3)
+//! poses (right perturbation `T·Exp([ω; v])`) and 3-D points. `Wᵢ` is the square-root
+//! information (`WᵢᵀWᵢ = Ωᵢ`, fewer rows than the error dimension when Ωᵢ is rank-deficient),
+//! `ρᵢ` a robust kernel ([`Kernel`]). The reported cost is GTSAM's convention `½ Σ rᵀΩr`.
+//!
+//! # Linearisation and linear algebra
+//!
+//! Every factor is linearised in parallel (rayon): whitened, kernel-weighted Jacobian
+//! `Jᵢ = √wᵢ Wᵢ ∂eᵢ/∂δ` and residual `rᵢ = √wᵢ Wᵢ eᵢ`, then its dense `JᵢᵀJᵢ`, `Jᵢᵀrᵢ` are
+//! scattered in factor order (deterministic) into the lower triangle of the sparse normal
+//! matrix `H = JᵀJ`, `g = Jᵀr`, through index maps built once per graph structure. The
+//! structure is analysed once (and cached in the [`Graph`] across [`solve`] calls until
+//! variables, factors or fixed flags change): AMD fill-reducing ordering on the variable
+//! (block) graph, the reduced system laid out in that order, and faer's supernodal symbolic
+//! Cholesky; each iteration only refactorises numerically.
+//!
+//! # Methods
+//!
+//! [`solve`] runs Levenberg–Marquardt (Marquardt scaling `H + λ diag(H)`, Nielsen's λ rule)
+//! or Gauss–Newton, then — if any factor has [`Kernel::Gnc`] — the GNC-TLS outer loop
+//! ([`gnc`]). [`marginals`] gives tangent-space covariances by block solves with the
+//! factor. [`chordal`] gives rotation-averaging initial values for pose graphs; [`g2o`] reads
+//! and writes 3-D pose graphs; [`cli::solve_g2o_cli`] is the `seachange graph solve` command.
+
+pub mod chordal;
+pub mod cli;
+pub mod error;
+pub mod factors;
+pub mod g2o;
+pub mod gnc;
+pub mod graph;
+pub mod kernel;
+mod linear;
+pub mod marginals;
+pub mod noise;
+pub mod se3;
+pub mod solve;
+
+pub use cli::{CliReport, Init, solve_g2o_cli, solve_g2o_with};
+pub use error::GraphError;
+pub use factors::{
+    AbsolutePosition, BetweenPose, BetweenWithAnchors, IntoFactor, LinearConditional, PriorPoint3,
+    PriorPose, PriorState12, Range, RelativePose,
+};
+pub use graph::{Factor, FactorId, Graph, PoseJac, SlotKind, Value, Values, VarId, VarKind};
+pub use kernel::Kernel;
+pub use marginals::marginals;
+pub use se3::Pose3;
+pub use solve::{Method, SolveReport, SolverOptions, Termination, Timing, solve};

@@ -1,1 +1,59 @@
-//! Submap SLAM: georeferencing, submaps, terrain registration, graph assembly and solve.
+//! # seachange-slam
+//!
+//! Submap SLAM for one dive session: consecutive pings become rigid submaps, overlapping
+//! submaps are registered by aligning their seafloor surfaces, and a factor graph of
+//! conditional dead-reckoning factors, registration links, USBL fixes and LBL ranges (beacons
+//! as unknowns) is solved with `seachange-graph`.
+//!
+//! ## Frames
+//! World = site NED. A submap's points are stored in the body frame of its *origin* (the DR
+//! state at its first ping): `p_o = R_oᵀ (p_w − p_o)` with `p_w = p_i + R_i (l + R_m s)` the
+//! georeferenced sounding ([`georef`]). Registration works in the origin's *level frame*
+//! `p_L = R_o p_o` (NED axes, origin at the submap origin) where the seafloor is a height
+//! field `z(x, y)` ([`heightfield`]). Under an estimate `x'_o` of the origin the level frame
+//! sits at `W = (p'_o, yaw = ψ'_o − ψ_o,DR)` ([`pose4::Pose4`]).
+//!
+//! ## Registration ([`registration`])
+//! Global exhaustive search of the horizontal offset on the coarsest pyramid level (score =
+//! variance of the height difference, blind to vertical offset), then coarse-to-fine robust
+//! (Huber) Gauss–Newton on `r = z_b + t_z − h_a(R p_b + t)`. Links are 3-DoF translations
+//! by default (`estimate_yaw = false`): roll, pitch and heading are absolute measurements
+//! of the attitude sensor (0.01°/0.1°), common biases cancel between submaps, and on 10 m
+//! submaps yaw from terrain is weak and couples with translation. Information
+//! `Λ = η·Σ w ½(J_a J_bᵀ + J_b J_aᵀ)/σ̂²` uses *independent* gradient estimates of both
+//! surfaces (so gradient noise does not pose as information), `η` the effective-sample factor
+//! of lag-one-correlated residuals; eigen-directions below a noise floor, below
+//! `1/max_sigma_m²` or relatively tiny are zeroed (flat floor, ripple crests), and no
+//! direction is reported more certain than `min_sigma_m`. Validation: overlap, featureless
+//! (no horizontal direction after marginalising z and yaw), search-window edge, residual RMS,
+//! ambiguity (second local minimum separated along an observed direction) and a χ² gate
+//! against dead reckoning.
+//!
+//! ## Graph ([`slam`])
+//! One 12-D state per submap origin; [`factors::DrConditional`] /
+//! [`factors::DrInformation`] carry the navigation stage's `x_{k+1} = Φx_k + u + w` and the
+//! interval's information on `x_k` (exact delta form, heading-branch safe); USBL and LBL
+//! attach to the submap state through the DR-relative sensor position inside the rigid
+//! submap; a 3-DoF link (default) becomes [`factors::LinkTranslation`]
+//! `e = (p_b − p_a) − t` on the NED offset of the origins (the clouds are NED-aligned, so the
+//! offset does not depend on the origins' headings), a 4-DoF link `M4` becomes
+//! `RelativePose(X_a⁻¹ M4 X_b)` with `X = (R_DR, 0)` and information
+//! `Ω₆ = (G Ad_{X_b})ᵀ Ω₄ (G Ad_{X_b})`. Register → solve → re-detect pairs ([`pairs`])
+//! until the accepted link set is unchanged. Corrected navigation at ping `i` of submap `k`:
+//! 3-DoF `p_i = p'_k + (p_i,DR − p_k,DR)` with the DR attitude; 4-DoF
+//! `T_i = T'_k ∘ T_k,DR⁻¹ ∘ T_i,DR`. 1-σ from the graph marginal of state `k` plus the DR
+//! variance growth inside the submap.
+
+pub mod factors;
+pub mod georef;
+pub mod heightfield;
+pub mod misalignment;
+pub mod output;
+pub mod pairs;
+pub mod pose4;
+pub mod registration;
+pub mod slam;
+pub mod stage;
+pub mod submaps;
+
+pub use stage::SlamStage;

@@ -1,0 +1,191 @@
+//! `seachange evaluate CONFIG`: navigation and bathymetry errors against simulated truth.
+//!
+//! For every session whose bundle carries `truth/` (simulated sessions), this reads the
+//! published navigation tables and bathymetry GeoTIFFs of the last run and computes the
+//! metrics of docs/evaluation.md. Grid cells are mapped from the site CRS back to the local
+//! NED frame through the same fitted projection the grid stage uses, then compared with the
+//! true terrain of the session's epoch.
+
+use crate::PipelineError;
+use crate::cache::StatCache;
+use crate::engine;
+use crate::plan::Plan;
+use seachange_core::geodesy::LocalFrame;
+use seachange_sim::Truth;
+use seachange_sim::evaluate::{BathyMetrics, NavMetrics, bathy_metrics_points, nav_metrics_file};
+use serde::Serialize;
+use std::collections::BTreeMap;
+
+/// Navigation methods evaluated, in report order.
+pub const METHODS: [&str; 3] = ["dr", "aided", "slam"];
+
+/// Metrics of one session.
+#[derive(Debug, Clone, Serialize)]
+pub struct SessionEvaluation {
+    /// Session name.
+    pub session: String,
+    /// Why nothing was evaluated, if so.
+    pub skipped: Option<String>,
+    /// Navigation metrics per method.
+    pub navigation: BTreeMap<String, NavMetrics>,
+    /// Bathymetry metrics per method.
+    pub bathymetry: BTreeMap<String, BathyMetrics>,
+    /// Methods whose files were missing or unreadable, with the reason.
+    pub missing: BTreeMap<String, String>,
+}
+
+fn bathy_for(
+    plan: &Plan,
+    truth: &Truth,
+    session: &str,
+    method: &str,
+) -> Result<BathyMetrics, String> {
+    let tif = plan
+        .site
+        .output_dir
+        .join("sessions")
+        .join(session)
+        .join(format!("bathymetry_{method}.tif"));
+    let view = seachange_report::GridView::read_geotiff(&tif, 1).map_err(|e| e.to_string())?;
+    let terrain = truth.session_terrain().map_err(|e| e.to_string())?;
+    let s = terrain.spec;
+    let local = LocalFrame::new(plan.site.site.origin_lat_deg, plan.site.site.origin_lon_deg);
+    let extent = [
+        s.north0_m,
+        s.east0_m,
+        s.north0_m + s.rows as f64 * s.cell_m,
+        s.east0_m + s.cols as f64 * s.cell_m,
+    ];
+    let frame = seachange_grid::ProjectedFrame::fit(&local, &plan.site.site.crs, extent)
+        .map_err(|e| e.to_string())?;
+    let mut points = Vec::with_capacity(view.values.len());
+    for r in 0..view.rows {
+        for c in 0..view.cols {
+            let Some(elev) = view.get(r, c) else { continue };
+            let easting = view.west_m + (c as f64 + 0.5) * view.cell_m;
+            let northing = view.north_m - (r as f64 + 0.5) * view.cell_m;
+            if let Some((n, e)) = frame.to_ned(easting, northing) {
+                points.push((n, e, -(elev as f64)));
+            }
+        }
+    }
+    bathy_metrics_points(terrain, points.into_iter()).map_err(|e| e.to_string())
+}
+
+/// Evaluate every session of a planned config against its truth.
+pub fn evaluate(plan: &Plan) -> Result<Vec<SessionEvaluation>, PipelineError> {
+    let stat = StatCache::load(&plan.site.output_dir);
+    let statuses = engine::decide(plan, &stat, &[])?;
+    let mut out = Vec::new();
+    for s in &plan.site.sessions {
+        let name = s.name().to_string();
+        let mut ev = SessionEvaluation {
+            session: name.clone(),
+            skipped: None,
+            navigation: BTreeMap::new(),
+            bathymetry: BTreeMap::new(),
+            missing: BTreeMap::new(),
+        };
+        let ingest = statuses
+            .iter()
+            .find(|st| st.id.stage == "ingest" && st.id.scope == name);
+        let bundle_dir = match ingest {
+            Some(st) if st.artifact.is_dir() => {
+                seachange_survey::artifact::ingested_bundle_dir(&st.artifact).ok()
+            }
+            _ => None,
+        };
+        let Some(bundle_dir) = bundle_dir else {
+            ev.skipped = Some("not ingested with the current config: run it first".into());
+            out.push(ev);
+            continue;
+        };
+        let truth_dir = bundle_dir.join("truth");
+        if !truth_dir.is_dir() {
+            ev.skipped = Some("the bundle has no truth/ folder (not simulated)".into());
+            out.push(ev);
+            continue;
+        }
+        let truth = match Truth::read(&truth_dir) {
+            Ok(t) => t,
+            Err(e) => {
+                ev.skipped = Some(format!("cannot read truth: {e}"));
+                out.push(ev);
+                continue;
+            }
+        };
+        for m in METHODS {
+            let csv = plan
+                .site
+                .output_dir
+                .join("sessions")
+                .join(&name)
+                .join(format!("navigation_{m}.csv"));
+            match nav_metrics_file(&truth, &csv) {
+                Ok(nm) => {
+                    ev.navigation.insert(m.to_string(), nm);
+                }
+                Err(e) => {
+                    ev.missing.insert(format!("navigation_{m}"), e.to_string());
+                }
+            }
+            match bathy_for(plan, &truth, &name, m) {
+                Ok(b) => {
+                    ev.bathymetry.insert(m.to_string(), b);
+                }
+                Err(e) => {
+                    ev.missing.insert(format!("bathymetry_{m}"), e);
+                }
+            }
+        }
+        out.push(ev);
+    }
+    Ok(out)
+}
+
+/// A plain-text table of the results.
+pub fn format_table(evals: &[SessionEvaluation]) -> String {
+    let mut t = String::new();
+    t.push_str(&format!(
+        "{:<12} {:<6} {:>10} {:>12} {:>10} {:>10} {:>8} {:>12} {:>12}\n",
+        "session",
+        "method",
+        "horiz_rms",
+        "horiz_rms-c",
+        "depth_rms",
+        "head_rms",
+        "nees",
+        "bathy_med",
+        "bathy_med-b"
+    ));
+    for ev in evals {
+        if let Some(why) = &ev.skipped {
+            t.push_str(&format!("{:<12} skipped: {why}\n", ev.session));
+            continue;
+        }
+        for m in METHODS {
+            let nav = ev.navigation.get(m);
+            let b = ev.bathymetry.get(m);
+            if nav.is_none() && b.is_none() {
+                continue;
+            }
+            let f = |x: Option<f64>, unit: &str| {
+                x.map(|v| format!("{v:.3}{unit}"))
+                    .unwrap_or_else(|| "-".into())
+            };
+            t.push_str(&format!(
+                "{:<12} {:<6} {:>10} {:>12} {:>10} {:>10} {:>8} {:>12} {:>12}\n",
+                ev.session,
+                m,
+                f(nav.map(|n| n.horizontal_rms_m), "m"),
+                f(nav.map(|n| n.horizontal_rms_offset_removed_m), "m"),
+                f(nav.map(|n| n.depth_rms_bias_removed_m), "m"),
+                f(nav.map(|n| n.heading_rms_deg), "°"),
+                f(nav.map(|n| n.horizontal_nees_mean), ""),
+                f(b.map(|x| x.median_abs_error_m), "m"),
+                f(b.map(|x| x.median_abs_error_bias_removed_m), "m"),
+            ));
+        }
+    }
+    t
+}

@@ -1,0 +1,73 @@
+//! Marginal covariances of selected variables by block solves with the sparse Cholesky
+//! factor: for a variable with reduced-system columns `C` (d of them), `Σ = (H⁻¹)_{CC}` is
+//! obtained from `H X = E_C` (E_C the d unit columns) — d triangular solve pairs against the
+//! factor, never a dense inverse. `H` is the Gauss–Newton Hessian `JᵀWJ` at the current
+//! values (robust and GNC weights included). Fixed variables have zero covariance.
+
+use crate::error::GraphError;
+use crate::graph::{Graph, VarId};
+use crate::linear::System;
+use nalgebra::DMatrix;
+
+/// Tangent-space covariance of each requested variable, in request order.
+pub fn marginals(graph: &Graph, vars: &[VarId]) -> Result<Vec<DMatrix<f64>>, GraphError> {
+    for v in vars {
+        if v.0 >= graph.num_variables() {
+            return Err(GraphError::MarginalVariable {
+                var: v.0,
+                count: graph.num_variables(),
+            });
+        }
+    }
+    let mut sys = System::new(graph, false)?;
+    let mut work = sys.work(graph);
+    sys.linearize(graph, &graph.values, &mut work)?;
+    sys.factorize(&[])?;
+    let n = sys.n;
+    let mut out = Vec::with_capacity(vars.len());
+    // batch the right-hand sides, at most ~64 columns at a time
+    let mut pending: Vec<(usize, usize, usize)> = Vec::new(); // (request idx, offset, dim)
+    let mut results: Vec<Option<DMatrix<f64>>> = vec![None; vars.len()];
+    for (idx, v) in vars.iter().enumerate() {
+        let d = graph.values.vals[v.0].kind().dim();
+        match sys.offsets[v.0] {
+            None => results[idx] = Some(DMatrix::zeros(d, d)),
+            Some(o) => pending.push((idx, o, d)),
+        }
+    }
+    let mut start = 0;
+    while start < pending.len() {
+        let mut end = start;
+        let mut cols = 0;
+        while end < pending.len() && (cols == 0 || cols + pending[end].2 <= 64) {
+            cols += pending[end].2;
+            end += 1;
+        }
+        let mut rhs = vec![0.0; n * cols];
+        let mut c = 0;
+        for &(_, o, d) in &pending[start..end] {
+            for k in 0..d {
+                rhs[(c + k) * n + o + k] = 1.0;
+            }
+            c += d;
+        }
+        sys.solve_in_place(&mut rhs, cols)?;
+        let mut c = 0;
+        for &(idx, o, d) in &pending[start..end] {
+            let mut m = DMatrix::zeros(d, d);
+            for j in 0..d {
+                for i in 0..d {
+                    m[(i, j)] = rhs[(c + j) * n + o + i];
+                }
+            }
+            let sym = (&m + m.transpose()) * 0.5;
+            results[idx] = Some(sym);
+            c += d;
+        }
+        start = end;
+    }
+    for r in results {
+        out.push(r.ok_or_else(|| GraphError::Linear("internal: marginal not computed".into()))?);
+    }
+    Ok(out)
+}

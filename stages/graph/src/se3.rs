@@ -1,0 +1,315 @@
+//! SE(3) poses with the tangent convention `ξ = [ω; v]` (rotation first, GTSAM's order).
+//!
+//! * `Exp(ξ) = (exp(ω), J_l(ω) v)`, `Log` its inverse (`v = J_l(ω)⁻¹ t`).
+//! * Variables are perturbed on the right: `T ⊕ δ = T · Exp(δ)`.
+//! * `Ad_T = [[R, 0], [[t]× R, R]]` so that `T · Exp(ξ) · T⁻¹ = Exp(Ad_T ξ)`.
+//! * The right Jacobian of SE(3) is `J_r(ξ) = [[J_r(ω), 0], [Q_r(ξ), J_r(ω)]]` with
+//!   `Q_r(ω, v) = Q_l(−ω, −v)` (Barfoot's Q), and `Log(Exp(ξ)·Exp(δ)) ≈ ξ + J_r(ξ)⁻¹ δ`.
+
+use nalgebra::{Matrix3, Matrix6, Rotation3, UnitQuaternion, Vector3, Vector6};
+use seachange_core::frames::{exp_so3, log_so3, skew};
+
+/// A rigid transform `a_from_b`: `p_a = rotation · p_b + translation`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pose3 {
+    /// Rotation `a_from_b`.
+    pub rotation: Rotation3<f64>,
+    /// Origin of `b` expressed in `a`.
+    pub translation: Vector3<f64>,
+}
+
+impl Default for Pose3 {
+    fn default() -> Self {
+        Self::identity()
+    }
+}
+
+impl Pose3 {
+    /// The identity transform.
+    pub fn identity() -> Self {
+        Self {
+            rotation: Rotation3::identity(),
+            translation: Vector3::zeros(),
+        }
+    }
+
+    /// From a rotation matrix (assumed orthonormal) and a translation.
+    pub fn from_parts(rotation: Matrix3<f64>, translation: Vector3<f64>) -> Self {
+        Self {
+            rotation: Rotation3::from_matrix_unchecked(rotation),
+            translation,
+        }
+    }
+
+    /// From a unit quaternion and a translation.
+    pub fn from_quaternion(q: &UnitQuaternion<f64>, translation: Vector3<f64>) -> Self {
+        Self {
+            rotation: q.to_rotation_matrix(),
+            translation,
+        }
+    }
+
+    /// Rotation as a unit quaternion.
+    pub fn quaternion(&self) -> UnitQuaternion<f64> {
+        UnitQuaternion::from_rotation_matrix(&self.rotation)
+    }
+
+    /// Rotation matrix.
+    pub fn matrix_r(&self) -> &Matrix3<f64> {
+        self.rotation.matrix()
+    }
+
+    /// `self ∘ other` (`a_from_b ∘ b_from_c = a_from_c`).
+    pub fn compose(&self, other: &Pose3) -> Pose3 {
+        Pose3 {
+            rotation: self.rotation * other.rotation,
+            translation: self.rotation * other.translation + self.translation,
+        }
+    }
+
+    /// Inverse transform (`b_from_a`).
+    pub fn inverse(&self) -> Pose3 {
+        let rt = self.rotation.inverse();
+        Pose3 {
+            rotation: rt,
+            translation: -(rt * self.translation),
+        }
+    }
+
+    /// `self⁻¹ ∘ other` — the pose of `other` seen from `self`.
+    pub fn between(&self, other: &Pose3) -> Pose3 {
+        self.inverse().compose(other)
+    }
+
+    /// Apply to a point.
+    pub fn transform_point(&self, p: &Vector3<f64>) -> Vector3<f64> {
+        self.rotation * p + self.translation
+    }
+
+    /// Exponential map of `ξ = [ω; v]`.
+    pub fn exp(xi: &Vector6<f64>) -> Pose3 {
+        let w = Vector3::new(xi[0], xi[1], xi[2]);
+        let v = Vector3::new(xi[3], xi[4], xi[5]);
+        Pose3::from_parts(exp_so3(&w), so3_left_jacobian(&w) * v)
+    }
+
+    /// Logarithm map, `ξ = [ω; v]`.
+    pub fn log(&self) -> Vector6<f64> {
+        let w = log_so3(self.rotation.matrix());
+        let v = so3_left_jacobian_inv(&w) * self.translation;
+        Vector6::new(w.x, w.y, w.z, v.x, v.y, v.z)
+    }
+
+    /// Right-perturbation retraction `T · Exp(δ)` (the exact exponential: it keeps
+    /// relative-pose errors nearly linear in δ, which matters for Gauss–Newton's convergence).
+    pub fn retract(&self, d: &[f64]) -> Pose3 {
+        let xi = Vector6::new(d[0], d[1], d[2], d[3], d[4], d[5]);
+        self.compose(&Pose3::exp(&xi))
+    }
+
+    /// Adjoint matrix in the `[ω; v]` order.
+    pub fn adjoint(&self) -> Matrix6<f64> {
+        let r = self.rotation.matrix();
+        let tr = skew(&self.translation) * r;
+        let mut a = Matrix6::zeros();
+        a.fixed_view_mut::<3, 3>(0, 0).copy_from(r);
+        a.fixed_view_mut::<3, 3>(3, 3).copy_from(r);
+        a.fixed_view_mut::<3, 3>(3, 0).copy_from(&tr);
+        a
+    }
+
+    /// Re-orthonormalise the rotation (SVD projection onto SO(3)).
+    pub fn renormalized(&self) -> Pose3 {
+        Pose3::from_parts(project_to_so3(self.rotation.matrix()), self.translation)
+    }
+}
+
+/// Nearest rotation matrix (Frobenius norm) to `m`, by SVD with the determinant fixed to +1.
+pub fn project_to_so3(m: &Matrix3<f64>) -> Matrix3<f64> {
+    let svd = m.svd(true, true);
+    match (svd.u, svd.v_t) {
+        (Some(u), Some(vt)) => {
+            let d = (u * vt).determinant();
+            let s = Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, d.signum()));
+            u * s * vt
+        }
+        _ => Matrix3::identity(),
+    }
+}
+
+/// SO(3) left Jacobian `J_l(ω) = I + (1−cos θ)/θ² [ω]× + (θ − sin θ)/θ³ [ω]×²`.
+pub fn so3_left_jacobian(w: &Vector3<f64>) -> Matrix3<f64> {
+    let t2 = w.norm_squared();
+    let t = t2.sqrt();
+    let k = skew(w);
+    let (a, b) = if t < 1e-4 {
+        (0.5 - t2 / 24.0, 1.0 / 6.0 - t2 / 120.0)
+    } else {
+        ((1.0 - t.cos()) / t2, (t - t.sin()) / (t2 * t))
+    };
+    Matrix3::identity() + k * a + k * k * b
+}
+
+/// SO(3) right Jacobian `J_r(ω) = J_l(−ω)`.
+pub fn so3_right_jacobian(w: &Vector3<f64>) -> Matrix3<f64> {
+    so3_left_jacobian(&(-w))
+}
+
+/// `J_l(ω)⁻¹ = I − ½[ω]× + (1/θ² − (1+cos θ)/(2θ sin θ)) [ω]×²`.
+pub fn so3_left_jacobian_inv(w: &Vector3<f64>) -> Matrix3<f64> {
+    let t2 = w.norm_squared();
+    let t = t2.sqrt();
+    let k = skew(w);
+    let c = if t < 1e-4 {
+        1.0 / 12.0 + t2 / 720.0
+    } else {
+        1.0 / t2 - (1.0 + t.cos()) / (2.0 * t * t.sin())
+    };
+    Matrix3::identity() - k * 0.5 + k * k * c
+}
+
+/// `J_r(ω)⁻¹ = J_l(−ω)⁻¹`.
+pub fn so3_right_jacobian_inv(w: &Vector3<f64>) -> Matrix3<f64> {
+    so3_left_jacobian_inv(&(-w))
+}
+
+/// Barfoot's `Q_l(ω, v)` block of the SE(3) left Jacobian.
+fn q_left(w: &Vector3<f64>, v: &Vector3<f64>) -> Matrix3<f64> {
+    let wx = skew(w);
+    let vx = skew(v);
+    let t2 = w.norm_squared();
+    let t = t2.sqrt();
+    let (c1, c2, c3) = if t < 1e-3 {
+        (
+            1.0 / 6.0 - t2 / 120.0,
+            1.0 / 24.0 - t2 / 720.0,
+            1.0 / 120.0 - t2 / 2520.0,
+        )
+    } else {
+        let (s, c) = t.sin_cos();
+        (
+            (t - s) / (t2 * t),
+            (t2 + 2.0 * c - 2.0) / (2.0 * t2 * t2),
+            (2.0 * t - 3.0 * s + t * c) / (2.0 * t2 * t2 * t),
+        )
+    };
+    let wv = wx * vx;
+    let vw = vx * wx;
+    let wvw = wv * wx;
+    vx * 0.5
+        + (wv + vw + wvw) * c1
+        + (wx * wv + vw * wx - wvw * 3.0) * c2
+        + (wvw * wx + wx * wvw) * c3
+}
+
+/// SE(3) right Jacobian `J_r(ξ)` in the `[ω; v]` order.
+pub fn se3_right_jacobian(xi: &Vector6<f64>) -> Matrix6<f64> {
+    let w = Vector3::new(-xi[0], -xi[1], -xi[2]);
+    let v = Vector3::new(-xi[3], -xi[4], -xi[5]);
+    let j = so3_left_jacobian(&w);
+    let q = q_left(&w, &v);
+    let mut m = Matrix6::zeros();
+    m.fixed_view_mut::<3, 3>(0, 0).copy_from(&j);
+    m.fixed_view_mut::<3, 3>(3, 3).copy_from(&j);
+    m.fixed_view_mut::<3, 3>(3, 0).copy_from(&q);
+    m
+}
+
+/// SE(3) inverse right Jacobian `J_r(ξ)⁻¹ = [[J⁻¹, 0], [−J⁻¹ Q J⁻¹, J⁻¹]]`.
+pub fn se3_right_jacobian_inv(xi: &Vector6<f64>) -> Matrix6<f64> {
+    let w = Vector3::new(-xi[0], -xi[1], -xi[2]);
+    let v = Vector3::new(-xi[3], -xi[4], -xi[5]);
+    let ji = so3_left_jacobian_inv(&w);
+    let q = q_left(&w, &v);
+    let mut m = Matrix6::zeros();
+    m.fixed_view_mut::<3, 3>(0, 0).copy_from(&ji);
+    m.fixed_view_mut::<3, 3>(3, 3).copy_from(&ji);
+    m.fixed_view_mut::<3, 3>(3, 0).copy_from(&(-(ji * q * ji)));
+    m
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample() -> Pose3 {
+        Pose3::exp(&Vector6::new(0.3, -0.7, 1.1, 2.0, -1.0, 0.5))
+    }
+
+    #[test]
+    fn exp_log_round_trip() {
+        for xi in [
+            Vector6::new(0.3, -0.7, 1.1, 2.0, -1.0, 0.5),
+            Vector6::new(1e-7, 2e-7, -1e-7, 1.0, 2.0, 3.0),
+            Vector6::new(0.0, 3.0, 0.0, -1.0, 0.2, 0.1),
+        ] {
+            let back = Pose3::exp(&xi).log();
+            assert!((back - xi).norm() < 1e-9, "{xi} -> {back}");
+        }
+    }
+
+    #[test]
+    fn compose_inverse_is_identity() {
+        let p = sample();
+        let e = p.compose(&p.inverse());
+        assert!(e.log().norm() < 1e-12);
+        let q = Pose3::exp(&Vector6::new(-0.2, 0.1, 0.4, 0.0, 1.0, -2.0));
+        let b = p.between(&q);
+        assert!((p.compose(&b).log() - q.log()).norm() < 1e-12);
+    }
+
+    #[test]
+    fn adjoint_conjugates_exp() {
+        let t = sample();
+        let xi = Vector6::new(0.01, -0.02, 0.03, 0.1, 0.2, -0.1);
+        let lhs = t.compose(&Pose3::exp(&xi)).compose(&t.inverse());
+        let rhs = Pose3::exp(&(t.adjoint() * xi));
+        assert!((lhs.log() - rhs.log()).norm() < 1e-12);
+    }
+
+    #[test]
+    fn right_jacobians_match_numeric() {
+        let xi = Vector6::new(0.4, -0.3, 0.9, 1.0, -2.0, 0.7);
+        let base = Pose3::exp(&xi);
+        let h = 1e-6;
+        let mut num_inv = Matrix6::zeros();
+        let mut num = Matrix6::zeros();
+        for k in 0..6 {
+            let mut d = Vector6::zeros();
+            d[k] = h;
+            let plus = base.compose(&Pose3::exp(&d)).log();
+            let minus = base.compose(&Pose3::exp(&(-d))).log();
+            num_inv.set_column(k, &((plus - minus) / (2.0 * h)));
+            let ep = Pose3::exp(&(xi + d));
+            let em = Pose3::exp(&(xi - d));
+            num.set_column(
+                k,
+                &((base.between(&ep).log() - base.between(&em).log()) / (2.0 * h)),
+            );
+        }
+        assert!((num_inv - se3_right_jacobian_inv(&xi)).norm() < 1e-7);
+        assert!((num - se3_right_jacobian(&xi)).norm() < 1e-7);
+        assert!(
+            (se3_right_jacobian(&xi) * se3_right_jacobian_inv(&xi) - Matrix6::identity()).norm()
+                < 1e-10
+        );
+    }
+
+    #[test]
+    fn small_angle_series_continuous() {
+        let a = Vector6::new(0.9e-3, 0.0, 0.0, 1.0, 2.0, 3.0);
+        let b = Vector6::new(1.1e-3, 0.0, 0.0, 1.0, 2.0, 3.0);
+        let ja = se3_right_jacobian_inv(&a);
+        let jb = se3_right_jacobian_inv(&b);
+        assert!((ja - jb).norm() < 1e-3);
+    }
+
+    #[test]
+    fn projection_gives_rotation() {
+        let m =
+            sample().matrix_r() + Matrix3::new(0.01, 0.0, 0.02, 0.0, -0.01, 0.0, 0.0, 0.0, 0.01);
+        let r = project_to_so3(&m);
+        assert!((r.transpose() * r - Matrix3::identity()).norm() < 1e-12);
+        assert!((r.determinant() - 1.0).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,350 @@
+//! A 2.5-D height field: cell means of points on a square grid in a level (gravity-aligned)
+//! frame, with bilinear sampling, gradients and a pyramid of coarser levels.
+//!
+//! Cell `(r, c)` covers `x ∈ [x0 + r·cell, x0 + (r+1)·cell)` and `y ∈ [y0 + c·cell, …)`; the
+//! frame is x north-aligned, y east-aligned, z down (a translated copy of the site NED frame).
+//! Each cell keeps the mean `x, y, z` of its points (so a cell's "point" sits where its data
+//! is, not at the centre) and the count; empty cells hold NaN.
+
+/// A gridded surface.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HeightField {
+    /// x (north-aligned) of the grid's south edge, m.
+    pub x0_m: f64,
+    /// y (east-aligned) of the grid's west edge, m.
+    pub y0_m: f64,
+    /// Cell size, m.
+    pub cell_m: f64,
+    /// Rows (along x).
+    pub rows: usize,
+    /// Columns (along y).
+    pub cols: usize,
+    /// Height (z down) at the cell *centre*, NaN when empty. Row-major. The cell mean sits at
+    /// the centroid of the cell's points; it is moved to the centre with the local gradient
+    /// (central differences of the means over their centroids), so bilinear sampling between
+    /// centres is unbiased on sloping ground.
+    pub z_m: Vec<f64>,
+    /// Mean height of the points of each cell (at `mx_m, my_m`).
+    pub zmean_m: Vec<f64>,
+    /// Mean x of the points of each cell.
+    pub mx_m: Vec<f64>,
+    /// Mean y of the points of each cell.
+    pub my_m: Vec<f64>,
+    /// Points per cell.
+    pub count: Vec<u32>,
+}
+
+/// A height sample with its gradient.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sample {
+    /// Height, m.
+    pub z_m: f64,
+    /// ∂z/∂x.
+    pub dz_dx: f64,
+    /// ∂z/∂y.
+    pub dz_dy: f64,
+}
+
+impl HeightField {
+    /// Grid the points (`[x, y, z]`, level frame) with cell `cell_m` aligned to multiples of
+    /// the cell size. Non-finite points are skipped. `None` when no point is finite or the
+    /// cell size is not positive.
+    pub fn from_points<'a, I>(points: I, cell_m: f64) -> Option<HeightField>
+    where
+        I: IntoIterator<Item = &'a [f32; 3]> + Clone,
+    {
+        if cell_m.is_nan() || cell_m <= 0.0 {
+            return None;
+        }
+        let (mut lo_x, mut lo_y, mut hi_x, mut hi_y) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
+        for p in points.clone() {
+            let (x, y, z) = (p[0] as f64, p[1] as f64, p[2] as f64);
+            if x.is_finite() && y.is_finite() && z.is_finite() {
+                lo_x = lo_x.min(x);
+                lo_y = lo_y.min(y);
+                hi_x = hi_x.max(x);
+                hi_y = hi_y.max(y);
+            }
+        }
+        if lo_x > hi_x {
+            return None;
+        }
+        let x0 = (lo_x / cell_m).floor() * cell_m;
+        let y0 = (lo_y / cell_m).floor() * cell_m;
+        let rows = ((hi_x - x0) / cell_m).floor() as usize + 1;
+        let cols = ((hi_y - y0) / cell_m).floor() as usize + 1;
+        let n = rows * cols;
+        let mut sx = vec![0.0; n];
+        let mut sy = vec![0.0; n];
+        let mut sz = vec![0.0; n];
+        let mut count = vec![0u32; n];
+        for p in points {
+            let (x, y, z) = (p[0] as f64, p[1] as f64, p[2] as f64);
+            if !(x.is_finite() && y.is_finite() && z.is_finite()) {
+                continue;
+            }
+            let r = (((x - x0) / cell_m).floor() as usize).min(rows - 1);
+            let c = (((y - y0) / cell_m).floor() as usize).min(cols - 1);
+            let i = r * cols + c;
+            sx[i] += x;
+            sy[i] += y;
+            sz[i] += z;
+            count[i] += 1;
+        }
+        Some(Self::finish(x0, y0, cell_m, rows, cols, sx, sy, sz, count))
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn finish(
+        x0_m: f64,
+        y0_m: f64,
+        cell_m: f64,
+        rows: usize,
+        cols: usize,
+        mut sx: Vec<f64>,
+        mut sy: Vec<f64>,
+        mut sz: Vec<f64>,
+        count: Vec<u32>,
+    ) -> HeightField {
+        for i in 0..count.len() {
+            if count[i] > 0 {
+                let k = count[i] as f64;
+                sx[i] /= k;
+                sy[i] /= k;
+                sz[i] /= k;
+            } else {
+                sx[i] = f64::NAN;
+                sy[i] = f64::NAN;
+                sz[i] = f64::NAN;
+            }
+        }
+        let mut zc = sz.clone();
+        let idx = |r: usize, c: usize| r * cols + c;
+        // Gradient along one axis from the neighbours' means over their centroids.
+        let slope = |i0: usize, i1: usize, coord: &[f64]| -> Option<f64> {
+            let (za, zb) = (sz[i0], sz[i1]);
+            let d = coord[i1] - coord[i0];
+            (za.is_finite() && zb.is_finite() && d.abs() > 1e-9 * cell_m).then(|| (zb - za) / d)
+        };
+        for r in 0..rows {
+            for c in 0..cols {
+                let i = idx(r, c);
+                if count[i] == 0 {
+                    continue;
+                }
+                let (cx, cy) = (
+                    x0_m + (r as f64 + 0.5) * cell_m,
+                    y0_m + (c as f64 + 0.5) * cell_m,
+                );
+                let gx = match (r > 0, r + 1 < rows) {
+                    (true, true) => slope(idx(r - 1, c), idx(r + 1, c), &sx)
+                        .or_else(|| slope(i, idx(r + 1, c), &sx))
+                        .or_else(|| slope(idx(r - 1, c), i, &sx)),
+                    (false, true) => slope(i, idx(r + 1, c), &sx),
+                    (true, false) => slope(idx(r - 1, c), i, &sx),
+                    _ => None,
+                };
+                let gy = match (c > 0, c + 1 < cols) {
+                    (true, true) => slope(idx(r, c - 1), idx(r, c + 1), &sy)
+                        .or_else(|| slope(i, idx(r, c + 1), &sy))
+                        .or_else(|| slope(idx(r, c - 1), i, &sy)),
+                    (false, true) => slope(i, idx(r, c + 1), &sy),
+                    (true, false) => slope(idx(r, c - 1), i, &sy),
+                    _ => None,
+                };
+                zc[i] = sz[i] + gx.unwrap_or(0.0) * (cx - sx[i]) + gy.unwrap_or(0.0) * (cy - sy[i]);
+            }
+        }
+        HeightField {
+            x0_m,
+            y0_m,
+            cell_m,
+            rows,
+            cols,
+            z_m: zc,
+            zmean_m: sz,
+            mx_m: sx,
+            my_m: sy,
+            count,
+        }
+    }
+
+    /// A coarser field with cells `factor × factor` times larger (count-weighted means).
+    pub fn coarsen(&self, factor: usize) -> HeightField {
+        let f = factor.max(1);
+        let rows = self.rows.div_ceil(f);
+        let cols = self.cols.div_ceil(f);
+        let n = rows * cols;
+        let (mut sx, mut sy, mut sz, mut count) =
+            (vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0u32; n]);
+        for r in 0..self.rows {
+            for c in 0..self.cols {
+                let i = r * self.cols + c;
+                let k = self.count[i];
+                if k == 0 {
+                    continue;
+                }
+                let j = (r / f) * cols + c / f;
+                let kf = k as f64;
+                sx[j] += self.mx_m[i] * kf;
+                sy[j] += self.my_m[i] * kf;
+                sz[j] += self.zmean_m[i] * kf;
+                count[j] += k;
+            }
+        }
+        Self::finish(
+            self.x0_m,
+            self.y0_m,
+            self.cell_m * f as f64,
+            rows,
+            cols,
+            sx,
+            sy,
+            sz,
+            count,
+        )
+    }
+
+    /// Number of non-empty cells.
+    pub fn valid_cells(&self) -> usize {
+        self.count.iter().filter(|&&k| k > 0).count()
+    }
+
+    /// Height at cell (r, c), NaN when empty or outside.
+    #[inline]
+    pub fn at(&self, r: usize, c: usize) -> f64 {
+        if r < self.rows && c < self.cols {
+            self.z_m[r * self.cols + c]
+        } else {
+            f64::NAN
+        }
+    }
+
+    /// Row-major index of the cell containing (x, y), `None` outside the grid.
+    pub fn cell_index(&self, x: f64, y: f64) -> Option<usize> {
+        let fr = (x - self.x0_m) / self.cell_m;
+        let fc = (y - self.y0_m) / self.cell_m;
+        if !(fr >= 0.0 && fc >= 0.0) {
+            return None;
+        }
+        let (r, c) = (fr as usize, fc as usize);
+        (r < self.rows && c < self.cols).then_some(r * self.cols + c)
+    }
+
+    /// True when the cell containing (x, y) is non-empty.
+    pub fn covers(&self, x: f64, y: f64) -> bool {
+        let fr = (x - self.x0_m) / self.cell_m;
+        let fc = (y - self.y0_m) / self.cell_m;
+        if !(fr >= 0.0 && fc >= 0.0) {
+            return false;
+        }
+        let (r, c) = (fr as usize, fc as usize);
+        r < self.rows && c < self.cols && self.count[r * self.cols + c] > 0
+    }
+
+    /// Bilinear height and gradient between cell centres; `None` outside or next to an empty
+    /// cell.
+    #[inline]
+    pub fn sample(&self, x: f64, y: f64) -> Option<Sample> {
+        let fr = (x - self.x0_m) / self.cell_m - 0.5;
+        let fc = (y - self.y0_m) / self.cell_m - 0.5;
+        if !(fr >= 0.0 && fc >= 0.0) {
+            return None;
+        }
+        let (r0, c0) = (fr as usize, fc as usize);
+        if r0 + 1 >= self.rows || c0 + 1 >= self.cols {
+            return None;
+        }
+        let (dr, dc) = (fr - r0 as f64, fc - c0 as f64);
+        let i = r0 * self.cols + c0;
+        let z00 = self.z_m[i];
+        let z01 = self.z_m[i + 1];
+        let z10 = self.z_m[i + self.cols];
+        let z11 = self.z_m[i + self.cols + 1];
+        let z = (z00 * (1.0 - dc) + z01 * dc) * (1.0 - dr) + (z10 * (1.0 - dc) + z11 * dc) * dr;
+        if !z.is_finite() {
+            return None;
+        }
+        let dz_dx = ((z10 - z00) * (1.0 - dc) + (z11 - z01) * dc) / self.cell_m;
+        let dz_dy = ((z01 - z00) * (1.0 - dr) + (z11 - z10) * dr) / self.cell_m;
+        Some(Sample {
+            z_m: z,
+            dz_dx,
+            dz_dy,
+        })
+    }
+
+    /// Centre of cell (r, c) as (x, y).
+    pub fn center(&self, r: usize, c: usize) -> (f64, f64) {
+        (
+            self.x0_m + (r as f64 + 0.5) * self.cell_m,
+            self.y0_m + (c as f64 + 0.5) * self.cell_m,
+        )
+    }
+
+    /// The non-empty cells as points `[mean x, mean y, mean z]` with their counts.
+    pub fn cell_points(&self) -> Vec<([f64; 3], u32)> {
+        (0..self.z_m.len())
+            .filter(|&i| self.count[i] > 0)
+            .map(|i| ([self.mx_m[i], self.my_m[i], self.zmean_m[i]], self.count[i]))
+            .collect()
+    }
+
+    /// Bounding box `(min_x, min_y, max_x, max_y)` of the grid.
+    pub fn extent(&self) -> (f64, f64, f64, f64) {
+        (
+            self.x0_m,
+            self.y0_m,
+            self.x0_m + self.rows as f64 * self.cell_m,
+            self.y0_m + self.cols as f64 * self.cell_m,
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn plane_points(n: usize) -> Vec<[f32; 3]> {
+        let mut v = Vec::new();
+        for i in 0..n {
+            for j in 0..n {
+                let (x, y) = (i as f64 * 0.05, j as f64 * 0.05 - 1.0);
+                v.push([x as f32, y as f32, (0.3 * x - 0.2 * y + 10.0) as f32]);
+            }
+        }
+        v
+    }
+
+    #[test]
+    fn plane_is_reproduced_with_gradient() {
+        let pts = plane_points(60);
+        let h = HeightField::from_points(pts.iter(), 0.2).unwrap();
+        let s = h.sample(1.3, 0.4).unwrap();
+        assert!(
+            (s.z_m - (0.3 * 1.3 - 0.2 * 0.4 + 10.0)).abs() < 1e-5,
+            "{s:?}"
+        );
+        assert!((s.dz_dx - 0.3).abs() < 1e-4 && (s.dz_dy + 0.2).abs() < 1e-4);
+        assert!(h.sample(-5.0, 0.0).is_none());
+        let c = h.coarsen(2);
+        assert_eq!(c.cell_m, 0.4);
+        assert_eq!(
+            c.count.iter().map(|&k| k as usize).sum::<usize>(),
+            pts.len()
+        );
+        let s = c.sample(1.3, 0.4).unwrap();
+        assert!((s.z_m - (0.3 * 1.3 - 0.2 * 0.4 + 10.0)).abs() < 1e-4);
+    }
+
+    #[test]
+    fn empty_and_bad_input() {
+        let none: Vec<[f32; 3]> = vec![[f32::NAN, 0.0, 0.0]];
+        assert!(HeightField::from_points(none.iter(), 0.1).is_none());
+        let one = [[0.0f32, 0.0, 1.0]];
+        assert!(HeightField::from_points(one.iter(), 0.0).is_none());
+        let h = HeightField::from_points(one.iter(), 0.1).unwrap();
+        assert_eq!(h.valid_cells(), 1);
+        assert!(h.covers(0.05, 0.05) && !h.covers(0.15, 0.05));
+    }
+}

@@ -1,0 +1,884 @@
+//! Graph assembly and the register → solve → re-detect loop.
+//!
+//! One 12-D state per submap origin. Factors:
+//! * the navigation stage's prior on the first origin and its conditional DR factors between
+//!   consecutive origins ([`crate::factors`]), including each interval's information about
+//!   its first state;
+//! * USBL fixes as absolute positions of the transponder, LBL ranges to beacons that are
+//!   point unknowns with the session.toml positions as prior — both attached to the state of
+//!   the submap holding the measurement time through the (rigid) DR-relative pose of the
+//!   sensor in the origin frame, with a Huber kernel;
+//! * accepted registrations as relative poses between origins with a robust kernel.
+//!
+//! After each solve the candidate pairs are re-detected under the new estimate, new pairs
+//! registered (in parallel), and the loop stops when the accepted link set is unchanged.
+//! Corrected navigation at ping `i` of submap `k`: `T_i = T'_k ∘ (T_k,DR⁻¹ ∘ T_i,DR)`.
+
+use crate::factors::{DrConditional, DrInformation, LinkTranslation};
+use crate::georef::BodyPose;
+use crate::misalignment;
+use crate::pairs::{self, Candidate, PairParams};
+use crate::pose4::Pose4;
+use crate::registration::{self, LinkReason, Prior, Registration, RegistrationParams};
+use crate::submaps::{self, Submap, SubmapParams};
+use nalgebra::{Matrix3, Matrix4, Matrix6, SMatrix, Vector3, Vector4};
+use rayon::prelude::*;
+use seachange_core::frames::{rotation_from_rpy, rpy_from_rotation, slerp_rpy, wrap_pi};
+use seachange_core::geodesy::LocalFrame;
+use seachange_core::navtable::NavTable;
+use seachange_core::series::bracket;
+use seachange_core::state;
+use seachange_graph::{
+    AbsolutePosition, Graph, Kernel, Pose3, PriorPoint3, PriorState12, Range, RelativePose,
+    SolverOptions, VarId,
+};
+use seachange_nav::{Mode, NavParams, NavSolution};
+use seachange_survey::Bundle;
+use serde::{Deserialize, Serialize};
+use std::collections::{BTreeMap, BTreeSet};
+
+/// Robust kernel of registration links.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LinkKernel {
+    /// Cauchy.
+    Cauchy,
+    /// Huber.
+    Huber,
+    /// Graduated non-convexity (truncated least squares).
+    Gnc,
+    /// Plain least squares.
+    None,
+}
+
+/// `[slam]` parameters.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SlamParams {
+    /// Submap rules.
+    pub submaps: SubmapParams,
+    /// Registration.
+    pub registration: RegistrationParams,
+    /// Candidate pairs.
+    pub pairs: PairParams,
+    /// Maximum register → solve rounds.
+    pub max_rounds: usize,
+    /// Kernel of registration links.
+    pub link_kernel: LinkKernel,
+    /// Kernel scale on the whitened residual norm.
+    pub link_kernel_scale: f64,
+    /// Use USBL fixes.
+    pub use_usbl: bool,
+    /// Use LBL ranges (beacons estimated jointly).
+    pub use_lbl: bool,
+    /// Huber threshold of USBL and LBL factors (whitened).
+    pub absolute_kernel_scale: f64,
+    /// Calibrate the DVL yaw misalignment from the terrain links (3-DoF links only) and
+    /// re-run with the corrected DVL velocities; 0 passes switch it off.
+    pub misalignment_passes: usize,
+    /// Estimates beyond this magnitude are not applied (a sign of bad links), degrees.
+    pub max_misalignment_deg: f64,
+}
+
+impl Default for SlamParams {
+    fn default() -> Self {
+        SlamParams {
+            submaps: SubmapParams::default(),
+            registration: RegistrationParams::default(),
+            pairs: PairParams::default(),
+            max_rounds: 4,
+            link_kernel: LinkKernel::Cauchy,
+            link_kernel_scale: 3.0,
+            use_usbl: true,
+            use_lbl: true,
+            absolute_kernel_scale: 3.0,
+            misalignment_passes: 2,
+            max_misalignment_deg: 2.0,
+        }
+    }
+}
+
+/// Errors of a SLAM run.
+#[derive(Debug, thiserror::Error)]
+pub enum SlamError {
+    /// Navigation failed.
+    #[error("session `{session}`: navigation: {source}")]
+    Nav {
+        /// Session.
+        session: String,
+        /// Cause.
+        #[source]
+        source: seachange_nav::NavError,
+    },
+    /// The solver failed.
+    #[error("session `{session}`: graph solver: {source}")]
+    Graph {
+        /// Session.
+        session: String,
+        /// Cause.
+        #[source]
+        source: seachange_graph::GraphError,
+    },
+    /// Bad parameters.
+    #[error("invalid [slam] parameters: {0}")]
+    Params(String),
+    /// Nothing to do.
+    #[error("session `{session}`: {message}")]
+    Data {
+        /// Session.
+        session: String,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+/// One registered pair as recorded in links.csv.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Link {
+    /// Earlier submap.
+    pub a: usize,
+    /// Later submap.
+    pub b: usize,
+    /// Round in which it was (last) registered.
+    pub round: usize,
+    /// Footprint overlap of the candidate test.
+    pub candidate_overlap: f64,
+    /// The registration.
+    pub registration: Registration,
+    /// Final robust weight in the solve (1 = fully trusted), NaN when not in the graph.
+    pub solver_weight: f64,
+}
+
+/// An LBL beacon estimate.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Beacon {
+    /// Id.
+    pub id: String,
+    /// Given (session.toml) position, NED m.
+    pub given_ned_m: [f64; 3],
+    /// Estimated position, NED m.
+    pub estimated_ned_m: [f64; 3],
+    /// 1-σ of the estimate, m.
+    pub sigma_ned_m: [f64; 3],
+    /// Ranges used.
+    pub ranges: usize,
+}
+
+/// Everything a SLAM run produces.
+#[derive(Debug, Clone)]
+pub struct SlamResult {
+    /// Submaps (points dropped from the output are still inside).
+    pub submaps: Vec<Submap>,
+    /// Solved origin states, one per submap.
+    pub origins_after: Vec<[f64; 12]>,
+    /// Every registered pair.
+    pub links: Vec<Link>,
+    /// LBL beacons.
+    pub beacons: Vec<Beacon>,
+    /// Corrected navigation at every ping.
+    pub navigation: NavTable,
+    /// Dead reckoning at every ping (for comparison).
+    pub dead_reckoning: NavTable,
+    /// Rounds run.
+    pub rounds: usize,
+    /// USBL fixes used.
+    pub usbl_used: usize,
+    /// LBL ranges used.
+    pub lbl_used: usize,
+    /// Final solver report.
+    pub solve: Option<seachange_graph::SolveReport>,
+    /// DR covariance at each submap origin (of the pass that produced this result).
+    pub dr_covariance_at_origin: Vec<SMatrix<f64, 12, 12>>,
+    /// DVL yaw misalignment removed from the DVL velocities before this pass, degrees
+    /// (0 when not estimated).
+    pub dvl_misalignment_deg: f64,
+    /// 1-σ of the last misalignment update, degrees (NaN when none was estimated).
+    pub dvl_misalignment_sigma_deg: f64,
+}
+
+/// DR pose and horizontal variance at an arbitrary time, interpolated between pings.
+fn dr_at(dr: &NavSolution, t: f64) -> Option<(BodyPose, [f64; 3])> {
+    let i = bracket(&dr.time_s, t)?;
+    let (t0, t1) = (dr.time_s[i], dr.time_s[i + 1]);
+    let s = if t1 > t0 { (t - t0) / (t1 - t0) } else { 0.0 };
+    let (a, b) = (dr.state.get(i)?, dr.state.get(i + 1)?);
+    let lerp = |k: usize| a[k] + s * (b[k] - a[k]);
+    let rpy = slerp_rpy(
+        [a[state::ROLL], a[state::PITCH], a[state::HEADING]],
+        [b[state::ROLL], b[state::PITCH], b[state::HEADING]],
+        s,
+    );
+    let (pa, pb) = (dr.covariance.get(i)?, dr.covariance.get(i + 1)?);
+    let var = [
+        pa[(0, 0)] + s * (pb[(0, 0)] - pa[(0, 0)]),
+        pa[(1, 1)] + s * (pb[(1, 1)] - pa[(1, 1)]),
+        pa[(2, 2)] + s * (pb[(2, 2)] - pa[(2, 2)]),
+    ];
+    Some((
+        BodyPose {
+            position: Vector3::new(lerp(state::N), lerp(state::E), lerp(state::D)),
+            rotation: rotation_from_rpy(rpy[0], rpy[1], rpy[2]),
+        },
+        var,
+    ))
+}
+
+/// The level frame of a submap under an estimate of its origin: position of the origin,
+/// yaw = estimated heading − DR heading with 4-DoF links; with 3-DoF links the cloud is
+/// translated only (yaw 0).
+fn world_from_level(est: &[f64; 12], dr_origin: &[f64; 12], with_yaw: bool) -> Pose4 {
+    Pose4 {
+        x_m: est[state::N],
+        y_m: est[state::E],
+        z_m: est[state::D],
+        yaw_rad: if with_yaw {
+            wrap_pi(est[state::HEADING] - dr_origin[state::HEADING])
+        } else {
+            0.0
+        },
+    }
+}
+
+/// DR relative covariance of `[x, y, z, yaw]` between two origins: horizontal drift as the
+/// growth of the DR variance between them (a random walk), depth and heading (absolute in
+/// DR) as independent.
+fn dr_relative_cov(pa: &SMatrix<f64, 12, 12>, pb: &SMatrix<f64, 12, 12>) -> Matrix4<f64> {
+    let floor = 1e-4;
+    Matrix4::from_diagonal(&Vector4::new(
+        (pb[(0, 0)] - pa[(0, 0)]).abs() + floor,
+        (pb[(1, 1)] - pa[(1, 1)]).abs() + floor,
+        pa[(2, 2)] + pb[(2, 2)] + floor,
+        pa[(5, 5)] + pb[(5, 5)] + 1e-8,
+    ))
+}
+
+/// The 6×6 information (`[ω; v]`) of the body-frame relative pose from the level-frame 4-DoF
+/// information: with `T_a⁻¹T_b = M·Exp(ξ)`, the level transform moves by
+/// `Exp(Ad_{X_b} ξ)` (`X_b = (R_b,DR, 0)` the body in its level frame), i.e.
+/// `δt = R_M4 v'`, `δyaw = ω'_z` with `[ω'; v'] = Ad_{X_b} ξ`.
+fn info6_from_info4(info4: &Matrix4<f64>, m4: &Pose4, r_b: &Matrix3<f64>) -> Matrix6<f64> {
+    let mut g = SMatrix::<f64, 4, 6>::zeros();
+    g.fixed_view_mut::<3, 3>(0, 3).copy_from(&m4.rotation());
+    g[(3, 2)] = 1.0;
+    let mut ad = Matrix6::zeros();
+    ad.fixed_view_mut::<3, 3>(0, 0).copy_from(r_b);
+    ad.fixed_view_mut::<3, 3>(3, 3).copy_from(r_b);
+    let gt = g * ad;
+    let o = gt.transpose() * info4 * gt;
+    (o + o.transpose()) * 0.5
+}
+
+struct Problem<'a> {
+    bundle: &'a Bundle,
+    frame: &'a LocalFrame,
+    dr: &'a NavSolution,
+    maps: &'a [Submap],
+    chain: &'a seachange_nav::ConditionalChain,
+    params: &'a SlamParams,
+}
+
+struct Solved {
+    states: Vec<[f64; 12]>,
+    marg: Vec<SMatrix<f64, 12, 12>>,
+    beacons: Vec<Beacon>,
+    link_weights: BTreeMap<(usize, usize), f64>,
+    usbl_used: usize,
+    lbl_used: usize,
+    report: seachange_graph::SolveReport,
+}
+
+impl Problem<'_> {
+    fn submap_of(&self, t: f64) -> Option<usize> {
+        let first = self.maps.first()?;
+        let last = self.maps.last()?;
+        if !(t >= first.first_time_s && t <= last.last_time_s) {
+            return None;
+        }
+        let k = self.maps.partition_point(|m| m.first_time_s <= t);
+        Some(k.saturating_sub(1))
+    }
+
+    /// A sensor's position at time t in the frame of its submap's DR origin.
+    fn lever_in_origin(&self, t: f64, lever: &[f64; 3]) -> Option<(usize, [f64; 3], [f64; 3])> {
+        let k = self.submap_of(t)?;
+        let (pose, var) = dr_at(self.dr, t)?;
+        let o = BodyPose::from_state(&self.maps[k].origin);
+        let ov = self.dr.covariance.get(self.maps[k].first_ping)?;
+        let w = pose.apply(&Vector3::from(*lever));
+        let l = o.rotation.transpose() * (w - o.position);
+        let growth = [
+            (var[0] - ov[(0, 0)]).max(0.0),
+            (var[1] - ov[(1, 1)]).max(0.0),
+            (var[2] - ov[(2, 2)]).max(0.0),
+        ];
+        Some((k, [l.x, l.y, l.z], growth))
+    }
+
+    fn solve(&self, init: &[[f64; 12]], links: &[&Link]) -> Result<Solved, SlamError> {
+        let session = self.bundle.meta.name.clone();
+        let gerr = |source| SlamError::Graph {
+            session: session.clone(),
+            source,
+        };
+        let mut g = Graph::new();
+        let vars: Vec<VarId> = init.iter().map(|x| g.add_state12(*x)).collect();
+        let prior = &self.chain.initial_prior;
+        let mut prior_mean = [0.0; 12];
+        prior_mean.copy_from_slice(prior.mean.as_slice());
+        if let Some(&v0) = vars.first() {
+            g.add_factor(PriorState12 {
+                var: v0,
+                mean: prior_mean,
+                covariance: prior.covariance,
+            })
+            .map_err(gerr)?;
+        }
+        for (k, f) in self.chain.factors.iter().enumerate() {
+            let (Some(&a), Some(&b)) = (vars.get(k), vars.get(k + 1)) else {
+                continue;
+            };
+            if let Some(info) = DrInformation::new(a, f) {
+                let bx: Box<dyn seachange_graph::Factor> = Box::new(info);
+                g.add_factor(bx).map_err(gerr)?;
+            }
+            let c: Box<dyn seachange_graph::Factor> =
+                Box::new(DrConditional::new(a, b, f.clone()).map_err(gerr)?);
+            g.add_factor(c).map_err(gerr)?;
+        }
+        let noise = &self.bundle.meta.noise;
+        let sensors = &self.bundle.meta.sensors;
+        let huber = Kernel::Huber(self.params.absolute_kernel_scale);
+        let mut usbl_used = 0;
+        if self.params.use_usbl
+            && let Some(u) = &self.bundle.usbl
+        {
+            for i in 0..u.time_s.len() {
+                let Some((k, lever, growth)) =
+                    self.lever_in_origin(u.time_s[i], &sensors.usbl.lever_arm_m)
+                else {
+                    continue;
+                };
+                let z = self.frame.to_ned(u.lat_deg[i], u.lon_deg[i], u.depth_m[i]);
+                if !z.iter().all(|v| v.is_finite()) {
+                    continue;
+                }
+                let s2 = noise.usbl_m * noise.usbl_m;
+                let cov = Matrix3::from_diagonal(&Vector3::new(
+                    s2 + growth[0],
+                    s2 + growth[1],
+                    s2 + growth[2],
+                ));
+                g.add_factor(AbsolutePosition {
+                    var: vars[k],
+                    lever_arm_body: lever,
+                    position_ned: z,
+                    covariance: cov,
+                    kernel: huber,
+                })
+                .map_err(gerr)?;
+                usbl_used += 1;
+            }
+        }
+        let mut beacon_vars: Vec<(String, VarId, [f64; 3], usize)> = Vec::new();
+        let mut lbl_used = 0;
+        if self.params.use_lbl
+            && let Some(l) = &self.bundle.lbl
+        {
+            let mut by_index: BTreeMap<u32, usize> = BTreeMap::new();
+            for (bi, id) in l.beacon_ids.iter().enumerate() {
+                if let Some(spec) = self.bundle.meta.lbl.beacons.iter().find(|b| &b.id == id) {
+                    let p = self.frame.to_ned(spec.lat_deg, spec.lon_deg, spec.depth_m);
+                    let v = g.add_point3(p);
+                    let s2 = spec.sigma_m * spec.sigma_m;
+                    g.add_factor(PriorPoint3 {
+                        var: v,
+                        mean: p,
+                        covariance: Matrix3::identity() * s2,
+                    })
+                    .map_err(gerr)?;
+                    by_index.insert(bi as u32, beacon_vars.len());
+                    beacon_vars.push((id.clone(), v, p, 0));
+                }
+            }
+            for i in 0..l.time_s.len() {
+                let Some(&bv) = l.beacon.get(i).and_then(|b| by_index.get(b)) else {
+                    continue;
+                };
+                let Some((k, lever, growth)) =
+                    self.lever_in_origin(l.time_s[i], &sensors.lbl.lever_arm_m)
+                else {
+                    continue;
+                };
+                if !l.range_m[i].is_finite() {
+                    continue;
+                }
+                let sigma = (noise.lbl_m * noise.lbl_m + growth[0].max(growth[1])).sqrt();
+                g.add_factor(Range {
+                    state: vars[k],
+                    point: beacon_vars[bv].1,
+                    lever_arm_body: lever,
+                    range_m: l.range_m[i],
+                    sigma_m: sigma,
+                    kernel: huber,
+                })
+                .map_err(gerr)?;
+                beacon_vars[bv].3 += 1;
+                lbl_used += 1;
+            }
+        }
+        let kernel = match self.params.link_kernel {
+            LinkKernel::Cauchy => Kernel::Cauchy(self.params.link_kernel_scale),
+            LinkKernel::Huber => Kernel::Huber(self.params.link_kernel_scale),
+            LinkKernel::Gnc => Kernel::Gnc(self.params.link_kernel_scale),
+            LinkKernel::None => Kernel::None,
+        };
+        let mut link_ids = Vec::new();
+        for l in links {
+            let reg = &l.registration;
+            let id = if self.params.registration.estimate_yaw {
+                let (ma, mb) = (&self.maps[l.a], &self.maps[l.b]);
+                let xa = BodyPose::from_state(&ma.origin);
+                let xb = BodyPose::from_state(&mb.origin);
+                // Level frames: X = (R_DR, 0); measured body a_from_b = X_a⁻¹ M4 X_b.
+                let m4 = &reg.a_from_b;
+                let m4p = Pose3::from_parts(m4.rotation(), m4.t());
+                let x_a = Pose3::from_parts(xa.rotation, Vector3::zeros());
+                let x_b = Pose3::from_parts(xb.rotation, Vector3::zeros());
+                let measured = x_a.inverse().compose(&m4p).compose(&x_b);
+                let info = info6_from_info4(&reg.information, m4, &xb.rotation);
+                g.add_factor(RelativePose {
+                    a: vars[l.a],
+                    b: vars[l.b],
+                    measured_a_from_b: measured,
+                    information: info,
+                    kernel,
+                })
+                .map_err(gerr)?
+            } else {
+                let info3 = reg.information.fixed_view::<3, 3>(0, 0).into_owned();
+                let f: Box<dyn seachange_graph::Factor> = Box::new(
+                    LinkTranslation::new(vars[l.a], vars[l.b], reg.a_from_b.t(), &info3, kernel)
+                        .map_err(gerr)?,
+                );
+                g.add_factor(f).map_err(gerr)?
+            };
+            link_ids.push(((l.a, l.b), id));
+        }
+        let report = seachange_graph::solve(&mut g, &SolverOptions::default()).map_err(gerr)?;
+        let mut all: Vec<VarId> = vars.clone();
+        all.extend(beacon_vars.iter().map(|b| b.1));
+        let marg = seachange_graph::marginals(&g, &all).map_err(gerr)?;
+        let states: Vec<[f64; 12]> = vars
+            .iter()
+            .zip(init)
+            .map(|(v, x)| g.state12(*v).unwrap_or(*x))
+            .collect();
+        let marg12: Vec<SMatrix<f64, 12, 12>> = marg
+            .iter()
+            .take(vars.len())
+            .map(|m| {
+                if m.nrows() == 12 && m.ncols() == 12 {
+                    SMatrix::<f64, 12, 12>::from_column_slice(m.as_slice())
+                } else {
+                    SMatrix::<f64, 12, 12>::from_element(f64::NAN)
+                }
+            })
+            .collect();
+        let beacons = beacon_vars
+            .iter()
+            .enumerate()
+            .map(|(i, (id, v, given, n))| {
+                let est = g.point3(*v).unwrap_or(*given);
+                let m = marg.get(vars.len() + i);
+                let sig = |k: usize| {
+                    m.filter(|m| m.nrows() == 3)
+                        .map_or(f64::NAN, |m| m[(k, k)].max(0.0).sqrt())
+                };
+                Beacon {
+                    id: id.clone(),
+                    given_ned_m: *given,
+                    estimated_ned_m: est,
+                    sigma_ned_m: [sig(0), sig(1), sig(2)],
+                    ranges: *n,
+                }
+            })
+            .collect();
+        let down: BTreeMap<usize, f64> =
+            report.downweighted.iter().map(|(f, w)| (f.0, *w)).collect();
+        let link_weights = link_ids
+            .iter()
+            .map(|(ab, id)| (*ab, down.get(&id.0).copied().unwrap_or(1.0)))
+            .collect();
+        Ok(Solved {
+            states,
+            marg: marg12,
+            beacons,
+            link_weights,
+            usbl_used,
+            lbl_used,
+            report,
+        })
+    }
+}
+
+/// Run submap SLAM on one session.
+///
+/// With 3-DoF links and `misalignment_passes > 0`, the DVL yaw misalignment is estimated
+/// from the accepted links ([`crate::misalignment`]); the DVL velocities are rotated back by
+/// the accumulated estimate and the whole pass (DR, submaps, registration, graph) re-run,
+/// until the update is below its 1-σ or the passes run out. `dead_reckoning` stays the DR of
+/// the uncorrected data (what the navigation stage reports).
+pub fn run_slam(
+    bundle: &Bundle,
+    frame: &LocalFrame,
+    nav_params: &NavParams,
+    params: &SlamParams,
+) -> Result<SlamResult, SlamError> {
+    let mut r = run_slam_pass(bundle, frame, nav_params, params)?;
+    if params.registration.estimate_yaw || params.misalignment_passes == 0 {
+        return Ok(r);
+    }
+    let dr_uncorrected = r.dead_reckoning.clone();
+    let mut total_rad = 0.0;
+    for _ in 0..params.misalignment_passes {
+        let Some(e) = estimate_misalignment(&r) else {
+            break;
+        };
+        r.dvl_misalignment_sigma_deg = e.sigma_rad.to_degrees();
+        let next = total_rad + e.misalignment_rad;
+        if !next.is_finite() || next.abs() > params.max_misalignment_deg.to_radians() {
+            break;
+        }
+        total_rad = next;
+        let corrected = rotate_dvl(bundle, -total_rad);
+        let mut again = run_slam_pass(&corrected, frame, nav_params, params)?;
+        again.dvl_misalignment_deg = total_rad.to_degrees();
+        again.dvl_misalignment_sigma_deg = e.sigma_rad.to_degrees();
+        again.dead_reckoning = dr_uncorrected.clone();
+        r = again;
+        if e.misalignment_rad.abs() < e.sigma_rad {
+            break;
+        }
+    }
+    Ok(r)
+}
+
+/// The misalignment estimate from a pass's accepted 3-DoF links.
+fn estimate_misalignment(r: &SlamResult) -> Option<misalignment::Estimate> {
+    let obs: Vec<misalignment::LinkObservation> = r
+        .links
+        .iter()
+        .filter(|l| l.registration.accepted())
+        .filter_map(|l| {
+            let (a, b) = (r.submaps.get(l.a)?, r.submaps.get(l.b)?);
+            let t = &l.registration.a_from_b;
+            let jacobian = misalignment::link_jacobian(a, b, [t.x_m, t.y_m])?;
+            let pa = r.dr_covariance_at_origin.get(l.a)?;
+            let pb = r.dr_covariance_at_origin.get(l.b)?;
+            let c = dr_relative_cov(pa, pb);
+            Some(misalignment::LinkObservation {
+                jacobian,
+                disagreement: [
+                    t.x_m - (b.origin[state::N] - a.origin[state::N]),
+                    t.y_m - (b.origin[state::E] - a.origin[state::E]),
+                ],
+                information: registration::horizontal_information(&l.registration.information),
+                dr_covariance: c.fixed_view::<2, 2>(0, 0).into_owned(),
+            })
+        })
+        .collect();
+    misalignment::estimate(&obs)
+}
+
+/// A copy of the bundle with the DVL velocities rotated by `angle_rad` about the DVL z axis
+/// (`−m` undoes a misalignment `measured = Rz(m)·true`).
+fn rotate_dvl(bundle: &Bundle, angle_rad: f64) -> Bundle {
+    let mut b = bundle.clone();
+    let (s, c) = angle_rad.sin_cos();
+    for (vx, vy) in b.dvl.vx_mps.iter_mut().zip(b.dvl.vy_mps.iter_mut()) {
+        let (x, y) = (*vx, *vy);
+        *vx = c * x - s * y;
+        *vy = s * x + c * y;
+    }
+    b
+}
+
+/// One SLAM pass.
+fn run_slam_pass(
+    bundle: &Bundle,
+    frame: &LocalFrame,
+    nav_params: &NavParams,
+    params: &SlamParams,
+) -> Result<SlamResult, SlamError> {
+    let session = bundle.meta.name.clone();
+    params.submaps.check().map_err(SlamError::Params)?;
+    let nav_err = |source| SlamError::Nav {
+        session: session.clone(),
+        source,
+    };
+    let dr = seachange_nav::run_navigation(bundle, frame, nav_params, Mode::Dr).map_err(nav_err)?;
+    let n = bundle.pings.len();
+    if dr.state.len() != n || dr.covariance.len() != n || dr.time_s.len() != n || n == 0 {
+        return Err(SlamError::Data {
+            session,
+            message: format!(
+                "no pings to build submaps from, or the navigation solution does not cover \
+                 every ping ({} pings, {} navigation rows)",
+                n,
+                dr.state.len()
+            ),
+        });
+    }
+    let sigma_h2: Vec<f64> = dr
+        .covariance
+        .iter()
+        .map(|p| p[(0, 0)] + p[(1, 1)])
+        .collect();
+    let maps = submaps::build(
+        &bundle.pings,
+        &bundle.meta.sensors.sonar,
+        &dr.state,
+        &sigma_h2,
+        &params.submaps,
+    );
+    let times: Vec<f64> = maps.iter().map(|m| m.first_time_s).collect();
+    let chain =
+        seachange_nav::conditional_chain(bundle, frame, nav_params, &times).map_err(nav_err)?;
+    let prob = Problem {
+        bundle,
+        frame,
+        dr: &dr,
+        maps: &maps,
+        chain: &chain,
+        params,
+    };
+    let prints = pairs::footprints(&maps);
+    let dr_origins: Vec<[f64; 12]> = maps.iter().map(|m| m.origin).collect();
+    let cov_at = |k: usize| dr.covariance.get(maps[k].first_ping).copied();
+    let rel_sigma = |a: usize, b: usize| match (cov_at(a), cov_at(b)) {
+        (Some(pa), Some(pb)) => {
+            let c = dr_relative_cov(&pa, &pb);
+            (c[(0, 0)] + c[(1, 1)]).sqrt()
+        }
+        _ => f64::INFINITY,
+    };
+    let with_yaw = params.registration.estimate_yaw;
+    let mut est = dr_origins.clone();
+    let mut cache: BTreeMap<(usize, usize), (Pose4, Link)> = BTreeMap::new();
+    let mut accepted_prev: Option<BTreeSet<(usize, usize)>> = None;
+    let mut solved: Option<Solved> = None;
+    let mut rounds = 0;
+    for round in 0..params.max_rounds.max(1) {
+        rounds = round + 1;
+        let w: Vec<Pose4> = est
+            .iter()
+            .zip(&dr_origins)
+            .map(|(e, d)| world_from_level(e, d, with_yaw))
+            .collect();
+        let cands: Vec<Candidate> = pairs::candidates(&prints, &w, &rel_sigma, &params.pairs);
+        let todo: Vec<(Candidate, Pose4)> = cands
+            .iter()
+            .filter_map(|c| {
+                let init = w[c.a].inverse().compose(&w[c.b]);
+                match cache.get(&(c.a, c.b)) {
+                    None => Some((*c, init)),
+                    Some((old, l)) => {
+                        let moved = init.difference(old);
+                        let retry = matches!(
+                            l.registration.reason,
+                            LinkReason::SearchBoundary
+                                | LinkReason::LowOverlap
+                                | LinkReason::NoOverlap
+                        );
+                        (retry && moved[0].hypot(moved[1]) > 0.5).then_some((*c, init))
+                    }
+                }
+            })
+            .collect();
+        let new: Vec<((usize, usize), (Pose4, Link))> = todo
+            .par_iter()
+            .filter_map(|(c, init)| {
+                let sa = maps[c.a].surface.as_ref()?;
+                let sb = maps[c.b].surface.as_ref()?;
+                let (pa, pb) = (cov_at(c.a)?, cov_at(c.b)?);
+                let gate_mean = world_from_level(&dr_origins[c.a], &dr_origins[c.a], with_yaw)
+                    .inverse()
+                    .compose(&world_from_level(
+                        &dr_origins[c.b],
+                        &dr_origins[c.b],
+                        with_yaw,
+                    ));
+                let prior = Prior {
+                    a_from_b: *init,
+                    gate: Some((gate_mean, dr_relative_cov(&pa, &pb))),
+                };
+                let r = registration::register(sa, sb, &prior, &params.registration);
+                Some((
+                    (c.a, c.b),
+                    (
+                        *init,
+                        Link {
+                            a: c.a,
+                            b: c.b,
+                            round,
+                            candidate_overlap: c.overlap_fraction,
+                            registration: r,
+                            solver_weight: f64::NAN,
+                        },
+                    ),
+                ))
+            })
+            .collect();
+        cache.extend(new);
+        let accepted: BTreeSet<(usize, usize)> = cache
+            .iter()
+            .filter(|(_, (_, l))| l.registration.accepted())
+            .map(|(k, _)| *k)
+            .collect();
+        // Converged: the accepted link set did not change (new registrations that were all
+        // rejected do not change the graph).
+        if solved.is_some() && accepted_prev.as_ref() == Some(&accepted) {
+            break;
+        }
+        let links: Vec<&Link> = cache
+            .values()
+            .filter(|(_, l)| l.registration.accepted())
+            .map(|(_, l)| l)
+            .collect();
+        let s = prob.solve(&est, &links)?;
+        est = s.states.clone();
+        solved = Some(s);
+        accepted_prev = Some(accepted);
+    }
+    let Some(s) = solved else {
+        return Err(SlamError::Data {
+            session,
+            message: "the graph was never solved".into(),
+        });
+    };
+    let mut links: Vec<Link> = cache
+        .into_values()
+        .map(|(_, mut l)| {
+            if l.registration.accepted() {
+                l.solver_weight = s.link_weights.get(&(l.a, l.b)).copied().unwrap_or(f64::NAN);
+            }
+            l
+        })
+        .collect();
+    links.sort_by_key(|l| (l.a, l.b));
+
+    // Corrected navigation at every ping.
+    let mut nav = NavTable::default();
+    let mut drt = NavTable::default();
+    for (k, m) in maps.iter().enumerate() {
+        let o_dr = BodyPose::from_state(&m.origin);
+        let o_new = BodyPose::from_state(s.states.get(k).unwrap_or(&m.origin));
+        let nan = SMatrix::<f64, 12, 12>::from_element(f64::NAN);
+        let pk = s.marg.get(k).unwrap_or(&nan);
+        let p_o = &dr.covariance[m.first_ping];
+        for i in m.first_ping..m.end_ping {
+            let xi = &dr.state[i];
+            let pi = BodyPose::from_state(xi);
+            let rel_r = o_dr.rotation.transpose() * pi.rotation;
+            let rel_t = o_dr.rotation.transpose() * (pi.position - o_dr.position);
+            // 4-DoF: the rigid submap moves with its origin; 3-DoF: it is translated.
+            let (pos, d) = if with_yaw {
+                let p = o_new.position + o_new.rotation * rel_t;
+                (p, p - o_new.position)
+            } else {
+                (
+                    o_new.position + (pi.position - o_dr.position),
+                    Vector3::zeros(),
+                )
+            };
+            // 3-DoF links do not inform attitude: keep the DR attitude at the ping (absolute
+            // measurements), instead of adding the origin's smoothed-minus-filtered noise.
+            let rpy = if with_yaw {
+                rpy_from_rotation(&(o_new.rotation * rel_r))
+            } else {
+                [xi[state::ROLL], xi[state::PITCH], xi[state::HEADING]]
+            };
+            let pdr = &dr.covariance[i];
+            let g = |j: usize| (pdr[(j, j)] - p_o[(j, j)]).max(0.0);
+            let h = state::HEADING;
+            let vn = pk[(0, 0)] - 2.0 * pk[(0, h)] * d.y + pk[(h, h)] * d.y * d.y + g(0);
+            let ve = pk[(1, 1)] + 2.0 * pk[(1, h)] * d.x + pk[(h, h)] * d.x * d.x + g(1);
+            let vd = pk[(2, 2)] + g(2);
+            nav.push(
+                dr.time_s[i],
+                [pos.x, pos.y, pos.z],
+                rpy,
+                [vn.max(0.0).sqrt(), ve.max(0.0).sqrt(), vd.max(0.0).sqrt()],
+            );
+            drt.push(
+                dr.time_s[i],
+                [xi[state::N], xi[state::E], xi[state::D]],
+                [xi[state::ROLL], xi[state::PITCH], xi[state::HEADING]],
+                [
+                    pdr[(0, 0)].max(0.0).sqrt(),
+                    pdr[(1, 1)].max(0.0).sqrt(),
+                    pdr[(2, 2)].max(0.0).sqrt(),
+                ],
+            );
+        }
+    }
+    let dr_covariance_at_origin = maps.iter().map(|m| dr.covariance[m.first_ping]).collect();
+    Ok(SlamResult {
+        dr_covariance_at_origin,
+        dvl_misalignment_deg: 0.0,
+        dvl_misalignment_sigma_deg: f64::NAN,
+        origins_after: s.states.clone(),
+        submaps: maps,
+        links,
+        beacons: s.beacons,
+        navigation: nav,
+        dead_reckoning: drt,
+        rounds,
+        usbl_used: s.usbl_used,
+        lbl_used: s.lbl_used,
+        solve: Some(s.report),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn info6_maps_level_translation_to_body_translation() {
+        // Level yaw 0, body b rotated by heading 90°: a level x-offset error is a body
+        // −y... check against a numeric perturbation of the measurement map.
+        let rb = rotation_from_rpy(0.01, -0.02, 1.2);
+        let ra = rotation_from_rpy(0.0, 0.01, 1.1);
+        let m4 = Pose4 {
+            x_m: 2.0,
+            y_m: -1.0,
+            z_m: 0.1,
+            yaw_rad: 0.05,
+        };
+        let level = |xi: &nalgebra::Vector6<f64>| {
+            // M4(ξ) = X_a · (X_a⁻¹ M4 X_b) · Exp(ξ) · X_b⁻¹
+            let xa = Pose3::from_parts(ra, Vector3::zeros());
+            let xb = Pose3::from_parts(rb, Vector3::zeros());
+            let m = Pose3::from_parts(m4.rotation(), m4.t());
+            let meas = xa.inverse().compose(&m).compose(&xb);
+            let p = xa
+                .compose(&meas.compose(&Pose3::exp(xi)))
+                .compose(&xb.inverse());
+            let yaw = rpy_from_rotation(p.matrix_r())[2];
+            Vector4::new(p.translation.x, p.translation.y, p.translation.z, yaw)
+        };
+        let base = level(&nalgebra::Vector6::zeros());
+        let mut g = SMatrix::<f64, 4, 6>::zeros();
+        for k in 0..6 {
+            let mut xi = nalgebra::Vector6::zeros();
+            xi[k] = 1e-6;
+            let d = (level(&xi) - base) / 1e-6;
+            g.set_column(k, &d);
+        }
+        let info4 = Matrix4::from_diagonal(&Vector4::new(4.0, 9.0, 16.0, 25.0));
+        let num = g.transpose() * info4 * g;
+        let ana = info6_from_info4(&info4, &m4, &rb);
+        assert!((num - ana).norm() < 1e-4 * ana.norm(), "{num}\n{ana}");
+    }
+}

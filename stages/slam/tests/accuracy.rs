@@ -1,0 +1,302 @@
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+//! SLAM accuracy against simulated truth on the demo scenario (heavy: `--ignored`,
+//! preferably `--release`). Prints the measured values.
+
+use nalgebra::{Matrix4, Vector4};
+use seachange_core::frames::wrap_pi;
+use seachange_core::geodesy::LocalFrame;
+use seachange_core::navtable::NavTable;
+use seachange_nav::NavParams;
+use seachange_sim::{Scenario, simulate_session};
+use seachange_slam::pose4::Pose4;
+use seachange_slam::slam::{SlamParams, run_slam};
+
+struct Stats {
+    horiz_rms_detrended: f64,
+    /// After removing the best rigid 2-D transform (offset + rotation), and that rotation.
+    horiz_rms_rigid: f64,
+    rigid_rotation_deg: f64,
+    horiz_rms_raw: f64,
+    depth_rms: f64,
+    heading_rms_deg: f64,
+}
+
+fn errors(nav: &NavTable, truth: &seachange_sim::Truth) -> Stats {
+    let mut de = Vec::new();
+    let mut dd = Vec::new();
+    let mut dh = Vec::new();
+    for i in 0..nav.len() {
+        let Some(t) = truth.pose_at(nav.time_s[i]) else {
+            continue;
+        };
+        de.push([nav.north_m[i] - t.north_m, nav.east_m[i] - t.east_m]);
+        dd.push(nav.down_m[i] - t.down_m);
+        dh.push(wrap_pi(nav.heading_deg[i].to_radians() - t.heading_rad).to_degrees());
+    }
+    let n = de.len() as f64;
+    let mean = [
+        de.iter().map(|e| e[0]).sum::<f64>() / n,
+        de.iter().map(|e| e[1]).sum::<f64>() / n,
+    ];
+    let rms = |v: &[f64]| (v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64).sqrt();
+    let centered: Vec<f64> = de
+        .iter()
+        .map(|e| (e[0] - mean[0]).hypot(e[1] - mean[1]))
+        .collect();
+    let raw: Vec<f64> = de.iter().map(|e| e[0].hypot(e[1])).collect();
+    // Best rigid 2-D transform truth ≈ R(φ)·est + t (Procrustes): a constant heading bias
+    // rotates the whole DR map rigidly, which terrain links inside a session cannot observe.
+    let (mut en, mut ee, mut tn, mut te) = (0.0, 0.0, 0.0, 0.0);
+    let mut pairs = Vec::new();
+    for i in 0..nav.len() {
+        let Some(t) = truth.pose_at(nav.time_s[i]) else {
+            continue;
+        };
+        pairs.push(([nav.north_m[i], nav.east_m[i]], [t.north_m, t.east_m]));
+        en += nav.north_m[i];
+        ee += nav.east_m[i];
+        tn += t.north_m;
+        te += t.east_m;
+    }
+    let m = pairs.len() as f64;
+    let (en, ee, tn, te) = (en / m, ee / m, tn / m, te / m);
+    let (mut sxx, mut sxy) = (0.0, 0.0);
+    for (e, t) in &pairs {
+        let (a, b) = ([e[0] - en, e[1] - ee], [t[0] - tn, t[1] - te]);
+        sxx += a[0] * b[0] + a[1] * b[1];
+        sxy += a[0] * b[1] - a[1] * b[0];
+    }
+    let phi = sxy.atan2(sxx);
+    let (s, c) = phi.sin_cos();
+    let rigid: Vec<f64> = pairs
+        .iter()
+        .map(|(e, t)| {
+            let a = [e[0] - en, e[1] - ee];
+            let r = [c * a[0] - s * a[1], s * a[0] + c * a[1]];
+            (r[0] - (t[0] - tn)).hypot(r[1] - (t[1] - te))
+        })
+        .collect();
+    Stats {
+        horiz_rms_rigid: rms(&rigid),
+        rigid_rotation_deg: phi.to_degrees(),
+        horiz_rms_detrended: rms(&centered),
+        horiz_rms_raw: rms(&raw),
+        depth_rms: rms(&dd),
+        heading_rms_deg: rms(&dh),
+    }
+}
+
+#[test]
+#[ignore = "heavy: simulates the demo pre-large session (run with --release --ignored)"]
+fn demo_pre_large_accuracy() {
+    let mut scenario = Scenario::builtin("demo").unwrap();
+    // SLAM_ACCURACY_NO_BIAS=1 removes the unmodelled heading bias and DVL misalignment
+    // (diagnosis of what limits the links).
+    if std::env::var("SLAM_ACCURACY_NO_BIAS").is_ok() {
+        scenario.sensors.errors.heading_bias_deg = 0.0;
+        scenario.sensors.errors.dvl_misalignment_deg = 0.0;
+    }
+    let t0 = std::time::Instant::now();
+    let (bundle, truth) = simulate_session(&scenario, "pre-large", 1).unwrap();
+    let t_sim = t0.elapsed().as_secs_f64();
+    let frame = LocalFrame::new(truth.meta.origin_lat_deg, truth.meta.origin_lon_deg);
+    let t1 = std::time::Instant::now();
+    // SLAM_ACCURACY_NO_ABSOLUTE=1 switches USBL and LBL off (links + DR only), for diagnosis.
+    let no_abs = std::env::var("SLAM_ACCURACY_NO_ABSOLUTE").is_ok();
+    let mut params = SlamParams {
+        use_usbl: !no_abs,
+        use_lbl: !no_abs,
+        ..SlamParams::default()
+    };
+    if let Some(v) = std::env::var("SLAM_ACCURACY_SNR")
+        .ok()
+        .and_then(|v| v.parse().ok())
+    {
+        params.registration.min_signal_to_noise = v;
+    }
+    if let Some(v) = std::env::var("SLAM_ACCURACY_DISTANCE")
+        .ok()
+        .and_then(|v| v.parse().ok())
+    {
+        params.submaps.max_distance_m = v;
+    }
+    // SLAM_ACCURACY_NO_MISALIGNMENT=1 switches the DVL-misalignment calibration off.
+    if std::env::var("SLAM_ACCURACY_NO_MISALIGNMENT").is_ok() {
+        params.misalignment_passes = 0;
+    }
+    let r = run_slam(&bundle, &frame, &NavParams::default(), &params).unwrap();
+    let t_slam = t1.elapsed().as_secs_f64();
+    let slam = errors(&r.navigation, &truth);
+    let dr = errors(&r.dead_reckoning, &truth);
+
+    // Link errors against truth in the links' own covariance.
+    // The true pose of a submap's (rigid, DR-built) cloud: its DR origin moved by the mean
+    // DR error over the submap's pings (translation; links are 3-DoF by default).
+    let true_w = |k: usize| {
+        let m = &r.submaps[k];
+        let (mut en, mut ee, mut ed, mut n) = (0.0, 0.0, 0.0, 0.0);
+        for i in m.first_ping..m.end_ping {
+            let t = truth.pose_at(r.dead_reckoning.time_s[i]).unwrap();
+            en += t.north_m - r.dead_reckoning.north_m[i];
+            ee += t.east_m - r.dead_reckoning.east_m[i];
+            ed += t.down_m - r.dead_reckoning.down_m[i];
+            n += 1.0;
+        }
+        Pose4 {
+            x_m: m.origin[0] + en / n,
+            y_m: m.origin[1] + ee / n,
+            z_m: m.origin[2] + ed / n,
+            yaw_rad: 0.0,
+        }
+    };
+    let q3 = [9.0, 11.83, 14.16, 16.25];
+    let (mut acc, mut beyond) = (0usize, 0usize);
+    let mut worst: f64 = 0.0;
+    for l in r.links.iter().filter(|l| l.registration.accepted()) {
+        let truth_m = true_w(l.a).inverse().compose(&true_w(l.b));
+        let e: Vector4<f64> = l.registration.a_from_b.difference(&truth_m);
+        let om: Matrix4<f64> = l.registration.information;
+        let d2 = (e.transpose() * om * e)[(0, 0)];
+        acc += 1;
+        if acc <= 8 {
+            println!(
+                "link {}-{}: err [{:.4} {:.4} {:.4} {:.5}] sigma {:?} rms {:.4} d2 {d2:.1}",
+                l.a,
+                l.b,
+                e[0],
+                e[1],
+                e[2],
+                e[3],
+                l.registration.sigma,
+                l.registration.residual_rms_m
+            );
+        }
+        {
+            // Error in the along/cross-track axes of submap a, with the two headings.
+            let ha = r.submaps[l.a].origin[5];
+            let hb = r.submaps[l.b].origin[5];
+            let (s, c) = ha.sin_cos();
+            let along = c * e[0] + s * e[1];
+            let cross = -s * e[0] + c * e[1];
+            println!(
+                "linkerr {}-{} len_a {} len_b {} dhead {:.0} along {:.4} cross {:.4} z {:.4} sx {:.4} sy {:.4} d2 {d2:.1}",
+                l.a,
+                l.b,
+                r.submaps[l.a].end_ping - r.submaps[l.a].first_ping,
+                r.submaps[l.b].end_ping - r.submaps[l.b].first_ping,
+                wrap_pi(hb - ha).to_degrees(),
+                along,
+                cross,
+                e[2],
+                l.registration.sigma[0],
+                l.registration.sigma[1]
+            );
+        }
+        let rank = l.registration.rank.clamp(1, 4);
+        if d2 > q3[rank - 1] {
+            beyond += 1;
+        }
+        worst = worst.max(d2);
+    }
+    let mut beacons_better = 0;
+    for b in &r.beacons {
+        let t = truth.beacons.iter().find(|t| t.id == b.id).unwrap();
+        let d = |p: [f64; 3]| {
+            ((p[0] - t.true_ned_m[0]).powi(2)
+                + (p[1] - t.true_ned_m[1]).powi(2)
+                + (p[2] - t.true_ned_m[2]).powi(2))
+            .sqrt()
+        };
+        println!(
+            "beacon {}: given error {:.3} m, estimated error {:.3} m ({} ranges)",
+            b.id,
+            d(b.given_ned_m),
+            d(b.estimated_ned_m),
+            b.ranges
+        );
+        if d(b.estimated_ned_m) < d(b.given_ned_m) {
+            beacons_better += 1;
+        }
+    }
+    println!("sim biases: {:?}", truth.biases);
+    println!(
+        "estimated DVL misalignment {:.4} deg (last update sigma {:.4} deg)",
+        r.dvl_misalignment_deg, r.dvl_misalignment_sigma_deg
+    );
+    let w: Vec<String> = r
+        .links
+        .iter()
+        .filter(|l| l.registration.accepted())
+        .map(|l| format!("{:.2}", l.solver_weight))
+        .collect();
+    println!("solver weights of accepted links: {}", w.join(" "));
+    for l in r.links.iter().filter(|l| l.registration.accepted()).take(6) {
+        let (a, b) = (&r.submaps[l.a], &r.submaps[l.b]);
+        let (sa, sb) = (&r.origins_after[l.a], &r.origins_after[l.b]);
+        let t = l.registration.a_from_b;
+        println!(
+            "link {}-{}: meas-DR [{:.3} {:.3}] meas-solved [{:.3} {:.3}] dt {:.0} s",
+            l.a,
+            l.b,
+            t.x_m - (b.origin[0] - a.origin[0]),
+            t.y_m - (b.origin[1] - a.origin[1]),
+            t.x_m - (sb[0] - sa[0]),
+            t.y_m - (sb[1] - sa[1]),
+            b.first_time_s - a.first_time_s
+        );
+    }
+    let rej = r.links.len() - acc;
+    let mut ends = std::collections::BTreeMap::new();
+    for m in &r.submaps {
+        *ends.entry(m.end.as_str()).or_insert(0) += 1;
+    }
+    println!("submap ends {ends:?}");
+    let mut reasons = std::collections::BTreeMap::new();
+    for l in &r.links {
+        *reasons.entry(l.registration.reason.as_str()).or_insert(0) += 1;
+    }
+    println!(
+        "sim {t_sim:.1} s, slam {t_slam:.1} s; pings {}, submaps {}, links {} accepted / {rej} rejected {reasons:?}, rounds {}",
+        r.navigation.len(),
+        r.submaps.len(),
+        acc,
+        r.rounds
+    );
+    println!(
+        "usbl {} lbl {}; solve {:?}",
+        r.usbl_used,
+        r.lbl_used,
+        r.solve.as_ref().map(|s| (s.iterations, s.termination))
+    );
+    println!(
+        "horizontal RMS (offset removed): SLAM {:.4} m, DR {:.4} m (ratio {:.1}); raw SLAM {:.4} DR {:.4}",
+        slam.horiz_rms_detrended,
+        dr.horiz_rms_detrended,
+        dr.horiz_rms_detrended / slam.horiz_rms_detrended,
+        slam.horiz_rms_raw,
+        dr.horiz_rms_raw
+    );
+    println!(
+        "horizontal RMS (best rigid offset+rotation removed): SLAM {:.4} m (rot {:.4} deg), DR {:.4} m (rot {:.4} deg)",
+        slam.horiz_rms_rigid, slam.rigid_rotation_deg, dr.horiz_rms_rigid, dr.rigid_rotation_deg
+    );
+    println!(
+        "depth RMS: SLAM {:.4} m, DR {:.4} m; heading RMS: SLAM {:.4} deg, DR {:.4} deg",
+        slam.depth_rms, dr.depth_rms, slam.heading_rms_deg, dr.heading_rms_deg
+    );
+    println!(
+        "accepted links beyond 3 sigma: {beyond} of {acc} (worst d2 {worst:.1}); beacons improved {beacons_better} of {}",
+        r.beacons.len()
+    );
+    assert!(acc > 0, "no accepted links");
+    assert!(
+        slam.horiz_rms_detrended <= 0.05,
+        "SLAM horizontal RMS {}",
+        slam.horiz_rms_detrended
+    );
+    assert!(dr.horiz_rms_detrended >= 10.0 * slam.horiz_rms_detrended);
+    assert!(slam.depth_rms <= dr.depth_rms * 1.05 + 1e-3);
+    assert!(slam.heading_rms_deg <= dr.heading_rms_deg * 1.05 + 1e-4);
+    assert!(beyond as f64 <= 0.01 * acc as f64 + 1.0);
+    assert_eq!(beacons_better, r.beacons.len());
+}
