@@ -28,8 +28,12 @@ pub struct SessionEvaluation {
     pub skipped: Option<String>,
     /// Navigation metrics per method.
     pub navigation: BTreeMap<String, NavMetrics>,
-    /// Bathymetry metrics per method.
+    /// Bathymetry metrics per method, after shifting the grid by the method's best constant
+    /// horizontal navigation offset (the map's shape, which is what navigation smears; a
+    /// single session's absolute position is only as good as its USBL).
     pub bathymetry: BTreeMap<String, BathyMetrics>,
+    /// Bathymetry metrics per method with the grid where the navigation put it.
+    pub bathymetry_raw: BTreeMap<String, BathyMetrics>,
     /// Methods whose files were missing or unreadable, with the reason.
     pub missing: BTreeMap<String, String>,
 }
@@ -39,6 +43,7 @@ fn bathy_for(
     truth: &Truth,
     session: &str,
     method: &str,
+    offset_ne_m: [f64; 2],
 ) -> Result<BathyMetrics, String> {
     let tif = plan
         .site
@@ -65,7 +70,7 @@ fn bathy_for(
             let easting = view.west_m + (c as f64 + 0.5) * view.cell_m;
             let northing = view.north_m - (r as f64 + 0.5) * view.cell_m;
             if let Some((n, e)) = frame.to_ned(easting, northing) {
-                points.push((n, e, -(elev as f64)));
+                points.push((n - offset_ne_m[0], e - offset_ne_m[1], -(elev as f64)));
             }
         }
     }
@@ -84,6 +89,7 @@ pub fn evaluate(plan: &Plan) -> Result<Vec<SessionEvaluation>, PipelineError> {
             skipped: None,
             navigation: BTreeMap::new(),
             bathymetry: BTreeMap::new(),
+            bathymetry_raw: BTreeMap::new(),
             missing: BTreeMap::new(),
         };
         let ingest = statuses
@@ -121,21 +127,29 @@ pub fn evaluate(plan: &Plan) -> Result<Vec<SessionEvaluation>, PipelineError> {
                 .join("sessions")
                 .join(&name)
                 .join(format!("navigation_{m}.csv"));
-            match nav_metrics_file(&truth, &csv) {
+            let offset = match nav_metrics_file(&truth, &csv) {
                 Ok(nm) => {
+                    let off = [nm.offset_north_m, nm.offset_east_m];
                     ev.navigation.insert(m.to_string(), nm);
+                    Some(off)
                 }
                 Err(e) => {
                     ev.missing.insert(format!("navigation_{m}"), e.to_string());
+                    None
                 }
-            }
-            match bathy_for(plan, &truth, &name, m) {
+            };
+            match bathy_for(plan, &truth, &name, m, [0.0, 0.0]) {
                 Ok(b) => {
-                    ev.bathymetry.insert(m.to_string(), b);
+                    ev.bathymetry_raw.insert(m.to_string(), b);
                 }
                 Err(e) => {
                     ev.missing.insert(format!("bathymetry_{m}"), e);
                 }
+            }
+            if let Some(off) = offset
+                && let Ok(b) = bathy_for(plan, &truth, &name, m, off)
+            {
+                ev.bathymetry.insert(m.to_string(), b);
             }
         }
         out.push(ev);
@@ -143,7 +157,9 @@ pub fn evaluate(plan: &Plan) -> Result<Vec<SessionEvaluation>, PipelineError> {
     Ok(out)
 }
 
-/// A plain-text table of the results.
+/// A plain-text table of the results. Columns: horizontal RMS raw and with the best constant
+/// offset removed (`-c`), depth RMS around the constant bias, heading RMS, mean horizontal NEES,
+/// bathymetry median |error| raw, and with the navigation offset and depth bias removed (`-cb`).
 pub fn format_table(evals: &[SessionEvaluation]) -> String {
     let mut t = String::new();
     t.push_str(&format!(
@@ -166,6 +182,7 @@ pub fn format_table(evals: &[SessionEvaluation]) -> String {
         for m in METHODS {
             let nav = ev.navigation.get(m);
             let b = ev.bathymetry.get(m);
+            let braw = ev.bathymetry_raw.get(m);
             if nav.is_none() && b.is_none() {
                 continue;
             }
@@ -182,7 +199,7 @@ pub fn format_table(evals: &[SessionEvaluation]) -> String {
                 f(nav.map(|n| n.depth_rms_bias_removed_m), "m"),
                 f(nav.map(|n| n.heading_rms_deg), "°"),
                 f(nav.map(|n| n.horizontal_nees_mean), ""),
-                f(b.map(|x| x.median_abs_error_m), "m"),
+                f(braw.map(|x| x.median_abs_error_m), "m"),
                 f(b.map(|x| x.median_abs_error_bias_removed_m), "m"),
             ));
         }

@@ -62,3 +62,94 @@ fn config_errors_exit_2_with_line_and_column() {
     let usage = seachange().arg("frobnicate").output().unwrap();
     assert_eq!(usage.status.code(), Some(2));
 }
+
+fn tiny_config(dir: &std::path::Path) -> std::path::PathBuf {
+    let scenario =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/scenarios/tiny.toml");
+    let text = format!(
+        "[site]\nname = \"tiny\"\norigin_lat_deg = 27.52\norigin_lon_deg = -93.47\ncrs = \"EPSG:32615\"\n\n\
+         [[sessions]]\nname = \"pre\"\nsimulate = {{ scenario = \"{s}\", session = \"pre\", seed = 7 }}\nepoch = \"pre\"\n\n\
+         [[sessions]]\nname = \"post\"\nsimulate = {{ scenario = \"{s}\", session = \"post\", seed = 8 }}\nepoch = \"post\"\n\n\
+         [output]\ndir = \"out\"\n",
+        s = scenario.display()
+    );
+    let p = dir.join("site.toml");
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+fn outputs(out: &std::path::Path) -> std::collections::BTreeMap<String, Vec<u8>> {
+    let mut acc = std::collections::BTreeMap::new();
+    let mut stack = vec![out.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap().flatten() {
+            let p = e.path();
+            let rel = p.strip_prefix(out).unwrap().to_string_lossy().into_owned();
+            if rel.starts_with(".cache") || rel == "provenance.json" {
+                continue;
+            }
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                acc.insert(rel, std::fs::read(&p).unwrap());
+            }
+        }
+    }
+    acc
+}
+
+#[test]
+fn kill_9_mid_run_then_rerun_gives_identical_outputs() {
+    let a = tempfile::tempdir().unwrap();
+    let cfg = tiny_config(a.path());
+    let mut child = seachange()
+        .args(["-q", "run"])
+        .arg(&cfg)
+        .args(["--jobs", "2"])
+        .spawn()
+        .unwrap();
+    // Wait until the run is under way (first artifacts finished), then kill -9.
+    let marker = a.path().join("out/.cache/artifacts/ingest");
+    let t0 = std::time::Instant::now();
+    while !marker.exists() && t0.elapsed().as_secs() < 120 {
+        if child.try_wait().unwrap().is_some() {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let _ = child.kill(); // SIGKILL on Unix
+    let _ = child.wait();
+    let rerun = seachange().args(["-q", "run"]).arg(&cfg).output().unwrap();
+    assert!(
+        rerun.status.success(),
+        "{}",
+        String::from_utf8_lossy(&rerun.stderr)
+    );
+    let b = tempfile::tempdir().unwrap();
+    let cfg_b = tiny_config(b.path());
+    let clean = seachange()
+        .args(["-q", "run"])
+        .arg(&cfg_b)
+        .output()
+        .unwrap();
+    assert!(
+        clean.status.success(),
+        "{}",
+        String::from_utf8_lossy(&clean.stderr)
+    );
+    let (x, y) = (
+        outputs(&a.path().join("out")),
+        outputs(&b.path().join("out")),
+    );
+    assert!(x.contains_key("report.html"));
+    let differing: Vec<&String> = x
+        .iter()
+        .filter(|(k, v)| y.get(*k) != Some(v))
+        .map(|(k, _)| k)
+        .collect();
+    assert!(
+        differing.is_empty(),
+        "differ after kill -9 + rerun: {differing:?}"
+    );
+    assert_eq!(x.len(), y.len());
+}

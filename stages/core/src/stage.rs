@@ -399,6 +399,28 @@ where
     })
 }
 
+/// Resolve typed parameters (defaults filled) and run the stage's own value checks; a failed
+/// check becomes a config error naming the section.
+pub fn resolve_checked<P, E>(
+    doc: &ConfigDoc,
+    section: &str,
+    check: impl FnOnce(&P) -> Result<(), E>,
+) -> Result<serde_json::Value, ConfigError>
+where
+    P: DeserializeOwned + Serialize + Default,
+    E: fmt::Display,
+{
+    let p: P = doc.section(section)?.unwrap_or_default();
+    check(&p).map_err(|e| ConfigError::File {
+        file: doc.path.clone(),
+        message: format!("[{section}] {e}"),
+    })?;
+    serde_json::to_value(&p).map_err(|e| ConfigError::File {
+        file: doc.path.clone(),
+        message: format!("[{section}]: {e}"),
+    })
+}
+
 /// Default typed parameters as JSON.
 pub fn default_typed<P: Serialize + Default>() -> serde_json::Value {
     serde_json::to_value(P::default()).unwrap_or(serde_json::Value::Null)

@@ -13,7 +13,7 @@ use seachange_core::geodesy::LocalFrame;
 use seachange_core::navtable::NavTable;
 use seachange_core::stage::{
     Instance, NodeId, ParamDoc, Stage, StageContext, StageError, Warning, default_typed,
-    resolve_typed,
+    resolve_checked,
 };
 use serde::{Deserialize, Serialize};
 use serde_json::json;
@@ -188,17 +188,7 @@ impl Stage for GridStage {
     }
 
     fn resolve_params(&self, doc: &ConfigDoc) -> Result<serde_json::Value, ConfigError> {
-        let v = resolve_typed::<GridStageParams>(doc, "grid")?;
-        let p: GridStageParams =
-            serde_json::from_value(v.clone()).map_err(|e| ConfigError::File {
-                file: doc.path.clone(),
-                message: format!("[grid]: {e}"),
-            })?;
-        p.check().map_err(|m| ConfigError::File {
-            file: doc.path.clone(),
-            message: format!("[grid] {m}"),
-        })?;
-        Ok(v)
+        resolve_checked::<GridStageParams, _>(doc, "grid", |p| p.check())
     }
 
     fn instances(&self, site: &SiteConfig) -> Result<Vec<Instance>, ConfigError> {

@@ -6,7 +6,7 @@ use crate::{Mode, NavParams, NavSolution, navtable, phi_table, run_navigation};
 use seachange_core::config::{ConfigDoc, ConfigError, SiteConfig};
 use seachange_core::geodesy::LocalFrame;
 use seachange_core::stage::{
-    Instance, NodeId, ParamDoc, Stage, StageContext, StageError, default_typed, resolve_typed,
+    Instance, NodeId, ParamDoc, Stage, StageContext, StageError, default_typed, resolve_checked,
 };
 use serde_json::json;
 use std::io::Write;
@@ -75,16 +75,7 @@ impl Stage for NavigationStage {
     }
 
     fn resolve_params(&self, doc: &ConfigDoc) -> Result<serde_json::Value, ConfigError> {
-        let v = resolve_typed::<NavParams>(doc, "navigation")?;
-        let p: NavParams = serde_json::from_value(v.clone()).map_err(|e| ConfigError::File {
-            file: doc.path.clone(),
-            message: format!("[navigation]: {e}"),
-        })?;
-        p.validate().map_err(|e| ConfigError::File {
-            file: doc.path.clone(),
-            message: e.to_string(),
-        })?;
-        Ok(v)
+        resolve_checked::<NavParams, _>(doc, "navigation", |p| p.validate())
     }
 
     fn instances(&self, site: &SiteConfig) -> Result<Vec<Instance>, ConfigError> {

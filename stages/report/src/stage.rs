@@ -13,7 +13,7 @@ use seachange_core::config::{ConfigDoc, ConfigError, SiteConfig};
 use seachange_core::navtable::NavTable;
 use seachange_core::stage::{
     Instance, Manifest, NodeId, ParamDoc, Stage, StageContext, StageError, Warning, default_typed,
-    resolve_typed,
+    resolve_checked,
 };
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, BTreeSet};
@@ -200,16 +200,7 @@ impl Stage for ReportStage {
         DOCS
     }
     fn resolve_params(&self, doc: &ConfigDoc) -> Result<serde_json::Value, ConfigError> {
-        let v = resolve_typed::<ReportParams>(doc, "report")?;
-        let p: ReportParams = serde_json::from_value(v.clone()).map_err(|e| ConfigError::File {
-            file: doc.path.clone(),
-            message: format!("[report]: {e}"),
-        })?;
-        p.check().map_err(|e| ConfigError::File {
-            file: doc.path.clone(),
-            message: e.to_string(),
-        })?;
-        Ok(v)
+        resolve_checked::<ReportParams, _>(doc, "report", |p| p.check())
     }
     fn instances(&self, site: &SiteConfig) -> Result<Vec<Instance>, ConfigError> {
         let mut inputs = Vec::new();

@@ -8,7 +8,7 @@ use crate::types::Bundle;
 use seachange_core::config::{ConfigDoc, ConfigError, SiteConfig};
 use seachange_core::stage::{
     Instance, NodeId, ParamDoc, Stage, StageContext, StageError, Warning, default_typed,
-    resolve_typed,
+    resolve_checked,
 };
 use std::path::{Path, PathBuf};
 
@@ -129,17 +129,7 @@ impl Stage for IngestStage {
     }
 
     fn resolve_params(&self, doc: &ConfigDoc) -> Result<serde_json::Value, ConfigError> {
-        let v = resolve_typed::<IngestOptions>(doc, "ingest")?;
-        let o: IngestOptions =
-            serde_json::from_value(v.clone()).map_err(|e| ConfigError::File {
-                file: doc.path.clone(),
-                message: format!("[ingest]: {e}"),
-            })?;
-        o.check().map_err(|m| ConfigError::File {
-            file: doc.path.clone(),
-            message: format!("[ingest] {m}"),
-        })?;
-        Ok(v)
+        resolve_checked::<IngestOptions, _>(doc, "ingest", |p| p.check())
     }
 
     fn instances(&self, site: &SiteConfig) -> Result<Vec<Instance>, ConfigError> {

@@ -1,0 +1,132 @@
+//! The whole pipeline on a small simulated survey: every output of the contract exists, the
+//! errors against ground truth are within bounds, a rerun does nothing, two runs give the same
+//! bytes.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use seachange_pipeline::engine::{self, Outcome, RunOptions};
+use seachange_pipeline::{evaluate, plan, registry};
+use seachange_tests::{published_files, write_tiny_config};
+
+fn run(config: &std::path::Path) -> engine::RunReport {
+    let stages = registry::default_stages();
+    let p = plan::load(config, &stages).unwrap();
+    engine::run(
+        &p,
+        &RunOptions {
+            jobs: 2,
+            ..RunOptions::default()
+        },
+    )
+    .unwrap()
+}
+
+#[test]
+fn tiny_survey_end_to_end_against_truth() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = write_tiny_config(dir.path()).unwrap();
+    let out = dir.path().join("out");
+    let first = run(&config);
+    assert!(first.with_outcome(Outcome::Failed).is_empty());
+    assert_eq!(first.with_outcome(Outcome::Ran).len(), first.nodes.len());
+
+    // The output contract.
+    for s in ["pre", "post"] {
+        for f in [
+            "navigation_dr.csv",
+            "navigation_aided.csv",
+            "navigation_slam.csv",
+            "submaps.csv",
+            "links.csv",
+            "bathymetry_dr.tif",
+            "bathymetry_aided.tif",
+            "bathymetry_slam.tif",
+            "consistency_dr.tif",
+            "consistency_slam.tif",
+        ] {
+            assert!(
+                out.join("sessions").join(s).join(f).is_file(),
+                "{s}/{f} missing"
+            );
+        }
+    }
+    assert!(out.join("report.html").is_file());
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    for key in [
+        "pings",
+        "soundings",
+        "submaps",
+        "links_accepted",
+        "links_rejected",
+    ] {
+        assert!(
+            summary["sessions"]["pre"][key].as_u64().is_some(),
+            "summary lacks {key}: {summary}"
+        );
+    }
+    let slam_consistency = summary["sessions"]["pre"]["consistency_m"]["slam"]["median"]
+        .as_f64()
+        .unwrap();
+    // Range noise is 2 cm: self-consistency within 2× of it.
+    assert!(
+        slam_consistency <= 0.04,
+        "consistency median {slam_consistency}"
+    );
+
+    // Accuracy against truth.
+    let stages = registry::default_stages();
+    let p = plan::load(&config, &stages).unwrap();
+    let evals = evaluate::evaluate(&p).unwrap();
+    println!("{}", evaluate::format_table(&evals));
+    for ev in &evals {
+        assert!(ev.skipped.is_none(), "{}: {:?}", ev.session, ev.skipped);
+        let dr = &ev.navigation["dr"];
+        let slam = &ev.navigation["slam"];
+        // Depth after corrections within 3 cm RMS around the constant sensor bias.
+        assert!(dr.depth_rms_bias_removed_m < 0.03, "{}: {dr:?}", ev.session);
+        // Heading error consistent with the attitude sensor (0.1° noise + unmodelled bias).
+        assert!(dr.heading_rms_deg < 0.3, "{}: {dr:?}", ev.session);
+        // DR drift over a few hundred metres of track stays at the decimetre level.
+        assert!(
+            dr.horizontal_rms_offset_removed_m < 0.25,
+            "{}: {dr:?}",
+            ev.session
+        );
+        // SLAM must not make navigation worse.
+        assert!(
+            slam.horizontal_rms_offset_removed_m
+                <= 1.25 * dr.horizontal_rms_offset_removed_m + 0.01,
+            "{}: slam {slam:?} vs dr {dr:?}",
+            ev.session
+        );
+        let b = &ev.bathymetry["slam"];
+        // Gridded elevation after the session's constant depth bias: a few cm at 5 cm cells.
+        assert!(
+            b.median_abs_error_bias_removed_m < 0.05,
+            "{}: {b:?}",
+            ev.session
+        );
+    }
+
+    // A rerun does nothing and changes nothing.
+    let before = published_files(&out);
+    let second = run(&config);
+    assert!(second.with_outcome(Outcome::Ran).is_empty());
+    assert_eq!(before, published_files(&out));
+
+    // A second, independent run gives the same bytes.
+    let dir2 = tempfile::tempdir().unwrap();
+    let config2 = write_tiny_config(dir2.path()).unwrap();
+    run(&config2);
+    let other = published_files(&dir2.path().join("out"));
+    let differing: Vec<&String> = before
+        .iter()
+        .filter(|(k, v)| other.get(*k) != Some(v))
+        .map(|(k, _)| k)
+        .collect();
+    assert!(
+        differing.is_empty(),
+        "outputs differ between runs: {differing:?}"
+    );
+    assert_eq!(before.len(), other.len());
+}
