@@ -75,7 +75,7 @@ pub fn render_map_png(path: &Path, view: &GridView, style: &MapStyle) -> Result<
     let w = style.width_px.max(400);
     let label_px = pt(w, 11.0);
     let tick_px = pt(w, 10.0);
-    let cbar_w = (label_px * 6.2) as u32;
+    let cbar_w = (label_px * 7.6) as u32;
     let y_area = (tick_px * 4.2) as u32;
     let x_area = (tick_px * 2.6) as u32;
     let margin = (tick_px * 0.8) as u32;

@@ -1267,9 +1267,9 @@ fn build_report(ctx: &StageContext<'_>, p: &ReportParams) -> Result<Output, Stag
                 fmt_num(g.cell_m),
                 format!("{} × {}", g.cols, g.rows),
                 fmt_num(v.len() as f64 * g.cell_m * g.cell_m),
-                fmt_num(quantile(&v, 0.02)),
-                fmt_num(quantile(&v, 0.5)),
-                fmt_num(quantile(&v, 0.98)),
+                format!("{:.3}", quantile(&v, 0.02)),
+                format!("{:.3}", quantile(&v, 0.5)),
+                format!("{:.3}", quantile(&v, 0.98)),
             ]);
         }
     }
