@@ -185,7 +185,7 @@ impl Stage for ReportStage {
         "report"
     }
     fn version(&self) -> u32 {
-        1
+        2
     }
     fn about(&self) -> &'static str {
         "HTML report with maps, consistency, trajectory, factor graph and tables"
@@ -1303,6 +1303,8 @@ fn build_report(ctx: &StageContext<'_>, p: &ReportParams) -> Result<Output, Stag
         page.table(&t);
     }
 
+    truth_section(ctx, &mut page, &sessions);
+
     let n_sessions = sessions.len() as u64;
     for (i, s) in sessions.iter().enumerate() {
         ctx.progress(i as u64, n_sessions);
@@ -1392,7 +1394,7 @@ fn build_report(ctx: &StageContext<'_>, p: &ReportParams) -> Result<Output, Stag
         }
     }
     page.table(&t);
-    page.paragraph(&format!("Report stage version 1; parameters: figure width {} px, bathymetry colour map {}, consistency colour map {}.", p.figure_width_px, p.bathymetry_colormap, p.consistency_colormap));
+    page.paragraph(&format!("Report stage version {}; parameters: figure width {} px, bathymetry colour map {}, consistency colour map {}.", ReportStage.version(), p.figure_width_px, p.bathymetry_colormap, p.consistency_colormap));
 
     let html = page.finish();
     let path = dir.join("report.html");
@@ -1405,4 +1407,57 @@ fn build_report(ctx: &StageContext<'_>, p: &ReportParams) -> Result<Output, Stag
         warnings: b.notes.warnings,
         files,
     })
+}
+
+/// "Accuracy against simulated truth": navigation metrics of every method for the sessions
+/// whose bundle carries `truth/` (docs/evaluation.md). Sessions without truth are listed as such.
+fn truth_section(ctx: &StageContext<'_>, page: &mut Page, sessions: &[SessionData]) {
+    let ingest = ctx.inputs_of("ingest");
+    let mut t = Table::new(
+        "Navigation error against simulated truth (offset = best constant horizontal offset removed; depth around its constant bias)",
+        &[
+            "session",
+            "method",
+            "horizontal RMS (m)",
+            "horizontal RMS, offset removed (m)",
+            "depth RMS (m)",
+            "heading RMS (°)",
+            "mean horizontal NEES",
+        ],
+    );
+    let mut without = Vec::new();
+    for s in sessions {
+        let truth = ingest
+            .iter()
+            .find(|(scope, _)| *scope == s.name)
+            .and_then(|(_, dir)| seachange_survey::artifact::ingested_bundle_dir(dir).ok())
+            .map(|b| b.join("truth"))
+            .filter(|d| d.is_dir())
+            .and_then(|d| seachange_sim::Truth::read(&d).ok());
+        let Some(truth) = truth else {
+            without.push(s.name.clone());
+            continue;
+        };
+        for (method, table) in &s.nav {
+            if let Ok(m) = seachange_sim::evaluate::nav_metrics(&truth, table) {
+                t.row(vec![
+                    s.name.clone(),
+                    method.to_string(),
+                    format!("{:.3}", m.horizontal_rms_m),
+                    format!("{:.3}", m.horizontal_rms_offset_removed_m),
+                    format!("{:.4}", m.depth_rms_bias_removed_m),
+                    format!("{:.3}", m.heading_rms_deg),
+                    format!("{:.2}", m.horizontal_nees_mean),
+                ]);
+            }
+        }
+    }
+    if t.rows.is_empty() {
+        return;
+    }
+    page.section("truth", "Accuracy against simulated truth");
+    page.table(&t);
+    if !without.is_empty() {
+        page.paragraph(&format!("No truth for: {}.", without.join(", ")));
+    }
 }
