@@ -4,7 +4,7 @@ use crate::error::GraphError;
 use crate::factors::IntoFactor;
 use crate::kernel::Kernel;
 use crate::se3::Pose3;
-use nalgebra::{DMatrix, Matrix3, SMatrix, Vector3};
+use nalgebra::{DMatrix, Matrix3, Matrix6, SMatrix, Vector3, Vector6};
 use seachange_core::frames::{euler_rates_to_body_omega, rotation_from_rpy};
 use seachange_core::state;
 
@@ -270,7 +270,18 @@ pub trait Factor: Send + Sync + std::fmt::Debug {
     fn kernel(&self) -> Kernel {
         Kernel::None
     }
+    /// Optional fixed-size fast path for a 6-D error on two [`Value::Pose`] variables (the
+    /// keys, in order): raw error and the two 6 × 6 Jacobians, identical to
+    /// [`Factor::evaluate`]. `None` (the default, or when a value is not a pose) means the
+    /// solver uses [`Factor::evaluate`].
+    fn evaluate_pose_pair(&self, values: &Values) -> Option<Result<PosePairJac, GraphError>> {
+        let _ = values;
+        None
+    }
 }
+
+/// Raw error and Jacobians (with respect to the first and second pose) of a two-pose factor.
+pub type PosePairJac = (Vector6<f64>, Matrix6<f64>, Matrix6<f64>);
 
 /// A factor graph: variables (with values and fixed flags) and factors.
 #[derive(Debug, Default)]

@@ -12,9 +12,12 @@
 //! # Linearisation and linear algebra
 //!
 //! Every factor is linearised in parallel (rayon): whitened, kernel-weighted Jacobian
-//! `Jᵢ = √wᵢ Wᵢ ∂eᵢ/∂δ` and residual `rᵢ = √wᵢ Wᵢ eᵢ`, then its dense `JᵢᵀJᵢ`, `Jᵢᵀrᵢ` are
-//! scattered in factor order (deterministic) into the lower triangle of the sparse normal
-//! matrix `H = JᵀJ`, `g = Jᵀr`, through index maps built once per graph structure. The
+//! `Jᵢ = √wᵢ Wᵢ ∂eᵢ/∂δ` and residual `rᵢ = √wᵢ Wᵢ eᵢ` (two-pose factors with full-rank
+//! information take a fixed-size 6 × 6 path, [`Factor::evaluate_pose_pair`]), then its dense
+//! `JᵢᵀJᵢ`, `Jᵢᵀrᵢ` are scattered in factor order (deterministic) into the lower triangle of
+//! the sparse normal matrix `H = JᵀJ`, `g = Jᵀr`, through slot-index maps built once per
+//! graph structure (one block-level search per variable pair, then arithmetic), so numeric
+//! assembly is a pure scatter. The
 //! structure is analysed once (and cached in the [`Graph`] across [`solve`] calls until
 //! variables, factors or fixed flags change): AMD fill-reducing ordering on the variable
 //! (block) graph, the reduced system laid out in that order, and faer's supernodal symbolic
@@ -48,7 +51,9 @@ pub use factors::{
     AbsolutePosition, BetweenPose, BetweenWithAnchors, IntoFactor, LinearConditional, PriorPoint3,
     PriorPose, PriorState12, Range, RelativePose,
 };
-pub use graph::{Factor, FactorId, Graph, PoseJac, SlotKind, Value, Values, VarId, VarKind};
+pub use graph::{
+    Factor, FactorId, Graph, PoseJac, PosePairJac, SlotKind, Value, Values, VarId, VarKind,
+};
 pub use kernel::Kernel;
 pub use marginals::marginals;
 pub use se3::Pose3;

@@ -134,9 +134,7 @@ impl System {
         }
         // Fill-reducing order of the variables (AMD on the block graph); the reduced system is
         // laid out in that order so faer factorises it without permuting every iteration.
-        let tprof = std::time::Instant::now();
         let order = block_amd(&offsets, &rows_of)?;
-        let t_amd = tprof.elapsed().as_secs_f64();
         let mut rank = vec![usize::MAX; nv];
         n = 0;
         for (k, &v) in order.iter().enumerate() {
@@ -263,29 +261,14 @@ impl System {
                 gmap,
             });
         }
-        let t_maps = tprof.elapsed().as_secs_f64();
         let pattern = SymbolicSparseColMat::new_checked(n, n, col_ptr, None, row_idx);
         let sym = pattern.as_ref();
         // Supernodal always: faer's automatic choice picks simplicial for pose graphs, which
         // is 3x slower here (dense 6x6 blocks make supernodes profitable).
-        let relax_env: Vec<(usize, f64)> = std::env::var("SEACHANGE_GRAPH_RELAX")
-            .ok()
-            .map(|s| {
-                s.split(',')
-                    .filter_map(|p| {
-                        let (a, b) = p.split_once(':')?;
-                        Some((a.parse().ok()?, b.parse().ok()?))
-                    })
-                    .collect()
-            })
-            .unwrap_or_default();
-        let mut params = CholeskySymbolicParams {
+        let params = CholeskySymbolicParams {
             supernodal_flop_ratio_threshold: SupernodalThreshold::FORCE_SUPERNODAL,
             ..Default::default()
         };
-        if !relax_env.is_empty() {
-            params.supernodal_params.relax = Some(&relax_env);
-        }
         // The system is already in fill-reducing order; pass it as an explicit identity
         // permutation (faer 0.24's supernodal path with `SymmetricOrdering::Identity` panics).
         let ident: Vec<usize> = (0..n).collect();
@@ -293,12 +276,6 @@ impl System {
         let symbolic =
             factorize_symbolic_cholesky(sym, Side::Lower, SymmetricOrdering::Custom(perm), params)
                 .map_err(|e| GraphError::Linear(format!("symbolic Cholesky: {e:?}")))?;
-        if std::env::var_os("SEACHANGE_GRAPH_PROFILE").is_some() {
-            eprintln!(
-                "PROFILE amd {t_amd:.4} maps {t_maps:.4} sym {:.4}",
-                tprof.elapsed().as_secs_f64()
-            );
-        }
         let l_values = vec![0.0; symbolic.len_val()];
         let nnz = pattern.row_idx().len();
         let buffer_rhs = 1;
@@ -499,13 +476,39 @@ fn linearize_one(
     w: &mut Work,
     gnc_weight: f64,
 ) -> Result<f64, GraphError> {
+    let sw = f.sqrt_information();
+    let kernel = f.kernel();
+    // Fixed-size path: two plain poses, full-rank 6 × 6 square-root information.
+    if m.raw_cols == 12
+        && m.slots.len() == 2
+        && sw.nrows() == 6
+        && sw.ncols() == 6
+        && let Some(r) = f.evaluate_pose_pair(values)
+    {
+        let (e, ja, jb) = r?;
+        let wf = nalgebra::Matrix6::<f64>::from_column_slice(sw.as_slice());
+        let rw = wf * e;
+        w.rw.copy_from_slice(rw.as_slice());
+        w.s = rw.norm_squared();
+        w.weight = kernel.weight(w.s, gnc_weight);
+        let cost = 0.5 * kernel.rho(w.s, gnc_weight);
+        w.jw.fill(0.0);
+        for (&(_, _, lo), j) in m.slots.iter().zip([ja, jb]) {
+            if let Some(lo) = lo {
+                let wj = wf * j;
+                let dst = &mut w.jw.as_mut_slice()[lo * 6..(lo + 6) * 6];
+                for (o, x) in dst.iter_mut().zip(wj.as_slice()) {
+                    *o += x;
+                }
+            }
+        }
+        return finish(i, f, m, w, cost);
+    }
     w.jac.fill(0.0);
     f.evaluate(values, &mut w.err, Some(&mut w.jac))?;
-    let sw = f.sqrt_information();
     let e = nalgebra::DVectorView::from_slice(&w.err, w.err.len());
     w.rw.gemv(1.0, sw, &e, 0.0);
     w.s = w.rw.norm_squared();
-    let kernel = f.kernel();
     w.weight = kernel.weight(w.s, gnc_weight);
     let cost = 0.5 * kernel.rho(w.s, gnc_weight);
     w.jw.fill(0.0);
@@ -532,6 +535,17 @@ fn linearize_one(
             }
         }
     }
+    finish(i, f, m, w, cost)
+}
+
+/// Kernel weighting, finiteness check and the factor's `JᵀJ` entries and `Jᵀr`.
+fn finish(
+    i: usize,
+    f: &dyn Factor,
+    m: &FactorMap,
+    w: &mut Work,
+    cost: f64,
+) -> Result<f64, GraphError> {
     let sq = w.weight.sqrt();
     if sq != 1.0 {
         w.rw *= sq;

@@ -10,7 +10,7 @@ pub use position::{AbsolutePosition, PriorPoint3, Range};
 pub use state::{LinearConditional, PriorState12};
 
 use crate::error::GraphError;
-use crate::graph::{Factor, SlotKind, Values, VarId};
+use crate::graph::{Factor, PosePairJac, SlotKind, Values, VarId};
 use crate::kernel::Kernel;
 use nalgebra::DMatrix;
 
@@ -40,6 +40,9 @@ pub(crate) trait Measurement: Send + Sync + std::fmt::Debug + 'static {
     ) -> Result<(), GraphError>;
     fn sqrt_info(&self) -> Result<DMatrix<f64>, GraphError>;
     fn kernel(&self) -> Kernel;
+    fn evaluate_pose_pair(&self, _values: &Values) -> Option<Result<PosePairJac, GraphError>> {
+        None
+    }
 }
 
 /// A measurement with its precomputed square-root information.
@@ -75,6 +78,9 @@ impl<M: Measurement> Factor for Whitened<M> {
     }
     fn kernel(&self) -> Kernel {
         self.m.kernel()
+    }
+    fn evaluate_pose_pair(&self, values: &Values) -> Option<Result<PosePairJac, GraphError>> {
+        self.m.evaluate_pose_pair(values)
     }
 }
 

@@ -13,7 +13,7 @@
 
 use super::Measurement;
 use crate::error::GraphError;
-use crate::graph::{SlotKind, Values, VarId};
+use crate::graph::{PosePairJac, SlotKind, Value, Values, VarId};
 use crate::kernel::Kernel;
 use crate::noise::sqrt_info_from_information;
 use crate::se3::{Pose3, se3_right_jacobian_inv};
@@ -49,6 +49,25 @@ fn eval_relative(
         jb.chain_into(&jri, j, 0, ja.dim());
     }
     Ok(())
+}
+
+/// [`eval_relative`] on two plain poses with fixed-size results (`None` for other kinds).
+fn eval_relative_pair(
+    values: &Values,
+    a: VarId,
+    b: VarId,
+    measured_inv: &Pose3,
+) -> Option<Result<PosePairJac, GraphError>> {
+    let (Some(Value::Pose(pa)), Some(Value::Pose(pb))) =
+        (values.vals.get(a.0), values.vals.get(b.0))
+    else {
+        return None;
+    };
+    let rel = pa.between(pb);
+    let e = measured_inv.compose(&rel).log();
+    let jri = se3_right_jacobian_inv(&e);
+    let da: Matrix6<f64> = -(jri * rel.inverse().adjoint());
+    Some(Ok((e, da, jri)))
 }
 
 /// Registration between the poses of two states (or poses): `measured_a_from_b ≈ A⁻¹ B`.
@@ -99,6 +118,9 @@ impl Measurement for RelativePose {
     fn kernel(&self) -> Kernel {
         self.kernel
     }
+    fn evaluate_pose_pair(&self, values: &Values) -> Option<Result<PosePairJac, GraphError>> {
+        eval_relative_pair(values, self.a, self.b, &self.measured_a_from_b.inverse())
+    }
 }
 
 /// g2o-style between factor on two poses: `measured ≈ A⁻¹ B`.
@@ -146,6 +168,9 @@ impl Measurement for BetweenPose {
     }
     fn kernel(&self) -> Kernel {
         Kernel::None
+    }
+    fn evaluate_pose_pair(&self, values: &Values) -> Option<Result<PosePairJac, GraphError>> {
+        eval_relative_pair(values, self.a, self.b, &self.measured.inverse())
     }
 }
 
@@ -365,6 +390,58 @@ mod tests {
         for f in &fs {
             numeric::check(f.as_ref(), g.values(), 1e-6);
         }
+    }
+
+    #[test]
+    fn pose_pair_fast_path_matches_generic() {
+        let mut g = Graph::new();
+        let p0 = g.add_pose(pose(0.1));
+        let p1 = g.add_pose(pose(0.7));
+        let s1 = g.add_state12(st(1.3));
+        let info = SMatrix::<f64, 6, 6>::identity();
+        let m = pose(0.4);
+        let between = BetweenPose {
+            a: p0,
+            b: p1,
+            measured: m,
+            information: info,
+        }
+        .into_factor()
+        .unwrap();
+        let relative = RelativePose {
+            a: p1,
+            b: p0,
+            measured_a_from_b: m,
+            information: info,
+            kernel: Kernel::Huber(1.0),
+        }
+        .into_factor()
+        .unwrap();
+        for f in [&between, &relative] {
+            let (e, ja, jb) = f.evaluate_pose_pair(g.values()).unwrap().unwrap();
+            let mut e_ref = [0.0; 6];
+            let mut j_ref = DMatrix::zeros(6, 12);
+            f.evaluate(g.values(), &mut e_ref, Some(&mut j_ref))
+                .unwrap();
+            for r in 0..6 {
+                assert!((e[r] - e_ref[r]).abs() < 1e-14);
+                for c in 0..6 {
+                    assert!((ja[(r, c)] - j_ref[(r, c)]).abs() < 1e-14);
+                    assert!((jb[(r, c)] - j_ref[(r, 6 + c)]).abs() < 1e-14);
+                }
+            }
+        }
+        // a 12-D state is not a plain pose: the generic path must be used
+        let mixed = RelativePose {
+            a: p0,
+            b: s1,
+            measured_a_from_b: m,
+            information: info,
+            kernel: Kernel::None,
+        }
+        .into_factor()
+        .unwrap();
+        assert!(mixed.evaluate_pose_pair(g.values()).is_none());
     }
 
     #[test]
