@@ -171,8 +171,8 @@ pub fn format_table(evals: &[SessionEvaluation]) -> String {
         "depth_rms",
         "head_rms",
         "nees",
-        "bathy_med",
-        "bathy_med-b"
+        "bathy_raw",
+        "bathy_med-cb"
     ));
     for ev in evals {
         if let Some(why) = &ev.skipped {
