@@ -112,7 +112,14 @@ fn tiny_survey_end_to_end_against_truth() {
     let before = published_files(&out);
     let second = run(&config);
     assert!(second.with_outcome(Outcome::Ran).is_empty());
-    assert_eq!(before, published_files(&out));
+    let after = published_files(&out);
+    let changed: Vec<&String> = before
+        .iter()
+        .filter(|(k, v)| after.get(*k) != Some(v))
+        .map(|(k, _)| k)
+        .collect();
+    assert!(changed.is_empty(), "a cached rerun changed {changed:?}");
+    assert_eq!(before.len(), after.len());
 
     // A second, independent run gives the same bytes.
     let dir2 = tempfile::tempdir().unwrap();

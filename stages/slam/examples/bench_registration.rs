@@ -1,4 +1,4 @@
-//! Registration throughput at the default submap size (10 m × 8 m swath at 0.1 m cells,
+//! Registration throughput for 10 m × 8 m submap pairs (the previous default submap size; 0.1 m cells,
 //! 3 pyramid levels, ±3 m search), rayon over pairs.
 //!
 //! Run: `cargo run --release -p seachange-slam --example bench_registration [pairs]`

@@ -18,13 +18,15 @@
 //! variance of the height difference, blind to vertical offset), then coarse-to-fine robust
 //! (Huber) Gauss–Newton on `r = z_b + t_z − h_a(R p_b + t)`. Links are 3-DoF translations
 //! by default (`estimate_yaw = false`): roll, pitch and heading are absolute measurements
-//! of the attitude sensor (0.01°/0.1°), common biases cancel between submaps, and on 10 m
-//! submaps yaw from terrain is weak and couples with translation. Information
+//! of the attitude sensor (0.01°/0.1°), common biases cancel between submaps, and on 3 m
+//! (default) submaps yaw from terrain is weak and couples with translation. Information
 //! `Λ = η·Σ w ½(J_a J_bᵀ + J_b J_aᵀ)/σ̂²` uses *independent* gradient estimates of both
 //! surfaces (so gradient noise does not pose as information), `η` the effective-sample factor
 //! of lag-one-correlated residuals; eigen-directions below a noise floor, below
 //! `1/max_sigma_m²` or relatively tiny are zeroed (flat floor, ripple crests), and no
-//! direction is reported more certain than `min_sigma_m`. Validation: overlap, featureless
+//! direction is reported more certain than `min_sigma_m`; with `alignment_uncertainty` the
+//! link covariance also gets `σ_a² J Jᵀ`, the offset a DVL yaw misalignment of 1-σ `σ_a`
+//! (= the heading sensor's σ) would cause ([`misalignment`]). Validation: overlap, featureless
 //! (no horizontal direction after marginalising z and yaw), search-window edge, residual RMS,
 //! ambiguity (second local minimum separated along an observed direction) and a χ² gate
 //! against dead reckoning.
@@ -43,6 +45,13 @@
 //! 3-DoF `p_i = p'_k + (p_i,DR − p_k,DR)` with the DR attitude; 4-DoF
 //! `T_i = T'_k ∘ T_k,DR⁻¹ ∘ T_i,DR`. 1-σ from the graph marginal of state `k` plus the DR
 //! variance growth inside the submap.
+//!
+//! ## Submap length and what terrain cannot observe
+//! Inside a rigid submap the DR track departs from truth by ≈ (heading bias + DVL
+//! misalignment) × distance, which a single origin state cannot represent: the default
+//! `max_distance_m = 3` keeps that at the links' 1 cm floor for a 0.2°-class error. A
+//! constant heading bias plus misalignment rotates the whole DR-built map *rigidly*; links
+//! inside one session cannot observe that rotation (only USBL/LBL can), see docs/slam.md.
 
 pub mod factors;
 pub mod georef;

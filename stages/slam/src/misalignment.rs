@@ -11,14 +11,15 @@
 //! `t_meas − t = mean_overlap(e_a − e_b) = m · J`,  `J = mean_overlap(perp(s_b) − perp(s_a))`
 //!
 //! (opposite-direction lines 2L apart overlap where `s_a = −s_b`, so `|J| = 2L`: 0.2° on
-//! 10 m of swath separation is 3.5 cm, the size of the link errors seen on the demo).
+//! 10 m of swath separation would be 3.5 cm; on the demo's overlaps `|J| ≈ 2–3 m`, < 1 cm).
 //! With `d = t_meas − (o_b − o_a)_DR` the link's disagreement with DR,
 //! `d = J m + ε`, `ε ~ N(0, Λ_h⁺ + C_DR)` (link and DR relative covariance, horizontal),
 //! weighted least squares gives `m̂ = Σ Jᵀ W d / Σ Jᵀ W J`, `σ²(m̂) = 1 / Σ Jᵀ W J`, with the
 //! rank-safe information form `W = Λ_h (I + C_DR Λ_h)⁻¹` of `(Λ_h⁻¹ + C_DR)⁻¹`. The DR errors
 //! of different links are correlated (shared drift), which this ignores, so `σ(m̂)` is
-//! optimistic; [`crate::slam::run_slam`] uses `m̂` to rotate the DVL velocities back and
-//! re-runs DR, submaps and registration, which also removes `m` from the DR track itself.
+//! optimistic. [`crate::slam::run_slam`] reports `m̂` as a diagnostic (not applied: on the
+//! demo `|J| ≈ 2–3 m`, so the 0.2° misalignment biases links by < 1 cm and `σ(m̂) ≈ 0.3°`).
+//! [`inflate`] adds `σ_a² J Jᵀ` (σ_a = heading-sensor σ) to each link's covariance.
 
 use crate::submaps::Submap;
 use nalgebra::{Matrix2, Vector2};
@@ -55,6 +56,34 @@ pub fn link_jacobian(a: &Submap, b: &Submap, a_from_b_xy: [f64; 2]) -> Option<[f
         }
     }
     (n > 0).then(|| [sx / n as f64, sy / n as f64])
+}
+
+/// Add the link-offset uncertainty of an alignment error of 1-σ `sigma_rad` to a link:
+/// covariance `Σ' = Σ + σ² J Jᵀ` (horizontal block) in the rank-safe information form
+/// `Λ' = Λ (I + S Λ)⁻¹`, `S = σ² J Jᵀ`; unobserved directions stay unobserved. The 1-σ of
+/// finite horizontal axes grow by `σ |J_axis|` in quadrature.
+pub fn inflate(reg: &mut crate::registration::Registration, jacobian: [f64; 2], sigma_rad: f64) {
+    use nalgebra::{Matrix4, Vector4};
+    let j = Vector4::new(jacobian[0], jacobian[1], 0.0, 0.0);
+    let s = j * j.transpose() * (sigma_rad * sigma_rad);
+    if !s.iter().all(|v| v.is_finite()) {
+        return;
+    }
+    let Some(inv) = (Matrix4::identity() + s * reg.information).try_inverse() else {
+        return;
+    };
+    let info = reg.information * inv;
+    reg.information = 0.5 * (info + info.transpose());
+    for k in 0..2 {
+        if reg.sigma[k].is_finite() {
+            reg.sigma[k] = (reg.sigma[k].powi(2) + s[(k, k)]).sqrt();
+            reg.covariance[(k, k)] += s[(k, k)];
+        }
+    }
+    if reg.sigma[0].is_finite() && reg.sigma[1].is_finite() {
+        reg.covariance[(0, 1)] += s[(0, 1)];
+        reg.covariance[(1, 0)] += s[(1, 0)];
+    }
 }
 
 /// One link's contribution: `J`, the disagreement `d` with DR, the horizontal link
@@ -167,9 +196,47 @@ mod tests {
             (sa[0] - ra[0]) - (sb[0] - rb[0]),
             (sa[1] - ra[1]) - (sb[1] - rb[1]),
         ];
-        assert!((bias[0] - m * j[0]).abs() < 1e-9 && (bias[1] - m * j[1]).abs() < 1e-9);
+        // First order in m: the second-order term is |s| m² / 2 ≈ 2.5e-8 m.
+        assert!((bias[0] - m * j[0]).abs() < 1e-7 && (bias[1] - m * j[1]).abs() < 1e-7);
+        assert!(bias[0] > 0.9e-3, "{bias:?}");
         // Disjoint submaps: no overlap, no Jacobian.
         assert!(link_jacobian(&a, &b, [100.0, 0.0]).is_none());
+    }
+
+    #[test]
+    fn inflation_adds_the_alignment_covariance() {
+        let mut reg = crate::registration::Registration {
+            information: nalgebra::Matrix4::from_diagonal(&nalgebra::Vector4::new(
+                1e4, 1e4, 1e6, 0.0,
+            )),
+            covariance: nalgebra::Matrix4::from_diagonal(&nalgebra::Vector4::new(
+                1e-4, 1e-4, 1e-6, 0.0,
+            )),
+            sigma: [0.01, 0.01, 0.001, f64::INFINITY],
+            a_from_b: crate::pose4::Pose4 {
+                x_m: 0.0,
+                y_m: 0.0,
+                z_m: 0.0,
+                yaw_rad: 0.0,
+            },
+            rank: 3,
+            residual_rms_m: 0.01,
+            overlap_fraction: 1.0,
+            overlap_cells: 1000,
+            best_score_m2: 0.0,
+            second_score_m2: 1.0,
+            distinctiveness: 1.0,
+            mahalanobis2: 0.0,
+            iterations: 1,
+            reason: crate::registration::LinkReason::Accepted,
+        };
+        // J = (10, 0) m/rad, σ = 1 mrad ⇒ +1 cm along x: σ_x = √2 cm, y unchanged.
+        inflate(&mut reg, [10.0, 0.0], 1e-3);
+        let cov_x = 1.0 / reg.information[(0, 0)];
+        assert!((cov_x - 2e-4).abs() < 1e-9, "{cov_x}");
+        assert!((reg.information[(1, 1)] - 1e4).abs() < 1e-6);
+        assert!((reg.sigma[0] - 0.02f64.hypot(0.0) / 2f64.sqrt()).abs() < 1e-9);
+        assert_eq!(reg.information[(3, 3)], 0.0);
     }
 
     #[test]

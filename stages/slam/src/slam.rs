@@ -73,11 +73,9 @@ pub struct SlamParams {
     pub use_lbl: bool,
     /// Huber threshold of USBL and LBL factors (whitened).
     pub absolute_kernel_scale: f64,
-    /// Calibrate the DVL yaw misalignment from the terrain links (3-DoF links only) and
-    /// re-run with the corrected DVL velocities; 0 passes switch it off.
-    pub misalignment_passes: usize,
-    /// Estimates beyond this magnitude are not applied (a sign of bad links), degrees.
-    pub max_misalignment_deg: f64,
+    /// Add the link-offset uncertainty of a DVL/heading-sensor yaw misalignment of 1-σ =
+    /// session.toml `noise.heading_deg` to every 3-DoF link ([`misalignment::inflate`]).
+    pub alignment_uncertainty: bool,
 }
 
 impl Default for SlamParams {
@@ -92,8 +90,7 @@ impl Default for SlamParams {
             use_usbl: true,
             use_lbl: true,
             absolute_kernel_scale: 3.0,
-            misalignment_passes: 2,
-            max_misalignment_deg: 2.0,
+            alignment_uncertainty: true,
         }
     }
 }
@@ -189,10 +186,10 @@ pub struct SlamResult {
     pub solve: Option<seachange_graph::SolveReport>,
     /// DR covariance at each submap origin (of the pass that produced this result).
     pub dr_covariance_at_origin: Vec<SMatrix<f64, 12, 12>>,
-    /// DVL yaw misalignment removed from the DVL velocities before this pass, degrees
-    /// (0 when not estimated).
+    /// DVL yaw misalignment suggested by the accepted 3-DoF links (not applied), degrees;
+    /// NaN when not estimated.
     pub dvl_misalignment_deg: f64,
-    /// 1-σ of the last misalignment update, degrees (NaN when none was estimated).
+    /// Its 1-σ (ignores the correlation of DR drift between links), degrees; NaN when none.
     pub dvl_misalignment_sigma_deg: f64,
 }
 
@@ -523,11 +520,9 @@ impl Problem<'_> {
 
 /// Run submap SLAM on one session.
 ///
-/// With 3-DoF links and `misalignment_passes > 0`, the DVL yaw misalignment is estimated
-/// from the accepted links ([`crate::misalignment`]); the DVL velocities are rotated back by
-/// the accumulated estimate and the whole pass (DR, submaps, registration, graph) re-run,
-/// until the update is below its 1-σ or the passes run out. `dead_reckoning` stays the DR of
-/// the uncorrected data (what the navigation stage reports).
+/// With 3-DoF links the result also carries the DVL yaw misalignment the accepted links
+/// suggest ([`crate::misalignment`]), as a diagnostic: it is not applied (on the demo the
+/// links observe it only to ±0.3°).
 pub fn run_slam(
     bundle: &Bundle,
     frame: &LocalFrame,
@@ -535,30 +530,11 @@ pub fn run_slam(
     params: &SlamParams,
 ) -> Result<SlamResult, SlamError> {
     let mut r = run_slam_pass(bundle, frame, nav_params, params)?;
-    if params.registration.estimate_yaw || params.misalignment_passes == 0 {
-        return Ok(r);
-    }
-    let dr_uncorrected = r.dead_reckoning.clone();
-    let mut total_rad = 0.0;
-    for _ in 0..params.misalignment_passes {
-        let Some(e) = estimate_misalignment(&r) else {
-            break;
-        };
+    if !params.registration.estimate_yaw
+        && let Some(e) = estimate_misalignment(&r)
+    {
+        r.dvl_misalignment_deg = e.misalignment_rad.to_degrees();
         r.dvl_misalignment_sigma_deg = e.sigma_rad.to_degrees();
-        let next = total_rad + e.misalignment_rad;
-        if !next.is_finite() || next.abs() > params.max_misalignment_deg.to_radians() {
-            break;
-        }
-        total_rad = next;
-        let corrected = rotate_dvl(bundle, -total_rad);
-        let mut again = run_slam_pass(&corrected, frame, nav_params, params)?;
-        again.dvl_misalignment_deg = total_rad.to_degrees();
-        again.dvl_misalignment_sigma_deg = e.sigma_rad.to_degrees();
-        again.dead_reckoning = dr_uncorrected.clone();
-        r = again;
-        if e.misalignment_rad.abs() < e.sigma_rad {
-            break;
-        }
     }
     Ok(r)
 }
@@ -588,19 +564,6 @@ fn estimate_misalignment(r: &SlamResult) -> Option<misalignment::Estimate> {
         })
         .collect();
     misalignment::estimate(&obs)
-}
-
-/// A copy of the bundle with the DVL velocities rotated by `angle_rad` about the DVL z axis
-/// (`−m` undoes a misalignment `measured = Rz(m)·true`).
-fn rotate_dvl(bundle: &Bundle, angle_rad: f64) -> Bundle {
-    let mut b = bundle.clone();
-    let (s, c) = angle_rad.sin_cos();
-    for (vx, vy) in b.dvl.vx_mps.iter_mut().zip(b.dvl.vy_mps.iter_mut()) {
-        let (x, y) = (*vx, *vy);
-        *vx = c * x - s * y;
-        *vy = s * x + c * y;
-    }
-    b
 }
 
 /// One SLAM pass.
@@ -663,6 +626,7 @@ fn run_slam_pass(
         _ => f64::INFINITY,
     };
     let with_yaw = params.registration.estimate_yaw;
+    let alignment_sigma_rad = bundle.meta.noise.heading_deg.to_radians();
     let mut est = dr_origins.clone();
     let mut cache: BTreeMap<(usize, usize), (Pose4, Link)> = BTreeMap::new();
     let mut accepted_prev: Option<BTreeSet<(usize, usize)>> = None;
@@ -712,7 +676,15 @@ fn run_slam_pass(
                     a_from_b: *init,
                     gate: Some((gate_mean, dr_relative_cov(&pa, &pb))),
                 };
-                let r = registration::register(sa, sb, &prior, &params.registration);
+                let mut r = registration::register(sa, sb, &prior, &params.registration);
+                // Submap internal distortion from an unmodelled yaw misalignment of the DVL
+                // relative to the heading sensor, 1-σ taken as the heading sensor's σ.
+                if r.accepted() && !with_yaw && params.alignment_uncertainty {
+                    let t = [r.a_from_b.x_m, r.a_from_b.y_m];
+                    if let Some(j) = misalignment::link_jacobian(&maps[c.a], &maps[c.b], t) {
+                        misalignment::inflate(&mut r, j, alignment_sigma_rad);
+                    }
+                }
                 Some((
                     (c.a, c.b),
                     (
@@ -825,7 +797,7 @@ fn run_slam_pass(
     let dr_covariance_at_origin = maps.iter().map(|m| dr.covariance[m.first_ping]).collect();
     Ok(SlamResult {
         dr_covariance_at_origin,
-        dvl_misalignment_deg: 0.0,
+        dvl_misalignment_deg: f64::NAN,
         dvl_misalignment_sigma_deg: f64::NAN,
         origins_after: s.states.clone(),
         submaps: maps,

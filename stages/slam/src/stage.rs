@@ -169,6 +169,11 @@ pub const PARAM_DOCS: &[ParamDoc] = &[
         unit: "sigma",
         help: "Huber threshold of USBL and LBL factors.",
     },
+    ParamDoc {
+        key: "alignment_uncertainty",
+        unit: "",
+        help: "Add to every 3-DoF link the offset uncertainty of a DVL yaw misalignment of 1-sigma = session.toml noise.heading_deg.",
+    },
 ];
 
 impl Stage for SlamStage {
@@ -176,7 +181,7 @@ impl Stage for SlamStage {
         "slam"
     }
     fn version(&self) -> u32 {
-        1
+        2
     }
     fn about(&self) -> &'static str {
         "Submap SLAM: terrain-registered submaps + DR, USBL and LBL factors, solved per session."
@@ -276,6 +281,12 @@ impl Stage for SlamStage {
         ctx.summary("submaps", serde_json::json!(r.submaps.len()));
         ctx.summary("links_accepted", serde_json::json!(accepted));
         ctx.summary("links_rejected", serde_json::json!(rejected));
+        if r.dvl_misalignment_deg.is_finite() {
+            ctx.summary(
+                "dvl_misalignment_suggested_deg",
+                serde_json::json!([r.dvl_misalignment_deg, r.dvl_misalignment_sigma_deg]),
+            );
+        }
         Ok(())
     }
 }

@@ -47,7 +47,7 @@ impl Default for SubmapParams {
     fn default() -> Self {
         SubmapParams {
             max_duration_s: 60.0,
-            max_distance_m: 10.0,
+            max_distance_m: 3.0,
             max_heading_change_deg: 15.0,
             max_sigma_growth_m: 0.2,
             max_gap_s: 2.0,
@@ -304,6 +304,7 @@ mod tests {
     fn rules_split_at_distance_turns_and_gaps() {
         let p = SubmapParams {
             max_duration_s: 1000.0,
+            max_distance_m: 10.0,
             ..SubmapParams::default()
         };
         // 200 pings at 0.2 m/s every 0.5 s = 19.9 m: two distance splits at 10 m.

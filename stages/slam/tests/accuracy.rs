@@ -120,9 +120,8 @@ fn demo_pre_large_accuracy() {
     {
         params.submaps.max_distance_m = v;
     }
-    // SLAM_ACCURACY_NO_MISALIGNMENT=1 switches the DVL-misalignment calibration off.
-    if std::env::var("SLAM_ACCURACY_NO_MISALIGNMENT").is_ok() {
-        params.misalignment_passes = 0;
+    if std::env::var("SLAM_ACCURACY_NO_ALIGNMENT_SIGMA").is_ok() {
+        params.alignment_uncertainty = false;
     }
     let r = run_slam(&bundle, &frame, &NavParams::default(), &params).unwrap();
     let t_slam = t1.elapsed().as_secs_f64();
@@ -150,6 +149,11 @@ fn demo_pre_large_accuracy() {
         }
     };
     let q3 = [9.0, 11.83, 14.16, 16.25];
+    // Links measure offsets in the DR frame, which a constant heading bias plus DVL
+    // misalignment rotates rigidly against truth (unobservable by terrain): also judge them
+    // against truth rotated into that frame (est ≈ R(−φ_DR)·truth).
+    let phi_dr = dr.rigid_rotation_deg.to_radians();
+    let mut beyond_rot = 0usize;
     let (mut acc, mut beyond) = (0usize, 0usize);
     let mut worst: f64 = 0.0;
     for l in r.links.iter().filter(|l| l.registration.accepted()) {
@@ -196,6 +200,20 @@ fn demo_pre_large_accuracy() {
         if d2 > q3[rank - 1] {
             beyond += 1;
         }
+        {
+            let (s, c) = (-phi_dr).sin_cos();
+            let (tx, ty) = (truth_m.x_m, truth_m.y_m);
+            let rot = Pose4 {
+                x_m: c * tx - s * ty,
+                y_m: s * tx + c * ty,
+                ..truth_m
+            };
+            let e: Vector4<f64> = l.registration.a_from_b.difference(&rot);
+            let d2r = (e.transpose() * om * e)[(0, 0)];
+            if d2r > q3[rank - 1] {
+                beyond_rot += 1;
+            }
+        }
         worst = worst.max(d2);
     }
     let mut beacons_better = 0;
@@ -220,7 +238,7 @@ fn demo_pre_large_accuracy() {
     }
     println!("sim biases: {:?}", truth.biases);
     println!(
-        "estimated DVL misalignment {:.4} deg (last update sigma {:.4} deg)",
+        "DVL misalignment suggested by the links {:.4} deg (sigma {:.4} deg), not applied",
         r.dvl_misalignment_deg, r.dvl_misalignment_sigma_deg
     );
     let w: Vec<String> = r
@@ -283,6 +301,9 @@ fn demo_pre_large_accuracy() {
     println!(
         "depth RMS: SLAM {:.4} m, DR {:.4} m; heading RMS: SLAM {:.4} deg, DR {:.4} deg",
         slam.depth_rms, dr.depth_rms, slam.heading_rms_deg, dr.heading_rms_deg
+    );
+    println!(
+        "accepted links beyond 3 sigma against truth rotated into the DR frame: {beyond_rot} of {acc}"
     );
     println!(
         "accepted links beyond 3 sigma: {beyond} of {acc} (worst d2 {worst:.1}); beacons improved {beacons_better} of {}",
