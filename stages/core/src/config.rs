@@ -191,7 +191,7 @@ pub fn closest<'a>(key: &str, candidates: impl Iterator<Item = &'a str>) -> Opti
 }
 
 /// Add "did you mean" to serde's unknown-field messages.
-fn improve_message(msg: &str) -> String {
+pub fn improve_message(msg: &str) -> String {
     let msg = msg.trim_end();
     let Some(rest) = msg.strip_prefix("unknown field `") else {
         return msg.to_string();

@@ -3,7 +3,7 @@
 
 use crate::error::SurveyError;
 use crate::types::{SensorMount, SessionMeta};
-use seachange_core::config::{ConfigDoc, ConfigError, closest};
+use seachange_core::config::{ConfigDoc, ConfigError, improve_message};
 use std::path::Path;
 
 /// Read `dir/session.toml`.
@@ -24,32 +24,11 @@ pub fn read_session(dir: &Path) -> Result<SessionMeta, SurveyError> {
     parse_session(&text, &path)
 }
 
-fn improve(msg: &str) -> String {
-    let msg = msg.trim_end();
-    let Some(rest) = msg.strip_prefix("unknown field `") else {
-        return msg.to_string();
-    };
-    let Some(end) = rest.find('`') else {
-        return msg.to_string();
-    };
-    let key = &rest[..end];
-    let expected: Vec<&str> = rest[end + 1..]
-        .split('`')
-        .enumerate()
-        .filter(|(i, _)| i % 2 == 1)
-        .map(|(_, s)| s)
-        .collect();
-    match closest(key, expected.iter().copied()) {
-        Some(c) => format!("{msg}; did you mean `{c}`?"),
-        None => msg.to_string(),
-    }
-}
-
 /// Parse session.toml text; `path` is used in messages.
 pub fn parse_session(text: &str, path: &Path) -> Result<SessionMeta, SurveyError> {
     let doc = ConfigDoc::from_text(path, text);
     let meta: SessionMeta = toml::from_str(text).map_err(|e| {
-        let message = improve(e.message());
+        let message = improve_message(e.message());
         match e.span() {
             Some(s) => doc.error_at(s.start, message),
             None => ConfigError::File {
