@@ -153,3 +153,69 @@ fn kill_9_mid_run_then_rerun_gives_identical_outputs() {
     );
     assert_eq!(x.len(), y.len());
 }
+
+#[test]
+fn validate_reports_a_clean_bundle_as_clean_and_a_broken_one_precisely() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/scenarios/tiny.toml");
+    let sim = seachange()
+        .arg("simulate")
+        .arg(&scenario)
+        .arg("--out")
+        .arg(dir.path().join("bundles"))
+        .output()
+        .unwrap();
+    assert!(
+        sim.status.success(),
+        "{}",
+        String::from_utf8_lossy(&sim.stderr)
+    );
+    let cfg = dir.path().join("site.toml");
+    std::fs::write(
+        &cfg,
+        "[site]\nname = \"v\"\norigin_lat_deg = 27.52\norigin_lon_deg = -93.47\ncrs = \"EPSG:32615\"\n\n\
+         [[sessions]]\nname = \"pre\"\npath = \"bundles/pre\"\nepoch = \"pre\"\n\n[output]\ndir = \"out\"\n",
+    )
+    .unwrap();
+    let ok = seachange().arg("validate").arg(&cfg).output().unwrap();
+    let stdout = String::from_utf8_lossy(&ok.stdout);
+    assert!(
+        ok.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&ok.stderr)
+    );
+    assert!(
+        stdout.contains("ingest[pre]") && stdout.trim_end().ends_with("valid"),
+        "{stdout}"
+    );
+    // Break the attitude file: a heading of 400° on its third line.
+    let att = dir.path().join("bundles/pre/nav/attitude.csv");
+    let text = std::fs::read_to_string(&att).unwrap();
+    let mut lines: Vec<String> = text.lines().map(str::to_string).collect();
+    let header: Vec<&str> = lines[0].split(',').collect();
+    let h = header
+        .iter()
+        .position(|c| c.trim() == "heading_deg")
+        .unwrap();
+    let data_line = lines
+        .iter()
+        .position(|l| !l.starts_with('#') && !l.contains("heading_deg"))
+        .unwrap()
+        + 1;
+    let mut fields: Vec<String> = lines[data_line].split(',').map(str::to_string).collect();
+    fields[h] = "400".into();
+    lines[data_line] = fields.join(",");
+    std::fs::write(&att, lines.join("\n") + "\n").unwrap();
+    let bad = seachange().arg("validate").arg(&cfg).output().unwrap();
+    assert_eq!(bad.status.code(), Some(1));
+    let out = String::from_utf8_lossy(&bad.stdout);
+    assert!(
+        out.contains("attitude.csv") && out.contains("heading_deg"),
+        "{out}"
+    );
+    assert!(
+        out.contains(&format!(":{}", data_line + 1)),
+        "line number missing: {out}"
+    );
+}
