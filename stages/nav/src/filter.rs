@@ -885,55 +885,53 @@ pub fn run_filter(
         }
     }
     let mut warnings = prep.warnings;
-    if stats.dvl_no_bottom_lock > 0 {
-        warnings.push(Warning::new(
+    let counted = [
+        (
+            stats.dvl_no_bottom_lock,
             "dvl_no_bottom_lock",
+            "nav/dvl.csv",
             format!(
                 "{} DVL samples without bottom lock were skipped (longest DVL gap {:.1} s); the \
                  covariance grows through the gaps",
                 stats.dvl_no_bottom_lock, stats.longest_dvl_gap_s
             ),
-        )
-        .in_file("nav/dvl.csv")
-        .with_lines(stats.dvl_no_bottom_lock, Vec::new()));
-    }
-    if stats.usbl_rejected > 0 {
-        warnings.push(
-            Warning::new(
-                "usbl_outliers",
-                format!(
-                    "{} USBL fixes rejected by the chi-square gate",
-                    stats.usbl_rejected
-                ),
-            )
-            .in_file("nav/usbl.csv")
-            .with_lines(stats.usbl_rejected, Vec::new()),
-        );
-    }
-    if stats.lbl_rejected > 0 {
-        warnings.push(
-            Warning::new(
-                "lbl_outliers",
-                format!(
-                    "{} LBL ranges rejected by the chi-square gate",
-                    stats.lbl_rejected
-                ),
-            )
-            .in_file("nav/lbl.csv")
-            .with_lines(stats.lbl_rejected, Vec::new()),
-        );
-    }
-    if stats.lbl_unknown_beacon > 0 {
-        warnings.push(
-            Warning::new(
-                "lbl_unknown_beacon",
-                format!(
-                    "{} LBL ranges to beacons not listed in session.toml [[lbl.beacons]] were skipped",
-                    stats.lbl_unknown_beacon
-                ),
-            )
-            .in_file("nav/lbl.csv"),
-        );
+        ),
+        (
+            stats.usbl_rejected,
+            "usbl_outliers",
+            "nav/usbl.csv",
+            format!(
+                "{} USBL fixes rejected by the chi-square gate",
+                stats.usbl_rejected
+            ),
+        ),
+        (
+            stats.lbl_rejected,
+            "lbl_outliers",
+            "nav/lbl.csv",
+            format!(
+                "{} LBL ranges rejected by the chi-square gate",
+                stats.lbl_rejected
+            ),
+        ),
+        (
+            stats.lbl_unknown_beacon,
+            "lbl_unknown_beacon",
+            "nav/lbl.csv",
+            format!(
+                "{} LBL ranges to beacons not listed in session.toml [[lbl.beacons]] were skipped",
+                stats.lbl_unknown_beacon
+            ),
+        ),
+    ];
+    for (count, code, file, message) in counted {
+        if count > 0 {
+            warnings.push(
+                Warning::new(code, message)
+                    .in_file(file)
+                    .with_lines(count, Vec::new()),
+            );
+        }
     }
     Ok(NavSolution {
         mode,
