@@ -2,7 +2,10 @@
 //! thread and all threads, the consistency metric, and GMT (`xyz2grd -A`, `blockmedian`) on the
 //! same soundings in the same run.
 //!
-//! `cargo run --release -p seachange-grid --example bench_grid -- [MILLIONS] [CELL_M]`
+//! `cargo run --release -p seachange-grid --example bench_grid -- [MILLIONS] [CELL_M] [ew]`
+//!
+//! The survey's first pass runs north–south lines; `ew` swaps north and east (east–west lines:
+//! a ping's beams then spread over rows instead of columns of the row-major grid).
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -112,12 +115,21 @@ fn main() -> Res<()> {
     let args: Vec<String> = std::env::args().collect();
     let millions: f64 = args.get(1).map(|s| s.parse()).transpose()?.unwrap_or(10.0);
     let cell_m: f64 = args.get(2).map(|s| s.parse()).transpose()?.unwrap_or(0.05);
+    let east_west = args.get(3).is_some_and(|s| s == "ew");
     let n = (millions * 1e6) as usize;
     let threads = rayon::current_num_threads();
-    let (pts, t_gen) = time(|| survey(n));
+    let (mut pts, t_gen) = time(|| survey(n));
+    if east_west {
+        std::mem::swap(&mut pts.north_m, &mut pts.east_m);
+    }
     println!(
-        "soundings {} (generated in {t_gen:.2} s), cell {cell_m} m, {threads} rayon threads",
-        pts.len()
+        "soundings {} (generated in {t_gen:.2} s), {} lines first, cell {cell_m} m, {threads} rayon threads",
+        pts.len(),
+        if east_west {
+            "east-west"
+        } else {
+            "north-south"
+        }
     );
     let local = LocalFrame::new(27.52, -93.47);
     let ext = pts.extent().ok_or("no soundings")?;

@@ -1,18 +1,21 @@
 //! Per-cell statistics of soundings on a projected grid.
 //!
-//! See the crate docs for the formulas. Two passes at most:
+//! See the crate docs for the formulas. One visit per tile of 2¹⁴ consecutive cells:
 //!
-//! 1. *Fast path* (always): one scan accumulating, per cell, the count, Σ(z − z_ref),
-//!    Σ(z − z_ref)², min, max and Σσ² in f64/f32 (z_ref = the first finite depth, so the sums of
-//!    squares do not cancel catastrophically at 1 000 m depth). The cell index comes from integer
-//!    truncation of `(x − x0)·(1/cell)` after a range check that also rejects NaN.
-//! 2. *Median* (optional): a counting sort of the depths by cell (offsets from the pass-1
-//!    counts), then `select_nth_unstable` per cell.
+//! 1. *Bucketing*: in parallel over input chunks, the cell key of every sounding (integer
+//!    truncation of `(x − x0)·(1/cell)` after a range check that also rejects NaN) and a stable
+//!    bucket sort of the soundings by tile.
+//! 2. *Per tile*, in parallel: count, min, max, Σσ² and the sums Σ(z − K), Σ(z − K)² with K the
+//!    cell's own running minimum (re-shifted exactly when the minimum drops; see `Cells`), so
+//!    the variance does not cancel whatever the absolute depth, accumulated straight into the
+//!    tile's slice of the six output arrays while it sits in cache, then finished in place.
+//!    *Median* (optional), in the same visit: a counting sort of the tile's depths by cell,
+//!    then `select_nth_unstable` per cell.
 //!
-//! Both passes run over row bands in parallel ([`crate::bands`]).
+//! Every sum runs in input order whatever the thread count, so the outputs are bit-identical
+//! for any number of threads.
 
 use crate::GridError;
-use crate::bands::{parts_for, row_bands, split_bands};
 use crate::projection::ProjectedFrame;
 use crate::soundings::Soundings;
 use rayon::prelude::*;
@@ -90,25 +93,6 @@ impl BathyGrid {
     }
 }
 
-#[derive(Debug, Clone, Copy)]
-struct Acc {
-    sum: f64,
-    sumsq: f64,
-    sig2: f32,
-    count: u32,
-    min: f32,
-    max: f32,
-}
-
-const EMPTY: Acc = Acc {
-    sum: 0.0,
-    sumsq: 0.0,
-    sig2: 0.0,
-    count: 0,
-    min: f32::INFINITY,
-    max: f32::NEG_INFINITY,
-};
-
 /// Maps NED soundings to cells of a projected grid.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Binner {
@@ -166,6 +150,9 @@ impl Binner {
     }
 }
 
+/// Soundings per parallel work item of the extent scan.
+const EXTENT_CHUNK: usize = 1 << 16;
+
 /// Grid spec covering the projected soundings, aligned to multiples of `cell_m`.
 pub fn grid_spec_for(
     pts: &Soundings,
@@ -184,24 +171,35 @@ pub fn grid_spec_for(
         f64::NEG_INFINITY,
         f64::NEG_INFINITY,
     ];
-    let ext = (0..pts.len())
-        .into_par_iter()
-        .with_min_len(65_536)
-        .fold(
-            || init,
-            |mut m, i| {
-                let (n, e, d) = (pts.north_m[i], pts.east_m[i], pts.down_m[i]);
-                if n.is_finite() && e.is_finite() && d.is_finite() {
-                    let x = a[0] + a[1] * n + a[2] * e;
-                    let y = a[3] + a[4] * n + a[5] * e;
-                    m[0] = m[0].min(y);
-                    m[1] = m[1].min(x);
-                    m[2] = m[2].max(y);
-                    m[3] = m[3].max(x);
-                }
-                m
-            },
-        )
+    // Chunks with a branch-free inner loop (vectorisable min/max); rejected soundings map to ±∞.
+    let ext = pts
+        .north_m
+        .par_chunks(EXTENT_CHUNK)
+        .zip(pts.east_m.par_chunks(EXTENT_CHUNK))
+        .zip(pts.down_m.par_chunks(EXTENT_CHUNK))
+        .map(|((north, east), down)| {
+            let mut m = init;
+            for ((&n, &e), &d) in north.iter().zip(east).zip(down) {
+                let ok = n.is_finite() & e.is_finite() & depth_ok(d);
+                let x = a[0] + a[1] * n + a[2] * e;
+                let y = a[3] + a[4] * n + a[5] * e;
+                let (lo_y, lo_x) = if ok {
+                    (y, x)
+                } else {
+                    (f64::INFINITY, f64::INFINITY)
+                };
+                let (hi_y, hi_x) = if ok {
+                    (y, x)
+                } else {
+                    (f64::NEG_INFINITY, f64::NEG_INFINITY)
+                };
+                m[0] = if lo_y < m[0] { lo_y } else { m[0] };
+                m[1] = if lo_x < m[1] { lo_x } else { m[1] };
+                m[2] = if hi_y > m[2] { hi_y } else { m[2] };
+                m[3] = if hi_x > m[3] { hi_x } else { m[3] };
+            }
+            m
+        })
         .reduce(
             || init,
             |p, q| {
@@ -251,78 +249,38 @@ pub fn grid_soundings_on(
         .down_m
         .iter()
         .copied()
-        .find(|d| d.is_finite())
+        .find(|d| depth_ok(*d))
         .unwrap_or(0.0);
     let binner = Binner::new(frame, &spec);
-    let bands = row_bands(spec.rows, parts_for(pts.len()));
-    let mut acc = vec![EMPTY; spec.len()];
-    {
-        let slices = split_bands(&mut acc, spec.cols, &bands);
-        slices
-            .into_par_iter()
-            .zip(bands.par_iter())
-            .for_each(|(band, &(r0, r1))| accumulate(pts, &binner, z_ref, band, r0, r1));
-    }
     let n_cells = spec.len();
+    // The output arrays are the accumulators (see `Cells`): zero-filled allocations, no
+    // separate accumulator grid, finished in place tile by tile.
     let mut out = BathyGrid {
         spec,
         count: vec![0; n_cells],
-        mean_depth_m: vec![f32::NAN; n_cells],
+        mean_depth_m: vec![0.0; n_cells],
         median_depth_m: None,
-        std_m: vec![f32::NAN; n_cells],
-        min_depth_m: vec![f32::NAN; n_cells],
-        max_depth_m: vec![f32::NAN; n_cells],
-        uncertainty_m: vec![f32::NAN; n_cells],
+        std_m: vec![0.0; n_cells],
+        min_depth_m: vec![0.0; n_cells],
+        max_depth_m: vec![0.0; n_cells],
+        uncertainty_m: vec![0.0; n_cells],
         soundings_used: 0,
     };
-    out.count
-        .par_iter_mut()
-        .zip(out.mean_depth_m.par_iter_mut())
-        .zip(out.std_m.par_iter_mut())
-        .zip(out.min_depth_m.par_iter_mut())
-        .zip(out.max_depth_m.par_iter_mut())
-        .zip(out.uncertainty_m.par_iter_mut())
-        .zip(acc.par_iter())
-        .for_each(|((((((c, mean), sd), mn), mx), u), a)| {
-            *c = a.count;
-            if a.count == 0 {
-                return;
-            }
-            let n = f64::from(a.count);
-            let m = a.sum / n;
-            *mean = (z_ref + m) as f32;
-            *mn = (z_ref + f64::from(a.min)) as f32;
-            *mx = (z_ref + f64::from(a.max)) as f32;
-            let s = if a.count >= 2 {
-                let var = ((a.sumsq - a.sum * m) / (n - 1.0)).max(0.0);
-                let s = var.sqrt();
-                *sd = s as f32;
-                s
-            } else {
-                0.0
-            };
-            let tpu = (f64::from(a.sig2) / n).sqrt();
-            *u = tpu.max(s) as f32;
-        });
-    out.soundings_used = acc.iter().map(|a| u64::from(a.count)).sum();
-    if params.median {
-        out.median_depth_m = Some(medians(pts, &binner, &bands, &out.count, z_ref)?);
-    }
+    out.soundings_used = accumulate_tiled(pts, &binner, &mut out, params.median.then_some(z_ref));
     Ok(out)
 }
 
 /// Soundings are processed in blocks: a branch-free loop computes the cell keys of a block
-/// (vectorisable), then a second loop scatters into the accumulators.
+/// (vectorisable), then a second loop puts them into their tile's bucket.
 const BLOCK: usize = 2048;
 
-/// Cell keys (relative to row `r0`) of soundings `lo..hi`, `u32::MAX` for those outside the band
-/// or not finite.
+/// Cell keys (relative to row `r0`) of soundings `lo..hi`, `u32::MAX` for those outside rows
+/// `[r0, r1)` or with a depth rejected by `depth_ok`.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn keys_of(
     pts: &Soundings,
     b: &Binner,
-    z_ref: f64,
     lo: usize,
     hi: usize,
     r0: usize,
@@ -340,9 +298,7 @@ fn keys_of(
     for (((o, &n), &e), &d) in out.iter_mut().zip(north).zip(east).zip(down) {
         let fr = b.frow(n, e);
         let fc = b.fcol(n, e);
-        let z = d - z_ref;
-        let ok =
-            (fr >= r0f) & (fr < r1f) & (fc >= 0.0) & (fc < b.cols_f) & (z.abs() < f64::INFINITY);
+        let ok = (fr >= r0f) & (fr < r1f) & (fc >= 0.0) & (fc < b.cols_f) & depth_ok(d);
         // Saturating casts: NaN → 0, harmless because `ok` is false then.
         let k = (fr as u32)
             .wrapping_sub(r0u)
@@ -352,116 +308,266 @@ fn keys_of(
     }
 }
 
-fn accumulate(pts: &Soundings, b: &Binner, z_ref: f64, band: &mut [Acc], r0: usize, r1: usize) {
-    let n = pts.len();
-    let mut keys = [u32::MAX; BLOCK];
-    let mut lo = 0;
-    while lo < n {
-        let hi = (lo + BLOCK).min(n);
-        let kk = &mut keys[..hi - lo];
-        keys_of(pts, b, z_ref, lo, hi, r0, r1, kk);
-        let (down, sig) = (&pts.down_m[lo..hi], &pts.sigma_m[lo..hi]);
-        for ((&k, &d), &s) in kk.iter().zip(down).zip(sig) {
-            if k == u32::MAX {
-                continue;
-            }
-            if let Some(a) = band.get_mut(k as usize) {
-                let z = d - z_ref;
-                let zf = z as f32;
-                a.sum += z;
-                a.sumsq += z * z;
-                a.sig2 += s * s;
-                a.count += 1;
-                a.min = a.min.min(zf);
-                a.max = a.max.max(zf);
-            }
+/// The six output arrays of a tile, used as its accumulators:
+///
+/// | array | during the scan | after [`finish`] |
+/// |---|---|---|
+/// | `count` | n | n |
+/// | `min_depth_m` | K = min z (the shift) | min z |
+/// | `max_depth_m` | max z | max z |
+/// | `mean_depth_m` | S = Σ(zᵢ − K) | K + S/n |
+/// | `std_m` | Q = Σ(zᵢ − K)² | √((Q − S²/n)/(n − 1)) |
+/// | `uncertainty_m` | Σσᵢ² | max(√(Σσᵢ²/n), s) |
+///
+/// Shifting by the cell's own running minimum K keeps |zᵢ − K| at the size of the spread within
+/// the cell, so single-precision sums lose nothing that matters (and Q − S²/n does not cancel),
+/// whatever the absolute depth. When a new sounding lowers K by δ = K_old − K_new the sums are
+/// re-shifted exactly: S += n·δ, Q += 2δ·S + n·δ² (branch-free; δ = 0 otherwise).
+struct Cells<'a> {
+    count: &'a mut [u32],
+    sum: &'a mut [f32],
+    sumsq: &'a mut [f32],
+    sig2: &'a mut [f32],
+    min: &'a mut [f32],
+    max: &'a mut [f32],
+}
+
+impl Cells<'_> {
+    /// Add one sounding (depth `d`, 1-σ `s`) to cell `k`; false (ignored) if `k` is out of the
+    /// tile.
+    #[inline(always)]
+    fn add(&mut self, k: usize, d: f64, s: f32) -> bool {
+        let (Some(c), Some(sum), Some(sq), Some(sig2), Some(mn), Some(mx)) = (
+            self.count.get_mut(k),
+            self.sum.get_mut(k),
+            self.sumsq.get_mut(k),
+            self.sig2.get_mut(k),
+            self.min.get_mut(k),
+            self.max.get_mut(k),
+        ) else {
+            return false;
+        };
+        let zf = d as f32;
+        let first = *c == 0;
+        let n = *c as f32;
+        let k_old = *mn;
+        let k_new = if first { zf } else { k_old.min(zf) };
+        // First sounding: S = Q = n = 0, so the re-shift terms vanish whatever δ is.
+        let delta = k_old - k_new;
+        let w = (d - f64::from(k_new)) as f32;
+        let s_old = *sum;
+        *sum = s_old + n * delta + w;
+        *sq += delta * (2.0 * s_old + n * delta) + w * w;
+        *sig2 += s * s;
+        *mn = k_new;
+        *mx = if first { zf } else { mx.max(zf) };
+        *c += 1;
+        true
+    }
+
+    /// Turn the sums into the statistics in place (NaN for empty cells), in f64 from the f32
+    /// sums. Branch-free: half the cells may be empty, unpredictably.
+    fn finish(&mut self) {
+        let it = self
+            .count
+            .iter()
+            .zip(self.sum.iter_mut())
+            .zip(self.sumsq.iter_mut())
+            .zip(self.sig2.iter_mut())
+            .zip(self.min.iter_mut())
+            .zip(self.max.iter_mut());
+        for (((((&c, mean), sd), unc), mn), mx) in it {
+            let n = f64::from(c.max(1));
+            let (s, q) = (f64::from(*mean), f64::from(*sd));
+            let var = ((q - s * s / n) / (n - 1.0).max(1.0)).max(0.0);
+            let std = if c >= 2 { var.sqrt() } else { 0.0 };
+            let m = (f64::from(*mn) + s / n) as f32;
+            let u = (f64::from(*unc) / n).sqrt().max(std) as f32;
+            let empty = c == 0;
+            *mean = if empty { f32::NAN } else { m };
+            *sd = if c >= 2 { std as f32 } else { f32::NAN };
+            *unc = if empty { f32::NAN } else { u };
+            *mn = if empty { f32::NAN } else { *mn };
+            *mx = if empty { f32::NAN } else { *mx };
         }
-        lo = hi;
     }
 }
 
-/// Medians by counting sort: the pass-1 counts give each cell's slot range; a second scan
-/// scatters (z − z_ref) as f32 into the slots; each cell's slice is then partially sorted.
-fn medians(
+/// Depths accepted for gridding: finite and within the f32 range (outputs are f32).
+#[inline(always)]
+fn depth_ok(d: f64) -> bool {
+    d.abs() <= f64::from(f32::MAX)
+}
+
+/// log₂ of the cells per tile: 2¹⁴ cells × 24 bytes of outputs = 384 KiB, cache resident.
+const TILE_SHIFT: u32 = 14;
+/// Cells per tile (a tile is a run of consecutive row-major cells).
+const TILE_CELLS: usize = 1 << TILE_SHIFT;
+
+/// One accepted sounding as the per-tile pass reads it (16 bytes, streamed).
+#[derive(Debug, Clone, Copy, Default)]
+struct Rec {
+    /// Depth, m.
+    d: f64,
+    /// 1-σ, m.
+    s: f32,
+    /// Cell within the tile.
+    k: u32,
+}
+
+/// The accepted soundings of soundings `lo..hi`, bucketed by tile, in input order within a
+/// tile (a stable bucket sort: cell keys per block of [`BLOCK`], then a push into the tile's
+/// bucket; no histogram pass and no zero-filled buffer).
+fn bucket_chunk(pts: &Soundings, b: &Binner, rows: usize, lo: usize, hi: usize) -> Vec<Vec<Rec>> {
+    let tiles = (rows * b.cols()).div_ceil(TILE_CELLS);
+    let mut buckets: Vec<Vec<Rec>> = (0..tiles).map(|_| Vec::new()).collect();
+    let mut keys = [u32::MAX; BLOCK];
+    let mut l = lo;
+    while l < hi {
+        let h = (l + BLOCK).min(hi);
+        let kk = &mut keys[..h - l];
+        keys_of(pts, b, l, h, 0, rows, kk);
+        let down = pts.down_m.get(l..h).unwrap_or(&[]);
+        let sigma = pts.sigma_m.get(l..h).unwrap_or(&[]);
+        for ((&k, &d), &s) in kk.iter().zip(down).zip(sigma) {
+            if k == u32::MAX {
+                continue;
+            }
+            if let Some(v) = buckets.get_mut((k >> TILE_SHIFT) as usize) {
+                v.push(Rec {
+                    d,
+                    s,
+                    k: k & (TILE_CELLS as u32 - 1),
+                });
+            }
+        }
+        l = h;
+    }
+    buckets
+}
+
+/// Accumulate all soundings into the (zero-filled) output arrays of `g` and finish them; returns
+/// the number of soundings used.
+///
+/// Scattering soundings straight into a grid of millions of cells misses the cache on nearly
+/// every update (a ping's beams spread over a whole swath, and a cell is revisited only by the
+/// next survey line). So: (1) per input chunk, in parallel, the cell keys and a stable bucket
+/// sort of the soundings (as 16-byte records, read back as a stream) by tile; (2) per tile, in parallel, its soundings from every chunk in
+/// input order (so the summation order, hence every bit, is independent of the thread count)
+/// into the tile's cache-resident slice of the outputs, which is then finished in place.
+///
+/// With `median_ref = Some(z_ref)` the tile's medians are computed in the same visit: a counting
+/// sort of its depths (as f32 offsets from `z_ref`) by cell, then `select_nth_unstable` per cell.
+fn accumulate_tiled(
     pts: &Soundings,
     b: &Binner,
-    bands: &[(usize, usize)],
-    count: &[u32],
-    z_ref: f64,
-) -> Result<Vec<f32>, GridError> {
-    let cols = b.cols();
-    let total: usize = count.iter().map(|&c| c as usize).sum();
-    // Offsets per cell (exclusive prefix sum), in u64 to be safe for any input size.
-    let mut offsets = Vec::with_capacity(count.len() + 1);
-    let mut run = 0u64;
-    offsets.push(0u64);
-    for &c in count {
-        run += u64::from(c);
-        offsets.push(run);
-    }
-    let mut values = vec![0.0f32; total];
-    let mut med = vec![f32::NAN; count.len()];
-    // Split the value buffer at the band boundaries (cells of a band are contiguous).
-    let mut value_slices = Vec::with_capacity(bands.len());
-    {
-        let mut rest: &mut [f32] = &mut values;
-        for &(r0, r1) in bands {
-            let lo = offsets.get(r0 * cols).copied().unwrap_or(run);
-            let hi = offsets.get(r1 * cols).copied().unwrap_or(run);
-            let len = (hi - lo) as usize;
-            if len > rest.len() {
-                return Err(GridError::Input("median: inconsistent cell counts".into()));
-            }
-            let (h, t) = std::mem::take(&mut rest).split_at_mut(len);
-            value_slices.push(h);
-            rest = t;
-        }
-    }
-    let med_slices = split_bands(&mut med, cols, bands);
-    value_slices
+    g: &mut BathyGrid,
+    median_ref: Option<f64>,
+) -> u64 {
+    let n = pts.len();
+    let rows = g.spec.rows;
+    // A few chunks per thread.
+    let chunk_len = n
+        .div_ceil(4 * rayon::current_num_threads().max(1))
+        .max(BLOCK);
+    let chunks: Vec<Vec<Vec<Rec>>> = (0..n.div_ceil(chunk_len))
         .into_par_iter()
-        .zip(med_slices)
-        .zip(bands.par_iter())
-        .for_each(|((vals, meds), &(r0, r1))| {
-            let base_cell = r0 * cols;
-            let base = offsets.get(base_cell).copied().unwrap_or(0);
-            let cells = (r1 - r0) * cols;
-            let mut cursor: Vec<u64> = offsets
-                .get(base_cell..base_cell + cells)
-                .map(|s| s.iter().map(|o| o - base).collect())
-                .unwrap_or_default();
-            let mut keys = [u32::MAX; BLOCK];
-            let mut lo = 0;
-            while lo < pts.len() {
-                let hi = (lo + BLOCK).min(pts.len());
-                let kk = &mut keys[..hi - lo];
-                keys_of(pts, b, z_ref, lo, hi, r0, r1, kk);
-                for (&k, &d) in kk.iter().zip(&pts.down_m[lo..hi]) {
-                    if k == u32::MAX {
-                        continue;
-                    }
-                    if let Some(cur) = cursor.get_mut(k as usize) {
-                        if let Some(slot) = vals.get_mut(*cur as usize) {
-                            *slot = (d - z_ref) as f32;
-                        }
-                        *cur += 1;
-                    }
-                }
-                lo = hi;
+        .map(|c| bucket_chunk(pts, b, rows, c * chunk_len, ((c + 1) * chunk_len).min(n)))
+        .collect();
+    let tiles = g.count.len().div_ceil(TILE_CELLS);
+    let mut med = if median_ref.is_some() {
+        vec![0.0f32; g.count.len()]
+    } else {
+        Vec::new()
+    };
+    let med_tiles: Vec<Option<&mut [f32]>> = if median_ref.is_some() {
+        med.chunks_mut(TILE_CELLS).map(Some).collect()
+    } else {
+        (0..tiles).map(|_| None).collect()
+    };
+    let used = g
+        .count
+        .par_chunks_mut(TILE_CELLS)
+        .zip(g.mean_depth_m.par_chunks_mut(TILE_CELLS))
+        .zip(g.std_m.par_chunks_mut(TILE_CELLS))
+        .zip(g.uncertainty_m.par_chunks_mut(TILE_CELLS))
+        .zip(g.min_depth_m.par_chunks_mut(TILE_CELLS))
+        .zip(g.max_depth_m.par_chunks_mut(TILE_CELLS))
+        .zip(med_tiles.into_par_iter())
+        .enumerate()
+        .map(|(t, ((((((count, sum), sumsq), sig2), min), max), med))| {
+            let mut cells = Cells {
+                count,
+                sum,
+                sumsq,
+                sig2,
+                min,
+                max,
+            };
+            // Stream the tile into the cache (sequential, prefetched) before the scattered updates.
+            cells.count.fill(0);
+            for a in [
+                &mut *cells.sum,
+                &mut *cells.sumsq,
+                &mut *cells.sig2,
+                &mut *cells.min,
+                &mut *cells.max,
+            ] {
+                a.fill(0.0);
             }
-            for (k, m) in meds.iter_mut().enumerate() {
-                let (Some(&lo), Some(&hi)) =
-                    (offsets.get(base_cell + k), offsets.get(base_cell + k + 1))
-                else {
+            let mut used = 0u64;
+            for ch in &chunks {
+                let Some(recs) = ch.get(t) else {
                     continue;
                 };
-                let (lo, hi) = ((lo - base) as usize, (hi - base) as usize);
-                if let Some(v) = vals.get_mut(lo..hi).and_then(median_in_place) {
-                    *m = (z_ref + f64::from(v)) as f32;
+                for r in recs {
+                    used += u64::from(cells.add(r.k as usize, r.d, r.s));
                 }
             }
-        });
-    Ok(med)
+            if let (Some(med), Some(z_ref)) = (med, median_ref) {
+                tile_medians(&chunks, t, cells.count, z_ref, med);
+            }
+            cells.finish();
+            used
+        })
+        .sum();
+    if median_ref.is_some() {
+        g.median_depth_m = Some(med);
+    }
+    used
+}
+
+/// Medians of tile `t` (NaN for empty cells) from its soundings and its cell counts.
+fn tile_medians(chunks: &[Vec<Vec<Rec>>], t: usize, count: &[u32], z_ref: f64, med: &mut [f32]) {
+    // Exclusive prefix sum of the counts: cell k's depths go to vals[off[k]..off[k + 1]].
+    let mut off = Vec::with_capacity(count.len() + 1);
+    let mut run = 0usize;
+    off.push(0);
+    for &c in count {
+        run += c as usize;
+        off.push(run);
+    }
+    let mut vals = vec![0.0f32; run];
+    let mut cursor = off.clone();
+    for ch in chunks {
+        for r in ch.get(t).map_or(&[][..], |v| v.as_slice()) {
+            if let Some(c) = cursor.get_mut(r.k as usize) {
+                if let Some(slot) = vals.get_mut(*c) {
+                    *slot = (r.d - z_ref) as f32;
+                }
+                *c += 1;
+            }
+        }
+    }
+    for (k, m) in med.iter_mut().enumerate() {
+        let (Some(&lo), Some(&hi)) = (off.get(k), off.get(k + 1)) else {
+            continue;
+        };
+        *m = vals
+            .get_mut(lo..hi)
+            .and_then(median_in_place)
+            .map_or(f32::NAN, |v| (z_ref + f64::from(v)) as f32);
+    }
 }
 
 /// Median of a slice (mean of the two middle values for even lengths), reordering it.
@@ -516,16 +622,26 @@ mod tests {
     /// Brute force: bucket each sounding by floor division, compute stats with sorted vectors.
     #[test]
     fn matches_brute_force_oracle() {
+        // 0.25 m: one tile, ~500 soundings a cell; 0.025 m: four tiles, ~5 a cell.
+        for cell_m in [0.25, 0.025] {
+            matches_brute_force_oracle_at(cell_m);
+        }
+    }
+
+    fn matches_brute_force_oracle_at(cell_m: f64) {
         let pts = random_soundings(300_000, 7);
         let frame = rotated_frame();
         let params = GridParams {
-            cell_m: 0.25,
+            cell_m,
             ..GridParams::default()
         };
         let g = grid_soundings(&pts, &frame, &params).unwrap();
         let spec = g.spec;
-        assert!((spec.east0_m / 0.25 - (spec.east0_m / 0.25).round()).abs() < 1e-6);
-        assert!((spec.north0_m / 0.25 - (spec.north0_m / 0.25).round()).abs() < 1e-6);
+        assert!((spec.east0_m / cell_m - (spec.east0_m / cell_m).round()).abs() < 1e-6);
+        assert!((spec.north0_m / cell_m - (spec.north0_m / cell_m).round()).abs() < 1e-6);
+        if cell_m < 0.1 {
+            assert!(spec.len() > 3 * TILE_CELLS, "{}", spec.len());
+        }
         let mut cells: Vec<Vec<(f64, f64)>> = vec![Vec::new(); spec.len()];
         for i in 0..pts.len() {
             let (x, y) = frame.to_projected(pts.north_m[i], pts.east_m[i]);
@@ -581,27 +697,91 @@ mod tests {
         assert!(checked > 100);
     }
 
+    fn same_bits(a: &[f32], b: &[f32]) -> bool {
+        a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
+    }
+
     #[test]
-    fn serial_and_parallel_agree_and_half_cell_alignment() {
-        // Parallel bands kick in above 200k soundings; compare a big run with a single-band one.
+    fn serial_and_parallel_agree_bit_for_bit() {
+        // Parallel bands kick in above 200k soundings: 1, 2 and 3 bands must give the same bits.
         let pts = random_soundings(400_000, 11);
         let frame = rotated_frame();
         let params = GridParams {
             cell_m: 0.025,
             ..GridParams::default()
         };
-        let g = grid_soundings(&pts, &frame, &params).unwrap();
-        let binner = Binner::new(&frame, &g.spec);
-        let mut acc = vec![EMPTY; g.spec.len()];
-        accumulate(&pts, &binner, pts.down_m[0], &mut acc, 0, g.spec.rows);
-        for (k, a) in acc.iter().enumerate() {
-            assert_eq!(a.count, g.count[k]);
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| grid_soundings(&pts, &frame, &params).unwrap())
+        };
+        let g1 = run(1);
+        assert!(g1.occupied_cells() > 50_000);
+        for t in [2, 3] {
+            let g = run(t);
+            assert_eq!(g.count, g1.count);
+            assert_eq!(g.soundings_used, g1.soundings_used);
+            assert!(same_bits(&g.mean_depth_m, &g1.mean_depth_m));
+            assert!(same_bits(&g.std_m, &g1.std_m));
+            assert!(same_bits(&g.min_depth_m, &g1.min_depth_m));
+            assert!(same_bits(&g.max_depth_m, &g1.max_depth_m));
+            assert!(same_bits(&g.uncertainty_m, &g1.uncertainty_m));
+            let (a, b) = (
+                g.median_depth_m.unwrap(),
+                g1.median_depth_m.as_ref().unwrap().clone(),
+            );
+            assert!(same_bits(&a, &b));
         }
-        let m = medians(&pts, &binner, &[(0, g.spec.rows)], &g.count, pts.down_m[0]).unwrap();
-        let gm = g.median_depth_m.as_ref().unwrap();
-        for (a, b) in m.iter().zip(gm) {
-            assert!(a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan()));
+    }
+
+    /// Deep water, tiny spread, far from the first sounding's depth, minima arriving late (every
+    /// re-shift path): mean and std against a two-pass f64 oracle.
+    #[test]
+    fn variance_is_stable_against_two_pass_oracle() {
+        let frame = ProjectedFrame::from_affine("t", "", [0.0, 0.0, 1.0, 0.0, 1.0, 0.0]);
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let mut p = Soundings::default();
+        p.push([0.05, 0.05, 0.0], 0.01, 0); // a shallow first sounding in its own cell
+        let cells = 50;
+        for i in 0..20_000 {
+            let c = i % cells;
+            let (n, e) = (0.25 + 0.1 * (c / 10) as f64, 0.05 + 0.1 * (c % 10) as f64);
+            // Decreasing trend: new minima keep arriving; spread 0.1 mm at 11 km depth.
+            let d = 11_000.0 + 1e-4 * rng.gen_range(-1.0..1.0) - 1e-7 * i as f64;
+            p.push([n, e, d], 0.01, 0);
         }
+        let params = GridParams {
+            cell_m: 0.1,
+            median: false,
+            ..GridParams::default()
+        };
+        let g = grid_soundings(&p, &frame, &params).unwrap();
+        let mut by_cell: Vec<Vec<f64>> = vec![Vec::new(); g.spec.len()];
+        for i in 0..p.len() {
+            let k = g.spec.index(p.north_m[i], p.east_m[i]).unwrap();
+            by_cell[k].push(p.down_m[i]);
+        }
+        let mut checked = 0;
+        for (k, z) in by_cell.iter().enumerate() {
+            if z.len() < 2 {
+                continue;
+            }
+            let n = z.len() as f64;
+            let mean = z.iter().sum::<f64>() / n;
+            let sd = (z.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+            assert!(sd > 1e-5, "{sd}");
+            // One f32 ulp at 11 km is 9.8e-4 m: the mean must round to within one ulp.
+            assert!(
+                (f64::from(g.mean_depth_m[k]) - mean).abs() <= 1e-3,
+                "cell {k}"
+            );
+            let rel = (f64::from(g.std_m[k]) - sd).abs() / sd;
+            assert!(rel < 1e-3, "cell {k}: std {} vs {sd}", g.std_m[k]);
+            checked += 1;
+        }
+        assert_eq!(checked, cells);
     }
 
     #[test]

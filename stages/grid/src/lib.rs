@@ -18,9 +18,13 @@
 //! north-up). A sounding's cell is `trunc((x − E0)/h)`, `trunc((y − N0)/h)` after a range check.
 //!
 //! ## Per-cell statistics ([`bathy`])
-//! With zᵢ the depths of the n soundings in a cell and z_ref a global reference depth:
-//! mean = z_ref + Σ(zᵢ − z_ref)/n; sample std s = √((Σ(zᵢ − z_ref)² − n·(mean − z_ref)²)/(n − 1))
-//! (NaN for n < 2); min, max; median (mean of the two middle values for even n).
+//! With zᵢ the depths of the n soundings in a cell and K = min zᵢ (f32) the cell's shift:
+//! S = Σ(zᵢ − K), Q = Σ(zᵢ − K)² (f32 accumulators, kept exact under a change of K:
+//! S += n·δ, Q += 2δ·S + n·δ² when the minimum drops by δ); mean = K + S/n; sample std
+//! s = √((Q − S²/n)/(n − 1)) (NaN for n < 2); min, max (the depths rounded to f32); median
+//! (mean of the two middle values for even n). Shifting by the cell's own minimum keeps
+//! |zᵢ − K| at the size of the spread within the cell, so Q − S²/n does not cancel whatever the
+//! absolute depth (tested at 11 km depth with a 0.1 mm spread against a two-pass oracle).
 //! Uncertainty (1-σ) is the "greater of" rule used by CARIS BASE surfaces and familiar to CUBE
 //! users:
 //!
@@ -33,18 +37,22 @@
 //! all soundings of one pass over a cell and does not average down; s covers the spread
 //! (noise, outliers, disagreement between passes).
 //!
-//! ## Self-consistency ([`consistency`])
+//! ## Self-consistency ([`consistency`](mod@consistency))
 //! After Roman & Singh (2006): per cell, the worst-case mean distance between soundings of
 //! one submap and the nearest soundings of another (3 × 3 cell neighbourhood), averaged over
 //! random draws. See the module docs for the exact procedure.
 //!
 //! ## Speed
-//! The mean/std/count pass is one scan: a branch-free block loop computes cell keys, a
-//! second loop scatters into 32-byte accumulators; rows are split into bands, one per thread,
-//! each scanning all soundings (no per-thread partial grids). The median is a counting sort by
-//! cell plus `select_nth_unstable`. `examples/bench_grid.rs` measures both against GMT.
+//! The mean/std/count pass uses the six output arrays (24 bytes per cell) as its accumulators.
+//! A branch-free block loop computes cell keys, in parallel over input chunks, and each chunk
+//! bucket-sorts its soundings (16-byte records, stable) by tile of 2¹⁴ consecutive cells;
+//! then, in parallel over tiles, each tile takes its soundings from every chunk in input order,
+//! accumulates them into its cache-resident 384 KiB slice of the outputs and finishes them in
+//! place (NaN for empty cells). Scattering straight into a 2.5 cm grid of millions of cells
+//! missed the cache on nearly every update. The median, in the same tile visit, is a counting
+//! sort of the tile's depths by cell plus `select_nth_unstable`. Outputs are bit-identical for
+//! any thread count. `examples/bench_grid.rs` measures both against GMT.
 
-mod bands;
 pub mod bathy;
 pub mod consistency;
 pub mod error;

@@ -168,7 +168,7 @@ impl Stage for GridStage {
     }
 
     fn version(&self) -> u32 {
-        1
+        2
     }
 
     fn about(&self) -> &'static str {
