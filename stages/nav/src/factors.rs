@@ -84,8 +84,13 @@ impl ConditionalFactor {
 /// The factor chain: a prior on the first SLAM state and one factor per interval.
 #[derive(Debug, Clone)]
 pub struct ConditionalChain {
-    /// Prior at the first SLAM time (the DR filter's estimate there).
+    /// Prior at the first SLAM time (the DR filter's estimate there, georeferenced by the
+    /// median of the USBL fixes).
     pub initial_prior: GaussianPrior,
+    /// The same prior without the georeferencing information: same mean, but the horizontal
+    /// block keeps the uninformative `initial_position_sigma_m`. A graph that adds the USBL
+    /// fixes as factors must use this one, or every fix counts twice.
+    pub initial_prior_unreferenced: GaussianPrior,
     /// Factors between consecutive SLAM times.
     pub factors: Vec<ConditionalFactor>,
     /// The DR filter's estimates at the SLAM times (the nominal).
@@ -215,7 +220,15 @@ pub fn conditional_chain(
         init_usbl_fixes: prep.init_fixes,
         ..NavStats::default()
     };
-    let mut ev = build_events(bundle, frame, &prep.depth, params, Mode::Dr, &mut stats);
+    let mut ev = build_events(
+        bundle,
+        frame,
+        &prep.depth,
+        params,
+        Mode::Dr,
+        &[],
+        &mut stats,
+    );
     for (k, t) in slam_times_s.iter().enumerate() {
         ev.push(Event {
             t: *t,
@@ -246,12 +259,16 @@ pub fn conditional_chain(
     let (prior, mut factors, mut filter_at_slam, rel) =
         chain_from_events(&mut eng, &ev, t_last, upd);
     let mut prior = prior;
+    let mut unreferenced = prior.clone();
     if !prep.fixes.is_empty() {
         // Georeference: exact shift of the DR run from (0, 0) (see `shift_horizontal`).
         let (c, s0) = georef_offset(&prep.fixes, &rel, bundle.meta.noise.usbl_m);
         let s_run = prep.sigma_ne0;
         if let Some(p) = prior.as_mut() {
             shift_horizontal(&mut p.mean, Some(&mut p.covariance), c, s_run, s0);
+        }
+        if let Some(p) = unreferenced.as_mut() {
+            shift_horizontal(&mut p.mean, None, c, s_run, s0);
         }
         for g in filter_at_slam.iter_mut() {
             shift_horizontal(&mut g.mean, Some(&mut g.covariance), c, s_run, s0);
@@ -267,8 +284,10 @@ pub fn conditional_chain(
         session: bundle.meta.name.clone(),
         message: "no SLAM time falls inside the navigation data".into(),
     })?;
+    let initial_prior_unreferenced = unreferenced.unwrap_or_else(|| initial_prior.clone());
     Ok(ConditionalChain {
         initial_prior,
+        initial_prior_unreferenced,
         factors,
         filter_at_slam,
         stats,

@@ -194,7 +194,17 @@ pub fn sensor_setup(bundle: &Bundle, frame: &LocalFrame, params: &NavParams) -> 
             let mut pos = Vec::new();
             let mut r = Vec::new();
             let mut rg = Vec::new();
-            for id in &l.beacon_ids {
+            let mut count = vec![0usize; l.beacon_ids.len()];
+            for (b, range) in l.beacon.iter().zip(&l.range_m) {
+                if let Some(c) = count.get_mut(*b as usize)
+                    && range.is_finite()
+                {
+                    *c += 1;
+                }
+            }
+            for (bi, id) in l.beacon_ids.iter().enumerate() {
+                // A correlated error is at worst constant: cap the inflation at the range count.
+                let cap = count.get(bi).copied().unwrap_or(1).max(1) as f64;
                 match m.lbl.beacons.iter().find(|b| &b.id == id) {
                     Some(b) => {
                         let ned = frame.to_ned(b.lat_deg, b.lon_deg, b.depth_m);
@@ -204,7 +214,7 @@ pub fn sensor_setup(bundle: &Bundle, frame: &LocalFrame, params: &NavParams) -> 
                             nz.lbl_m * nz.lbl_m
                                 + b.sigma_m
                                     * b.sigma_m
-                                    * infl(params.lbl_bias_correlation_s, lbl_dt),
+                                    * infl(params.lbl_bias_correlation_s, lbl_dt).min(cap),
                         );
                     }
                     None => {
@@ -255,6 +265,7 @@ pub fn build_events(
     depth: &DepthSolution,
     params: &NavParams,
     mode: Mode,
+    usbl_keep: &[bool],
     stats: &mut NavStats,
 ) -> Vec<Event> {
     let a = &bundle.attitude;
@@ -320,6 +331,9 @@ pub fn build_events(
                 .min(u.lon_deg.len())
                 .min(u.depth_m.len());
             for i in 0..nu {
+                if !usbl_keep.get(i).copied().unwrap_or(true) {
+                    continue;
+                }
                 let ned = frame.to_ned(u.lat_deg[i], u.lon_deg[i], u.depth_m[i]);
                 if u.time_s[i].is_finite() && ned.iter().all(|x| x.is_finite()) {
                     ev.push(Event {
@@ -633,6 +647,11 @@ pub struct Prepared {
     pub init_fixes: u64,
     /// The georeferencing fixes: time and body-origin position (lever arm removed).
     pub fixes: Vec<(f64, Vector3<f64>)>,
+    /// Per USBL record: `false` when the pre-screen against the georeferenced DR track
+    /// rejected it (only filled by the georeferencing pass; empty = keep all).
+    pub usbl_keep: Vec<bool>,
+    /// USBL records rejected by that pre-screen.
+    pub usbl_screened_out: u64,
 }
 
 /// Median offset between the georeferencing fixes and the DR track at their times, with its
@@ -705,8 +724,11 @@ pub fn prepare(
             hint: "no finite time stamps in the navigation series",
         });
     }
+    let mut usbl_keep: Vec<bool> = Vec::new();
+    let mut usbl_screened_out = 0u64;
     // Initial position from USBL.
     let mut fixes: Vec<(f64, Vector3<f64>)> = Vec::new();
+    let mut fix_record: Vec<usize> = Vec::new();
     if let Some(u) = &bundle.usbl {
         let first = u.time_s.iter().copied().find(|t| t.is_finite());
         if let Some(tf) = first {
@@ -727,6 +749,7 @@ pub fn prepare(
                     let body = Vector3::from(ned)
                         - rotation_from_rpy(a[0], a[1], a[2]) * setup.lever_usbl_m;
                     fixes.push((t, body));
+                    fix_record.push(i);
                 }
             }
         }
@@ -751,6 +774,7 @@ pub fn prepare(
             &depth,
             params,
             Mode::Dr,
+            &[],
             &mut NavStats::default(),
         );
         let t_end = fixes.iter().fold(t0, |a, f| a.max(f.0));
@@ -764,6 +788,7 @@ pub fn prepare(
         sort_events(&mut ev);
         let mut eng = initial_engine(bundle, &depth, params, t0, [0.0, 0.0], 1.0);
         let mut rel = vec![[0.0; 2]; fixes.len()];
+        let mut rel_var = vec![0.0; fixes.len()];
         let mut st = NavStats::default();
         let upd =
             |e: &mut Engine, c: Option<&mut CondAcc>, o: &Obs| apply(e, c, o, &setup, &mut st);
@@ -772,9 +797,36 @@ pub fn prepare(
                 && let Some(r) = rel.get_mut(*k as usize)
             {
                 *r = [e.x[N], e.x[E]];
+                if let Some(v) = rel_var.get_mut(*k as usize) {
+                    // drift variance since the start (the run started with unit variance)
+                    *v = (e.p[(N, N)].max(e.p[(E, E)]) - 1.0).max(0.0);
+                }
             }
         });
-        georef_offset(&fixes, &rel, bundle.meta.noise.usbl_m)
+        let (c, s0) = georef_offset(&fixes, &rel, bundle.meta.noise.usbl_m);
+        // Pre-screen: a fix far from the georeferenced DR track is an outlier. The filter's own
+        // gate cannot catch early outliers because it starts without horizontal information.
+        let su2 = bundle.meta.noise.usbl_m * bundle.meta.noise.usbl_m;
+        if let Some(u) = &bundle.usbl {
+            usbl_keep = vec![true; u.time_s.len()];
+            for (k, f) in fixes.iter().enumerate() {
+                let (Some(r), Some(v), Some(&rec)) =
+                    (rel.get(k), rel_var.get(k), fix_record.get(k))
+                else {
+                    continue;
+                };
+                let dn = f.1.x - (c[0] + r[0]);
+                let de = f.1.y - (c[1] + r[1]);
+                let m2 = (dn * dn + de * de) / (su2 + s0 * s0 + v);
+                if (m2 > params.gate_chi2_usbl || m2.is_nan())
+                    && let Some(keep) = usbl_keep.get_mut(rec)
+                {
+                    *keep = false;
+                    usbl_screened_out += 1;
+                }
+            }
+        }
+        (c, s0)
     };
     Ok(Prepared {
         depth,
@@ -785,6 +837,8 @@ pub fn prepare(
         warnings,
         init_fixes: fixes.len() as u64,
         fixes,
+        usbl_keep,
+        usbl_screened_out,
     })
 }
 
@@ -815,7 +869,18 @@ pub fn run_filter(
         init_usbl_fixes: prep.init_fixes,
         ..NavStats::default()
     };
-    let mut ev = build_events(bundle, frame, &prep.depth, params, mode, &mut stats);
+    let mut ev = build_events(
+        bundle,
+        frame,
+        &prep.depth,
+        params,
+        mode,
+        &prep.usbl_keep,
+        &mut stats,
+    );
+    if mode == Mode::Aided {
+        stats.usbl_rejected += prep.usbl_screened_out;
+    }
     let pings = &bundle.pings.ping_time_s;
     for (i, t) in pings.iter().enumerate() {
         ev.push(Event {
@@ -833,14 +898,15 @@ pub fn run_filter(
         }
     }
     sort_events(&mut ev);
-    let mut eng = initial_engine(
-        bundle,
-        &prep.depth,
-        params,
-        prep.t0,
-        prep.ne0,
-        prep.sigma_ne0,
-    );
+    // In aided mode the same USBL fixes enter as measurements, so the georeferenced start
+    // only sets the linearisation point: its horizontal prior is the uninformative one
+    // (using the georeferencing σ too would count every fix twice).
+    let sigma_start = if mode == Mode::Aided && !prep.fixes.is_empty() {
+        params.initial_position_sigma_m
+    } else {
+        prep.sigma_ne0
+    };
+    let mut eng = initial_engine(bundle, &prep.depth, params, prep.t0, prep.ne0, sigma_start);
     let n = pings.len();
     let mut state = vec![[0.0; DIM]; n];
     let mut covariance = vec![Mat12::zeros(); n];
@@ -942,4 +1008,71 @@ pub fn run_filter(
         depth: prep.depth,
         warnings,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::params::NavParams;
+    use crate::synth::{SynthConfig, generate};
+
+    fn usbl_only() -> SynthConfig {
+        SynthConfig {
+            usbl_outlier_fraction: 0.0,
+            rates_hz: [10.0, 5.0, 2.0, 0.1, 0.0, 2.0],
+            ..SynthConfig::default()
+        }
+    }
+
+    fn frame(c: &SynthConfig) -> LocalFrame {
+        LocalFrame::new(c.origin_deg.0, c.origin_deg.1)
+    }
+
+    /// With USBL fixes only, the aided horizontal σ cannot beat averaging the fixes:
+    /// `σ_usbl / √n` (the DR track between fixes only adds uncertainty). Counting the fixes
+    /// twice (georeferenced start plus the same fixes as updates) gives ≈ 0.78 of it.
+    #[test]
+    fn aided_counts_each_usbl_fix_once() {
+        let c = usbl_only();
+        let (bundle, _) = generate(&c);
+        let n = bundle.usbl.as_ref().map_or(0, |u| u.time_s.len()) as f64;
+        assert!(n > 30.0, "{n} fixes");
+        let sol = run_navigation(&bundle, &frame(&c), &NavParams::default(), Mode::Aided).unwrap();
+        let bound = bundle.meta.noise.usbl_m / n.sqrt();
+        for p in &sol.covariance {
+            let s = p[(N, N)].sqrt();
+            assert!(
+                s >= 0.97 * bound,
+                "σ_north {s} below the averaging bound {bound}"
+            );
+        }
+        let mid = &sol.covariance[sol.covariance.len() / 2];
+        assert!(
+            mid[(N, N)].sqrt() <= 1.2 * bound,
+            "{} vs {bound}",
+            mid[(N, N)].sqrt()
+        );
+    }
+
+    /// A gross outlier as the very first fix (where the filter's own gate has no horizontal
+    /// information yet) is caught by the pre-screen against the georeferenced DR track.
+    #[test]
+    fn first_fix_outlier_is_screened_out() {
+        let c = usbl_only();
+        let (clean, _) = generate(&c);
+        let mut bad = clean.clone();
+        if let Some(u) = bad.usbl.as_mut() {
+            u.lat_deg[0] += 60.0 / 111_000.0; // 60 m north
+        }
+        let f = frame(&c);
+        let p = NavParams::default();
+        let a = run_navigation(&clean, &f, &p, Mode::Aided).unwrap();
+        let b = run_navigation(&bad, &f, &p, Mode::Aided).unwrap();
+        assert_eq!(b.stats.usbl_rejected, a.stats.usbl_rejected + 1);
+        let (xa, xb) = (&a.state[0], &b.state[0]);
+        let d = ((xa[N] - xb[N]).powi(2) + (xa[E] - xb[E]).powi(2)).sqrt();
+        // dropping one of n fixes moves the average by about σ/n, far below 60/n
+        let n = clean.usbl.as_ref().map_or(1, |u| u.time_s.len()) as f64;
+        assert!(d < 30.0 / n, "start moved {d} m");
+    }
 }

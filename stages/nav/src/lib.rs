@@ -51,6 +51,7 @@
 //!
 //! See [`depth`]: barometric, TEOS-10 (standard ocean or measured density), tide, lever arm.
 
+pub mod calibration;
 pub mod depth;
 pub mod engine;
 pub mod error;
@@ -59,6 +60,7 @@ pub mod filter;
 pub mod model;
 pub mod params;
 
+pub use calibration::horizontal_nees;
 pub use depth::{CorrectionRange, DepthSolution, depth_series};
 pub use error::NavError;
 pub use factors::{

@@ -34,7 +34,10 @@ pub struct NavParams {
     /// white measurement noise `2 σ² τ / Δt`.
     pub dvl_bias_correlation_s: f64,
     /// Correlation time of LBL beacon-position errors (beacon `sigma_m`), s, entered like the
-    /// DVL bias.
+    /// DVL bias but capped at the constant-error limit: the inflation `2τ/Δt` never exceeds
+    /// the number of ranges to that beacon in the dive, so a beacon's ranges together carry
+    /// at most `1/sigma_m²` of absolute information. The default (a day) is that limit: a
+    /// beacon surveyed in once has the same position error for the whole dive.
     pub lbl_bias_correlation_s: f64,
     /// Chi-square gate for USBL fixes (3 dof); 16.27 is the 99.9 % point.
     pub gate_chi2_usbl: f64,
@@ -64,7 +67,7 @@ impl Default for NavParams {
             angular_accel_noise_roll_pitch_radps2: 0.02,
             angular_accel_noise_heading_radps2: 0.01,
             dvl_bias_correlation_s: 20.0,
-            lbl_bias_correlation_s: 90.0,
+            lbl_bias_correlation_s: 86_400.0,
             gate_chi2_usbl: 16.27,
             gate_chi2_lbl: 10.83,
             init_window_s: 86_400.0,
@@ -107,7 +110,7 @@ pub const PARAM_DOCS: &[ParamDoc] = &[
     ParamDoc {
         key: "lbl_bias_correlation_s",
         unit: "s",
-        help: "correlation time of LBL beacon-position errors (equivalent white noise 2σ²τ/Δt)",
+        help: "correlation time of LBL beacon-position errors (equivalent white noise 2σ²τ/Δt, capped at the number of ranges to the beacon = a constant error; the default, a day, is that cap)",
     },
     ParamDoc {
         key: "gate_chi2_usbl",

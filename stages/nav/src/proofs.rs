@@ -288,8 +288,15 @@ fn proof2_nonlinear_survey() {
     let setup = crate::filter::sensor_setup(&bundle, &frame, &params);
     let prep = crate::filter::prepare(&bundle, &frame, &params, false).unwrap();
     let mut st = crate::NavStats::default();
-    let mut all =
-        crate::filter::build_events(&bundle, &frame, &prep.depth, &params, Mode::Dr, &mut st);
+    let mut all = crate::filter::build_events(
+        &bundle,
+        &frame,
+        &prep.depth,
+        &params,
+        Mode::Dr,
+        &[],
+        &mut st,
+    );
     sort_events(&mut all);
     let k = 4;
     let f: &ConditionalFactor = &chain.factors[k];

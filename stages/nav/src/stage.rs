@@ -55,7 +55,7 @@ impl Stage for NavigationStage {
     }
 
     fn version(&self) -> u32 {
-        2
+        3
     }
 
     fn about(&self) -> &'static str {

@@ -166,11 +166,49 @@ fn demo_scenario_accuracy() {
             t0.elapsed().as_secs_f64()
         );
         assert!(dr.depth_rms_about_bias_m <= 0.03, "{dr:?}");
+        // One session is about one χ²₂ draw of its NEES (constant georeferencing offset):
+        // only gross miscalibration is visible here; see `nees_calibrated_over_seeds`.
         for a in [&dr, &ai] {
-            assert!(
-                a.nees_horizontal > 1.0 && a.nees_horizontal < 4.0,
-                "{session}: {a:?}"
-            );
+            assert!(a.nees_horizontal < 15.0, "{session}: {a:?}");
         }
+    }
+}
+
+/// Calibration over independent sessions: the demo scenario's three sessions, 12 seeds each
+/// (sonar thinned to 4 beams; only navigation is evaluated). The mean NEES over 36 sessions has
+/// a standard error of about 0.35 when calibrated (expectation 2).
+#[test]
+#[ignore = "36 simulated sessions (about a minute in release)"]
+fn nees_calibrated_over_seeds() {
+    let mut sc = seachange_sim::Scenario::builtin("demo").unwrap();
+    sc.sensors.sonar.beams = 4;
+    let frame = LocalFrame::new(sc.site.origin_lat_deg, sc.site.origin_lon_deg);
+    let params = NavParams::default();
+    let mut nees = [Vec::new(), Vec::new()];
+    let sessions: Vec<String> = sc.sessions.iter().map(|s| s.name.clone()).collect();
+    for session in &sessions {
+        for seed in 101..=112 {
+            let (bundle, truth) = seachange_sim::simulate_session(&sc, session, seed).unwrap();
+            for (k, mode) in [Mode::Dr, Mode::Aided].into_iter().enumerate() {
+                let sol = run_navigation(&bundle, &frame, &params, mode).unwrap();
+                let (v, _) = seachange_nav::horizontal_nees(&sol, |t| {
+                    truth.pose_at(t).map(|p| [p.north_m, p.east_m])
+                })
+                .unwrap();
+                nees[k].push(v);
+            }
+        }
+    }
+    for (k, label) in ["dr", "aided"].into_iter().enumerate() {
+        let mean = nees[k].iter().sum::<f64>() / nees[k].len() as f64;
+        println!(
+            "{label}: mean horizontal NEES over {} sessions {mean:.2}",
+            nees[k].len()
+        );
+        assert!(
+            (1.0..=4.0).contains(&mean),
+            "{label}: {mean} ({:?})",
+            nees[k]
+        );
     }
 }

@@ -319,17 +319,6 @@ impl Problem<'_> {
         };
         let mut g = Graph::new();
         let vars: Vec<VarId> = init.iter().map(|x| g.add_state12(*x)).collect();
-        let prior = &self.chain.initial_prior;
-        let mut prior_mean = [0.0; 12];
-        prior_mean.copy_from_slice(prior.mean.as_slice());
-        if let Some(&v0) = vars.first() {
-            g.add_factor(PriorState12 {
-                var: v0,
-                mean: prior_mean,
-                covariance: prior.covariance,
-            })
-            .map_err(gerr)?;
-        }
         for (k, f) in self.chain.factors.iter().enumerate() {
             let (Some(&a), Some(&b)) = (vars.get(k), vars.get(k + 1)) else {
                 continue;
@@ -375,6 +364,23 @@ impl Problem<'_> {
                 .map_err(gerr)?;
                 usbl_used += 1;
             }
+        }
+        // The georeferenced prior already holds the USBL fixes' information (their median);
+        // with the fixes in the graph, the prior keeps only the uninformative horizontal σ.
+        let prior = if usbl_used > 0 {
+            &self.chain.initial_prior_unreferenced
+        } else {
+            &self.chain.initial_prior
+        };
+        let mut prior_mean = [0.0; 12];
+        prior_mean.copy_from_slice(prior.mean.as_slice());
+        if let Some(&v0) = vars.first() {
+            g.add_factor(PriorState12 {
+                var: v0,
+                mean: prior_mean,
+                covariance: prior.covariance,
+            })
+            .map_err(gerr)?;
         }
         let mut beacon_vars: Vec<(String, VarId, [f64; 3], usize)> = Vec::new();
         let mut lbl_used = 0;
