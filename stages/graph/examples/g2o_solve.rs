@@ -1,4 +1,4 @@
-//! Solve a g2o 3-D pose graph: `g2o_solve IN.g2o OUT.g2o [--init odometry|chordal] [--solver lm|gn] [--rel-tol X] [--json]`.
+//! Solve a g2o 3-D pose graph: `g2o_solve IN.g2o OUT.g2o [--init odometry|chordal] [--solver lm|gn] [--rel-tol X] [--json] [--parallel-factorization]`.
 //! Used by bench/posegraph/run.sh.
 
 use seachange_graph::{Init, Method, SolverOptions, solve_g2o_with};
@@ -11,6 +11,7 @@ fn main() -> ExitCode {
     let mut init = Init::Odometry;
     let mut method = Method::Lm;
     let mut json = false;
+    let mut parallel_factorization = false;
     let mut rel_tol = SolverOptions::default().relative_cost_tol;
     let mut i = 0;
     while i < args.len() {
@@ -38,6 +39,7 @@ fn main() -> ExitCode {
                 };
             }
             "--json" => json = true,
+            "--parallel-factorization" => parallel_factorization = true,
             "--rel-tol" => {
                 i += 1;
                 rel_tol = match args.get(i).map(|s| s.parse::<f64>()) {
@@ -54,13 +56,14 @@ fn main() -> ExitCode {
     }
     let [input, output] = pos.as_slice() else {
         eprintln!(
-            "usage: g2o_solve IN.g2o OUT.g2o [--init odometry|chordal] [--solver lm|gn] [--rel-tol X] [--json]"
+            "usage: g2o_solve IN.g2o OUT.g2o [--init odometry|chordal] [--solver lm|gn] [--rel-tol X] [--json] [--parallel-factorization]"
         );
         return ExitCode::from(2);
     };
     let options = SolverOptions {
         method,
         relative_cost_tol: rel_tol,
+        parallel_factorization,
         verbose: std::env::var_os("SEACHANGE_GRAPH_VERBOSE").is_some(),
         ..SolverOptions::default()
     };

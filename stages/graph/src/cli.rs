@@ -51,6 +51,8 @@ pub struct CliReport {
     pub timing: crate::solve::Timing,
     /// Non-zeros of the Cholesky factor.
     pub factor_nnz: usize,
+    /// Numeric factorisations.
+    pub factorizations: usize,
 }
 
 impl std::fmt::Display for CliReport {
@@ -182,5 +184,6 @@ pub fn solve_g2o_with(
         wall_s,
         timing: rep.timing,
         factor_nnz: rep.factor_nnz,
+        factorizations: rep.factorizations,
     })
 }

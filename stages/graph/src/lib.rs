@@ -21,11 +21,18 @@
 //! structure is analysed once (and cached in the [`Graph`] across [`solve`] calls until
 //! variables, factors or fixed flags change): AMD fill-reducing ordering on the variable
 //! (block) graph, the reduced system laid out in that order, and faer's supernodal symbolic
-//! Cholesky; each iteration only refactorises numerically.
+//! Cholesky (given the transposed, upper pattern with no ordering, so each numeric
+//! factorisation reads the assembled lower triangle in place); each iteration only
+//! refactorises numerically. Factors on two free poses (g2o edges, registrations) keep three
+//! 6 × 6 block addresses instead of per-entry maps and form `JᵢᵀJᵢ` with fixed-size products.
+//! METIS nested dissection (vendored METIS 5.2 through `metis-sys`) was measured against
+//! this AMD ordering on the benchmark graphs and did not reduce the fill where it matters
+//! (docs/benchmarks.md), so AMD stays.
 //!
 //! # Methods
 //!
 //! [`solve`] runs Levenberg–Marquardt (Marquardt scaling `H + λ diag(H)`, Nielsen's λ rule)
+//! (with chord steps that reuse the previous factor near the optimum; see module `solve`)
 //! or Gauss–Newton, then — if any factor has [`Kernel::Gnc`] — the GNC-TLS outer loop
 //! ([`gnc`]). [`marginals`] gives tangent-space covariances by block solves with the
 //! factor. [`chordal`] gives rotation-averaging initial values for pose graphs; [`g2o`] reads

@@ -7,6 +7,17 @@
 //! `ρ = (F(x) − F(x ⊕ δ)) / (L(0) − L(δ))`, `L(0) − L(δ) = −½ gᵀδ + ½ λ δᵀDδ`,
 //! a step with `ρ > 0` is accepted and `λ ← λ·max(f, 1 − (2ρ − 1)³)`, `ν ← 2`; otherwise
 //! `λ ← λ·ν`, `ν ← 2ν`.
+//!
+//! Chord steps (the simplified-Newton / Shamanskii idea: keep the last factor for one more
+//! step, Kelley, *Iterative Methods for Linear and Nonlinear Equations*, §5.4): after a step
+//! with `ρ > chord_min_gain` that lowered the cost by less than 10 %, the next point first
+//! tries `δ = −M⁻¹g` with the factor `M = H₀ + λD₀` of the previous point. With `M = H` the
+//! model decrease `−gᵀδ − ½ δᵀHδ` equals the Newton decrement `½ gᵀH⁻¹g = −½ gᵀδ`; the step
+//! is used only when the model decrease reaches 90 % of that estimate (checked before any
+//! cost evaluation) and the actual gain ratio exceeds ¼, and it may end the solve by the
+//! relative-decrease test only when the actual decrease also reaches 90 % of the estimate —
+//! otherwise a fresh factorisation follows. Near the optimum this saves the last numeric
+//! factorisation; far from it the test rejects the stale factor after one back-substitution.
 
 use crate::error::GraphError;
 use crate::graph::{FactorId, Graph, Values};
@@ -52,6 +63,14 @@ pub struct SolverOptions {
     pub gnc_mu_factor: f64,
     /// Use rayon inside the sparse Cholesky.
     pub parallel_factorization: bool,
+    /// LM only: after a step whose gain ratio exceeded [`Self::chord_min_gain`] and that
+    /// lowered the cost by less than 10 %, first try the chord (simplified-Newton) step
+    /// `−(H₀ + λD₀)⁻¹ g` with the previous point's factor at the new linearisation point; used
+    /// when its model decrease reaches 90 % of the Newton-decrement estimate and its gain ratio
+    /// exceeds ¼ (module docs). Saves one numeric factorisation per accepted chord step.
+    pub chord_steps: bool,
+    /// Gain ratio of the last factorised step above which a chord step is tried.
+    pub chord_min_gain: f64,
     /// Print one line per iteration to stderr.
     pub verbose: bool,
 }
@@ -71,6 +90,8 @@ impl Default for SolverOptions {
             gnc_max_steps: 100,
             gnc_mu_factor: 1.4,
             parallel_factorization: false,
+            chord_steps: true,
+            chord_min_gain: 0.9,
             verbose: false,
         }
     }
@@ -127,6 +148,8 @@ pub struct SolveReport {
     pub gnc_steps: usize,
     /// Non-zeros of the Cholesky factor.
     pub factor_nnz: usize,
+    /// Numeric factorisations performed (≤ iterations + rejected steps; chord steps need none).
+    pub factorizations: usize,
     /// Time breakdown, seconds.
     pub timing: Timing,
     /// Whether faer chose the supernodal (vs simplicial) Cholesky.
@@ -175,6 +198,7 @@ pub fn solve(graph: &mut Graph, options: &SolverOptions) -> Result<SolveReport, 
     };
     timing.symbolic_s = ts.elapsed().as_secs_f64();
     let mut work = sys.work(graph);
+    sys.factorizations = 0;
     let has_gnc = graph
         .factors
         .iter()
@@ -201,6 +225,7 @@ pub fn solve(graph: &mut Graph, options: &SolverOptions) -> Result<SolveReport, 
     }
     let downweighted = downweighted(graph, &work);
     let factor_nnz = sys.factor_nnz();
+    let factorizations = sys.factorizations;
     let supernodal = sys.supernodal();
     graph.cache = Some(sys);
     Ok(SolveReport {
@@ -212,6 +237,7 @@ pub fn solve(graph: &mut Graph, options: &SolverOptions) -> Result<SolveReport, 
         downweighted,
         gnc_steps,
         factor_nnz,
+        factorizations,
         timing,
         supernodal,
         reused_structure,
@@ -277,6 +303,8 @@ fn run_from(
     let mut iterations = 1;
     let mut delta = vec![0.0; n];
     let mut damping = vec![0.0; n];
+    let mut chord_ok = false;
+    let mut last_rel = f64::INFINITY;
     loop {
         if cost <= options.absolute_cost_tol {
             return Ok(Inner {
@@ -293,82 +321,111 @@ fn run_from(
                 termination: Termination::SmallGradient,
             });
         }
-        // inner loop: find an acceptable step
-        let diag = sys.diagonal();
-        let accepted = loop {
-            match options.method {
-                Method::Gn => damping.iter_mut().for_each(|d| *d = 0.0),
-                Method::Lm => {
-                    for (d, h) in damping.iter_mut().zip(&diag) {
-                        *d = lambda * h.clamp(1e-6, 1e32);
-                    }
-                }
+        // A chord step with the previous factor, when the last step showed the model is good.
+        let chord = if chord_ok
+            && last_rel < CHORD_MAX_REL_DECREASE
+            && options.method == Method::Lm
+            && options.chord_steps
+        {
+            chord_step(graph, sys, &mut delta, cost, timing, options.verbose)?
+        } else {
+            None
+        };
+        chord_ok = false;
+        let accepted = match chord {
+            Some(a) => {
+                // keep the factor while it still delivers the Newton decrease (Shamanskii)
+                chord_ok = a.3;
+                a
             }
-            let ok = match timed(&mut timing.factorize_s, || sys.factorize(&damping)) {
-                Ok(()) => true,
-                Err(e) => {
-                    if options.method == Method::Gn {
-                        return Err(e);
+            None => {
+                // inner loop: find an acceptable step
+                let diag = sys.diagonal();
+                loop {
+                    match options.method {
+                        Method::Gn => damping.iter_mut().for_each(|d| *d = 0.0),
+                        Method::Lm => {
+                            for (d, h) in damping.iter_mut().zip(&diag) {
+                                *d = lambda * h.clamp(1e-6, 1e32);
+                            }
+                        }
                     }
-                    false
-                }
-            };
-            if ok {
-                for (d, g) in delta.iter_mut().zip(&sys.g) {
-                    *d = -g;
-                }
-                timed(&mut timing.backsolve_s, || {
-                    sys.solve_in_place(&mut delta, 1)
-                })?;
-                let step_max = delta.iter().fold(0.0_f64, |m, x| m.max(x.abs()));
-                if step_max < options.step_tol || !step_max.is_finite() {
-                    return Ok(Inner {
-                        iterations,
-                        cost,
-                        termination: Termination::SmallStep,
-                    });
-                }
-                let trial = retract_all(&graph.values, &sys.offsets, &delta);
-                let (new_cost, norms) =
-                    timed(&mut timing.cost_s, || total_cost_with_norms(graph, &trial))?;
-                if options.method == Method::Gn {
-                    if new_cost > cost {
+                    let tf = Instant::now();
+                    let fres = timed(&mut timing.factorize_s, || sys.factorize(&damping));
+                    if options.verbose {
+                        eprintln!("  factorize {:.4}s", tf.elapsed().as_secs_f64());
+                    }
+                    let ok = match fres {
+                        Ok(()) => true,
+                        Err(e) => {
+                            if options.method == Method::Gn {
+                                return Err(e);
+                            }
+                            false
+                        }
+                    };
+                    if ok {
+                        for (d, g) in delta.iter_mut().zip(&sys.g) {
+                            *d = -g;
+                        }
+                        timed(&mut timing.backsolve_s, || {
+                            sys.solve_in_place(&mut delta, 1)
+                        })?;
+                        let step_max = delta.iter().fold(0.0_f64, |m, x| m.max(x.abs()));
+                        if step_max < options.step_tol || !step_max.is_finite() {
+                            return Ok(Inner {
+                                iterations,
+                                cost,
+                                termination: Termination::SmallStep,
+                            });
+                        }
+                        let trial = retract_all(&graph.values, &sys.offsets, &delta);
+                        let (new_cost, norms) =
+                            timed(&mut timing.cost_s, || total_cost_with_norms(graph, &trial))?;
+                        if options.method == Method::Gn {
+                            if new_cost > cost {
+                                return Ok(Inner {
+                                    iterations,
+                                    cost,
+                                    termination: Termination::CostIncreased,
+                                });
+                            }
+                            break (trial, new_cost, norms, true);
+                        }
+                        let gd: f64 = delta.iter().zip(&sys.g).map(|(d, g)| d * g).sum();
+                        let dd: f64 = delta.iter().zip(&damping).map(|(d, w)| d * d * w).sum();
+                        let predicted = -0.5 * gd + 0.5 * dd;
+                        let rho = if predicted > 0.0 {
+                            (cost - new_cost) / predicted
+                        } else {
+                            -1.0
+                        };
+                        if options.verbose {
+                            eprintln!("  step: gain ratio {rho:.4}");
+                        }
+                        if rho > 0.0 && new_cost <= cost {
+                            lambda *= options
+                                .lambda_min_factor
+                                .max(1.0 - (2.0 * rho - 1.0).powi(3));
+                            lambda = lambda.max(1e-15);
+                            nu = 2.0;
+                            chord_ok = rho > options.chord_min_gain;
+                            break (trial, new_cost, norms, true);
+                        }
+                    }
+                    lambda *= nu;
+                    nu *= 2.0;
+                    if lambda > options.max_lambda {
                         return Ok(Inner {
                             iterations,
                             cost,
-                            termination: Termination::CostIncreased,
+                            termination: Termination::LambdaTooLarge,
                         });
                     }
-                    break (trial, new_cost, norms);
                 }
-                let gd: f64 = delta.iter().zip(&sys.g).map(|(d, g)| d * g).sum();
-                let dd: f64 = delta.iter().zip(&damping).map(|(d, w)| d * d * w).sum();
-                let predicted = -0.5 * gd + 0.5 * dd;
-                let rho = if predicted > 0.0 {
-                    (cost - new_cost) / predicted
-                } else {
-                    -1.0
-                };
-                if rho > 0.0 && new_cost <= cost {
-                    lambda *= options
-                        .lambda_min_factor
-                        .max(1.0 - (2.0 * rho - 1.0).powi(3));
-                    lambda = lambda.max(1e-15);
-                    nu = 2.0;
-                    break (trial, new_cost, norms);
-                }
-            }
-            lambda *= nu;
-            nu *= 2.0;
-            if lambda > options.max_lambda {
-                return Ok(Inner {
-                    iterations,
-                    cost,
-                    termination: Termination::LambdaTooLarge,
-                });
             }
         };
-        let (trial, new_cost, norms) = accepted;
+        let (trial, new_cost, norms, may_stop) = accepted;
         if options.verbose {
             eprintln!(
                 "iter {iterations:3}  cost {cost:.12e} -> {new_cost:.12e}  lambda {lambda:.2e}"
@@ -377,9 +434,10 @@ fn run_from(
         graph.values = trial;
         let decrease = cost - new_cost;
         let rel = decrease / cost.max(1e-300);
+        last_rel = rel;
         // Stopping here needs no new linearisation: the trial evaluation already gave the
         // cost and every factor's residual norm (for kernel weights and GNC).
-        let stop = if rel < options.relative_cost_tol {
+        let stop = if rel < options.relative_cost_tol && may_stop {
             Some(Termination::RelativeCostDecrease)
         } else if iterations >= options.max_iterations {
             Some(Termination::MaxIterations)
@@ -399,6 +457,62 @@ fn run_from(
         })?;
         iterations += 1;
     }
+}
+
+/// An accepted step: trial values, their cost, per-factor squared norms, and whether the
+/// relative-decrease stopping test may use it.
+type Accepted = (Values, f64, Vec<f64>, bool);
+
+/// Chord steps are tried only in the final phase: after a step that lowered the cost by less
+/// than this fraction (far from the optimum the Hessian changes too much between points).
+const CHORD_MAX_REL_DECREASE: f64 = 0.1;
+
+/// Fraction of the Newton-decrement estimate a chord step must reach (model and actual).
+const CHORD_MODEL_RATIO: f64 = 0.9;
+
+/// The chord step `δ = −(H₀ + λD₀)⁻¹ g` with the factor still held by `sys` (from the previous
+/// point), judged by its gain ratio under the current model `g`, `H`; `None` when rejected.
+fn chord_step(
+    graph: &Graph,
+    sys: &mut System,
+    delta: &mut [f64],
+    cost: f64,
+    timing: &mut Timing,
+    verbose: bool,
+) -> Result<Option<Accepted>, GraphError> {
+    for (d, g) in delta.iter_mut().zip(&sys.g) {
+        *d = -g;
+    }
+    timed(&mut timing.backsolve_s, || sys.solve_in_place(delta, 1))?;
+    if !delta.iter().all(|x| x.is_finite()) {
+        return Ok(None);
+    }
+    let hd = sys.h_mul(delta);
+    let gd: f64 = delta.iter().zip(&sys.g).map(|(d, g)| d * g).sum();
+    let dhd: f64 = delta.iter().zip(&hd).map(|(d, h)| d * h).sum();
+    let predicted = -gd - 0.5 * dhd;
+    // With the exact factor of H the model decrease equals ½ gᵀH⁻¹g = −½ gᵀδ; a stale factor
+    // that no longer represents H shows as a shortfall (checked before any cost evaluation).
+    let newton = -0.5 * gd;
+    if verbose {
+        eprintln!("  chord step: model {predicted:.3e}, Newton estimate {newton:.3e}");
+    }
+    if !(predicted > 0.0 && predicted >= CHORD_MODEL_RATIO * newton) {
+        return Ok(None);
+    }
+    let trial = retract_all(&graph.values, &sys.offsets, delta);
+    let (new_cost, norms) = timed(&mut timing.cost_s, || total_cost_with_norms(graph, &trial))?;
+    let rho = (cost - new_cost) / predicted;
+    // The stopping test may use a chord step only when it achieved nearly the decrease the
+    // exact Newton step would (`½ gᵀ(H₀ + λD₀)⁻¹g`, the Newton decrement with the old factor).
+    let may_stop = cost - new_cost >= CHORD_MODEL_RATIO * newton;
+    if verbose {
+        eprintln!(
+            "  chord step: gain ratio {rho:.4}, decrease {:.3e}",
+            cost - new_cost
+        );
+    }
+    Ok((rho > 0.25 && new_cost <= cost).then_some((trial, new_cost, norms, may_stop)))
 }
 
 fn timed<T>(acc: &mut f64, f: impl FnOnce() -> T) -> T {

@@ -654,3 +654,78 @@ fn structure_is_reused_across_solves() {
     let r4 = solve(&mut g, &SolverOptions::default()).unwrap();
     assert!(!r4.reused_structure);
 }
+
+/// Chord steps (reusing the previous factor) reach the same optimum as always refactorising,
+/// with fewer numeric factorisations.
+#[test]
+fn chord_steps_keep_the_optimum_and_save_factorizations() {
+    let truth = pose_ring(40);
+    let build = || {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let mut g = Graph::new();
+        let ids: Vec<VarId> = truth
+            .iter()
+            .enumerate()
+            .map(|(i, t)| {
+                if i == 0 {
+                    g.add_pose(*t)
+                } else {
+                    g.add_pose(perturb(t, &mut rng, 0.05, 0.5))
+                }
+            })
+            .collect();
+        g.set_fixed(ids[0], true);
+        let n = truth.len();
+        for (i, j) in (0..n)
+            .map(|i| (i, (i + 1) % n))
+            .chain((0..n).step_by(3).map(|i| (i, (i + 7) % n)))
+        {
+            // noisy measurements: the optimum has a non-zero cost
+            let m = perturb(&truth[i].between(&truth[j]), &mut rng, 0.01, 0.1);
+            g.add_factor(BetweenPose {
+                a: ids[i],
+                b: ids[j],
+                measured: m,
+                information: info(0.01, 0.1),
+            })
+            .unwrap();
+        }
+        (g, ids)
+    };
+    let (mut plain, ids) = build();
+    let off = solve(
+        &mut plain,
+        &SolverOptions {
+            chord_steps: false,
+            ..SolverOptions::default()
+        },
+    )
+    .unwrap();
+    let (mut chord, _) = build();
+    let on = solve(&mut chord, &SolverOptions::default()).unwrap();
+    assert!(off.termination.converged() && on.termination.converged());
+    assert!(
+        (on.final_cost - off.final_cost).abs() <= 1e-9 * off.final_cost,
+        "{} vs {}",
+        on.final_cost,
+        off.final_cost
+    );
+    assert!(
+        on.final_cost > 1.0,
+        "the optimum should carry residual cost"
+    );
+    assert!(
+        on.factorizations < off.factorizations,
+        "chord: {} factorisations, plain: {}",
+        on.factorizations,
+        off.factorizations
+    );
+    for v in &ids {
+        let d = plain
+            .pose(*v)
+            .unwrap()
+            .between(&chord.pose(*v).unwrap())
+            .log();
+        assert!(d.amax() < 1e-6, "pose {v:?} differs by {d}");
+    }
+}

@@ -292,6 +292,7 @@ pub fn generate(c: &SynthConfig) -> (Bundle, SynthTruth) {
             lon_deg: g[1],
             depth_m: g[2],
             sigma_m: c.beacon_error_m.max(0.01),
+            depth_sigma_m: None,
         });
     }
     let r_lbl = Vector3::from(sensors.lbl.lever_arm_m);

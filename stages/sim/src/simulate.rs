@@ -233,6 +233,8 @@ pub fn simulate_session(
                     lon_deg: geo[1],
                     depth_m: geo[2],
                     sigma_m: errs.beacon_sigma_m,
+                    // the generator's depth error is a third of the horizontal one
+                    depth_sigma_m: Some(errs.beacon_sigma_m / 3.0),
                 }
             })
             .collect()

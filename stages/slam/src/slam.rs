@@ -393,10 +393,11 @@ impl Problem<'_> {
                     let p = self.frame.to_ned(spec.lat_deg, spec.lon_deg, spec.depth_m);
                     let v = g.add_point3(p);
                     let s2 = spec.sigma_m * spec.sigma_m;
+                    let sz2 = spec.depth_sigma() * spec.depth_sigma();
                     g.add_factor(PriorPoint3 {
                         var: v,
                         mean: p,
-                        covariance: Matrix3::identity() * s2,
+                        covariance: Matrix3::from_diagonal(&Vector3::new(s2, s2, sz2)),
                     })
                     .map_err(gerr)?;
                     by_index.insert(bi as u32, beacon_vars.len());

@@ -48,6 +48,7 @@ pub fn small_bundle() -> Bundle {
                     lon_deg: -93.4711,
                     depth_m: 1325.5,
                     sigma_m: 5.0,
+                    depth_sigma_m: None,
                 },
                 BeaconSpec {
                     id: "B".into(),
@@ -55,6 +56,7 @@ pub fn small_bundle() -> Bundle {
                     lon_deg: -93.4702,
                     depth_m: 1327.25,
                     sigma_m: 3.0,
+                    depth_sigma_m: None,
                 },
             ],
         },

@@ -98,10 +98,12 @@ pub fn parse_session(text: &str, path: &Path) -> Result<SessionMeta, SurveyError
             && (-180.0..=360.0).contains(&b.lon_deg)
             && b.depth_m.is_finite()
             && b.sigma_m.is_finite()
-            && b.sigma_m > 0.0;
+            && b.sigma_m > 0.0
+            && b.depth_sigma().is_finite()
+            && b.depth_sigma() > 0.0;
         if !ok {
             return Err(bad(format!(
-                "[[lbl.beacons]] `{}`: lat_deg must be in [-90, 90], lon_deg in [-180, 360], depth_m finite and sigma_m > 0",
+                "[[lbl.beacons]] `{}`: lat_deg must be in [-90, 90], lon_deg in [-180, 360], depth_m finite, sigma_m > 0 and depth_sigma_m (if given) > 0",
                 b.id
             )));
         }

@@ -296,9 +296,21 @@ pub struct BeaconSpec {
     pub lon_deg: f64,
     /// Depth below the vertical datum, m.
     pub depth_m: f64,
-    /// 1-σ uncertainty of the given position, m.
+    /// 1-σ uncertainty of the given position, m (horizontal, and vertical unless
+    /// `depth_sigma_m` is given).
     #[serde(default = "default_beacon_sigma")]
     pub sigma_m: f64,
+    /// 1-σ uncertainty of the given depth, m (beacons usually know their depth from their
+    /// own pressure sensor much better than their horizontal position); `sigma_m` if absent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub depth_sigma_m: Option<f64>,
+}
+
+impl BeaconSpec {
+    /// 1-σ of the given depth, m: `depth_sigma_m`, else `sigma_m`.
+    pub fn depth_sigma(&self) -> f64 {
+        self.depth_sigma_m.unwrap_or(self.sigma_m)
+    }
 }
 
 fn default_beacon_sigma() -> f64 {
