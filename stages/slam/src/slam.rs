@@ -73,6 +73,10 @@ pub struct SlamParams {
     pub use_lbl: bool,
     /// Huber threshold of USBL and LBL factors (whitened).
     pub absolute_kernel_scale: f64,
+    /// USBL fixes whose horizontal distance from the dead-reckoned track (georeferenced by
+    /// the fixes' median) exceeds this chi-square value (2 dof, variance `σ_usbl²` plus the
+    /// DR variance) are left out of the graph (13.82 = 99.9 %).
+    pub usbl_gate_chi2: f64,
     /// Add the link-offset uncertainty of a DVL/heading-sensor yaw misalignment of 1-σ =
     /// session.toml `noise.heading_deg` to every 3-DoF link ([`misalignment::inflate`]).
     pub alignment_uncertainty: bool,
@@ -90,6 +94,7 @@ impl Default for SlamParams {
             use_usbl: true,
             use_lbl: true,
             absolute_kernel_scale: 3.0,
+            usbl_gate_chi2: 13.82,
             alignment_uncertainty: true,
         }
     }
@@ -180,6 +185,8 @@ pub struct SlamResult {
     pub rounds: usize,
     /// USBL fixes used.
     pub usbl_used: usize,
+    /// USBL fixes left out by the gate against the dead-reckoned track.
+    pub usbl_rejected: usize,
     /// LBL ranges used.
     pub lbl_used: usize,
     /// Final solver report.
@@ -280,6 +287,7 @@ struct Solved {
     beacons: Vec<Beacon>,
     link_weights: BTreeMap<(usize, usize), f64>,
     usbl_used: usize,
+    usbl_rejected: usize,
     lbl_used: usize,
     report: seachange_graph::SolveReport,
 }
@@ -335,6 +343,7 @@ impl Problem<'_> {
         let sensors = &self.bundle.meta.sensors;
         let huber = Kernel::Huber(self.params.absolute_kernel_scale);
         let mut usbl_used = 0;
+        let mut usbl_rejected = 0;
         if self.params.use_usbl
             && let Some(u) = &self.bundle.usbl
         {
@@ -349,6 +358,17 @@ impl Problem<'_> {
                     continue;
                 }
                 let s2 = noise.usbl_m * noise.usbl_m;
+                // Gate against the dead-reckoned track: a Huber kernel bounds an outlier's
+                // pull but does not remove it, and 10-m-class fixes have 40-m outliers.
+                if let Some((pose, var)) = dr_at(self.dr, u.time_s[i]) {
+                    let w = pose.apply(&Vector3::from(sensors.usbl.lever_arm_m));
+                    let m2 =
+                        (z[0] - w.x).powi(2) / (s2 + var[0]) + (z[1] - w.y).powi(2) / (s2 + var[1]);
+                    if m2 > self.params.usbl_gate_chi2 || m2.is_nan() {
+                        usbl_rejected += 1;
+                        continue;
+                    }
+                }
                 let cov = Matrix3::from_diagonal(&Vector3::new(
                     s2 + growth[0],
                     s2 + growth[1],
@@ -519,6 +539,7 @@ impl Problem<'_> {
             beacons,
             link_weights,
             usbl_used,
+            usbl_rejected,
             lbl_used,
             report,
         })
@@ -814,6 +835,7 @@ fn run_slam_pass(
         dead_reckoning: drt,
         rounds,
         usbl_used: s.usbl_used,
+        usbl_rejected: s.usbl_rejected,
         lbl_used: s.lbl_used,
         solve: Some(s.report),
     })

@@ -170,6 +170,11 @@ pub const PARAM_DOCS: &[ParamDoc] = &[
         help: "Huber threshold of USBL and LBL factors.",
     },
     ParamDoc {
+        key: "usbl_gate_chi2",
+        unit: "",
+        help: "USBL fixes farther from the dead-reckoned track than this chi-square value (2 dof, horizontal; 13.82 = 99.9 %) are left out of the graph.",
+    },
+    ParamDoc {
         key: "alignment_uncertainty",
         unit: "",
         help: "Add to every 3-DoF link the offset uncertainty of a DVL yaw misalignment of 1-sigma = session.toml noise.heading_deg.",
@@ -181,7 +186,7 @@ impl Stage for SlamStage {
         "slam"
     }
     fn version(&self) -> u32 {
-        4
+        5
     }
     fn about(&self) -> &'static str {
         "Submap SLAM: terrain-registered submaps + DR, USBL and LBL factors, solved per session."
@@ -281,6 +286,8 @@ impl Stage for SlamStage {
         ctx.summary("submaps", serde_json::json!(r.submaps.len()));
         ctx.summary("links_accepted", serde_json::json!(accepted));
         ctx.summary("links_rejected", serde_json::json!(rejected));
+        ctx.summary("usbl_used", serde_json::json!(r.usbl_used));
+        ctx.summary("usbl_rejected", serde_json::json!(r.usbl_rejected));
         if r.dvl_misalignment_deg.is_finite() {
             ctx.summary(
                 "dvl_misalignment_suggested_deg",

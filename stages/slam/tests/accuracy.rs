@@ -383,4 +383,11 @@ fn demo_pre_large_accuracy() {
     assert!(slam.heading_rms_deg <= dr.heading_rms_deg * 1.05 + 1e-4);
     assert!(beyond as f64 <= 0.01 * acc as f64 + 1.0);
     assert_eq!(beacons_better_in_map, r.beacons.len());
+    // The USBL gate removes the simulated 40-m-class outliers and little else.
+    let outliers = truth.biases.usbl_outliers as usize;
+    println!(
+        "USBL: {} used, {} rejected, {outliers} simulated outliers",
+        r.usbl_used, r.usbl_rejected
+    );
+    assert!(r.usbl_rejected + 1 >= outliers && r.usbl_rejected <= outliers + 3);
 }
