@@ -20,6 +20,7 @@
 pub mod atomic;
 pub mod columns;
 pub mod config;
+pub mod cputime;
 pub mod error;
 pub mod frames;
 pub mod geodesy;

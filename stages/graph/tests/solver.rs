@@ -49,12 +49,14 @@ fn perturb(p: &Pose3, rng: &mut ChaCha8Rng, sr: f64, st: f64) -> Pose3 {
     p.compose(&Pose3::exp(&d))
 }
 
-/// Consistent measurements: the optimum is the truth with zero cost.
-#[test]
-fn pose_graph_with_known_optimum() {
-    let truth = pose_ring(12);
-    let mut rng = ChaCha8Rng::seed_from_u64(1);
-    let mut g = Graph::new();
+/// The poses of `truth` as variables, all but the first (held fixed) perturbed by `perturb`.
+fn add_perturbed_poses(
+    g: &mut Graph,
+    truth: &[Pose3],
+    rng: &mut ChaCha8Rng,
+    rot: f64,
+    trans: f64,
+) -> Vec<VarId> {
     let ids: Vec<VarId> = truth
         .iter()
         .enumerate()
@@ -62,11 +64,21 @@ fn pose_graph_with_known_optimum() {
             if i == 0 {
                 g.add_pose(*t)
             } else {
-                g.add_pose(perturb(t, &mut rng, 0.2, 1.0))
+                g.add_pose(perturb(t, rng, rot, trans))
             }
         })
         .collect();
     g.set_fixed(ids[0], true);
+    ids
+}
+
+/// Consistent measurements: the optimum is the truth with zero cost.
+#[test]
+fn pose_graph_with_known_optimum() {
+    let truth = pose_ring(12);
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let mut g = Graph::new();
+    let ids = add_perturbed_poses(&mut g, &truth, &mut rng, 0.2, 1.0);
     for i in 0..truth.len() {
         let j = (i + 1) % truth.len();
         g.add_factor(BetweenPose {
@@ -663,18 +675,7 @@ fn chord_steps_keep_the_optimum_and_save_factorizations() {
     let build = || {
         let mut rng = ChaCha8Rng::seed_from_u64(7);
         let mut g = Graph::new();
-        let ids: Vec<VarId> = truth
-            .iter()
-            .enumerate()
-            .map(|(i, t)| {
-                if i == 0 {
-                    g.add_pose(*t)
-                } else {
-                    g.add_pose(perturb(t, &mut rng, 0.05, 0.5))
-                }
-            })
-            .collect();
-        g.set_fixed(ids[0], true);
+        let ids = add_perturbed_poses(&mut g, &truth, &mut rng, 0.05, 0.5);
         let n = truth.len();
         for (i, j) in (0..n)
             .map(|i| (i, (i + 1) % n))

@@ -9,6 +9,7 @@
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use seachange_core::cputime::cpu_times_s as cpu_s;
 use seachange_core::geodesy::LocalFrame;
 use seachange_grid::{
     ConsistencyParams, GridParams, ProjectedFrame, Soundings, consistency, grid_soundings, stats,
@@ -68,19 +69,6 @@ fn time<T>(f: impl FnOnce() -> T) -> (T, f64) {
     let t = Instant::now();
     let v = f();
     (v, t.elapsed().as_secs_f64())
-}
-
-/// (own CPU s, children's CPU s) from /proc/self/stat (utime+stime, cutime+cstime; 100 Hz).
-fn cpu_s() -> (f64, f64) {
-    let s = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
-    // Fields after the `(comm)`: state is field 3; utime 14, stime 15, cutime 16, cstime 17.
-    let rest = s.rsplit_once(')').map(|r| r.1).unwrap_or("");
-    let f: Vec<f64> = rest
-        .split_whitespace()
-        .map(|x| x.parse().unwrap_or(0.0))
-        .collect();
-    let g = |i: usize| f.get(i - 3).copied().unwrap_or(0.0) / 100.0;
-    (g(14) + g(15), g(16) + g(17))
 }
 
 /// Wall and own-CPU time of `f`.

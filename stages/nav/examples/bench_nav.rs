@@ -3,28 +3,11 @@
 //!
 //! `cargo run --release -p seachange-nav --example bench_nav`
 
+use seachange_core::cputime::process_cpu_s as cpu_s;
 use seachange_core::geodesy::LocalFrame;
 use seachange_nav::synth::{SynthConfig, generate};
 use seachange_nav::{Mode, NavParams, conditional_chain, run_navigation};
 use std::time::Instant;
-
-/// Process CPU time (user + system) from /proc/self/stat, s (10 ms resolution); NaN elsewhere.
-fn cpu_s() -> f64 {
-    let Ok(s) = std::fs::read_to_string("/proc/self/stat") else {
-        return f64::NAN;
-    };
-    // fields after the parenthesised command name
-    let Some(rest) = s.rsplit(')').next() else {
-        return f64::NAN;
-    };
-    let f: Vec<&str> = rest.split_whitespace().collect();
-    let ticks = |i: usize| {
-        f.get(i)
-            .and_then(|v| v.parse::<f64>().ok())
-            .unwrap_or(f64::NAN)
-    };
-    (ticks(11) + ticks(12)) / 100.0
-}
 
 /// Best wall time and mean CPU time of `n` runs.
 fn best_of<T>(n: usize, mut f: impl FnMut() -> T) -> (f64, f64, T) {

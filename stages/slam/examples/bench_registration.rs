@@ -6,6 +6,7 @@
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
+use seachange_core::cputime::process_cpu_s as cpu_s;
 use seachange_slam::heightfield::HeightField;
 use seachange_slam::pose4::Pose4;
 use seachange_slam::registration::{Prior, RegistrationParams, Surface, register};
@@ -41,20 +42,6 @@ fn submap(rng: &mut ChaCha8Rng, cx: f64, cy: f64) -> Surface {
     }
     let h = HeightField::from_points(pts.iter(), 0.1).unwrap_or_else(|| std::process::exit(2));
     Surface::from_finest(h, 3)
-}
-
-/// Own CPU time (utime + stime) in seconds, from /proc/self/stat (Linux; 0 elsewhere).
-fn cpu_s() -> f64 {
-    let Ok(text) = std::fs::read_to_string("/proc/self/stat") else {
-        return 0.0;
-    };
-    let Some(rest) = text.rsplit(')').next() else {
-        return 0.0;
-    };
-    let f: Vec<&str> = rest.split_whitespace().collect();
-    let tick = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
-    // After the ")" the fields start at #3 (state); utime is #14, stime #15.
-    (tick(11) + tick(12)) / 100.0
 }
 
 fn main() {

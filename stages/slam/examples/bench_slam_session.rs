@@ -7,27 +7,12 @@
 //! Prints wall and CPU time (own utime + stime from /proc/self/stat) and the accuracy of the
 //! result against the simulated truth.
 
+use seachange_core::cputime::process_cpu_s as cpu_s;
 use seachange_core::geodesy::LocalFrame;
 use seachange_nav::NavParams;
 use seachange_sim::{Scenario, simulate_session};
 use seachange_slam::slam::{SlamParams, run_slam};
 use std::time::Instant;
-
-fn cpu_s() -> f64 {
-    let Ok(s) = std::fs::read_to_string("/proc/self/stat") else {
-        return f64::NAN;
-    };
-    let Some(rest) = s.rsplit(')').next() else {
-        return f64::NAN;
-    };
-    let f: Vec<&str> = rest.split_whitespace().collect();
-    let ticks = |i: usize| {
-        f.get(i)
-            .and_then(|v| v.parse::<f64>().ok())
-            .unwrap_or(f64::NAN)
-    };
-    (ticks(11) + ticks(12)) / 100.0
-}
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();

@@ -4,6 +4,7 @@
 //!
 //! Run: `cargo run --release -p seachange-survey --example bench_ingest [soundings]`
 
+use seachange_core::cputime::process_cpu_s as cpu_s;
 use seachange_survey::{IngestOptions, Pings, read_pings, write_pings_csv, write_pings_parquet};
 use std::time::Instant;
 
@@ -32,25 +33,6 @@ fn synthetic(soundings: usize) -> Pings {
         p.ping_start.push(p.beam.len() as u32);
     }
     p
-}
-
-/// CPU time of this process (user + system, all threads), s, from /proc/self/stat (Linux);
-/// NaN elsewhere. On a shared machine this is the fairer "per core" measure.
-fn cpu_s() -> f64 {
-    let Ok(stat) = std::fs::read_to_string("/proc/self/stat") else {
-        return f64::NAN;
-    };
-    let Some(after) = stat.rfind(')').map(|i| &stat[i + 2..]) else {
-        return f64::NAN;
-    };
-    let f: Vec<&str> = after.split_whitespace().collect();
-    let ticks = |k: usize| {
-        f.get(k)
-            .and_then(|v| v.parse::<f64>().ok())
-            .unwrap_or(f64::NAN)
-    };
-    // Fields 14 and 15 (utime, stime) are at 11 and 12 after the command; 100 ticks/s.
-    (ticks(11) + ticks(12)) / 100.0
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
