@@ -13,8 +13,8 @@ use seachange_core::frames::{
 };
 use seachange_core::geodesy::LocalFrame;
 use seachange_survey::{
-    Attitude, Barometer, BeaconSpec, Bundle, Depth, Dvl, Lbl, LblSection, Noise, Pings,
-    SensorMount, Sensors, SessionMeta, SonarInfo, Tide, Usbl,
+    Attitude, Barometer, BeaconSpec, Bundle, Depth, Dvl, Lbl, LblSection, Noise, Pings, Sensors,
+    SessionMeta, SonarInfo, Tide, Usbl,
 };
 
 /// Generator settings.
@@ -174,28 +174,7 @@ fn gauss(rng: &mut ChaCha8Rng, s: f64) -> f64 {
 pub fn generate(c: &SynthConfig) -> (Bundle, SynthTruth) {
     let mut rng = ChaCha8Rng::seed_from_u64(c.seed);
     let frame = LocalFrame::new(c.origin_deg.0, c.origin_deg.1);
-    let sensors = Sensors {
-        dvl: SensorMount {
-            lever_arm_m: [0.35, 0.0, 0.55],
-            mount_rpy_deg: [0.0, 0.0, 45.0],
-        },
-        sonar: SensorMount {
-            lever_arm_m: [0.9, 0.05, 0.6],
-            mount_rpy_deg: [0.0, 2.0, 0.0],
-        },
-        depth: SensorMount {
-            lever_arm_m: [-0.2, 0.1, -0.25],
-            mount_rpy_deg: [0.0; 3],
-        },
-        usbl: SensorMount {
-            lever_arm_m: [-0.5, 0.0, -0.9],
-            mount_rpy_deg: [0.0; 3],
-        },
-        lbl: SensorMount {
-            lever_arm_m: [-0.4, -0.1, -0.85],
-            mount_rpy_deg: [0.0; 3],
-        },
-    };
+    let sensors = Sensors::example_rov();
     let nz = c.noise;
     let t0 = T_START;
     let tide_at = |t: f64| 0.3 * (2.0 * std::f64::consts::PI * (t - t0) / 44_712.0).sin() + 0.05;

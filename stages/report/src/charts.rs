@@ -4,7 +4,7 @@
 use crate::ReportError;
 use crate::colormap::Rgb;
 use crate::font::{FAMILY, ensure_font, pt};
-use crate::map::{draw_err, nice_floor};
+use crate::map::{ScaleLayout, draw_err, draw_scale_and_north};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
@@ -59,6 +59,23 @@ pub struct XyChart {
     pub series: Vec<Series>,
     /// Where the legend goes.
     pub legend: Legend,
+}
+
+impl XyChart {
+    /// A plan view in the site frame: east right, north up, equal metres per pixel on both
+    /// axes (so with a scale bar and north arrow), legend upper right.
+    pub fn plan_view(title: String, series: Vec<Series>) -> Self {
+        XyChart {
+            title,
+            x_label: "east (m)".into(),
+            y_label: "north (m)".into(),
+            log_y: false,
+            equal_aspect: true,
+            aspect: 1.0,
+            series,
+            legend: Legend::UpperRight,
+        }
+    }
 }
 
 /// Legend corner.
@@ -339,66 +356,15 @@ fn draw<DB: DrawingBackend>(
     if chart.equal_aspect {
         let plot = c.plotting_area();
         let (xr, yr) = plot.get_pixel_range();
-        scale_bar(root, xr, yr, e.x1 - e.x0, l.tick_px, path)?;
+        draw_scale_and_north(
+            root,
+            (xr, yr),
+            e.x1 - e.x0,
+            l.tick_px,
+            ScaleLayout::Inline,
+            path,
+        )?;
     }
-    Ok(())
-}
-
-fn scale_bar<DB: DrawingBackend>(
-    root: &DrawingArea<DB, Shift>,
-    xr: std::ops::Range<i32>,
-    yr: std::ops::Range<i32>,
-    width_m: f64,
-    font_px: f64,
-    path: &Path,
-) -> Result<(), ReportError> {
-    let de = draw_err(path);
-    let pw = (xr.end - xr.start).max(1) as f64;
-    let len_m = nice_floor(width_m / 4.0);
-    let len_px = (len_m / width_m * pw).round() as i32;
-    let pad = (font_px * 0.6) as i32;
-    let bar_h = (font_px * 0.35).max(4.0) as i32;
-    let bx = xr.start + pad;
-    let by = yr.end - pad - bar_h;
-    let half = len_px / 2;
-    root.draw(&Rectangle::new(
-        [(bx, by), (bx + half, by + bar_h)],
-        BLACK.filled(),
-    ))
-    .map_err(&de)?;
-    root.draw(&Rectangle::new(
-        [(bx, by), (bx + len_px, by + bar_h)],
-        BLACK.stroke_width(1),
-    ))
-    .map_err(&de)?;
-    let label = if len_m >= 1.0 {
-        format!("{len_m} m")
-    } else {
-        format!("{} cm", (len_m * 100.0).round())
-    };
-    root.draw(&Text::new(
-        label,
-        (bx, by - font_px as i32),
-        (FAMILY, font_px),
-    ))
-    .map_err(&de)?;
-    // North arrow: the y axis is north.
-    let ah = (font_px * 1.6) as i32;
-    let aw = (font_px * 0.5) as i32;
-    let ax = xr.start + pad + len_px.max(4 * aw) + 3 * pad;
-    let ay = by - ah + bar_h;
-    root.draw(&Polygon::new(
-        vec![
-            (ax, ay),
-            (ax + aw, ay + ah),
-            (ax, ay + ah * 3 / 4),
-            (ax - aw, ay + ah),
-        ],
-        BLACK.filled(),
-    ))
-    .map_err(&de)?;
-    root.draw(&Text::new("N", (ax + aw + pad / 2, ay), (FAMILY, font_px)))
-        .map_err(&de)?;
     Ok(())
 }
 

@@ -160,6 +160,15 @@ impl Page {
         self
     }
 
+    /// The table, or a "not available" note (`what`, `why`) when it has no rows.
+    pub fn table_or_not_available(&mut self, t: &Table, what: &str, why: &str) -> &mut Self {
+        if t.rows.is_empty() {
+            self.not_available(what, why)
+        } else {
+            self.table(t)
+        }
+    }
+
     /// A figure.
     pub fn figure(&mut self, f: &Figure) -> &mut Self {
         let b = &mut self.body;

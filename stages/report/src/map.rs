@@ -160,21 +160,44 @@ pub fn render_map_png(path: &Path, view: &GridView, style: &MapStyle) -> Result<
                 .map_err(&de)?;
         }
     }
-    draw_scale_and_north(&root, (xr.clone(), yr.clone()), x1 - x0, tick_px, path)?;
+    draw_scale_and_north(
+        &root,
+        (xr.clone(), yr.clone()),
+        x1 - x0,
+        tick_px,
+        ScaleLayout::Boxed,
+        path,
+    )?;
     draw_colorbar(&cbar, style, margin, caption_h, x_area, tick_px, path)?;
     root.present().map_err(&de)?;
     Ok(())
 }
 
-/// Scale bar (bottom-left, alternating black/white) and north arrow (top-right).
-fn draw_scale_and_north<DB: DrawingBackend>(
+/// How [`draw_scale_and_north`] lays out its scale bar and north arrow.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum ScaleLayout {
+    /// Charts: a black-and-clear bar bottom-left, the arrow just right of it, "N" beside the
+    /// arrow; drawn straight onto the plot.
+    Inline,
+    /// Maps: an alternating black/white bar bottom-left and the arrow top-right with "N" above
+    /// it, each on a translucent white box so they read over any colour.
+    Boxed,
+}
+
+/// Scale bar and north arrow (the plot's y axis is north) for a plot spanning the pixel
+/// ranges `xr` × `yr` and `width_m` metres across. The bar is the largest 1-2-5 length not
+/// above a quarter of the width, labelled in m (cm below 1 m).
+pub(crate) fn draw_scale_and_north<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     (xr, yr): (std::ops::Range<i32>, std::ops::Range<i32>),
     width_m: f64,
     font_px: f64,
+    layout: ScaleLayout,
     path: &Path,
 ) -> Result<(), ReportError> {
     let de = draw_err(path);
+    let boxed = layout == ScaleLayout::Boxed;
+    let backing = RGBColor(255, 255, 255).mix(0.8).filled();
     let pw = (xr.end - xr.start).max(1) as f64;
     let len_m = nice_floor(width_m / 4.0);
     let len_px = (len_m / width_m * pw).round() as i32;
@@ -182,27 +205,30 @@ fn draw_scale_and_north<DB: DrawingBackend>(
     let bar_h = (font_px * 0.35).max(4.0) as i32;
     let bx = xr.start + pad;
     let by = yr.end - pad - bar_h;
-    // white backing box for legibility
     let text_h = font_px as i32;
-    root.draw(&Rectangle::new(
-        [
-            (bx - pad / 2, by - text_h - pad / 2),
-            (bx + len_px + pad / 2, by + bar_h + pad / 2),
-        ],
-        RGBColor(255, 255, 255).mix(0.8).filled(),
-    ))
-    .map_err(&de)?;
+    if boxed {
+        root.draw(&Rectangle::new(
+            [
+                (bx - pad / 2, by - text_h - pad / 2),
+                (bx + len_px + pad / 2, by + bar_h + pad / 2),
+            ],
+            backing,
+        ))
+        .map_err(&de)?;
+    }
     let half = len_px / 2;
     root.draw(&Rectangle::new(
         [(bx, by), (bx + half, by + bar_h)],
         BLACK.filled(),
     ))
     .map_err(&de)?;
-    root.draw(&Rectangle::new(
-        [(bx + half, by), (bx + len_px, by + bar_h)],
-        WHITE.filled(),
-    ))
-    .map_err(&de)?;
+    if boxed {
+        root.draw(&Rectangle::new(
+            [(bx + half, by), (bx + len_px, by + bar_h)],
+            WHITE.filled(),
+        ))
+        .map_err(&de)?;
+    }
     root.draw(&Rectangle::new(
         [(bx, by), (bx + len_px, by + bar_h)],
         BLACK.stroke_width(1),
@@ -219,16 +245,20 @@ fn draw_scale_and_north<DB: DrawingBackend>(
     // North arrow
     let ah = (font_px * 1.6) as i32;
     let aw = (font_px * 0.5) as i32;
-    let ax = xr.end - pad - aw;
-    let ay = yr.start + pad + text_h;
-    root.draw(&Rectangle::new(
-        [
-            (ax - aw - pad / 2, yr.start + pad / 2),
-            (ax + aw + pad / 2, ay + ah + pad / 2),
-        ],
-        RGBColor(255, 255, 255).mix(0.8).filled(),
-    ))
-    .map_err(&de)?;
+    let (ax, ay) = match layout {
+        ScaleLayout::Inline => (bx + len_px.max(4 * aw) + 3 * pad, by - ah + bar_h),
+        ScaleLayout::Boxed => (xr.end - pad - aw, yr.start + pad + text_h),
+    };
+    if boxed {
+        root.draw(&Rectangle::new(
+            [
+                (ax - aw - pad / 2, yr.start + pad / 2),
+                (ax + aw + pad / 2, ay + ah + pad / 2),
+            ],
+            backing,
+        ))
+        .map_err(&de)?;
+    }
     root.draw(&Polygon::new(
         vec![
             (ax, ay),
@@ -239,13 +269,21 @@ fn draw_scale_and_north<DB: DrawingBackend>(
         BLACK.filled(),
     ))
     .map_err(&de)?;
-    let style =
-        TextStyle::from((FAMILY, font_px).into_font()).pos(plotters::style::text_anchor::Pos::new(
-            plotters::style::text_anchor::HPos::Center,
-            plotters::style::text_anchor::VPos::Top,
-        ));
-    root.draw(&Text::new("N", (ax, yr.start + pad / 2), style))
-        .map_err(&de)?;
+    match layout {
+        ScaleLayout::Inline => {
+            root.draw(&Text::new("N", (ax + aw + pad / 2, ay), (FAMILY, font_px)))
+        }
+        ScaleLayout::Boxed => {
+            let style = TextStyle::from((FAMILY, font_px).into_font()).pos(
+                plotters::style::text_anchor::Pos::new(
+                    plotters::style::text_anchor::HPos::Center,
+                    plotters::style::text_anchor::VPos::Top,
+                ),
+            );
+            root.draw(&Text::new("N", (ax, yr.start + pad / 2), style))
+        }
+    }
+    .map_err(&de)?;
     Ok(())
 }
 

@@ -242,6 +242,13 @@ struct SessionData {
     manifests: Vec<(String, Manifest)>,
 }
 
+impl SessionData {
+    /// The most refined navigation available: slam, else aided, else dr.
+    fn best_nav(&self) -> Option<&NavTable> {
+        METHODS.iter().rev().find_map(|m| self.nav.get(m))
+    }
+}
+
 struct Output {
     warnings: Vec<Warning>,
     files: Vec<String>,
@@ -390,6 +397,30 @@ fn load_session(
     s
 }
 
+/// A map of one session's grid, `width_px` wide, axes in metres from the session's common
+/// `origin` (easting, northing).
+fn site_map(
+    width_px: u32,
+    origin: (f64, f64),
+    title: String,
+    colormap: Colormap,
+    range: (f64, f64),
+    colorbar_label: &str,
+    hillshade: Option<Sun>,
+) -> MapStyle {
+    MapStyle {
+        title,
+        colormap,
+        range,
+        colorbar_label: colorbar_label.into(),
+        hillshade,
+        width_px,
+        axis_origin_m: origin,
+        x_label: "easting (m)".into(),
+        y_label: "northing (m)".into(),
+    }
+}
+
 fn method_colour(m: &str) -> [u8; 3] {
     match m {
         "dr" => palette::ORANGE,
@@ -429,58 +460,85 @@ impl Builder<'_> {
 
     fn chart(&mut self, page: &mut Page, stem: &str, chart: &XyChart, alt: &str, caption: &str) {
         let png = format!("figures/{stem}.png");
-        let svg = format!("figures/{stem}.svg");
-        let svg_path = self.p.svg.then(|| self.fig_path(&svg));
-        match render_chart(
+        let svg = self.p.svg.then(|| format!("figures/{stem}.svg"));
+        let svg_path = svg.as_deref().map(|f| self.fig_path(f));
+        let rendered = render_chart(
             &self.fig_path(&png),
             svg_path.as_deref(),
             chart,
             self.p.figure_width_px,
-        ) {
-            Ok(()) => {
-                self.files.push(png.clone());
-                if self.p.svg {
-                    self.files.push(svg.clone());
-                }
-                page.figure(&Figure {
-                    src: png,
-                    svg: self.p.svg.then_some(svg),
-                    alt: alt.into(),
-                    caption: caption.into(),
-                });
-            }
-            Err(e) => {
-                self.notes
-                    .warnings
-                    .push(Warning::new("report_figure_failed", e.to_string()).in_file(png));
-                page.not_available(alt, &e.to_string());
-            }
-        }
+        );
+        self.place(
+            page,
+            rendered,
+            Figure {
+                src: png,
+                svg,
+                alt: alt.into(),
+                caption: caption.into(),
+            },
+        );
     }
 
     fn map(&mut self, page: &mut Page, stem: &str, g: &GridView, style: &MapStyle, caption: &str) {
         let png = format!("figures/{stem}.png");
-        match render_map_png(&self.fig_path(&png), g, style) {
+        let rendered = render_map_png(&self.fig_path(&png), g, style);
+        self.place(
+            page,
+            rendered,
+            Figure {
+                src: png,
+                svg: None,
+                alt: style.title.clone(),
+                caption: caption.into(),
+            },
+        );
+    }
+
+    /// A rendered figure goes into the page and the file list; a failed one becomes a
+    /// `report_figure_failed` warning and a "not available" note.
+    fn place(&mut self, page: &mut Page, rendered: Result<(), ReportError>, fig: Figure) {
+        match rendered {
             Ok(()) => {
-                self.files.push(png.clone());
-                page.figure(&Figure {
-                    src: png,
-                    svg: None,
-                    alt: style.title.clone(),
-                    caption: caption.into(),
-                });
+                self.files.push(fig.src.clone());
+                self.files.extend(fig.svg.clone());
+                page.figure(&fig);
             }
             Err(e) => {
+                page.not_available(&fig.alt, &e.to_string());
                 self.notes
                     .warnings
-                    .push(Warning::new("report_figure_failed", e.to_string()).in_file(png));
-                page.not_available(&style.title, &e.to_string());
+                    .push(Warning::new("report_figure_failed", e.to_string()).in_file(fig.src));
             }
         }
     }
 
+    /// One map per navigation method, `figures/<slug>_<kind>_<method>.png`, in METHODS order;
+    /// a method without a grid gets a "`label` (method): not available" note. `draw` gives the
+    /// style and caption.
+    fn method_maps(
+        &mut self,
+        page: &mut Page,
+        s: &SessionData,
+        kind: &str,
+        label: &str,
+        grids: &BTreeMap<&'static str, GridView>,
+        draw: impl Fn(&str, &GridView) -> (MapStyle, String),
+    ) {
+        for m in METHODS {
+            let Some(g) = grids.get(m) else {
+                page.not_available(
+                    &format!("{label} ({m})"),
+                    &format!("{kind}_{m}.tif missing"),
+                );
+                continue;
+            };
+            let (style, caption) = draw(m, g);
+            self.map(page, &format!("{}_{kind}_{m}", s.slug), g, &style, &caption);
+        }
+    }
+
     fn session(&mut self, page: &mut Page, s: &SessionData) -> Result<(), ReportError> {
-        let w = self.p.figure_width_px;
         page.section(
             &format!("session-{}", s.slug),
             &format!("Session {}", s.name),
@@ -514,25 +572,17 @@ impl Builder<'_> {
                 altitude_deg: self.p.hillshade_altitude_deg,
                 z_factor: self.p.hillshade_z_factor,
             };
-            for m in METHODS {
-                let Some(g) = s.bathy.get(m) else {
-                    page.not_available(
-                        &format!("Bathymetry ({m})"),
-                        &format!("bathymetry_{m}.tif missing"),
-                    );
-                    continue;
-                };
-                let style = MapStyle {
-                    title: format!("{} — bathymetry, {m} navigation", s.name),
-                    colormap: cm,
-                    range: (lo, hi),
-                    colorbar_label: "elevation (m, positive up)".into(),
-                    hillshade: Some(sun),
-                    width_px: w,
-                    axis_origin_m: origin,
-                    x_label: "easting (m)".into(),
-                    y_label: "northing (m)".into(),
-                };
+            let w = self.p.figure_width_px;
+            self.method_maps(page, s, "bathymetry", "Bathymetry", &s.bathy, |m, g| {
+                let style = site_map(
+                    w,
+                    origin,
+                    format!("{} — bathymetry, {m} navigation", s.name),
+                    cm,
+                    (lo, hi),
+                    "elevation (m, positive up)",
+                    Some(sun),
+                );
                 let caption = format!(
                     "Hillshaded bathymetry gridded with {m} navigation ({} × {} cells of {} m). Common colour scale for all methods: {} to {} m (2–98 % of cells); sun from {}° at {}°, vertical exaggeration {}. Grey: no data. {origin_note}",
                     g.cols,
@@ -544,14 +594,8 @@ impl Builder<'_> {
                     fmt_num(sun.altitude_deg),
                     fmt_num(sun.z_factor)
                 );
-                self.map(
-                    page,
-                    &format!("{}_bathymetry_{m}", s.slug),
-                    g,
-                    &style,
-                    &caption,
-                );
-            }
+                (style, caption)
+            });
         }
 
         page.subsection("Self-consistency");
@@ -570,37 +614,23 @@ impl Builder<'_> {
             union.sort_by(f64::total_cmp);
             let hi = quantile(&union, 0.98).max(1e-6);
             let cm = Colormap::from_name(&self.p.consistency_colormap)?;
-            for m in METHODS {
-                let Some(g) = s.consistency.get(m) else {
-                    page.not_available(
-                        &format!("Consistency ({m})"),
-                        &format!("consistency_{m}.tif missing"),
-                    );
-                    continue;
-                };
-                let style = MapStyle {
-                    title: format!("{} — consistency, {m} navigation", s.name),
-                    colormap: cm,
-                    range: (0.0, hi),
-                    colorbar_label: "consistency (m)".into(),
-                    hillshade: None,
-                    width_px: w,
-                    axis_origin_m: origin,
-                    x_label: "easting (m)".into(),
-                    y_label: "northing (m)".into(),
-                };
+            let w = self.p.figure_width_px;
+            self.method_maps(page, s, "consistency", "Consistency", &s.consistency, |m, _| {
+                let style = site_map(
+                    w,
+                    origin,
+                    format!("{} — consistency, {m} navigation", s.name),
+                    cm,
+                    (0.0, hi),
+                    "consistency (m)",
+                    None,
+                );
                 let caption = format!(
                     "Self-consistency (worst-case disagreement between overlapping submaps) with {m} navigation. Shared scale 0 to {} m (98 % of cells of all methods). Grey: no overlap / no data. {origin_note}",
                     fmt_num(hi)
                 );
-                self.map(
-                    page,
-                    &format!("{}_consistency_{m}", s.slug),
-                    g,
-                    &style,
-                    &caption,
-                );
-            }
+                (style, caption)
+            });
             let hmax = quantile(&union, 0.99).max(1e-6);
             let series = METHODS
                 .iter()
@@ -667,11 +697,7 @@ impl Builder<'_> {
                 series.push(Series::line(Some(m), method_colour(m), pts));
             }
         }
-        let track = s
-            .nav
-            .get("slam")
-            .or_else(|| s.nav.get("aided"))
-            .or_else(|| s.nav.get("dr"));
+        let track = s.best_nav();
         // Submap boxes: the extent of the track within each submap's ping span.
         let mut nodes: Vec<(String, (f64, f64))> = Vec::new();
         if let (Some(sm), Some(track)) = (&s.submaps, track) {
@@ -740,16 +766,7 @@ impl Builder<'_> {
                 }
             }
         }
-        let chart = XyChart {
-            title: format!("{} — trajectory (site frame)", s.name),
-            x_label: "east (m)".into(),
-            y_label: "north (m)".into(),
-            log_y: false,
-            equal_aspect: true,
-            aspect: 1.0,
-            series,
-            legend: Legend::UpperRight,
-        };
+        let chart = XyChart::plan_view(format!("{} — trajectory (site frame)", s.name), series);
         self.chart(
             page,
             &format!("{}_trajectory", s.slug),
@@ -837,16 +854,7 @@ impl Builder<'_> {
                 nodes.iter().map(|(_, p)| *p).collect(),
             )
         });
-        let chart = XyChart {
-            title: format!("{} — SLAM factor graph", s.name),
-            x_label: "east (m)".into(),
-            y_label: "north (m)".into(),
-            log_y: false,
-            equal_aspect: true,
-            aspect: 1.0,
-            series,
-            legend: Legend::UpperRight,
-        };
+        let chart = XyChart::plan_view(format!("{} — SLAM factor graph", s.name), series);
         self.chart(
             page,
             &format!("{}_factor_graph", s.slug),
@@ -1190,12 +1198,7 @@ fn build_report(ctx: &StageContext<'_>, p: &ReportParams) -> Result<Output, Stag
         ],
     );
     for s in &sessions {
-        let nav = s
-            .nav
-            .get("slam")
-            .or_else(|| s.nav.get("aided"))
-            .or_else(|| s.nav.get("dr"));
-        let (pings, dur, len) = match nav {
+        let (pings, dur, len) = match s.best_nav() {
             Some(n) => (
                 n.len().to_string(),
                 fmt_num(
@@ -1273,11 +1276,7 @@ fn build_report(ctx: &StageContext<'_>, p: &ReportParams) -> Result<Output, Stag
             ]);
         }
     }
-    if t.rows.is_empty() {
-        page.not_available("Soundings and grids", "no bathymetry grids");
-    } else {
-        page.table(&t);
-    }
+    page.table_or_not_available(&t, "Soundings and grids", "no bathymetry grids");
     let mut t = Table::new(
         "Consistency statistics (m)",
         &["session", "method", "cells", "median", "rms", "p95", "max"],
@@ -1297,11 +1296,7 @@ fn build_report(ctx: &StageContext<'_>, p: &ReportParams) -> Result<Output, Stag
             ]);
         }
     }
-    if t.rows.is_empty() {
-        page.not_available("Consistency statistics", "no consistency grids");
-    } else {
-        page.table(&t);
-    }
+    page.table_or_not_available(&t, "Consistency statistics", "no consistency grids");
 
     truth_section(ctx, &mut page, &sessions);
 

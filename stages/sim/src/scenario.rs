@@ -6,7 +6,7 @@
 //! without the files. See `docs/simulator.md` for every key.
 
 use crate::error::SimError;
-use seachange_survey::{Noise, SensorMount, Sensors};
+use seachange_survey::{Noise, Sensors};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -473,28 +473,7 @@ pub struct SensorSpec {
 impl Default for SensorSpec {
     fn default() -> Self {
         SensorSpec {
-            mounts: Sensors {
-                dvl: SensorMount {
-                    lever_arm_m: [0.35, 0.0, 0.55],
-                    mount_rpy_deg: [0.0, 0.0, 45.0],
-                },
-                sonar: SensorMount {
-                    lever_arm_m: [0.9, 0.05, 0.6],
-                    mount_rpy_deg: [0.0, 2.0, 0.0],
-                },
-                depth: SensorMount {
-                    lever_arm_m: [-0.2, 0.1, -0.25],
-                    mount_rpy_deg: [0.0; 3],
-                },
-                usbl: SensorMount {
-                    lever_arm_m: [-0.5, 0.0, -0.9],
-                    mount_rpy_deg: [0.0; 3],
-                },
-                lbl: SensorMount {
-                    lever_arm_m: [-0.4, -0.1, -0.85],
-                    mount_rpy_deg: [0.0; 3],
-                },
-            },
+            mounts: Sensors::example_rov(),
             noise: Noise::default(),
             rates: RateSpec::default(),
             errors: ErrorSpec::default(),
@@ -953,22 +932,10 @@ impl Scenario {
                     .into(),
             ));
         }
-        let n = &self.sensors.noise;
-        for (name, v) in [
-            ("roll_pitch_deg", n.roll_pitch_deg),
-            ("heading_deg", n.heading_deg),
-            ("dvl_mps", n.dvl_mps),
-            ("dvl_scale", n.dvl_scale),
-            ("depth_m", n.depth_m),
-            ("usbl_m", n.usbl_m),
-            ("lbl_m", n.lbl_m),
-            ("range_m", n.range_m),
-        ] {
-            if !(v >= 0.0 && v.is_finite()) {
-                return Err(err(format!(
-                    "[sensors.noise] {name} = {v} must be finite and >= 0"
-                )));
-            }
+        if let Some((name, v)) = self.sensors.noise.first_invalid() {
+            return Err(err(format!(
+                "[sensors.noise] {name} = {v} must be finite and >= 0"
+            )));
         }
         if self.environment.tide.iter().any(|c| !(c.period_h > 0.0)) {
             return Err(err("[[environment.tide]] period_h must be > 0".into()));

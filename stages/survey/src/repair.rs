@@ -17,6 +17,14 @@ fn first(lines: impl IntoIterator<Item = u32>) -> Vec<u64> {
     v
 }
 
+/// A repair warning about table `t`: `code`, `message`, and the count and first few of the
+/// `lines` concerned.
+fn table_warning(t: &RawTable, code: &str, message: String, lines: &[u32]) -> Warning {
+    Warning::new(code, message)
+        .in_file(&t.rel)
+        .with_lines(lines.len() as u64, first(lines.iter().copied()))
+}
+
 fn plural(n: usize, one: &str, many: &str) -> String {
     if n == 1 {
         format!("1 {one}")
@@ -43,19 +51,17 @@ pub(crate) fn drop_missing(
     allowed: impl Fn(&RawTable, usize, u64) -> bool,
 ) {
     if !t.ragged.is_empty() {
-        warnings.push(
-            Warning::new(
-                "ragged_rows",
-                format!(
-                    "{}: {} a different number of fields than the header and {} dropped",
-                    t.rel,
-                    plural(t.ragged.len(), "line has", "lines have"),
-                    if t.ragged.len() == 1 { "was" } else { "were" }
-                ),
-            )
-            .in_file(&t.rel)
-            .with_lines(t.ragged.len() as u64, first(t.ragged.iter().copied())),
-        );
+        warnings.push(table_warning(
+            t,
+            "ragged_rows",
+            format!(
+                "{}: {} a different number of fields than the header and {} dropped",
+                t.rel,
+                plural(t.ragged.len(), "line has", "lines have"),
+                if t.ragged.len() == 1 { "was" } else { "were" }
+            ),
+            &t.ragged,
+        ));
     }
     let mut keep = vec![true; t.rows()];
     let mut dropped = Vec::new();
@@ -80,19 +86,17 @@ pub(crate) fn drop_missing(
         .filter(|(j, _)| cols & (1 << j) != 0)
         .map(|(_, n)| *n)
         .collect();
-    warnings.push(
-        Warning::new(
-            "missing_values",
-            format!(
-                "{}: {} with missing values (empty fields in {}) dropped",
-                t.rel,
-                plural(dropped.len(), "row", "rows"),
-                names.join(", ")
-            ),
-        )
-        .in_file(&t.rel)
-        .with_lines(dropped.len() as u64, first(dropped.iter().copied())),
-    );
+    warnings.push(table_warning(
+        t,
+        "missing_values",
+        format!(
+            "{}: {} with missing values (empty fields in {}) dropped",
+            t.rel,
+            plural(dropped.len(), "row", "rows"),
+            names.join(", ")
+        ),
+        &dropped,
+    ));
     retain(t, &keep);
 }
 
@@ -214,18 +218,16 @@ pub(crate) fn sort_dedupe(
         return;
     }
     if warn_order && !late.is_empty() {
-        warnings.push(
-            Warning::new(
-                "rows_out_of_order",
-                format!(
-                    "{}: {} out of time order; all rows were sorted by time",
-                    t.rel,
-                    plural(late.len(), "row was", "rows were")
-                ),
-            )
-            .in_file(&t.rel)
-            .with_lines(late.len() as u64, first(late.iter().copied())),
-        );
+        warnings.push(table_warning(
+            t,
+            "rows_out_of_order",
+            format!(
+                "{}: {} out of time order; all rows were sorted by time",
+                t.rel,
+                plural(late.len(), "row was", "rows were")
+            ),
+            &late,
+        ));
     }
     let sorted = (1..n).all(|i| key_cmp(&t.cols, i - 1, i) != Ordering::Greater);
     if !sorted {
@@ -259,22 +261,21 @@ pub(crate) fn sort_dedupe(
         }
     }
     if !dups.is_empty() {
-        warnings.push(
-            Warning::new(
-                "duplicate_rows",
-                format!(
-                    "{}: {} dropped",
-                    t.rel,
-                    plural(dups.len(), "exact duplicate row", "exact duplicate rows")
-                ),
-            )
-            .in_file(&t.rel)
-            .with_lines(dups.len() as u64, first(dups.iter().copied())),
-        );
+        warnings.push(table_warning(
+            t,
+            "duplicate_rows",
+            format!(
+                "{}: {} dropped",
+                t.rel,
+                plural(dups.len(), "exact duplicate row", "exact duplicate rows")
+            ),
+            &dups,
+        ));
     }
     if !conflicts.is_empty() {
         warnings.push(
-            Warning::new(
+            table_warning(
+                t,
                 "conflicting_rows",
                 format!(
                     "{}: {} the {key_desc} of an earlier row with different values and {} dropped (the earlier row was kept)",
@@ -282,9 +283,8 @@ pub(crate) fn sort_dedupe(
                     plural(conflicts.len(), "row repeats", "rows repeat"),
                     if conflicts.len() == 1 { "was" } else { "were" }
                 ),
+                &conflicts,
             )
-            .in_file(&t.rel)
-            .with_lines(conflicts.len() as u64, first(conflicts.iter().copied())),
         );
     }
     if !dups.is_empty() || !conflicts.is_empty() {
@@ -315,7 +315,8 @@ pub(crate) fn gaps(t: &RawTable, threshold_s: f64, warnings: &mut Vec<Warning>) 
         return;
     }
     warnings.push(
-        Warning::new(
+        table_warning(
+            t,
             "time_gaps",
             format!(
                 "{}: {} longer than {threshold_s} s (largest {:.3} s, after time {}); the {} listed {} the first after each gap",
@@ -326,8 +327,7 @@ pub(crate) fn gaps(t: &RawTable, threshold_s: f64, warnings: &mut Vec<Warning>) 
                 t.unit(),
                 if at.len() == 1 { "is" } else { "are" }
             ),
+            &at,
         )
-        .in_file(&t.rel)
-        .with_lines(at.len() as u64, first(at.iter().copied())),
     );
 }

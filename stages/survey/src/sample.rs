@@ -13,28 +13,7 @@ pub fn small_bundle() -> Bundle {
     let meta = SessionMeta {
         name: "sample".into(),
         vehicle: Some("rov".into()),
-        sensors: Sensors {
-            dvl: SensorMount {
-                lever_arm_m: [0.35, 0.0, 0.55],
-                mount_rpy_deg: [0.0, 0.0, 45.0],
-            },
-            sonar: SensorMount {
-                lever_arm_m: [0.9, 0.05, 0.6],
-                mount_rpy_deg: [0.0, 2.0, 0.0],
-            },
-            depth: SensorMount {
-                lever_arm_m: [-0.2, 0.1, -0.25],
-                mount_rpy_deg: [0.0; 3],
-            },
-            usbl: SensorMount {
-                lever_arm_m: [-0.5, 0.0, -0.9],
-                mount_rpy_deg: [0.0; 3],
-            },
-            lbl: SensorMount {
-                lever_arm_m: [-0.4, -0.1, -0.85],
-                mount_rpy_deg: [0.0; 3],
-            },
-        },
+        sensors: Sensors::example_rov(),
         sonar: SonarInfo {
             beams: 16,
             fov_deg: 90.0,

@@ -65,23 +65,10 @@ pub fn parse_session(text: &str, path: &Path) -> Result<SessionMeta, SurveyError
             "[sonar] beams must be ≥ 1 and fov_deg in (0, 360]".into()
         ));
     }
-    let n = &meta.noise;
-    let noise = [
-        ("roll_pitch_deg", n.roll_pitch_deg),
-        ("heading_deg", n.heading_deg),
-        ("dvl_mps", n.dvl_mps),
-        ("dvl_scale", n.dvl_scale),
-        ("depth_m", n.depth_m),
-        ("usbl_m", n.usbl_m),
-        ("lbl_m", n.lbl_m),
-        ("range_m", n.range_m),
-    ];
-    for (k, v) in noise {
-        if !(v.is_finite() && v >= 0.0) {
-            return Err(bad(format!(
-                "[noise] {k} = {v}: a 1-sigma noise must be a finite number ≥ 0"
-            )));
-        }
+    if let Some((k, v)) = meta.noise.first_invalid() {
+        return Err(bad(format!(
+            "[noise] {k} = {v}: a 1-sigma noise must be a finite number ≥ 0"
+        )));
     }
     let mut ids = std::collections::BTreeSet::new();
     for b in &meta.lbl.beacons {
@@ -120,6 +107,23 @@ mod tests {
         let m = parse_session("name = \"s\"\n", Path::new("session.toml")).unwrap();
         assert_eq!(m.noise, crate::types::Noise::default());
         assert_eq!(m.sonar.beams, 256);
+    }
+
+    #[test]
+    fn invalid_noise_is_named() {
+        for (t, key) in [
+            ("[noise]\ndvl_scale = -0.1\n", "[noise] dvl_scale = -0.1:"),
+            (
+                "[noise]\nlbl_m = nan\nusbl_m = -1.0\n",
+                "[noise] usbl_m = -1:",
+            ),
+            ("[noise]\nrange_m = inf\n", "[noise] range_m = inf:"),
+        ] {
+            let e = parse_session(&format!("name = \"s\"\n{t}"), Path::new("s.toml"))
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(key), "{e}");
+        }
     }
 
     #[test]

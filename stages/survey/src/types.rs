@@ -218,6 +218,45 @@ pub struct Sensors {
     pub lbl: SensorMount,
 }
 
+impl Sensors {
+    /// The mounts of the example work-class ROV used throughout the project: the
+    /// `session.toml` of docs/bundle-format.md §6, the simulator's default `[sensors.mounts]`
+    /// (docs/simulator.md), the sample bundle and the navigation stage's synthetic sessions.
+    /// Lever arms in the body frame (x forward, y starboard, z down), m:
+    ///
+    /// | sensor | lever_arm_m | mount_rpy_deg |
+    /// | --- | --- | --- |
+    /// | dvl | [0.35, 0.0, 0.55] | [0, 0, 45] (yawed 45°) |
+    /// | sonar | [0.9, 0.05, 0.6] | [0, 2, 0] (pitched 2°) |
+    /// | depth | [-0.2, 0.1, -0.25] | [0, 0, 0] |
+    /// | usbl | [-0.5, 0.0, -0.9] | [0, 0, 0] |
+    /// | lbl | [-0.4, -0.1, -0.85] | [0, 0, 0] |
+    pub fn example_rov() -> Self {
+        Sensors {
+            dvl: SensorMount {
+                lever_arm_m: [0.35, 0.0, 0.55],
+                mount_rpy_deg: [0.0, 0.0, 45.0],
+            },
+            sonar: SensorMount {
+                lever_arm_m: [0.9, 0.05, 0.6],
+                mount_rpy_deg: [0.0, 2.0, 0.0],
+            },
+            depth: SensorMount {
+                lever_arm_m: [-0.2, 0.1, -0.25],
+                mount_rpy_deg: [0.0; 3],
+            },
+            usbl: SensorMount {
+                lever_arm_m: [-0.5, 0.0, -0.9],
+                mount_rpy_deg: [0.0; 3],
+            },
+            lbl: SensorMount {
+                lever_arm_m: [-0.4, -0.1, -0.85],
+                mount_rpy_deg: [0.0; 3],
+            },
+        }
+    }
+}
+
 /// `[sonar]` of session.toml (informational).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -281,6 +320,29 @@ impl Default for Noise {
             lbl_m: 0.2,
             range_m: 0.02,
         }
+    }
+}
+
+impl Noise {
+    /// Every 1-σ with its session.toml key, in declaration order.
+    pub fn entries(&self) -> [(&'static str, f64); 8] {
+        [
+            ("roll_pitch_deg", self.roll_pitch_deg),
+            ("heading_deg", self.heading_deg),
+            ("dvl_mps", self.dvl_mps),
+            ("dvl_scale", self.dvl_scale),
+            ("depth_m", self.depth_m),
+            ("usbl_m", self.usbl_m),
+            ("lbl_m", self.lbl_m),
+            ("range_m", self.range_m),
+        ]
+    }
+
+    /// The first 1-σ (key, value) that is not a finite number ≥ 0, if any.
+    pub fn first_invalid(&self) -> Option<(&'static str, f64)> {
+        self.entries()
+            .into_iter()
+            .find(|(_, v)| !(v.is_finite() && *v >= 0.0))
     }
 }
 

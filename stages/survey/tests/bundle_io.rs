@@ -390,6 +390,9 @@ fn documented_example_reads() {
             "optional_file_absent"
         ]
     );
+    // The documented mounts are the example ROV's (Sensors::example_rov, used by the
+    // simulator's defaults, the sample bundle and the navigation stage's synthetic sessions).
+    assert_eq!(b.meta.sensors, Sensors::example_rov());
     assert_eq!(b.meta.noise.heading_deg, 0.05);
     assert_eq!(b.meta.noise.dvl_mps, Noise::default().dvl_mps);
     assert_eq!(b.pings.len(), 1);
