@@ -9,6 +9,11 @@
 //! information (`WᵢᵀWᵢ = Ωᵢ`, fewer rows than the error dimension when Ωᵢ is rank-deficient),
 //! `ρᵢ` a robust kernel ([`Kernel`]). The reported cost is GTSAM's convention `½ Σ rᵀΩr`.
 //!
+//! The linear-Gaussian factors of a navigation filter ([`LinearConditional`]
+//! `x_to = Φ x_from + u + w` and the unary [`LinearInformation`] `½ δᵀΛδ − bᵀδ`) are evaluated
+//! in wrapped deltas `δ = x ⊟ x̄` about explicit linearisation points (module `factors`), so
+//! they are exact for a linear model and unaffected by the branch a heading near ±π is on.
+//!
 //! # Linearisation and linear algebra
 //!
 //! Every factor is linearised in parallel (rayon): whitened, kernel-weighted Jacobian
@@ -18,7 +23,7 @@
 //! the sparse normal matrix `H = JᵀJ`, `g = Jᵀr`, through slot-index maps built once per
 //! graph structure (one block-level search per variable pair, then arithmetic), so numeric
 //! assembly is a pure scatter. The
-//! structure is analysed once (and cached in the [`Graph`] across [`solve`] calls until
+//! structure is analysed once (and cached in the [`Graph`] across [`solve()`] calls until
 //! variables, factors or fixed flags change): AMD fill-reducing ordering on the variable
 //! (block) graph, the reduced system laid out in that order, and faer's supernodal symbolic
 //! Cholesky (given the transposed, upper pattern with no ordering, so each numeric
@@ -31,10 +36,10 @@
 //!
 //! # Methods
 //!
-//! [`solve`] runs Levenberg–Marquardt (Marquardt scaling `H + λ diag(H)`, Nielsen's λ rule)
+//! [`solve()`] runs Levenberg–Marquardt (Marquardt scaling `H + λ diag(H)`, Nielsen's λ rule)
 //! (with chord steps that reuse the previous factor near the optimum; see module `solve`)
 //! or Gauss–Newton, then — if any factor has [`Kernel::Gnc`] — the GNC-TLS outer loop
-//! ([`gnc`]). [`marginals`] gives tangent-space covariances by block solves with the
+//! ([`gnc`]). [`marginals()`] gives tangent-space covariances by block solves with the
 //! factor. [`chordal`] gives rotation-averaging initial values for pose graphs; [`g2o`] reads
 //! and writes 3-D pose graphs; [`cli::solve_g2o_cli`] is the `seachange graph solve` command.
 
@@ -55,8 +60,8 @@ pub mod solve;
 pub use cli::{CliReport, Init, solve_g2o_cli, solve_g2o_with};
 pub use error::GraphError;
 pub use factors::{
-    AbsolutePosition, BetweenPose, BetweenWithAnchors, IntoFactor, LinearConditional, PriorPoint3,
-    PriorPose, PriorState12, Range, RelativePose,
+    AbsolutePosition, BetweenPose, BetweenWithAnchors, IntoFactor, LinearConditional,
+    LinearInformation, PriorPoint3, PriorPose, PriorState12, Range, RelativePose,
 };
 pub use graph::{
     Factor, FactorId, Graph, PoseJac, PosePairJac, SlotKind, Value, Values, VarId, VarKind,

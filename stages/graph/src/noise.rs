@@ -7,7 +7,7 @@
 //!   force along them and other factors decide those directions.
 
 use crate::error::GraphError;
-use nalgebra::{DMatrix, SymmetricEigen};
+use nalgebra::{DMatrix, DVector, SymmetricEigen};
 
 fn check_symmetric(m: &DMatrix<f64>, factor: &'static str, what: &str) -> Result<(), GraphError> {
     if !m.is_square() || m.iter().any(|x| !x.is_finite()) {
@@ -53,18 +53,20 @@ pub fn sqrt_info_from_covariance(
     Ok(w)
 }
 
-/// `W` from a symmetric positive semi-definite information matrix (null directions dropped).
-pub fn sqrt_info_from_information(
+/// The eigenpairs `(λ, v)` of a symmetric positive semi-definite information matrix that carry
+/// information (`λ > 10⁻¹² λ_max`), largest first; empty when no eigenvalue is positive.
+/// Errors on non-finite or asymmetric input and on a clearly negative eigenvalue.
+pub fn information_eigenpairs(
     info: &DMatrix<f64>,
     factor: &'static str,
-) -> Result<DMatrix<f64>, GraphError> {
+) -> Result<Vec<(f64, DVector<f64>)>, GraphError> {
     check_symmetric(info, factor, "information")?;
     let sym = (info + info.transpose()) * 0.5;
     let n = sym.nrows();
     let eig = SymmetricEigen::new(sym);
     let lmax = eig.eigenvalues.iter().cloned().fold(0.0_f64, f64::max);
     if lmax <= 0.0 {
-        return Ok(DMatrix::zeros(0, n));
+        return Ok(Vec::new());
     }
     let lmin = eig
         .eigenvalues
@@ -81,14 +83,31 @@ pub fn sqrt_info_from_information(
         .filter(|&i| eig.eigenvalues[i] > 1e-12 * lmax)
         .collect();
     order.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
-    let mut w = DMatrix::zeros(order.len(), n);
-    for (row, &i) in order.iter().enumerate() {
-        let s = eig.eigenvalues[i].sqrt();
-        for c in 0..n {
-            w[(row, c)] = s * eig.eigenvectors[(c, i)];
+    Ok(order
+        .iter()
+        .map(|&i| (eig.eigenvalues[i], eig.eigenvectors.column(i).clone_owned()))
+        .collect())
+}
+
+/// `W = Λ^{½} Vᵀ` from kept eigenpairs of an `n × n` information matrix (one row per pair).
+pub fn sqrt_info_from_eigenpairs(pairs: &[(f64, DVector<f64>)], n: usize) -> DMatrix<f64> {
+    let mut w = DMatrix::zeros(pairs.len(), n);
+    for (row, (l, v)) in pairs.iter().enumerate() {
+        let s = l.sqrt();
+        for c in 0..n.min(v.len()) {
+            w[(row, c)] = s * v[c];
         }
     }
-    Ok(w)
+    w
+}
+
+/// `W` from a symmetric positive semi-definite information matrix (null directions dropped).
+pub fn sqrt_info_from_information(
+    info: &DMatrix<f64>,
+    factor: &'static str,
+) -> Result<DMatrix<f64>, GraphError> {
+    let pairs = information_eigenpairs(info, factor)?;
+    Ok(sqrt_info_from_eigenpairs(&pairs, info.nrows()))
 }
 
 /// `W = diag(1/σ)`.
@@ -102,7 +121,7 @@ pub fn sqrt_info_from_sigmas(
             what: format!("standard deviations must be positive and finite, got {sigmas:?}"),
         });
     }
-    Ok(DMatrix::from_diagonal(&nalgebra::DVector::from_iterator(
+    Ok(DMatrix::from_diagonal(&DVector::from_iterator(
         sigmas.len(),
         sigmas.iter().map(|s| 1.0 / s),
     )))

@@ -160,13 +160,13 @@ fn linear_chain_matches_dense_least_squares() {
     for k in 1..n {
         let u = SVector::<f64, 12>::from_fn(|_, _| nrm.sample(&mut rng));
         us.push(u);
-        g.add_factor(LinearConditional {
-            from: ids[k - 1],
-            to: ids[k],
+        g.add_factor(LinearConditional::about_zero(
+            ids[k - 1],
+            ids[k],
             phi,
             u,
-            covariance: qcov,
-        })
+            qcov,
+        ))
         .unwrap();
     }
     // a USBL-like fix on the last state (zero lever arm, level attitude: linear in position)

@@ -1,161 +1,40 @@
-//! Graph factors that carry the navigation stage's conditional dead-reckoning factors in
-//! their exact, branch-safe delta form.
+//! SLAM's graph factors.
 //!
-//! * [`DrConditional`]: `r = δ_{k+1} − Φ δ_k − (Φ x̄_k + u − x̄_{k+1})`, `δ = x ⊟ x̄` (angles
-//!   wrapped) about the navigation filter's nominal `x̄`, `r ~ N(0, Σ)`; Jacobian `[−Φ, I]`.
-//!   Working in deltas keeps the heading branch of `x̄` (the plain `x_{k+1} − Φ x_k − u`
-//!   form breaks when a heading near ±π is represented on the other branch, because Φ
-//!   couples heading into position).
-//! * [`DrInformation`]: the interval's information about `x_k`, cost
-//!   `½ δᵀΛδ − bᵀδ` with `b = η − Λ x̄_k`; written as `½ |W (δ − m)|²` with `Λ = WᵀW`
-//!   (rank-revealing, null directions dropped) and `m = Λ⁺ b`.
+//! * [`dr_conditional`] / [`dr_information`]: the navigation stage's conditional
+//!   dead-reckoning factor `x_{k+1} = Φ x_k + u + w` (and the interval's information about
+//!   `x_k`) as the graph crate's [`LinearConditional`] / [`LinearInformation`], which evaluate
+//!   it in the exact, branch-safe delta form about the navigation filter's nominal `x̄`
+//!   (`r = δ_{k+1} − Φ δ_k − (Φ x̄_k + u − x̄_{k+1})`, `δ = x ⊟ x̄`; information cost
+//!   `½ δᵀΛδ − bᵀδ`, `b = η − Λ x̄_k`).
+//! * [`LinkTranslation`]: a 3-DoF registration link on two origin positions.
 
-use nalgebra::{DMatrix, SymmetricEigen};
-use seachange_core::state::{ANGLES, DIM};
+use nalgebra::DMatrix;
+use seachange_core::state::DIM;
 use seachange_graph::graph::{Factor, SlotKind, Values, VarId, VarKind};
-use seachange_graph::noise::sqrt_info_from_covariance;
-use seachange_graph::{GraphError, Kernel};
+use seachange_graph::{GraphError, Kernel, LinearConditional, LinearInformation};
 use seachange_nav::ConditionalFactor;
 
-fn delta(x: &[f64; DIM], lin: &nalgebra::SVector<f64, DIM>) -> nalgebra::SVector<f64, DIM> {
-    let mut d = nalgebra::SVector::<f64, DIM>::from_fn(|i, _| x[i] - lin[i]);
-    for &i in &ANGLES {
-        d[i] = seachange_core::frames::wrap_pi(d[i]);
-    }
-    d
-}
-
-/// Conditional DR factor between two consecutive submap-origin states.
-#[derive(Debug)]
-pub struct DrConditional {
-    from: VarId,
-    to: VarId,
-    factor: ConditionalFactor,
-    w: DMatrix<f64>,
-}
-
-impl DrConditional {
-    /// From a navigation conditional factor.
-    pub fn new(from: VarId, to: VarId, factor: ConditionalFactor) -> Result<Self, GraphError> {
-        let cov = DMatrix::from_column_slice(DIM, DIM, factor.sigma.as_slice());
-        let w = sqrt_info_from_covariance(&cov, "DrConditional")?;
-        Ok(DrConditional {
-            from,
-            to,
-            factor,
-            w,
-        })
-    }
-}
-
-impl Factor for DrConditional {
-    fn name(&self) -> &'static str {
-        "DrConditional"
-    }
-    fn keys(&self) -> Vec<VarId> {
-        vec![self.from, self.to]
-    }
-    fn slot_kinds(&self) -> Vec<SlotKind> {
-        vec![SlotKind::Exact(VarKind::State12); 2]
-    }
-    fn error_dim(&self) -> usize {
-        DIM
-    }
-    fn evaluate(
-        &self,
-        values: &Values,
-        error: &mut [f64],
-        jacobian: Option<&mut DMatrix<f64>>,
-    ) -> Result<(), GraphError> {
-        let a = values.state12(self.from, "DrConditional")?;
-        let b = values.state12(self.to, "DrConditional")?;
-        let r = self.factor.residual(a, b);
-        error.copy_from_slice(r.as_slice());
-        if let Some(j) = jacobian {
-            j.view_mut((0, 0), (DIM, DIM))
-                .copy_from(&(-self.factor.phi));
-            j.view_mut((0, DIM), (DIM, DIM)).fill_with_identity();
-        }
-        Ok(())
-    }
-    fn sqrt_information(&self) -> &DMatrix<f64> {
-        &self.w
-    }
-    fn kernel(&self) -> Kernel {
-        Kernel::None
+/// The conditional DR factor between two consecutive submap-origin states.
+pub fn dr_conditional(from: VarId, to: VarId, factor: &ConditionalFactor) -> LinearConditional {
+    LinearConditional {
+        from,
+        to,
+        phi: factor.phi,
+        u: factor.u,
+        covariance: factor.sigma,
+        lin_from: factor.lin_from,
+        lin_to: factor.lin_to,
     }
 }
 
 /// The information an interval's measurements carry about its first state.
-#[derive(Debug)]
-pub struct DrInformation {
-    var: VarId,
-    lin: nalgebra::SVector<f64, DIM>,
-    mean_delta: nalgebra::SVector<f64, DIM>,
-    w: DMatrix<f64>,
-}
-
-impl DrInformation {
-    /// From a navigation conditional factor; `None` when Λ is (numerically) zero.
-    pub fn new(var: VarId, factor: &ConditionalFactor) -> Option<Self> {
-        let (lam, b) = factor.info_in_delta();
-        let sym = (lam + lam.transpose()) * 0.5;
-        let eig = SymmetricEigen::new(sym);
-        let lmax = eig.eigenvalues.iter().cloned().fold(0.0, f64::max);
-        if lmax.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) || !lmax.is_finite() {
-            return None;
-        }
-        let keep: Vec<usize> = (0..DIM)
-            .filter(|&i| eig.eigenvalues[i] > 1e-12 * lmax)
-            .collect();
-        let mut w = DMatrix::zeros(keep.len(), DIM);
-        let mut mean = nalgebra::SVector::<f64, DIM>::zeros();
-        for (row, &i) in keep.iter().enumerate() {
-            let l = eig.eigenvalues[i];
-            let u = eig.eigenvectors.column(i);
-            mean += u * (u.dot(&b) / l);
-            for c in 0..DIM {
-                w[(row, c)] = l.sqrt() * u[c];
-            }
-        }
-        Some(DrInformation {
-            var,
-            lin: factor.lin_from,
-            mean_delta: mean,
-            w,
-        })
-    }
-}
-
-impl Factor for DrInformation {
-    fn name(&self) -> &'static str {
-        "DrInformation"
-    }
-    fn keys(&self) -> Vec<VarId> {
-        vec![self.var]
-    }
-    fn slot_kinds(&self) -> Vec<SlotKind> {
-        vec![SlotKind::Exact(VarKind::State12)]
-    }
-    fn error_dim(&self) -> usize {
-        DIM
-    }
-    fn evaluate(
-        &self,
-        values: &Values,
-        error: &mut [f64],
-        jacobian: Option<&mut DMatrix<f64>>,
-    ) -> Result<(), GraphError> {
-        let x = values.state12(self.var, "DrInformation")?;
-        let d = delta(x, &self.lin) - self.mean_delta;
-        error.copy_from_slice(d.as_slice());
-        if let Some(j) = jacobian {
-            j.fill_with_identity();
-        }
-        Ok(())
-    }
-    fn sqrt_information(&self) -> &DMatrix<f64> {
-        &self.w
+pub fn dr_information(var: VarId, factor: &ConditionalFactor) -> LinearInformation {
+    let (information, information_vector) = factor.info_in_delta();
+    LinearInformation {
+        var,
+        lin: factor.lin_from,
+        information,
+        information_vector,
     }
 }
 
@@ -234,6 +113,7 @@ impl Factor for LinkTranslation {
 mod tests {
     use super::*;
     use nalgebra::{SMatrix, SVector};
+    use seachange_graph::IntoFactor;
 
     fn cf() -> ConditionalFactor {
         let mut phi = SMatrix::<f64, 12, 12>::identity();
@@ -259,21 +139,46 @@ mod tests {
         }
     }
 
+    /// The graph factor evaluates navigation's residual (the oracle), on either heading branch.
     #[test]
-    fn conditional_residual_is_branch_safe() {
+    fn conditional_matches_navigation_residual() {
         let f = cf();
         let mut g = seachange_graph::Graph::new();
         let mut a = [0.0; 12];
         a[5] = 3.1 - 2.0 * std::f64::consts::PI; // same heading, other branch
+        a[0] = 0.3;
         let mut b = [0.0; 12];
-        b[0] = 1.0;
-        b[5] = 3.1;
+        b[0] = 1.2;
+        b[5] = 3.05;
         let va = g.add_state12(a);
         let vb = g.add_state12(b);
-        let fac = DrConditional::new(va, vb, f).unwrap();
+        let fac = dr_conditional(va, vb, &f).into_factor().unwrap();
         let mut e = vec![0.0; 12];
         fac.evaluate(g.values(), &mut e, None).unwrap();
-        assert!(e.iter().all(|v| v.abs() < 1e-9), "{e:?}");
+        let r = f.residual(&a, &b);
+        assert!(
+            e.iter().zip(r.iter()).all(|(x, y)| (x - y).abs() < 1e-12),
+            "{e:?} {r}"
+        );
+        assert!((e[0] - (0.2 - 0.3)).abs() < 1e-12, "{e:?}");
+    }
+
+    #[test]
+    fn information_factor_minimum_is_lambda_pinv_b() {
+        let f = cf();
+        let mut g = seachange_graph::Graph::new();
+        let mut x = [0.0; 12];
+        x[5] = 3.1;
+        x[2] = 0.2; // Λ m = b → m = 0.8 / 4 = 0.2
+        let v = g.add_state12(x);
+        let info = dr_information(v, &f);
+        assert_eq!(info.rank().unwrap(), 1);
+        let fac = info.into_factor().unwrap();
+        let mut e = vec![0.0; 12];
+        fac.evaluate(g.values(), &mut e, None).unwrap();
+        let r = fac.sqrt_information() * nalgebra::DVector::from_vec(e);
+        assert_eq!(r.len(), 1);
+        assert!(r[0].abs() < 1e-12);
     }
 
     #[test]
@@ -304,21 +209,5 @@ mod tests {
         assert!(r.norm() < 1e-12, "the unobserved east error costs nothing");
         assert_eq!(j[(0, 0)], -1.0);
         assert_eq!(j[(1, 13)], 1.0);
-    }
-
-    #[test]
-    fn information_factor_minimum_is_lambda_pinv_b() {
-        let f = cf();
-        let mut g = seachange_graph::Graph::new();
-        let mut x = [0.0; 12];
-        x[5] = 3.1;
-        x[2] = 0.2; // Λ m = b → m = 0.8 / 4 = 0.2
-        let v = g.add_state12(x);
-        let fac = DrInformation::new(v, &f).unwrap();
-        let mut e = vec![0.0; 12];
-        fac.evaluate(g.values(), &mut e, None).unwrap();
-        let r = fac.sqrt_information() * nalgebra::DVector::from_vec(e);
-        assert_eq!(r.len(), 1);
-        assert!(r[0].abs() < 1e-12);
     }
 }

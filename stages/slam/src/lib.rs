@@ -32,8 +32,8 @@
 //! against dead reckoning.
 //!
 //! ## Graph ([`slam`])
-//! One 12-D state per submap origin; [`factors::DrConditional`] /
-//! [`factors::DrInformation`] carry the navigation stage's `x_{k+1} = Φx_k + u + w` and the
+//! One 12-D state per submap origin; [`factors::dr_conditional`] /
+//! [`factors::dr_information`] (the graph crate's `LinearConditional` / `LinearInformation`) carry the navigation stage's `x_{k+1} = Φx_k + u + w` and the
 //! interval's information on `x_k` (exact delta form, heading-branch safe); USBL and LBL
 //! attach to the submap state through the DR-relative sensor position inside the rigid
 //! submap; a 3-DoF link (default) becomes [`factors::LinkTranslation`]

@@ -14,7 +14,7 @@
 //! registered (in parallel), and the loop stops when the accepted link set is unchanged.
 //! Corrected navigation at ping `i` of submap `k`: `T_i = T'_k ∘ (T_k,DR⁻¹ ∘ T_i,DR)`.
 
-use crate::factors::{DrConditional, DrInformation, LinkTranslation};
+use crate::factors::{LinkTranslation, dr_conditional, dr_information};
 use crate::georef::BodyPose;
 use crate::misalignment;
 use crate::pairs::{self, Candidate, PairParams};
@@ -331,13 +331,11 @@ impl Problem<'_> {
             let (Some(&a), Some(&b)) = (vars.get(k), vars.get(k + 1)) else {
                 continue;
             };
-            if let Some(info) = DrInformation::new(a, f) {
-                let bx: Box<dyn seachange_graph::Factor> = Box::new(info);
-                g.add_factor(bx).map_err(gerr)?;
+            let info = dr_information(a, f);
+            if info.rank().map_err(gerr)? > 0 {
+                g.add_factor(info).map_err(gerr)?;
             }
-            let c: Box<dyn seachange_graph::Factor> =
-                Box::new(DrConditional::new(a, b, f.clone()).map_err(gerr)?);
-            g.add_factor(c).map_err(gerr)?;
+            g.add_factor(dr_conditional(a, b, f)).map_err(gerr)?;
         }
         let noise = &self.bundle.meta.noise;
         let sensors = &self.bundle.meta.sensors;

@@ -7,12 +7,35 @@ mod state;
 
 pub use pose::{BetweenPose, BetweenWithAnchors, PriorPose, RelativePose};
 pub use position::{AbsolutePosition, PriorPoint3, Range};
-pub use state::{LinearConditional, PriorState12};
+pub use state::{LinearConditional, LinearInformation, PriorState12};
 
 use crate::error::GraphError;
 use crate::graph::{Factor, PosePairJac, SlotKind, Values, VarId};
 use crate::kernel::Kernel;
-use nalgebra::DMatrix;
+use crate::noise::{sqrt_info_from_covariance, sqrt_info_from_information};
+use nalgebra::{DMatrix, SMatrix};
+
+/// `W` from a fixed-size covariance (see [`sqrt_info_from_covariance`]).
+pub(crate) fn covariance_sqrt_info<const N: usize>(
+    covariance: &SMatrix<f64, N, N>,
+    name: &'static str,
+) -> Result<DMatrix<f64>, GraphError> {
+    sqrt_info_from_covariance(
+        &DMatrix::from_column_slice(N, N, covariance.as_slice()),
+        name,
+    )
+}
+
+/// `W` from a fixed-size PSD information matrix (see [`sqrt_info_from_information`]).
+pub(crate) fn information_sqrt_info<const N: usize>(
+    information: &SMatrix<f64, N, N>,
+    name: &'static str,
+) -> Result<DMatrix<f64>, GraphError> {
+    sqrt_info_from_information(
+        &DMatrix::from_column_slice(N, N, information.as_slice()),
+        name,
+    )
+}
 
 /// Conversion of a measurement description into a solver factor (validates the noise model).
 pub trait IntoFactor {
@@ -112,13 +135,17 @@ pub(crate) mod numeric {
     use super::*;
     use crate::graph::Value;
 
+    /// Tangent dimension of each key slot.
+    fn key_dims(keys: &[VarId], values: &Values) -> Vec<usize> {
+        keys.iter()
+            .map(|k| values.kind(*k).unwrap().dim())
+            .collect()
+    }
+
     /// Central-difference Jacobian of the raw error w.r.t. all key tangents.
     pub fn numeric_jacobian(f: &dyn Factor, values: &Values) -> DMatrix<f64> {
         let keys = f.keys();
-        let dims: Vec<usize> = keys
-            .iter()
-            .map(|k| values.kind(*k).unwrap().dim())
-            .collect();
+        let dims = key_dims(&keys, values);
         let total: usize = dims.iter().sum();
         let m = f.error_dim();
         let mut j = DMatrix::zeros(m, total);
@@ -153,10 +180,7 @@ pub(crate) mod numeric {
     /// (what a perturbation of the shared variable produces).
     pub fn analytic_jacobian(f: &dyn Factor, values: &Values) -> DMatrix<f64> {
         let keys = f.keys();
-        let dims: Vec<usize> = keys
-            .iter()
-            .map(|k| values.kind(*k).unwrap().dim())
-            .collect();
+        let dims = key_dims(&keys, values);
         let total: usize = dims.iter().sum();
         let m = f.error_dim();
         let mut j = DMatrix::zeros(m, total);

@@ -11,17 +11,12 @@
 //! Information matrices are 6 × 6 in the `[ω; v]` (rotation first) order and may be
 //! rank-deficient.
 
-use super::Measurement;
+use super::{Measurement, information_sqrt_info};
 use crate::error::GraphError;
 use crate::graph::{PosePairJac, SlotKind, Value, Values, VarId};
 use crate::kernel::Kernel;
-use crate::noise::sqrt_info_from_information;
 use crate::se3::{Pose3, se3_right_jacobian_inv};
 use nalgebra::{DMatrix, Matrix6, SMatrix};
-
-fn info6(m: &SMatrix<f64, 6, 6>, name: &'static str) -> Result<DMatrix<f64>, GraphError> {
-    sqrt_info_from_information(&DMatrix::from_column_slice(6, 6, m.as_slice()), name)
-}
 
 fn write6(error: &mut [f64], e: &nalgebra::Vector6<f64>) {
     error.copy_from_slice(e.as_slice());
@@ -113,7 +108,7 @@ impl Measurement for RelativePose {
         )
     }
     fn sqrt_info(&self) -> Result<DMatrix<f64>, GraphError> {
-        info6(&self.information, Self::NAME)
+        information_sqrt_info(&self.information, Self::NAME)
     }
     fn kernel(&self) -> Kernel {
         self.kernel
@@ -164,7 +159,7 @@ impl Measurement for BetweenPose {
         )
     }
     fn sqrt_info(&self) -> Result<DMatrix<f64>, GraphError> {
-        info6(&self.information, Self::NAME)
+        information_sqrt_info(&self.information, Self::NAME)
     }
     fn kernel(&self) -> Kernel {
         Kernel::None
@@ -211,7 +206,7 @@ impl Measurement for PriorPose {
         Ok(())
     }
     fn sqrt_info(&self) -> Result<DMatrix<f64>, GraphError> {
-        info6(&self.information, Self::NAME)
+        information_sqrt_info(&self.information, Self::NAME)
     }
     fn kernel(&self) -> Kernel {
         Kernel::None
@@ -280,7 +275,7 @@ impl Measurement for BetweenWithAnchors {
         Ok(())
     }
     fn sqrt_info(&self) -> Result<DMatrix<f64>, GraphError> {
-        info6(&self.information, Self::NAME)
+        information_sqrt_info(&self.information, Self::NAME)
     }
     fn kernel(&self) -> Kernel {
         self.kernel

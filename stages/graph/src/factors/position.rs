@@ -3,11 +3,11 @@
 //! With a sensor lever arm `l` (body frame) on a pose `(R, t)`, the sensor sits at
 //! `q = t + R l`; under the right perturbation `[ω; v]`, `∂q = [−R[l]×, R]`.
 
-use super::Measurement;
+use super::{Measurement, covariance_sqrt_info};
 use crate::error::GraphError;
 use crate::graph::{SlotKind, Values, VarId, VarKind};
 use crate::kernel::Kernel;
-use crate::noise::{sqrt_info_from_covariance, sqrt_info_from_sigmas};
+use crate::noise::sqrt_info_from_sigmas;
 use nalgebra::{DMatrix, Matrix3, SMatrix, Vector3};
 use seachange_core::frames::skew;
 
@@ -73,10 +73,7 @@ impl Measurement for AbsolutePosition {
         Ok(())
     }
     fn sqrt_info(&self) -> Result<DMatrix<f64>, GraphError> {
-        sqrt_info_from_covariance(
-            &DMatrix::from_column_slice(3, 3, self.covariance.as_slice()),
-            Self::NAME,
-        )
+        covariance_sqrt_info(&self.covariance, Self::NAME)
     }
     fn kernel(&self) -> Kernel {
         self.kernel
@@ -178,10 +175,7 @@ impl Measurement for PriorPoint3 {
         Ok(())
     }
     fn sqrt_info(&self) -> Result<DMatrix<f64>, GraphError> {
-        sqrt_info_from_covariance(
-            &DMatrix::from_column_slice(3, 3, self.covariance.as_slice()),
-            Self::NAME,
-        )
+        covariance_sqrt_info(&self.covariance, Self::NAME)
     }
     fn kernel(&self) -> Kernel {
         Kernel::None
