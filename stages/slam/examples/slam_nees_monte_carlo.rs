@@ -1,16 +1,56 @@
 //! Monte-Carlo calibration of SLAM's horizontal 1-σ (from the graph's marginals): the mean
 //! horizontal NEES `eₙ²/σₙ² + eₑ²/σₑ²` of `navigation_slam` over independently seeded
 //! simulations of one session (expectation 2 when calibrated; one session is about one χ²₂
-//! draw, see `seachange_nav::calibration`). Also prints the DR solution's for comparison.
+//! draw, see `seachange_nav::calibration`). Also prints the DR solution's for comparison, and
+//! the fraction of accepted registration links whose error against truth lies beyond the
+//! χ² 99.73 % point ("3σ") of their own covariance for their rank (target ≤ 1 %).
 //!
 //! `cargo run --release -p seachange-slam --example slam_nees_monte_carlo -- [runs] [scenario] [session]`
-//! (defaults: 20 runs of the built-in `demo` scenario's `pre-small`).
+//! (defaults: 20 runs of the built-in `demo` scenario's `pre-small`; `MC_BEAMS=N` thins the sonar).
 
 use seachange_core::geodesy::LocalFrame;
 use seachange_core::navtable::NavTable;
 use seachange_nav::NavParams;
 use seachange_sim::{Scenario, Truth, simulate_session};
-use seachange_slam::slam::{SlamParams, run_slam};
+use seachange_slam::pose4::Pose4;
+use seachange_slam::slam::{SlamParams, SlamResult, run_slam};
+
+/// Accepted links and those beyond the 99.73 % point, judged against truth. The true pose of a
+/// submap's rigid cloud is its DR origin moved by the mean DR error over its pings.
+fn link_calibration(r: &SlamResult, truth: &Truth) -> (usize, usize) {
+    let true_w = |k: usize| -> Option<Pose4> {
+        let m = r.submaps.get(k)?;
+        let (mut en, mut ee, mut ed, mut n) = (0.0, 0.0, 0.0, 0.0);
+        for i in m.first_ping..m.end_ping {
+            let d = &r.dead_reckoning;
+            let t = truth.pose_at(*d.time_s.get(i)?)?;
+            en += t.north_m - d.north_m[i];
+            ee += t.east_m - d.east_m[i];
+            ed += t.down_m - d.down_m[i];
+            n += 1.0;
+        }
+        Some(Pose4 {
+            x_m: m.origin[0] + en / n,
+            y_m: m.origin[1] + ee / n,
+            z_m: m.origin[2] + ed / n,
+            yaw_rad: 0.0,
+        })
+    };
+    let q = [9.0, 11.83, 14.16, 16.25];
+    let (mut acc, mut beyond) = (0, 0);
+    for l in r.links.iter().filter(|l| l.registration.accepted()) {
+        let (Some(a), Some(b)) = (true_w(l.a), true_w(l.b)) else {
+            continue;
+        };
+        let e = l.registration.a_from_b.difference(&a.inverse().compose(&b));
+        let d2 = (e.transpose() * l.registration.information * e)[(0, 0)];
+        acc += 1;
+        if d2 > q[l.registration.rank.clamp(1, 4) - 1] {
+            beyond += 1;
+        }
+    }
+    (acc, beyond)
+}
 
 /// Mean horizontal NEES with the table's per-axis σ, and horizontal RMS, against truth.
 fn nees(nav: &NavTable, truth: &Truth) -> (f64, f64) {
@@ -37,22 +77,35 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let name = args.get(2).map_or("demo", String::as_str);
     let session = args.get(3).map_or("pre-small", String::as_str);
     let mut scenario = Scenario::builtin(name)?;
-    // Fewer beams keep each run short; submaps and registration still see the terrain.
-    scenario.sensors.sonar.beams = scenario.sensors.sonar.beams.min(128);
+    // MC_BEAMS=N thins the sonar for speed (registration then sees sparser submaps and accepts
+    // fewer links; the default keeps the scenario's sonar).
+    if let Some(b) = std::env::var("MC_BEAMS").ok().and_then(|v| v.parse().ok()) {
+        scenario.sensors.sonar.beams = b;
+    }
+    let mut params = SlamParams::default();
+    // MC_MIN_SIGMA_M=x overrides the registration's per-direction σ floor (diagnostics).
+    if let Some(v) = std::env::var("MC_MIN_SIGMA_M")
+        .ok()
+        .and_then(|v| v.parse().ok())
+    {
+        params.registration.min_sigma_m = v;
+    }
     let (mut slam, mut dr) = (Vec::new(), Vec::new());
+    let (mut links, mut beyond) = (0usize, 0usize);
     for seed in 1..=runs {
         let (bundle, truth) = simulate_session(&scenario, session, seed)?;
         let frame = LocalFrame::new(truth.meta.origin_lat_deg, truth.meta.origin_lon_deg);
-        let r = run_slam(
-            &bundle,
-            &frame,
-            &NavParams::default(),
-            &SlamParams::default(),
-        )?;
+        let r = run_slam(&bundle, &frame, &NavParams::default(), &params)?;
+        let (a, b) = link_calibration(&r, &truth);
+        links += a;
+        beyond += b;
         slam.push(nees(&r.navigation, &truth));
         dr.push(nees(&r.dead_reckoning, &truth));
     }
-    println!("scenario {name}, session {session}, {runs} seeds (sonar thinned to ≤ 128 beams)");
+    println!(
+        "scenario {name}, session {session}, {runs} seeds, {} beams",
+        scenario.sensors.sonar.beams
+    );
     println!("| solution | mean NEES | ± s.e. | median | mean horiz. RMS (m) |");
     println!("|---|---:|---:|---:|---:|");
     for (label, v) in [("slam", &slam), ("dr", &dr)] {
@@ -68,5 +121,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             sd / n.sqrt()
         );
     }
+    println!(
+        "accepted links beyond the 99.73 % point of their own covariance: {beyond} of {links} ({:.2} %)",
+        100.0 * beyond as f64 / links.max(1) as f64
+    );
     Ok(())
 }

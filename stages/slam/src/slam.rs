@@ -653,6 +653,14 @@ fn run_slam_pass(
     };
     let with_yaw = params.registration.estimate_yaw;
     let alignment_sigma_rad = bundle.meta.noise.heading_deg.to_radians();
+    // No link direction more certain than the sonar's own range noise: below it the rigid
+    // submap model's errors (DR distortion inside a submap, beam-footprint effects) dominate
+    // the registration's Hessian-based σ (Monte Carlo in docs/slam.md).
+    let mut registration_params = params.registration.clone();
+    let range_m = bundle.meta.noise.range_m;
+    if range_m.is_finite() && range_m > registration_params.min_sigma_m {
+        registration_params.min_sigma_m = range_m;
+    }
     let mut est = dr_origins.clone();
     let mut cache: BTreeMap<(usize, usize), (Pose4, Link)> = BTreeMap::new();
     let mut accepted_prev: Option<BTreeSet<(usize, usize)>> = None;
@@ -702,7 +710,7 @@ fn run_slam_pass(
                     a_from_b: *init,
                     gate: Some((gate_mean, dr_relative_cov(&pa, &pb))),
                 };
-                let mut r = registration::register(sa, sb, &prior, &params.registration);
+                let mut r = registration::register(sa, sb, &prior, &registration_params);
                 // Submap internal distortion from an unmodelled yaw misalignment of the DVL
                 // relative to the heading sensor, 1-σ taken as the heading sensor's σ.
                 if r.accepted() && !with_yaw && params.alignment_uncertainty {

@@ -107,7 +107,7 @@ pub const PARAM_DOCS: &[ParamDoc] = &[
     ParamDoc {
         key: "registration.min_sigma_m",
         unit: "m",
-        help: "No direction of a link is reported more certain than this 1-sigma.",
+        help: "No direction of a link is reported more certain than this 1-sigma, or than the sonar's range noise (session.toml noise.range_m) if that is larger.",
     },
     ParamDoc {
         key: "registration.min_signal_to_noise",
@@ -186,7 +186,7 @@ impl Stage for SlamStage {
         "slam"
     }
     fn version(&self) -> u32 {
-        6
+        7
     }
     fn about(&self) -> &'static str {
         "Submap SLAM: terrain-registered submaps + DR, USBL and LBL factors, solved per session."

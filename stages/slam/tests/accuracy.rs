@@ -134,6 +134,12 @@ fn demo_pre_large_accuracy() {
     {
         params.submaps.max_distance_m = v;
     }
+    if let Some(v) = std::env::var("SLAM_ACCURACY_MIN_SIGMA")
+        .ok()
+        .and_then(|v| v.parse().ok())
+    {
+        params.registration.min_sigma_m = v;
+    }
     if std::env::var("SLAM_ACCURACY_NO_ALIGNMENT_SIGMA").is_ok() {
         params.alignment_uncertainty = false;
     }
