@@ -5,4 +5,4 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 cargo build --release --locked -p seachange-pipeline
-./target/release/seachange run configs/demo.toml "$@"
+"${CARGO_TARGET_DIR:-target}/release/seachange" run configs/demo.toml "$@"
