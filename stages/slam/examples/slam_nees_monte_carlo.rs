@@ -47,6 +47,20 @@ fn link_calibration(r: &SlamResult, truth: &Truth) -> (usize, usize) {
         acc += 1;
         if d2 > q[l.registration.rank.clamp(1, 4) - 1] {
             beyond += 1;
+            if std::env::var("MC_VERBOSE").is_ok() {
+                println!(
+                    "link {}-{} rank {} d2 {d2:.1} error [{:.3} {:.3} {:.3}] m sigma {:.3?} residual {:.4} overlap {:.2}",
+                    l.a,
+                    l.b,
+                    l.registration.rank,
+                    e[0],
+                    e[1],
+                    e[2],
+                    l.registration.sigma,
+                    l.registration.residual_rms_m,
+                    l.registration.overlap_fraction
+                );
+            }
         }
     }
     (acc, beyond)

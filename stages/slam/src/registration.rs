@@ -51,6 +51,10 @@ pub struct RegistrationParams {
     pub max_residual_rms_m: f64,
     /// Minimum distinctiveness `(s₂ − s₁)/s₂` of the best search minimum.
     pub min_distinctiveness: f64,
+    /// Half-width of the second ambiguity search at the finest level around the refined
+    /// offset, m (0: off). Coarse levels alias short-wavelength texture (ripples), so a pair
+    /// can refine onto the wrong crest with no second minimum visible at the coarse level.
+    pub fine_ambiguity_radius_m: f64,
     /// Directions whose 1-σ exceeds this are treated as unobserved, m.
     pub max_sigma_m: f64,
     /// Eigenvalues below this fraction of the largest are treated as unobserved.
@@ -77,6 +81,7 @@ impl Default for RegistrationParams {
             min_overlap_cells: 200,
             max_residual_rms_m: 0.10,
             min_distinctiveness: 0.3,
+            fine_ambiguity_radius_m: 1.0,
             max_sigma_m: 0.25,
             relative_eigen_floor: 1e-6,
             min_sigma_m: 0.01,
@@ -274,12 +279,72 @@ impl SearchMap {
     }
 }
 
+impl SearchMap {
+    /// The lowest score within one cell of the centre (the refined offset), if any.
+    fn best_near_centre(&self) -> Option<(i64, i64, f64)> {
+        let mut best: Option<(i64, i64, f64)> = None;
+        for i in -1..=1 {
+            for j in -1..=1 {
+                let s = self.at(i, j);
+                if s.is_finite() && best.is_none_or(|(_, _, b)| s < b) {
+                    best = Some((i, j, s));
+                }
+            }
+        }
+        best
+    }
+}
+
+/// The lowest local minimum of `map` (lower than its 8 neighbours) separated from `best` by
+/// more than 1.5 cells along an observable direction (`informative`, unit vectors).
+fn second_minimum(map: &SearchMap, best: (i64, i64), informative: &[Vector2<f64>]) -> f64 {
+    let rad = map.radius_cells;
+    let mut second = f64::INFINITY;
+    for i in -rad..=rad {
+        for j in -rad..=rad {
+            let s = map.at(i, j);
+            if !s.is_finite() || (i, j) == best {
+                continue;
+            }
+            let is_min = (-1..=1).all(|di| {
+                (-1..=1).all(|dj| {
+                    let t = map.at(i + di, j + dj);
+                    (di == 0 && dj == 0) || !(t.is_finite() && t < s)
+                })
+            });
+            if !is_min {
+                continue;
+            }
+            let dv = Vector2::new((i - best.0) as f64, (j - best.1) as f64) * map.cell_m;
+            let along: f64 = informative
+                .iter()
+                .map(|u| u.dot(&dv).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            if along > 1.5 * map.cell_m {
+                second = second.min(s);
+            }
+        }
+    }
+    second
+}
+
+/// `(s₂ − s₁)/s₂`, 1 when there is no second minimum.
+fn distinctiveness_of(best: f64, second: f64) -> f64 {
+    if second.is_finite() && second > 0.0 {
+        ((second - best) / second).max(0.0)
+    } else {
+        1.0
+    }
+}
+
 fn search(
     a: &HeightField,
     b: &HeightField,
     prior: &Pose4,
     radius_m: f64,
     min_n: usize,
+    stride: usize,
 ) -> SearchMap {
     let rad = (radius_m / a.cell_m).round().max(0.0) as i64;
     let (ra, ca) = (a.rows as i64, a.cols as i64);
@@ -299,8 +364,10 @@ fn search(
     }
     let w = 2 * rad + 1;
     let mut score = vec![f64::NAN; (w * w) as usize];
+    let st = stride.max(1);
     let cells: Vec<(i64, i64, f64)> = (0..ra)
-        .flat_map(|r| (0..ca).map(move |c| (r, c)))
+        .step_by(st)
+        .flat_map(|r| (0..ca).step_by(st).map(move |c| (r, c)))
         .filter_map(|(r, c)| {
             let z = a.z_m[(r * ca + c) as usize];
             z.is_finite().then_some((r, c, z))
@@ -594,7 +661,7 @@ pub fn register(a: &Surface, b: &Surface, prior: &Prior, p: &RegistrationParams)
     let (ac, bc) = (&a.levels[top], &b.levels[top]);
     let scale_cells = (1usize << top).pow(2);
     let min_coarse = (p.min_overlap_cells / scale_cells).max(10);
-    let map = search(ac, bc, &prior.a_from_b, p.search_radius_m, min_coarse);
+    let map = search(ac, bc, &prior.a_from_b, p.search_radius_m, min_coarse, 1);
     // Best offset, ties broken toward the prior by a tiny penalty.
     let mut best: Option<(i64, i64, f64)> = None;
     let rad = map.radius_cells;
@@ -613,7 +680,7 @@ pub fn register(a: &Surface, b: &Surface, prior: &Prior, p: &RegistrationParams)
     let Some((bi, bj, _)) = best else {
         return Registration::failed(prior, LinkReason::NoOverlap);
     };
-    let best_score = map.at(bi, bj);
+    let mut best_score = map.at(bi, bj);
     let mut th = Pose4 {
         x_m: prior.a_from_b.x_m + bi as f64 * map.cell_m,
         y_m: prior.a_from_b.y_m + bj as f64 * map.cell_m,
@@ -770,45 +837,32 @@ pub fn register(a: &Surface, b: &Surface, prior: &Prior, p: &RegistrationParams)
         .filter(|&k| exy.eigenvalues[k] > floor)
         .map(|k| exy.eigenvectors.column(k).into_owned())
         .collect();
-    let mut second = f64::INFINITY;
-    for i in -rad..=rad {
-        for j in -rad..=rad {
-            let s = map.at(i, j);
-            if !s.is_finite() || (i == bi && j == bj) {
-                continue;
-            }
-            let mut is_min = true;
-            'n: for di in -1..=1 {
-                for dj in -1..=1 {
-                    if di == 0 && dj == 0 {
-                        continue;
-                    }
-                    let t = map.at(i + di, j + dj);
-                    if t.is_finite() && t < s {
-                        is_min = false;
-                        break 'n;
-                    }
-                }
-            }
-            if !is_min {
-                continue;
-            }
-            let dv = Vector2::new((i - bi) as f64, (j - bj) as f64) * map.cell_m;
-            let along: f64 = informative
-                .iter()
-                .map(|u| u.dot(&dv).powi(2))
-                .sum::<f64>()
-                .sqrt();
-            if along > 1.5 * map.cell_m {
-                second = second.min(s);
+    let second = second_minimum(&map, (bi, bj), &informative);
+    let mut distinctiveness = distinctiveness_of(best_score, second);
+    let mut second = second;
+    // The same test at the finest level around the refined offset (aliased short texture).
+    if p.fine_ambiguity_radius_m > 0.0 && !informative.is_empty() {
+        // Every other row and column: the score is a mean over the overlap, and ripples of
+        // the wavelengths that alias at the coarse level are still resolved.
+        let fine = search(
+            a0,
+            b0,
+            &th,
+            p.fine_ambiguity_radius_m,
+            p.min_overlap_cells / 8,
+            2,
+        );
+        if let Some((fi, fj, fs)) = fine.best_near_centre() {
+            let f2 = second_minimum(&fine, (fi, fj), &informative);
+            let d = distinctiveness_of(fs, f2);
+            if d < distinctiveness {
+                // report the pair of scores that decided, both from the finest level
+                distinctiveness = d;
+                best_score = fs;
+                second = f2;
             }
         }
     }
-    let distinctiveness = if second.is_finite() && second > 0.0 {
-        ((second - best_score) / second).max(0.0)
-    } else {
-        1.0
-    };
 
     // Mahalanobis gate in the informative subspace.
     let mut mahalanobis2 = f64::NAN;
@@ -1079,6 +1133,45 @@ pub(crate) mod tests {
         let t = case(&textured, 0.0, 0.003);
         let r = register(&t.a, &t.b, &prior, &RegistrationParams::default());
         assert!(r.distinctiveness > 0.5, "{r:?}");
+    }
+
+    /// A pair refined onto the wrong crest of short ripples (here forced: no coarse search, a
+    /// prior one wavelength off across the crests) has no second minimum at the coarse level,
+    /// so without the finest-level search it is accepted one wavelength off; the finest-level
+    /// search sees the better-fitting crest next to it and rejects the pair as ambiguous.
+    #[test]
+    fn wrong_crest_of_short_ripples_is_caught_at_the_finest_level() {
+        let lambda = 0.55;
+        let (dx, dy) = (0.8, 0.6); // across-crest unit vector
+        let ripples = move |x: f64, y: f64| {
+            let w = 2.0 * std::f64::consts::PI / lambda;
+            20.0 + 0.01 * (textured(x, y) - 20.0) + 0.05 * (w * (dx * x + dy * y)).sin()
+        };
+        let c = case(&ripples, 0.0, 0.003);
+        let off = |k: f64| Prior {
+            a_from_b: Pose4 {
+                x_m: c.truth.x_m + k * lambda * dx,
+                y_m: c.truth.y_m + k * lambda * dy,
+                ..c.truth
+            },
+            gate: None,
+        };
+        let no_search = RegistrationParams {
+            search_radius_m: 0.0,
+            fine_ambiguity_radius_m: 0.0,
+            ..RegistrationParams::default()
+        };
+        let r0 = register(&c.a, &c.b, &off(1.0), &no_search);
+        let err = (r0.a_from_b.x_m - c.truth.x_m).hypot(r0.a_from_b.y_m - c.truth.y_m);
+        assert_eq!(r0.reason, LinkReason::Accepted, "{r0:?}");
+        assert!(err > 0.4, "not on the wrong crest: {err}");
+        let with_fine = RegistrationParams {
+            search_radius_m: 0.0,
+            ..RegistrationParams::default()
+        };
+        let r = register(&c.a, &c.b, &off(1.0), &with_fine);
+        assert_eq!(r.reason, LinkReason::Ambiguous, "{r:?}");
+        assert!(r.second_score_m2 < r.best_score_m2, "{r:?}");
     }
 
     #[test]

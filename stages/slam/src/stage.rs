@@ -105,6 +105,11 @@ pub const PARAM_DOCS: &[ParamDoc] = &[
         help: "Information eigenvalues below this fraction of the largest are treated as unobserved.",
     },
     ParamDoc {
+        key: "registration.fine_ambiguity_radius_m",
+        unit: "m",
+        help: "Half-width of a second ambiguity search at the finest level around the refined offset (0: off); catches pairs refined onto the wrong crest of short-wavelength texture that the coarse level aliases.",
+    },
+    ParamDoc {
         key: "registration.min_sigma_m",
         unit: "m",
         help: "No direction of a link is reported more certain than this 1-sigma, or than the sonar's range noise (session.toml noise.range_m) if that is larger.",
@@ -186,7 +191,7 @@ impl Stage for SlamStage {
         "slam"
     }
     fn version(&self) -> u32 {
-        7
+        8
     }
     fn about(&self) -> &'static str {
         "Submap SLAM: terrain-registered submaps + DR, USBL and LBL factors, solved per session."
