@@ -85,6 +85,41 @@ fn nees(nav: &NavTable, truth: &Truth) -> (f64, f64) {
     (s / n, (q / n).sqrt())
 }
 
+/// Horizontal RMS against truth after removing the best rigid 2-D transform (the map's shape).
+fn shape_rms(nav: &NavTable, truth: &Truth) -> f64 {
+    let mut pairs = Vec::new();
+    for i in 0..nav.len() {
+        if let Some(p) = truth.pose_at(nav.time_s[i]) {
+            pairs.push(([nav.north_m[i], nav.east_m[i]], [p.north_m, p.east_m]));
+        }
+    }
+    let n = pairs.len().max(1) as f64;
+    let mean = |k: usize, j: usize| {
+        pairs
+            .iter()
+            .map(|p| if k == 0 { p.0[j] } else { p.1[j] })
+            .sum::<f64>()
+            / n
+    };
+    let (e, t) = ([mean(0, 0), mean(0, 1)], [mean(1, 0), mean(1, 1)]);
+    let (mut sxx, mut sxy) = (0.0, 0.0);
+    for (a, b) in &pairs {
+        let (a, b) = ([a[0] - e[0], a[1] - e[1]], [b[0] - t[0], b[1] - t[1]]);
+        sxx += a[0] * b[0] + a[1] * b[1];
+        sxy += a[0] * b[1] - a[1] * b[0];
+    }
+    let (s, c) = sxy.atan2(sxx).sin_cos();
+    let sq: f64 = pairs
+        .iter()
+        .map(|(a, b)| {
+            let a = [a[0] - e[0], a[1] - e[1]];
+            let r = [c * a[0] - s * a[1], s * a[0] + c * a[1]];
+            (r[0] - (b[0] - t[0])).powi(2) + (r[1] - (b[1] - t[1])).powi(2)
+        })
+        .sum();
+    (sq / n).sqrt()
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
     let runs: u64 = args.get(1).map_or(Ok(20), |s| s.parse())?;
@@ -104,8 +139,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     {
         params.registration.min_sigma_m = v;
     }
+    // MC_FINE_AMBIGUITY_M=x overrides the finest-level ambiguity search radius (0: off).
+    if let Some(v) = std::env::var("MC_FINE_AMBIGUITY_M")
+        .ok()
+        .and_then(|v| v.parse().ok())
+    {
+        params.registration.fine_ambiguity_radius_m = v;
+    }
     let (mut slam, mut dr) = (Vec::new(), Vec::new());
     let (mut links, mut beyond) = (0usize, 0usize);
+    let (mut shape_slam, mut shape_dr) = (0.0, 0.0);
     for seed in 1..=runs {
         let (bundle, truth) = simulate_session(&scenario, session, seed)?;
         let frame = LocalFrame::new(truth.meta.origin_lat_deg, truth.meta.origin_lon_deg);
@@ -113,6 +156,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let (a, b) = link_calibration(&r, &truth);
         links += a;
         beyond += b;
+        shape_slam += shape_rms(&r.navigation, &truth) / runs as f64;
+        shape_dr += shape_rms(&r.dead_reckoning, &truth) / runs as f64;
         slam.push(nees(&r.navigation, &truth));
         dr.push(nees(&r.dead_reckoning, &truth));
     }
@@ -135,6 +180,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             sd / n.sqrt()
         );
     }
+    println!(
+        "mean shape RMS (best rigid transform removed): SLAM {:.2} cm, DR {:.2} cm",
+        100.0 * shape_slam,
+        100.0 * shape_dr
+    );
     println!(
         "accepted links beyond the 99.73 % point of their own covariance: {beyond} of {links} ({:.2} %)",
         100.0 * beyond as f64 / links.max(1) as f64
