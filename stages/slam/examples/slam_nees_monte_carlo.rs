@@ -146,6 +146,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     {
         params.registration.fine_ambiguity_radius_m = v;
     }
+    // MC_CELL_M=x overrides the submaps' finest cell (diagnostics).
+    if let Some(v) = std::env::var("MC_CELL_M").ok().and_then(|v| v.parse().ok()) {
+        params.submaps.cell_m = v;
+    }
     let (mut slam, mut dr) = (Vec::new(), Vec::new());
     let (mut links, mut beyond) = (0usize, 0usize);
     let (mut shape_slam, mut shape_dr) = (0.0, 0.0);
