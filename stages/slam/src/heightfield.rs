@@ -4,7 +4,8 @@
 //! Cell `(r, c)` covers `x ∈ [x0 + r·cell, x0 + (r+1)·cell)` and `y ∈ [y0 + c·cell, …)`; the
 //! frame is x north-aligned, y east-aligned, z down (a translated copy of the site NED frame).
 //! Each cell keeps the mean `x, y, z` of its points (so a cell's "point" sits where its data
-//! is, not at the centre) and the count; empty cells hold NaN.
+//! is, not at the centre) and the count; empty cells hold NaN, except one-cell holes, whose
+//! centre height is interpolated from the opposite neighbours for sampling (count stays 0).
 
 /// A gridded surface.
 #[derive(Debug, Clone, PartialEq)]
@@ -153,6 +154,30 @@ impl HeightField {
                     _ => None,
                 };
                 zc[i] = sz[i] + gx.unwrap_or(0.0) * (cx - sx[i]) + gy.unwrap_or(0.0) * (cy - sy[i]);
+            }
+        }
+        // One-cell holes (pings about one cell apart along track leave them): the centre
+        // height is interpolated linearly between the two opposite neighbours (both axes
+        // averaged when both are available), so bilinear sampling works across the hole. The
+        // cell stays empty as data (count 0: no residual point, not a valid cell).
+        let centre = zc.clone();
+        for r in 1..rows.saturating_sub(1) {
+            for c in 1..cols.saturating_sub(1) {
+                let i = idx(r, c);
+                if count[i] > 0 {
+                    continue;
+                }
+                let pair = |a: usize, b: usize| {
+                    let (za, zb) = (centre[a], centre[b]);
+                    (za.is_finite() && zb.is_finite()).then_some(0.5 * (za + zb))
+                };
+                let along_x = pair(idx(r - 1, c), idx(r + 1, c));
+                let along_y = pair(idx(r, c - 1), idx(r, c + 1));
+                zc[i] = match (along_x, along_y) {
+                    (Some(a), Some(b)) => 0.5 * (a + b),
+                    (Some(a), None) | (None, Some(a)) => a,
+                    (None, None) => f64::NAN,
+                };
             }
         }
         HeightField {
@@ -314,6 +339,31 @@ mod tests {
             }
         }
         v
+    }
+
+    #[test]
+    fn one_cell_hole_is_interpolated_for_sampling_only() {
+        // A plane sampled on a 0.1 m lattice with the points of one cell removed.
+        let mut pts = Vec::new();
+        for i in 0..40 {
+            for j in 0..40 {
+                let (x, y) = (0.025 + 0.05 * i as f64, 0.025 + 0.05 * j as f64);
+                let hole = (0.5..0.6).contains(&x) && (0.5..0.6).contains(&y);
+                if !hole {
+                    pts.push([x as f32, y as f32, (1.0 + 0.2 * x - 0.1 * y) as f32]);
+                }
+            }
+        }
+        let h = HeightField::from_points(pts.iter(), 0.1).unwrap();
+        let k = h.cell_index(0.55, 0.55).unwrap();
+        assert_eq!(h.count[k], 0);
+        assert!(h.zmean_m[k].is_nan());
+        let s = h.sample(0.55, 0.55).unwrap();
+        assert!(
+            (s.z_m - (1.0 + 0.2 * 0.55 - 0.1 * 0.55)).abs() < 1e-5,
+            "{s:?}"
+        );
+        assert_eq!(h.valid_cells(), 399);
     }
 
     #[test]
