@@ -188,20 +188,35 @@ fn finish(
     gap_s: Option<f64>,
     w: &mut Vec<Warning>,
 ) -> Result<(), SurveyError> {
+    finish_keyed(t, rules, gap_s, TIME_KEY, w)
+}
+
+/// The record key for ordering and duplicates: the first `.0` columns, described as `.1`.
+type Key = (usize, &'static str);
+const TIME_KEY: Key = (1, "time");
+
+fn finish_keyed(
+    t: &mut RawTable,
+    rules: &[(usize, Rule)],
+    gap_s: Option<f64>,
+    key: Key,
+    w: &mut Vec<Warning>,
+) -> Result<(), SurveyError> {
     drop_missing(t, w, |_, _, _| false);
-    validate(t, rules, gap_s, w)
+    validate(t, rules, gap_s, key, w)
 }
 
 fn validate(
     t: &mut RawTable,
     rules: &[(usize, Rule)],
     gap_s: Option<f64>,
+    key: Key,
     w: &mut Vec<Warning>,
 ) -> Result<(), SurveyError> {
     for &(c, r) in rules {
         check(t, c, r)?;
     }
-    sort_dedupe(t, 1, "time", true, w);
+    sort_dedupe(t, key.0, key.1, true, w);
     if let Some(g) = gap_s {
         gaps(t, g, w);
     }
@@ -293,6 +308,7 @@ fn read_dvl(dir: &Path, o: &IngestOptions, w: &mut Vec<Warning>) -> Result<Dvl, 
             (4, Rule::Flag),
         ],
         Some(o.dvl_gap_s),
+        TIME_KEY,
         w,
     )?;
     Ok(Dvl {
@@ -378,13 +394,15 @@ fn read_lbl(
             *v = f64::from(r);
         }
     }
-    finish(
+    // Ranges to several beacons at the same time are normal: a record is (time, beacon).
+    finish_keyed(
         &mut t,
         &[
             (0, Rule::Time),
             (2, Rule::NonNegative(f64::MAX, "range", "m")),
         ],
         Some(o.lbl_gap_s),
+        (2, "time and beacon"),
         w,
     )?;
     let beacon: Vec<u32> = take(&mut t, 1).into_iter().map(|v| v as u32).collect();

@@ -109,7 +109,7 @@ impl Stage for IngestStage {
     }
 
     fn version(&self) -> u32 {
-        1
+        2
     }
 
     fn about(&self) -> &'static str {

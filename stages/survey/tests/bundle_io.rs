@@ -400,3 +400,32 @@ fn documented_example_reads() {
     assert!(b.dvl.vx_mps[1].is_nan() && !b.dvl.bottom_lock[1]);
     assert_eq!(b.lbl.unwrap().beacon_ids, vec!["A"]);
 }
+
+/// Ranges to several beacons at the same time are separate records: none is dropped as a
+/// duplicate, while a repeated (time, beacon) still is.
+#[test]
+fn simultaneous_lbl_ranges_to_different_beacons_are_kept() {
+    let (d, _) = written(PingFormat::Csv);
+    let p = d.path().join("nav/lbl.csv");
+    std::fs::write(
+        &p,
+        "time,beacon,range_m\n100.0,A,50.0\n100.0,B,60.0\n101.0,A,50.1\n101.0,B,60.1\n101.0,B,61.0\n",
+    )
+    .unwrap();
+    let back = read_bundle(d.path()).unwrap();
+    let lbl = back.lbl.unwrap();
+    assert_eq!(lbl.time_s, vec![100.0, 100.0, 101.0, 101.0]);
+    assert_eq!(lbl.range_m, vec![50.0, 60.0, 50.1, 60.1]);
+    let ids: Vec<&str> = lbl
+        .beacon
+        .iter()
+        .map(|b| lbl.beacon_ids[*b as usize].as_str())
+        .collect();
+    assert_eq!(ids, vec!["A", "B", "A", "B"]);
+    let w = back
+        .warnings
+        .iter()
+        .find(|w| w.code == "conflicting_rows")
+        .unwrap();
+    assert_eq!(w.first_lines, vec![6]);
+}
