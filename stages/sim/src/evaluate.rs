@@ -12,6 +12,10 @@
 //! * mean horizontal NEES: (1/M) Σ (e_n²/σ_n² + e_e²/σ_e²) over the M rows with both σ > 0
 //!   (its expectation is 2 for a consistent estimator with uncorrelated north/east errors).
 //!
+//! Map shape ([`horizontal_rigid_fit`]): the best rigid 2-D transform (Procrustes) from the
+//! estimated track onto truth and the horizontal RMS left after it (used by the SLAM accuracy
+//! test and benchmarks; not part of `evaluation.json`).
+//!
 //! Bathymetry ([`bathy_metrics`]): for every finite cell of the estimated depth grid, the
 //! true depth is sampled bilinearly at the cell centre; e = estimate − truth (positive = too
 //! deep). Reported: median |e|, the bias b = median e, median |e − b|, RMS of e, 95th
@@ -159,6 +163,80 @@ pub fn nav_metrics_against(truth: &NavTable, est: &NavTable) -> Result<NavMetric
     })
 }
 
+/// The best rigid 2-D transform from an estimated track onto truth (Procrustes:
+/// `truth ≈ R(φ)(est − c_est) + c_truth`) and the horizontal RMS left after it — the error in
+/// the map's *shape*, blind to the offset and rotation (e.g. a constant heading bias) that
+/// terrain-relative navigation inside one session cannot observe.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RigidFit {
+    /// Horizontal RMS after the transform, m.
+    pub rms_m: f64,
+    /// Rotation φ from the estimate's frame to truth's, degrees.
+    pub rotation_deg: f64,
+    /// Centroid of the estimated positions (north, east), m.
+    pub est_centroid_m: [f64; 2],
+    /// Centroid of the true positions, m.
+    pub truth_centroid_m: [f64; 2],
+}
+
+impl RigidFit {
+    /// A horizontal point of the estimate's frame mapped into truth's.
+    pub fn to_truth_frame(&self, p: [f64; 2]) -> [f64; 2] {
+        let (s, c) = self.rotation_deg.to_radians().sin_cos();
+        let (e, t) = (self.est_centroid_m, self.truth_centroid_m);
+        let a = [p[0] - e[0], p[1] - e[1]];
+        [c * a[0] - s * a[1] + t[0], s * a[0] + c * a[1] + t[1]]
+    }
+}
+
+/// [`RigidFit`] of `est` against the truth trajectory (rows outside the truth span are
+/// skipped); `None` without any row inside it.
+pub fn horizontal_rigid_fit(truth: &Truth, est: &NavTable) -> Option<RigidFit> {
+    horizontal_rigid_fit_against(&truth.trajectory, est)
+}
+
+/// [`RigidFit`] of `est` against a truth trajectory table.
+pub fn horizontal_rigid_fit_against(truth: &NavTable, est: &NavTable) -> Option<RigidFit> {
+    let pairs: Vec<([f64; 2], [f64; 2])> = (0..est.len())
+        .filter_map(|i| {
+            let t = truth.pose_at(*est.time_s.get(i)?)?;
+            Some(([est.north_m[i], est.east_m[i]], [t.north_m, t.east_m]))
+        })
+        .collect();
+    if pairs.is_empty() {
+        return None;
+    }
+    let n = pairs.len() as f64;
+    let (mut e, mut t) = ([0.0; 2], [0.0; 2]);
+    for (a, b) in &pairs {
+        for k in 0..2 {
+            e[k] += a[k] / n;
+            t[k] += b[k] / n;
+        }
+    }
+    let (mut sxx, mut sxy) = (0.0, 0.0);
+    for (a, b) in &pairs {
+        let (a, b) = ([a[0] - e[0], a[1] - e[1]], [b[0] - t[0], b[1] - t[1]]);
+        sxx += a[0] * b[0] + a[1] * b[1];
+        sxy += a[0] * b[1] - a[1] * b[0];
+    }
+    let mut fit = RigidFit {
+        rms_m: 0.0,
+        rotation_deg: sxy.atan2(sxx).to_degrees(),
+        est_centroid_m: e,
+        truth_centroid_m: t,
+    };
+    let sq: f64 = pairs
+        .iter()
+        .map(|(a, b)| {
+            let m = fit.to_truth_frame(*a);
+            (m[0] - b[0]).powi(2) + (m[1] - b[1]).powi(2)
+        })
+        .sum();
+    fit.rms_m = (sq / n).sqrt();
+    Some(fit)
+}
+
 fn quantile_sorted(v: &[f64], q: f64) -> f64 {
     if v.is_empty() {
         return f64::NAN;
@@ -296,6 +374,39 @@ mod tests {
         let mut late = est.clone();
         late.time_s.iter_mut().for_each(|t| *t += 1000.0);
         assert!(nav_metrics_against(&truth, &late).is_err());
+    }
+
+    #[test]
+    fn rigid_fit_removes_offset_and_rotation() {
+        let mut truth = NavTable::default();
+        let mut est = NavTable::default();
+        let phi = 0.5f64.to_radians();
+        let (s, c) = phi.sin_cos();
+        for k in 0..100 {
+            let (n, e) = ((k % 10) as f64 * 3.0, (k / 10) as f64 * 2.0);
+            truth.push(k as f64, [n, e, 10.0], [0.0; 3], [0.0; 3]);
+            // est = R(−φ)·truth + offset, plus a checkerboard ±1 cm shape error (orthogonal to
+            // any rotation and offset)
+            let w = if (k % 10 + k / 10) % 2 == 0 {
+                0.01
+            } else {
+                -0.01
+            };
+            est.push(
+                k as f64,
+                [c * n + s * e + 5.0, -s * n + c * e - 3.0 + w, 10.0],
+                [0.0; 3],
+                [0.0; 3],
+            );
+        }
+        let f = horizontal_rigid_fit_against(&truth, &est).unwrap();
+        assert!((f.rotation_deg - 0.5).abs() < 1e-3, "{f:?}");
+        assert!((f.rms_m - 0.01).abs() < 1e-4, "{f:?}");
+        let m = f.to_truth_frame([est.north_m[0], est.east_m[0]]);
+        assert!((m[0] - truth.north_m[0]).hypot(m[1] - truth.east_m[0]) < 0.02);
+        let mut late = est.clone();
+        late.time_s.iter_mut().for_each(|t| *t += 1000.0);
+        assert!(horizontal_rigid_fit_against(&truth, &late).is_none());
     }
 
     #[test]

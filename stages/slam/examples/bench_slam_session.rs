@@ -10,6 +10,7 @@
 use seachange_core::cputime::process_cpu_s as cpu_s;
 use seachange_core::geodesy::LocalFrame;
 use seachange_nav::NavParams;
+use seachange_sim::evaluate::nav_metrics;
 use seachange_sim::{Scenario, simulate_session};
 use seachange_slam::slam::{SlamParams, run_slam};
 use std::time::Instant;
@@ -39,26 +40,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let (wall, cpu) = (t0.elapsed().as_secs_f64(), cpu_s() - c0);
     let accepted = r.links.iter().filter(|l| l.registration.accepted()).count();
     // Horizontal RMS against truth after removing the best constant offset.
-    let rms_offset_removed = |nav: &seachange_core::navtable::NavTable| {
-        let mut e = Vec::new();
-        for i in 0..nav.len() {
-            if let Some(p) = truth.pose_at(nav.time_s[i]) {
-                e.push([nav.north_m[i] - p.north_m, nav.east_m[i] - p.east_m]);
-            }
-        }
-        let n = e.len().max(1) as f64;
-        let m = [
-            e.iter().map(|x| x[0]).sum::<f64>() / n,
-            e.iter().map(|x| x[1]).sum::<f64>() / n,
-        ];
-        (e.iter()
-            .map(|x| (x[0] - m[0]).powi(2) + (x[1] - m[1]).powi(2))
-            .sum::<f64>()
-            / n)
-            .sqrt()
-    };
-    let rms = rms_offset_removed(&r.navigation);
-    let rms_dr = rms_offset_removed(&r.dead_reckoning);
+    let rms = nav_metrics(&truth, &r.navigation)?.horizontal_rms_offset_removed_m;
+    let rms_dr = nav_metrics(&truth, &r.dead_reckoning)?.horizontal_rms_offset_removed_m;
     println!(
         "| scenario | session | pings | soundings | submaps | links accepted / registered | rounds | threads | SLAM wall s | SLAM CPU s | simulate s | horiz. RMS, offset removed: SLAM / DR |"
     );

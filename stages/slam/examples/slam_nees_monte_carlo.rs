@@ -9,8 +9,8 @@
 //! (defaults: 20 runs of the built-in `demo` scenario's `pre-small`; `MC_BEAMS=N` thins the sonar).
 
 use seachange_core::geodesy::LocalFrame;
-use seachange_core::navtable::NavTable;
 use seachange_nav::NavParams;
+use seachange_sim::evaluate::{horizontal_rigid_fit, nav_metrics};
 use seachange_sim::{Scenario, Truth, simulate_session};
 use seachange_slam::pose4::Pose4;
 use seachange_slam::slam::{SlamParams, SlamResult, run_slam};
@@ -66,60 +66,6 @@ fn link_calibration(r: &SlamResult, truth: &Truth) -> (usize, usize) {
     (acc, beyond)
 }
 
-/// Mean horizontal NEES with the table's per-axis σ, and horizontal RMS, against truth.
-fn nees(nav: &NavTable, truth: &Truth) -> (f64, f64) {
-    let (mut s, mut q, mut n) = (0.0, 0.0, 0usize);
-    for i in 0..nav.len() {
-        let Some(p) = truth.pose_at(nav.time_s[i]) else {
-            continue;
-        };
-        let (en, ee) = (nav.north_m[i] - p.north_m, nav.east_m[i] - p.east_m);
-        let (sn, se) = (nav.sigma_north_m[i], nav.sigma_east_m[i]);
-        if sn > 0.0 && se > 0.0 {
-            s += en * en / (sn * sn) + ee * ee / (se * se);
-            q += en * en + ee * ee;
-            n += 1;
-        }
-    }
-    let n = n.max(1) as f64;
-    (s / n, (q / n).sqrt())
-}
-
-/// Horizontal RMS against truth after removing the best rigid 2-D transform (the map's shape).
-fn shape_rms(nav: &NavTable, truth: &Truth) -> f64 {
-    let mut pairs = Vec::new();
-    for i in 0..nav.len() {
-        if let Some(p) = truth.pose_at(nav.time_s[i]) {
-            pairs.push(([nav.north_m[i], nav.east_m[i]], [p.north_m, p.east_m]));
-        }
-    }
-    let n = pairs.len().max(1) as f64;
-    let mean = |k: usize, j: usize| {
-        pairs
-            .iter()
-            .map(|p| if k == 0 { p.0[j] } else { p.1[j] })
-            .sum::<f64>()
-            / n
-    };
-    let (e, t) = ([mean(0, 0), mean(0, 1)], [mean(1, 0), mean(1, 1)]);
-    let (mut sxx, mut sxy) = (0.0, 0.0);
-    for (a, b) in &pairs {
-        let (a, b) = ([a[0] - e[0], a[1] - e[1]], [b[0] - t[0], b[1] - t[1]]);
-        sxx += a[0] * b[0] + a[1] * b[1];
-        sxy += a[0] * b[1] - a[1] * b[0];
-    }
-    let (s, c) = sxy.atan2(sxx).sin_cos();
-    let sq: f64 = pairs
-        .iter()
-        .map(|(a, b)| {
-            let a = [a[0] - e[0], a[1] - e[1]];
-            let r = [c * a[0] - s * a[1], s * a[0] + c * a[1]];
-            (r[0] - (b[0] - t[0])).powi(2) + (r[1] - (b[1] - t[1])).powi(2)
-        })
-        .sum();
-    (sq / n).sqrt()
-}
-
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
     let runs: u64 = args.get(1).map_or(Ok(20), |s| s.parse())?;
@@ -160,10 +106,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let (a, b) = link_calibration(&r, &truth);
         links += a;
         beyond += b;
-        shape_slam += shape_rms(&r.navigation, &truth) / runs as f64;
-        shape_dr += shape_rms(&r.dead_reckoning, &truth) / runs as f64;
-        slam.push(nees(&r.navigation, &truth));
-        dr.push(nees(&r.dead_reckoning, &truth));
+        for (nav, shape, out) in [
+            (&r.navigation, &mut shape_slam, &mut slam),
+            (&r.dead_reckoning, &mut shape_dr, &mut dr),
+        ] {
+            let m = nav_metrics(&truth, nav)?;
+            out.push((m.horizontal_nees_mean, m.horizontal_rms_m));
+            *shape += horizontal_rigid_fit(&truth, nav).map_or(f64::NAN, |f| f.rms_m) / runs as f64;
+        }
     }
     println!(
         "scenario {name}, session {session}, {runs} seeds, {} beams",

@@ -7,6 +7,7 @@ use seachange_core::frames::wrap_pi;
 use seachange_core::geodesy::LocalFrame;
 use seachange_core::navtable::NavTable;
 use seachange_nav::NavParams;
+use seachange_sim::evaluate::{RigidFit, horizontal_rigid_fit};
 use seachange_sim::{Scenario, simulate_session};
 use seachange_slam::pose4::Pose4;
 use seachange_slam::slam::{SlamParams, run_slam};
@@ -19,19 +20,9 @@ struct Stats {
     horiz_rms_raw: f64,
     depth_rms: f64,
     heading_rms_deg: f64,
-    /// The best rigid transform truth ≈ R(φ)(est − est_centroid) + truth_centroid.
-    rigid_centroids_m: [[f64; 2]; 2],
-}
-
-impl Stats {
-    /// A horizontal point of the estimate's frame mapped into truth's by the best rigid
-    /// transform of the trajectory.
-    fn to_truth_frame(&self, p: [f64; 2]) -> [f64; 2] {
-        let (s, c) = self.rigid_rotation_deg.to_radians().sin_cos();
-        let [e, t] = self.rigid_centroids_m;
-        let a = [p[0] - e[0], p[1] - e[1]];
-        [c * a[0] - s * a[1] + t[0], s * a[0] + c * a[1] + t[1]]
-    }
+    /// The best rigid transform onto truth (a constant heading bias rotates the whole DR map
+    /// rigidly, which terrain links inside a session cannot observe).
+    rigid: RigidFit,
 }
 
 fn errors(nav: &NavTable, truth: &seachange_sim::Truth) -> Stats {
@@ -57,46 +48,15 @@ fn errors(nav: &NavTable, truth: &seachange_sim::Truth) -> Stats {
         .map(|e| (e[0] - mean[0]).hypot(e[1] - mean[1]))
         .collect();
     let raw: Vec<f64> = de.iter().map(|e| e[0].hypot(e[1])).collect();
-    // Best rigid 2-D transform truth ≈ R(φ)·est + t (Procrustes): a constant heading bias
-    // rotates the whole DR map rigidly, which terrain links inside a session cannot observe.
-    let (mut en, mut ee, mut tn, mut te) = (0.0, 0.0, 0.0, 0.0);
-    let mut pairs = Vec::new();
-    for i in 0..nav.len() {
-        let Some(t) = truth.pose_at(nav.time_s[i]) else {
-            continue;
-        };
-        pairs.push(([nav.north_m[i], nav.east_m[i]], [t.north_m, t.east_m]));
-        en += nav.north_m[i];
-        ee += nav.east_m[i];
-        tn += t.north_m;
-        te += t.east_m;
-    }
-    let m = pairs.len() as f64;
-    let (en, ee, tn, te) = (en / m, ee / m, tn / m, te / m);
-    let (mut sxx, mut sxy) = (0.0, 0.0);
-    for (e, t) in &pairs {
-        let (a, b) = ([e[0] - en, e[1] - ee], [t[0] - tn, t[1] - te]);
-        sxx += a[0] * b[0] + a[1] * b[1];
-        sxy += a[0] * b[1] - a[1] * b[0];
-    }
-    let phi = sxy.atan2(sxx);
-    let (s, c) = phi.sin_cos();
-    let rigid: Vec<f64> = pairs
-        .iter()
-        .map(|(e, t)| {
-            let a = [e[0] - en, e[1] - ee];
-            let r = [c * a[0] - s * a[1], s * a[0] + c * a[1]];
-            (r[0] - (t[0] - tn)).hypot(r[1] - (t[1] - te))
-        })
-        .collect();
+    let rigid = horizontal_rigid_fit(truth, nav).unwrap();
     Stats {
-        horiz_rms_rigid: rms(&rigid),
-        rigid_rotation_deg: phi.to_degrees(),
+        horiz_rms_rigid: rigid.rms_m,
+        rigid_rotation_deg: rigid.rotation_deg,
         horiz_rms_detrended: rms(&centered),
         horiz_rms_raw: rms(&raw),
         depth_rms: rms(&dd),
         heading_rms_deg: rms(&dh),
-        rigid_centroids_m: [[en, ee], [tn, te]],
+        rigid,
     }
 }
 
@@ -269,7 +229,9 @@ fn demo_pre_large_accuracy() {
         // transform to truth applied). The absolute error cannot beat the map's own absolute
         // accuracy: its offset (USBL) and its rotation (heading bias + misalignment, 0.36°,
         // i.e. ≈ 0.5 m at the beacons' 75-m distance).
-        let m = slam.to_truth_frame([b.estimated_ned_m[0], b.estimated_ned_m[1]]);
+        let m = slam
+            .rigid
+            .to_truth_frame([b.estimated_ned_m[0], b.estimated_ned_m[1]]);
         let in_map = (m[0] - t.true_ned_m[0]).hypot(m[1] - t.true_ned_m[1]);
         let given_h =
             (b.given_ned_m[0] - t.true_ned_m[0]).hypot(b.given_ned_m[1] - t.true_ned_m[1]);
