@@ -12,58 +12,26 @@ use seachange_core::geodesy::LocalFrame;
 use seachange_nav::NavParams;
 use seachange_sim::evaluate::{horizontal_rigid_fit, nav_metrics};
 use seachange_sim::{Scenario, Truth, simulate_session};
-use seachange_slam::pose4::Pose4;
+use seachange_slam::link_truth::accepted_link_errors;
 use seachange_slam::slam::{SlamParams, SlamResult, run_slam};
 
-/// Accepted links and those beyond the 99.73 % point, judged against truth. The true pose of a
-/// submap's rigid cloud is its DR origin moved by the mean DR error over its pings.
+/// Accepted links and those beyond the 99.73 % point, judged against truth
+/// ([`seachange_slam::link_truth`]).
 fn link_calibration(r: &SlamResult, truth: &Truth) -> (usize, usize) {
-    let true_w = |k: usize| -> Option<Pose4> {
-        let m = r.submaps.get(k)?;
-        let (mut en, mut ee, mut ed, mut n) = (0.0, 0.0, 0.0, 0.0);
-        for i in m.first_ping..m.end_ping {
-            let d = &r.dead_reckoning;
-            let t = truth.pose_at(*d.time_s.get(i)?)?;
-            en += t.north_m - d.north_m[i];
-            ee += t.east_m - d.east_m[i];
-            ed += t.down_m - d.down_m[i];
-            n += 1.0;
-        }
-        Some(Pose4 {
-            x_m: m.origin[0] + en / n,
-            y_m: m.origin[1] + ee / n,
-            z_m: m.origin[2] + ed / n,
-            yaw_rad: 0.0,
-        })
-    };
-    let q = [9.0, 11.83, 14.16, 16.25];
-    let (mut acc, mut beyond) = (0, 0);
-    for l in r.links.iter().filter(|l| l.registration.accepted()) {
-        let (Some(a), Some(b)) = (true_w(l.a), true_w(l.b)) else {
-            continue;
-        };
-        let e = l.registration.a_from_b.difference(&a.inverse().compose(&b));
-        let d2 = (e.transpose() * l.registration.information * e)[(0, 0)];
-        acc += 1;
-        if d2 > q[l.registration.rank.clamp(1, 4) - 1] {
-            beyond += 1;
-            if std::env::var("MC_VERBOSE").is_ok() {
-                println!(
-                    "link {}-{} rank {} d2 {d2:.1} error [{:.3} {:.3} {:.3}] m sigma {:.3?} residual {:.4} overlap {:.2}",
-                    l.a,
-                    l.b,
-                    l.registration.rank,
-                    e[0],
-                    e[1],
-                    e[2],
-                    l.registration.sigma,
-                    l.registration.residual_rms_m,
-                    l.registration.overlap_fraction
-                );
-            }
+    let truth_ned = |t: f64| truth.pose_at(t).map(|p| [p.north_m, p.east_m, p.down_m]);
+    let errors = accepted_link_errors(r, &truth_ned);
+    let verbose = std::env::var("MC_VERBOSE").is_ok();
+    let mut beyond = 0;
+    for le in errors.iter().filter(|le| le.beyond_3_sigma()) {
+        beyond += 1;
+        if verbose {
+            println!(
+                "link {}-{} rank {} d2 {:.1} error [{:.3} {:.3} {:.3}] m",
+                le.a, le.b, le.rank, le.d2, le.error[0], le.error[1], le.error[2]
+            );
         }
     }
-    (acc, beyond)
+    (errors.len(), beyond)
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {

@@ -56,6 +56,7 @@
 pub mod factors;
 pub mod georef;
 pub mod heightfield;
+pub mod link_truth;
 pub mod misalignment;
 pub mod output;
 pub mod pairs;

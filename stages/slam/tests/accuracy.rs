@@ -9,6 +9,7 @@ use seachange_core::navtable::NavTable;
 use seachange_nav::NavParams;
 use seachange_sim::evaluate::{RigidFit, horizontal_rigid_fit};
 use seachange_sim::{Scenario, simulate_session};
+use seachange_slam::link_truth::{CHI2_3SIGMA, accepted_link_errors};
 use seachange_slam::pose4::Pose4;
 use seachange_slam::slam::{SlamParams, run_slam};
 
@@ -108,41 +109,27 @@ fn demo_pre_large_accuracy() {
     let slam = errors(&r.navigation, &truth);
     let dr = errors(&r.dead_reckoning, &truth);
 
-    // Link errors against truth in the links' own covariance.
-    // The true pose of a submap's (rigid, DR-built) cloud: its DR origin moved by the mean
-    // DR error over the submap's pings (translation; links are 3-DoF by default).
-    let true_w = |k: usize| {
-        let m = &r.submaps[k];
-        let (mut en, mut ee, mut ed, mut n) = (0.0, 0.0, 0.0, 0.0);
-        for i in m.first_ping..m.end_ping {
-            let t = truth.pose_at(r.dead_reckoning.time_s[i]).unwrap();
-            en += t.north_m - r.dead_reckoning.north_m[i];
-            ee += t.east_m - r.dead_reckoning.east_m[i];
-            ed += t.down_m - r.dead_reckoning.down_m[i];
-            n += 1.0;
-        }
-        Pose4 {
-            x_m: m.origin[0] + en / n,
-            y_m: m.origin[1] + ee / n,
-            z_m: m.origin[2] + ed / n,
-            yaw_rad: 0.0,
-        }
-    };
-    let q3 = [9.0, 11.83, 14.16, 16.25];
+    // Link errors against truth in the links' own covariance (`link_truth`).
+    let truth_ned = |t: f64| truth.pose_at(t).map(|p| [p.north_m, p.east_m, p.down_m]);
+    let link_errors = accepted_link_errors(&r, &truth_ned);
     // Links measure offsets in the DR frame, which a constant heading bias plus DVL
     // misalignment rotates rigidly against truth (unobservable by terrain): also judge them
     // against truth rotated into that frame (est ≈ R(−φ_DR)·truth).
     let phi_dr = dr.rigid_rotation_deg.to_radians();
     let mut beyond_rot = 0usize;
-    let (mut acc, mut beyond) = (0usize, 0usize);
+    let acc = link_errors.len();
+    let beyond = link_errors.iter().filter(|le| le.beyond_3_sigma()).count();
     let mut worst: f64 = 0.0;
-    for l in r.links.iter().filter(|l| l.registration.accepted()) {
-        let truth_m = true_w(l.a).inverse().compose(&true_w(l.b));
-        let e: Vector4<f64> = l.registration.a_from_b.difference(&truth_m);
-        let om: Matrix4<f64> = l.registration.information;
-        let d2 = (e.transpose() * om * e)[(0, 0)];
-        acc += 1;
-        if acc <= 8 {
+    for (k, le) in link_errors.iter().enumerate() {
+        let Some(l) = r
+            .links
+            .iter()
+            .find(|l| l.a == le.a && l.b == le.b && l.registration.accepted())
+        else {
+            continue;
+        };
+        let (e, d2) = (le.error, le.d2);
+        if k < 8 {
             println!(
                 "link {}-{}: err [{:.4} {:.4} {:.4} {:.5}] sigma {:?} rms {:.4} d2 {d2:.1}",
                 l.a,
@@ -176,21 +163,18 @@ fn demo_pre_large_accuracy() {
                 l.registration.sigma[1]
             );
         }
-        let rank = l.registration.rank.clamp(1, 4);
-        if d2 > q3[rank - 1] {
-            beyond += 1;
-        }
         {
             let (s, c) = (-phi_dr).sin_cos();
-            let (tx, ty) = (truth_m.x_m, truth_m.y_m);
+            let (tx, ty) = (le.truth.x_m, le.truth.y_m);
             let rot = Pose4 {
                 x_m: c * tx - s * ty,
                 y_m: s * tx + c * ty,
-                ..truth_m
+                ..le.truth
             };
-            let e: Vector4<f64> = l.registration.a_from_b.difference(&rot);
-            let d2r = (e.transpose() * om * e)[(0, 0)];
-            if d2r > q3[rank - 1] {
+            let er: Vector4<f64> = l.registration.a_from_b.difference(&rot);
+            let om: Matrix4<f64> = l.registration.information;
+            let d2r = (er.transpose() * om * er)[(0, 0)];
+            if d2r > CHI2_3SIGMA[le.rank.clamp(1, 4) - 1] {
                 beyond_rot += 1;
             }
         }

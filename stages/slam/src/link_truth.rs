@@ -1,0 +1,89 @@
+//! Judging registration links against a known true trajectory (simulation and validation).
+//!
+//! A submap is a rigid cloud built from dead-reckoned poses, so its "true pose" is its DR
+//! origin moved by the mean DR error over its pings (translation only: links are 3-DoF by
+//! default). A link's error is `a_from_b ⊖ (true_a⁻¹ ∘ true_b)`, judged in its own
+//! information: `d² = eᵀ Λ e`, beyond "3σ" when above the χ² 99.73 % point for its rank.
+
+use crate::pose4::Pose4;
+use crate::slam::SlamResult;
+use nalgebra::Vector4;
+
+/// χ² 99.73 % points ("3σ") for 1–4 degrees of freedom.
+pub const CHI2_3SIGMA: [f64; 4] = [9.0, 11.83, 14.16, 16.25];
+
+/// The true pose of submap `k` given the true position (north, east, down) at a time; `None`
+/// when the submap or the truth at one of its pings is missing.
+pub fn true_submap_pose(
+    r: &SlamResult,
+    k: usize,
+    truth_ned: &dyn Fn(f64) -> Option<[f64; 3]>,
+) -> Option<Pose4> {
+    let m = r.submaps.get(k)?;
+    let d = &r.dead_reckoning;
+    let (mut en, mut ee, mut ed, mut n) = (0.0, 0.0, 0.0, 0.0);
+    for i in m.first_ping..m.end_ping {
+        let t = truth_ned(*d.time_s.get(i)?)?;
+        en += t[0] - d.north_m.get(i)?;
+        ee += t[1] - d.east_m.get(i)?;
+        ed += t[2] - d.down_m.get(i)?;
+        n += 1.0;
+    }
+    (n > 0.0).then(|| Pose4 {
+        x_m: m.origin[0] + en / n,
+        y_m: m.origin[1] + ee / n,
+        z_m: m.origin[2] + ed / n,
+        yaw_rad: 0.0,
+    })
+}
+
+/// One accepted link judged against truth.
+#[derive(Debug, Clone, Copy)]
+pub struct LinkError {
+    /// Submaps of the link.
+    pub a: usize,
+    /// Second submap.
+    pub b: usize,
+    /// The true `a_from_b`.
+    pub truth: Pose4,
+    /// `a_from_b ⊖ truth` (x, y, z, yaw).
+    pub error: Vector4<f64>,
+    /// `eᵀ Λ e` in the link's own information.
+    pub d2: f64,
+    /// Rank of the link's information.
+    pub rank: usize,
+}
+
+impl LinkError {
+    /// Beyond the χ² 99.73 % point of its rank.
+    pub fn beyond_3_sigma(&self) -> bool {
+        self.d2 > CHI2_3SIGMA[self.rank.clamp(1, 4) - 1]
+    }
+}
+
+/// Every accepted link of `r` judged against truth (links whose submaps lack truth are
+/// skipped).
+pub fn accepted_link_errors(
+    r: &SlamResult,
+    truth_ned: &dyn Fn(f64) -> Option<[f64; 3]>,
+) -> Vec<LinkError> {
+    r.links
+        .iter()
+        .filter(|l| l.registration.accepted())
+        .filter_map(|l| {
+            let ta = true_submap_pose(r, l.a, truth_ned)?;
+            let tb = true_submap_pose(r, l.b, truth_ned)?;
+            let truth = ta.inverse().compose(&tb);
+            let error = l.registration.a_from_b.difference(&truth);
+            let d2 = (error.transpose() * l.registration.information * error)[(0, 0)];
+            Some(LinkError {
+                a: l.a,
+                b: l.b,
+                truth,
+                error,
+                d2,
+                rank: l.registration.rank,
+            })
+        })
+        .collect()
+}
