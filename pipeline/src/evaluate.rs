@@ -11,13 +11,14 @@ use crate::cache::StatCache;
 use crate::engine;
 use crate::plan::Plan;
 use seachange_core::geodesy::LocalFrame;
+use seachange_core::methods::{AIDED, DR, MERGED, SLAM};
 use seachange_sim::Truth;
 use seachange_sim::evaluate::{BathyMetrics, NavMetrics, bathy_metrics_points, nav_metrics_file};
 use serde::Serialize;
 use std::collections::BTreeMap;
 
-/// Navigation methods evaluated, in report order.
-pub const METHODS: [&str; 3] = ["dr", "aided", "slam"];
+/// Navigation methods evaluated, in report order (the one list of `seachange_core::methods`).
+pub const METHODS: [&str; 4] = [DR.name, AIDED.name, SLAM.name, MERGED.name];
 
 /// Metrics of one session.
 #[derive(Debug, Clone, Serialize)]
@@ -203,6 +204,60 @@ pub fn format_table(evals: &[SessionEvaluation]) -> String {
                 f(b.map(|x| x.median_abs_error_bias_removed_m), "m"),
             ));
         }
+    }
+    t
+}
+
+/// How far apart two sessions' maps sit under one method: the difference of their mean
+/// navigation errors against truth (the offsets a change map would show as artifacts).
+#[derive(Debug, Clone, Serialize)]
+pub struct RelativeOffset {
+    /// Method.
+    pub method: String,
+    /// Session a.
+    pub a: String,
+    /// Session b.
+    pub b: String,
+    /// |ō_b − ō_a| horizontally, m.
+    pub horizontal_m: f64,
+    /// |b̄_b − b̄_a| (mean depth errors), m.
+    pub vertical_m: f64,
+}
+
+/// Relative offsets of every pair of evaluated sessions, per method, sorted by method order.
+pub fn relative_offsets(evals: &[SessionEvaluation]) -> Vec<RelativeOffset> {
+    let mut out = Vec::new();
+    for m in METHODS {
+        for (i, a) in evals.iter().enumerate() {
+            for b in &evals[i + 1..] {
+                let (Some(na), Some(nb)) = (a.navigation.get(m), b.navigation.get(m)) else {
+                    continue;
+                };
+                out.push(RelativeOffset {
+                    method: m.to_string(),
+                    a: a.session.clone(),
+                    b: b.session.clone(),
+                    horizontal_m: (nb.offset_north_m - na.offset_north_m)
+                        .hypot(nb.offset_east_m - na.offset_east_m),
+                    vertical_m: (nb.depth_bias_m - na.depth_bias_m).abs(),
+                });
+            }
+        }
+    }
+    out
+}
+
+/// A plain-text table of the relative offsets with each method's worst pair.
+pub fn format_relative(rel: &[RelativeOffset]) -> String {
+    let mut t = format!(
+        "{:<8} {:<12} {:<12} {:>14} {:>12}\n",
+        "method", "session_a", "session_b", "horizontal_m", "vertical_m"
+    );
+    for r in rel {
+        t.push_str(&format!(
+            "{:<8} {:<12} {:<12} {:>14.4} {:>12.4}\n",
+            r.method, r.a, r.b, r.horizontal_m, r.vertical_m
+        ));
     }
     t
 }

@@ -354,6 +354,13 @@ fn main() -> ExitCode {
             let path = plan.site.output_dir.join("evaluation.json");
             seachange_core::atomic::write_json_atomic(&path, &evals)?;
             println!("wrote {}", path.display());
+            let rel = seachange_pipeline::evaluate::relative_offsets(&evals);
+            if !rel.is_empty() {
+                print!("{}", seachange_pipeline::evaluate::format_relative(&rel));
+                let path = plan.site.output_dir.join("evaluation_relative.json");
+                seachange_core::atomic::write_json_atomic(&path, &rel)?;
+                println!("wrote {}", path.display());
+            }
             Ok(ExitCode::SUCCESS)
         }
         Command::Graph {

@@ -91,6 +91,10 @@ pub fn plan<'s>(doc: &ConfigDoc, stages: &'s [Box<dyn Stage>]) -> Result<Plan<'s
         .map(|(i, n)| (n.id.clone(), i))
         .collect();
     for n in &mut raw {
+        let optional = std::mem::take(&mut n.instance.optional_inputs);
+        n.instance
+            .inputs
+            .extend(optional.into_iter().filter(|i| index.contains_key(i)));
         let mut deps = Vec::new();
         for inp in &n.instance.inputs {
             match index.get(inp) {

@@ -21,8 +21,24 @@ pub fn sorted(v: &Value) -> Value {
     }
 }
 
+/// Insert `key = value` into `target`; where both the old and the new value are objects they
+/// are merged key by key (recursively), so several nodes of one session (e.g. `grid[pre]` and
+/// `grid[pre@merged]`) can each add their methods to one `consistency_m` table.
+fn merge_entry(target: &mut Map<String, Value>, key: &str, value: &Value) {
+    match (target.get_mut(key), value) {
+        (Some(Value::Object(old)), Value::Object(new)) => {
+            for (k, v) in new {
+                merge_entry(old, k, v);
+            }
+        }
+        _ => {
+            target.insert(key.to_string(), value.clone());
+        }
+    }
+}
+
 /// Merge every node's summary entries: per-session under `sessions.<name>`, site-wide at the
-/// top level, other scopes under `scopes.<scope>`.
+/// top level, other scopes under `scopes.<scope>`; object values are merged key by key.
 pub fn summary(plan: &Plan, nodes: &[crate::engine::NodeResult]) -> Value {
     use std::collections::BTreeMap;
     let mut top: Map<String, Value> = Map::new();
@@ -43,7 +59,7 @@ pub fn summary(plan: &Plan, nodes: &[crate::engine::NodeResult]) -> Value {
             None => scopes.entry(node.id.scope.clone()).or_default(),
         };
         for (k, v) in &rec.summary {
-            target.insert(k.clone(), v.clone());
+            merge_entry(target, k, v);
         }
     }
     top.insert(
@@ -142,4 +158,22 @@ pub fn provenance(plan: &Plan, report: &RunReport, jobs: usize) -> Value {
         "finished_unix_s": now,
         "wall_s": report.wall_s,
     }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn summary_objects_merge_key_by_key() {
+        let mut m = Map::new();
+        merge_entry(&mut m, "c", &json!({"dr": 1, "x": {"a": 1}}));
+        merge_entry(&mut m, "c", &json!({"merged": 2, "x": {"b": 2}}));
+        merge_entry(&mut m, "n", &json!(3));
+        merge_entry(&mut m, "n", &json!(4));
+        assert_eq!(
+            Value::Object(m),
+            json!({"c": {"dr": 1, "merged": 2, "x": {"a": 1, "b": 2}}, "n": 4})
+        );
+    }
 }

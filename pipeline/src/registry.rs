@@ -3,13 +3,14 @@
 
 use seachange_core::stage::Stage;
 
-/// All stages, in the order simulate → ingest → navigation → SLAM → grids → report.
+/// All stages, in the order simulate → ingest → navigation → SLAM → merge → grids → report.
 pub fn default_stages() -> Vec<Box<dyn Stage>> {
     vec![
         Box::new(seachange_sim::SimulateStage),
         Box::new(seachange_survey::stage::IngestStage),
         Box::new(seachange_nav::stage::NavigationStage),
         Box::new(seachange_slam::SlamStage),
+        Box::new(seachange_merge::MergeStage),
         Box::new(seachange_grid::stage::GridStage),
         Box::new(seachange_report::ReportStage),
     ]

@@ -42,6 +42,9 @@ fn tiny_survey_end_to_end_against_truth() {
             "bathymetry_slam.tif",
             "consistency_dr.tif",
             "consistency_slam.tif",
+            "navigation_merged.csv",
+            "bathymetry_merged.tif",
+            "consistency_merged.tif",
         ] {
             assert!(
                 out.join("sessions").join(s).join(f).is_file(),
@@ -50,6 +53,9 @@ fn tiny_survey_end_to_end_against_truth() {
         }
     }
     assert!(out.join("report.html").is_file());
+    for f in ["merge/anchors.csv", "merge/links.csv"] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
     let summary: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
     for key in [
@@ -106,6 +112,29 @@ fn tiny_survey_end_to_end_against_truth() {
             "{}: {b:?}",
             ev.session
         );
+    }
+
+    // Merge: the two sessions' maps in one frame. Relative offset of their merged navigation
+    // (difference of mean errors against truth) at the centimetre level, where single-session
+    // SLAM leaves them as far apart as their USBL georeferencing (decimetres to metres).
+    let rel = evaluate::relative_offsets(&evals);
+    println!("{}", evaluate::format_relative(&rel));
+    let of = |m: &str| rel.iter().find(|r| r.method == m).unwrap();
+    let (merged, slam) = (of("merged"), of("slam"));
+    assert!(merged.horizontal_m <= 0.02, "{merged:?}");
+    assert!(merged.vertical_m <= 0.005, "{merged:?}");
+    assert!(
+        slam.horizontal_m >= 5.0 * merged.horizontal_m.max(0.01),
+        "merge did nothing: slam {slam:?} merged {merged:?}"
+    );
+    let m = &summary["merge"];
+    assert_eq!(m["links"][0]["status"], "accepted", "{m}");
+    // pre → post has true change (pits, spoil, recovered objects): some ground is masked.
+    assert!(m["excluded_area_m2"].as_f64().unwrap() >= 1.0, "{m}");
+    for ev in &evals {
+        // The merged σ is honest about the common frame: NEES not wildly off for one draw.
+        let n = ev.navigation["merged"].horizontal_nees_mean;
+        assert!(n < 20.0, "{}: merged NEES {n}", ev.session);
     }
 
     // A rerun does nothing and changes nothing.

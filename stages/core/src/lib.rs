@@ -12,6 +12,7 @@
 //! * [`columns`] — a small deterministic binary columnar file used for artifacts between stages.
 //! * [`grid`] — a north/east raster with metre cells.
 //! * [`navtable`] — the navigation CSV of the output contract.
+//! * [`methods`] — the navigation methods (`dr`, `aided`, `slam`, `merged`), defined once.
 //! * [`config`] — the site configuration common to all stages, and span-aware section parsing
 //!   that reports `file:line:column` and the closest valid key.
 //! * [`stage`] — the uniform stage interface the pipeline engine drives.
@@ -25,6 +26,7 @@ pub mod error;
 pub mod frames;
 pub mod geodesy;
 pub mod grid;
+pub mod methods;
 pub mod navtable;
 pub mod series;
 pub mod stage;

@@ -53,6 +53,10 @@ pub struct Instance {
     pub session: Option<String>,
     /// Upstream artifacts it reads.
     pub inputs: Vec<NodeId>,
+    /// Upstream artifacts it reads when some stage provides them for this config (e.g. the
+    /// report reads `merge[site]` where the site has several sessions); the planner moves
+    /// those that exist into `inputs` and drops the others.
+    pub optional_inputs: Vec<NodeId>,
     /// Input files it reads (hashed into the cache key).
     pub input_files: Vec<PathBuf>,
 }
@@ -64,6 +68,7 @@ impl Instance {
             scope: name.to_string(),
             session: Some(name.to_string()),
             inputs,
+            optional_inputs: Vec::new(),
             input_files,
         }
     }
@@ -74,8 +79,15 @@ impl Instance {
             scope: SITE_SCOPE.to_string(),
             session: None,
             inputs,
+            optional_inputs: Vec::new(),
             input_files: Vec::new(),
         }
+    }
+
+    /// Add inputs read only where they exist.
+    pub fn with_optional(mut self, optional: Vec<NodeId>) -> Self {
+        self.optional_inputs = optional;
+        self
     }
 }
 
@@ -299,6 +311,21 @@ impl<'a> StageContext<'a> {
                 "several inputs from stage `{stage}`; use inputs_of"
             ))),
         }
+    }
+
+    /// The artifact folder of the input from `stage` for `scope` (for nodes that read several
+    /// sessions and must keep the config's order, not the scopes' sort order).
+    pub fn input_of(&self, stage: &str, scope: &str) -> Result<&'a Path, StageError> {
+        self.inputs
+            .iter()
+            .find(|(n, _)| n.stage == stage && n.scope == scope)
+            .map(|(_, p)| p.as_path())
+            .ok_or_else(|| {
+                StageError::Wiring(format!(
+                    "no input from stage `{stage}` for scope `{scope}` (node `{}`)",
+                    self.scope
+                ))
+            })
     }
 
     /// All inputs from `stage`, sorted by scope.

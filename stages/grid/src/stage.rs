@@ -18,8 +18,7 @@ use seachange_core::stage::{
 use serde::{Deserialize, Serialize};
 use serde_json::json;
 
-/// The navigation methods the stage knows, and where their tables come from.
-pub const METHODS: [&str; 3] = ["dr", "aided", "slam"];
+use seachange_core::methods::{NAV_METHODS, NavMethod};
 
 /// Parameters of `[grid]`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -45,7 +44,7 @@ impl Default for GridStageParams {
     fn default() -> Self {
         GridStageParams {
             cell_m: 0.05,
-            methods: METHODS.iter().map(|s| s.to_string()).collect(),
+            methods: NAV_METHODS.iter().map(|m| m.name.to_string()).collect(),
             median: true,
             submap_chunk_s: 60.0,
             seed: 1,
@@ -65,14 +64,16 @@ impl GridStageParams {
             ));
         }
         if self.methods.is_empty() {
-            return Err(
-                "methods is empty: list at least one of \"dr\", \"aided\", \"slam\"".into(),
-            );
+            return Err(format!(
+                "methods is empty: list at least one of {}",
+                NavMethod::names()
+            ));
         }
         for (i, m) in self.methods.iter().enumerate() {
-            if !METHODS.contains(&m.as_str()) {
+            if NavMethod::by_name(m).is_none() {
                 return Err(format!(
-                    "methods: unknown method `{m}` (known: dr, aided, slam)"
+                    "methods: unknown method `{m}` (known: {})",
+                    NavMethod::names()
                 ));
             }
             if self.methods[..i].contains(m) {
@@ -105,7 +106,7 @@ pub const PARAM_DOCS: [ParamDoc; 10] = [
     ParamDoc {
         key: "methods",
         unit: "",
-        help: "navigation methods to grid: any of \"dr\", \"aided\", \"slam\"",
+        help: "navigation methods to grid: any of \"dr\", \"aided\", \"slam\", \"merged\" (merged only where the site has two or more sessions; its grids are separate nodes `<session>@merged`)",
     },
     ParamDoc {
         key: "median",
@@ -153,13 +154,24 @@ pub const PARAM_DOCS: [ParamDoc; 10] = [
 #[derive(Debug, Clone, Copy, Default)]
 pub struct GridStage;
 
-fn nav_file(ctx: &StageContext<'_>, method: &str) -> Result<std::path::PathBuf, StageError> {
-    Ok(if method == "slam" {
-        ctx.input("slam")?.join("navigation_slam.csv")
-    } else {
-        ctx.input("navigation")?
-            .join(format!("navigation_{method}.csv"))
-    })
+fn nav_file(
+    ctx: &StageContext<'_>,
+    method: &NavMethod,
+    session: &str,
+) -> Result<std::path::PathBuf, StageError> {
+    Ok(ctx
+        .input_of(method.stage, &method.nav_scope(session))?
+        .join(method.nav_file_in_artifact(session)))
+}
+
+/// The methods of `p` that a node of scope `scope` for `session` grids: the per-session
+/// methods in the session's own node, each site-wide method in its `<session>@<method>` node.
+fn methods_of_node(p: &GridStageParams, session: &str, scope: &str) -> Vec<NavMethod> {
+    p.methods
+        .iter()
+        .filter_map(|m| NavMethod::by_name(m))
+        .filter(|m| m.grid_scope(session) == scope)
+        .collect()
 }
 
 impl Stage for GridStage {
@@ -192,22 +204,43 @@ impl Stage for GridStage {
     }
 
     fn instances(&self, site: &SiteConfig) -> Result<Vec<Instance>, ConfigError> {
-        Ok(site
-            .sessions
-            .iter()
-            .map(|s| {
-                let n = s.name();
-                Instance::session(
-                    n,
-                    vec![
-                        NodeId::new("ingest", n),
-                        NodeId::new("navigation", n),
-                        NodeId::new("slam", n),
-                    ],
-                    Vec::new(),
-                )
-            })
-            .collect())
+        let v = self.resolve_params(&site.doc)?;
+        let p: GridStageParams = serde_json::from_value(v).map_err(|e| ConfigError::File {
+            file: site.doc.path.clone(),
+            message: format!("[grid]: {e}"),
+        })?;
+        let mut out = Vec::new();
+        for s in &site.sessions {
+            let n = s.name();
+            out.push(Instance::session(
+                n,
+                vec![
+                    NodeId::new("ingest", n),
+                    NodeId::new("navigation", n),
+                    NodeId::new("slam", n),
+                ],
+                Vec::new(),
+            ));
+            if site.sessions.len() < 2 {
+                continue;
+            }
+            for m in p.methods.iter().filter_map(|m| NavMethod::by_name(m)) {
+                if m.site_wide {
+                    out.push(Instance {
+                        scope: m.grid_scope(n),
+                        session: Some(n.to_string()),
+                        inputs: vec![
+                            NodeId::new("ingest", n),
+                            NodeId::new("slam", n),
+                            NodeId::new(m.stage, &m.nav_scope(n)),
+                        ],
+                        optional_inputs: Vec::new(),
+                        input_files: Vec::new(),
+                    });
+                }
+            }
+        }
+        Ok(out)
     }
 
     fn run(&self, ctx: &mut StageContext<'_>) -> Result<(), StageError> {
@@ -218,8 +251,9 @@ impl Stage for GridStage {
             .map_err(StageError::failed)?;
         // Navigation tables of the methods present.
         let mut navs: Vec<(String, NavTable)> = Vec::new();
-        for m in &p.methods {
-            let path = nav_file(ctx, m)?;
+        for method in methods_of_node(&p, &session, ctx.scope) {
+            let m = method.name;
+            let path = nav_file(ctx, &method, &session)?;
             if !path.exists() {
                 ctx.warn(
                     Warning::new(
@@ -231,7 +265,7 @@ impl Stage for GridStage {
                 continue;
             }
             let nav = NavTable::read_csv(&path).map_err(StageError::failed)?;
-            navs.push((m.clone(), nav));
+            navs.push((m.to_string(), nav));
         }
         // Submap of each ping.
         let submaps_path = ctx.input("slam")?.join("submaps.csv");

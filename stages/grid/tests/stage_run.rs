@@ -88,7 +88,7 @@ fn grid_stage_end_to_end() {
     let params = stage.resolve_params(&doc).unwrap();
     let p: GridStageParams = serde_json::from_value(params.clone()).unwrap();
     assert_eq!(p.cell_m, 0.1);
-    assert_eq!(p.methods, vec!["dr", "aided", "slam"]);
+    assert_eq!(p.methods, vec!["dr", "aided", "slam", "merged"]);
     let inputs = vec![
         (NodeId::new("ingest", "s1"), ingest.clone()),
         (NodeId::new("navigation", "s1"), navd.clone()),

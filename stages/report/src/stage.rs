@@ -10,6 +10,7 @@ use crate::html::{Figure, Page, Table};
 use crate::inputs::{Corrections, CsvTable, display_cell, fmt_num};
 use crate::map::{MapStyle, render_map_png};
 use seachange_core::config::{ConfigDoc, ConfigError, SiteConfig};
+use seachange_core::methods::{AIDED, DR, MERGED, NAV_METHODS, SITE_METHOD_SEPARATOR, SLAM};
 use seachange_core::navtable::NavTable;
 use seachange_core::stage::{
     Instance, Manifest, NodeId, ParamDoc, Stage, StageContext, StageError, Warning, default_typed,
@@ -19,8 +20,8 @@ use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
-/// Navigation methods, in display order.
-pub const METHODS: [&str; 3] = ["dr", "aided", "slam"];
+/// Navigation methods, in display order (the one list of `seachange_core::methods`).
+pub const METHODS: [&str; 4] = [DR.name, AIDED.name, SLAM.name, MERGED.name];
 const UPSTREAM: [&str; 4] = ["ingest", "navigation", "slam", "grid"];
 const CORRECTION_FILES: [&str; 2] = ["corrections.csv", "depth_corrections.csv"];
 /// Columns of links.csv shown (when present); the rest stay in the CSV.
@@ -204,12 +205,20 @@ impl Stage for ReportStage {
     }
     fn instances(&self, site: &SiteConfig) -> Result<Vec<Instance>, ConfigError> {
         let mut inputs = Vec::new();
+        let mut optional = Vec::new();
         for s in &site.sessions {
             for st in UPSTREAM {
                 inputs.push(NodeId::new(st, s.name()));
             }
+            for m in NAV_METHODS.iter().filter(|m| m.site_wide) {
+                optional.push(NodeId::new("grid", &m.grid_scope(s.name())));
+                let node = NodeId::new(m.stage, &m.nav_scope(s.name()));
+                if !optional.contains(&node) {
+                    optional.push(node);
+                }
+            }
         }
-        Ok(vec![Instance::site(inputs)])
+        Ok(vec![Instance::site(inputs).with_optional(optional)])
     }
     fn run(&self, ctx: &mut StageContext<'_>) -> Result<(), StageError> {
         let p: ReportParams = ctx.params()?;
@@ -283,10 +292,19 @@ fn slug(name: &str) -> String {
         .collect()
 }
 
+/// The artifact folder of input `stage[scope]`, if the report reads it.
+fn input_dir<'a>(inputs: &'a [(NodeId, PathBuf)], stage: &str, scope: &str) -> Option<&'a Path> {
+    inputs
+        .iter()
+        .find(|(n, _)| n.stage == stage && n.scope == scope)
+        .map(|(_, p)| p.as_path())
+}
+
 fn load_session(
     name: &str,
     epoch: String,
     dirs: &BTreeMap<&str, &Path>,
+    inputs: &[(NodeId, PathBuf)],
     notes: &mut Notes,
 ) -> SessionData {
     let mut s = SessionData {
@@ -311,14 +329,13 @@ fn load_session(
             None => notes.missing(name, &format!("{st} artifact"), "not an input".into()),
         }
     }
-    let nav_files = [
-        ("dr", "navigation", "navigation_dr.csv"),
-        ("aided", "navigation", "navigation_aided.csv"),
-        ("slam", "slam", "navigation_slam.csv"),
-    ];
-    for (m, st, file) in nav_files {
-        let Some(d) = dirs.get(st) else { continue };
-        match NavTable::read_csv(&d.join(file)) {
+    for method in NAV_METHODS {
+        let (m, file) = (method.name, method.nav_file_name());
+        let Some(d) = input_dir(inputs, method.stage, &method.nav_scope(name)) else {
+            continue;
+        };
+        let file = file.as_str();
+        match NavTable::read_csv(&d.join(method.nav_file_in_artifact(name))) {
             Ok(t) if !t.is_empty() => {
                 s.nav.insert(m, t);
             }
@@ -361,8 +378,12 @@ fn load_session(
             }
         }
     }
-    if let Some(d) = dirs.get("grid") {
-        for m in METHODS {
+    for method in NAV_METHODS {
+        let m = method.name;
+        let Some(d) = input_dir(inputs, "grid", &method.grid_scope(name)) else {
+            continue;
+        };
+        {
             let file = format!("bathymetry_{m}.tif");
             let p = d.join(&file);
             match GridView::read_geotiff(&p, 1) {
@@ -425,6 +446,7 @@ fn method_colour(m: &str) -> [u8; 3] {
     match m {
         "dr" => palette::ORANGE,
         "aided" => palette::BLUE,
+        "merged" => palette::PURPLE,
         _ => palette::GREEN,
     }
 }
@@ -1138,7 +1160,7 @@ fn build_report(ctx: &StageContext<'_>, p: &ReportParams) -> Result<Output, Stag
         .filter(|n| found.contains(n))
         .collect();
     for sc in &found {
-        if !scopes.contains(sc) {
+        if !scopes.contains(sc) && !sc.contains(SITE_METHOD_SEPARATOR) {
             scopes.push(sc);
         }
     }
@@ -1159,7 +1181,7 @@ fn build_report(ctx: &StageContext<'_>, p: &ReportParams) -> Result<Output, Stag
             .session(sc)
             .map(|s| s.epoch.clone())
             .unwrap_or_default();
-        let mut sd = load_session(sc, epoch, &dirs, &mut notes);
+        let mut sd = load_session(sc, epoch, &dirs, ctx.inputs, &mut notes);
         let mut sl = sd.slug.clone();
         let mut k = 2;
         while !used.insert(sl.clone()) {
@@ -1180,7 +1202,7 @@ fn build_report(ctx: &StageContext<'_>, p: &ReportParams) -> Result<Output, Stag
     // Overview tables.
     page.section("overview", "Overview");
     page.paragraph(&format!(
-        "Site {} (origin {:.6}°, {:.6}°; CRS {}), {} session(s). Methods: dr = dead reckoning, aided = navigation filter with absolute aiding, slam = bathymetric SLAM.",
+        "Site {} (origin {:.6}°, {:.6}°; CRS {}), {} session(s). Methods: dr = dead reckoning, aided = navigation filter with absolute aiding, slam = bathymetric SLAM, merged = all sessions in one frame (merge anchors).",
         ctx.site.site.name, ctx.site.site.origin_lat_deg, ctx.site.site.origin_lon_deg, ctx.site.site.crs, sessions.len()
     ));
     let mut t = Table::new(

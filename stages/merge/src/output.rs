@@ -1,0 +1,124 @@
+//! The CSV outputs of the merge: `merge/anchors.csv` and `merge/links.csv`.
+//!
+//! Anchors are `session_from_common` (see [`crate::anchors`]): `north_m`, `east_m` the
+//! session's horizontal offset from the common frame, `down_m` its depth bias (+ = the
+//! session reads deeper), `heading_deg` its map's heading error, each with its 1-σ. Links are
+//! `a_from_b` between the two sessions' maps (both relative to the site centre, NED axes).
+
+use crate::anchors::AnchorSolution;
+use crate::pair::PairLink;
+use seachange_core::CoreError;
+use seachange_core::atomic::write_atomic_with;
+use std::io::Write;
+use std::path::Path;
+
+/// Header of anchors.csv (output contract).
+pub const ANCHORS_HEADER: &str = "session,mode,north_m,east_m,down_m,heading_deg,sigma_north_m,sigma_east_m,sigma_down_m,sigma_heading_deg";
+/// Header of links.csv.
+pub const LINKS_HEADER: &str = "session_a,session_b,status,reason,rounds,mask_stable,north_m,east_m,down_m,yaw_deg,sigma_north_m,sigma_east_m,sigma_down_m,sigma_yaw_deg,overlap_cells,compared_cells,masked_cells,masked_area_m2,residual_rms_m,residual_sigma_m,distinctiveness,chi2";
+
+/// How a session is placed in the common frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum AnchorMode {
+    /// Registered (through accepted links) to the reference session's map.
+    Rigid,
+    /// No accepted link reaches it: its anchor is its own absolute prior only.
+    Unaligned,
+}
+
+impl AnchorMode {
+    /// As written in anchors.csv.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            AnchorMode::Rigid => "rigid",
+            AnchorMode::Unaligned => "unaligned",
+        }
+    }
+}
+
+/// What links.csv says of a link.
+pub fn link_status(link: &PairLink, active: bool) -> &'static str {
+    match (link.registration.accepted(), active) {
+        (true, true) => "accepted",
+        (true, false) => "rejected_gate",
+        (false, _) => "rejected_registration",
+    }
+}
+
+/// Write anchors.csv.
+pub fn write_anchors(
+    path: &Path,
+    names: &[String],
+    modes: &[AnchorMode],
+    sol: &AnchorSolution,
+) -> Result<(), CoreError> {
+    write_atomic_with(path, |w| {
+        writeln!(w, "{ANCHORS_HEADER}")?;
+        for (i, name) in names.iter().enumerate() {
+            let a = &sol.anchors[i];
+            let c = &sol.covariance[i];
+            writeln!(
+                w,
+                "{name},{},{},{},{},{},{},{},{},{}",
+                modes[i].as_str(),
+                a.x_m,
+                a.y_m,
+                a.z_m,
+                a.yaw_rad.to_degrees(),
+                c[(0, 0)].sqrt(),
+                c[(1, 1)].sqrt(),
+                c[(2, 2)].sqrt(),
+                c[(3, 3)].sqrt().to_degrees()
+            )?;
+        }
+        Ok(())
+    })
+}
+
+/// Write links.csv.
+pub fn write_links(
+    path: &Path,
+    names: &[String],
+    links: &[PairLink],
+    sol: &AnchorSolution,
+    link_index: &[Option<usize>],
+    cell_m: f64,
+) -> Result<(), CoreError> {
+    write_atomic_with(path, |w| {
+        writeln!(w, "{LINKS_HEADER}")?;
+        for (k, l) in links.iter().enumerate() {
+            let r = &l.registration;
+            let (active, chi2) = match link_index[k] {
+                Some(j) => (sol.link_active[j], sol.link_chi2[j]),
+                None => (false, f64::NAN),
+            };
+            writeln!(
+                w,
+                "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+                names[l.a],
+                names[l.b],
+                link_status(l, active),
+                r.reason.as_str(),
+                l.rounds,
+                l.mask_stable,
+                r.a_from_b.x_m,
+                r.a_from_b.y_m,
+                r.a_from_b.z_m,
+                r.a_from_b.yaw_rad.to_degrees(),
+                r.sigma[0],
+                r.sigma[1],
+                r.sigma[2],
+                r.sigma[3].to_degrees(),
+                r.overlap_cells,
+                l.compared_cells,
+                l.masked_cells(),
+                l.masked_cells() as f64 * cell_m * cell_m,
+                r.residual_rms_m,
+                l.residual_sigma_m,
+                r.distinctiveness,
+                chi2
+            )?;
+        }
+        Ok(())
+    })
+}

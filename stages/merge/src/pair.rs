@@ -1,0 +1,400 @@
+//! Registration of two sessions' maps with an iterative change mask.
+//!
+//! Round 1 finds the offset globally ([`global_offset`] over `±search_radius_m` at pyramid
+//! level `search_level`: the sessions' USBL georeferencing may leave them metres apart) and refines
+//! it with the slam crate's terrain registration ([`register`]: a local search, then
+//! coarse-to-fine robust Gauss–Newton on `[x, y, z, yaw]`, information and validation). Then
+//! the height residual `r = z_b + t_z − h_a(Rz(ψ) p_b + t)` of every finest cell of `b` is
+//! computed and averaged over a `change_window_m` box (change is spatially coherent, sonar
+//! noise and single-cell artifacts on steep edges are not); cells whose averaged residual
+//! exceeds `max(k·σ̂, min_change_m)` (σ̂ = 1.4826·MAD of the averaged residuals of the
+//! unmasked cells) are changed ground — excavated or deposited between the sessions — and,
+//! dilated by `mask_dilation_m`, join the mask. Round n + 1 registers again without the masked
+//! cells, from round n's estimate with a small search window. The mask only grows, so the loop
+//! ends when it is stable or after `max_rounds`.
+
+use crate::global_search::global_offset;
+use crate::params::MergeParams;
+use crate::session_map::SessionMap;
+use seachange_slam::heightfield::HeightField;
+use seachange_slam::pose4::Pose4;
+use seachange_slam::registration::Surface;
+use seachange_slam::registration::{LinkReason, Prior, Registration, RegistrationParams, register};
+
+/// The outcome of one session pair.
+#[derive(Debug, Clone)]
+pub struct PairLink {
+    /// Index of session `a` (the map registered against).
+    pub a: usize,
+    /// Index of session `b`.
+    pub b: usize,
+    /// Rounds run.
+    pub rounds: usize,
+    /// True when the last round left the mask unchanged.
+    pub mask_stable: bool,
+    /// The last round's registration (its `reason` decides whether the link is used).
+    pub registration: Registration,
+    /// Mask of changed ground on `b`'s finest lattice.
+    pub mask: Vec<bool>,
+    /// Finest cells of `b` compared with `a` in the last round (overlap, unmasked).
+    pub compared_cells: usize,
+    /// Robust σ of the height residual over the unmasked overlap, m.
+    pub residual_sigma_m: f64,
+}
+
+impl PairLink {
+    /// Masked cells.
+    pub fn masked_cells(&self) -> usize {
+        self.mask.iter().filter(|&&m| m).count()
+    }
+}
+
+/// Registration parameters for whole-session maps (the slam defaults, with the merge's
+/// search radius, yaw choice, overlap and σ floor).
+pub fn registration_params(p: &MergeParams, search_radius_m: f64) -> RegistrationParams {
+    RegistrationParams {
+        search_radius_m,
+        estimate_yaw: p.estimate_yaw,
+        min_sigma_m: p.min_sigma_m,
+        min_overlap_cells: p.min_overlap_cells,
+        min_overlap_fraction: 0.0,
+        ..RegistrationParams::default()
+    }
+}
+
+/// Height residual of every finest cell of `b` under `a_from_b` (`NaN` where `b` is empty or
+/// `a` cannot be sampled).
+pub fn cell_residuals(a: &HeightField, b: &HeightField, a_from_b: &Pose4) -> Vec<f64> {
+    (0..b.count.len())
+        .map(|i| {
+            if b.count[i] == 0 {
+                return f64::NAN;
+            }
+            let q = a_from_b.apply(&[b.mx_m[i], b.my_m[i], b.zmean_m[i]]);
+            a.sample(q[0], q[1]).map_or(f64::NAN, |s| q[2] - s.z_m)
+        })
+        .collect()
+}
+
+fn robust_sigma(values: impl Iterator<Item = f64>) -> f64 {
+    let mut a: Vec<f64> = values.filter(|v| v.is_finite()).map(f64::abs).collect();
+    if a.is_empty() {
+        return f64::NAN;
+    }
+    let mid = a.len() / 2;
+    let (_, m, _) = a.select_nth_unstable_by(mid, f64::total_cmp);
+    1.4826 * *m
+}
+
+/// Box mean of `v` (NaN = no value) over `(2·half + 1)²` cells; NaN where fewer than half of
+/// the box's cells have a value or the centre has none.
+pub fn box_mean(v: &[f64], rows: usize, cols: usize, half: usize) -> Vec<f64> {
+    // Summed-area tables of values and counts.
+    let (w, h) = (cols + 1, rows + 1);
+    let mut s = vec![0.0; w * h];
+    let mut n = vec![0u32; w * h];
+    for r in 0..rows {
+        for c in 0..cols {
+            let x = v[r * cols + c];
+            let (dx, dn) = if x.is_finite() { (x, 1) } else { (0.0, 0) };
+            let k = (r + 1) * w + c + 1;
+            s[k] = dx + s[k - 1] + s[k - w] - s[k - w - 1];
+            n[k] = dn + n[k - 1] + n[k - w] - n[k - w - 1];
+        }
+    }
+    let box_cells = ((2 * half + 1) * (2 * half + 1)) as u32;
+    let mut out = vec![f64::NAN; rows * cols];
+    for r in 0..rows {
+        for c in 0..cols {
+            if !v[r * cols + c].is_finite() {
+                continue;
+            }
+            let (r0, r1) = (r.saturating_sub(half), (r + half + 1).min(rows));
+            let (c0, c1) = (c.saturating_sub(half), (c + half + 1).min(cols));
+            let at = |rr: usize, cc: usize| rr * w + cc;
+            let cnt = n[at(r1, c1)] + n[at(r0, c0)] - n[at(r0, c1)] - n[at(r1, c0)];
+            if 2 * cnt >= box_cells {
+                let sum = s[at(r1, c1)] + s[at(r0, c0)] - s[at(r0, c1)] - s[at(r1, c0)];
+                out[r * cols + c] = sum / f64::from(cnt);
+            }
+        }
+    }
+    out
+}
+
+/// Cells within `radius` cells (a disc) of a flagged cell.
+pub fn dilate(flag: &[bool], rows: usize, cols: usize, radius: usize) -> Vec<bool> {
+    let mut out = flag.to_vec();
+    if radius == 0 {
+        return out;
+    }
+    let r = radius as i64;
+    for row in 0..rows {
+        for col in 0..cols {
+            if !flag[row * cols + col] {
+                continue;
+            }
+            for dr in -r..=r {
+                for dc in -r..=r {
+                    if dr * dr + dc * dc > r * r {
+                        continue;
+                    }
+                    let (rr, cc) = (row as i64 + dr, col as i64 + dc);
+                    if rr >= 0 && cc >= 0 && (rr as usize) < rows && (cc as usize) < cols {
+                        out[rr as usize * cols + cc as usize] = true;
+                    }
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Register `maps[b]` to `maps[a]` with the change-mask loop.
+pub fn register_pair(maps: &[SessionMap], a: usize, b: usize, p: &MergeParams) -> PairLink {
+    let (ma, mb) = (&maps[a], &maps[b]);
+    let fb = mb.finest();
+    let mut mask = vec![false; fb.count.len()];
+    let mut prior = Pose4::default();
+    let mut radius = p.search_radius_m;
+    let mut last: Option<Registration> = None;
+    let mut out_rounds = 0;
+    let mut stable = false;
+    let mut compared = 0;
+    let mut sigma = f64::NAN;
+    let mut distinctiveness = 1.0;
+    let levels = ma.surface.levels.len();
+    let dilation_cells = (p.mask_dilation_m / fb.cell_m).round() as usize;
+    let window_half = (0.5 * p.change_window_m / fb.cell_m).floor() as usize;
+    // Refinement starts at the global search's level: the levels above it are too coarse to
+    // hold a small site's shape and only let Gauss–Newton drift from the found offset.
+    let refine_levels = (p.search_level + 1).min(levels);
+    let surface_a = Surface {
+        levels: ma.surface.levels[..refine_levels].to_vec(),
+    };
+    for round in 0..p.max_rounds {
+        out_rounds = round + 1;
+        let Some(surface_b) = mb.masked_surface(&mask, refine_levels) else {
+            break;
+        };
+        if round == 0 {
+            let lvl = refine_levels.min(surface_b.levels.len()) - 1;
+            let coarse = &surface_a.levels[lvl];
+            if let Some(g) = global_offset(coarse, &surface_b.levels[lvl], radius, 20) {
+                prior = Pose4::translation(g.north_m, g.east_m, g.down_m);
+                // Gauss–Newton refines from here; the local lattice search of `register`
+                // would only re-sample the coarse lattice, so it is switched off (its
+                // finest-level ambiguity search still runs).
+                radius = 0.0;
+                distinctiveness = if g.second_score.is_finite() && g.second_score > 0.0 {
+                    (g.second_score - g.score) / g.second_score
+                } else {
+                    1.0
+                };
+            }
+        }
+        let mut reg = register(
+            &surface_a,
+            &surface_b,
+            &Prior {
+                a_from_b: prior,
+                gate: None,
+            },
+            &registration_params(p, radius),
+        );
+        if reg.accepted() && distinctiveness < p.min_distinctiveness {
+            reg.reason = LinkReason::Ambiguous;
+        }
+        reg.distinctiveness = reg.distinctiveness.min(distinctiveness);
+        // Changed ground can make an otherwise good alignment look ambiguous or noisy (a pit
+        // adds the same variance at every offset): mask it and try again before deciding.
+        let change_may_explain =
+            matches!(reg.reason, LinkReason::Ambiguous | LinkReason::HighResidual);
+        let usable = reg.accepted() || change_may_explain;
+        last = Some(reg.clone());
+        if !usable {
+            break;
+        }
+        let raw = cell_residuals(ma.finest(), fb, &reg.a_from_b);
+        let res = box_mean(&raw, fb.rows, fb.cols, window_half);
+        sigma = robust_sigma(res.iter().zip(&mask).filter(|(_, m)| !**m).map(|(r, _)| *r));
+        compared = res
+            .iter()
+            .zip(&mask)
+            .filter(|(r, m)| r.is_finite() && !**m)
+            .count();
+        let thr = (p.change_threshold_sigma * sigma).max(p.min_change_m);
+        let flagged: Vec<bool> = res.iter().map(|r| r.abs() > thr).collect();
+        let grown = dilate(&flagged, fb.rows, fb.cols, dilation_cells);
+        let next: Vec<bool> = grown.iter().zip(&mask).map(|(g, m)| *g || *m).collect();
+        prior = reg.a_from_b;
+        if next == mask {
+            stable = true;
+            break;
+        }
+        mask = next;
+        // Later rounds refine from the estimate: the global search was done.
+        radius = 0.0;
+    }
+    let registration = match last {
+        Some(r) => r,
+        // No round ran: `b` has no soundings left to register.
+        None => register(
+            &ma.surface,
+            &mb.surface,
+            &Prior {
+                a_from_b: Pose4::default(),
+                gate: None,
+            },
+            &registration_params(p, p.search_radius_m),
+        ),
+    };
+    PairLink {
+        a,
+        b,
+        rounds: out_rounds,
+        mask_stable: stable,
+        registration,
+        mask,
+        compared_cells: compared,
+        residual_sigma_m: sigma,
+    }
+}
+
+/// Session pairs whose finest extents, dilated by the search radius, overlap.
+pub fn candidate_pairs(maps: &[SessionMap], search_radius_m: f64) -> Vec<(usize, usize)> {
+    let mut out = Vec::new();
+    for i in 0..maps.len() {
+        for j in i + 1..maps.len() {
+            let (a0, a1, a2, a3) = maps[i].finest().extent();
+            let (b0, b1, b2, b3) = maps[j].finest().extent();
+            let r = search_radius_m;
+            if a0 - r < b2 && b0 < a2 + r && a1 - r < b3 && b1 < a3 + r {
+                out.push((i, j));
+            }
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::session_map::session_map;
+
+    /// Value noise: a hash of the lattice corner, bilinear between corners 0.3 m apart.
+    fn texture(n: f64, e: f64) -> f64 {
+        let h = |i: i64, j: i64| {
+            let mut x = (i.wrapping_mul(73_856_093) ^ j.wrapping_mul(19_349_663)) as u64;
+            x ^= x >> 33;
+            x = x.wrapping_mul(0xff51_afd7_ed55_8ccd);
+            x ^= x >> 33;
+            (x % 10_000) as f64 / 10_000.0 - 0.5
+        };
+        let (u, v) = (n / 0.3, e / 0.3);
+        let (i, j) = (u.floor() as i64, v.floor() as i64);
+        let (fu, fv) = (u - u.floor(), v - v.floor());
+        let a = h(i, j) * (1.0 - fv) + h(i, j + 1) * fv;
+        let b = h(i + 1, j) * (1.0 - fv) + h(i + 1, j + 1) * fv;
+        0.04 * (a * (1.0 - fu) + b * fu)
+    }
+
+    /// A synthetic seafloor: mounds and a random texture with no symmetry.
+    fn depth(n: f64, e: f64) -> f64 {
+        texture(n, e)
+            + 0.3 * (-((n - 2.0).powi(2) + (e + 1.0).powi(2)) / 8.0).exp()
+            + 0.15 * (-((n + 4.0).powi(2) + (e - 3.0).powi(2)) / 3.0).exp()
+            + 0.08 * (-((n - 5.0).powi(2) + (e - 5.5).powi(2)) / 1.5).exp()
+            + 0.06 * (-((n + 6.0).powi(2) + (e + 5.0).powi(2)) / 0.8).exp()
+            + 0.05 * (-((n - 0.5).powi(2) + (e - 6.0).powi(2)) / 0.5).exp()
+            + 0.04 * (-((n + 1.5).powi(2) + (e + 6.5).powi(2)) / 0.3).exp()
+            + 0.01 * n
+    }
+
+    fn map(name: &str, shift: [f64; 3], half: f64, pit: bool) -> SessionMap {
+        let mut pts = Vec::new();
+        let step = 0.04;
+        let k = (2.0 * half / step) as i64;
+        for i in 0..k {
+            for j in 0..k {
+                let (n, e) = (-half + i as f64 * step, -half + j as f64 * step);
+                let mut d = depth(n, e);
+                if pit && (n - 1.0).abs() < 1.0 && (e - 1.5).abs() < 0.8 {
+                    d += 0.25;
+                }
+                // The session sees the true point at (n, e) but believes it is shifted.
+                pts.push([
+                    (n + shift[0]) as f32,
+                    (e + shift[1]) as f32,
+                    (d + shift[2]) as f32,
+                ]);
+            }
+        }
+        session_map(name, pts, 0.1, 4).unwrap()
+    }
+
+    #[test]
+    fn recovers_a_large_offset_and_masks_the_changed_ground() {
+        let maps = vec![
+            map("a", [0.0, 0.0, 0.0], 8.0, false),
+            map("b", [4.3, -6.1, 0.04], 8.0, true),
+        ];
+        let p = MergeParams::default();
+        let link = register_pair(&maps, 0, 1, &p);
+        assert!(link.registration.accepted(), "{:?}", link.registration);
+        let t = link.registration.a_from_b;
+        // p_a = p_b + t: t undoes the shift.
+        assert!((t.x_m + 4.3).abs() < 0.01, "{t:?}");
+        assert!((t.y_m - 6.1).abs() < 0.01, "{t:?}");
+        assert!((t.z_m + 0.04).abs() < 0.003, "{t:?}");
+        // The pit (2 m × 1.6 m = 320 cells at 0.1 m) is masked, dilated.
+        let masked = link.masked_cells();
+        assert!((300..1200).contains(&masked), "masked {masked}");
+        assert!(link.rounds >= 2);
+    }
+
+    #[test]
+    fn box_mean_matches_brute_force() {
+        let (rows, cols) = (7, 9);
+        let v: Vec<f64> = (0..rows * cols)
+            .map(|i| {
+                if i % 5 == 0 {
+                    f64::NAN
+                } else {
+                    (i as f64 * 0.37).sin()
+                }
+            })
+            .collect();
+        let m = box_mean(&v, rows, cols, 1);
+        for r in 0..rows {
+            for c in 0..cols {
+                let mut vals = Vec::new();
+                for rr in r.saturating_sub(1)..(r + 2).min(rows) {
+                    for cc in c.saturating_sub(1)..(c + 2).min(cols) {
+                        let x = v[rr * cols + cc];
+                        if x.is_finite() {
+                            vals.push(x);
+                        }
+                    }
+                }
+                let k = r * cols + c;
+                if !v[k].is_finite() || 2 * vals.len() < 9 {
+                    assert!(m[k].is_nan());
+                } else {
+                    let e = vals.iter().sum::<f64>() / vals.len() as f64;
+                    assert!((m[k] - e).abs() < 1e-12);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn dilation_is_a_disc() {
+        let mut f = vec![false; 25];
+        f[12] = true;
+        let d = dilate(&f, 5, 5, 1);
+        assert_eq!(d.iter().filter(|&&x| x).count(), 5);
+        let d = dilate(&f, 5, 5, 2);
+        assert_eq!(d.iter().filter(|&&x| x).count(), 13);
+    }
+}

@@ -1,0 +1,249 @@
+//! `[merge]` parameters, their checks and their documentation.
+
+use seachange_core::stage::ParamDoc;
+use serde::{Deserialize, Serialize};
+
+/// Parameters of `[merge]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MergeParams {
+    /// Session whose map the others are registered against first ("" = the first session).
+    pub reference: String,
+    /// Finest cell of the session height fields, m.
+    pub cell_m: f64,
+    /// Pyramid levels (each twice coarser); the coarsest is searched exhaustively.
+    pub levels: usize,
+    /// Half-width of the exhaustive horizontal search for the offset between two sessions, m.
+    pub search_radius_m: f64,
+    /// Pyramid level of the global search (0 = finest).
+    pub search_level: usize,
+    /// A pair is ambiguous when `(s₂ − s₁)/s₂` of the global search's best and second local
+    /// minima is below this.
+    pub min_distinctiveness: f64,
+    /// Estimate a relative yaw between sessions (else translation only).
+    pub estimate_yaw: bool,
+    /// Most register → mask changed ground → re-register rounds per session pair.
+    pub max_rounds: usize,
+    /// Cells whose height residual exceeds this many robust sigmas are masked as changed.
+    pub change_threshold_sigma: f64,
+    /// ... and never a residual below this, m.
+    pub min_change_m: f64,
+    /// Residuals are averaged over a box of this width before the test, m.
+    pub change_window_m: f64,
+    /// Masked cells are dilated by this distance, m.
+    pub mask_dilation_m: f64,
+    /// Minimum overlapping finest cells for a session-pair link.
+    pub min_overlap_cells: usize,
+    /// Floor of a session-pair link's 1-σ per translation axis, m.
+    pub min_sigma_m: f64,
+    /// Prior 1-σ of each session's depth-sensor bias, m.
+    pub depth_bias_sigma_m: f64,
+    /// Prior 1-σ of each session map's heading error, degrees.
+    pub heading_sigma_deg: f64,
+    /// Session-pair links whose squared Mahalanobis residual after the joint solve exceeds
+    /// this are rejected (one at a time, worst first) and the anchors re-solved.
+    pub link_gate_chi2: f64,
+}
+
+impl Default for MergeParams {
+    fn default() -> Self {
+        MergeParams {
+            reference: String::new(),
+            cell_m: 0.1,
+            levels: 4,
+            search_radius_m: 12.0,
+            search_level: 1,
+            min_distinctiveness: 0.1,
+            estimate_yaw: true,
+            max_rounds: 4,
+            change_threshold_sigma: 3.0,
+            min_change_m: 0.03,
+            change_window_m: 0.5,
+            mask_dilation_m: 0.3,
+            min_overlap_cells: 2000,
+            min_sigma_m: 0.005,
+            depth_bias_sigma_m: 0.05,
+            heading_sigma_deg: 0.3,
+            link_gate_chi2: 18.47,
+        }
+    }
+}
+
+fn positive(name: &str, v: f64) -> Result<(), String> {
+    if v > 0.0 && v.is_finite() {
+        Ok(())
+    } else {
+        Err(format!("{name} = {v}: must be a positive finite number"))
+    }
+}
+
+impl MergeParams {
+    /// Check every value; the message names the key.
+    pub fn check(&self) -> Result<(), String> {
+        positive("cell_m", self.cell_m)?;
+        positive("search_radius_m", self.search_radius_m)?;
+        positive("change_threshold_sigma", self.change_threshold_sigma)?;
+        positive("min_sigma_m", self.min_sigma_m)?;
+        if !(self.change_window_m >= 0.0 && self.change_window_m <= 10.0) {
+            return Err(format!(
+                "change_window_m = {}: must be in [0, 10] m",
+                self.change_window_m
+            ));
+        }
+        positive("depth_bias_sigma_m", self.depth_bias_sigma_m)?;
+        positive("heading_sigma_deg", self.heading_sigma_deg)?;
+        positive("link_gate_chi2", self.link_gate_chi2)?;
+        if !(self.min_change_m >= 0.0 && self.min_change_m.is_finite()) {
+            return Err(format!("min_change_m = {}: must be ≥ 0", self.min_change_m));
+        }
+        if !(self.mask_dilation_m >= 0.0 && self.mask_dilation_m <= 10.0) {
+            return Err(format!(
+                "mask_dilation_m = {}: must be in [0, 10] m",
+                self.mask_dilation_m
+            ));
+        }
+        if !(1..=8).contains(&self.levels) {
+            return Err(format!("levels = {}: must be 1 to 8", self.levels));
+        }
+        if !(1..=20).contains(&self.max_rounds) {
+            return Err(format!("max_rounds = {}: must be 1 to 20", self.max_rounds));
+        }
+        if self.cell_m < 0.01 {
+            return Err(format!(
+                "cell_m = {}: below 1 cm the session maps would not fit in memory",
+                self.cell_m
+            ));
+        }
+        if !(0.0..1.0).contains(&self.min_distinctiveness) {
+            return Err(format!(
+                "min_distinctiveness = {}: must be in [0, 1)",
+                self.min_distinctiveness
+            ));
+        }
+        let lvl = self.search_level.min(self.levels - 1) as u32;
+        let coarse = self.cell_m * f64::from(1u32 << lvl);
+        let offsets = (2.0 * self.search_radius_m / coarse + 1.0).powi(2);
+        if offsets > 1.0e6 {
+            return Err(format!(
+                "search_radius_m = {}: {offsets:.0} search offsets at the search level ({coarse} m cells); \
+                 raise search_level or reduce the radius (at most 1e6)",
+                self.search_radius_m
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Documentation of every `[merge]` key.
+pub const PARAM_DOCS: &[ParamDoc] = &[
+    ParamDoc {
+        key: "reference",
+        unit: "",
+        help: "Session the others are reported against (\"\" = the first session in the config).",
+    },
+    ParamDoc {
+        key: "cell_m",
+        unit: "m",
+        help: "Finest cell of the session height fields used for session-to-session registration.",
+    },
+    ParamDoc {
+        key: "levels",
+        unit: "",
+        help: "Pyramid levels (each twice coarser); the coarsest is searched exhaustively.",
+    },
+    ParamDoc {
+        key: "search_radius_m",
+        unit: "m",
+        help: "Half-width of the global horizontal search between two sessions' maps (USBL offsets of 5-10 m are normal).",
+    },
+    ParamDoc {
+        key: "search_level",
+        unit: "",
+        help: "Pyramid level of the global offset search (0 = finest; 1 = 2 x cell_m). Coarser levels are faster but lose small sites' detail.",
+    },
+    ParamDoc {
+        key: "min_distinctiveness",
+        unit: "",
+        help: "A session pair is rejected as ambiguous when (s2 - s1)/s2 of the global search's best and second local minima is below this.",
+    },
+    ParamDoc {
+        key: "estimate_yaw",
+        unit: "",
+        help: "Estimate a relative heading between sessions' maps besides the 3-D offset.",
+    },
+    ParamDoc {
+        key: "max_rounds",
+        unit: "",
+        help: "Most register -> mask changed ground -> re-register rounds per session pair (stops when the mask is stable).",
+    },
+    ParamDoc {
+        key: "change_threshold_sigma",
+        unit: "sigma",
+        help: "Cells whose height residual after alignment exceeds this many robust sigmas are masked as changed ground.",
+    },
+    ParamDoc {
+        key: "min_change_m",
+        unit: "m",
+        help: "The change mask never flags a residual smaller than this.",
+    },
+    ParamDoc {
+        key: "change_window_m",
+        unit: "m",
+        help: "Height residuals are averaged over a box this wide before the change test (change is spatially coherent; noise is not).",
+    },
+    ParamDoc {
+        key: "mask_dilation_m",
+        unit: "m",
+        help: "Cells masked as changed are dilated by this distance.",
+    },
+    ParamDoc {
+        key: "min_overlap_cells",
+        unit: "",
+        help: "Session pairs with fewer overlapping finest cells give no link.",
+    },
+    ParamDoc {
+        key: "min_sigma_m",
+        unit: "m",
+        help: "No session-pair link is reported more certain than this 1-sigma per axis (map distortion the rigid model cannot represent).",
+    },
+    ParamDoc {
+        key: "depth_bias_sigma_m",
+        unit: "m",
+        help: "Prior 1-sigma of each session's depth-sensor bias; the common vertical datum is their weighted mean.",
+    },
+    ParamDoc {
+        key: "heading_sigma_deg",
+        unit: "deg",
+        help: "Prior 1-sigma of each session map's heading error (heading bias + DVL misalignment).",
+    },
+    ParamDoc {
+        key: "link_gate_chi2",
+        unit: "",
+        help: "Session-pair links with a squared Mahalanobis residual above this after the joint solve are rejected (18.47 = 99.9 %, 4 dof).",
+    },
+];
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_pass_and_bad_values_name_their_key() {
+        assert!(MergeParams::default().check().is_ok());
+        let bad = MergeParams {
+            cell_m: -1.0,
+            ..MergeParams::default()
+        };
+        assert!(bad.check().unwrap_err().contains("cell_m"));
+        let bad = MergeParams {
+            search_radius_m: 5000.0,
+            ..MergeParams::default()
+        };
+        assert!(bad.check().unwrap_err().contains("search_radius_m"));
+        let bad = MergeParams {
+            levels: 0,
+            ..MergeParams::default()
+        };
+        assert!(bad.check().unwrap_err().contains("levels"));
+    }
+}
