@@ -66,14 +66,7 @@ pub fn soundings_for(
     for &t in &pings.ping_time_s {
         match nav.pose_at(t) {
             Some(q) => {
-                poses.push(PoseAtPing {
-                    north_m: q.north_m,
-                    east_m: q.east_m,
-                    down_m: q.down_m,
-                    roll_rad: q.roll_rad,
-                    pitch_rad: q.pitch_rad,
-                    heading_rad: q.heading_rad,
-                });
+                poses.push(PoseAtPing::from(q));
                 let s = |v: &[f64]| interp_linear(&nav.time_s, v, t).unwrap_or(f64::NAN);
                 sig.push([
                     s(&nav.sigma_north_m),

@@ -58,14 +58,7 @@ pub fn session_points(
         .ping_time_s
         .iter()
         .map(|&t| match nav.pose_at(t) {
-            Some(q) => PoseAtPing {
-                north_m: q.north_m,
-                east_m: q.east_m,
-                down_m: q.down_m,
-                roll_rad: q.roll_rad,
-                pitch_rad: q.pitch_rad,
-                heading_rad: q.heading_rad,
-            },
+            Some(q) => PoseAtPing::from(q),
             None => PoseAtPing {
                 north_m: f64::NAN,
                 east_m: f64::NAN,

@@ -33,6 +33,19 @@ pub struct PoseAtPing {
     pub heading_rad: f64,
 }
 
+impl From<seachange_core::navtable::NavPose> for PoseAtPing {
+    fn from(q: seachange_core::navtable::NavPose) -> Self {
+        PoseAtPing {
+            north_m: q.north_m,
+            east_m: q.east_m,
+            down_m: q.down_m,
+            roll_rad: q.roll_rad,
+            pitch_rad: q.pitch_rad,
+            heading_rad: q.heading_rad,
+        }
+    }
+}
+
 /// Georeferenced soundings in the local NED world frame, in sounding order.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Soundings {
