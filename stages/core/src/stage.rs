@@ -426,8 +426,28 @@ where
     })
 }
 
-/// Resolve typed parameters (defaults filled) and run the stage's own value checks; a failed
-/// check becomes a config error naming the section.
+/// The typed parameters of `section` (defaults filled) after the stage's own value checks; a
+/// failed check becomes a config error naming the section. For stages that need their
+/// parameters when declaring instances.
+pub fn typed_checked<P, E>(
+    doc: &ConfigDoc,
+    section: &str,
+    check: impl FnOnce(&P) -> Result<(), E>,
+) -> Result<P, ConfigError>
+where
+    P: DeserializeOwned + Default,
+    E: fmt::Display,
+{
+    let p: P = doc.section(section)?.unwrap_or_default();
+    check(&p).map_err(|e| ConfigError::File {
+        file: doc.path.clone(),
+        message: format!("[{section}] {e}"),
+    })?;
+    Ok(p)
+}
+
+/// Resolve typed parameters (defaults filled) and run the stage's own value checks
+/// ([`typed_checked`]), as JSON.
 pub fn resolve_checked<P, E>(
     doc: &ConfigDoc,
     section: &str,
@@ -437,11 +457,7 @@ where
     P: DeserializeOwned + Serialize + Default,
     E: fmt::Display,
 {
-    let p: P = doc.section(section)?.unwrap_or_default();
-    check(&p).map_err(|e| ConfigError::File {
-        file: doc.path.clone(),
-        message: format!("[{section}] {e}"),
-    })?;
+    let p: P = typed_checked(doc, section, check)?;
     serde_json::to_value(&p).map_err(|e| ConfigError::File {
         file: doc.path.clone(),
         message: format!("[{section}]: {e}"),

@@ -52,14 +52,6 @@ pub fn soundings_for(
             ping_submap.len()
         )));
     }
-    let nan = PoseAtPing {
-        north_m: f64::NAN,
-        east_m: f64::NAN,
-        down_m: f64::NAN,
-        roll_rad: 0.0,
-        pitch_rad: 0.0,
-        heading_rad: 0.0,
-    };
     let mut outside = 0usize;
     let mut poses = Vec::with_capacity(np);
     let mut sig = Vec::with_capacity(np);
@@ -76,7 +68,7 @@ pub fn soundings_for(
             }
             None => {
                 outside += 1;
-                poses.push(nan);
+                poses.push(PoseAtPing::UNKNOWN);
                 sig.push([f64::NAN; 3]);
             }
         }

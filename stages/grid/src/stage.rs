@@ -10,15 +10,14 @@ use crate::stats::stats;
 use crate::submaps::{read_submaps_csv, submap_of_pings};
 use seachange_core::config::{ConfigDoc, ConfigError, SiteConfig};
 use seachange_core::geodesy::LocalFrame;
+use seachange_core::methods::{NAV_METHODS, NavMethod};
 use seachange_core::navtable::NavTable;
 use seachange_core::stage::{
     Instance, NodeId, ParamDoc, Stage, StageContext, StageError, Warning, default_typed,
-    resolve_checked,
+    resolve_checked, typed_checked,
 };
 use serde::{Deserialize, Serialize};
 use serde_json::json;
-
-use seachange_core::methods::{NAV_METHODS, NavMethod};
 
 /// Parameters of `[grid]`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -204,11 +203,7 @@ impl Stage for GridStage {
     }
 
     fn instances(&self, site: &SiteConfig) -> Result<Vec<Instance>, ConfigError> {
-        let v = self.resolve_params(&site.doc)?;
-        let p: GridStageParams = serde_json::from_value(v).map_err(|e| ConfigError::File {
-            file: site.doc.path.clone(),
-            message: format!("[grid]: {e}"),
-        })?;
+        let p: GridStageParams = typed_checked(&site.doc, "grid", |p: &GridStageParams| p.check())?;
         let mut out = Vec::new();
         for s in &site.sessions {
             let n = s.name();

@@ -150,49 +150,74 @@ pub fn dilate(flag: &[bool], rows: usize, cols: usize, radius: usize) -> Vec<boo
     out
 }
 
+/// The first `levels` levels of a pyramid.
+fn truncated(s: &Surface, levels: usize) -> Surface {
+    Surface {
+        levels: s.levels[..levels.min(s.levels.len())].to_vec(),
+    }
+}
+
+/// One round's look at the residuals: the grown mask, and the residual statistics.
+struct MaskUpdate {
+    next: Vec<bool>,
+    sigma_m: f64,
+    compared: usize,
+}
+
+/// Residuals of `b`'s finest cells under `a_from_b`, box-averaged; cells beyond the change
+/// threshold, dilated, are added to `mask`.
+fn grow_mask(
+    a: &HeightField,
+    b: &HeightField,
+    a_from_b: &Pose4,
+    mask: &[bool],
+    p: &MergeParams,
+) -> MaskUpdate {
+    let dilation_cells = (p.mask_dilation_m / b.cell_m).round() as usize;
+    let window_half = (0.5 * p.change_window_m / b.cell_m).floor() as usize;
+    let raw = cell_residuals(a, b, a_from_b);
+    let res = box_mean(&raw, b.rows, b.cols, window_half);
+    let unmasked = || res.iter().zip(mask).filter(|(_, m)| !**m).map(|(r, _)| *r);
+    let sigma_m = robust_sigma(unmasked());
+    let compared = unmasked().filter(|r| r.is_finite()).count();
+    let thr = (p.change_threshold_sigma * sigma_m).max(p.min_change_m);
+    let flagged: Vec<bool> = res.iter().map(|r| r.abs() > thr).collect();
+    let grown = dilate(&flagged, b.rows, b.cols, dilation_cells);
+    let next = grown.iter().zip(mask).map(|(g, m)| *g || *m).collect();
+    MaskUpdate {
+        next,
+        sigma_m,
+        compared,
+    }
+}
+
 /// Register `maps[b]` to `maps[a]` with the change-mask loop.
 pub fn register_pair(maps: &[SessionMap], a: usize, b: usize, p: &MergeParams) -> PairLink {
     let (ma, mb) = (&maps[a], &maps[b]);
     let fb = mb.finest();
-    let mut mask = vec![false; fb.count.len()];
-    let mut prior = Pose4::default();
-    let mut radius = p.search_radius_m;
-    let mut last: Option<Registration> = None;
-    let mut out_rounds = 0;
-    let mut stable = false;
-    let mut compared = 0;
-    let mut sigma = f64::NAN;
-    let mut distinctiveness = 1.0;
-    let levels = ma.surface.levels.len();
-    let dilation_cells = (p.mask_dilation_m / fb.cell_m).round() as usize;
-    let window_half = (0.5 * p.change_window_m / fb.cell_m).floor() as usize;
     // Refinement starts at the global search's level: the levels above it are too coarse to
     // hold a small site's shape and only let Gauss–Newton drift from the found offset.
-    let refine_levels = (p.search_level + 1).min(levels);
-    let surface_a = Surface {
-        levels: ma.surface.levels[..refine_levels].to_vec(),
-    };
-    for round in 0..p.max_rounds {
-        out_rounds = round + 1;
-        let Some(surface_b) = mb.masked_surface(&mask, refine_levels) else {
-            break;
+    let refine_levels = (p.search_level + 1).min(ma.surface.levels.len());
+    let surface_a = truncated(&ma.surface, refine_levels);
+    let mut surface_b = truncated(&mb.surface, refine_levels);
+    let lvl = surface_a.levels.len().min(surface_b.levels.len()) - 1;
+    let (mut prior, mut radius, mut distinctiveness) = (Pose4::default(), p.search_radius_m, 1.0);
+    if let Some(g) = global_offset(&surface_a.levels[lvl], &surface_b.levels[lvl], radius, 20) {
+        prior = Pose4::translation(g.north_m, g.east_m, g.down_m);
+        // Gauss–Newton refines from here; the local lattice search of `register` would only
+        // re-sample the coarse lattice, so it is switched off (its finest-level ambiguity
+        // search still runs).
+        radius = 0.0;
+        distinctiveness = if g.second_score.is_finite() && g.second_score > 0.0 {
+            (g.second_score - g.score) / g.second_score
+        } else {
+            1.0
         };
-        if round == 0 {
-            let lvl = refine_levels.min(surface_b.levels.len()) - 1;
-            let coarse = &surface_a.levels[lvl];
-            if let Some(g) = global_offset(coarse, &surface_b.levels[lvl], radius, 20) {
-                prior = Pose4::translation(g.north_m, g.east_m, g.down_m);
-                // Gauss–Newton refines from here; the local lattice search of `register`
-                // would only re-sample the coarse lattice, so it is switched off (its
-                // finest-level ambiguity search still runs).
-                radius = 0.0;
-                distinctiveness = if g.second_score.is_finite() && g.second_score > 0.0 {
-                    (g.second_score - g.score) / g.second_score
-                } else {
-                    1.0
-                };
-            }
-        }
+    }
+    let mut mask = vec![false; fb.count.len()];
+    let (mut rounds, mut stable, mut compared, mut sigma) = (0, false, 0, f64::NAN);
+    let registration = loop {
+        rounds += 1;
         let mut reg = register(
             &surface_a,
             &surface_b,
@@ -210,49 +235,31 @@ pub fn register_pair(maps: &[SessionMap], a: usize, b: usize, p: &MergeParams) -
         // adds the same variance at every offset): mask it and try again before deciding.
         let change_may_explain =
             matches!(reg.reason, LinkReason::Ambiguous | LinkReason::HighResidual);
-        let usable = reg.accepted() || change_may_explain;
-        last = Some(reg.clone());
-        if !usable {
-            break;
+        if !(reg.accepted() || change_may_explain) {
+            break reg;
         }
-        let raw = cell_residuals(ma.finest(), fb, &reg.a_from_b);
-        let res = box_mean(&raw, fb.rows, fb.cols, window_half);
-        sigma = robust_sigma(res.iter().zip(&mask).filter(|(_, m)| !**m).map(|(r, _)| *r));
-        compared = res
-            .iter()
-            .zip(&mask)
-            .filter(|(r, m)| r.is_finite() && !**m)
-            .count();
-        let thr = (p.change_threshold_sigma * sigma).max(p.min_change_m);
-        let flagged: Vec<bool> = res.iter().map(|r| r.abs() > thr).collect();
-        let grown = dilate(&flagged, fb.rows, fb.cols, dilation_cells);
-        let next: Vec<bool> = grown.iter().zip(&mask).map(|(g, m)| *g || *m).collect();
+        let up = grow_mask(ma.finest(), fb, &reg.a_from_b, &mask, p);
+        (sigma, compared) = (up.sigma_m, up.compared);
         prior = reg.a_from_b;
-        if next == mask {
+        if up.next == mask {
             stable = true;
-            break;
+            break reg;
         }
-        mask = next;
+        mask = up.next;
+        if rounds >= p.max_rounds {
+            break reg;
+        }
         // Later rounds refine from the estimate: the global search was done.
         radius = 0.0;
-    }
-    let registration = match last {
-        Some(r) => r,
-        // No round ran: `b` has no soundings left to register.
-        None => register(
-            &ma.surface,
-            &mb.surface,
-            &Prior {
-                a_from_b: Pose4::default(),
-                gate: None,
-            },
-            &registration_params(p, p.search_radius_m),
-        ),
+        match mb.masked_surface(&mask, refine_levels) {
+            Some(s) => surface_b = s,
+            None => break reg,
+        }
     };
     PairLink {
         a,
         b,
-        rounds: out_rounds,
+        rounds,
         mask_stable: stable,
         registration,
         mask,

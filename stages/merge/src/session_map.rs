@@ -59,14 +59,7 @@ pub fn session_points(
         .iter()
         .map(|&t| match nav.pose_at(t) {
             Some(q) => PoseAtPing::from(q),
-            None => PoseAtPing {
-                north_m: f64::NAN,
-                east_m: f64::NAN,
-                down_m: f64::NAN,
-                roll_rad: 0.0,
-                pitch_rad: 0.0,
-                heading_rad: 0.0,
-            },
+            None => PoseAtPing::UNKNOWN,
         })
         .collect();
     let s = georeference(&bundle.pings, &bundle.meta.sensors.sonar, &poses)

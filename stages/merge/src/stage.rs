@@ -14,7 +14,7 @@ use seachange_core::methods::{MERGED, SLAM};
 use seachange_core::navtable::NavTable;
 use seachange_core::stage::{
     Instance, NodeId, ParamDoc, Stage, StageContext, StageError, Warning, default_typed,
-    resolve_checked,
+    resolve_checked, typed_checked,
 };
 use serde_json::json;
 
@@ -38,14 +38,6 @@ pub fn reference_index(site: &SiteConfig, p: &MergeParams) -> Result<usize, Stri
                 names.join(", ")
             )
         })
-}
-
-fn params_of(doc: &ConfigDoc) -> Result<MergeParams, ConfigError> {
-    let v = resolve_checked::<MergeParams, _>(doc, "merge", |p| p.check())?;
-    serde_json::from_value(v).map_err(|e| ConfigError::File {
-        file: doc.path.clone(),
-        message: format!("[merge]: {e}"),
-    })
 }
 
 impl Stage for MergeStage {
@@ -74,7 +66,7 @@ impl Stage for MergeStage {
         if site.sessions.len() < 2 {
             return Ok(Vec::new());
         }
-        let p = params_of(&site.doc)?;
+        let p: MergeParams = typed_checked(&site.doc, "merge", |p: &MergeParams| p.check())?;
         reference_index(site, &p).map_err(|message| ConfigError::File {
             file: site.doc.path.clone(),
             message: format!("[merge] {message}"),

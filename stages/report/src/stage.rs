@@ -292,19 +292,11 @@ fn slug(name: &str) -> String {
         .collect()
 }
 
-/// The artifact folder of input `stage[scope]`, if the report reads it.
-fn input_dir<'a>(inputs: &'a [(NodeId, PathBuf)], stage: &str, scope: &str) -> Option<&'a Path> {
-    inputs
-        .iter()
-        .find(|(n, _)| n.stage == stage && n.scope == scope)
-        .map(|(_, p)| p.as_path())
-}
-
 fn load_session(
     name: &str,
     epoch: String,
     dirs: &BTreeMap<&str, &Path>,
-    inputs: &[(NodeId, PathBuf)],
+    ctx: &StageContext<'_>,
     notes: &mut Notes,
 ) -> SessionData {
     let mut s = SessionData {
@@ -331,7 +323,7 @@ fn load_session(
     }
     for method in NAV_METHODS {
         let (m, file) = (method.name, method.nav_file_name());
-        let Some(d) = input_dir(inputs, method.stage, &method.nav_scope(name)) else {
+        let Ok(d) = ctx.input_of(method.stage, &method.nav_scope(name)) else {
             continue;
         };
         let file = file.as_str();
@@ -380,7 +372,7 @@ fn load_session(
     }
     for method in NAV_METHODS {
         let m = method.name;
-        let Some(d) = input_dir(inputs, "grid", &method.grid_scope(name)) else {
+        let Ok(d) = ctx.input_of("grid", &method.grid_scope(name)) else {
             continue;
         };
         {
@@ -1181,7 +1173,7 @@ fn build_report(ctx: &StageContext<'_>, p: &ReportParams) -> Result<Output, Stag
             .session(sc)
             .map(|s| s.epoch.clone())
             .unwrap_or_default();
-        let mut sd = load_session(sc, epoch, &dirs, ctx.inputs, &mut notes);
+        let mut sd = load_session(sc, epoch, &dirs, ctx, &mut notes);
         let mut sl = sd.slug.clone();
         let mut k = 2;
         while !used.insert(sl.clone()) {

@@ -33,6 +33,18 @@ pub struct PoseAtPing {
     pub heading_rad: f64,
 }
 
+impl PoseAtPing {
+    /// No pose (the ping is outside the navigation): its soundings georeference to NaN.
+    pub const UNKNOWN: PoseAtPing = PoseAtPing {
+        north_m: f64::NAN,
+        east_m: f64::NAN,
+        down_m: f64::NAN,
+        roll_rad: 0.0,
+        pitch_rad: 0.0,
+        heading_rad: 0.0,
+    };
+}
+
 impl From<seachange_core::navtable::NavPose> for PoseAtPing {
     fn from(q: seachange_core::navtable::NavPose) -> Self {
         PoseAtPing {
