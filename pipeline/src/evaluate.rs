@@ -54,16 +54,7 @@ fn bathy_for(
         .join(format!("bathymetry_{method}.tif"));
     let view = seachange_report::GridView::read_geotiff(&tif, 1).map_err(|e| e.to_string())?;
     let terrain = truth.session_terrain().map_err(|e| e.to_string())?;
-    let s = terrain.spec;
-    let local = LocalFrame::new(plan.site.site.origin_lat_deg, plan.site.site.origin_lon_deg);
-    let extent = [
-        s.north0_m,
-        s.east0_m,
-        s.north0_m + s.rows as f64 * s.cell_m,
-        s.east0_m + s.cols as f64 * s.cell_m,
-    ];
-    let frame = seachange_grid::ProjectedFrame::fit(&local, &plan.site.site.crs, extent)
-        .map_err(|e| e.to_string())?;
+    let frame = truth_frame(plan, terrain)?;
     let mut points = Vec::with_capacity(view.values.len());
     for r in 0..view.rows {
         for c in 0..view.cols {
@@ -76,6 +67,48 @@ fn bathy_for(
         }
     }
     bathy_metrics_points(terrain, points.into_iter()).map_err(|e| e.to_string())
+}
+
+/// The truth of a simulated session from its ingested bundle, or why there is none.
+pub fn session_truth(
+    _plan: &Plan,
+    statuses: &[engine::NodeStatus],
+    name: &str,
+) -> Result<Truth, String> {
+    let ingest = statuses
+        .iter()
+        .find(|st| st.id.stage == "ingest" && st.id.scope == name);
+    let bundle_dir = match ingest {
+        Some(st) if st.artifact.is_dir() => {
+            seachange_survey::artifact::ingested_bundle_dir(&st.artifact).ok()
+        }
+        _ => None,
+    };
+    let Some(bundle_dir) = bundle_dir else {
+        return Err("not ingested with the current config: run it first".into());
+    };
+    let truth_dir = bundle_dir.join("truth");
+    if !truth_dir.is_dir() {
+        return Err("the bundle has no truth/ folder (not simulated)".into());
+    }
+    Truth::read(&truth_dir).map_err(|e| format!("cannot read truth: {e}"))
+}
+
+/// The projected frame the grid stage would fit over a truth terrain's extent.
+pub fn truth_frame(
+    plan: &Plan,
+    terrain: &seachange_core::grid::Grid<f64>,
+) -> Result<seachange_grid::ProjectedFrame, String> {
+    let s = terrain.spec;
+    let local = LocalFrame::new(plan.site.site.origin_lat_deg, plan.site.site.origin_lon_deg);
+    let extent = [
+        s.north0_m,
+        s.east0_m,
+        s.north0_m + s.rows as f64 * s.cell_m,
+        s.east0_m + s.cols as f64 * s.cell_m,
+    ];
+    seachange_grid::ProjectedFrame::fit(&local, &plan.site.site.crs, extent)
+        .map_err(|e| e.to_string())
 }
 
 /// Evaluate every session of a planned config against its truth.
@@ -93,30 +126,10 @@ pub fn evaluate(plan: &Plan) -> Result<Vec<SessionEvaluation>, PipelineError> {
             bathymetry_raw: BTreeMap::new(),
             missing: BTreeMap::new(),
         };
-        let ingest = statuses
-            .iter()
-            .find(|st| st.id.stage == "ingest" && st.id.scope == name);
-        let bundle_dir = match ingest {
-            Some(st) if st.artifact.is_dir() => {
-                seachange_survey::artifact::ingested_bundle_dir(&st.artifact).ok()
-            }
-            _ => None,
-        };
-        let Some(bundle_dir) = bundle_dir else {
-            ev.skipped = Some("not ingested with the current config: run it first".into());
-            out.push(ev);
-            continue;
-        };
-        let truth_dir = bundle_dir.join("truth");
-        if !truth_dir.is_dir() {
-            ev.skipped = Some("the bundle has no truth/ folder (not simulated)".into());
-            out.push(ev);
-            continue;
-        }
-        let truth = match Truth::read(&truth_dir) {
+        let truth = match session_truth(plan, &statuses, &name) {
             Ok(t) => t,
-            Err(e) => {
-                ev.skipped = Some(format!("cannot read truth: {e}"));
+            Err(why) => {
+                ev.skipped = Some(why);
                 out.push(ev);
                 continue;
             }

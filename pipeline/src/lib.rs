@@ -22,6 +22,7 @@ pub mod cache;
 pub mod engine;
 pub mod error;
 pub mod evaluate;
+pub mod evaluate_change;
 pub mod explain;
 pub mod init;
 pub mod plan;

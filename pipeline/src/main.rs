@@ -361,6 +361,16 @@ fn main() -> ExitCode {
                 seachange_core::atomic::write_json_atomic(&path, &rel)?;
                 println!("wrote {}", path.display());
             }
+            let changes = seachange_pipeline::evaluate_change::evaluate_changes(&plan, &evals);
+            if !changes.is_empty() {
+                print!(
+                    "{}",
+                    seachange_pipeline::evaluate_change::format_changes(&changes)
+                );
+                let path = plan.site.output_dir.join("evaluation_change.json");
+                seachange_core::atomic::write_json_atomic(&path, &changes)?;
+                println!("wrote {}", path.display());
+            }
             Ok(ExitCode::SUCCESS)
         }
         Command::Graph {

@@ -38,12 +38,11 @@ fn merge_entry(target: &mut Map<String, Value>, key: &str, value: &Value) {
 }
 
 /// Merge every node's summary entries: per-session under `sessions.<name>`, site-wide at the
-/// top level, other scopes under `scopes.<scope>`; object values are merged key by key.
+/// top level together with pair scopes (whose stages namespace their keys); object values are merged key by key.
 pub fn summary(plan: &Plan, nodes: &[crate::engine::NodeResult]) -> Value {
     use std::collections::BTreeMap;
     let mut top: Map<String, Value> = Map::new();
     let mut sessions: BTreeMap<String, Map<String, Value>> = BTreeMap::new();
-    let mut scopes: BTreeMap<String, Map<String, Value>> = BTreeMap::new();
     top.insert("site".into(), json!(plan.site.site.name));
     for s in &plan.site.sessions {
         sessions
@@ -55,8 +54,9 @@ pub fn summary(plan: &Plan, nodes: &[crate::engine::NodeResult]) -> Value {
         let Some(rec) = &nr.record else { continue };
         let target = match &node.instance.session {
             Some(s) => sessions.entry(s.clone()).or_default(),
-            None if node.id.scope == seachange_core::stage::SITE_SCOPE => &mut top,
-            None => scopes.entry(node.id.scope.clone()).or_default(),
+            // Site and pair nodes (`site`, `<from>__<to>`) share the top level; stages
+            // namespace their entries (e.g. `changes.<from>__<to>`), merged key by key.
+            None => &mut top,
         };
         for (k, v) in &rec.summary {
             merge_entry(target, k, v);
@@ -71,17 +71,6 @@ pub fn summary(plan: &Plan, nodes: &[crate::engine::NodeResult]) -> Value {
                 .collect(),
         ),
     );
-    if !scopes.is_empty() {
-        top.insert(
-            "scopes".into(),
-            Value::Object(
-                scopes
-                    .into_iter()
-                    .map(|(k, v)| (k, Value::Object(v)))
-                    .collect(),
-            ),
-        );
-    }
     sorted(&Value::Object(top))
 }
 

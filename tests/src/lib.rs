@@ -31,6 +31,10 @@ name = "post"
 simulate = {{ scenario = "{s}", session = "post", seed = 8 }}
 epoch = "post"
 
+[[changes]]
+from = "pre"
+to = "post"
+
 [output]
 dir = "out"
 "#,

@@ -137,6 +137,49 @@ fn tiny_survey_end_to_end_against_truth() {
         assert!(n < 20.0, "{}: merged NEES {n}", ev.session);
     }
 
+    // Change detection pre → post against the true excavation (pits, spoil, recovered
+    // objects). Regression guards at the level this small, one-seed scenario reaches today
+    // (docs/change.md lists the measured numbers): a broken alignment, σ or significance
+    // test fails them.
+    let pair = out.join("changes/pre__post");
+    for m in ["dr", "aided", "slam", "merged"] {
+        for f in [
+            format!("difference_{m}.tif"),
+            format!("histogram_{m}.csv"),
+            format!("budget_{m}.json"),
+        ] {
+            assert!(pair.join(&f).is_file(), "changes/pre__post/{f} missing");
+        }
+    }
+    assert!(pair.join("statistics.csv").is_file());
+    assert!(
+        summary["changes"]["pre__post"]["merged"].is_object(),
+        "{summary}"
+    );
+    let ch = seachange_pipeline::evaluate_change::evaluate_changes(&p, &evals);
+    println!(
+        "{}",
+        seachange_pipeline::evaluate_change::format_changes(&ch)
+    );
+    let get = |m: &str| ch.iter().find(|r| r.method == m).unwrap();
+    let (dr, merged) = (get("dr"), get("merged"));
+    assert!(
+        dr.changed_cells > 1000 && merged.changed_cells > 1000,
+        "{dr:?}"
+    );
+    assert!(dr.detected_fraction >= 0.85, "{dr:?}");
+    assert!(merged.detected_fraction >= 0.80, "{merged:?}");
+    assert!(dr.false_change_fraction <= 0.01, "{dr:?}");
+    assert!(merged.false_change_fraction <= 0.12, "{merged:?}");
+    assert!(
+        (dr.removed_m3 - dr.true_removed_m3).abs() <= 0.1 * dr.true_removed_m3,
+        "{dr:?}"
+    );
+    assert!(
+        (0.03..=0.10).contains(&dr.stable_beyond_1_96_sigma),
+        "σ_Δ calibration: {dr:?}"
+    );
+
     // A rerun does nothing and changes nothing.
     let before = published_files(&out);
     let second = run(&config);

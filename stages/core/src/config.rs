@@ -266,6 +266,36 @@ impl Session {
     }
 }
 
+/// One `[[changes]]` entry: a pair of sessions to difference, `to` minus `from`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ChangePair {
+    /// The earlier session (the reference surface).
+    pub from: Spanned<String>,
+    /// The later session.
+    pub to: Spanned<String>,
+}
+
+/// The separator between the two session names of a change pair's scope (`<from>__<to>`).
+pub const PAIR_SEPARATOR: &str = "__";
+
+impl ChangePair {
+    /// The earlier session's name.
+    pub fn from(&self) -> &str {
+        self.from.get_ref()
+    }
+
+    /// The later session's name.
+    pub fn to(&self) -> &str {
+        self.to.get_ref()
+    }
+
+    /// The pair's scope and output folder name, `<from>__<to>`.
+    pub fn scope(&self) -> String {
+        format!("{}{PAIR_SEPARATOR}{}", self.from(), self.to())
+    }
+}
+
 /// `[output]`.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -281,6 +311,8 @@ pub struct SiteConfig {
     pub site: Site,
     /// `[[sessions]]`, with `path` resolved.
     pub sessions: Vec<Session>,
+    /// `[[changes]]`: the session pairs to difference (empty when absent).
+    pub changes: Vec<ChangePair>,
     /// Resolved output folder.
     pub output_dir: PathBuf,
     /// The document it came from.
@@ -357,9 +389,12 @@ impl SiteConfig {
         }
         let output: Output = doc.section("output")?.ok_or_else(|| missing("[output]"))?;
         let output_dir = base.join(output.dir.get_ref());
+        let changes: Vec<ChangePair> = doc.section("changes")?.unwrap_or_default();
+        check_changes(doc, &sessions, &changes)?;
         Ok(SiteConfig {
             site,
             sessions,
+            changes,
             output_dir,
             doc: doc.clone(),
         })
@@ -382,8 +417,49 @@ impl SiteConfig {
     }
 }
 
+/// Every `[[changes]]` entry names two different sessions of the config, and no pair twice
+/// (the pair's scope is a folder name, so it must be unique).
+fn check_changes(
+    doc: &ConfigDoc,
+    sessions: &[Session],
+    changes: &[ChangePair],
+) -> Result<(), ConfigError> {
+    let names: Vec<&str> = sessions.iter().map(|s| s.name()).collect();
+    let mut seen = std::collections::BTreeSet::new();
+    for c in changes {
+        for side in [&c.from, &c.to] {
+            let n = side.get_ref().as_str();
+            if !names.contains(&n) {
+                let hint = closest(n, names.iter().copied())
+                    .map(|c| format!("; did you mean `{c}`?"))
+                    .unwrap_or_default();
+                return Err(doc.error_at(
+                    side.span().start,
+                    format!(
+                        "[[changes]] names session `{n}`, which is not in [[sessions]]{hint} (sessions: {})",
+                        names.join(", ")
+                    ),
+                ));
+            }
+        }
+        if c.from() == c.to() {
+            return Err(doc.error_at(
+                c.to.span().start,
+                format!("[[changes]] compares session `{}` with itself", c.from()),
+            ));
+        }
+        if !seen.insert(c.scope()) {
+            return Err(doc.error_at(
+                c.from.span().start,
+                format!("[[changes]] lists `{}` → `{}` twice", c.from(), c.to()),
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// The names of the common sections (stages add theirs).
-pub const COMMON_SECTIONS: [&str; 3] = ["site", "sessions", "output"];
+pub const COMMON_SECTIONS: [&str; 4] = ["site", "sessions", "changes", "output"];
 
 #[cfg(test)]
 mod tests {
@@ -454,6 +530,27 @@ dir = "out"
             .to_string();
         assert!(e.contains("did you mean `output`"), "{e}");
         assert!(e.contains(":16:2:"), "{e}");
+    }
+
+    #[test]
+    fn change_pairs_are_validated() {
+        let two =
+            format!("{GOOD}\n[[sessions]]\nname = \"post\"\npath = \"x\"\nepoch = \"post\"\n");
+        let ok = format!("{two}\n[[changes]]\nfrom = \"pre\"\nto = \"post\"\n");
+        let c = SiteConfig::from_doc(&doc(&ok)).unwrap();
+        assert_eq!(c.changes.len(), 1);
+        assert_eq!(c.changes[0].scope(), "pre__post");
+        let bad = ok.replace("to = \"post\"", "to = \"psot\"");
+        let e = SiteConfig::from_doc(&doc(&bad)).unwrap_err().to_string();
+        assert!(e.contains("did you mean `post`"), "{e}");
+        let same = ok.replace("to = \"post\"", "to = \"pre\"");
+        let e = SiteConfig::from_doc(&doc(&same)).unwrap_err().to_string();
+        assert!(e.contains("with itself"), "{e}");
+        let twice = format!("{ok}\n[[changes]]\nfrom = \"pre\"\nto = \"post\"\n");
+        let e = SiteConfig::from_doc(&doc(&twice)).unwrap_err().to_string();
+        assert!(e.contains("twice"), "{e}");
+        let extra = ok.replace("to = \"post\"", "to = \"post\"\nfrom_epch = \"pre\"");
+        assert!(SiteConfig::from_doc(&doc(&extra)).is_err());
     }
 
     #[test]

@@ -12,6 +12,7 @@
 //! * [`columns`] — a small deterministic binary columnar file used for artifacts between stages.
 //! * [`grid`] — a north/east raster with metre cells.
 //! * [`navtable`] — the navigation CSV of the output contract.
+//! * [`robust`] — quantiles, median, NMAD and the standard normal distribution.
 //! * [`methods`] — the navigation methods (`dr`, `aided`, `slam`, `merged`), defined once.
 //! * [`config`] — the site configuration common to all stages, and span-aware section parsing
 //!   that reports `file:line:column` and the closest valid key.
@@ -28,6 +29,7 @@ pub mod geodesy;
 pub mod grid;
 pub mod methods;
 pub mod navtable;
+pub mod robust;
 pub mod series;
 pub mod stage;
 pub mod state;

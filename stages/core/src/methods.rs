@@ -66,6 +66,29 @@ impl NavMethod {
             .join(", ")
     }
 
+    /// Check a `methods = [...]` list: non-empty, known names, none twice (a message naming
+    /// the key on failure).
+    pub fn check_list(methods: &[String]) -> Result<(), String> {
+        if methods.is_empty() {
+            return Err(format!(
+                "methods is empty: list at least one of {}",
+                NavMethod::names()
+            ));
+        }
+        for (i, m) in methods.iter().enumerate() {
+            if NavMethod::by_name(m).is_none() {
+                return Err(format!(
+                    "methods: unknown method `{m}` (known: {})",
+                    NavMethod::names()
+                ));
+            }
+            if methods[..i].contains(m) {
+                return Err(format!("methods: `{m}` listed twice"));
+            }
+        }
+        Ok(())
+    }
+
     /// File name of the navigation table, `navigation_<name>.csv`.
     pub fn nav_file_name(&self) -> String {
         format!("navigation_{}.csv", self.name)

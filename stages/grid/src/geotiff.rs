@@ -151,6 +151,79 @@ fn write_to(
     Ok(())
 }
 
+/// A GeoTIFF read back: its geometry, CRS and every band, south row first (as written).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RasterBands {
+    /// Geometry in projected coordinates: `north0_m`/`east0_m` are the south-west corner.
+    pub spec: GridSpec,
+    /// The CRS as WKT (empty when the file has none).
+    pub crs_wkt: String,
+    /// Band descriptions, in band order.
+    pub descriptions: Vec<String>,
+    /// Band values, row-major, row 0 south; NaN = no data.
+    pub bands: Vec<Vec<f32>>,
+}
+
+/// Read every band of a north-up GeoTIFF with square cells (as [`write_geotiff`] writes),
+/// nodata values as NaN.
+pub fn read_geotiff(path: &Path) -> Result<RasterBands, GridError> {
+    let shown = path.display().to_string();
+    if !path.is_file() {
+        return Err(GridError::Input(format!("{shown}: no such file")));
+    }
+    let ds = gdal::Dataset::open(path).map_err(GridError::gdal(format!("opening {shown}")))?;
+    let gt = ds
+        .geo_transform()
+        .map_err(GridError::gdal(format!("geotransform of {shown}")))?;
+    if gt[2] != 0.0 || gt[4] != 0.0 || gt[1] <= 0.0 || (gt[5] + gt[1]).abs() > 1e-9 * gt[1] {
+        return Err(GridError::Input(format!(
+            "{shown}: not a north-up grid with square cells (geotransform {gt:?}); re-export it north-up"
+        )));
+    }
+    let (cols, rows) = ds.raster_size();
+    let spec = GridSpec {
+        north0_m: gt[3] - rows as f64 * gt[1],
+        east0_m: gt[0],
+        cell_m: gt[1],
+        rows,
+        cols,
+    };
+    let crs_wkt = ds
+        .spatial_ref()
+        .ok()
+        .and_then(|s| s.to_wkt().ok())
+        .unwrap_or_default();
+    let mut descriptions = Vec::new();
+    let mut bands = Vec::new();
+    for i in 1..=ds.raster_count() {
+        let rb = ds
+            .rasterband(i)
+            .map_err(GridError::gdal(format!("band {i} of {shown}")))?;
+        descriptions.push(rb.description().unwrap_or_default());
+        let nodata = rb.no_data_value().filter(|v| v.is_finite());
+        let buf = rb
+            .read_as::<f32>((0, 0), (cols, rows), (cols, rows), None)
+            .map_err(GridError::gdal(format!("reading band {i} of {shown}")))?;
+        let north_up = buf.data();
+        let mut south_first = Vec::with_capacity(spec.len());
+        for r in (0..rows).rev() {
+            if let Some(row) = north_up.get(r * cols..(r + 1) * cols) {
+                south_first.extend(row.iter().map(|&v| match nodata {
+                    Some(nd) if f64::from(v) == nd => f32::NAN,
+                    _ => v,
+                }));
+            }
+        }
+        bands.push(south_first);
+    }
+    Ok(RasterBands {
+        spec,
+        crs_wkt,
+        descriptions,
+        bands,
+    })
+}
+
 /// Write `bathymetry_<method>.tif`: elevation (−depth; median if computed, else mean), std,
 /// count and uncertainty as float32 bands.
 pub fn write_bathymetry_geotiff(

@@ -67,7 +67,10 @@ pub mod submaps;
 pub use bathy::{BathyGrid, GridParams, grid_soundings, grid_soundings_on, grid_spec_for};
 pub use consistency::{ConsistencyParams, Distance, consistency};
 pub use error::GridError;
-pub use geotiff::{Band, write_bathymetry_geotiff, write_consistency_geotiff, write_geotiff};
+pub use geotiff::{
+    Band, RasterBands, read_geotiff, write_bathymetry_geotiff, write_consistency_geotiff,
+    write_geotiff,
+};
 pub use projection::ProjectedFrame;
 pub use soundings::Soundings;
 pub use stage::{GridStage, GridStageParams};

@@ -163,8 +163,13 @@ pub fn add_slope_term(
 /// Depth gradient per cell (d depth / d northing, d depth / d easting) by central differences
 /// (one-sided at gaps, 0 where a cell has no occupied neighbour along an axis).
 pub fn slope(g: &BathyGrid) -> (Vec<f32>, Vec<f32>) {
-    let s = g.spec;
-    let z = &g.mean_depth_m;
+    slope_of(&g.spec, &g.mean_depth_m)
+}
+
+/// Gradient (d z / d row axis, d z / d column axis) per cell of any south-first raster `z` on
+/// `s` (NaN = empty), by the rule of [`slope`].
+pub fn slope_of(s: &seachange_core::grid::GridSpec, z: &[f32]) -> (Vec<f32>, Vec<f32>) {
+    let s = *s;
     let at = |r: isize, c: isize| -> Option<f32> {
         if r < 0 || c < 0 || r as usize >= s.rows || c as usize >= s.cols {
             return None;

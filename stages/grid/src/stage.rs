@@ -62,23 +62,7 @@ impl GridStageParams {
                 self.cell_m
             ));
         }
-        if self.methods.is_empty() {
-            return Err(format!(
-                "methods is empty: list at least one of {}",
-                NavMethod::names()
-            ));
-        }
-        for (i, m) in self.methods.iter().enumerate() {
-            if NavMethod::by_name(m).is_none() {
-                return Err(format!(
-                    "methods: unknown method `{m}` (known: {})",
-                    NavMethod::names()
-                ));
-            }
-            if self.methods[..i].contains(m) {
-                return Err(format!("methods: `{m}` listed twice"));
-            }
-        }
+        NavMethod::check_list(&self.methods)?;
         if !(self.submap_chunk_s > 0.0 && self.submap_chunk_s.is_finite()) {
             return Err(format!(
                 "submap_chunk_s = {}: must be positive",

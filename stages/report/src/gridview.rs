@@ -122,18 +122,8 @@ impl GridView {
     }
 }
 
-/// The `q` quantile (0–1) of sorted values by linear interpolation; NaN when empty.
-pub fn quantile(sorted: &[f64], q: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    let x = q.clamp(0.0, 1.0) * (sorted.len() - 1) as f64;
-    let i = x.floor() as usize;
-    let f = x - i as f64;
-    let a = sorted.get(i).copied().unwrap_or(f64::NAN);
-    let b = sorted.get(i + 1).copied().unwrap_or(a);
-    a + f * (b - a)
-}
+/// The `q` quantile (0–1) of sorted values (the core definition).
+pub use seachange_core::robust::quantile_sorted as quantile;
 
 #[cfg(test)]
 mod tests {

@@ -21,6 +21,7 @@
 //! * **Print size** ([`font::pt`]): figures are sized for 16 cm width; text ≥ 10 pt there.
 //! * Navigation 1-σ: horizontal `sqrt(σ_N² + σ_E²)` (solid) and vertical σ_D (dashed), log y.
 
+pub mod changes;
 mod charts;
 pub mod colormap;
 pub mod font;
@@ -35,7 +36,7 @@ pub use charts::{Series, XyChart, histogram_outline, palette, render_chart};
 pub use colormap::Colormap;
 pub use gridview::{GridView, quantile};
 pub use inputs::{Corrections, CsvTable, display_cell, fmt_num};
-pub use map::{MapStyle, render_map_png};
+pub use map::{MapStyle, Overlay, render_map_png, render_map_png_with};
 pub use stage::{ReportParams, ReportStage};
 
 use std::path::PathBuf;

@@ -60,8 +60,33 @@ pub fn nice_floor(x: f64) -> f64 {
     n * p
 }
 
+/// What a map may draw over its raster: a hillshade of another surface (e.g. the `from`
+/// bathymetry under a change map) and the outline of non-zero cells of a class raster (e.g.
+/// significant change), each looked up by map coordinates so any lattice works.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Overlay<'a> {
+    /// Surface to hillshade instead of the raster itself.
+    pub shade_source: Option<&'a GridView>,
+    /// Class raster whose non-zero regions are outlined in black.
+    pub outline: Option<&'a GridView>,
+}
+
 /// Render a map PNG.
 pub fn render_map_png(path: &Path, view: &GridView, style: &MapStyle) -> Result<(), ReportError> {
+    render_map_png_with(path, view, style, &Overlay::default())
+}
+
+fn class_at(g: &GridView, xw: f64, yw: f64) -> i32 {
+    g.at(xw, yw).map_or(0, |v| v.round() as i32)
+}
+
+/// Render a map PNG with an [`Overlay`].
+pub fn render_map_png_with(
+    path: &Path,
+    view: &GridView,
+    style: &MapStyle,
+    overlay: &Overlay<'_>,
+) -> Result<(), ReportError> {
     ensure_font().map_err(|m| ReportError::Draw {
         figure: path.to_path_buf(),
         message: m,
@@ -103,7 +128,8 @@ pub fn render_map_png(path: &Path, view: &GridView, style: &MapStyle) -> Result<
     }
     let h = (plot_h as u32) + x_area + caption_h + 2 * margin;
 
-    let shade = style.hillshade.map(|s| (hillshade(view, &s), s));
+    let shade_view = overlay.shade_source.unwrap_or(view);
+    let shade = style.hillshade.map(|s| (hillshade(shade_view, &s), s));
     let root = BitMapBackend::new(path, (w, h)).into_drawing_area();
     let de = draw_err(path);
     root.fill(&WHITE).map_err(&de)?;
@@ -138,14 +164,23 @@ pub fn render_map_png(path: &Path, view: &GridView, style: &MapStyle) -> Result<
             let xw = x0 + ((px - xr.start) as f64 + 0.5) / pw * (x1 - x0) + ox;
             let c = (xw - view.west_m) / view.cell_m;
             let r = (view.north_m - yw) / view.cell_m;
-            let colour = if c >= 0.0 && r >= 0.0 {
+            let mut colour = if c >= 0.0 && r >= 0.0 {
                 let (ri, ci) = (r as usize, c as usize);
                 match view.get(ri, ci) {
                     Some(v) => {
                         let base = style.colormap.map(v as f64, style.range.0, style.range.1);
                         match &shade {
                             Some((s, sun)) => {
-                                let sv = s.get(ri * view.cols + ci).copied().unwrap_or(f32::NAN);
+                                let sc = (xw - shade_view.west_m) / shade_view.cell_m;
+                                let sr = (shade_view.north_m - yw) / shade_view.cell_m;
+                                let sv =
+                                    if sc >= 0.0 && sr >= 0.0 && (sc as usize) < shade_view.cols {
+                                        s.get(sr as usize * shade_view.cols + sc as usize)
+                                            .copied()
+                                            .unwrap_or(f32::NAN)
+                                    } else {
+                                        f32::NAN
+                                    };
                                 shade_colour(base, sv, sun)
                             }
                             None => base,
@@ -156,6 +191,17 @@ pub fn render_map_png(path: &Path, view: &GridView, style: &MapStyle) -> Result<
             } else {
                 NODATA
             };
+            if let Some(o) = overlay.outline {
+                let here = class_at(o, xw, yw);
+                let dx = (x1 - x0) / pw;
+                let dy = (y1 - y0) / ph;
+                let edge = [(dx, 0.0), (-dx, 0.0), (0.0, dy), (0.0, -dy)]
+                    .iter()
+                    .any(|(a, b)| class_at(o, xw + a, yw + b) != here);
+                if here != 0 && edge {
+                    colour = [0, 0, 0];
+                }
+            }
             root.draw_pixel((px, py), &RGBColor(colour[0], colour[1], colour[2]))
                 .map_err(&de)?;
         }

@@ -8,7 +8,7 @@ use crate::gridview::{GridView, quantile};
 use crate::hillshade::Sun;
 use crate::html::{Figure, Page, Table};
 use crate::inputs::{Corrections, CsvTable, display_cell, fmt_num};
-use crate::map::{MapStyle, render_map_png};
+use crate::map::{MapStyle, Overlay, render_map_png_with};
 use seachange_core::config::{ConfigDoc, ConfigError, SiteConfig};
 use seachange_core::methods::{AIDED, DR, MERGED, NAV_METHODS, SITE_METHOD_SEPARATOR, SLAM};
 use seachange_core::navtable::NavTable;
@@ -218,6 +218,9 @@ impl Stage for ReportStage {
                 }
             }
         }
+        for c in &site.changes {
+            optional.push(NodeId::new("change", &c.scope()));
+        }
         Ok(vec![Instance::site(inputs).with_optional(optional)])
     }
     fn run(&self, ctx: &mut StageContext<'_>) -> Result<(), StageError> {
@@ -412,7 +415,7 @@ fn load_session(
 
 /// A map of one session's grid, `width_px` wide, axes in metres from the session's common
 /// `origin` (easting, northing).
-fn site_map(
+pub(crate) fn site_map(
     width_px: u32,
     origin: (f64, f64),
     title: String,
@@ -460,9 +463,9 @@ fn interp(t: &[f64], v: &[f64], x: f64) -> Option<f64> {
 }
 
 /// Builds the figures and the page.
-struct Builder<'p> {
-    dir: PathBuf,
-    p: &'p ReportParams,
+pub(crate) struct Builder<'p> {
+    pub(crate) dir: PathBuf,
+    pub(crate) p: &'p ReportParams,
     files: Vec<String>,
     notes: Notes,
 }
@@ -472,7 +475,14 @@ impl Builder<'_> {
         self.dir.join(rel)
     }
 
-    fn chart(&mut self, page: &mut Page, stem: &str, chart: &XyChart, alt: &str, caption: &str) {
+    pub(crate) fn chart(
+        &mut self,
+        page: &mut Page,
+        stem: &str,
+        chart: &XyChart,
+        alt: &str,
+        caption: &str,
+    ) {
         let png = format!("figures/{stem}.png");
         let svg = self.p.svg.then(|| format!("figures/{stem}.svg"));
         let svg_path = svg.as_deref().map(|f| self.fig_path(f));
@@ -495,8 +505,21 @@ impl Builder<'_> {
     }
 
     fn map(&mut self, page: &mut Page, stem: &str, g: &GridView, style: &MapStyle, caption: &str) {
+        self.map_with(page, stem, g, style, &Overlay::default(), caption);
+    }
+
+    /// A map with an overlay (hillshade of another surface, outlines).
+    pub(crate) fn map_with(
+        &mut self,
+        page: &mut Page,
+        stem: &str,
+        g: &GridView,
+        style: &MapStyle,
+        overlay: &Overlay<'_>,
+        caption: &str,
+    ) {
         let png = format!("figures/{stem}.png");
-        let rendered = render_map_png(&self.fig_path(&png), g, style);
+        let rendered = render_map_png_with(&self.fig_path(&png), g, style, overlay);
         self.place(
             page,
             rendered,
@@ -1312,6 +1335,7 @@ fn build_report(ctx: &StageContext<'_>, p: &ReportParams) -> Result<Output, Stag
     }
     page.table_or_not_available(&t, "Consistency statistics", "no consistency grids");
 
+    crate::changes::changes_section(ctx, &mut page, &mut b);
     truth_section(ctx, &mut page, &sessions);
 
     let n_sessions = sessions.len() as u64;

@@ -26,6 +26,7 @@ use crate::truth::Truth;
 use seachange_core::frames::wrap_pi;
 use seachange_core::grid::Grid;
 use seachange_core::navtable::NavTable;
+use seachange_core::robust::quantile_sorted;
 use serde::{Deserialize, Serialize};
 
 /// Navigation error statistics.
@@ -235,17 +236,6 @@ pub fn horizontal_rigid_fit_against(truth: &NavTable, est: &NavTable) -> Option<
         .sum();
     fit.rms_m = (sq / n).sqrt();
     Some(fit)
-}
-
-fn quantile_sorted(v: &[f64], q: f64) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    let pos = q * (v.len() - 1) as f64;
-    let i = pos.floor() as usize;
-    let j = (i + 1).min(v.len() - 1);
-    let f = pos - i as f64;
-    v[i] + f * (v[j] - v[i])
 }
 
 /// Bathymetry metrics of an estimated depth grid against the true terrain of `epoch`.

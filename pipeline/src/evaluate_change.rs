@@ -1,0 +1,235 @@
+//! Change maps against simulated truth (`seachange evaluate` → `evaluation_change.json`).
+//!
+//! For every `[[changes]]` pair whose sessions are simulated and every method with a
+//! `difference_<method>.tif`: each cell centre is mapped from the site CRS to NED (the grid
+//! stage's fitted projection) and shifted by the `from` session's mean horizontal navigation
+//! error of that method (the map lives in `from`'s frame), and the true elevation change is
+//! `depth_from_epoch − depth_to_epoch` there (bilinear in the truth terrains; 0 for two
+//! sessions of one epoch). Cells count as truly changed at |Δ_true| ≥ 10 cm, as subtly
+//! changed at 1.5–10 cm, as truly stable at |Δ_true| < 5 mm.
+
+use crate::cache::StatCache;
+use crate::engine;
+use crate::evaluate::{SessionEvaluation, session_truth, truth_frame};
+use crate::plan::Plan;
+use seachange_core::robust::{quantile_sorted, sorted_finite};
+use serde::Serialize;
+
+/// Metrics of one method of one pair.
+#[derive(Debug, Clone, Serialize)]
+pub struct ChangeMetrics {
+    /// Pair scope.
+    pub pair: String,
+    /// Method.
+    pub method: String,
+    /// Cells compared.
+    pub compared_cells: u64,
+    /// Cells with |Δ_true| ≥ 10 cm.
+    pub changed_cells: u64,
+    /// Of those, flagged with the right sign.
+    pub detected_fraction: f64,
+    /// Cells with 1.5 cm ≤ |Δ_true| < 10 cm.
+    pub subtle_cells: u64,
+    /// Of those, flagged with the right sign.
+    pub subtle_detected_fraction: f64,
+    /// Cells with |Δ_true| < 5 mm.
+    pub stable_cells: u64,
+    /// Of those, flagged (false change).
+    pub false_change_fraction: f64,
+    /// Of those, |Δ| > 1.96 σ_Δ (calibration, before coherence).
+    pub stable_beyond_1_96_sigma: f64,
+    /// Median |Δ| on truly stable cells, m.
+    pub stable_abs_median_m: f64,
+    /// p95 |Δ| on truly stable cells, m.
+    pub stable_abs_p95_m: f64,
+    /// Median |Δ − Δ_true| on truly changed cells, m.
+    pub changed_abs_error_median_m: f64,
+    /// True removed volume over compared cells, m³.
+    pub true_removed_m3: f64,
+    /// True added volume, m³.
+    pub true_added_m3: f64,
+    /// Reported (thresholded) lowering, m³, and its σ.
+    pub removed_m3: f64,
+    /// σ of the lowering, m³.
+    pub removed_sigma_m3: f64,
+    /// Reported raising, m³.
+    pub added_m3: f64,
+    /// σ of the raising, m³.
+    pub added_sigma_m3: f64,
+}
+
+fn band_budget(v: &serde_json::Value, part: &str) -> (f64, f64) {
+    let p = &v["thresholded"][part];
+    (
+        p["volume_m3"].as_f64().unwrap_or(f64::NAN),
+        p["volume_sigma_m3"].as_f64().unwrap_or(f64::NAN),
+    )
+}
+
+/// Evaluate every change pair against truth; pairs or methods without truth or files are
+/// skipped.
+pub fn evaluate_changes(plan: &Plan, evals: &[SessionEvaluation]) -> Vec<ChangeMetrics> {
+    let stat = StatCache::load(&plan.site.output_dir);
+    let Ok(statuses) = engine::decide(plan, &stat, &[]) else {
+        return Vec::new();
+    };
+    let mut out = Vec::new();
+    for pair in &plan.site.changes {
+        let (Ok(tf), Ok(tt)) = (
+            session_truth(plan, &statuses, pair.from()),
+            session_truth(plan, &statuses, pair.to()),
+        ) else {
+            continue;
+        };
+        let (Ok(d_from), Ok(d_to)) = (tt.terrain(&tf.meta.epoch), tt.terrain(&tt.meta.epoch))
+        else {
+            continue;
+        };
+        let Ok(frame) = truth_frame(plan, d_from) else {
+            continue;
+        };
+        let dir = plan.site.output_dir.join("changes").join(pair.scope());
+        for method in crate::evaluate::METHODS {
+            let Ok(r) = seachange_grid::read_geotiff(&dir.join(format!("difference_{method}.tif")))
+            else {
+                continue;
+            };
+            let budget: serde_json::Value =
+                std::fs::read_to_string(dir.join(format!("budget_{method}.json")))
+                    .ok()
+                    .and_then(|t| serde_json::from_str(&t).ok())
+                    .unwrap_or_default();
+            let off = evals
+                .iter()
+                .find(|e| e.session == pair.from())
+                .and_then(|e| e.navigation.get(method))
+                .map_or([0.0, 0.0], |n| [n.offset_north_m, n.offset_east_m]);
+            out.push(score(
+                pair.scope(),
+                method,
+                &r,
+                &budget,
+                &frame,
+                off,
+                d_from,
+                d_to,
+            ));
+        }
+    }
+    out
+}
+
+#[allow(clippy::too_many_arguments)]
+fn score(
+    pair: String,
+    method: &str,
+    r: &seachange_grid::RasterBands,
+    budget: &serde_json::Value,
+    frame: &seachange_grid::ProjectedFrame,
+    off: [f64; 2],
+    d_from: &seachange_core::grid::Grid<f64>,
+    d_to: &seachange_core::grid::Grid<f64>,
+) -> ChangeMetrics {
+    let s = r.spec;
+    let a = s.cell_m * s.cell_m;
+    let (change, sigma, class) = (&r.bands[0], &r.bands[1], &r.bands[2]);
+    let (
+        mut compared,
+        mut changed,
+        mut det,
+        mut subtle,
+        mut sdet,
+        mut stable,
+        mut false_c,
+        mut beyond,
+    ) = (0u64, 0u64, 0u64, 0u64, 0u64, 0u64, 0u64, 0u64);
+    let (mut stable_abs, mut changed_err) = (Vec::new(), Vec::new());
+    let (mut removed, mut added) = (0.0, 0.0);
+    for row in 0..s.rows {
+        for col in 0..s.cols {
+            let i = row * s.cols + col;
+            let (d, c) = (f64::from(change[i]), class[i]);
+            if !d.is_finite() || !c.is_finite() {
+                continue;
+            }
+            let (northing, easting) = s.center(row, col);
+            let Some((n, e)) = frame.to_ned(easting, northing) else {
+                continue;
+            };
+            let (n, e) = (n - off[0], e - off[1]);
+            let t = d_from.sample_bilinear(n, e) - d_to.sample_bilinear(n, e);
+            if !t.is_finite() {
+                continue;
+            }
+            compared += 1;
+            removed += a * (-t).max(0.0);
+            added += a * t.max(0.0);
+            let right_sign = f64::from(c) == t.signum() && c != 0.0;
+            if t.abs() >= 0.10 {
+                changed += 1;
+                det += u64::from(right_sign);
+                changed_err.push((d - t).abs());
+            } else if t.abs() >= 0.015 {
+                subtle += 1;
+                sdet += u64::from(right_sign);
+            } else if t.abs() < 0.005 {
+                stable += 1;
+                false_c += u64::from(c != 0.0);
+                beyond += u64::from(d.abs() > 1.96 * f64::from(sigma[i]));
+                stable_abs.push(d.abs());
+            }
+        }
+    }
+    let frac = |k: u64, n: u64| if n > 0 { k as f64 / n as f64 } else { f64::NAN };
+    let stable_abs = sorted_finite(stable_abs);
+    let changed_err = sorted_finite(changed_err);
+    let (removed_m3, removed_sigma_m3) = band_budget(budget, "lowering");
+    let (added_m3, added_sigma_m3) = band_budget(budget, "raising");
+    ChangeMetrics {
+        pair,
+        method: method.to_string(),
+        compared_cells: compared,
+        changed_cells: changed,
+        detected_fraction: frac(det, changed),
+        subtle_cells: subtle,
+        subtle_detected_fraction: frac(sdet, subtle),
+        stable_cells: stable,
+        false_change_fraction: frac(false_c, stable),
+        stable_beyond_1_96_sigma: frac(beyond, stable),
+        stable_abs_median_m: quantile_sorted(&stable_abs, 0.5),
+        stable_abs_p95_m: quantile_sorted(&stable_abs, 0.95),
+        changed_abs_error_median_m: quantile_sorted(&changed_err, 0.5),
+        true_removed_m3: removed,
+        true_added_m3: added,
+        removed_m3,
+        removed_sigma_m3,
+        added_m3,
+        added_sigma_m3,
+    }
+}
+
+/// A plain-text table.
+pub fn format_changes(rows: &[ChangeMetrics]) -> String {
+    let mut t = format!(
+        "{:<26} {:<7} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>18} {:>18}\n",
+        "pair",
+        "method",
+        "detect",
+        "subtle",
+        "false",
+        ">1.96σ",
+        "stab_med",
+        "stab_p95",
+        "removed(true)",
+        "added(true)"
+    );
+    for r in rows {
+        t.push_str(&format!(
+            "{:<26} {:<7} {:>8.3} {:>8.3} {:>8.4} {:>8.3} {:>8.4} {:>8.4} {:>7.3}±{:<5.3}({:.3}) {:>7.3}±{:<5.3}({:.3})\n",
+            r.pair, r.method, r.detected_fraction, r.subtle_detected_fraction, r.false_change_fraction,
+            r.stable_beyond_1_96_sigma, r.stable_abs_median_m, r.stable_abs_p95_m,
+            r.removed_m3, r.removed_sigma_m3, r.true_removed_m3, r.added_m3, r.added_sigma_m3, r.true_added_m3
+        ));
+    }
+    t
+}

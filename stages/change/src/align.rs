@@ -1,0 +1,117 @@
+//! Rigid alignment of `to` onto `from` on stable ground, for the single-session methods
+//! (dr, aided, slam): each method's change map then shows its navigation's *internal*
+//! artifacts, not the bulk offset its absolute georeferencing leaves (the dissertation's rigid
+//! alignment). The merge crate's pair registration does the work — global offset search,
+//! robust coarse-to-fine registration, the iterative change mask — on the two grids' cell
+//! centres with the yaw fixed, so a 3-D translation is estimated and changed ground does
+//! not pull it.
+
+use crate::surfaces::SessionGrid;
+use seachange_merge::MergeParams;
+use seachange_merge::pair::register_pair;
+use seachange_merge::session_map::session_map;
+
+/// Pyramid level of the global offset search (0.4 m cells): the grids' bulk offsets are metres,
+/// and Gauss–Newton refines from there on the finer levels.
+pub const SEARCH_LEVEL: usize = 2;
+
+/// The estimated shift of `to` onto `from`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Alignment {
+    /// Shift (north, east, down) to add to `to`, m.
+    pub shift_ned_m: [f64; 3],
+    /// Its 1-σ (north, east, down), m.
+    pub sigma_ned_m: [f64; 3],
+    /// `accepted`, or why the registration was refused (the shift is then the best found).
+    pub status: String,
+    /// Robust σ of the height residual over unmasked overlap, m.
+    pub residual_sigma_m: f64,
+    /// Area kept out of the alignment as changed ground, m².
+    pub masked_area_m2: f64,
+}
+
+impl Alignment {
+    /// No shift, with a relative σ known from elsewhere (the merge).
+    pub fn identity(sigma_ned_m: [f64; 3], status: &str) -> Self {
+        Alignment {
+            shift_ned_m: [0.0; 3],
+            sigma_ned_m,
+            status: status.to_string(),
+            residual_sigma_m: f64::NAN,
+            masked_area_m2: 0.0,
+        }
+    }
+}
+
+/// Cell centres as points `[north, east, depth]` relative to `centre` (f32 for the maps).
+fn points(g: &SessionGrid, centre: [f64; 3]) -> Vec<[f32; 3]> {
+    let s = g.spec;
+    let mut out = Vec::new();
+    for r in 0..s.rows {
+        for c in 0..s.cols {
+            let z = g.cells.elevation_m[r * s.cols + c];
+            if z.is_finite() {
+                let (n, e) = s.center(r, c);
+                out.push([
+                    (n - centre[0]) as f32,
+                    (e - centre[1]) as f32,
+                    (-f64::from(z) - centre[2]) as f32,
+                ]);
+            }
+        }
+    }
+    out
+}
+
+fn centroid(g: &SessionGrid) -> Option<[f64; 3]> {
+    let s = g.spec;
+    let (mut acc, mut n) = ([0.0; 3], 0usize);
+    for r in 0..s.rows {
+        for c in 0..s.cols {
+            let z = g.cells.elevation_m[r * s.cols + c];
+            if z.is_finite() {
+                let (no, e) = s.center(r, c);
+                acc[0] += no;
+                acc[1] += e;
+                acc[2] -= f64::from(z);
+                n += 1;
+            }
+        }
+    }
+    (n > 0).then(|| acc.map(|v| v / n as f64))
+}
+
+/// Align `to` onto `from` (translation only) within `search_radius_m`.
+pub fn align(from: &SessionGrid, to: &SessionGrid, search_radius_m: f64) -> Alignment {
+    let failed = |why: &str| Alignment {
+        shift_ned_m: [0.0; 3],
+        sigma_ned_m: [f64::INFINITY; 3],
+        status: why.to_string(),
+        residual_sigma_m: f64::NAN,
+        masked_area_m2: 0.0,
+    };
+    let Some(centre) = centroid(from) else {
+        return failed("empty_from_grid");
+    };
+    let p = MergeParams {
+        estimate_yaw: false,
+        search_radius_m,
+        search_level: SEARCH_LEVEL,
+        ..MergeParams::default()
+    };
+    let a = session_map("from", points(from, centre), p.cell_m, p.levels);
+    let b = session_map("to", points(to, centre), p.cell_m, p.levels);
+    let (Some(a), Some(b)) = (a, b) else {
+        return failed("empty_to_grid");
+    };
+    let link = register_pair(&[a, b], 0, 1, &p);
+    let reg = &link.registration;
+    let cell_area = p.cell_m * p.cell_m;
+    Alignment {
+        shift_ned_m: [reg.a_from_b.x_m, reg.a_from_b.y_m, reg.a_from_b.z_m],
+        sigma_ned_m: [reg.sigma[0], reg.sigma[1], reg.sigma[2]],
+        status: reg.reason.as_str().to_string(),
+        residual_sigma_m: link.residual_sigma_m,
+        masked_area_m2: link.masked_cells() as f64 * cell_area,
+    }
+}

@@ -1,0 +1,212 @@
+//! One method's difference of a pair: Δ, σ_Δ (with its calibration loop), significance,
+//! statistics, budgets, zones and histogram.
+//!
+//! The calibration and the significance test depend on each other (stable ground is where no
+//! change is detected): starting from the error model, the test is run, the stable cells (not
+//! flagged, and not within half a coherence window of a flagged cell) give the per-slope-class
+//! factors, and the test is run again; three rounds.
+
+use crate::align::Alignment;
+use crate::budget::{Budget, Member, budget, by_sign};
+use crate::params::ChangeParams;
+use crate::sigma::{ErrorModel, RelativeTerms, SLOPE_CLASSES, error_model};
+use crate::significance::{Coherence, Significance, significance};
+use crate::stats::{Bin, Statistics, histogram, statistics};
+use crate::surfaces::PairGrid;
+use crate::variogram::{Variogram, empirical, fit};
+use crate::zones::Zone;
+use seachange_core::grid::GridSpec;
+use seachange_core::robust::median;
+use seachange_merge::pair::dilate;
+
+/// Stable cells a slope class needs for its own calibration factor.
+pub const MIN_CLASS_CELLS: usize = 500;
+/// Only patches this many times the minimum area count as change while calibrating: smaller
+/// flagged patches are as likely the tails of an underestimated σ, and leaving them out of the
+/// calibration would confirm the underestimate.
+pub const CALIBRATION_AREA_FACTOR: f64 = 20.0;
+/// Rounds of the calibration / significance loop.
+pub const CALIBRATION_ROUNDS: usize = 3;
+
+/// Everything computed for one method.
+#[derive(Debug, Clone)]
+pub struct MethodResult {
+    /// The common lattice (projected CRS).
+    pub spec: GridSpec,
+    /// The rigid alignment applied to `to` (identity for merged).
+    pub alignment: Alignment,
+    /// The relative terms of the error model.
+    pub relative: RelativeTerms,
+    /// Δ = elevation(to) − elevation(from), m.
+    pub change_m: Vec<f32>,
+    /// σ_Δ (calibrated when asked), m.
+    pub sigma_m: Vec<f32>,
+    /// σ_Δ of the error model alone, m.
+    pub sigma_model_m: Vec<f32>,
+    /// Calibration factor per slope class (1 without calibration).
+    pub calibration: [f64; SLOPE_CLASSES],
+    /// Upper |∇z| of each slope class.
+    pub slope_class_upper: [f32; SLOPE_CLASSES],
+    /// Significance, probability.
+    pub significance: Significance,
+    /// Stable-ground statistics.
+    pub statistics: Statistics,
+    /// Budget over every compared cell.
+    pub budget_raw: Budget,
+    /// Budget over the significant cells.
+    pub budget_thresholded: Budget,
+    /// Thresholded budget per zone.
+    pub zones: Vec<(String, Budget)>,
+    /// The stable-ground variogram.
+    pub variogram: Variogram,
+    /// Elevation-change distribution.
+    pub histogram: Vec<Bin>,
+}
+
+fn stable_mask(sig: &Significance, spec: &GridSpec, window: usize) -> Vec<bool> {
+    let flagged: Vec<bool> = sig.class.iter().map(|c| *c == 1.0 || *c == -1.0).collect();
+    let near = dilate(&flagged, spec.rows, spec.cols, window / 2);
+    sig.class
+        .iter()
+        .zip(&near)
+        .map(|(c, n)| *c == 0.0 && !n)
+        .collect()
+}
+
+fn calibrate(
+    model: &ErrorModel,
+    change: &[f32],
+    spec: &GridSpec,
+    p: &ChangeParams,
+    coherence: &Coherence,
+) -> ([f64; SLOPE_CLASSES], Vec<f32>) {
+    let mut k = [1.0; SLOPE_CLASSES];
+    let mut sigma = model.sigma_model_m.clone();
+    if !p.calibrate_sigma {
+        return (k, sigma);
+    }
+    for _ in 0..CALIBRATION_ROUNDS {
+        let big = CALIBRATION_AREA_FACTOR * p.min_area_m2.max(spec.cell_m * spec.cell_m);
+        let sig = significance(change, &sigma, spec, p.confidence, coherence, big);
+        let stable = stable_mask(&sig, spec, p.coherence_window_cells);
+        k = model.calibration(change, &stable, MIN_CLASS_CELLS);
+        sigma = model.calibrated(&k);
+    }
+    (k, sigma)
+}
+
+/// Thresholded budget membership: significant patches of each sign grown by `grow` cells;
+/// cells in both grown sets go by the sign of Δ.
+fn patch_members(class: &[f32], change: &[f32], spec: &GridSpec, grow: usize) -> Vec<Member> {
+    let lo: Vec<bool> = class.iter().map(|c| *c == -1.0).collect();
+    let hi: Vec<bool> = class.iter().map(|c| *c == 1.0).collect();
+    let lo = dilate(&lo, spec.rows, spec.cols, grow);
+    let hi = dilate(&hi, spec.rows, spec.cols, grow);
+    (0..class.len())
+        .map(|i| match (lo[i], hi[i]) {
+            (true, false) => Member::Lowering,
+            (false, true) => Member::Raising,
+            (true, true) => by_sign(change[i]),
+            _ => Member::None,
+        })
+        .collect()
+}
+
+/// Difference one method of a pair.
+pub fn difference(
+    pair: &PairGrid,
+    alignment: Alignment,
+    relative: RelativeTerms,
+    p: &ChangeParams,
+    zones: &[Zone],
+) -> MethodResult {
+    let spec = pair.spec;
+    let change_m: Vec<f32> = pair
+        .from
+        .elevation_m
+        .iter()
+        .zip(&pair.to.elevation_m)
+        .map(|(f, t)| t - f)
+        .collect();
+    let model = error_model(pair, &relative, p.independent_looks);
+    let coherence = Coherence {
+        window_cells: p.coherence_window_cells,
+        low: p.coherence_low,
+        high: p.coherence_high,
+    };
+    let (calibration, sigma_m) = calibrate(&model, &change_m, &spec, p, &coherence);
+    let sig = significance(
+        &change_m,
+        &sigma_m,
+        &spec,
+        p.confidence,
+        &coherence,
+        p.min_area_m2,
+    );
+    let statistics = statistics(
+        &change_m,
+        &sigma_m,
+        &model.sigma_model_m,
+        &sig.class,
+        &pair.from.elevation_m,
+        (p.tvu_a_m, p.tvu_b),
+    );
+    let stable: Vec<bool> = sig.class.iter().map(|c| *c == 0.0).collect();
+    let centre = median(
+        change_m
+            .iter()
+            .zip(&stable)
+            .filter(|(_, s)| **s)
+            .map(|(d, _)| f64::from(*d)),
+    ) as f32;
+    let centred: Vec<f32> = change_m.iter().map(|d| d - centre).collect();
+    let variogram = fit(&empirical(&centred, &stable, &spec));
+    let cell = spec.cell_m;
+    let sv = relative.vertical_m;
+    let patches = patch_members(&sig.class, &change_m, &spec, p.coherence_window_cells / 2);
+    let budget_raw = budget(&change_m, &sigma_m, cell, &variogram, sv, |i| {
+        by_sign(change_m[i])
+    });
+    let budget_thresholded = budget(&change_m, &sigma_m, cell, &variogram, sv, |i| patches[i]);
+    let zones = zones
+        .iter()
+        .map(|z| {
+            let inside = |i: usize| {
+                let (n, e) = spec.center(i / spec.cols, i % spec.cols);
+                if patches[i] != Member::None && z.contains(e, n) {
+                    patches[i]
+                } else {
+                    Member::None
+                }
+            };
+            (
+                z.name.clone(),
+                budget(&change_m, &sigma_m, cell, &variogram, sv, inside),
+            )
+        })
+        .collect();
+    let histogram = histogram(
+        &change_m,
+        &sig.class,
+        cell,
+        p.histogram_bin_m,
+        p.histogram_range_m,
+    );
+    MethodResult {
+        spec,
+        alignment,
+        relative,
+        change_m,
+        sigma_m,
+        sigma_model_m: model.sigma_model_m.clone(),
+        calibration,
+        slope_class_upper: model.class_upper,
+        significance: sig,
+        statistics,
+        budget_raw,
+        budget_thresholded,
+        zones,
+        variogram,
+        histogram,
+    }
+}

@@ -1,0 +1,30 @@
+//! Errors of change detection.
+
+/// What can go wrong while differencing two sessions.
+#[derive(Debug, thiserror::Error)]
+pub enum ChangeError {
+    /// An upstream grid is missing, unreadable or does not fit the other.
+    #[error("change {pair}, {method}: {message}")]
+    Input {
+        /// The pair scope `<from>__<to>`.
+        pair: String,
+        /// The navigation method.
+        method: String,
+        /// What is wrong and how to fix it.
+        message: String,
+    },
+    /// A zone file does not parse.
+    #[error("zones file {path}: {message}")]
+    Zones {
+        /// The file.
+        path: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// Writing an output failed.
+    #[error(transparent)]
+    Grid(#[from] seachange_grid::GridError),
+    /// Writing an output failed.
+    #[error(transparent)]
+    Core(#[from] seachange_core::CoreError),
+}

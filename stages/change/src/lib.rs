@@ -1,0 +1,36 @@
+//! # seachange-change
+//!
+//! Change detection between two sessions of a site, per navigation method: `to − from` on one
+//! lattice with a relative, calibrated uncertainty, a significance test with Bayesian spatial
+//! coherence and a minimum patch area, budgets of lowering and raising with a spatially
+//! correlated error term, stable-ground statistics and elevation-change distributions.
+//! The user-facing description is docs/change.md; the maths is in each module:
+//!
+//! * [`surfaces`] — the grids read back and put on one lattice (bilinear resampling of `to`);
+//! * [`align`] — rigid 3-D alignment of dr/aided/slam maps on stable ground;
+//! * [`sigma`] — σ_Δ: sounding, intra-session, relative navigation × slope, vertical,
+//!   environmental terms, and the per-slope-class calibration;
+//! * [`significance`] — z-test, GCD-style Bayesian coherence, minimum area;
+//! * [`variogram`] — the stable-ground variogram and the mean correlation over an area;
+//! * [`budget`] — areas and volumes with per-cell and correlated uncertainty;
+//! * [`stats`] — stable-ground statistics, the IHO check, histograms;
+//! * [`zones`] — GeoJSON budget zones;
+//! * [`difference`] — one method's whole computation; [`stage`] — the pipeline stage.
+
+pub mod align;
+pub mod budget;
+pub mod difference;
+pub mod error;
+pub mod output;
+pub mod params;
+pub mod sigma;
+pub mod significance;
+pub mod stage;
+pub mod stats;
+pub mod surfaces;
+pub mod variogram;
+pub mod zones;
+
+pub use error::ChangeError;
+pub use params::ChangeParams;
+pub use stage::ChangeStage;

@@ -1,0 +1,189 @@
+//! The files of a pair (output contract, docs/outputs.md): `difference_<method>.tif`,
+//! `histogram_<method>.csv`, `budget_<method>.json`, `statistics.csv`.
+
+use crate::budget::{Budget, Part};
+use crate::difference::MethodResult;
+use crate::stats::Bin;
+use seachange_core::CoreError;
+use seachange_core::atomic::{write_atomic_with, write_json_atomic};
+use seachange_grid::{Band, GridError, ProjectedFrame, write_geotiff};
+use serde_json::{Value, json};
+use std::io::Write;
+use std::path::Path;
+
+/// Band descriptions of `difference_<method>.tif`, in band order.
+pub const DIFFERENCE_BANDS: [&str; 4] = [
+    "change_m (elevation to - from; + = raising)",
+    "sigma_m (1-sigma of change_m)",
+    "significance (-1 lowering, 0 none, +1 raising)",
+    "probability (posterior probability of real change)",
+];
+
+/// Header of `histogram_<method>.csv`.
+pub const HISTOGRAM_HEADER: &str =
+    "bin_low_m,bin_high_m,area_raw_m2,volume_raw_m3,area_thresholded_m2,volume_thresholded_m3";
+
+/// Header of `statistics.csv`.
+pub const STATISTICS_HEADER: &str = "method,shift_north_m,shift_east_m,shift_down_m,alignment,compared_cells,flagged_cells,flagged_fraction,stable_cells,stable_mean_m,stable_median_m,stable_std_m,stable_rms_m,stable_nmad_m,stable_abs_median_m,stable_abs_p95_m,stable_sigma_median_m,beyond_1_96_sigma,beyond_1_96_sigma_model,within_tvu,lowering_m3,lowering_sigma_m3,raising_m3,raising_sigma_m3,net_m3,net_sigma_m3";
+
+/// Write the difference GeoTIFF.
+pub fn write_difference(
+    path: &Path,
+    r: &MethodResult,
+    frame: &ProjectedFrame,
+) -> Result<(), GridError> {
+    let bands = [
+        Band {
+            description: DIFFERENCE_BANDS[0],
+            unit: "m",
+            data: &r.change_m,
+        },
+        Band {
+            description: DIFFERENCE_BANDS[1],
+            unit: "m",
+            data: &r.sigma_m,
+        },
+        Band {
+            description: DIFFERENCE_BANDS[2],
+            unit: "class",
+            data: &r.significance.class,
+        },
+        Band {
+            description: DIFFERENCE_BANDS[3],
+            unit: "probability",
+            data: &r.significance.probability,
+        },
+    ];
+    write_geotiff(path, &r.spec, frame, &bands)
+}
+
+/// Write a histogram CSV.
+pub fn write_histogram(path: &Path, bins: &[Bin]) -> Result<(), CoreError> {
+    write_atomic_with(path, |w| {
+        writeln!(w, "{HISTOGRAM_HEADER}")?;
+        for b in bins {
+            writeln!(
+                w,
+                "{:.6},{:.6},{},{},{},{}",
+                b.low_m,
+                b.high_m,
+                b.area_raw_m2,
+                b.volume_raw_m3,
+                b.area_thresholded_m2,
+                b.volume_thresholded_m3
+            )?;
+        }
+        Ok(())
+    })
+}
+
+fn num(v: f64) -> Value {
+    if v.is_finite() { json!(v) } else { Value::Null }
+}
+
+fn part_json(p: &Part) -> Value {
+    json!({
+        "cells": p.cells,
+        "area_m2": num(p.area_m2),
+        "volume_m3": num(p.volume_m3),
+        "volume_sigma_m3": num(p.volume_sigma_m3),
+    })
+}
+
+/// A budget as JSON.
+pub fn budget_json(b: &Budget) -> Value {
+    json!({
+        "lowering": part_json(&b.lowering),
+        "raising": part_json(&b.raising),
+        "net_m3": num(b.net_m3),
+        "net_sigma_m3": num(b.net_sigma_m3),
+    })
+}
+
+/// The content of `budget_<method>.json`.
+pub fn method_json(r: &MethodResult) -> Value {
+    let a = &r.alignment;
+    let zones: serde_json::Map<String, Value> = r
+        .zones
+        .iter()
+        .map(|(n, b)| (n.clone(), budget_json(b)))
+        .collect();
+    json!({
+        "alignment": {
+            "status": a.status,
+            "shift_north_m": num(a.shift_ned_m[0]),
+            "shift_east_m": num(a.shift_ned_m[1]),
+            "shift_down_m": num(a.shift_ned_m[2]),
+            "sigma_north_m": num(a.sigma_ned_m[0]),
+            "sigma_east_m": num(a.sigma_ned_m[1]),
+            "sigma_down_m": num(a.sigma_ned_m[2]),
+            "residual_sigma_m": num(a.residual_sigma_m),
+            "masked_area_m2": num(a.masked_area_m2),
+        },
+        "error_model": {
+            "relative_horizontal_sigma_m": num(r.relative.horizontal_m),
+            "relative_vertical_sigma_m": num(r.relative.vertical_m),
+            "environment_sigma_m": num(r.relative.environment_m),
+            "slope_class_upper": r.slope_class_upper.iter().map(|&u| num(f64::from(u))).collect::<Vec<_>>(),
+            "calibration": r.calibration.iter().map(|&k| num(k)).collect::<Vec<_>>(),
+            "variogram": {
+                "nugget_m2": num(r.variogram.nugget_m2),
+                "correlated_m2": num(r.variogram.correlated_m2),
+                "range_m": num(r.variogram.range_m),
+                "pairs": r.variogram.pairs,
+            },
+        },
+        "cell_m": r.spec.cell_m,
+        "raw": budget_json(&r.budget_raw),
+        "thresholded": budget_json(&r.budget_thresholded),
+        "zones": zones,
+        "statistics": serde_json::to_value(r.statistics).unwrap_or(Value::Null),
+    })
+}
+
+/// Write `budget_<method>.json`.
+pub fn write_method_json(path: &Path, r: &MethodResult) -> Result<(), CoreError> {
+    write_json_atomic(path, &method_json(r))
+}
+
+/// Write `statistics.csv` (one row per method, in the order given).
+pub fn write_statistics(path: &Path, rows: &[(String, &MethodResult)]) -> Result<(), CoreError> {
+    write_atomic_with(path, |w| {
+        writeln!(w, "{STATISTICS_HEADER}")?;
+        for (m, r) in rows {
+            let s = &r.statistics;
+            let a = &r.alignment;
+            let b = &r.budget_thresholded;
+            writeln!(
+                w,
+                "{m},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+                a.shift_ned_m[0],
+                a.shift_ned_m[1],
+                a.shift_ned_m[2],
+                a.status,
+                s.compared_cells,
+                s.flagged_cells,
+                s.flagged_fraction,
+                s.stable_cells,
+                s.stable_mean_m,
+                s.stable_median_m,
+                s.stable_std_m,
+                s.stable_rms_m,
+                s.stable_nmad_m,
+                s.stable_abs_median_m,
+                s.stable_abs_p95_m,
+                s.stable_sigma_median_m,
+                s.beyond_1_96_sigma,
+                s.beyond_1_96_sigma_model,
+                s.within_tvu,
+                b.lowering.volume_m3,
+                b.lowering.volume_sigma_m3,
+                b.raising.volume_m3,
+                b.raising.volume_sigma_m3,
+                b.net_m3,
+                b.net_sigma_m3
+            )?;
+        }
+        Ok(())
+    })
+}

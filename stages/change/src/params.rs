@@ -1,0 +1,226 @@
+//! `[change]`: the defaults every `[[changes]]` pair uses.
+
+use seachange_core::methods::{NAV_METHODS, NavMethod};
+use seachange_core::stage::ParamDoc;
+use serde::{Deserialize, Serialize};
+
+/// Parameters of `[change]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ChangeParams {
+    /// Confidence of the significance test and of the posterior threshold (0.5–0.9999).
+    pub confidence: f64,
+    /// Navigation methods to difference.
+    pub methods: Vec<String>,
+    /// Side of the spatial-coherence window, cells (odd, ≥ 3).
+    pub coherence_window_cells: usize,
+    /// Same-sign neighbour fraction at or below which the coherence likelihood is lowest.
+    pub coherence_low: f64,
+    /// Same-sign neighbour fraction at or above which the coherence likelihood is highest.
+    pub coherence_high: f64,
+    /// Smallest area of a connected patch of significant change, m².
+    pub min_area_m2: f64,
+    /// Independent looks a cell's soundings count as at most (beams of one ping share attitude
+    /// error; a cell's median does not average down beyond a few passes).
+    pub independent_looks: u32,
+    /// Time-varying tide-model residual within a session (1-σ), m.
+    pub tide_residual_m: f64,
+    /// Time-varying barometric residual within a session (1-σ), hPa.
+    pub barometer_residual_hpa: f64,
+    /// Scale σ_Δ per slope class so that |Δ|/σ_Δ on stable ground has unit NMAD (xDEM-style
+    /// heteroscedastic calibration); false publishes the error model alone.
+    pub calibrate_sigma: bool,
+    /// Global search radius of the rigid alignment of dr/aided/slam maps, m.
+    pub search_radius_m: f64,
+    /// IHO S-44 TVU constant a, m.
+    pub tvu_a_m: f64,
+    /// IHO S-44 TVU depth coefficient b.
+    pub tvu_b: f64,
+    /// Width of the elevation-change histogram bins, m.
+    pub histogram_bin_m: f64,
+    /// Histogram range ±, m (changes beyond go into the end bins).
+    pub histogram_range_m: f64,
+    /// Optional GeoJSON file of budget zones (polygons in the site CRS), relative to the config.
+    pub zones: String,
+}
+
+impl Default for ChangeParams {
+    fn default() -> Self {
+        ChangeParams {
+            confidence: 0.95,
+            methods: NAV_METHODS.iter().map(|m| m.name.to_string()).collect(),
+            coherence_window_cells: 5,
+            coherence_low: 0.5,
+            coherence_high: 0.85,
+            min_area_m2: 0.05,
+            independent_looks: 4,
+            tide_residual_m: 0.005,
+            barometer_residual_hpa: 0.2,
+            calibrate_sigma: true,
+            search_radius_m: 12.0,
+            tvu_a_m: 0.15,
+            tvu_b: 0.0075,
+            histogram_bin_m: 0.01,
+            histogram_range_m: 1.0,
+            zones: String::new(),
+        }
+    }
+}
+
+fn positive(name: &str, v: f64) -> Result<(), String> {
+    if v > 0.0 && v.is_finite() {
+        Ok(())
+    } else {
+        Err(format!("{name} = {v}: must be a positive number"))
+    }
+}
+
+impl ChangeParams {
+    /// Check values (a message naming the key on failure).
+    pub fn check(&self) -> Result<(), String> {
+        if !(0.5..=0.9999).contains(&self.confidence) {
+            return Err(format!(
+                "confidence = {}: must be in [0.5, 0.9999] (e.g. 0.95)",
+                self.confidence
+            ));
+        }
+        NavMethod::check_list(&self.methods)?;
+        let w = self.coherence_window_cells;
+        if w < 3 || w.is_multiple_of(2) || w > 51 {
+            return Err(format!(
+                "coherence_window_cells = {w}: must be odd, between 3 and 51"
+            ));
+        }
+        let ordered = (0.0..1.0).contains(&self.coherence_low)
+            && self.coherence_high > self.coherence_low
+            && self.coherence_high <= 1.0;
+        if !ordered {
+            return Err(format!(
+                "coherence_low = {}, coherence_high = {}: need 0 ≤ low < high ≤ 1",
+                self.coherence_low, self.coherence_high
+            ));
+        }
+        if !(self.min_area_m2 >= 0.0 && self.min_area_m2.is_finite()) {
+            return Err(format!("min_area_m2 = {}: must be ≥ 0", self.min_area_m2));
+        }
+        if self.independent_looks == 0 {
+            return Err("independent_looks must be ≥ 1".into());
+        }
+        for (name, v) in [
+            ("tide_residual_m", self.tide_residual_m),
+            ("barometer_residual_hpa", self.barometer_residual_hpa),
+            ("tvu_a_m", self.tvu_a_m),
+            ("tvu_b", self.tvu_b),
+        ] {
+            if !(v >= 0.0 && v.is_finite()) {
+                return Err(format!("{name} = {v}: must be ≥ 0"));
+            }
+        }
+        if !(self.search_radius_m >= 0.0 && self.search_radius_m <= 100.0) {
+            return Err(format!(
+                "search_radius_m = {}: must be in [0, 100] m",
+                self.search_radius_m
+            ));
+        }
+        positive("histogram_bin_m", self.histogram_bin_m)?;
+        positive("histogram_range_m", self.histogram_range_m)?;
+        if self.histogram_range_m / self.histogram_bin_m > 100_000.0 {
+            return Err(
+                "histogram_range_m / histogram_bin_m: more than 100 000 bins per side".into(),
+            );
+        }
+        Ok(())
+    }
+
+    /// The methods as [`NavMethod`]s (after [`check`](Self::check)).
+    pub fn nav_methods(&self) -> Vec<NavMethod> {
+        self.methods
+            .iter()
+            .filter_map(|m| NavMethod::by_name(m))
+            .collect()
+    }
+}
+
+/// Documentation of every key of `[change]`.
+pub const PARAM_DOCS: &[ParamDoc] = &[
+    ParamDoc {
+        key: "confidence",
+        unit: "",
+        help: "confidence of the per-cell test and of the posterior probability a cell must reach to count as changed (0.95)",
+    },
+    ParamDoc {
+        key: "methods",
+        unit: "",
+        help: "navigation methods to difference: any of \"dr\", \"aided\", \"slam\", \"merged\"",
+    },
+    ParamDoc {
+        key: "coherence_window_cells",
+        unit: "cells",
+        help: "side of the Bayesian spatial-coherence window (odd; 5 = the GCD default 5 × 5)",
+    },
+    ParamDoc {
+        key: "coherence_low",
+        unit: "",
+        help: "fraction of same-sign neighbours at or below which coherence gives the least support (0.5 = what noise gives)",
+    },
+    ParamDoc {
+        key: "coherence_high",
+        unit: "",
+        help: "fraction of same-sign neighbours at or above which coherence gives the most support",
+    },
+    ParamDoc {
+        key: "min_area_m2",
+        unit: "m²",
+        help: "smallest connected patch of significant change kept (smaller patches are cleared)",
+    },
+    ParamDoc {
+        key: "independent_looks",
+        unit: "",
+        help: "most independent looks a cell's soundings count as in the sounding term of σ",
+    },
+    ParamDoc {
+        key: "tide_residual_m",
+        unit: "m",
+        help: "1-σ of the tide model's residual varying within a session (the constant part is aligned away)",
+    },
+    ParamDoc {
+        key: "barometer_residual_hpa",
+        unit: "hPa",
+        help: "1-σ of the barometric correction's residual varying within a session (1 hPa ≈ 1 cm)",
+    },
+    ParamDoc {
+        key: "calibrate_sigma",
+        unit: "",
+        help: "scale σ_Δ per slope class so |Δ|/σ_Δ has unit NMAD on stable ground (false: the error model alone)",
+    },
+    ParamDoc {
+        key: "search_radius_m",
+        unit: "m",
+        help: "global search radius of the rigid alignment of dr, aided and slam maps (merged is used as merged)",
+    },
+    ParamDoc {
+        key: "tvu_a_m",
+        unit: "m",
+        help: "IHO S-44 total vertical uncertainty constant a (0.15 = Exclusive Order)",
+    },
+    ParamDoc {
+        key: "tvu_b",
+        unit: "",
+        help: "IHO S-44 depth-dependent coefficient b (0.0075 = Exclusive Order)",
+    },
+    ParamDoc {
+        key: "histogram_bin_m",
+        unit: "m",
+        help: "width of the elevation-change distribution's bins",
+    },
+    ParamDoc {
+        key: "histogram_range_m",
+        unit: "m",
+        help: "the histogram covers ± this; larger changes fall into the end bins",
+    },
+    ParamDoc {
+        key: "zones",
+        unit: "",
+        help: "GeoJSON file of budget zones (Polygon/MultiPolygon features in the site CRS, `name` property), relative to the config; \"\" for none",
+    },
+];

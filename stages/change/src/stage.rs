@@ -1,0 +1,342 @@
+//! The `change` pipeline stage: one instance per `[[changes]]` entry (scope `<from>__<to>`),
+//! reading both sessions' grids of every method (and, for `merged`, the merge's links), and
+//! writing `changes/<from>__<to>/`.
+
+use crate::align::{Alignment, align};
+use crate::difference::{MethodResult, difference};
+use crate::error::ChangeError;
+use crate::output::{
+    budget_json, write_difference, write_histogram, write_method_json, write_statistics,
+};
+use crate::params::{ChangeParams, PARAM_DOCS};
+use crate::sigma::RelativeTerms;
+use crate::surfaces::{SessionGrid, pair_grid, read_session_grid};
+use crate::zones::{Zone, read_zones};
+use rayon::prelude::*;
+use seachange_core::config::{ChangePair, ConfigDoc, ConfigError, SiteConfig};
+use seachange_core::methods::{MERGED, NavMethod};
+use seachange_core::stage::{
+    Instance, Manifest, NodeId, ParamDoc, SITE_SCOPE, Stage, StageContext, StageError, Warning,
+    default_typed, resolve_checked, typed_checked,
+};
+use serde_json::{Value, json};
+use std::path::{Path, PathBuf};
+
+/// The change stage.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct ChangeStage;
+
+fn zones_path(site: &SiteConfig, p: &ChangeParams) -> Option<PathBuf> {
+    (!p.zones.is_empty()).then(|| site.doc.base_dir().join(&p.zones))
+}
+
+fn inputs_of(pair: &ChangePair, methods: &[NavMethod]) -> (Vec<NodeId>, Vec<NodeId>) {
+    let (f, t) = (pair.from(), pair.to());
+    let mut inputs = vec![NodeId::new("navigation", f), NodeId::new("navigation", t)];
+    let mut optional = Vec::new();
+    if methods.iter().any(|m| !m.site_wide) {
+        inputs.push(NodeId::new("grid", f));
+        inputs.push(NodeId::new("grid", t));
+    }
+    if methods.contains(&MERGED) {
+        optional.push(NodeId::new("grid", &MERGED.grid_scope(f)));
+        optional.push(NodeId::new("grid", &MERGED.grid_scope(t)));
+        optional.push(NodeId::new(MERGED.stage, SITE_SCOPE));
+    }
+    (inputs, optional)
+}
+
+/// The relative σ of two sessions from the merge's links (a direct accepted link), else from
+/// their anchors' σ combined (conservative: it ignores their correlation).
+fn merged_relative(
+    merge_dir: &Path,
+    from: &str,
+    to: &str,
+) -> Result<([f64; 3], &'static str), String> {
+    let read = |name: &str| {
+        std::fs::read_to_string(merge_dir.join(name)).map_err(|e| format!("merge/{name}: {e}"))
+    };
+    let links = read("links.csv")?;
+    let mut lines = links.lines();
+    let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
+    let col = |n: &str| header.iter().position(|h| *h == n);
+    let (Some(a), Some(b), Some(st), Some(sn), Some(se), Some(sd)) = (
+        col("session_a"),
+        col("session_b"),
+        col("status"),
+        col("sigma_north_m"),
+        col("sigma_east_m"),
+        col("sigma_down_m"),
+    ) else {
+        return Err("merge/links.csv lacks the expected columns".into());
+    };
+    for line in lines {
+        let f: Vec<&str> = line.split(',').collect();
+        let get = |k: usize| f.get(k).copied().unwrap_or_default();
+        let pair = (get(a), get(b));
+        if (pair == (from, to) || pair == (to, from)) && get(st) == "accepted" {
+            let v = |k: usize| get(k).parse::<f64>().unwrap_or(f64::NAN);
+            return Ok(([v(sn), v(se), v(sd)], "merge_link"));
+        }
+    }
+    let anchors = read("anchors.csv")?;
+    let mut lines = anchors.lines();
+    let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
+    let col = |n: &str| header.iter().position(|h| *h == n);
+    let (Some(s), Some(sn), Some(se), Some(sd)) = (
+        col("session"),
+        col("sigma_north_m"),
+        col("sigma_east_m"),
+        col("sigma_down_m"),
+    ) else {
+        return Err("merge/anchors.csv lacks the expected columns".into());
+    };
+    let mut acc = [0.0f64; 3];
+    let mut found = 0;
+    for line in lines {
+        let f: Vec<&str> = line.split(',').collect();
+        if f.get(s).is_some_and(|n| *n == from || *n == to) {
+            for (k, c) in [sn, se, sd].into_iter().enumerate() {
+                acc[k] += f
+                    .get(c)
+                    .and_then(|v| v.parse::<f64>().ok())
+                    .unwrap_or(f64::NAN)
+                    .powi(2);
+            }
+            found += 1;
+        }
+    }
+    if found < 2 {
+        return Err(format!(
+            "merge/anchors.csv has no anchor for `{from}` or `{to}`"
+        ));
+    }
+    Ok((acc.map(f64::sqrt), "merge_anchors"))
+}
+
+/// The environmental corrections' ranges over a session's dive, from its navigation summary.
+fn environment_of(nav_dir: &Path) -> Value {
+    let Ok(m) = Manifest::read(nav_dir) else {
+        return Value::Null;
+    };
+    let d = &m
+        .record
+        .summary
+        .get("navigation")
+        .cloned()
+        .unwrap_or_default()["depth_corrections_m"];
+    let range = |k: &str| {
+        let (lo, hi) = (d[k]["min_m"].as_f64(), d[k]["max_m"].as_f64());
+        match (lo, hi) {
+            (Some(a), Some(b)) => json!(b - a),
+            _ => Value::Null,
+        }
+    };
+    json!({ "tide_range_m": range("tide"), "barometric_range_m": range("barometric"), "density_range_m": range("density") })
+}
+
+struct Loaded {
+    method: NavMethod,
+    from: SessionGrid,
+    to: SessionGrid,
+    merged_sigma: Option<([f64; 3], &'static str)>,
+}
+
+fn horizontal(s: &[f64; 3]) -> f64 {
+    ((s[0] * s[0] + s[1] * s[1]) / 2.0).sqrt()
+}
+
+fn run_method(
+    l: &Loaded,
+    p: &ChangeParams,
+    zones: &[Zone],
+    pair: &str,
+) -> Result<MethodResult, ChangeError> {
+    let m = l.method.name;
+    let input = |message: String| ChangeError::Input {
+        pair: pair.to_string(),
+        method: m.to_string(),
+        message,
+    };
+    let alignment = match l.merged_sigma {
+        Some((s, source)) => Alignment::identity(s, source),
+        None => align(&l.from, &l.to, p.search_radius_m),
+    };
+    let grid = pair_grid(&l.from, &l.to, alignment.shift_ned_m)
+        .ok_or_else(|| input("the two grids do not overlap (or their cell sizes differ)".into()))?;
+    let finite = |v: f64, fallback: f64| if v.is_finite() { v } else { fallback };
+    let relative = RelativeTerms {
+        horizontal_m: finite(horizontal(&alignment.sigma_ned_m), 0.0),
+        vertical_m: finite(alignment.sigma_ned_m[2], 0.0),
+        environment_m: p.tide_residual_m.hypot(0.01 * p.barometer_residual_hpa),
+    };
+    Ok(difference(&grid, alignment, relative, p, zones))
+}
+
+fn headline(r: &MethodResult) -> Value {
+    let s = &r.statistics;
+    let n = |v: f64| if v.is_finite() { json!(v) } else { Value::Null };
+    json!({
+        "alignment": r.alignment.status,
+        "shift_ned_m": r.alignment.shift_ned_m.iter().map(|&v| n(v)).collect::<Vec<_>>(),
+        "compared_cells": s.compared_cells,
+        "flagged_fraction": n(s.flagged_fraction),
+        "stable_abs_median_m": n(s.stable_abs_median_m),
+        "stable_abs_p95_m": n(s.stable_abs_p95_m),
+        "beyond_1_96_sigma": n(s.beyond_1_96_sigma),
+        "thresholded": budget_json(&r.budget_thresholded),
+    })
+}
+
+impl Stage for ChangeStage {
+    fn name(&self) -> &'static str {
+        "change"
+    }
+    fn version(&self) -> u32 {
+        2
+    }
+    fn about(&self) -> &'static str {
+        "Change between two sessions per navigation method: difference GeoTIFFs with σ, significance and probability, budgets, statistics, histograms."
+    }
+    fn section(&self) -> Option<&'static str> {
+        Some("change")
+    }
+    fn default_params(&self) -> Value {
+        default_typed::<ChangeParams>()
+    }
+    fn param_docs(&self) -> &'static [ParamDoc] {
+        PARAM_DOCS
+    }
+    fn resolve_params(&self, doc: &ConfigDoc) -> Result<Value, ConfigError> {
+        resolve_checked::<ChangeParams, _>(doc, "change", |p| p.check())
+    }
+    fn instances(&self, site: &SiteConfig) -> Result<Vec<Instance>, ConfigError> {
+        let p: ChangeParams = typed_checked(&site.doc, "change", |p: &ChangeParams| p.check())?;
+        let files: Vec<PathBuf> = zones_path(site, &p).into_iter().collect();
+        Ok(site
+            .changes
+            .iter()
+            .map(|c| {
+                let (inputs, optional) = inputs_of(c, &p.nav_methods());
+                Instance {
+                    scope: c.scope(),
+                    session: None,
+                    inputs,
+                    optional_inputs: optional,
+                    input_files: files.clone(),
+                }
+            })
+            .collect())
+    }
+    fn run(&self, ctx: &mut StageContext<'_>) -> Result<(), StageError> {
+        let p: ChangeParams = ctx.params()?;
+        p.check().map_err(StageError::Params)?;
+        let pair = ctx
+            .site
+            .changes
+            .iter()
+            .find(|c| c.scope() == ctx.scope)
+            .ok_or_else(|| StageError::Wiring(format!("no [[changes]] entry for `{}`", ctx.scope)))?
+            .clone();
+        let (from, to) = (pair.from().to_string(), pair.to().to_string());
+        let scope = ctx.scope.to_string();
+        let zones = match zones_path(ctx.site, &p) {
+            Some(path) => read_zones(&path).map_err(StageError::failed)?,
+            None => Vec::new(),
+        };
+        let mut loaded = Vec::new();
+        for method in p.nav_methods() {
+            let m = method.name;
+            let dirs = (
+                ctx.input_of("grid", &method.grid_scope(&from)),
+                ctx.input_of("grid", &method.grid_scope(&to)),
+            );
+            let (Ok(fd), Ok(td)) = dirs else {
+                ctx.warn(Warning::new(
+                    "change_method_missing",
+                    format!("{scope}: no {m} grids (is `{m}` in [grid] methods?); skipped"),
+                ));
+                continue;
+            };
+            let grids = (read_session_grid(fd, m), read_session_grid(td, m));
+            let (Ok(fg), Ok(tg)) = grids else {
+                ctx.warn(Warning::new("change_method_missing", format!("{scope}: the {m} grid of `{from}` or `{to}` is missing or unreadable; skipped")));
+                continue;
+            };
+            let merged_sigma = if method.site_wide {
+                let merge_dir = ctx.input_of(method.stage, SITE_SCOPE)?;
+                let (s, source) =
+                    merged_relative(merge_dir, &from, &to).map_err(StageError::msg)?;
+                if source != "merge_link" {
+                    ctx.warn(Warning::new("change_no_direct_link", format!("{scope}: the merge has no accepted link between `{from}` and `{to}`; σ from their anchors (conservative)")));
+                }
+                Some((s, source))
+            } else {
+                None
+            };
+            loaded.push(Loaded {
+                method,
+                from: fg,
+                to: tg,
+                merged_sigma,
+            });
+        }
+        ctx.progress(0, loaded.len() as u64);
+        let results: Vec<Result<MethodResult, ChangeError>> = loaded
+            .par_iter()
+            .map(|l| run_method(l, &p, &zones, &scope))
+            .collect();
+        let mut rows = Vec::new();
+        let mut summary = serde_json::Map::new();
+        for (l, r) in loaded.iter().zip(results) {
+            let m = l.method.name;
+            let r = match r {
+                Ok(r) => r,
+                Err(e) => {
+                    ctx.warn(Warning::new("change_method_failed", e.to_string()));
+                    continue;
+                }
+            };
+            if r.alignment.status != "accepted" && !l.method.site_wide {
+                ctx.warn(Warning::new("change_alignment_refused", format!("{scope}, {m}: the rigid alignment was refused ({}); the map uses the best shift found", r.alignment.status)));
+            }
+            let frame = l.from.frame(&ctx.site.site.crs);
+            for (name, write) in [
+                (format!("difference_{m}.tif"), 0),
+                (format!("histogram_{m}.csv"), 1),
+                (format!("budget_{m}.json"), 2),
+            ] {
+                let path = ctx.artifact_dir.join(&name);
+                match write {
+                    0 => write_difference(&path, &r, &frame).map_err(StageError::failed)?,
+                    1 => write_histogram(&path, &r.histogram)?,
+                    _ => write_method_json(&path, &r)?,
+                }
+                ctx.publish(&name, &format!("changes/{scope}/{name}"));
+            }
+            summary.insert(m.to_string(), headline(&r));
+            rows.push((m.to_string(), r));
+        }
+        let refs: Vec<(String, &MethodResult)> = rows.iter().map(|(m, r)| (m.clone(), r)).collect();
+        write_statistics(&ctx.artifact_dir.join("statistics.csv"), &refs)?;
+        ctx.publish("statistics.csv", &format!("changes/{scope}/statistics.csv"));
+        summary.insert("from".into(), json!(from));
+        summary.insert("to".into(), json!(to));
+        let env = |s: &str| {
+            ctx.input_of("navigation", s)
+                .map(environment_of)
+                .unwrap_or(Value::Null)
+        };
+        summary.insert(
+            "environment".into(),
+            json!({
+                "sessions": { from.clone(): env(&from), to.clone(): env(&to) },
+                "tide_residual_m": p.tide_residual_m,
+                "barometer_residual_hpa": p.barometer_residual_hpa,
+            }),
+        );
+        ctx.progress(loaded.len() as u64, loaded.len() as u64);
+        ctx.summary("changes", json!({ scope: Value::Object(summary) }));
+        Ok(())
+    }
+}

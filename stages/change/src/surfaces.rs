@@ -1,0 +1,255 @@
+//! One session's grid of one method, read back from the grid stage's GeoTIFFs, and the two
+//! sessions of a pair on one lattice.
+//!
+//! Both grids come from the same `[grid] cell_m` with cell corners on multiples of the cell
+//! size in the site CRS, so `from`'s lattice is the common one: the pair grid is `from`'s
+//! lattice cropped to the overlap of both extents. `to` is sampled at each cell centre `q`
+//! after its rigid shift `t` (north, east, down; `to` + `t` lands on `from`):
+//! `elevation_to(q) = e_to(q − t_ne) − t_down`, bilinear between the four surrounding cell
+//! centres when all four hold data, else the nearest cell's value; the other bands are taken
+//! from the nearest cell.
+
+use seachange_core::grid::GridSpec;
+use seachange_grid::read_geotiff;
+use std::path::Path;
+
+/// The bands of one cell set, south row first.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Cells {
+    /// Elevation (positive up), m.
+    pub elevation_m: Vec<f32>,
+    /// Standard deviation of the soundings, m.
+    pub std_m: Vec<f32>,
+    /// Soundings per cell.
+    pub count: Vec<f32>,
+    /// Self-consistency (Roman & Singh), m; NaN where one submap covers the cell.
+    pub consistency_m: Vec<f32>,
+}
+
+/// One session's grid of one method.
+#[derive(Debug, Clone)]
+pub struct SessionGrid {
+    /// Geometry (projected CRS; `north0_m`/`east0_m` = south-west corner).
+    pub spec: GridSpec,
+    /// The bands.
+    pub cells: Cells,
+    /// The CRS as WKT.
+    pub crs_wkt: String,
+}
+
+impl SessionGrid {
+    /// A frame carrying this grid's CRS, for writing rasters on its lattice.
+    pub fn frame(&self, crs: &str) -> seachange_grid::ProjectedFrame {
+        seachange_grid::ProjectedFrame::from_affine(
+            crs,
+            &self.crs_wkt,
+            [0.0, 0.0, 1.0, 0.0, 1.0, 0.0],
+        )
+    }
+}
+
+/// Read `bathymetry_<method>.tif` and `consistency_<method>.tif` from a grid artifact folder.
+pub fn read_session_grid(dir: &Path, method: &str) -> Result<SessionGrid, String> {
+    let bathy =
+        read_geotiff(&dir.join(format!("bathymetry_{method}.tif"))).map_err(|e| e.to_string())?;
+    if bathy.bands.len() < 3 {
+        return Err(format!(
+            "bathymetry_{method}.tif has {} bands, expected elevation, std, count, uncertainty",
+            bathy.bands.len()
+        ));
+    }
+    let cons_path = dir.join(format!("consistency_{method}.tif"));
+    let consistency_m = match read_geotiff(&cons_path) {
+        Ok(c) if c.spec == bathy.spec && !c.bands.is_empty() => c.bands[0].clone(),
+        _ => vec![f32::NAN; bathy.spec.len()],
+    };
+    Ok(SessionGrid {
+        spec: bathy.spec,
+        cells: Cells {
+            elevation_m: bathy.bands[0].clone(),
+            std_m: bathy.bands[1].clone(),
+            count: bathy.bands[2].clone(),
+            consistency_m,
+        },
+        crs_wkt: bathy.crs_wkt,
+    })
+}
+
+/// The two sessions on one lattice.
+#[derive(Debug, Clone)]
+pub struct PairGrid {
+    /// Common geometry (a crop of `from`'s lattice).
+    pub spec: GridSpec,
+    /// `from`'s cells.
+    pub from: Cells,
+    /// `to`'s cells after its shift.
+    pub to: Cells,
+}
+
+fn crop(src: &[f32], spec: &GridSpec, r0: usize, c0: usize, out: &GridSpec) -> Vec<f32> {
+    let mut v = Vec::with_capacity(out.len());
+    for r in 0..out.rows {
+        let start = (r0 + r) * spec.cols + c0;
+        v.extend_from_slice(&src[start..start + out.cols]);
+    }
+    v
+}
+
+/// Value of `z` at fractional (row, col) of cell centres: bilinear when the four neighbours
+/// hold data, else the nearest cell (NaN outside).
+fn sample(z: &[f32], spec: &GridSpec, fr: f64, fc: f64) -> f32 {
+    let (rows, cols) = (spec.rows as f64, spec.cols as f64);
+    let nearest = || {
+        let (r, c) = (fr.round(), fc.round());
+        if r >= 0.0 && c >= 0.0 && r < rows && c < cols {
+            z[r as usize * spec.cols + c as usize]
+        } else {
+            f32::NAN
+        }
+    };
+    let (r0, c0) = (fr.floor(), fc.floor());
+    if r0 < 0.0 || c0 < 0.0 || r0 + 1.0 >= rows || c0 + 1.0 >= cols {
+        return nearest();
+    }
+    let (r, c) = (r0 as usize, c0 as usize);
+    let k = r * spec.cols + c;
+    let q = [z[k], z[k + 1], z[k + spec.cols], z[k + spec.cols + 1]];
+    if q.iter().any(|v| !v.is_finite()) {
+        return nearest();
+    }
+    let (a, b) = ((fr - r0) as f32, (fc - c0) as f32);
+    (1.0 - a) * ((1.0 - b) * q[0] + b * q[1]) + a * ((1.0 - b) * q[2] + b * q[3])
+}
+
+/// `from` and `to` on `from`'s lattice over their overlap, `to` shifted by
+/// `shift_ned_m = [north, east, down]`; `None` when they do not overlap or the cell sizes
+/// differ.
+pub fn pair_grid(from: &SessionGrid, to: &SessionGrid, shift_ned_m: [f64; 3]) -> Option<PairGrid> {
+    let (fs, ts) = (from.spec, to.spec);
+    if (fs.cell_m - ts.cell_m).abs() > 1e-9 * fs.cell_m {
+        return None;
+    }
+    let h = fs.cell_m;
+    let n_lo = fs.north0_m.max(ts.north0_m + shift_ned_m[0]);
+    let e_lo = fs.east0_m.max(ts.east0_m + shift_ned_m[1]);
+    let n_hi =
+        (fs.north0_m + fs.rows as f64 * h).min(ts.north0_m + ts.rows as f64 * h + shift_ned_m[0]);
+    let e_hi =
+        (fs.east0_m + fs.cols as f64 * h).min(ts.east0_m + ts.cols as f64 * h + shift_ned_m[1]);
+    if n_hi <= n_lo || e_hi <= e_lo {
+        return None;
+    }
+    let r0 = ((n_lo - fs.north0_m) / h).floor().max(0.0) as usize;
+    let c0 = ((e_lo - fs.east0_m) / h).floor().max(0.0) as usize;
+    let r1 = (((n_hi - fs.north0_m) / h).ceil() as usize).min(fs.rows);
+    let c1 = (((e_hi - fs.east0_m) / h).ceil() as usize).min(fs.cols);
+    if r1 <= r0 || c1 <= c0 {
+        return None;
+    }
+    let spec = GridSpec {
+        north0_m: fs.north0_m + r0 as f64 * h,
+        east0_m: fs.east0_m + c0 as f64 * h,
+        cell_m: h,
+        rows: r1 - r0,
+        cols: c1 - c0,
+    };
+    let f = &from.cells;
+    let from_cells = Cells {
+        elevation_m: crop(&f.elevation_m, &fs, r0, c0, &spec),
+        std_m: crop(&f.std_m, &fs, r0, c0, &spec),
+        count: crop(&f.count, &fs, r0, c0, &spec),
+        consistency_m: crop(&f.consistency_m, &fs, r0, c0, &spec),
+    };
+    let mut to_cells = Cells {
+        elevation_m: Vec::with_capacity(spec.len()),
+        std_m: Vec::with_capacity(spec.len()),
+        count: Vec::with_capacity(spec.len()),
+        consistency_m: Vec::with_capacity(spec.len()),
+    };
+    let t = &to.cells;
+    for r in 0..spec.rows {
+        for c in 0..spec.cols {
+            let (n, e) = spec.center(r, c);
+            let fr = (n - shift_ned_m[0] - ts.north0_m) / h - 0.5;
+            let fc = (e - shift_ned_m[1] - ts.east0_m) / h - 0.5;
+            to_cells
+                .elevation_m
+                .push(sample(&t.elevation_m, &ts, fr, fc) - shift_ned_m[2] as f32);
+            let (nr, nc) = (fr.round(), fc.round());
+            let k = (nr >= 0.0 && nc >= 0.0 && (nr as usize) < ts.rows && (nc as usize) < ts.cols)
+                .then(|| nr as usize * ts.cols + nc as usize);
+            let at = |v: &[f32]| k.map_or(f32::NAN, |k| v[k]);
+            to_cells.std_m.push(at(&t.std_m));
+            to_cells.count.push(at(&t.count));
+            to_cells.consistency_m.push(at(&t.consistency_m));
+        }
+    }
+    Some(PairGrid {
+        spec,
+        from: from_cells,
+        to: to_cells,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn plane(north0: f64, east0: f64, rows: usize, cols: usize) -> SessionGrid {
+        let spec = GridSpec {
+            north0_m: north0,
+            east0_m: east0,
+            cell_m: 0.1,
+            rows,
+            cols,
+        };
+        let mut z = Vec::new();
+        for r in 0..rows {
+            for c in 0..cols {
+                let (n, e) = spec.center(r, c);
+                z.push((0.2 * n + 0.1 * e) as f32);
+            }
+        }
+        let n = z.len();
+        SessionGrid {
+            spec,
+            cells: Cells {
+                elevation_m: z,
+                std_m: vec![0.01; n],
+                count: vec![5.0; n],
+                consistency_m: vec![f32::NAN; n],
+            },
+            crs_wkt: String::new(),
+        }
+    }
+
+    #[test]
+    fn overlap_crop_and_shifted_plane_sampling() {
+        let a = plane(0.0, 0.0, 50, 40);
+        let b = plane(2.0, 1.0, 50, 40);
+        let p = pair_grid(&a, &b, [0.0; 3]).unwrap();
+        assert_eq!((p.spec.rows, p.spec.cols), (30, 30));
+        assert!((p.spec.north0_m - 2.0).abs() < 1e-9 && (p.spec.east0_m - 1.0).abs() < 1e-9);
+        // Same plane: zero difference everywhere.
+        for (x, y) in p.from.elevation_m.iter().zip(&p.to.elevation_m) {
+            assert!((x - y).abs() < 1e-5);
+        }
+        // Shift by (0.25, -0.15, 0.3): to(q) = plane(q - t) - t_down.
+        let t = [0.25, -0.15, 0.3];
+        let p = pair_grid(&a, &b, t).unwrap();
+        let mut checked = 0;
+        for r in 1..p.spec.rows - 1 {
+            for c in 1..p.spec.cols - 1 {
+                let (n, e) = p.spec.center(r, c);
+                let want = 0.2 * (n - t[0]) + 0.1 * (e - t[1]) - t[2];
+                let got = p.to.elevation_m[r * p.spec.cols + c];
+                if got.is_finite() {
+                    assert!((got as f64 - want).abs() < 1e-4, "{got} {want}");
+                    checked += 1;
+                }
+            }
+        }
+        assert!(checked > 500);
+        assert!(pair_grid(&a, &plane(100.0, 0.0, 5, 5), [0.0; 3]).is_none());
+    }
+}

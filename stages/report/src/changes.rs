@@ -1,0 +1,318 @@
+//! The report's "Changes" section: one subsection per `[[changes]]` pair with the methods'
+//! change maps at one diverging colour scale over a hillshade of `from` (significant change
+//! outlined), the probability map, the elevation-change distributions of all methods on one
+//! figure, the statistics and budget tables, the merge's depth-bias table and the
+//! environmental error budget.
+
+use crate::charts::{Legend, Series, XyChart, palette};
+use crate::colormap::Colormap;
+use crate::gridview::{GridView, quantile};
+use crate::hillshade::Sun;
+use crate::html::{Page, Table};
+use crate::inputs::{CsvTable, fmt_num};
+use crate::map::Overlay;
+use crate::stage::{Builder, site_map};
+use seachange_core::methods::NAV_METHODS;
+use seachange_core::stage::{Manifest, SITE_SCOPE, StageContext};
+use std::path::Path;
+
+fn colour(i: usize) -> [u8; 3] {
+    [
+        palette::BLUE,
+        palette::VERMILLION,
+        palette::GREEN,
+        palette::PURPLE,
+    ][i % 4]
+}
+
+fn cm(v: Option<f64>) -> String {
+    v.map_or_else(|| "–".into(), |x| format!("{:.2}", 100.0 * x))
+}
+
+fn pct(v: Option<f64>) -> String {
+    v.map_or_else(|| "–".into(), |x| format!("{:.2}", 100.0 * x))
+}
+
+/// Statistics and budget tables from statistics.csv.
+fn tables(page: &mut Page, stats: &CsvTable) {
+    let mut t = Table::new(
+        "Stable ground (cells not flagged) and detection, per method (cm unless noted)",
+        &[
+            "method",
+            "alignment shift N/E/D",
+            "compared cells",
+            "flagged %",
+            "|Δ| median",
+            "|Δ| p95",
+            "NMAD",
+            "σ_Δ median",
+            "beyond 1.96σ %",
+            "model only %",
+            "within IHO TVU %",
+        ],
+    );
+    let mut bt = Table::new(
+        "Budget of significant change (patches grown by half a coherence window; ±1σ)",
+        &["method", "lowering (m³)", "raising (m³)", "net (m³)"],
+    );
+    for r in 0..stats.rows.len() {
+        let f = |k: &str| stats.col(k).and_then(|c| stats.f64(r, c));
+        let m = stats
+            .col("method")
+            .and_then(|c| stats.text(r, c))
+            .unwrap_or("?")
+            .to_string();
+        t.row(vec![
+            m.clone(),
+            format!(
+                "{} / {} / {} ({})",
+                cm(f("shift_north_m")),
+                cm(f("shift_east_m")),
+                cm(f("shift_down_m")),
+                stats
+                    .col("alignment")
+                    .and_then(|c| stats.text(r, c))
+                    .unwrap_or("")
+            ),
+            f("compared_cells").map_or("–".into(), |v| format!("{v:.0}")),
+            pct(f("flagged_fraction")),
+            cm(f("stable_abs_median_m")),
+            cm(f("stable_abs_p95_m")),
+            cm(f("stable_nmad_m")),
+            cm(f("stable_sigma_median_m")),
+            pct(f("beyond_1_96_sigma")),
+            pct(f("beyond_1_96_sigma_model")),
+            pct(f("within_tvu")),
+        ]);
+        let pm = |v: &str, s: &str| match (f(v), f(s)) {
+            (Some(a), Some(b)) => format!("{} ± {}", fmt_num(a), fmt_num(b)),
+            _ => "–".into(),
+        };
+        bt.row(vec![
+            m,
+            pm("lowering_m3", "lowering_sigma_m3"),
+            pm("raising_m3", "raising_sigma_m3"),
+            pm("net_m3", "net_sigma_m3"),
+        ]);
+    }
+    page.table(&t);
+    page.table(&bt);
+}
+
+/// Areal elevation-change distributions of every method, one line each.
+fn histogram_chart(
+    b: &mut Builder<'_>,
+    page: &mut Page,
+    dir: &Path,
+    methods: &[&str],
+    stem: &str,
+    pair: &str,
+) {
+    let mut series = Vec::new();
+    for (i, m) in methods.iter().enumerate() {
+        let Ok(h) = CsvTable::read(&dir.join(format!("histogram_{m}.csv"))) else {
+            continue;
+        };
+        let (Some(lo), Some(hi), Some(a)) = (
+            h.col("bin_low_m"),
+            h.col("bin_high_m"),
+            h.col("area_raw_m2"),
+        ) else {
+            continue;
+        };
+        let pts: Vec<(f64, f64)> = (0..h.rows.len())
+            .filter_map(|r| Some((50.0 * (h.f64(r, lo)? + h.f64(r, hi)?), h.f64(r, a)?)))
+            .filter(|(x, y)| *y > 0.0 && x.abs() <= 60.0)
+            .collect();
+        series.push(Series::line(Some(m), colour(i), pts));
+    }
+    if series.is_empty() {
+        page.not_available("elevation-change distribution", "no histogram files");
+        return;
+    }
+    let chart = XyChart {
+        title: format!("Elevation-change distribution, {pair}"),
+        x_label: "elevation change to − from (cm; + = raising)".into(),
+        y_label: "area (m²)".into(),
+        log_y: true,
+        equal_aspect: false,
+        aspect: 0.5,
+        series,
+        legend: Legend::UpperRight,
+    };
+    b.chart(page, stem, &chart, "elevation-change distribution", "Areal distribution of Δ over all compared cells, per method (log scale; ±60 cm shown). Navigation artifacts widen the central peak and add shoulders; real change sits in the tails.");
+}
+
+fn depth_bias_table(page: &mut Page, ctx: &StageContext<'_>) {
+    let Ok(dir) = ctx.input_of("merge", SITE_SCOPE) else {
+        return;
+    };
+    let Ok(a) = CsvTable::read(&dir.join("anchors.csv")) else {
+        return;
+    };
+    let mut t = Table::new(
+        "Merge anchors: per-session offset, depth bias and heading in the common frame (±1σ absolute)",
+        &[
+            "session",
+            "north (m)",
+            "east (m)",
+            "depth bias (cm)",
+            "heading (°)",
+        ],
+    );
+    for r in 0..a.rows.len() {
+        let f = |k: &str| a.col(k).and_then(|c| a.f64(r, c));
+        let pm = |v: &str, s: &str, k: f64| match (f(v), f(s)) {
+            (Some(x), Some(y)) => format!("{} ± {}", fmt_num(k * x), fmt_num(k * y)),
+            _ => "–".into(),
+        };
+        t.row(vec![
+            a.col("session")
+                .and_then(|c| a.text(r, c))
+                .unwrap_or("?")
+                .to_string(),
+            pm("north_m", "sigma_north_m", 1.0),
+            pm("east_m", "sigma_east_m", 1.0),
+            pm("down_m", "sigma_down_m", 100.0),
+            pm("heading_deg", "sigma_heading_deg", 1.0),
+        ]);
+    }
+    page.table(&t);
+}
+
+fn environment_table(page: &mut Page, dir: &Path, scope: &str) {
+    let Ok(m) = Manifest::read(dir) else { return };
+    let env = &m.record.summary.get("changes").cloned().unwrap_or_default()[scope]["environment"];
+    let mut t = Table::new(
+        "Environmental error budget (cm): the corrections' range over each dive (what an uncorrected survey would carry) and the residual assumed within a session",
+        &[
+            "session",
+            "tide range",
+            "barometric range",
+            "water-column (density) range",
+        ],
+    );
+    if let Some(o) = env["sessions"].as_object() {
+        for (s, v) in o {
+            t.row(vec![
+                s.clone(),
+                cm(v["tide_range_m"].as_f64()),
+                cm(v["barometric_range_m"].as_f64()),
+                cm(v["density_range_m"].as_f64()),
+            ]);
+        }
+    }
+    page.table(&t);
+    page.paragraph(&format!(
+        "Residuals assumed in σ_Δ: tide {} cm, barometer {} hPa (≈ {} cm) per session; constant offsets are removed by the vertical alignment (rigid methods) or the merge's depth bias (merged).",
+        cm(env["tide_residual_m"].as_f64()),
+        env["barometer_residual_hpa"].as_f64().map_or("–".into(), |v| format!("{v:.2}")),
+        cm(env["barometer_residual_hpa"].as_f64().map(|v| 0.01 * v)),
+    ));
+}
+
+fn from_surface(ctx: &StageContext<'_>, from: &str, method: &str) -> Option<GridView> {
+    let m = NAV_METHODS.iter().find(|x| x.name == method)?;
+    let dir = ctx.input_of("grid", &m.grid_scope(from)).ok()?;
+    GridView::read_geotiff(&dir.join(format!("bathymetry_{method}.tif")), 1).ok()
+}
+
+/// The whole section (nothing when the config has no `[[changes]]`).
+pub(crate) fn changes_section(ctx: &StageContext<'_>, page: &mut Page, b: &mut Builder<'_>) {
+    if ctx.site.changes.is_empty() {
+        return;
+    }
+    page.section("changes", "Changes");
+    page.paragraph("Δ = elevation(to) − elevation(from); blue = lowering (excavation, scour), red = raising (spoil, deposit). dr, aided and slam maps are first aligned rigidly (3-D translation) on stable ground, so they show each navigation's internal artifacts; merged is used as merged. σ_Δ is the relative uncertainty of the two maps (docs/change.md); significant change (posterior ≥ confidence after the spatial-coherence filter and the minimum area) is outlined in black.");
+    for pair in &ctx.site.changes {
+        let scope = pair.scope();
+        page.subsection(&format!("{} → {}", pair.from(), pair.to()));
+        let Ok(dir) = ctx.input_of("change", &scope) else {
+            page.not_available(&scope, "the change stage did not run for this pair");
+            continue;
+        };
+        let methods: Vec<&str> = NAV_METHODS
+            .iter()
+            .map(|m| m.name)
+            .filter(|m| dir.join(format!("difference_{m}.tif")).is_file())
+            .collect();
+        let views: Vec<(&str, GridView, Option<GridView>)> = methods
+            .iter()
+            .filter_map(|m| {
+                let p = dir.join(format!("difference_{m}.tif"));
+                Some((
+                    *m,
+                    GridView::read_geotiff(&p, 1).ok()?,
+                    GridView::read_geotiff(&p, 3).ok(),
+                ))
+            })
+            .collect();
+        let abs: Vec<f64> = {
+            let mut v: Vec<f64> = views
+                .iter()
+                .flat_map(|(_, g, _)| g.sorted_finite())
+                .map(f64::abs)
+                .collect();
+            v.sort_by(f64::total_cmp);
+            v
+        };
+        let r = quantile(&abs, 0.99).clamp(0.02, 2.0);
+        let slug: String = scope
+            .chars()
+            .map(|c| {
+                if c.is_ascii_alphanumeric() || c == '-' {
+                    c
+                } else {
+                    '_'
+                }
+            })
+            .collect();
+        for (m, g, class) in &views {
+            let shade = from_surface(ctx, pair.from(), m);
+            let style = site_map(
+                b.p.figure_width_px,
+                (g.west_m, g.south_m()),
+                format!("Change {} → {} ({m})", pair.from(), pair.to()),
+                Colormap::RdBu,
+                (-r, r),
+                "elevation change (m)",
+                Some(Sun::default()),
+            );
+            let overlay = Overlay {
+                shade_source: shade.as_ref(),
+                outline: class.as_ref(),
+            };
+            b.map_with(page, &format!("change_{slug}_{m}"), g, &style, &overlay, &format!("Δ under {m} navigation, ±{r:.2} m colour scale shared by all methods of this pair, over a hillshade of `{}`; black outlines: significant change.", pair.from()));
+        }
+        if let Some(m) = methods.last()
+            && let Ok(prob) = GridView::read_geotiff(&dir.join(format!("difference_{m}.tif")), 4)
+        {
+            let style = site_map(
+                b.p.figure_width_px,
+                (prob.west_m, prob.south_m()),
+                format!("Probability of real change ({m})"),
+                Colormap::Cividis,
+                (0.0, 1.0),
+                "posterior probability",
+                None,
+            );
+            b.map_with(
+                page,
+                &format!("probability_{slug}_{m}"),
+                &prob,
+                &style,
+                &Overlay::default(),
+                "Posterior probability of real change after the Bayesian spatial-coherence update.",
+            );
+        }
+        histogram_chart(b, page, dir, &methods, &format!("histogram_{slug}"), &scope);
+        match CsvTable::read(&dir.join("statistics.csv")) {
+            Ok(stats) => tables(page, &stats),
+            Err(e) => {
+                page.not_available("statistics", &e.to_string());
+            }
+        }
+        depth_bias_table(page, ctx);
+        environment_table(page, dir, &scope);
+    }
+}
