@@ -46,6 +46,42 @@ fn inputs_of(pair: &ChangePair, methods: &[NavMethod]) -> (Vec<NodeId>, Vec<Node
     (inputs, optional)
 }
 
+/// The `wanted` columns of every row of a merge CSV (`merge/<name>`), in that order.
+fn merge_columns(
+    merge_dir: &Path,
+    name: &str,
+    wanted: &[&str],
+) -> Result<Vec<Vec<String>>, String> {
+    let text =
+        std::fs::read_to_string(merge_dir.join(name)).map_err(|e| format!("merge/{name}: {e}"))?;
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
+    let cols: Vec<usize> = wanted
+        .iter()
+        .map(|w| header.iter().position(|h| h == w))
+        .collect::<Option<_>>()
+        .ok_or_else(|| {
+            format!(
+                "merge/{name} lacks one of the columns {}",
+                wanted.join(", ")
+            )
+        })?;
+    Ok(lines
+        .map(|line| {
+            let f: Vec<&str> = line.split(',').collect();
+            cols.iter()
+                .map(|&k| f.get(k).copied().unwrap_or_default().to_string())
+                .collect()
+        })
+        .collect())
+}
+
+const SIGMA_COLUMNS: [&str; 3] = ["sigma_north_m", "sigma_east_m", "sigma_down_m"];
+
+fn sigmas(row: &[String]) -> [f64; 3] {
+    [0, 1, 2].map(|k| row.get(k).and_then(|v| v.parse().ok()).unwrap_or(f64::NAN))
+}
+
 /// The relative σ of two sessions from the merge's links (a direct accepted link), else from
 /// their anchors' σ combined (conservative: it ignores their correlation).
 fn merged_relative(
@@ -53,65 +89,28 @@ fn merged_relative(
     from: &str,
     to: &str,
 ) -> Result<([f64; 3], &'static str), String> {
-    let read = |name: &str| {
-        std::fs::read_to_string(merge_dir.join(name)).map_err(|e| format!("merge/{name}: {e}"))
-    };
-    let links = read("links.csv")?;
-    let mut lines = links.lines();
-    let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
-    let col = |n: &str| header.iter().position(|h| *h == n);
-    let (Some(a), Some(b), Some(st), Some(sn), Some(se), Some(sd)) = (
-        col("session_a"),
-        col("session_b"),
-        col("status"),
-        col("sigma_north_m"),
-        col("sigma_east_m"),
-        col("sigma_down_m"),
-    ) else {
-        return Err("merge/links.csv lacks the expected columns".into());
-    };
-    for line in lines {
-        let f: Vec<&str> = line.split(',').collect();
-        let get = |k: usize| f.get(k).copied().unwrap_or_default();
-        let pair = (get(a), get(b));
-        if (pair == (from, to) || pair == (to, from)) && get(st) == "accepted" {
-            let v = |k: usize| get(k).parse::<f64>().unwrap_or(f64::NAN);
-            return Ok(([v(sn), v(se), v(sd)], "merge_link"));
+    let mut wanted = vec!["session_a", "session_b", "status"];
+    wanted.extend(SIGMA_COLUMNS);
+    for row in merge_columns(merge_dir, "links.csv", &wanted)? {
+        let pair = (row[0].as_str(), row[1].as_str());
+        if (pair == (from, to) || pair == (to, from)) && row[2] == "accepted" {
+            return Ok((sigmas(&row[3..]), "merge_link"));
         }
     }
-    let anchors = read("anchors.csv")?;
-    let mut lines = anchors.lines();
-    let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
-    let col = |n: &str| header.iter().position(|h| *h == n);
-    let (Some(s), Some(sn), Some(se), Some(sd)) = (
-        col("session"),
-        col("sigma_north_m"),
-        col("sigma_east_m"),
-        col("sigma_down_m"),
-    ) else {
-        return Err("merge/anchors.csv lacks the expected columns".into());
-    };
-    let mut acc = [0.0f64; 3];
-    let mut found = 0;
-    for line in lines {
-        let f: Vec<&str> = line.split(',').collect();
-        if f.get(s).is_some_and(|n| *n == from || *n == to) {
-            for (k, c) in [sn, se, sd].into_iter().enumerate() {
-                acc[k] += f
-                    .get(c)
-                    .and_then(|v| v.parse::<f64>().ok())
-                    .unwrap_or(f64::NAN)
-                    .powi(2);
-            }
-            found += 1;
-        }
-    }
-    if found < 2 {
+    let mut wanted = vec!["session"];
+    wanted.extend(SIGMA_COLUMNS);
+    let rows: Vec<[f64; 3]> = merge_columns(merge_dir, "anchors.csv", &wanted)?
+        .iter()
+        .filter(|r| r[0] == from || r[0] == to)
+        .map(|r| sigmas(&r[1..]))
+        .collect();
+    if rows.len() < 2 {
         return Err(format!(
             "merge/anchors.csv has no anchor for `{from}` or `{to}`"
         ));
     }
-    Ok((acc.map(f64::sqrt), "merge_anchors"))
+    let combined = [0, 1, 2].map(|k| rows.iter().map(|r| r[k] * r[k]).sum::<f64>().sqrt());
+    Ok((combined, "merge_anchors"))
 }
 
 /// The environmental corrections' ranges over a session's dive, from its navigation summary.
@@ -301,17 +300,16 @@ impl Stage for ChangeStage {
                 ctx.warn(Warning::new("change_alignment_refused", format!("{scope}, {m}: the rigid alignment was refused ({}); the map uses the best shift found", r.alignment.status)));
             }
             let frame = l.from.frame(&ctx.site.site.crs);
-            for (name, write) in [
-                (format!("difference_{m}.tif"), 0),
-                (format!("histogram_{m}.csv"), 1),
-                (format!("budget_{m}.json"), 2),
-            ] {
-                let path = ctx.artifact_dir.join(&name);
-                match write {
-                    0 => write_difference(&path, &r, &frame).map_err(StageError::failed)?,
-                    1 => write_histogram(&path, &r.histogram)?,
-                    _ => write_method_json(&path, &r)?,
-                }
+            let (tif, hist, json) = (
+                format!("difference_{m}.tif"),
+                format!("histogram_{m}.csv"),
+                format!("budget_{m}.json"),
+            );
+            let dir = ctx.artifact_dir;
+            write_difference(&dir.join(&tif), &r, &frame).map_err(StageError::failed)?;
+            write_histogram(&dir.join(&hist), &r.histogram)?;
+            write_method_json(&dir.join(&json), &r)?;
+            for name in [tif, hist, json] {
                 ctx.publish(&name, &format!("changes/{scope}/{name}"));
             }
             summary.insert(m.to_string(), headline(&r));
