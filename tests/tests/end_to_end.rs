@@ -147,6 +147,7 @@ fn tiny_survey_end_to_end_against_truth() {
             format!("difference_{m}.tif"),
             format!("histogram_{m}.csv"),
             format!("budget_{m}.json"),
+            format!("occupancy_{m}.tif"),
         ] {
             assert!(pair.join(&f).is_file(), "changes/pre__post/{f} missing");
         }
@@ -156,6 +157,13 @@ fn tiny_survey_end_to_end_against_truth() {
         summary["changes"]["pre__post"]["merged"].is_object(),
         "{summary}"
     );
+    // Occupancy: the vehicle flew near the seabed over the pair for a while, never longer
+    // than the dive.
+    let occ = &summary["changes"]["pre__post"]["merged"]["occupancy_max_s"];
+    for k in 0..2 {
+        let s = occ[k].as_f64().unwrap_or(0.0);
+        assert!(s > 1.0 && s < 3600.0, "occupancy max {occ}");
+    }
     let ch = seachange_pipeline::evaluate_change::evaluate_changes(&p, &evals);
     println!(
         "{}",
@@ -179,6 +187,25 @@ fn tiny_survey_end_to_end_against_truth() {
         (0.03..=0.10).contains(&dr.stable_beyond_1_96_sigma),
         "σ_Δ calibration: {dr:?}"
     );
+
+    // The report, Changes section included, renders in a real browser.
+    let html = std::fs::read_to_string(out.join("report.html")).unwrap();
+    for id in [
+        "id=\"changes\"",
+        "figures/occupancy_pre__post_merged.png",
+        "figures/change_pre__post_dr.png",
+    ] {
+        assert!(html.contains(id), "report lacks {id}");
+    }
+    let work = tempfile::tempdir().unwrap();
+    match seachange_tests::browser::check_report(&out.join("report.html"), work.path()) {
+        Ok(Some(b)) => println!(
+            "browser: {} images loaded, screenshot {} bytes",
+            b.images, b.screenshot_bytes
+        ),
+        Ok(None) => {}
+        Err(e) => panic!("report in headless Chromium: {e}"),
+    }
 
     // A rerun does nothing and changes nothing.
     let before = published_files(&out);

@@ -15,12 +15,14 @@
 //! * [`budget`] — areas and volumes with per-cell and correlated uncertainty;
 //! * [`stats`] — stable-ground statistics, the IHO check, histograms;
 //! * [`zones`] — GeoJSON budget zones;
+//! * [`occupancy`] — time the vehicle spent over each cell near the seabed (Fig. 36);
 //! * [`difference`] — one method's whole computation; [`stage`] — the pipeline stage.
 
 pub mod align;
 pub mod budget;
 pub mod difference;
 pub mod error;
+pub mod occupancy;
 pub mod output;
 pub mod params;
 pub mod sigma;

@@ -57,6 +57,27 @@ pub fn write_difference(
     write_geotiff(path, &r.spec, frame, &bands)
 }
 
+/// Band descriptions of `occupancy_<method>.tif`, in band order.
+pub const OCCUPANCY_BANDS: [&str; 2] = [
+    "from_s (seconds the vehicle of `from` spent over the cell near the seabed)",
+    "to_s (seconds the vehicle of `to` spent over the cell near the seabed)",
+];
+
+/// Write the occupancy GeoTIFF (`from`, `to` in seconds).
+pub fn write_occupancy(
+    path: &Path,
+    spec: &seachange_core::grid::GridSpec,
+    frame: &ProjectedFrame,
+    seconds: &[Vec<f32>; 2],
+) -> Result<(), GridError> {
+    let bands = [0, 1].map(|k| Band {
+        description: OCCUPANCY_BANDS[k],
+        unit: "s",
+        data: &seconds[k],
+    });
+    write_geotiff(path, spec, frame, &bands)
+}
+
 /// Write a histogram CSV.
 pub fn write_histogram(path: &Path, bins: &[Bin]) -> Result<(), CoreError> {
     write_atomic_with(path, |w| {

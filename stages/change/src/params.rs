@@ -42,6 +42,10 @@ pub struct ChangeParams {
     pub histogram_range_m: f64,
     /// Optional GeoJSON file of budget zones (polygons in the site CRS), relative to the config.
     pub zones: String,
+    /// Radius of the vehicle's footprint in the occupancy map, m.
+    pub occupancy_radius_m: f64,
+    /// Largest altitude above the seabed counted in the occupancy map, m.
+    pub occupancy_max_altitude_m: f64,
 }
 
 impl Default for ChangeParams {
@@ -63,6 +67,8 @@ impl Default for ChangeParams {
             histogram_bin_m: 0.01,
             histogram_range_m: 1.0,
             zones: String::new(),
+            occupancy_radius_m: 1.0,
+            occupancy_max_altitude_m: 5.0,
         }
     }
 }
@@ -123,6 +129,13 @@ impl ChangeParams {
             ));
         }
         positive("histogram_bin_m", self.histogram_bin_m)?;
+        positive("occupancy_max_altitude_m", self.occupancy_max_altitude_m)?;
+        if !(self.occupancy_radius_m >= 0.05 && self.occupancy_radius_m <= 20.0) {
+            return Err(format!(
+                "occupancy_radius_m = {}: must be in [0.05, 20] m (about half the vehicle's width)",
+                self.occupancy_radius_m
+            ));
+        }
         positive("histogram_range_m", self.histogram_range_m)?;
         if self.histogram_range_m / self.histogram_bin_m > 100_000.0 {
             return Err(
@@ -222,5 +235,15 @@ pub const PARAM_DOCS: &[ParamDoc] = &[
         key: "zones",
         unit: "",
         help: "GeoJSON file of budget zones (Polygon/MultiPolygon features in the site CRS, `name` property), relative to the config; \"\" for none",
+    },
+    ParamDoc {
+        key: "occupancy_radius_m",
+        unit: "m",
+        help: "radius of the vehicle's footprint in the occupancy map (about half a work-class ROV's width)",
+    },
+    ParamDoc {
+        key: "occupancy_max_altitude_m",
+        unit: "m",
+        help: "time is counted in the occupancy map only while the vehicle is at most this high above the seabed",
     },
 ];

@@ -5,8 +5,10 @@
 use crate::align::{Alignment, align};
 use crate::difference::{MethodResult, difference};
 use crate::error::ChangeError;
+use crate::occupancy::{Footprint, TrackPoint, extent_of, occupancy_s, track_of};
 use crate::output::{
-    budget_json, write_difference, write_histogram, write_method_json, write_statistics,
+    budget_json, write_difference, write_histogram, write_method_json, write_occupancy,
+    write_statistics,
 };
 use crate::params::{ChangeParams, PARAM_DOCS};
 use crate::sigma::RelativeTerms;
@@ -14,11 +16,14 @@ use crate::surfaces::{SessionGrid, pair_grid, read_session_grid};
 use crate::zones::{Zone, read_zones};
 use rayon::prelude::*;
 use seachange_core::config::{ChangePair, ConfigDoc, ConfigError, SiteConfig};
-use seachange_core::methods::{MERGED, NavMethod};
+use seachange_core::geodesy::LocalFrame;
+use seachange_core::methods::{MERGED, NavMethod, SLAM};
+use seachange_core::navtable::NavTable;
 use seachange_core::stage::{
     Instance, Manifest, NodeId, ParamDoc, SITE_SCOPE, Stage, StageContext, StageError, Warning,
     default_typed, resolve_checked, typed_checked,
 };
+use seachange_grid::ProjectedFrame;
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
 
@@ -37,6 +42,10 @@ fn inputs_of(pair: &ChangePair, methods: &[NavMethod]) -> (Vec<NodeId>, Vec<Node
     if methods.iter().any(|m| !m.site_wide) {
         inputs.push(NodeId::new("grid", f));
         inputs.push(NodeId::new("grid", t));
+    }
+    if methods.contains(&SLAM) {
+        optional.push(NodeId::new(SLAM.stage, f));
+        optional.push(NodeId::new(SLAM.stage, t));
     }
     if methods.contains(&MERGED) {
         optional.push(NodeId::new("grid", &MERGED.grid_scope(f)));
@@ -134,11 +143,36 @@ fn environment_of(nav_dir: &Path) -> Value {
     json!({ "tide_range_m": range("tide"), "barometric_range_m": range("barometric"), "density_range_m": range("density") })
 }
 
+/// A session's navigation under `method` in grid coordinates (for the occupancy map).
+fn track(
+    ctx: &StageContext<'_>,
+    method: NavMethod,
+    session: &str,
+) -> Result<Vec<TrackPoint>, String> {
+    let dir = ctx
+        .input_of(method.stage, &method.nav_scope(session))
+        .map_err(|e| e.to_string())?;
+    let path = dir.join(method.nav_file_in_artifact(session));
+    let nav = NavTable::read_csv(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let ext = extent_of(&nav).ok_or_else(|| format!("{}: no finite positions", path.display()))?;
+    let site = &ctx.site.site;
+    let local = LocalFrame::new(site.origin_lat_deg, site.origin_lon_deg);
+    let frame = ProjectedFrame::fit(&local, &site.crs, ext).map_err(|e| e.to_string())?;
+    Ok(track_of(&nav, &frame))
+}
+
 struct Loaded {
     method: NavMethod,
     from: SessionGrid,
     to: SessionGrid,
     merged_sigma: Option<([f64; 3], &'static str)>,
+    tracks: Option<[Vec<TrackPoint>; 2]>,
+}
+
+/// One method's result and its occupancy maps (`from`, `to`) on the result's lattice.
+struct Outcome {
+    result: MethodResult,
+    occupancy_s: Option<[Vec<f32>; 2]>,
 }
 
 fn horizontal(s: &[f64; 3]) -> f64 {
@@ -150,7 +184,7 @@ fn run_method(
     p: &ChangeParams,
     zones: &[Zone],
     pair: &str,
-) -> Result<MethodResult, ChangeError> {
+) -> Result<Outcome, ChangeError> {
     let m = l.method.name;
     let input = |message: String| ChangeError::Input {
         pair: pair.to_string(),
@@ -169,7 +203,35 @@ fn run_method(
         vertical_m: finite(alignment.sigma_ned_m[2], 0.0),
         environment_m: p.tide_residual_m.hypot(0.01 * p.barometer_residual_hpa),
     };
-    Ok(difference(&grid, alignment, relative, p, zones))
+    let footprint = Footprint {
+        radius_m: p.occupancy_radius_m,
+        max_altitude_m: p.occupancy_max_altitude_m,
+    };
+    let shift = [alignment.shift_ned_m[0], alignment.shift_ned_m[1]];
+    let occupancy_s = l.tracks.as_ref().map(|[tf, tt]| {
+        [
+            occupancy_s(
+                tf,
+                &l.from.spec,
+                &l.from.cells.elevation_m,
+                &grid.spec,
+                [0.0; 2],
+                footprint,
+            ),
+            occupancy_s(
+                tt,
+                &l.to.spec,
+                &l.to.cells.elevation_m,
+                &grid.spec,
+                shift,
+                footprint,
+            ),
+        ]
+    });
+    Ok(Outcome {
+        result: difference(&grid, alignment, relative, p, zones),
+        occupancy_s,
+    })
 }
 
 fn headline(r: &MethodResult) -> Value {
@@ -192,7 +254,7 @@ impl Stage for ChangeStage {
         "change"
     }
     fn version(&self) -> u32 {
-        2
+        3
     }
     fn about(&self) -> &'static str {
         "Change between two sessions per navigation method: difference GeoTIFFs with σ, significance and probability, budgets, statistics, histograms."
@@ -273,15 +335,26 @@ impl Stage for ChangeStage {
             } else {
                 None
             };
+            let tracks = match (track(ctx, method, &from), track(ctx, method, &to)) {
+                (Ok(a), Ok(b)) => Some([a, b]),
+                (Err(e), _) | (_, Err(e)) => {
+                    ctx.warn(Warning::new(
+                        "change_occupancy_missing",
+                        format!("{scope}, {m}: no occupancy map ({e})"),
+                    ));
+                    None
+                }
+            };
             loaded.push(Loaded {
                 method,
                 from: fg,
                 to: tg,
                 merged_sigma,
+                tracks,
             });
         }
         ctx.progress(0, loaded.len() as u64);
-        let results: Vec<Result<MethodResult, ChangeError>> = loaded
+        let results: Vec<Result<Outcome, ChangeError>> = loaded
             .par_iter()
             .map(|l| run_method(l, &p, &zones, &scope))
             .collect();
@@ -289,7 +362,10 @@ impl Stage for ChangeStage {
         let mut summary = serde_json::Map::new();
         for (l, r) in loaded.iter().zip(results) {
             let m = l.method.name;
-            let r = match r {
+            let Outcome {
+                result: r,
+                occupancy_s,
+            } = match r {
                 Ok(r) => r,
                 Err(e) => {
                     ctx.warn(Warning::new("change_method_failed", e.to_string()));
@@ -309,10 +385,20 @@ impl Stage for ChangeStage {
             write_difference(&dir.join(&tif), &r, &frame).map_err(StageError::failed)?;
             write_histogram(&dir.join(&hist), &r.histogram)?;
             write_method_json(&dir.join(&json), &r)?;
-            for name in [tif, hist, json] {
+            let mut names = vec![tif, hist, json];
+            let mut head = headline(&r);
+            if let Some(occ) = &occupancy_s {
+                let name = format!("occupancy_{m}.tif");
+                write_occupancy(&dir.join(&name), &r.spec, &frame, occ)
+                    .map_err(StageError::failed)?;
+                names.push(name);
+                let max = |v: &[f32]| v.iter().copied().fold(0f32, f32::max);
+                head["occupancy_max_s"] = json!([max(&occ[0]), max(&occ[1])]);
+            }
+            for name in names {
                 ctx.publish(&name, &format!("changes/{scope}/{name}"));
             }
-            summary.insert(m.to_string(), headline(&r));
+            summary.insert(m.to_string(), head);
             rows.push((m.to_string(), r));
         }
         let refs: Vec<(String, &MethodResult)> = rows.iter().map(|(m, r)| (m.clone(), r)).collect();

@@ -217,6 +217,44 @@ fn from_surface(ctx: &StageContext<'_>, from: &str, method: &str) -> Option<Grid
     GridView::read_geotiff(&dir.join(format!("bathymetry_{method}.tif")), 1).ok()
 }
 
+/// Vehicle occupancy of both sessions (log-scaled seconds) with `method`'s significant change
+/// outlined (the dissertation's Fig. 36).
+fn occupancy_map(b: &mut Builder<'_>, page: &mut Page, dir: &Path, method: &str, slug: &str) {
+    let path = dir.join(format!("occupancy_{method}.tif"));
+    let (Ok(mut g), Ok(to)) = (
+        GridView::read_geotiff(&path, 1),
+        GridView::read_geotiff(&path, 2),
+    ) else {
+        return;
+    };
+    for (v, w) in g.values.iter_mut().zip(&to.values) {
+        let s = *v + *w;
+        *v = if s > 0.0 { s.log10() } else { f32::NAN };
+    }
+    let top = g
+        .sorted_finite()
+        .last()
+        .copied()
+        .unwrap_or(1.0)
+        .max(0.5)
+        .ceil();
+    let class = GridView::read_geotiff(&dir.join(format!("difference_{method}.tif")), 3).ok();
+    let style = site_map(
+        b.p.figure_width_px,
+        (g.west_m, g.south_m()),
+        format!("Vehicle occupancy near the seabed ({method})"),
+        Colormap::Viridis,
+        (-0.5, top),
+        "log10 time over the cell (s)",
+        None,
+    );
+    let overlay = Overlay {
+        shade_source: None,
+        outline: class.as_ref(),
+    };
+    b.map_with(page, &format!("occupancy_{slug}_{method}"), &g, &style, &overlay, "Time the vehicle of both sessions spent over each cell within `occupancy_max_altitude_m` of the seabed (footprint radius `occupancy_radius_m`), log scale; grey: never. Black outlines: significant change — change under long hovering may be thruster wash rather than excavation.");
+}
+
 /// The whole section (nothing when the config has no `[[changes]]`).
 pub(crate) fn changes_section(ctx: &StageContext<'_>, page: &mut Page, b: &mut Builder<'_>) {
     if ctx.site.changes.is_empty() {
@@ -267,6 +305,7 @@ pub(crate) fn changes_section(ctx: &StageContext<'_>, page: &mut Page, b: &mut B
                 }
             })
             .collect();
+        page.begin_row();
         for (m, g, class) in &views {
             let shade = from_surface(ctx, pair.from(), m);
             let style = site_map(
@@ -284,6 +323,8 @@ pub(crate) fn changes_section(ctx: &StageContext<'_>, page: &mut Page, b: &mut B
             };
             b.map_with(page, &format!("change_{slug}_{m}"), g, &style, &overlay, &format!("Δ under {m} navigation, ±{r:.2} m colour scale shared by all methods of this pair, over a hillshade of `{}`; black outlines: significant change.", pair.from()));
         }
+        page.end_row();
+        page.begin_row();
         if let Some(m) = methods.last()
             && let Ok(prob) = GridView::read_geotiff(&dir.join(format!("difference_{m}.tif")), 4)
         {
@@ -305,6 +346,10 @@ pub(crate) fn changes_section(ctx: &StageContext<'_>, page: &mut Page, b: &mut B
                 "Posterior probability of real change after the Bayesian spatial-coherence update.",
             );
         }
+        if let Some(m) = methods.last() {
+            occupancy_map(b, page, dir, m, &slug);
+        }
+        page.end_row();
         histogram_chart(b, page, dir, &methods, &format!("histogram_{slug}"), &scope);
         match CsvTable::read(&dir.join("statistics.csv")) {
             Ok(stats) => tables(page, &stats),

@@ -68,6 +68,7 @@ table{border-collapse:collapse;margin:0.8em 0;font-size:0.9em}caption{text-align
 th,td{border:1px solid #bbb;padding:0.2em 0.5em;text-align:left;vertical-align:top}th{background:#eee}td.n{text-align:right;font-variant-numeric:tabular-nums}\
 figure{margin:1em 0}figure img{max-width:100%;height:auto;border:1px solid #ddd}figcaption{font-size:0.9em;color:#333}\
 .warn{background:#fff4e0;border-left:4px solid #e69f00;padding:0.4em 0.8em}.na{color:#666;font-style:italic}\
+.row{display:grid;grid-template-columns:repeat(auto-fit,minmax(30em,1fr));gap:0 1em}.row figure{margin:0.5em 0}\
 nav ul{columns:2}.tw{overflow-x:auto}.note{font-size:0.85em;color:#444}\
 @media print{body{max-width:none}figure{break-inside:avoid}}";
 
@@ -120,6 +121,18 @@ impl Page {
             escape(what),
             escape(why)
         );
+        self
+    }
+
+    /// Start a row of figures laid out side by side (as many columns as the width allows).
+    pub fn begin_row(&mut self) -> &mut Self {
+        let _ = writeln!(self.body, "<div class=\"row\">");
+        self
+    }
+
+    /// End a row started with [`begin_row`](Self::begin_row).
+    pub fn end_row(&mut self) -> &mut Self {
+        let _ = writeln!(self.body, "</div>");
         self
     }
 
