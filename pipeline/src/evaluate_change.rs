@@ -56,6 +56,9 @@ pub struct ChangeMetrics {
     pub added_m3: f64,
     /// σ of the raising, m³.
     pub added_sigma_m3: f64,
+    /// |Δ|·area summed over cells flagged as changed where the truth changed by < 1.5 cm, m³:
+    /// how much of the reported volumes false change explains.
+    pub false_change_m3: f64,
 }
 
 fn band_budget(v: &serde_json::Value, part: &str) -> (f64, f64) {
@@ -144,7 +147,7 @@ fn score(
         mut beyond,
     ) = (0u64, 0u64, 0u64, 0u64, 0u64, 0u64, 0u64, 0u64);
     let (mut stable_abs, mut changed_err) = (Vec::new(), Vec::new());
-    let (mut removed, mut added) = (0.0, 0.0);
+    let (mut removed, mut added, mut false_m3) = (0.0, 0.0, 0.0);
     for row in 0..s.rows {
         for col in 0..s.cols {
             let i = row * s.cols + col;
@@ -164,6 +167,9 @@ fn score(
             compared += 1;
             removed += a * (-t).max(0.0);
             added += a * t.max(0.0);
+            if c != 0.0 && t.abs() < 0.015 {
+                false_m3 += a * d.abs();
+            }
             let right_sign = f64::from(c) == t.signum() && c != 0.0;
             if t.abs() >= 0.10 {
                 changed += 1;
@@ -205,6 +211,7 @@ fn score(
         removed_sigma_m3,
         added_m3,
         added_sigma_m3,
+        false_change_m3: false_m3,
     }
 }
 

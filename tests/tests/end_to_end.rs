@@ -175,18 +175,18 @@ fn tiny_survey_end_to_end_against_truth() {
         dr.changed_cells > 1000 && merged.changed_cells > 1000,
         "{dr:?}"
     );
-    assert!(dr.detected_fraction >= 0.85, "{dr:?}");
-    assert!(merged.detected_fraction >= 0.80, "{merged:?}");
-    assert!(dr.false_change_fraction <= 0.01, "{dr:?}");
-    assert!(merged.false_change_fraction <= 0.12, "{merged:?}");
-    assert!(
-        (dr.removed_m3 - dr.true_removed_m3).abs() <= 0.1 * dr.true_removed_m3,
-        "{dr:?}"
-    );
-    assert!(
-        (0.03..=0.10).contains(&dr.stable_beyond_1_96_sigma),
-        "σ_Δ calibration: {dr:?}"
-    );
+    for r in [dr, merged] {
+        assert!(r.detected_fraction >= 0.88, "{r:?}");
+        assert!(r.false_change_fraction <= 0.01, "{r:?}");
+        assert!(
+            (r.removed_m3 - r.true_removed_m3).abs() <= 0.1 * r.true_removed_m3,
+            "{r:?}"
+        );
+        assert!(
+            (0.03..=0.08).contains(&r.stable_beyond_1_96_sigma),
+            "σ_Δ calibration: {r:?}"
+        );
+    }
 
     // The report, Changes section included, renders in a real browser.
     let html = std::fs::read_to_string(out.join("report.html")).unwrap();

@@ -89,7 +89,7 @@ fn calibrate(
         let big = CALIBRATION_AREA_FACTOR * p.min_area_m2.max(spec.cell_m * spec.cell_m);
         let sig = significance(change, &sigma, spec, p.confidence, coherence, big);
         let stable = stable_mask(&sig, spec, p.coherence_window_cells);
-        k = model.calibration(change, &stable, MIN_CLASS_CELLS);
+        k = model.calibration(change, &stable, MIN_CLASS_CELLS, p.calibration_quantile);
         sigma = model.calibrated(&k);
     }
     (k, sigma)

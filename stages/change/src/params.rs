@@ -30,6 +30,9 @@ pub struct ChangeParams {
     /// Scale σ_Δ per slope class so that |Δ|/σ_Δ on stable ground has unit NMAD (xDEM-style
     /// heteroscedastic calibration); false publishes the error model alone.
     pub calibrate_sigma: bool,
+    /// Quantile of |Δ|/σ_Δ on stable ground the calibration matches to a unit normal's
+    /// (0.5 = xDEM's NMAD; 0.95 = the tail the 95 % test works in).
+    pub calibration_quantile: f64,
     /// Global search radius of the rigid alignment of dr/aided/slam maps, m.
     pub search_radius_m: f64,
     /// IHO S-44 TVU constant a, m.
@@ -61,6 +64,7 @@ impl Default for ChangeParams {
             tide_residual_m: 0.005,
             barometer_residual_hpa: 0.2,
             calibrate_sigma: true,
+            calibration_quantile: 0.8,
             search_radius_m: 12.0,
             tvu_a_m: 0.15,
             tvu_b: 0.0075,
@@ -108,6 +112,12 @@ impl ChangeParams {
         }
         if !(self.min_area_m2 >= 0.0 && self.min_area_m2.is_finite()) {
             return Err(format!("min_area_m2 = {}: must be ≥ 0", self.min_area_m2));
+        }
+        if !(0.5..=0.99).contains(&self.calibration_quantile) {
+            return Err(format!(
+                "calibration_quantile = {}: must be in [0.5, 0.99] (0.5 = NMAD, 0.95 = default)",
+                self.calibration_quantile
+            ));
         }
         if self.independent_looks == 0 {
             return Err("independent_looks must be ≥ 1".into());
@@ -205,6 +215,11 @@ pub const PARAM_DOCS: &[ParamDoc] = &[
         key: "calibrate_sigma",
         unit: "",
         help: "scale σ_Δ per slope class so |Δ|/σ_Δ has unit NMAD on stable ground (false: the error model alone)",
+    },
+    ParamDoc {
+        key: "calibration_quantile",
+        unit: "",
+        help: "quantile of |Δ|/σ_Δ on stable ground the calibration matches to a unit normal's: 0.5 = xDEM's NMAD, 0.95 = the tail the significance test works in",
     },
     ParamDoc {
         key: "search_radius_m",

@@ -24,12 +24,15 @@
 //!   constant part is a vertical offset, aligned away); user-set (`tide_residual_m`,
 //!   `barometer_residual_hpa`) since no sensor measures it.
 //! * `k_b` (when `calibrate_sigma`): per slope class b (quintiles of |∇z|), the factor that
-//!   gives |Δ|/σ on stable ground a unit NMAD about zero, `k_b = 1.4826 · median(|Δ|/σ)`
-//!   (xDEM's heteroscedastic error model, Hugonnet et al. 2022); estimated on the cells not
-//!   flagged as changed, so it is iterated with the significance test.
+//!   makes the quantile q (`calibration_quantile`) of |Δ|/σ on stable ground that of a unit
+//!   normal, `k_b = Q_q(|Δ|/σ) / Φ⁻¹((1 + q)/2)`. q = 0.5 is xDEM's NMAD calibration
+//!   (`k_b = 1.4826 · median(|Δ|/σ)`, Hugonnet et al. 2022); the default q = 0.95 calibrates
+//!   the tail the significance test works in, since stable-ground Δ is heavier-tailed than a
+//!   normal (a σ calibrated at its median leaves 7 % rather than 5 % beyond 1.96σ). Estimated
+//!   on the cells not flagged as changed, so it is iterated with the significance test.
 
 use crate::surfaces::{Cells, PairGrid};
-use seachange_core::robust::{median, quantile_sorted, sorted_finite};
+use seachange_core::robust::{median, normal_quantile, quantile_sorted, sorted_finite};
 use seachange_grid::sounding_sigma::slope_of;
 
 /// The relative terms of a pair.
@@ -120,15 +123,18 @@ impl ErrorModel {
             .unwrap_or(SLOPE_CLASSES - 1)
     }
 
-    /// Calibration factors per slope class from the stable cells (`stable[i]`): 1.4826 ·
-    /// median |Δ|/σ_model; a class with fewer than `min_cells` stable cells takes the factor
-    /// of all stable cells (1 when there are none).
+    /// Calibration factors per slope class from the stable cells (`stable[i]`):
+    /// Q_q(|Δ|/σ_model) / Φ⁻¹((1 + q)/2) with q = `quantile`; a class with fewer than
+    /// `min_cells` stable cells takes the factor of all stable cells (1 when there are none).
     pub fn calibration(
         &self,
         change_m: &[f32],
         stable: &[bool],
         min_cells: usize,
+        quantile: f64,
     ) -> [f64; SLOPE_CLASSES] {
+        let z_q = normal_quantile(0.5 * (1.0 + quantile));
+        let factor = |v: Vec<f64>| quantile_sorted(&sorted_finite(v), quantile) / z_q;
         let mut per: Vec<Vec<f64>> = vec![Vec::new(); SLOPE_CLASSES];
         let mut all = Vec::new();
         for i in 0..change_m.len() {
@@ -139,15 +145,11 @@ impl ErrorModel {
                 all.push(z);
             }
         }
-        let global = if all.is_empty() {
-            1.0
-        } else {
-            1.4826 * median(all)
-        };
+        let global = if all.is_empty() { 1.0 } else { factor(all) };
         let mut k = [global; SLOPE_CLASSES];
         for (c, v) in per.into_iter().enumerate() {
             if v.len() >= min_cells {
-                k[c] = 1.4826 * median(v);
+                k[c] = factor(v);
             }
         }
         k.map(|v| if v.is_finite() && v > 0.0 { v } else { 1.0 })
@@ -222,7 +224,33 @@ mod tests {
                 3.0 * q as f32 * m.sigma_model_m[i]
             })
             .collect();
-        let k = m.calibration(&change, &vec![true; n], 100);
-        assert!((k[0] - 3.0).abs() < 0.05, "{k:?}");
+        for q in [0.5, 0.95] {
+            let k = m.calibration(&change, &vec![true; n], 100, q);
+            assert!((k[0] - 3.0).abs() < 0.05, "q {q}: {k:?}");
+        }
+        // Heavy tails (Laplace Δ with unit NMAD): the median calibration gives ≈ 1, the 95 %
+        // one a larger factor so 5 % of cells lie beyond 1.96σ.
+        let laplace: Vec<f32> = (0..n)
+            .map(|i| {
+                let u = (i as f64 + 0.5) / n as f64 - 0.5;
+                let x = -u.signum() * (1.0 - 2.0 * u.abs()).ln() / (2f64.ln() / 0.6745);
+                x as f32 * m.sigma_model_m[i]
+            })
+            .collect();
+        let (k50, k95) = (
+            m.calibration(&laplace, &vec![true; n], 100, 0.5)[0],
+            m.calibration(&laplace, &vec![true; n], 100, 0.95)[0],
+        );
+        assert!((k50 - 1.0).abs() < 0.02, "{k50}");
+        let beyond = laplace
+            .iter()
+            .zip(&m.sigma_model_m)
+            .filter(|(d, s)| (**d / (**s * k95 as f32)).abs() > 1.96)
+            .count();
+        let frac = beyond as f64 / n as f64;
+        assert!(
+            k95 > 1.2 && (frac - 0.05).abs() < 0.005,
+            "k95 {k95}, beyond {frac}"
+        );
     }
 }

@@ -191,9 +191,12 @@ fn run_method(
         method: m.to_string(),
         message,
     };
+    // Merged maps are used as merged when the merge linked the two sessions directly; without
+    // that link their relative placement rests on the anchors' priors alone (possibly metres),
+    // so they are aligned rigidly like the single-session methods.
     let alignment = match l.merged_sigma {
-        Some((s, source)) => Alignment::identity(s, source),
-        None => align(&l.from, &l.to, p.search_radius_m),
+        Some((s, source)) if source == "merge_link" => Alignment::identity(s, source),
+        _ => align(&l.from, &l.to, p.search_radius_m),
     };
     let grid = pair_grid(&l.from, &l.to, alignment.shift_ned_m)
         .ok_or_else(|| input("the two grids do not overlap (or their cell sizes differ)".into()))?;
@@ -254,7 +257,7 @@ impl Stage for ChangeStage {
         "change"
     }
     fn version(&self) -> u32 {
-        3
+        5
     }
     fn about(&self) -> &'static str {
         "Change between two sessions per navigation method: difference GeoTIFFs with σ, significance and probability, budgets, statistics, histograms."
@@ -329,7 +332,7 @@ impl Stage for ChangeStage {
                 let (s, source) =
                     merged_relative(merge_dir, &from, &to).map_err(StageError::msg)?;
                 if source != "merge_link" {
-                    ctx.warn(Warning::new("change_no_direct_link", format!("{scope}: the merge has no accepted link between `{from}` and `{to}`; σ from their anchors (conservative)")));
+                    ctx.warn(Warning::new("change_no_direct_link", format!("{scope}: the merge has no accepted link between `{from}` and `{to}`; their merged maps are aligned rigidly on stable ground like dr/aided/slam")));
                 }
                 Some((s, source))
             } else {
