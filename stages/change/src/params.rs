@@ -31,7 +31,7 @@ pub struct ChangeParams {
     /// heteroscedastic calibration); false publishes the error model alone.
     pub calibrate_sigma: bool,
     /// Quantile of |Δ|/σ_Δ on stable ground the calibration matches to a unit normal's
-    /// (0.5 = xDEM's NMAD; 0.95 = the tail the 95 % test works in).
+    /// (0.5 = xDEM's NMAD; higher = nearer the tail the test works in; default 0.8).
     pub calibration_quantile: f64,
     /// Global search radius of the rigid alignment of dr/aided/slam maps, m.
     pub search_radius_m: f64,
@@ -115,7 +115,7 @@ impl ChangeParams {
         }
         if !(0.5..=0.99).contains(&self.calibration_quantile) {
             return Err(format!(
-                "calibration_quantile = {}: must be in [0.5, 0.99] (0.5 = NMAD, 0.95 = default)",
+                "calibration_quantile = {}: must be in [0.5, 0.99] (0.5 = NMAD, default 0.8)",
                 self.calibration_quantile
             ));
         }
@@ -219,7 +219,7 @@ pub const PARAM_DOCS: &[ParamDoc] = &[
     ParamDoc {
         key: "calibration_quantile",
         unit: "",
-        help: "quantile of |Δ|/σ_Δ on stable ground the calibration matches to a unit normal's: 0.5 = xDEM's NMAD, 0.95 = the tail the significance test works in",
+        help: "quantile of |Δ|/σ_Δ on stable ground the calibration matches to a unit normal's: 0.5 = xDEM's NMAD; higher values calibrate nearer the tail the significance test works in but are more sensitive to undetected change (0.8)",
     },
     ParamDoc {
         key: "search_radius_m",

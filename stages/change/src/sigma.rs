@@ -26,9 +26,11 @@
 //! * `k_b` (when `calibrate_sigma`): per slope class b (quintiles of |∇z|), the factor that
 //!   makes the quantile q (`calibration_quantile`) of |Δ|/σ on stable ground that of a unit
 //!   normal, `k_b = Q_q(|Δ|/σ) / Φ⁻¹((1 + q)/2)`. q = 0.5 is xDEM's NMAD calibration
-//!   (`k_b = 1.4826 · median(|Δ|/σ)`, Hugonnet et al. 2022); the default q = 0.95 calibrates
-//!   the tail the significance test works in, since stable-ground Δ is heavier-tailed than a
-//!   normal (a σ calibrated at its median leaves 7 % rather than 5 % beyond 1.96σ). Estimated
+//!   (`k_b = 1.4826 · median(|Δ|/σ)`, Hugonnet et al. 2022). Stable-ground Δ is heavier-tailed
+//!   than a normal, so a σ calibrated at its median leaves ≈ 7 % rather than 5 % beyond 1.96σ;
+//!   a quantile nearer the test's tail fixes that, but the higher q the more undetected real
+//!   change in the calibration set inflates it (a contamination f moves Q_q to the noise's
+//!   q/(1−f) quantile). The default q = 0.8 is the compromise measured on 20 seeds. Estimated
 //!   on the cells not flagged as changed, so it is iterated with the significance test.
 
 use crate::surfaces::{Cells, PairGrid};
