@@ -15,6 +15,28 @@ use seachange_merge::session_map::session_map;
 /// and Gauss–Newton refines from there on the finer levels.
 pub const SEARCH_LEVEL: usize = 2;
 
+/// Most (offset × cell) evaluations of the global search at [`SEARCH_LEVEL`]; larger sites
+/// search one level coarser (0.8 m, 16× fewer), where their extent still holds enough shape.
+/// (Small sites need the 0.4 m level: at 0.8 m the tiny test site's aided map aligned on a
+/// wrong minimum.)
+pub const SEARCH_BUDGET: f64 = 3.0e7;
+
+/// The search level for a map of `cells` cells of `cell_m` within `radius_m`.
+pub fn search_level(cells: usize, cell_m: f64, radius_m: f64, base_cell_m: f64) -> usize {
+    let c = base_cell_m * f64::from(1u32 << SEARCH_LEVEL);
+    let at_level = cells as f64 * (cell_m / c).powi(2);
+    let offsets = (2.0 * (radius_m / c).round() + 1.0).powi(2);
+    if at_level * offsets > SEARCH_BUDGET {
+        SEARCH_LEVEL + 1
+    } else {
+        SEARCH_LEVEL
+    }
+}
+
+/// Change-mask rounds of the alignment (merge uses 4): the second round already keeps the
+/// excavation out; later rounds moved the shift by well under its σ.
+pub const MASK_ROUNDS: usize = 2;
+
 /// The estimated shift of `to` onto `from`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Alignment {
@@ -93,11 +115,20 @@ pub fn align(from: &SessionGrid, to: &SessionGrid, search_radius_m: f64) -> Alig
     let Some(centre) = centroid(from) else {
         return failed("empty_from_grid");
     };
+    let cells = from
+        .cells
+        .elevation_m
+        .iter()
+        .filter(|z| z.is_finite())
+        .count();
+    let base = MergeParams::default();
+    let level = search_level(cells, from.spec.cell_m, search_radius_m, base.cell_m);
     let p = MergeParams {
         estimate_yaw: false,
         search_radius_m,
-        search_level: SEARCH_LEVEL,
-        ..MergeParams::default()
+        search_level: level.min(base.levels - 1),
+        max_rounds: MASK_ROUNDS,
+        ..base
     };
     let a = session_map("from", points(from, centre), p.cell_m, p.levels);
     let b = session_map("to", points(to, centre), p.cell_m, p.levels);

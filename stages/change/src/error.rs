@@ -13,6 +13,16 @@ pub enum ChangeError {
         /// What is wrong and how to fix it.
         message: String,
     },
+    /// An upstream grid is missing or unreadable (the method is skipped).
+    #[error("change {pair}, {method}: a grid is missing or unreadable ({message}); skipped")]
+    Missing {
+        /// The pair scope `<from>__<to>`.
+        pair: String,
+        /// The navigation method.
+        method: String,
+        /// What is wrong.
+        message: String,
+    },
     /// A zone file does not parse.
     #[error("zones file {path}: {message}")]
     Zones {

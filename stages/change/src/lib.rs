@@ -16,12 +16,14 @@
 //! * [`stats`] — stable-ground statistics, the IHO check, histograms;
 //! * [`zones`] — GeoJSON budget zones;
 //! * [`occupancy`] — time the vehicle spent over each cell near the seabed (Fig. 36);
-//! * [`difference`] — one method's whole computation; [`stage`] — the pipeline stage.
+//! * [`difference`] — one method's whole computation; [`method_run`] — one method from its
+//!   grid folders to its files; [`stage`] — the pipeline stage.
 
 pub mod align;
 pub mod budget;
 pub mod difference;
 pub mod error;
+pub mod method_run;
 pub mod occupancy;
 pub mod output;
 pub mod params;

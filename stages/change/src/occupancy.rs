@@ -106,60 +106,82 @@ pub fn sample_weights_s(time_s: &[f64]) -> Vec<f64> {
         .collect()
 }
 
-/// Cells of `spec` whose centres lie within `radius_m` of (north, east), as flat indices.
-fn disk(spec: &GridSpec, north_m: f64, east_m: f64, radius_m: f64) -> impl Iterator<Item = usize> {
+/// The disk of cells of `spec` whose centres lie within `radius_m` of (north, east), as
+/// `(row, first column, last column)` runs, one per row it touches.
+fn disk_rows(
+    spec: &GridSpec,
+    north_m: f64,
+    east_m: f64,
+    radius_m: f64,
+) -> impl Iterator<Item = (usize, usize, usize)> {
     let c = spec.cell_m;
     let (fr, fc) = (
         (north_m - spec.north0_m) / c - 0.5,
         (east_m - spec.east0_m) / c - 0.5,
     );
     let k = radius_m / c;
-    let clamp = |v: f64, n: usize| v.max(0.0).min(n as f64 - 1.0) as usize;
-    let inside =
-        fr + k >= 0.0 && fc + k >= 0.0 && fr - k < spec.rows as f64 && fc - k < spec.cols as f64;
-    let (r0, r1) = (
-        clamp((fr - k).ceil(), spec.rows),
-        clamp((fr + k).floor(), spec.rows),
-    );
-    let (c0, c1) = (
-        clamp((fc - k).ceil(), spec.cols),
-        clamp((fc + k).floor(), spec.cols),
-    );
-    let cols = spec.cols;
-    let rows = if inside && spec.rows > 0 && cols > 0 {
-        r0..r1 + 1
+    let (rows, cols) = (spec.rows as f64, spec.cols as f64);
+    let r0 = (fr - k).ceil().max(0.0);
+    let r1 = (fr + k).floor().min(rows - 1.0);
+    let span = if r0 <= r1 && cols > 0.0 {
+        r0 as usize..r1 as usize + 1
     } else {
         0..0
     };
-    rows.flat_map(move |r| {
-        (c0..=c1).filter_map(move |col| {
-            let (dr, dc) = (r as f64 - fr, col as f64 - fc);
-            (dr * dr + dc * dc <= k * k).then_some(r * cols + col)
-        })
+    span.filter_map(move |r| {
+        let dr = r as f64 - fr;
+        let h2 = k * k - dr * dr;
+        if h2 < 0.0 {
+            return None;
+        }
+        let h = h2.sqrt();
+        let (c0, c1) = ((fc - h).ceil().max(0.0), (fc + h).floor().min(cols - 1.0));
+        (c0 <= c1).then_some((r, c0 as usize, c1 as usize))
     })
 }
 
-/// Mean finite elevation within the footprint, m (None when the grid has no data there).
-fn seabed_elevation_m(
-    spec: &GridSpec,
-    elevation_m: &[f32],
-    p: &TrackPoint,
-    radius_m: f64,
-) -> Option<f64> {
-    let (mut sum, mut n) = (0.0, 0usize);
-    for k in disk(spec, p.north_m, p.east_m, radius_m) {
-        let z = elevation_m[k];
-        if z.is_finite() {
-            sum += f64::from(z);
-            n += 1;
+/// Row prefix sums of a raster's finite values and of their count (`cols + 1` per row).
+struct RowSums {
+    cols: usize,
+    sum: Vec<f64>,
+    count: Vec<u32>,
+}
+
+impl RowSums {
+    fn new(spec: &GridSpec, values: &[f32]) -> Self {
+        let w = spec.cols + 1;
+        let (mut sum, mut count) = (vec![0.0; spec.rows * w], vec![0u32; spec.rows * w]);
+        for r in 0..spec.rows {
+            for c in 0..spec.cols {
+                let v = values[r * spec.cols + c];
+                let (s0, n0) = (sum[r * w + c], count[r * w + c]);
+                let ok = v.is_finite();
+                sum[r * w + c + 1] = s0 + if ok { f64::from(v) } else { 0.0 };
+                count[r * w + c + 1] = n0 + u32::from(ok);
+            }
+        }
+        RowSums {
+            cols: spec.cols,
+            sum,
+            count,
         }
     }
-    (n > 0).then(|| sum / n as f64)
+
+    /// Sum and count of the finite values in columns `c0..=c1` of row `r`.
+    fn run(&self, r: usize, c0: usize, c1: usize) -> (f64, u32) {
+        let w = self.cols + 1;
+        (
+            self.sum[r * w + c1 + 1] - self.sum[r * w + c0],
+            self.count[r * w + c1 + 1] - self.count[r * w + c0],
+        )
+    }
 }
 
 /// Seconds the vehicle spent over each cell of `target` near the seabed. `own` and
 /// `elevation_m` are the session's own grid (for the altitude); `shift_ne_m` moves the track
-/// onto `target`'s frame.
+/// onto `target`'s frame. Each sample costs one run per disk row: the seabed mean comes from
+/// row prefix sums, the footprint is added as +w/−w at each run's ends and integrated along
+/// the rows at the end.
 pub fn occupancy_s(
     track: &[TrackPoint],
     own: &GridSpec,
@@ -169,22 +191,39 @@ pub fn occupancy_s(
     footprint: Footprint,
 ) -> Vec<f32> {
     let weights = sample_weights_s(&track.iter().map(|p| p.time_s).collect::<Vec<_>>());
-    let mut seconds = vec![0f64; target.len()];
-    for (p, w) in track.iter().zip(weights) {
-        let Some(z) = seabed_elevation_m(own, elevation_m, p, footprint.radius_m) else {
-            continue;
-        };
-        let altitude_m = -z - p.down_m;
-        let near_seabed = altitude_m <= footprint.max_altitude_m;
-        if !near_seabed || w <= 0.0 {
+    let sums = RowSums::new(own, elevation_m);
+    let w = target.cols + 1;
+    let mut edges = vec![0f64; target.rows * w];
+    for (p, wt) in track.iter().zip(weights) {
+        let (mut z, mut n) = (0.0, 0u32);
+        for (r, c0, c1) in disk_rows(own, p.north_m, p.east_m, footprint.radius_m) {
+            let (s, k) = sums.run(r, c0, c1);
+            z += s;
+            n += k;
+        }
+        if n == 0 || wt <= 0.0 {
             continue;
         }
-        let (n, e) = (p.north_m + shift_ne_m[0], p.east_m + shift_ne_m[1]);
-        for k in disk(target, n, e, footprint.radius_m) {
-            seconds[k] += w;
+        let altitude_m = -z / f64::from(n) - p.down_m;
+        if altitude_m > footprint.max_altitude_m || !altitude_m.is_finite() {
+            continue;
+        }
+        let (north, east) = (p.north_m + shift_ne_m[0], p.east_m + shift_ne_m[1]);
+        for (r, c0, c1) in disk_rows(target, north, east, footprint.radius_m) {
+            edges[r * w + c0] += wt;
+            edges[r * w + c1 + 1] -= wt;
         }
     }
-    seconds.into_iter().map(|s| s as f32).collect()
+    let mut seconds = vec![0f32; target.len()];
+    for r in 0..target.rows {
+        let mut acc = 0.0;
+        for c in 0..target.cols {
+            acc += edges[r * w + c];
+            // Cancellation leaves ±1e-12 where the runs end; such cells were never covered.
+            seconds[r * target.cols + c] = if acc > 1e-9 { acc as f32 } else { 0.0 };
+        }
+    }
+    seconds
 }
 
 #[cfg(test)]
@@ -223,7 +262,9 @@ mod tests {
             (-0.5, 1.0, 0.4),
             (10.0, 10.0, 0.5),
         ] {
-            let mut got: Vec<usize> = disk(&s, n, e, r).collect();
+            let mut got: Vec<usize> = disk_rows(&s, n, e, r)
+                .flat_map(|(row, c0, c1)| (c0..=c1).map(move |c| row * s.cols + c))
+                .collect();
             got.sort_unstable();
             let want: Vec<usize> = (0..s.len())
                 .filter(|k| {
@@ -234,6 +275,80 @@ mod tests {
                 .collect();
             assert_eq!(got, want, "({n}, {e}, {r})");
         }
+    }
+
+    #[test]
+    fn runs_match_brute_force_stamping() {
+        // A wandering track over a sloping, partly empty seabed, shifted onto a second lattice.
+        let own = spec(60, 50);
+        let target = GridSpec {
+            north0_m: 0.5,
+            east0_m: -0.3,
+            ..spec(55, 45)
+        };
+        let elevation: Vec<f32> = (0..own.len())
+            .map(|k| {
+                if k % 7 == 3 {
+                    f32::NAN
+                } else {
+                    -100.0 - 0.01 * (k / 50) as f32
+                }
+            })
+            .collect();
+        let track: Vec<TrackPoint> = (0..400)
+            .map(|i| {
+                let t = i as f64 * 0.5;
+                TrackPoint {
+                    time_s: t + if i > 200 { 30.0 } else { 0.0 },
+                    north_m: 3.0 + 1.5 * (0.05 * t).sin(),
+                    east_m: 2.5 + 1.2 * (0.031 * t).cos(),
+                    down_m: 96.5 + (0.02 * t).sin(),
+                }
+            })
+            .collect();
+        let fp = Footprint {
+            radius_m: 0.7,
+            max_altitude_m: 3.8,
+        };
+        let shift = [0.2, 0.4];
+        let got = occupancy_s(&track, &own, &elevation, &target, shift, fp);
+        let centre = |g: &GridSpec, k: usize| {
+            (
+                g.north0_m + ((k / g.cols) as f64 + 0.5) * g.cell_m,
+                g.east0_m + ((k % g.cols) as f64 + 0.5) * g.cell_m,
+            )
+        };
+        let within = |g: &GridSpec, k: usize, n: f64, e: f64| {
+            let (cn, ce) = centre(g, k);
+            (cn - n).powi(2) + (ce - e).powi(2) <= fp.radius_m * fp.radius_m
+        };
+        let weights = sample_weights_s(&track.iter().map(|p| p.time_s).collect::<Vec<_>>());
+        let mut want = vec![0f64; target.len()];
+        for (p, w) in track.iter().zip(weights) {
+            let zs: Vec<f64> = (0..own.len())
+                .filter(|&k| within(&own, k, p.north_m, p.east_m) && elevation[k].is_finite())
+                .map(|k| f64::from(elevation[k]))
+                .collect();
+            if zs.is_empty() {
+                continue;
+            }
+            let alt = -zs.iter().sum::<f64>() / zs.len() as f64 - p.down_m;
+            if alt > fp.max_altitude_m {
+                continue;
+            }
+            for (k, v) in want.iter_mut().enumerate() {
+                if within(&target, k, p.north_m + shift[0], p.east_m + shift[1]) {
+                    *v += w;
+                }
+            }
+        }
+        assert!(want.iter().filter(|&&v| v > 0.0).count() > 500);
+        let worst = got
+            .iter()
+            .zip(&want)
+            .map(|(g, w)| (f64::from(*g) - w).abs())
+            .fold(0.0, f64::max);
+        assert!(worst < 1e-3, "worst {worst}");
     }
 
     #[test]

@@ -34,7 +34,9 @@
 //!   on the cells not flagged as changed, so it is iterated with the significance test.
 
 use crate::surfaces::{Cells, PairGrid};
-use seachange_core::robust::{median, normal_quantile, quantile_sorted, sorted_finite};
+use seachange_core::robust::{
+    median, normal_quantile, quantile as robust_quantile, quantile_sorted, sorted_finite,
+};
 use seachange_grid::sounding_sigma::slope_of;
 
 /// The relative terms of a pair.
@@ -136,7 +138,7 @@ impl ErrorModel {
         quantile: f64,
     ) -> [f64; SLOPE_CLASSES] {
         let z_q = normal_quantile(0.5 * (1.0 + quantile));
-        let factor = |v: Vec<f64>| quantile_sorted(&sorted_finite(v), quantile) / z_q;
+        let factor = |v: Vec<f64>| robust_quantile(v, quantile) / z_q;
         let mut per: Vec<Vec<f64>> = vec![Vec::new(); SLOPE_CLASSES];
         let mut all = Vec::new();
         for i in 0..change_m.len() {

@@ -2,18 +2,13 @@
 //! reading both sessions' grids of every method (and, for `merged`, the merge's links), and
 //! writing `changes/<from>__<to>/`.
 
-use crate::align::{Alignment, align};
-use crate::difference::{MethodResult, difference};
+use crate::difference::MethodResult;
 use crate::error::ChangeError;
-use crate::occupancy::{Footprint, TrackPoint, extent_of, occupancy_s, track_of};
-use crate::output::{
-    budget_json, write_difference, write_histogram, write_method_json, write_occupancy,
-    write_statistics,
-};
+use crate::method_run::{Destination, Done, Job, process};
+use crate::occupancy::{TrackPoint, extent_of, track_of};
+use crate::output::write_statistics;
 use crate::params::{ChangeParams, PARAM_DOCS};
-use crate::sigma::RelativeTerms;
-use crate::surfaces::{SessionGrid, pair_grid, read_session_grid};
-use crate::zones::{Zone, read_zones};
+use crate::zones::read_zones;
 use rayon::prelude::*;
 use seachange_core::config::{ChangePair, ConfigDoc, ConfigError, SiteConfig};
 use seachange_core::geodesy::LocalFrame;
@@ -161,103 +156,12 @@ fn track(
     Ok(track_of(&nav, &frame))
 }
 
-struct Loaded {
-    method: NavMethod,
-    from: SessionGrid,
-    to: SessionGrid,
-    merged_sigma: Option<([f64; 3], &'static str)>,
-    tracks: Option<[Vec<TrackPoint>; 2]>,
-}
-
-/// One method's result and its occupancy maps (`from`, `to`) on the result's lattice.
-struct Outcome {
-    result: MethodResult,
-    occupancy_s: Option<[Vec<f32>; 2]>,
-}
-
-fn horizontal(s: &[f64; 3]) -> f64 {
-    ((s[0] * s[0] + s[1] * s[1]) / 2.0).sqrt()
-}
-
-fn run_method(
-    l: &Loaded,
-    p: &ChangeParams,
-    zones: &[Zone],
-    pair: &str,
-) -> Result<Outcome, ChangeError> {
-    let m = l.method.name;
-    let input = |message: String| ChangeError::Input {
-        pair: pair.to_string(),
-        method: m.to_string(),
-        message,
-    };
-    // Merged maps are used as merged when the merge linked the two sessions directly; without
-    // that link their relative placement rests on the anchors' priors alone (possibly metres),
-    // so they are aligned rigidly like the single-session methods.
-    let alignment = match l.merged_sigma {
-        Some((s, source)) if source == "merge_link" => Alignment::identity(s, source),
-        _ => align(&l.from, &l.to, p.search_radius_m),
-    };
-    let grid = pair_grid(&l.from, &l.to, alignment.shift_ned_m)
-        .ok_or_else(|| input("the two grids do not overlap (or their cell sizes differ)".into()))?;
-    let finite = |v: f64, fallback: f64| if v.is_finite() { v } else { fallback };
-    let relative = RelativeTerms {
-        horizontal_m: finite(horizontal(&alignment.sigma_ned_m), 0.0),
-        vertical_m: finite(alignment.sigma_ned_m[2], 0.0),
-        environment_m: p.tide_residual_m.hypot(0.01 * p.barometer_residual_hpa),
-    };
-    let footprint = Footprint {
-        radius_m: p.occupancy_radius_m,
-        max_altitude_m: p.occupancy_max_altitude_m,
-    };
-    let shift = [alignment.shift_ned_m[0], alignment.shift_ned_m[1]];
-    let occupancy_s = l.tracks.as_ref().map(|[tf, tt]| {
-        [
-            occupancy_s(
-                tf,
-                &l.from.spec,
-                &l.from.cells.elevation_m,
-                &grid.spec,
-                [0.0; 2],
-                footprint,
-            ),
-            occupancy_s(
-                tt,
-                &l.to.spec,
-                &l.to.cells.elevation_m,
-                &grid.spec,
-                shift,
-                footprint,
-            ),
-        ]
-    });
-    Ok(Outcome {
-        result: difference(&grid, alignment, relative, p, zones),
-        occupancy_s,
-    })
-}
-
-fn headline(r: &MethodResult) -> Value {
-    let s = &r.statistics;
-    let n = |v: f64| if v.is_finite() { json!(v) } else { Value::Null };
-    json!({
-        "alignment": r.alignment.status,
-        "shift_ned_m": r.alignment.shift_ned_m.iter().map(|&v| n(v)).collect::<Vec<_>>(),
-        "compared_cells": s.compared_cells,
-        "flagged_fraction": n(s.flagged_fraction),
-        "stable_abs_median_m": n(s.stable_abs_median_m),
-        "stable_abs_p95_m": n(s.stable_abs_p95_m),
-        "beyond_1_96_sigma": n(s.beyond_1_96_sigma),
-        "thresholded": budget_json(&r.budget_thresholded),
-    })
-}
-
 impl Stage for ChangeStage {
     fn name(&self) -> &'static str {
         "change"
     }
     fn version(&self) -> u32 {
-        5
+        6
     }
     fn about(&self) -> &'static str {
         "Change between two sessions per navigation method: difference GeoTIFFs with σ, significance and probability, budgets, statistics, histograms."
@@ -308,7 +212,7 @@ impl Stage for ChangeStage {
             Some(path) => read_zones(&path).map_err(StageError::failed)?,
             None => Vec::new(),
         };
-        let mut loaded = Vec::new();
+        let mut jobs = Vec::new();
         for method in p.nav_methods() {
             let m = method.name;
             let dirs = (
@@ -322,11 +226,7 @@ impl Stage for ChangeStage {
                 ));
                 continue;
             };
-            let grids = (read_session_grid(fd, m), read_session_grid(td, m));
-            let (Ok(fg), Ok(tg)) = grids else {
-                ctx.warn(Warning::new("change_method_missing", format!("{scope}: the {m} grid of `{from}` or `{to}` is missing or unreadable; skipped")));
-                continue;
-            };
+            let grid_dirs = [fd.to_path_buf(), td.to_path_buf()];
             let merged_sigma = if method.site_wide {
                 let merge_dir = ctx.input_of(method.stage, SITE_SCOPE)?;
                 let (s, source) =
@@ -348,61 +248,48 @@ impl Stage for ChangeStage {
                     None
                 }
             };
-            loaded.push(Loaded {
+            jobs.push(Job {
                 method,
-                from: fg,
-                to: tg,
+                grid_dirs,
                 merged_sigma,
                 tracks,
             });
         }
-        ctx.progress(0, loaded.len() as u64);
-        let results: Vec<Result<Outcome, ChangeError>> = loaded
+        ctx.progress(0, jobs.len() as u64);
+        let dest = Destination {
+            dir: ctx.artifact_dir,
+            crs: &ctx.site.site.crs,
+            pair: &scope,
+        };
+        let results: Vec<Result<Done, ChangeError>> = jobs
             .par_iter()
-            .map(|l| run_method(l, &p, &zones, &scope))
+            .map(|job| process(job, &p, &zones, dest))
             .collect();
         let mut rows = Vec::new();
         let mut summary = serde_json::Map::new();
-        for (l, r) in loaded.iter().zip(results) {
-            let m = l.method.name;
-            let Outcome {
-                result: r,
-                occupancy_s,
-            } = match r {
-                Ok(r) => r,
-                Err(e) => {
+        for (job, r) in jobs.iter().zip(results) {
+            let m = job.method.name;
+            let done = match r {
+                Ok(d) => d,
+                Err(e @ ChangeError::Missing { .. }) => {
+                    ctx.warn(Warning::new("change_method_missing", e.to_string()));
+                    continue;
+                }
+                Err(e @ ChangeError::Input { .. }) => {
                     ctx.warn(Warning::new("change_method_failed", e.to_string()));
                     continue;
                 }
+                Err(e) => return Err(StageError::failed(e)),
             };
-            if r.alignment.status != "accepted" && !l.method.site_wide {
-                ctx.warn(Warning::new("change_alignment_refused", format!("{scope}, {m}: the rigid alignment was refused ({}); the map uses the best shift found", r.alignment.status)));
+            let aligned_here = done.result.alignment.status != "merge_link";
+            if done.result.alignment.status != "accepted" && aligned_here {
+                ctx.warn(Warning::new("change_alignment_refused", format!("{scope}, {m}: the rigid alignment was refused ({}); the map uses the best shift found", done.result.alignment.status)));
             }
-            let frame = l.from.frame(&ctx.site.site.crs);
-            let (tif, hist, json) = (
-                format!("difference_{m}.tif"),
-                format!("histogram_{m}.csv"),
-                format!("budget_{m}.json"),
-            );
-            let dir = ctx.artifact_dir;
-            write_difference(&dir.join(&tif), &r, &frame).map_err(StageError::failed)?;
-            write_histogram(&dir.join(&hist), &r.histogram)?;
-            write_method_json(&dir.join(&json), &r)?;
-            let mut names = vec![tif, hist, json];
-            let mut head = headline(&r);
-            if let Some(occ) = &occupancy_s {
-                let name = format!("occupancy_{m}.tif");
-                write_occupancy(&dir.join(&name), &r.spec, &frame, occ)
-                    .map_err(StageError::failed)?;
-                names.push(name);
-                let max = |v: &[f32]| v.iter().copied().fold(0f32, f32::max);
-                head["occupancy_max_s"] = json!([max(&occ[0]), max(&occ[1])]);
+            for name in &done.files {
+                ctx.publish(name, &format!("changes/{scope}/{name}"));
             }
-            for name in names {
-                ctx.publish(&name, &format!("changes/{scope}/{name}"));
-            }
-            summary.insert(m.to_string(), head);
-            rows.push((m.to_string(), r));
+            summary.insert(m.to_string(), done.headline);
+            rows.push((m.to_string(), done.result));
         }
         let refs: Vec<(String, &MethodResult)> = rows.iter().map(|(m, r)| (m.clone(), r)).collect();
         write_statistics(&ctx.artifact_dir.join("statistics.csv"), &refs)?;
@@ -422,7 +309,7 @@ impl Stage for ChangeStage {
                 "barometer_residual_hpa": p.barometer_residual_hpa,
             }),
         );
-        ctx.progress(loaded.len() as u64, loaded.len() as u64);
+        ctx.progress(jobs.len() as u64, jobs.len() as u64);
         ctx.summary("changes", json!({ scope: Value::Object(summary) }));
         Ok(())
     }

@@ -27,9 +27,31 @@ pub fn sorted_finite(v: impl IntoIterator<Item = f64>) -> Vec<f64> {
     out
 }
 
+/// The `q` quantile of the finite values of `v` (the same value as
+/// `quantile_sorted(&sorted_finite(v), q)`), by selection in O(n) instead of a sort; NaN when
+/// there are none.
+pub fn quantile(v: impl IntoIterator<Item = f64>, q: f64) -> f64 {
+    let mut x: Vec<f64> = v.into_iter().filter(|x| x.is_finite()).collect();
+    if x.is_empty() {
+        return f64::NAN;
+    }
+    let pos = q.clamp(0.0, 1.0) * (x.len() - 1) as f64;
+    let i = pos.floor() as usize;
+    let f = pos - i as f64;
+    let (_, vi, right) = x.select_nth_unstable_by(i, f64::total_cmp);
+    let vi = *vi;
+    // The next order statistic is the smallest value right of the i-th.
+    let vj = right.iter().copied().fold(f64::INFINITY, f64::min);
+    if vj.is_finite() {
+        vi + f * (vj - vi)
+    } else {
+        vi
+    }
+}
+
 /// Median of the finite values; NaN when there are none.
 pub fn median(v: impl IntoIterator<Item = f64>) -> f64 {
-    quantile_sorted(&sorted_finite(v), 0.5)
+    quantile(v, 0.5)
 }
 
 /// Normalised median absolute deviation of the finite values (a robust σ); NaN when empty.
@@ -90,6 +112,36 @@ pub fn normal_quantile(p: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn selection_quantile_equals_the_sorted_one() {
+        // A deterministic scrambled sample with ties, NaNs and infinities.
+        let v: Vec<f64> = (0..1001u64)
+            .map(|i| match i % 97 {
+                0 => f64::NAN,
+                1 => f64::INFINITY,
+                _ => ((i * 7919) % 613) as f64 * 0.25 - 40.0,
+            })
+            .collect();
+        let sorted = sorted_finite(v.iter().copied());
+        for q in [0.0, 0.01, 0.25, 0.5, 0.8, 0.95, 0.999, 1.0] {
+            assert_eq!(
+                quantile(v.iter().copied(), q),
+                quantile_sorted(&sorted, q),
+                "q {q}"
+            );
+        }
+        for n in 1..6 {
+            let w: Vec<f64> = (0..n).map(|k| (k * 3 % 5) as f64).collect();
+            let s = sorted_finite(w.iter().copied());
+            assert_eq!(
+                quantile(w.iter().copied(), 0.5),
+                quantile_sorted(&s, 0.5),
+                "n {n}"
+            );
+        }
+        assert!(quantile([f64::NAN], 0.5).is_nan());
+    }
 
     #[test]
     fn quantiles_median_nmad() {

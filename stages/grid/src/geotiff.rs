@@ -93,6 +93,7 @@ fn write_to(
     let options: RasterCreationOptions = [
         "COMPRESS=DEFLATE",
         "PREDICTOR=3",
+        "ZLEVEL=1",
         "TILED=YES",
         "BIGTIFF=IF_SAFER",
     ]

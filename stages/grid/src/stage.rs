@@ -163,7 +163,7 @@ impl Stage for GridStage {
     }
 
     fn version(&self) -> u32 {
-        2
+        3
     }
 
     fn about(&self) -> &'static str {

@@ -10,6 +10,7 @@
 //! smooth ground when the window is large; here an offset only counts when its overlap is at
 //! least half the largest overlap any offset achieves.
 
+use rayon::prelude::*;
 use seachange_slam::heightfield::HeightField;
 
 /// The best offset found.
@@ -85,36 +86,45 @@ pub fn global_offset(
     let cell = a.cell_m;
     let rad = (radius_m / cell).round().max(0.0) as i64;
     let w = (2 * rad + 1) as usize;
-    // (score, n, mean d) per offset.
-    let mut grid = vec![(f64::NAN, 0usize, 0.0); w * w];
-    for i in -rad..=rad {
-        for j in -rad..=rad {
-            let (on, oe) = (i as f64 * cell, j as f64 * cell);
-            let (mut n, mut sa, mut saa, mut sb, mut sbb, mut sd, mut sdd) =
-                (0usize, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
-            for &(x, y, za) in &cells_a {
-                if let Some(zbv) = zb(x - on, y - oe) {
-                    let d = za - zbv;
-                    n += 1;
-                    sa += za;
-                    saa += za * za;
-                    sb += zbv;
-                    sbb += zbv * zbv;
-                    sd += d;
-                    sdd += d * d;
-                }
-            }
-            let k = ((i + rad) as usize) * w + (j + rad) as usize;
-            if n >= min_cells.max(3) {
-                let nf = n as f64;
-                let var = |s: f64, ss: f64| (ss - s * s / nf) / nf;
-                let denom = var(sa, saa) + var(sb, sbb);
-                if denom > 0.0 {
-                    grid[k] = (var(sd, sdd) / denom, n, sd / nf);
-                }
+    // (score, n, mean d) per offset; offsets are independent, so rows run in parallel (the
+    // result does not depend on the thread count).
+    let score_at = |i: i64, j: i64| {
+        let (on, oe) = (i as f64 * cell, j as f64 * cell);
+        let (mut n, mut sa, mut saa, mut sb, mut sbb, mut sd, mut sdd) =
+            (0usize, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+        for &(x, y, za) in &cells_a {
+            if let Some(zbv) = zb(x - on, y - oe) {
+                let d = za - zbv;
+                n += 1;
+                sa += za;
+                saa += za * za;
+                sb += zbv;
+                sbb += zbv * zbv;
+                sd += d;
+                sdd += d * d;
             }
         }
-    }
+        if n < min_cells.max(3) {
+            return (f64::NAN, 0usize, 0.0);
+        }
+        let nf = n as f64;
+        let var = |s: f64, ss: f64| (ss - s * s / nf) / nf;
+        let denom = var(sa, saa) + var(sb, sbb);
+        if denom > 0.0 {
+            (var(sd, sdd) / denom, n, sd / nf)
+        } else {
+            (f64::NAN, 0usize, 0.0)
+        }
+    };
+    let grid: Vec<(f64, usize, f64)> = (-rad..=rad)
+        .into_par_iter()
+        .flat_map_iter(|i| {
+            (-rad..=rad)
+                .map(move |j| (i, j))
+                .map(|(i, j)| score_at(i, j))
+                .collect::<Vec<_>>()
+        })
+        .collect();
     let n_max = grid.iter().map(|g| g.1).max()?;
     let ok = |g: &(f64, usize, f64)| g.0.is_finite() && 2 * g.1 >= n_max;
     let (kbest, best) = grid

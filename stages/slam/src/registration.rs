@@ -31,6 +31,7 @@
 use crate::heightfield::HeightField;
 use crate::pose4::Pose4;
 use nalgebra::{Matrix2, Matrix4, SymmetricEigen, Vector2, Vector4};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 /// Registration parameters (`[slam.registration]`).
@@ -362,8 +363,6 @@ fn search(
             }
         }
     }
-    let w = 2 * rad + 1;
-    let mut score = vec![f64::NAN; (w * w) as usize];
     let st = stride.max(1);
     let cells: Vec<(i64, i64, f64)> = (0..ra)
         .step_by(st)
@@ -373,28 +372,34 @@ fn search(
             z.is_finite().then_some((r, c, z))
         })
         .collect();
-    for i in -rad..=rad {
-        for j in -rad..=rad {
-            // b shifted by (i, j) cells: b's lattice cell (r − i, c − j) lands on a's (r, c).
-            let (mut n, mut s1, mut s2) = (0usize, 0.0, 0.0);
-            for &(r, c, za) in &cells {
-                let br = r - i + rad;
-                let bc = c - j + rad;
-                let zb = bres[(br * ec + bc) as usize];
-                if zb.is_finite() {
-                    let d = za - zb;
-                    n += 1;
-                    s1 += d;
-                    s2 += d * d;
-                }
-            }
-            if n >= min_n.max(3) {
-                let nf = n as f64;
-                let v = (s2 - s1 * s1 / nf) / nf;
-                score[((i + rad) * w + (j + rad)) as usize] = v.max(0.0);
+    // Offsets are independent: rows of the score map run in parallel (thread-count free).
+    let score_at = |i: i64, j: i64| {
+        // b shifted by (i, j) cells: b's lattice cell (r − i, c − j) lands on a's (r, c).
+        let (mut n, mut s1, mut s2) = (0usize, 0.0, 0.0);
+        for &(r, c, za) in &cells {
+            let zb = bres[((r - i + rad) * ec + c - j + rad) as usize];
+            if zb.is_finite() {
+                let d = za - zb;
+                n += 1;
+                s1 += d;
+                s2 += d * d;
             }
         }
-    }
+        if n >= min_n.max(3) {
+            let nf = n as f64;
+            ((s2 - s1 * s1 / nf) / nf).max(0.0)
+        } else {
+            f64::NAN
+        }
+    };
+    let score: Vec<f64> = (-rad..=rad)
+        .into_par_iter()
+        .flat_map_iter(|i| {
+            (-rad..=rad)
+                .map(move |j| score_at(i, j))
+                .collect::<Vec<_>>()
+        })
+        .collect();
     SearchMap {
         radius_cells: rad,
         cell_m: a.cell_m,

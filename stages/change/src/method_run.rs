@@ -1,0 +1,162 @@
+//! One method of one pair, from its two grid folders to its written files: read both grids,
+//! align (or trust the merge), difference, occupancy, write `difference_<m>.tif`,
+//! `occupancy_<m>.tif`, `histogram_<m>.csv`, `budget_<m>.json`. Methods are independent, so
+//! the stage runs them in parallel, reads and writes included.
+
+use crate::align::{Alignment, align};
+use crate::difference::{MethodResult, difference};
+use crate::error::ChangeError;
+use crate::occupancy::{Footprint, TrackPoint, occupancy_s};
+use crate::output::{
+    budget_json, write_difference, write_histogram, write_method_json, write_occupancy,
+};
+use crate::params::ChangeParams;
+use crate::sigma::RelativeTerms;
+use crate::surfaces::{SessionGrid, pair_grid, read_session_grid};
+use crate::zones::Zone;
+use seachange_core::methods::NavMethod;
+use serde_json::{Value, json};
+use std::path::{Path, PathBuf};
+
+/// What one method needs, resolved by the stage.
+#[derive(Debug, Clone)]
+pub struct Job {
+    /// The method.
+    pub method: NavMethod,
+    /// Grid artifact folders of `from` and `to`.
+    pub grid_dirs: [PathBuf; 2],
+    /// For merged: the relative σ and its source (`merge_link` or `merge_anchors`).
+    pub merged_sigma: Option<([f64; 3], &'static str)>,
+    /// Both sessions' tracks for the occupancy map (None: not available).
+    pub tracks: Option<[Vec<TrackPoint>; 2]>,
+}
+
+/// Seconds over each cell of the pair lattice, `from` then `to`.
+type Occupancy = [Vec<f32>; 2];
+
+/// What the stage needs back.
+#[derive(Debug)]
+pub struct Done {
+    /// The method's full result.
+    pub result: MethodResult,
+    /// The summary entry `changes.<pair>.<method>`.
+    pub headline: Value,
+    /// Files written in the artifact folder.
+    pub files: Vec<String>,
+}
+
+/// Where the outputs go and how they are georeferenced.
+#[derive(Debug, Clone, Copy)]
+pub struct Destination<'a> {
+    /// The stage's artifact folder.
+    pub dir: &'a Path,
+    /// The site CRS as configured.
+    pub crs: &'a str,
+    /// The pair scope `<from>__<to>`.
+    pub pair: &'a str,
+}
+
+fn horizontal(s: &[f64; 3]) -> f64 {
+    ((s[0] * s[0] + s[1] * s[1]) / 2.0).sqrt()
+}
+
+/// The summary entry of a method.
+pub fn headline(r: &MethodResult) -> Value {
+    let s = &r.statistics;
+    let n = |v: f64| if v.is_finite() { json!(v) } else { Value::Null };
+    json!({
+        "alignment": r.alignment.status,
+        "shift_ned_m": r.alignment.shift_ned_m.iter().map(|&v| n(v)).collect::<Vec<_>>(),
+        "compared_cells": s.compared_cells,
+        "flagged_fraction": n(s.flagged_fraction),
+        "stable_abs_median_m": n(s.stable_abs_median_m),
+        "stable_abs_p95_m": n(s.stable_abs_p95_m),
+        "beyond_1_96_sigma": n(s.beyond_1_96_sigma),
+        "thresholded": budget_json(&r.budget_thresholded),
+    })
+}
+
+/// Difference two grids: the alignment (merged maps are trusted only with a direct merge
+/// link; without one their relative placement rests on the anchors' priors, possibly metres,
+/// so they are aligned rigidly like the single-session methods), the common lattice, the
+/// error model and everything downstream, and the occupancy maps.
+fn compute(
+    job: &Job,
+    grids: (&SessionGrid, &SessionGrid),
+    p: &ChangeParams,
+    zones: &[Zone],
+    pair: &str,
+) -> Result<(MethodResult, Option<Occupancy>), ChangeError> {
+    let (from, to) = grids;
+    let alignment = match job.merged_sigma {
+        Some((s, source)) if source == "merge_link" => Alignment::identity(s, source),
+        _ => align(from, to, p.search_radius_m),
+    };
+    let grid = pair_grid(from, to, alignment.shift_ned_m).ok_or_else(|| ChangeError::Input {
+        pair: pair.to_string(),
+        method: job.method.name.to_string(),
+        message: "the two grids do not overlap (or their cell sizes differ)".into(),
+    })?;
+    let finite = |v: f64| if v.is_finite() { v } else { 0.0 };
+    let relative = RelativeTerms {
+        horizontal_m: finite(horizontal(&alignment.sigma_ned_m)),
+        vertical_m: finite(alignment.sigma_ned_m[2]),
+        environment_m: p.tide_residual_m.hypot(0.01 * p.barometer_residual_hpa),
+    };
+    let footprint = Footprint {
+        radius_m: p.occupancy_radius_m,
+        max_altitude_m: p.occupancy_max_altitude_m,
+    };
+    let shift = [alignment.shift_ned_m[0], alignment.shift_ned_m[1]];
+    let occupancy = job.tracks.as_ref().map(|[tf, tt]| {
+        let of = |t: &[TrackPoint], g: &SessionGrid, s: [f64; 2]| {
+            occupancy_s(t, &g.spec, &g.cells.elevation_m, &grid.spec, s, footprint)
+        };
+        [of(tf, from, [0.0; 2]), of(tt, to, shift)]
+    });
+    Ok((difference(&grid, alignment, relative, p, zones), occupancy))
+}
+
+/// Read, compute and write one method.
+pub fn process(
+    job: &Job,
+    p: &ChangeParams,
+    zones: &[Zone],
+    dest: Destination<'_>,
+) -> Result<Done, ChangeError> {
+    let m = job.method.name;
+    let read = |d: &Path| read_session_grid(d, m);
+    let (from, to) = match (read(&job.grid_dirs[0]), read(&job.grid_dirs[1])) {
+        (Ok(a), Ok(b)) => (a, b),
+        (Err(e), _) | (_, Err(e)) => {
+            return Err(ChangeError::Missing {
+                pair: dest.pair.to_string(),
+                method: m.to_string(),
+                message: e,
+            });
+        }
+    };
+    let (r, occupancy) = compute(job, (&from, &to), p, zones, dest.pair)?;
+    let frame = from.frame(dest.crs);
+    let mut files = vec![
+        format!("difference_{m}.tif"),
+        format!("histogram_{m}.csv"),
+        format!("budget_{m}.json"),
+    ];
+    write_difference(&dest.dir.join(&files[0]), &r, &frame)?;
+    write_histogram(&dest.dir.join(&files[1]), &r.histogram)?;
+    write_method_json(&dest.dir.join(&files[2]), &r)?;
+    let mut head = headline(&r);
+    if let Some(occ) = &occupancy {
+        let name = format!("occupancy_{m}.tif");
+        write_occupancy(&dest.dir.join(&name), &r.spec, &frame, occ)?;
+        files.push(name);
+        let max = |v: &[f32]| v.iter().copied().fold(0f32, f32::max);
+        head["occupancy_max_s"] = json!([max(&occ[0]), max(&occ[1])]);
+    }
+    Ok(Done {
+        result: r,
+        headline: head,
+        files,
+    })
+}
