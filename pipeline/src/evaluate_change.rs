@@ -56,13 +56,21 @@ pub struct ChangeMetrics {
     pub added_m3: f64,
     /// σ of the raising, m³.
     pub added_sigma_m3: f64,
+    /// Region-based lowering (cells significant at any scale), m³.
+    pub removed_region_m3: f64,
+    /// σ of the region-based lowering, m³.
+    pub removed_region_sigma_m3: f64,
+    /// Region-based raising, m³.
+    pub added_region_m3: f64,
+    /// σ of the region-based raising, m³.
+    pub added_region_sigma_m3: f64,
     /// |Δ|·area summed over cells flagged as changed where the truth changed by < 1.5 cm, m³:
     /// how much of the reported volumes false change explains.
     pub false_change_m3: f64,
 }
 
-fn band_budget(v: &serde_json::Value, part: &str) -> (f64, f64) {
-    let p = &v["thresholded"][part];
+fn band_budget(v: &serde_json::Value, which: &str, part: &str) -> (f64, f64) {
+    let p = &v[which][part];
     (
         p["volume_m3"].as_f64().unwrap_or(f64::NAN),
         p["volume_sigma_m3"].as_f64().unwrap_or(f64::NAN),
@@ -189,8 +197,10 @@ fn score(
     let frac = |k: u64, n: u64| if n > 0 { k as f64 / n as f64 } else { f64::NAN };
     let stable_abs = sorted_finite(stable_abs);
     let changed_err = sorted_finite(changed_err);
-    let (removed_m3, removed_sigma_m3) = band_budget(budget, "lowering");
-    let (added_m3, added_sigma_m3) = band_budget(budget, "raising");
+    let (removed_m3, removed_sigma_m3) = band_budget(budget, "thresholded", "lowering");
+    let (added_m3, added_sigma_m3) = band_budget(budget, "thresholded", "raising");
+    let (removed_region_m3, removed_region_sigma_m3) = band_budget(budget, "regions", "lowering");
+    let (added_region_m3, added_region_sigma_m3) = band_budget(budget, "regions", "raising");
     ChangeMetrics {
         pair,
         method: method.to_string(),
@@ -211,6 +221,10 @@ fn score(
         removed_sigma_m3,
         added_m3,
         added_sigma_m3,
+        removed_region_m3,
+        removed_region_sigma_m3,
+        added_region_m3,
+        added_region_sigma_m3,
         false_change_m3: false_m3,
     }
 }
@@ -218,7 +232,7 @@ fn score(
 /// A plain-text table.
 pub fn format_changes(rows: &[ChangeMetrics]) -> String {
     let mut t = format!(
-        "{:<26} {:<7} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>18} {:>18}\n",
+        "{:<26} {:<7} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>18} {:>18} {:>18} {:>18}\n",
         "pair",
         "method",
         "detect",
@@ -228,14 +242,17 @@ pub fn format_changes(rows: &[ChangeMetrics]) -> String {
         "stab_med",
         "stab_p95",
         "removed(true)",
-        "added(true)"
+        "added(true)",
+        "regions removed",
+        "regions added"
     );
     for r in rows {
         t.push_str(&format!(
-            "{:<26} {:<7} {:>8.3} {:>8.3} {:>8.4} {:>8.3} {:>8.4} {:>8.4} {:>7.3}±{:<5.3}({:.3}) {:>7.3}±{:<5.3}({:.3})\n",
+            "{:<26} {:<7} {:>8.3} {:>8.3} {:>8.4} {:>8.3} {:>8.4} {:>8.4} {:>7.3}±{:<5.3}({:.3}) {:>7.3}±{:<5.3}({:.3}) {:>11.3}±{:<5.3} {:>11.3}±{:<5.3}\n",
             r.pair, r.method, r.detected_fraction, r.subtle_detected_fraction, r.false_change_fraction,
             r.stable_beyond_1_96_sigma, r.stable_abs_median_m, r.stable_abs_p95_m,
-            r.removed_m3, r.removed_sigma_m3, r.true_removed_m3, r.added_m3, r.added_sigma_m3, r.true_added_m3
+            r.removed_m3, r.removed_sigma_m3, r.true_removed_m3, r.added_m3, r.added_sigma_m3, r.true_added_m3,
+            r.removed_region_m3, r.removed_region_sigma_m3, r.added_region_m3, r.added_region_sigma_m3
         ));
     }
     t

@@ -148,6 +148,7 @@ fn tiny_survey_end_to_end_against_truth() {
             format!("histogram_{m}.csv"),
             format!("budget_{m}.json"),
             format!("occupancy_{m}.tif"),
+            format!("mdc_{m}.tif"),
         ] {
             assert!(pair.join(&f).is_file(), "changes/pre__post/{f} missing");
         }
@@ -186,6 +187,21 @@ fn tiny_survey_end_to_end_against_truth() {
             (0.03..=0.08).contains(&r.stable_beyond_1_96_sigma),
             "σ_Δ calibration: {r:?}"
         );
+        // Subtle change (the 3 cm scour, the 2 cm deposit, the tails of pits and heaps): the
+        // per-cell test alone finds 36–49 % of these cells here (block_scales_m = []).
+        assert!(r.subtle_detected_fraction >= 0.5, "{r:?}");
+    }
+    // The MDC is calibrated: on stable blocks, ±MDC added is detected at the MDC's power.
+    let budget: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(pair.join("budget_merged.json")).unwrap())
+            .unwrap();
+    let scales = budget["multiscale"].as_array().unwrap();
+    assert!(scales.len() >= 3, "{budget}");
+    for t in scales {
+        if t["calibration_blocks"].as_u64().unwrap() >= 100 {
+            let d = t["detected_at_mdc"].as_f64().unwrap();
+            assert!((0.88..=1.0).contains(&d), "MDC check {t}");
+        }
     }
 
     // The report, Changes section included, renders in a real browser.

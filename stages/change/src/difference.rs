@@ -4,13 +4,18 @@
 //! The calibration and the significance test depend on each other (stable ground is where no
 //! change is detected): starting from the error model, the test is run, the stable cells (not
 //! flagged, and not within half a coherence window of a flagged cell) give the per-slope-class
-//! factors, and the test is run again; three rounds.
+//! factors, and the test is run again; three rounds. Then the block tests (crate::multiscale)
+//! run twice around the stable-ground variogram: once with the variogram of the cells the
+//! per-cell test calls stable, once with that of the cells no test flagged. The significance
+//! band, the statistics, the histogram and the regions budget use the union of all tests; the
+//! thresholded budget the per-cell test alone.
 
 use crate::align::Alignment;
 use crate::budget::{Budget, Member, budget, by_sign};
+use crate::multiscale::{Inputs, Multiscale, Settings, multiscale};
 use crate::params::ChangeParams;
 use crate::sigma::{ErrorModel, RelativeTerms, SLOPE_CLASSES, error_model};
-use crate::significance::{Coherence, Significance, significance};
+use crate::significance::{Coherence, Significance, significance, z_threshold};
 use crate::stats::{Bin, Statistics, histogram, statistics};
 use crate::surfaces::PairGrid;
 use crate::variogram::{Variogram, empirical, fit};
@@ -47,14 +52,18 @@ pub struct MethodResult {
     pub calibration: [f64; SLOPE_CLASSES],
     /// Upper |∇z| of each slope class.
     pub slope_class_upper: [f32; SLOPE_CLASSES],
-    /// Significance, probability.
+    /// The per-cell test: significance, probability.
     pub significance: Significance,
+    /// The per-cell and block tests together, and the MDC.
+    pub multiscale: Multiscale,
     /// Stable-ground statistics.
     pub statistics: Statistics,
     /// Budget over every compared cell.
     pub budget_raw: Budget,
-    /// Budget over the significant cells.
+    /// Budget over the cells significant in the per-cell test.
     pub budget_thresholded: Budget,
+    /// Budget over the cells significant at any scale.
+    pub budget_regions: Budget,
     /// Thresholded budget per zone.
     pub zones: Vec<(String, Budget)>,
     /// The stable-ground variogram.
@@ -93,6 +102,20 @@ fn calibrate(
         sigma = model.calibrated(&k);
     }
     (k, sigma)
+}
+
+/// The variogram of Δ (less its median) on the cells `class` calls stable.
+fn stable_variogram(change: &[f32], class: &[f32], spec: &GridSpec) -> Variogram {
+    let stable: Vec<bool> = class.iter().map(|c| *c == 0.0).collect();
+    let centre = median(
+        change
+            .iter()
+            .zip(&stable)
+            .filter(|(_, s)| **s)
+            .map(|(d, _)| f64::from(*d)),
+    ) as f32;
+    let centred: Vec<f32> = change.iter().map(|d| d - centre).collect();
+    fit(&empirical(&centred, &stable, spec))
 }
 
 /// Thresholded budget membership: significant patches of each sign grown by `grow` cells;
@@ -143,24 +166,41 @@ pub fn difference(
         &coherence,
         p.min_area_m2,
     );
+    let settings = Settings {
+        scales_m: p.block_scales_m.clone(),
+        alpha: p.multiscale_alpha,
+        power: p.mdc_power,
+        calibration_quantile: p.calibration_quantile,
+        z_cell: z_threshold(p.confidence),
+        local_cells: p.coherence_window_cells,
+    };
+    let inputs = |variogram: &Variogram| {
+        multiscale(
+            &Inputs {
+                change: &change_m,
+                sigma: &sigma_m,
+                cell_class: &sig.class,
+                model: &model,
+                k: &calibration,
+                spec: &spec,
+                variogram,
+            },
+            &settings,
+        )
+    };
+    // Broad subtle change the per-cell test misses would pass for correlated error in the
+    // variogram: fit it, run the block tests, refit without what they found, run them again.
+    let first = inputs(&stable_variogram(&change_m, &sig.class, &spec));
+    let variogram = stable_variogram(&change_m, &first.class, &spec);
+    let ms = inputs(&variogram);
     let statistics = statistics(
         &change_m,
         &sigma_m,
         &model.sigma_model_m,
-        &sig.class,
+        &ms.class,
         &pair.from.elevation_m,
         (p.tvu_a_m, p.tvu_b),
     );
-    let stable: Vec<bool> = sig.class.iter().map(|c| *c == 0.0).collect();
-    let centre = median(
-        change_m
-            .iter()
-            .zip(&stable)
-            .filter(|(_, s)| **s)
-            .map(|(d, _)| f64::from(*d)),
-    ) as f32;
-    let centred: Vec<f32> = change_m.iter().map(|d| d - centre).collect();
-    let variogram = fit(&empirical(&centred, &stable, &spec));
     let cell = spec.cell_m;
     let sv = relative.vertical_m;
     let patches = patch_members(&sig.class, &change_m, &spec, p.coherence_window_cells / 2);
@@ -168,6 +208,8 @@ pub fn difference(
         by_sign(change_m[i])
     });
     let budget_thresholded = budget(&change_m, &sigma_m, cell, &variogram, sv, |i| patches[i]);
+    let regions = patch_members(&ms.class, &change_m, &spec, p.coherence_window_cells / 2);
+    let budget_regions = budget(&change_m, &sigma_m, cell, &variogram, sv, |i| regions[i]);
     let zones = zones
         .iter()
         .map(|z| {
@@ -187,7 +229,7 @@ pub fn difference(
         .collect();
     let histogram = histogram(
         &change_m,
-        &sig.class,
+        &ms.class,
         cell,
         p.histogram_bin_m,
         p.histogram_range_m,
@@ -202,9 +244,11 @@ pub fn difference(
         calibration,
         slope_class_upper: model.class_upper,
         significance: sig,
+        multiscale: ms,
         statistics,
         budget_raw,
         budget_thresholded,
+        budget_regions,
         zones,
         variogram,
         histogram,

@@ -11,6 +11,8 @@
 //! * [`sigma`] — σ_Δ: sounding, intra-session, relative navigation × slope, vertical,
 //!   environmental terms, and the per-slope-class calibration;
 //! * [`significance`] — z-test, GCD-style Bayesian coherence, minimum area;
+//! * [`multiscale`] — block-mean tests at several scales with a spatially correlated σ,
+//!   family-wise false-alarm control, and the minimum detectable change;
 //! * [`variogram`] — the stable-ground variogram and the mean correlation over an area;
 //! * [`budget`] — areas and volumes with per-cell and correlated uncertainty;
 //! * [`stats`] — stable-ground statistics, the IHO check, histograms;
@@ -24,6 +26,7 @@ pub mod budget;
 pub mod difference;
 pub mod error;
 pub mod method_run;
+pub mod multiscale;
 pub mod occupancy;
 pub mod output;
 pub mod params;

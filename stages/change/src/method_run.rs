@@ -8,7 +8,7 @@ use crate::difference::{MethodResult, difference};
 use crate::error::ChangeError;
 use crate::occupancy::{Footprint, TrackPoint, occupancy_s};
 use crate::output::{
-    budget_json, write_difference, write_histogram, write_method_json, write_occupancy,
+    budget_json, write_difference, write_histogram, write_mdc, write_method_json, write_occupancy,
 };
 use crate::params::ChangeParams;
 use crate::sigma::RelativeTerms;
@@ -73,6 +73,7 @@ pub fn headline(r: &MethodResult) -> Value {
         "stable_abs_p95_m": n(s.stable_abs_p95_m),
         "beyond_1_96_sigma": n(s.beyond_1_96_sigma),
         "thresholded": budget_json(&r.budget_thresholded),
+        "regions": budget_json(&r.budget_regions),
     })
 }
 
@@ -142,10 +143,12 @@ pub fn process(
         format!("difference_{m}.tif"),
         format!("histogram_{m}.csv"),
         format!("budget_{m}.json"),
+        format!("mdc_{m}.tif"),
     ];
     write_difference(&dest.dir.join(&files[0]), &r, &frame)?;
     write_histogram(&dest.dir.join(&files[1]), &r.histogram)?;
     write_method_json(&dest.dir.join(&files[2]), &r)?;
+    write_mdc(&dest.dir.join(&files[3]), &r, &frame)?;
     let mut head = headline(&r);
     if let Some(occ) = &occupancy {
         let name = format!("occupancy_{m}.tif");

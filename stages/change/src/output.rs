@@ -12,11 +12,12 @@ use std::io::Write;
 use std::path::Path;
 
 /// Band descriptions of `difference_<method>.tif`, in band order.
-pub const DIFFERENCE_BANDS: [&str; 4] = [
+pub const DIFFERENCE_BANDS: [&str; 5] = [
     "change_m (elevation to - from; + = raising)",
     "sigma_m (1-sigma of change_m)",
-    "significance (-1 lowering, 0 none, +1 raising)",
-    "probability (posterior probability of real change)",
+    "significance (-1 lowering, 0 none, +1 raising; per-cell or any block scale)",
+    "probability (posterior probability of real change, per-cell test)",
+    "detection_scale_m (finest scale that flagged the cell; cell size = per-cell test; 0 none)",
 ];
 
 /// Header of `histogram_<method>.csv`.
@@ -46,14 +47,49 @@ pub fn write_difference(
         Band {
             description: DIFFERENCE_BANDS[2],
             unit: "class",
-            data: &r.significance.class,
+            data: &r.multiscale.class,
         },
         Band {
             description: DIFFERENCE_BANDS[3],
             unit: "probability",
             data: &r.significance.probability,
         },
+        Band {
+            description: DIFFERENCE_BANDS[4],
+            unit: "m",
+            data: &r.multiscale.scale_m,
+        },
     ];
+    write_geotiff(path, &r.spec, frame, &bands)
+}
+
+/// Band descriptions of `mdc_<method>.tif`: the cell scale, then one per block scale.
+pub fn mdc_bands(r: &MethodResult) -> Vec<String> {
+    let mut out = vec![format!(
+        "mdc_cell_m (per-cell test, {:.2} m cell)",
+        r.spec.cell_m
+    )];
+    out.extend(
+        r.multiscale
+            .tests
+            .iter()
+            .map(|t| format!("mdc_{:.2}m_m (blocks of {:.2} m)", t.scale_m, t.scale_m)),
+    );
+    out
+}
+
+/// Write the minimum-detectable-change GeoTIFF.
+pub fn write_mdc(path: &Path, r: &MethodResult, frame: &ProjectedFrame) -> Result<(), GridError> {
+    let names = mdc_bands(r);
+    let bands: Vec<Band<'_>> = names
+        .iter()
+        .zip(&r.multiscale.mdc_m)
+        .map(|(d, data)| Band {
+            description: d,
+            unit: "m",
+            data,
+        })
+        .collect();
     write_geotiff(path, &r.spec, frame, &bands)
 }
 
@@ -157,6 +193,8 @@ pub fn method_json(r: &MethodResult) -> Value {
         "cell_m": r.spec.cell_m,
         "raw": budget_json(&r.budget_raw),
         "thresholded": budget_json(&r.budget_thresholded),
+        "regions": budget_json(&r.budget_regions),
+        "multiscale": serde_json::to_value(&r.multiscale.tests).unwrap_or(Value::Null),
         "zones": zones,
         "statistics": serde_json::to_value(r.statistics).unwrap_or(Value::Null),
     })

@@ -49,6 +49,12 @@ pub struct ChangeParams {
     pub occupancy_radius_m: f64,
     /// Largest altitude above the seabed counted in the occupancy map, m.
     pub occupancy_max_altitude_m: f64,
+    /// Block sides of the multi-scale significance test, m (empty: per-cell test only).
+    pub block_scales_m: Vec<f64>,
+    /// Family-wise false-alarm probability of all block tests of one pair and method.
+    pub multiscale_alpha: f64,
+    /// Detection probability the minimum detectable change is defined at.
+    pub mdc_power: f64,
 }
 
 impl Default for ChangeParams {
@@ -73,6 +79,9 @@ impl Default for ChangeParams {
             zones: String::new(),
             occupancy_radius_m: 1.0,
             occupancy_max_altitude_m: 5.0,
+            block_scales_m: vec![0.25, 0.5, 1.0, 2.0],
+            multiscale_alpha: 0.05,
+            mdc_power: 0.95,
         }
     }
 }
@@ -86,6 +95,31 @@ fn positive(name: &str, v: f64) -> Result<(), String> {
 }
 
 impl ChangeParams {
+    fn check_multiscale(&self) -> Result<(), String> {
+        let s = &self.block_scales_m;
+        let ok = s.len() <= 8
+            && s.iter().all(|v| v.is_finite() && (0.05..=20.0).contains(v))
+            && s.windows(2).all(|w| w[0] < w[1]);
+        if !ok {
+            return Err(format!(
+                "block_scales_m = {s:?}: at most 8 increasing sides in [0.05, 20] m (e.g. [0.25, 0.5, 1.0, 2.0])"
+            ));
+        }
+        if !(self.multiscale_alpha > 0.0 && self.multiscale_alpha <= 0.5) {
+            return Err(format!(
+                "multiscale_alpha = {}: must be in (0, 0.5] (e.g. 0.05)",
+                self.multiscale_alpha
+            ));
+        }
+        if !(0.5..=0.999).contains(&self.mdc_power) {
+            return Err(format!(
+                "mdc_power = {}: must be in [0.5, 0.999] (e.g. 0.95)",
+                self.mdc_power
+            ));
+        }
+        Ok(())
+    }
+
     /// Check values (a message naming the key on failure).
     pub fn check(&self) -> Result<(), String> {
         if !(0.5..=0.9999).contains(&self.confidence) {
@@ -147,6 +181,7 @@ impl ChangeParams {
             ));
         }
         positive("histogram_range_m", self.histogram_range_m)?;
+        self.check_multiscale()?;
         if self.histogram_range_m / self.histogram_bin_m > 100_000.0 {
             return Err(
                 "histogram_range_m / histogram_bin_m: more than 100 000 bins per side".into(),
@@ -260,5 +295,20 @@ pub const PARAM_DOCS: &[ParamDoc] = &[
         key: "occupancy_max_altitude_m",
         unit: "m",
         help: "time is counted in the occupancy map only while the vehicle is at most this high above the seabed",
+    },
+    ParamDoc {
+        key: "block_scales_m",
+        unit: "m",
+        help: "block sides of the multi-scale significance test (mean change over blocks with a spatially correlated σ; half-overlapping lattice); [] for the per-cell test only",
+    },
+    ParamDoc {
+        key: "multiscale_alpha",
+        unit: "",
+        help: "family-wise false-alarm probability of all block tests of one pair and method (Bonferroni over scales and blocks)",
+    },
+    ParamDoc {
+        key: "mdc_power",
+        unit: "",
+        help: "detection probability at the minimum detectable change (mdc_<method>.tif)",
     },
 ];

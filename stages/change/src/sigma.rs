@@ -62,6 +62,14 @@ pub struct ErrorModel {
     pub slope: Vec<f32>,
     /// Upper bound of each slope class.
     pub class_upper: [f32; SLOPE_CLASSES],
+    /// The per-cell part σ_f² + σ_t² (sounding and self-consistency), m².
+    pub local_m2: Vec<f32>,
+    /// ∇z of `from` (north, east components) per cell.
+    pub gradient: (Vec<f32>, Vec<f32>),
+    /// σ_h², m².
+    pub horizontal_m2: f32,
+    /// σ_v² + 2σ_env², common to every cell, m².
+    pub common_m2: f32,
 }
 
 fn session_variance(cells: &Cells, looks: u32) -> Vec<f32> {
@@ -111,10 +119,15 @@ pub fn error_model(pair: &PairGrid, rel: &RelativeTerms, looks: u32) -> ErrorMod
     for (k, u) in class_upper.iter_mut().enumerate().take(SLOPE_CLASSES - 1) {
         *u = quantile_sorted(&sorted, (k + 1) as f64 / SLOPE_CLASSES as f64) as f32;
     }
+    let local_m2 = vf.iter().zip(&vt).map(|(a, b)| a + b).collect();
     ErrorModel {
         sigma_model_m,
         slope,
         class_upper,
+        local_m2,
+        gradient: (gn, ge),
+        horizontal_m2: h2,
+        common_m2: common,
     }
 }
 

@@ -11,6 +11,7 @@
 //! * [`series`] — time-series lookup and interpolation (linear and angle-aware).
 //! * [`columns`] — a small deterministic binary columnar file used for artifacts between stages.
 //! * [`grid`] — a north/east raster with metre cells.
+//! * [`summed_area`] — summed-area tables: rectangle sums of a raster in four lookups.
 //! * [`navtable`] — the navigation CSV of the output contract.
 //! * [`robust`] — quantiles, median, NMAD and the standard normal distribution.
 //! * [`methods`] — the navigation methods (`dr`, `aided`, `slam`, `merged`), defined once.
@@ -33,5 +34,6 @@ pub mod robust;
 pub mod series;
 pub mod stage;
 pub mod state;
+pub mod summed_area;
 
 pub use error::CoreError;

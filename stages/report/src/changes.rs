@@ -1,8 +1,8 @@
 //! The report's "Changes" section: one subsection per `[[changes]]` pair with the methods'
 //! change maps at one diverging colour scale over a hillshade of `from` (significant change
 //! outlined), the probability map, the elevation-change distributions of all methods on one
-//! figure, the statistics and budget tables, the merge's depth-bias table and the
-//! environmental error budget.
+//! figure, the statistics and budget tables, the minimum-detectable-change map and multi-scale
+//! tables (crate::subtle), the merge's depth-bias table and the environmental error budget.
 
 use crate::charts::{Legend, Series, XyChart, palette};
 use crate::colormap::Colormap;
@@ -348,6 +348,7 @@ pub(crate) fn changes_section(ctx: &StageContext<'_>, page: &mut Page, b: &mut B
         }
         if let Some(m) = methods.last() {
             occupancy_map(b, page, dir, m, &slug);
+            crate::subtle::mdc_map(b, page, dir, m, &slug);
         }
         page.end_row();
         histogram_chart(b, page, dir, &methods, &format!("histogram_{slug}"), &scope);
@@ -357,6 +358,7 @@ pub(crate) fn changes_section(ctx: &StageContext<'_>, page: &mut Page, b: &mut B
                 page.not_available("statistics", &e.to_string());
             }
         }
+        crate::subtle::multiscale_tables(page, dir, &methods);
         depth_bias_table(page, ctx);
         environment_table(page, dir, &scope);
     }

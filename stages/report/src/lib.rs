@@ -31,6 +31,7 @@ pub mod html;
 mod inputs;
 mod map;
 mod stage;
+mod subtle;
 
 pub use charts::{Series, XyChart, histogram_outline, palette, render_chart};
 pub use colormap::Colormap;

@@ -186,7 +186,7 @@ impl Stage for ReportStage {
         "report"
     }
     fn version(&self) -> u32 {
-        3
+        4
     }
     fn about(&self) -> &'static str {
         "HTML report with maps, consistency, trajectory, factor graph and tables"

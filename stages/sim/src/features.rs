@@ -16,8 +16,15 @@
 //! * Pit: depth D · s(u) · s(v), s = smoothstep of the distance inside the rectangle over a
 //!   wall width w = min(0.12 m, half side): vertical-ish walls, flat floor.
 //! * Spoil: h = H exp(−r² / 2σ²) with σ = radius / 2.
+//! * Sheet (scour or deposit, the subtle change of an excavation: thruster-wash scour, plume
+//!   deposit, infill): a thin layer of thickness T over an ellipse of semi-axes (a, b),
+//!   h = ±T · smoothstep(a·b·(1 − ρ) / (t·√(a² + b²)/√2)) with ρ = √((u/a)² + (v/b)²) and t the
+//!   rim taper width (a·b·(1 − ρ)/… is ≈ the distance inside the rim): flat over the middle,
+//!   fading to 0 over ≈ t at the rim.
 
-use crate::scenario::{AnchorSpec, BallastSpec, CannonSpec, PitSpec, SpoilSpec, WreckSpec};
+use crate::scenario::{
+    AnchorSpec, BallastSpec, CannonSpec, PitSpec, SheetSpec, SpoilSpec, WreckSpec,
+};
 use crate::texture::{mix64, unit};
 
 /// Local frame of a feature.
@@ -392,11 +399,84 @@ impl Spoil {
             self.height * (-d2 * self.inv_2s2).exp()
         }
     }
+
+    /// [`Spoil::height`] as a closure.
+    pub(crate) fn height_fn(&self) -> Box<dyn Fn(f64, f64) -> f64 + '_> {
+        Box::new(|n, e| self.height(n, e))
+    }
+}
+
+/// A scour (sign −1) or deposit (sign +1) sheet.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Sheet {
+    local: Local,
+    a: f64,
+    b: f64,
+    inside_scale: f64,
+    thickness: f64,
+}
+
+impl Sheet {
+    /// `raise`: true for a deposit, false for a scour.
+    pub(crate) fn new(s: &SheetSpec, raise: bool) -> Self {
+        let (a, b) = ((0.5 * s.length_m).max(1e-3), (0.5 * s.width_m).max(1e-3));
+        let taper = s.taper_m.max(1e-3);
+        Sheet {
+            local: Local::new(s.north_m, s.east_m, s.heading_deg),
+            a,
+            b,
+            inside_scale: a * b / (taper * ((a * a + b * b) / 2.0).sqrt()),
+            thickness: if raise { s.thickness_m } else { -s.thickness_m },
+        }
+    }
+
+    pub(crate) fn bbox(&self) -> [f64; 4] {
+        self.local.bbox(self.a, self.b)
+    }
+
+    /// Height added (negative for scour), m.
+    #[inline]
+    pub(crate) fn height(&self, n: f64, e: f64) -> f64 {
+        let (u, v) = self.local.uv(n, e);
+        let rho = ((u / self.a).powi(2) + (v / self.b).powi(2)).sqrt();
+        if rho >= 1.0 {
+            return 0.0;
+        }
+        self.thickness * smoothstep((1.0 - rho) * self.inside_scale)
+    }
+
+    /// [`Sheet::height`] as a closure.
+    pub(crate) fn height_fn(&self) -> Box<dyn Fn(f64, f64) -> f64 + '_> {
+        Box::new(|n, e| self.height(n, e))
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn sheet_is_flat_inside_and_fades_at_the_rim() {
+        let spec = SheetSpec {
+            north_m: 1.0,
+            east_m: -2.0,
+            heading_deg: 0.0,
+            length_m: 4.0,
+            width_m: 4.0,
+            thickness_m: 0.03,
+            taper_m: 0.5,
+        };
+        let scour = Sheet::new(&spec, false);
+        assert!((scour.height(1.0, -2.0) + 0.03).abs() < 1e-12);
+        assert!((scour.height(1.0 + 1.4, -2.0) + 0.03).abs() < 1e-12);
+        // Half way through the 0.5 m taper (0.25 m inside the rim): half the thickness.
+        assert!((scour.height(1.0 + 1.75, -2.0) + 0.015).abs() < 1e-9);
+        assert_eq!(scour.height(1.0 + 2.01, -2.0), 0.0);
+        let deposit = Sheet::new(&spec, true);
+        assert!((deposit.height(1.0, -2.0) - 0.03).abs() < 1e-12);
+        let b = deposit.bbox();
+        assert!(b[0] <= -1.0 && b[2] >= 3.0 && b[1] <= -4.0 && b[3] >= 0.0);
+    }
 
     #[test]
     fn capsule_is_a_lying_cylinder() {

@@ -325,6 +325,51 @@ pub struct EpochSpec {
     /// Ids of artifacts recovered (removed) in this epoch.
     #[serde(default)]
     pub removed: Vec<String>,
+    /// Thin scour sheets (thruster wash, slumped walls) in this epoch.
+    #[serde(default)]
+    pub scour: Vec<SheetSpec>,
+    /// Thin deposit sheets (plume fallout, infill) in this epoch.
+    #[serde(default)]
+    pub deposit: Vec<SheetSpec>,
+}
+
+/// `[[epochs.scour]]` / `[[epochs.deposit]]`: a thin elliptical layer removed or laid down,
+/// flat over the middle and tapered at the rim (the subtle change of an excavation).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SheetSpec {
+    /// Centre north, m.
+    pub north_m: f64,
+    /// Centre east, m.
+    pub east_m: f64,
+    /// Long-axis direction, degrees from north.
+    #[serde(default)]
+    pub heading_deg: f64,
+    /// Length (long axis), m.
+    #[serde(default = "d_sheet_len")]
+    pub length_m: f64,
+    /// Width, m.
+    #[serde(default = "d_sheet_width")]
+    pub width_m: f64,
+    /// Thickness removed or deposited, m.
+    #[serde(default = "d_sheet_thickness")]
+    pub thickness_m: f64,
+    /// Width of the rim over which the thickness fades to 0, m.
+    #[serde(default = "d_sheet_taper")]
+    pub taper_m: f64,
+}
+
+fn d_sheet_len() -> f64 {
+    3.0
+}
+fn d_sheet_width() -> f64 {
+    2.0
+}
+fn d_sheet_thickness() -> f64 {
+    0.03
+}
+fn d_sheet_taper() -> f64 {
+    0.5
 }
 
 /// `[[epochs.pits]]`: a rectangular excavation with sloped walls.
@@ -850,6 +895,19 @@ impl Scenario {
                         "epoch `{}`: pits need positive length_m, width_m and depth_m",
                         e.name
                     )));
+                }
+            }
+            for (kind, sheets) in [("scour", &e.scour), ("deposit", &e.deposit)] {
+                for t in sheets {
+                    let ok = [t.length_m, t.width_m, t.thickness_m, t.taper_m]
+                        .iter()
+                        .all(|v| v.is_finite() && *v > 0.0);
+                    if !ok {
+                        return Err(err(format!(
+                            "epoch `{}`: {kind} needs positive length_m, width_m, thickness_m and taper_m",
+                            e.name
+                        )));
+                    }
                 }
             }
         }

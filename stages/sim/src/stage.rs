@@ -57,7 +57,7 @@ impl Stage for SimulateStage {
     }
 
     fn version(&self) -> u32 {
-        2
+        3
     }
 
     fn about(&self) -> &'static str {

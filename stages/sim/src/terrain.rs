@@ -4,10 +4,11 @@
 //! Depth below the vertical datum (positive down):
 //!
 //! d(n, e) = d₀ + s_n·n + s_e·e − f(n, e)·T(n, e) − R(n, e) − M(n, e) − max_i O_i(n, e)
-//!           + Σ pits P_j(n, e) − Σ spoil S_k(n, e)
+//!           + Σ pits P_j(n, e) − Σ spoil S_k(n, e) − Σ sheets H_l(n, e)
 //!
 //! with T the fractal texture, f the low-texture factor, R ripples, M the hull mound, O the
-//! objects still present in the epoch (draped on the mound) — see [`crate::features`].
+//! objects still present in the epoch (draped on the mound), H the scour (negative) and deposit
+//! sheets — see [`crate::features`].
 //!
 //! The raster samples d at cell centres; between centres it is bilinear ([`Terrain::depth`],
 //! identical to `Grid::sample_bilinear`). The sonar is ray-cast against this bilinear surface
@@ -19,7 +20,7 @@
 //! stays robust at grazing angles; then refine the bracketing interval with the Illinois variant
 //! of regula falsi to |g| < 1e-6 m.
 
-use crate::features::{self, Mound, Object, Pit, Spoil};
+use crate::features::{self, Mound, Object, Pit, Sheet, Spoil};
 use crate::scenario::Scenario;
 use crate::texture::FractalTexture;
 use rayon::prelude::*;
@@ -39,6 +40,7 @@ pub struct TerrainModel {
     objects: Vec<Object>,
     pits: Vec<Pit>,
     spoil: Vec<Spoil>,
+    sheets: Vec<Sheet>,
     /// Epoch name.
     pub epoch: String,
 }
@@ -58,11 +60,14 @@ impl TerrainModel {
         }
         let mut pits = Vec::new();
         let mut spoil = Vec::new();
+        let mut sheets = Vec::new();
         let upto = epoch_index.min(scenario.epochs.len().saturating_sub(1));
         for e in scenario.epochs.iter().take(upto + 1) {
             objects.retain(|o| !e.removed.contains(&o.id));
             pits.extend(e.pits.iter().map(Pit::new));
             spoil.extend(e.spoil.iter().map(Spoil::new));
+            sheets.extend(e.scour.iter().map(|t| Sheet::new(t, false)));
+            sheets.extend(e.deposit.iter().map(|t| Sheet::new(t, true)));
         }
         TerrainModel {
             depth0: site.depth_m,
@@ -74,6 +79,7 @@ impl TerrainModel {
             objects,
             pits,
             spoil,
+            sheets,
             epoch: scenario
                 .epochs
                 .get(upto)
@@ -141,6 +147,9 @@ impl TerrainModel {
             d += p.deepening(n, e);
         }
         for s in &self.spoil {
+            d -= s.height(n, e);
+        }
+        for s in &self.sheets {
             d -= s.height(n, e);
         }
         d
@@ -212,12 +221,14 @@ impl TerrainModel {
                 }
             }
         }
-        for s in &self.spoil {
-            if let Some((r0, r1, c0, c1)) = cells(s.bbox()) {
+        let raised = self.spoil.iter().map(|s| (s.bbox(), s.height_fn()));
+        let sheets = self.sheets.iter().map(|s| (s.bbox(), s.height_fn()));
+        for (bbox, height) in raised.chain(sheets) {
+            if let Some((r0, r1, c0, c1)) = cells(bbox) {
                 for r in r0..=r1 {
                     for c in c0..=c1 {
                         let (n, e) = spec.center(r, c);
-                        data[r * cols + c] -= s.height(n, e);
+                        data[r * cols + c] -= height(n, e);
                     }
                 }
             }

@@ -1,0 +1,675 @@
+//! Multi-scale significance: the mean change over blocks, tested with the block's σ from the
+//! error model including its spatial correlation, so broad subtle change (a 2–3 cm scour over
+//! metres, each cell's σ ≈ 1–2 cm) is found; and the minimum detectable change (MDC) per cell
+//! and scale.
+//!
+//! For each block side s (`block_scales_m`, w = round(s / cell) cells) the blocks are a
+//! half-overlapping lattice (stride ⌊w/2⌋; a block is tested when at least half its cells are
+//! compared). Over a block B of n compared cells of area a:
+//!
+//! ```text
+//! Δ̄_B   = Σ Δ_i / n
+//! σ_B²  = ū · ((1 − φ)/n + φ · ρ̄(n·a, L))  +  k̄² · (σ_h² · |∇̄z|² + σ_v² + 2σ_env²)
+//! ū     = Σ k_i² (σ_f,i² + σ_t,i²) / n,    k̄² = Σ k_i² / n,    ∇̄z = Σ ∇z_i / n
+//! ```
+//!
+//! The per-cell part (soundings, self-consistency) averages down except for its spatially
+//! correlated share φ with range L (the stable-ground variogram, mean correlation ρ̄ over the
+//! block as in the volume budget); the relative horizontal error acts as one shift over the
+//! block, so it enters through the block's *mean* gradient (it cancels on flat or rippled
+//! ground); the vertical and environmental terms do not average at all. `k_i` is the cell's
+//! slope-class calibration factor (crate::sigma).
+//!
+//! **Calibration per scale.** On blocks that hold no flagged cell, `k_s = Q_q(|Δ̄_B| / σ_B) /
+//! Φ⁻¹((1 + q)/2)` with q = `calibration_quantile` (as per cell); with fewer than
+//! [`MIN_CALIBRATION_BLOCKS`] such blocks, k_s = 1 (reported).
+//!
+//! **Test and false-alarm control.** A block is significant when |Δ̄_B| ≥ z_s · k_s · σ_B with
+//! `z_s = Φ⁻¹(1 − α / (2 · S · M_s))`: S active scales, M_s blocks tested at scale s, α =
+//! `multiscale_alpha`. By Bonferroni the probability that *any* block test of the pair and
+//! method fires on stable ground is ≤ α (the blocks overlap, so this is conservative).
+//!
+//! **Which cells.** In a significant block of sign g, a cell is flagged g when the mean change
+//! over the ⌈w/2⌉-cell window centred on it is at least half the block's mean in that
+//! direction: the block says *that* something changed, the half-scale window says *where*, so
+//! stable cells at the edge of a block that straddles a change are not flagged. A cell is
+//! flagged when the per-cell test (crate::significance) or any scale flags it; the per-cell
+//! sign wins where they disagree. The calibration and test are run twice, the second time
+//! calibrating on blocks free of the first round's flags too.
+//!
+//! **MDC.** The change over a block of side s centred on a cell that is detected with
+//! probability `mdc_power` = P: `MDC_s = (z_s + Φ⁻¹(P)) · k_s · σ_B`; at the cell scale
+//! `(Φ⁻¹((1 + confidence)/2) + Φ⁻¹(P)) · σ_Δ` (the threshold test alone; coherence and the
+//! minimum area change it). Each run checks its own MDC by injection on its stable blocks:
+//! adding ±MDC_B to a block's mean, the fraction detected (expected P), and ±MDC_B/2
+//! (expected Φ(MDC/2σ − z) + Φ(−MDC/2σ − z), in σ_B units). Both expectations follow from the
+//! Gaussian test: with MDC = z + z_P (σ units) the rate at MDC/2 is ≤ 1 − P only when
+//! z − MDC/2 ≥ z_P, i.e. z ≥ 3 z_P (4.93 for P = 0.95); the expected value is reported beside
+//! the measured one.
+
+use crate::sigma::ErrorModel;
+use crate::variogram::{Variogram, mean_correlation};
+use seachange_core::grid::GridSpec;
+use seachange_core::robust::{normal_cdf, normal_quantile, quantile};
+use seachange_core::summed_area::SummedArea;
+use serde::Serialize;
+
+/// Blocks free of flagged cells a scale needs for its own calibration factor.
+pub const MIN_CALIBRATION_BLOCKS: usize = 30;
+/// Smallest compared fraction of a block's cells for it to be tested.
+pub const MIN_FILL: f64 = 0.5;
+/// Calibration and test rounds.
+pub const ROUNDS: usize = 2;
+/// A cell joins a significant block's change when the median change of the local window
+/// around it reaches this fraction of the block's mean ...
+pub const MEMBER_FRACTION: f64 = 0.5;
+/// ... and this many σ of that median on its own (one-sided 2.3 %).
+pub const LOCAL_Z: f64 = 2.0;
+/// σ of a median of n normal samples over σ of their mean, √(π/2).
+pub const MEDIAN_EFFICIENCY: f64 = 1.253_314_137_315_500_3;
+
+/// What the test needs besides the maps.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Settings {
+    /// Block sides, m.
+    pub scales_m: Vec<f64>,
+    /// Family-wise false-alarm probability.
+    pub alpha: f64,
+    /// Detection probability of the MDC.
+    pub power: f64,
+    /// Calibration quantile q.
+    pub calibration_quantile: f64,
+    /// Two-sided z of the per-cell test.
+    pub z_cell: f64,
+    /// Side of the local window that decides which cells of a significant block changed.
+    pub local_cells: usize,
+}
+
+/// The outcome at one scale.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ScaleTest {
+    /// Block side actually used (w · cell), m.
+    pub scale_m: f64,
+    /// Block side, cells.
+    pub block_cells: usize,
+    /// Blocks tested (M_s).
+    pub blocks: usize,
+    /// z_s.
+    pub z_threshold: f64,
+    /// k_s.
+    pub calibration: f64,
+    /// Blocks the calibration used.
+    pub calibration_blocks: usize,
+    /// Significant blocks.
+    pub significant_blocks: usize,
+    /// Cells flagged at this scale.
+    pub flagged_cells: u64,
+    /// Median MDC over compared cells, m.
+    pub mdc_median_m: f64,
+    /// Fraction of stable blocks detected after adding ±MDC (expected: `mdc_power`).
+    pub detected_at_mdc: f64,
+    /// Fraction of stable blocks detected after adding ±MDC/2.
+    pub detected_at_half_mdc: f64,
+    /// What a Gaussian test predicts at MDC/2.
+    pub expected_at_half_mdc: f64,
+}
+
+/// The multi-scale result.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Multiscale {
+    /// −1, 0, +1 after the per-cell and all block tests (NaN where not compared).
+    pub class: Vec<f32>,
+    /// Finest scale that flagged the cell, m (the cell size for the per-cell test; 0 none).
+    pub scale_m: Vec<f32>,
+    /// MDC per cell: the cell scale first, then one map per block scale, m.
+    pub mdc_m: Vec<Vec<f32>>,
+    /// Per block scale.
+    pub tests: Vec<ScaleTest>,
+}
+
+/// The error model's pieces for one pair, with the cells' calibration factors applied.
+struct Tables {
+    rows: usize,
+    cols: usize,
+    valid: SummedArea,
+    delta: SummedArea,
+    local: SummedArea,
+    k2: SummedArea,
+    gn: SummedArea,
+    ge: SummedArea,
+    phi: f64,
+    range_m: f64,
+    cell_area_m2: f64,
+    horizontal_m2: f64,
+    common_m2: f64,
+}
+
+/// A block's statistics.
+#[derive(Debug, Clone, Copy)]
+struct Block {
+    n: f64,
+    mean: f64,
+    sigma: f64,
+}
+
+impl Tables {
+    fn new(change: &[f32], model: &ErrorModel, k: &[f64], spec: &GridSpec, vg: &Variogram) -> Self {
+        let (rows, cols) = (spec.rows, spec.cols);
+        let ok = |i: usize| change[i].is_finite() && model.sigma_model_m[i].is_finite();
+        let kk = |i: usize| k[model.class_of(i)].powi(2);
+        let masked = |i: usize, v: f64| if ok(i) { v } else { 0.0 };
+        Tables {
+            rows,
+            cols,
+            valid: SummedArea::new(rows, cols, |i| masked(i, 1.0)),
+            delta: SummedArea::new(rows, cols, |i| masked(i, f64::from(change[i]))),
+            local: SummedArea::new(rows, cols, |i| {
+                masked(i, kk(i) * f64::from(model.local_m2[i]))
+            }),
+            k2: SummedArea::new(rows, cols, |i| masked(i, kk(i))),
+            gn: SummedArea::new(rows, cols, |i| masked(i, f64::from(model.gradient.0[i]))),
+            ge: SummedArea::new(rows, cols, |i| masked(i, f64::from(model.gradient.1[i]))),
+            phi: vg.correlated_fraction(),
+            range_m: vg.range_m,
+            cell_area_m2: spec.cell_m * spec.cell_m,
+            horizontal_m2: f64::from(model.horizontal_m2),
+            common_m2: f64::from(model.common_m2),
+        }
+    }
+
+    /// Statistics of rows r0..r1, columns c0..c1, with ρ̄ precomputed for the block size.
+    fn block(&self, r: [usize; 2], c: [usize; 2], rho: f64) -> Option<Block> {
+        let n = self.valid.sum(r[0], c[0], r[1], c[1]);
+        if n < 0.5 {
+            return None;
+        }
+        let s = |t: &SummedArea| t.sum(r[0], c[0], r[1], c[1]) / n;
+        let (gn, ge) = (s(&self.gn), s(&self.ge));
+        let var = s(&self.local) * ((1.0 - self.phi) / n + self.phi * rho)
+            + s(&self.k2) * (self.horizontal_m2 * (gn * gn + ge * ge) + self.common_m2);
+        Some(Block {
+            n,
+            mean: s(&self.delta),
+            sigma: var.max(0.0).sqrt(),
+        })
+    }
+
+    fn rho(&self, w: usize) -> f64 {
+        mean_correlation((w * w) as f64 * self.cell_area_m2, self.range_m)
+    }
+
+    /// Rows (or columns) of the window of side `m` centred on `i` of `len`.
+    fn centred(i: usize, m: usize, len: usize) -> [usize; 2] {
+        let lo = i.saturating_sub(m / 2);
+        [lo, (lo + m).min(len)]
+    }
+
+    /// The lattice of blocks of side `w`: `(rows, cols)` ranges.
+    fn lattice(&self, w: usize) -> Vec<([usize; 2], [usize; 2])> {
+        let stride = (w / 2).max(1);
+        let starts = |len: usize| (0..len).step_by(stride).map(move |s| [s, (s + w).min(len)]);
+        starts(self.rows)
+            .flat_map(|r| starts(self.cols).map(move |c| (r, c)))
+            .collect()
+    }
+}
+
+/// The two-sided z with tail probability `alpha` in total, from the lower tail (accurate for
+/// small `alpha`).
+fn two_sided_z(alpha: f64) -> f64 {
+    -normal_quantile(0.5 * alpha)
+}
+
+/// P(|N(μ, 1)| ≥ z).
+fn detection_probability(mu: f64, z: f64) -> f64 {
+    normal_cdf(mu - z) + normal_cdf(-mu - z)
+}
+
+/// One scale's tested blocks.
+struct Tested {
+    w: usize,
+    blocks: Vec<([usize; 2], [usize; 2], Block)>,
+    rho: f64,
+}
+
+fn tested(t: &Tables, w: usize) -> Tested {
+    let rho = t.rho(w);
+    let min_n = MIN_FILL * (w * w) as f64;
+    let blocks = t
+        .lattice(w)
+        .into_iter()
+        .filter_map(|(r, c)| t.block(r, c, rho).map(|b| (r, c, b)))
+        .filter(|(_, _, b)| b.n >= min_n && b.sigma > 0.0)
+        .collect();
+    Tested { w, blocks, rho }
+}
+
+/// Calibration factor and the number of blocks it used: blocks with no flagged cell.
+fn calibrate(blocks: &Tested, flagged: &SummedArea, q: f64) -> (f64, usize) {
+    let z: Vec<f64> = blocks
+        .blocks
+        .iter()
+        .filter(|(r, c, _)| flagged.sum(r[0], c[0], r[1], c[1]) < 0.5)
+        .map(|(_, _, b)| (b.mean / b.sigma).abs())
+        .collect();
+    if z.len() < MIN_CALIBRATION_BLOCKS {
+        return (1.0, z.len());
+    }
+    let n = z.len();
+    let k = quantile(z, q) / normal_quantile(0.5 * (1.0 + q));
+    (if k.is_finite() && k > 0.0 { k } else { 1.0 }, n)
+}
+
+/// How cells join a significant block's change.
+#[derive(Debug, Clone, Copy)]
+struct Membership {
+    /// Side of the local window, cells.
+    cells: usize,
+    /// ρ̄ of the local window.
+    rho: f64,
+    /// Calibration factor applied to the local window's σ.
+    k: f64,
+}
+
+/// Median of the finite Δ of rows r, columns c.
+fn local_median(change: &[f32], cols: usize, r: [usize; 2], c: [usize; 2]) -> f64 {
+    let mut v = Vec::with_capacity((r[1] - r[0]) * (c[1] - c[0]));
+    for row in r[0]..r[1] {
+        v.extend(
+            change[row * cols + c[0]..row * cols + c[1]]
+                .iter()
+                .map(|&d| f64::from(d)),
+        );
+    }
+    quantile(v, 0.5)
+}
+
+/// Flag the cells of the significant blocks of one scale into `flags` (sign; 0 = none).
+/// Returns the number of significant blocks.
+fn flag_cells(
+    t: &Tables,
+    change: &[f32],
+    blocks: &Tested,
+    threshold: f64,
+    local: Membership,
+    flags: &mut [i8],
+) -> usize {
+    let m = local.cells;
+    let mut significant = 0;
+    for (r, c, b) in &blocks.blocks {
+        if b.mean.abs() < threshold * b.sigma {
+            continue;
+        }
+        significant += 1;
+        let g = b.mean.signum();
+        for row in r[0]..r[1] {
+            let rr = Tables::centred(row, m, t.rows);
+            for col in c[0]..c[1] {
+                let i = row * t.cols + col;
+                if flags[i] != 0 || !change[i].is_finite() {
+                    continue;
+                }
+                let cc = Tables::centred(col, m, t.cols);
+                let Some(w) = t.block(rr, cc, local.rho) else {
+                    continue;
+                };
+                let need = (MEMBER_FRACTION * b.mean.abs())
+                    .max(LOCAL_Z * MEDIAN_EFFICIENCY * local.k * w.sigma);
+                if g * local_median(change, t.cols, rr, cc) >= need {
+                    flags[i] = g as i8;
+                }
+            }
+        }
+    }
+    significant
+}
+
+fn union(cell_class: &[f32], flags: &[Vec<i8>]) -> Vec<f32> {
+    (0..cell_class.len())
+        .map(|i| {
+            let c = cell_class[i];
+            if !c.is_finite() || c != 0.0 {
+                return c;
+            }
+            flags
+                .iter()
+                .map(|f| f[i])
+                .find(|&g| g != 0)
+                .map_or(0.0, f32::from)
+        })
+        .collect()
+}
+
+/// The injection check on the stable blocks: fractions detected at ±MDC and ±MDC/2.
+fn injection(blocks: &Tested, flagged: &SummedArea, z: f64, k: f64, power_z: f64) -> (f64, f64) {
+    let (mut n, mut full, mut half) = (0usize, 0usize, 0usize);
+    for (r, c, b) in &blocks.blocks {
+        if flagged.sum(r[0], c[0], r[1], c[1]) >= 0.5 {
+            continue;
+        }
+        let (s, mdc) = (k * b.sigma, (z + power_z) * k * b.sigma);
+        for sign in [1.0, -1.0] {
+            n += 1;
+            full += usize::from((b.mean + sign * mdc).abs() >= z * s);
+            half += usize::from((b.mean + sign * 0.5 * mdc).abs() >= z * s);
+        }
+    }
+    let frac = |k: usize| if n > 0 { k as f64 / n as f64 } else { f64::NAN };
+    (frac(full), frac(half))
+}
+
+/// The MDC map of one scale: the block of side w centred on each cell.
+fn mdc_map(t: &Tables, w: usize, rho: f64, factor: f64, cell_ok: &[bool]) -> Vec<f32> {
+    (0..t.rows * t.cols)
+        .map(|i| {
+            if !cell_ok[i] {
+                return f32::NAN;
+            }
+            let (r, c) = (i / t.cols, i % t.cols);
+            t.block(
+                Tables::centred(r, w, t.rows),
+                Tables::centred(c, w, t.cols),
+                rho,
+            )
+            .map_or(f32::NAN, |b| (factor * b.sigma) as f32)
+        })
+        .collect()
+}
+
+/// The maps the multi-scale test starts from.
+#[derive(Debug, Clone, Copy)]
+pub struct Inputs<'a> {
+    /// Δ per cell, m.
+    pub change: &'a [f32],
+    /// Calibrated σ_Δ per cell, m.
+    pub sigma: &'a [f32],
+    /// The per-cell test's result (−1/0/+1/NaN).
+    pub cell_class: &'a [f32],
+    /// The error model.
+    pub model: &'a ErrorModel,
+    /// Its slope-class calibration factors.
+    pub k: &'a [f64],
+    /// The lattice.
+    pub spec: &'a GridSpec,
+    /// The stable-ground variogram.
+    pub variogram: &'a Variogram,
+}
+
+/// Run the multi-scale test.
+pub fn multiscale(inputs: &Inputs<'_>, settings: &Settings) -> Multiscale {
+    let Inputs {
+        change,
+        sigma,
+        cell_class,
+        model,
+        k,
+        spec,
+        variogram: vg,
+    } = *inputs;
+    let t = Tables::new(change, model, k, spec, vg);
+    let widths: Vec<usize> = settings
+        .scales_m
+        .iter()
+        .map(|s| (s / spec.cell_m).round() as usize)
+        .filter(|&w| w >= 2 && w <= spec.rows.max(spec.cols))
+        .collect();
+    let scales: Vec<Tested> = widths.iter().map(|&w| tested(&t, w)).collect();
+    let power_z = normal_quantile(settings.power);
+    let active = scales.len().max(1) as f64;
+    let z: Vec<f64> = scales
+        .iter()
+        .map(|s| two_sided_z(settings.alpha / (active * s.blocks.len().max(1) as f64)))
+        .collect();
+    let flagged_of = |class: &[f32]| {
+        SummedArea::new(spec.rows, spec.cols, |i| {
+            f64::from(u8::from(class[i].is_finite() && class[i] != 0.0))
+        })
+    };
+    let mut class = cell_class.to_vec();
+    let mut flags = vec![vec![0i8; change.len()]; scales.len()];
+    let mut factors = vec![(1.0, 0usize); scales.len()];
+    let mut significant = vec![0usize; scales.len()];
+    for _ in 0..ROUNDS {
+        let flagged = flagged_of(&class);
+        let mut inherited = 1.0;
+        for (j, s) in scales.iter().enumerate() {
+            factors[j] = calibrate(s, &flagged, settings.calibration_quantile);
+            if factors[j].1 < MIN_CALIBRATION_BLOCKS {
+                factors[j].0 = inherited;
+            }
+            inherited = factors[j].0;
+        }
+        let local = Membership {
+            cells: settings.local_cells.max(1),
+            rho: t.rho(settings.local_cells.max(1)),
+            k: factors.first().map_or(1.0, |f| f.0),
+        };
+        for f in &mut flags {
+            f.fill(0);
+        }
+        for (j, s) in scales.iter().enumerate() {
+            significant[j] = flag_cells(&t, change, s, z[j] * factors[j].0, local, &mut flags[j]);
+        }
+        class = union(cell_class, &flags);
+    }
+    let flagged = flagged_of(&class);
+    let cell_ok: Vec<bool> = (0..change.len())
+        .map(|i| change[i].is_finite() && sigma[i].is_finite())
+        .collect();
+    let mut mdc_m = vec![
+        sigma
+            .iter()
+            .zip(&cell_ok)
+            .map(|(s, ok)| {
+                if *ok {
+                    (settings.z_cell + power_z) as f32 * s
+                } else {
+                    f32::NAN
+                }
+            })
+            .collect::<Vec<f32>>(),
+    ];
+    let mut tests = Vec::new();
+    for (j, s) in scales.iter().enumerate() {
+        let (kf, used) = factors[j];
+        let map = mdc_map(&t, s.w, s.rho, (z[j] + power_z) * kf, &cell_ok);
+        let (at_mdc, at_half) = injection(s, &flagged, z[j], kf, power_z);
+        tests.push(ScaleTest {
+            scale_m: s.w as f64 * spec.cell_m,
+            block_cells: s.w,
+            blocks: s.blocks.len(),
+            z_threshold: z[j],
+            calibration: kf,
+            calibration_blocks: used,
+            significant_blocks: significant[j],
+            flagged_cells: flags[j].iter().filter(|&&g| g != 0).count() as u64,
+            mdc_median_m: quantile(map.iter().map(|&v| f64::from(v)), 0.5),
+            detected_at_mdc: at_mdc,
+            detected_at_half_mdc: at_half,
+            expected_at_half_mdc: detection_probability(0.5 * (z[j] + power_z), z[j]),
+        });
+        mdc_m.push(map);
+    }
+    let scale_m = detection_scale(cell_class, &flags, &tests, spec.cell_m);
+    Multiscale {
+        class,
+        scale_m,
+        mdc_m,
+        tests,
+    }
+}
+
+fn detection_scale(
+    cell_class: &[f32],
+    flags: &[Vec<i8>],
+    tests: &[ScaleTest],
+    cell_m: f64,
+) -> Vec<f32> {
+    (0..cell_class.len())
+        .map(|i| {
+            let c = cell_class[i];
+            if !c.is_finite() {
+                f32::NAN
+            } else if c != 0.0 {
+                cell_m as f32
+            } else {
+                flags
+                    .iter()
+                    .zip(tests)
+                    .find(|(f, _)| f[i] != 0)
+                    .map_or(0.0, |(_, t)| t.scale_m as f32)
+            }
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sigma::SLOPE_CLASSES;
+
+    /// Deterministic standard normals (Box–Muller on a 64-bit LCG).
+    fn normals(n: usize, seed: u64) -> Vec<f64> {
+        let mut s = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        let mut next = || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((s >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+        };
+        (0..n)
+            .map(|_| {
+                let (u, v) = (next(), next());
+                (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
+            })
+            .collect()
+    }
+
+    fn model(n: usize, sigma_m: f32) -> ErrorModel {
+        ErrorModel {
+            sigma_model_m: vec![sigma_m; n * n],
+            slope: vec![0.0; n * n],
+            class_upper: [f32::INFINITY; SLOPE_CLASSES],
+            local_m2: vec![sigma_m * sigma_m; n * n],
+            gradient: (vec![0.0; n * n], vec![0.0; n * n]),
+            horizontal_m2: 0.0,
+            common_m2: 0.0,
+        }
+    }
+
+    fn spec(n: usize) -> GridSpec {
+        GridSpec {
+            north0_m: 0.0,
+            east0_m: 0.0,
+            cell_m: 0.05,
+            rows: n,
+            cols: n,
+        }
+    }
+
+    fn settings() -> Settings {
+        Settings {
+            scales_m: vec![0.25, 0.5, 1.0],
+            alpha: 0.05,
+            power: 0.95,
+            calibration_quantile: 0.8,
+            z_cell: 1.96,
+            local_cells: 5,
+        }
+    }
+
+    fn run(change: &[f32], n: usize, sigma_m: f32) -> Multiscale {
+        let m = model(n, sigma_m);
+        let vg = Variogram {
+            nugget_m2: f64::from(sigma_m * sigma_m),
+            correlated_m2: 0.0,
+            range_m: 0.0,
+            pairs: 1,
+        };
+        let cell_class = vec![0.0f32; n * n];
+        let sigma = vec![sigma_m; n * n];
+        multiscale(
+            &Inputs {
+                change,
+                sigma: &sigma,
+                cell_class: &cell_class,
+                model: &m,
+                k: &[1.0; SLOPE_CLASSES],
+                spec: &spec(n),
+                variogram: &vg,
+            },
+            &settings(),
+        )
+    }
+
+    #[test]
+    fn bonferroni_threshold_matches_the_normal_table() {
+        assert!((two_sided_z(0.05) - 1.959_964).abs() < 1e-5);
+        // α = 1e-6 two-sided: z = 4.8916.
+        assert!((two_sided_z(1e-6) - 4.891_638).abs() < 1e-4);
+        // At μ = z: one half, plus the far tail Φ(−2z) = 4.4e-5.
+        assert!((detection_probability(1.959_964, 1.959_964) - 0.500_044).abs() < 1e-5);
+    }
+
+    #[test]
+    fn broad_subtle_change_is_found_that_no_cell_shows_and_noise_is_not_flagged() {
+        // White noise of σ = 1.5 cm per cell and a 1.5 cm-deep, 2 × 2 m scour: 1σ per cell.
+        let n = 160;
+        let noise = normals(n * n, 3);
+        let inside = |i: usize| (40..80).contains(&(i / n)) && (60..100).contains(&(i % n));
+        let change: Vec<f32> = (0..n * n)
+            .map(|i| (0.015 * noise[i]) as f32 - if inside(i) { 0.015 } else { 0.0 })
+            .collect();
+        let r = run(&change, n, 0.015);
+        let (mut hit, mut inner, mut false_flags, mut outer) = (0, 0, 0, 0);
+        for i in 0..n * n {
+            let (row, col) = (i / n, i % n);
+            // Cells more than 10 cells outside the scour count as stable.
+            let far = !(30..90).contains(&row) || !(50..110).contains(&col);
+            if inside(i) {
+                inner += 1;
+                hit += usize::from(r.class[i] == -1.0);
+            } else if far {
+                outer += 1;
+                false_flags += usize::from(r.class[i] != 0.0);
+            }
+        }
+        let hit = hit as f64 / inner as f64;
+        let false_rate = false_flags as f64 / outer as f64;
+        assert!(hit > 0.8, "scour found in {hit}");
+        assert!(false_rate < 0.002, "false {false_rate}");
+        // Calibrated on white noise with the right σ: factors near 1; the MDC at 1 m is
+        // (z + 1.645) σ / 20.
+        let t = &r.tests[2];
+        assert!((t.calibration - 1.0).abs() < 0.15, "{t:?}");
+        let want = (t.z_threshold + 1.645) * t.calibration * 0.015 / 20.0;
+        assert!((t.mdc_median_m - want).abs() < 0.1 * want, "{t:?}");
+    }
+
+    #[test]
+    fn injection_at_the_mdc_is_detected_at_the_power() {
+        let n = 200;
+        let noise = normals(n * n, 11);
+        let change: Vec<f32> = noise.iter().map(|v| (0.01 * v) as f32).collect();
+        let r = run(&change, n, 0.01);
+        for t in &r.tests {
+            assert!(
+                (t.detected_at_mdc - 0.95).abs() < 0.04,
+                "scale {}: {}",
+                t.scale_m,
+                t.detected_at_mdc
+            );
+            assert!(
+                (t.detected_at_half_mdc - t.expected_at_half_mdc).abs() < 0.05,
+                "scale {}: {} vs {}",
+                t.scale_m,
+                t.detected_at_half_mdc,
+                t.expected_at_half_mdc
+            );
+        }
+        // Pure noise: nothing flagged at any scale (family-wise α = 5 %).
+        assert!(r.class.iter().all(|c| *c == 0.0));
+    }
+}
