@@ -64,6 +64,11 @@ pub struct ChangeMetrics {
     pub added_region_m3: f64,
     /// σ of the region-based raising, m³.
     pub added_region_sigma_m3: f64,
+    /// Fraction of truly stable cells flagged, by the finest scale that flagged them
+    /// (difference band 5; keys in m, the cell size = the per-cell test).
+    pub false_change_by_scale: std::collections::BTreeMap<String, f64>,
+    /// Fraction of subtly changed cells flagged with the right sign, by detection scale.
+    pub subtle_detected_by_scale: std::collections::BTreeMap<String, f64>,
     /// |Δ|·area summed over cells flagged as changed where the truth changed by < 1.5 cm, m³:
     /// how much of the reported volumes false change explains.
     pub false_change_m3: f64,
@@ -155,6 +160,10 @@ fn score(
         mut beyond,
     ) = (0u64, 0u64, 0u64, 0u64, 0u64, 0u64, 0u64, 0u64);
     let (mut stable_abs, mut changed_err) = (Vec::new(), Vec::new());
+    let scale_band = r.bands.get(4);
+    let key = |i: usize| scale_band.map_or("?".to_string(), |b| format!("{:.2}", b[i]));
+    let mut false_by: std::collections::BTreeMap<String, u64> = Default::default();
+    let mut subtle_by: std::collections::BTreeMap<String, u64> = Default::default();
     let (mut removed, mut added, mut false_m3) = (0.0, 0.0, 0.0);
     for row in 0..s.rows {
         for col in 0..s.cols {
@@ -186,9 +195,15 @@ fn score(
             } else if t.abs() >= 0.015 {
                 subtle += 1;
                 sdet += u64::from(right_sign);
+                if right_sign {
+                    *subtle_by.entry(key(i)).or_default() += 1;
+                }
             } else if t.abs() < 0.005 {
                 stable += 1;
                 false_c += u64::from(c != 0.0);
+                if c != 0.0 {
+                    *false_by.entry(key(i)).or_default() += 1;
+                }
                 beyond += u64::from(d.abs() > 1.96 * f64::from(sigma[i]));
                 stable_abs.push(d.abs());
             }
@@ -225,6 +240,14 @@ fn score(
         removed_region_sigma_m3,
         added_region_m3,
         added_region_sigma_m3,
+        false_change_by_scale: false_by
+            .into_iter()
+            .map(|(k, v)| (k, frac(v, stable)))
+            .collect(),
+        subtle_detected_by_scale: subtle_by
+            .into_iter()
+            .map(|(k, v)| (k, frac(v, subtle)))
+            .collect(),
         false_change_m3: false_m3,
     }
 }

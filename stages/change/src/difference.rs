@@ -15,7 +15,7 @@ use crate::budget::{Budget, Member, budget, by_sign};
 use crate::multiscale::{Inputs, Multiscale, Settings, multiscale};
 use crate::params::ChangeParams;
 use crate::sigma::{ErrorModel, RelativeTerms, SLOPE_CLASSES, error_model};
-use crate::significance::{Coherence, Significance, significance, z_threshold};
+use crate::significance::{Coherence, Significance, significance};
 use crate::stats::{Bin, Statistics, histogram, statistics};
 use crate::surfaces::PairGrid;
 use crate::variogram::{Variogram, empirical, fit};
@@ -166,14 +166,7 @@ pub fn difference(
         &coherence,
         p.min_area_m2,
     );
-    let settings = Settings {
-        scales_m: p.block_scales_m.clone(),
-        alpha: p.multiscale_alpha,
-        power: p.mdc_power,
-        calibration_quantile: p.calibration_quantile,
-        z_cell: z_threshold(p.confidence),
-        local_cells: p.coherence_window_cells,
-    };
+    let settings = Settings::of(p);
     let inputs = |variogram: &Variogram| {
         multiscale(
             &Inputs {

@@ -8,10 +8,15 @@
 //! compared). Over a block B of n compared cells of area a:
 //!
 //! ```text
-//! Δ̄_B   = Σ Δ_i / n
-//! σ_B²  = ū · ((1 − φ)/n + φ · ρ̄(n·a, L))  +  k̄² · (σ_h² · |∇̄z|² + σ_v² + 2σ_env²)
-//! ū     = Σ k_i² (σ_f,i² + σ_t,i²) / n,    k̄² = Σ k_i² / n,    ∇̄z = Σ ∇z_i / n
+//! w_i   = 1 / (k_i² (σ_f,i² + σ_t,i²))                     inverse per-cell variance
+//! Δ̄_B   = Σ w_i Δ_i / W,   W = Σ w_i
+//! σ_B²  = (1 − φ)/W + φ · ρ̄(n·a, L) · (Σ √w_i / W)²  +  k̄² · (σ_h² · |∇̄z|² + σ_v² + 2σ_env²)
+//! k̄²    = Σ w_i k_i² / W,    ∇̄z = Σ w_i ∇z_i / W
 //! ```
+//!
+//! (With equal σ: σ²((1 − φ)/n + φρ̄), the textbook variance of the mean of n equally
+//! correlated values.) Weighting keeps one noisy cell (a steep edge, one sounding) from
+//! dominating a block's mean and σ.
 //!
 //! The per-cell part (soundings, self-consistency) averages down except for its spatially
 //! correlated share φ with range L (the stable-ground variogram, mean correlation ρ̄ over the
@@ -85,6 +90,20 @@ pub struct Settings {
     pub local_cells: usize,
 }
 
+impl Settings {
+    /// The settings of `[change]`.
+    pub fn of(p: &crate::params::ChangeParams) -> Self {
+        Settings {
+            scales_m: p.block_scales_m.clone(),
+            alpha: p.multiscale_alpha,
+            power: p.mdc_power,
+            calibration_quantile: p.calibration_quantile,
+            z_cell: crate::significance::z_threshold(p.confidence),
+            local_cells: p.coherence_window_cells,
+        }
+    }
+}
+
 /// The outcome at one scale.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ScaleTest {
@@ -127,16 +146,18 @@ pub struct Multiscale {
     pub tests: Vec<ScaleTest>,
 }
 
-/// The error model's pieces for one pair, with the cells' calibration factors applied.
+/// The error model's pieces for one pair, with the cells' calibration factors applied, as
+/// inverse-variance-weighted sums.
 struct Tables {
     rows: usize,
     cols: usize,
     valid: SummedArea,
-    delta: SummedArea,
-    local: SummedArea,
-    k2: SummedArea,
-    gn: SummedArea,
-    ge: SummedArea,
+    w: SummedArea,
+    w_delta: SummedArea,
+    sqrt_w: SummedArea,
+    w_k2: SummedArea,
+    w_gn: SummedArea,
+    w_ge: SummedArea,
     phi: f64,
     range_m: f64,
     cell_area_m2: f64,
@@ -152,23 +173,32 @@ struct Block {
     sigma: f64,
 }
 
+/// Smallest per-cell variance a weight is computed from, m² (1 mm²).
+const MIN_LOCAL_M2: f64 = 1e-6;
+
 impl Tables {
     fn new(change: &[f32], model: &ErrorModel, k: &[f64], spec: &GridSpec, vg: &Variogram) -> Self {
         let (rows, cols) = (spec.rows, spec.cols);
         let ok = |i: usize| change[i].is_finite() && model.sigma_model_m[i].is_finite();
         let kk = |i: usize| k[model.class_of(i)].powi(2);
-        let masked = |i: usize, v: f64| if ok(i) { v } else { 0.0 };
+        let weight = |i: usize| {
+            if ok(i) {
+                1.0 / (kk(i) * f64::from(model.local_m2[i])).max(MIN_LOCAL_M2)
+            } else {
+                0.0
+            }
+        };
+        let sat = |f: &dyn Fn(usize) -> f64| SummedArea::new(rows, cols, f);
         Tables {
             rows,
             cols,
-            valid: SummedArea::new(rows, cols, |i| masked(i, 1.0)),
-            delta: SummedArea::new(rows, cols, |i| masked(i, f64::from(change[i]))),
-            local: SummedArea::new(rows, cols, |i| {
-                masked(i, kk(i) * f64::from(model.local_m2[i]))
-            }),
-            k2: SummedArea::new(rows, cols, |i| masked(i, kk(i))),
-            gn: SummedArea::new(rows, cols, |i| masked(i, f64::from(model.gradient.0[i]))),
-            ge: SummedArea::new(rows, cols, |i| masked(i, f64::from(model.gradient.1[i]))),
+            valid: sat(&|i| f64::from(u8::from(ok(i)))),
+            w: sat(&weight),
+            w_delta: sat(&|i| weight(i) * f64::from(change[i])),
+            sqrt_w: sat(&|i| weight(i).sqrt()),
+            w_k2: sat(&|i| weight(i) * kk(i)),
+            w_gn: sat(&|i| weight(i) * f64::from(model.gradient.0[i])),
+            w_ge: sat(&|i| weight(i) * f64::from(model.gradient.1[i])),
             phi: vg.correlated_fraction(),
             range_m: vg.range_m,
             cell_area_m2: spec.cell_m * spec.cell_m,
@@ -177,19 +207,24 @@ impl Tables {
         }
     }
 
-    /// Statistics of rows r0..r1, columns c0..c1, with ρ̄ precomputed for the block size.
+    /// Statistics of rows r0..r1, columns c0..c1, with ρ̄ precomputed for the block size:
+    /// the inverse-variance-weighted mean and its σ (W = Σw, w = 1/(k²σ_local²); the
+    /// correlated share uses the weighted mean σ_local, Σ√w / W).
     fn block(&self, r: [usize; 2], c: [usize; 2], rho: f64) -> Option<Block> {
         let n = self.valid.sum(r[0], c[0], r[1], c[1]);
-        if n < 0.5 {
+        let w = self.w.sum(r[0], c[0], r[1], c[1]);
+        if n < 0.5 || w <= 0.0 {
             return None;
         }
-        let s = |t: &SummedArea| t.sum(r[0], c[0], r[1], c[1]) / n;
-        let (gn, ge) = (s(&self.gn), s(&self.ge));
-        let var = s(&self.local) * ((1.0 - self.phi) / n + self.phi * rho)
-            + s(&self.k2) * (self.horizontal_m2 * (gn * gn + ge * ge) + self.common_m2);
+        let s = |t: &SummedArea| t.sum(r[0], c[0], r[1], c[1]) / w;
+        let (gn, ge) = (s(&self.w_gn), s(&self.w_ge));
+        let mean_sigma = s(&self.sqrt_w);
+        let var = (1.0 - self.phi) / w
+            + self.phi * rho * mean_sigma * mean_sigma
+            + s(&self.w_k2) * (self.horizontal_m2 * (gn * gn + ge * ge) + self.common_m2);
         Some(Block {
             n,
-            mean: s(&self.delta),
+            mean: s(&self.w_delta),
             sigma: var.max(0.0).sqrt(),
         })
     }
