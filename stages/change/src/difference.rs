@@ -12,6 +12,7 @@
 
 use crate::align::Alignment;
 use crate::budget::{Budget, Member, budget, by_sign};
+use crate::local_shift::{FitInputs, fit_local_shift};
 use crate::multiscale::{Inputs, Multiscale, Settings, multiscale};
 use crate::params::ChangeParams;
 use crate::sigma::{ErrorModel, RelativeTerms, SLOPE_CLASSES, error_model};
@@ -42,8 +43,10 @@ pub struct MethodResult {
     pub alignment: Alignment,
     /// The relative terms of the error model.
     pub relative: RelativeTerms,
-    /// Δ = elevation(to) − elevation(from), m.
+    /// Δ = elevation(to) − elevation(from) after the local co-registration, m.
     pub change_m: Vec<f32>,
+    /// Median |shift| of the local co-registration's blocks, m (0: off or none).
+    pub local_shift_median_m: f64,
     /// σ_Δ (calibrated when asked), m.
     pub sigma_m: Vec<f32>,
     /// σ_Δ of the error model alone, m.
@@ -104,6 +107,40 @@ fn calibrate(
     (k, sigma)
 }
 
+/// Δ after the local horizontal co-registration (crate::local_shift), fitted on the cells the
+/// per-cell test leaves stable; and the median block shift (0 when off).
+fn coregistered(
+    raw: Vec<f32>,
+    model: &ErrorModel,
+    spec: &GridSpec,
+    p: &ChangeParams,
+    coherence: &Coherence,
+) -> (Vec<f32>, f64) {
+    if p.local_shift_block_m <= 0.0 {
+        return (raw, 0.0);
+    }
+    let (_, sigma) = calibrate(model, &raw, spec, p, coherence);
+    let sig = significance(&raw, &sigma, spec, p.confidence, coherence, p.min_area_m2);
+    let usable = stable_mask(&sig, spec, p.coherence_window_cells);
+    let gradient = (&model.gradient.0[..], &model.gradient.1[..]);
+    let block = ((p.local_shift_block_m / spec.cell_m).round() as usize).max(2);
+    let fit = fit_local_shift(
+        &FitInputs {
+            change: &raw,
+            sigma: &sigma,
+            gradient,
+            usable: &usable,
+            spec,
+        },
+        block,
+        p.local_shift_sigma_m,
+    );
+    (
+        fit.corrected(&raw, gradient, spec.cols),
+        fit.median_shift_m(),
+    )
+}
+
 /// The variogram of Δ (less its median) on the cells `class` calls stable.
 fn stable_variogram(change: &[f32], class: &[f32], spec: &GridSpec) -> Variogram {
     let stable: Vec<bool> = class.iter().map(|c| *c == 0.0).collect();
@@ -144,7 +181,7 @@ pub fn difference(
     zones: &[Zone],
 ) -> MethodResult {
     let spec = pair.spec;
-    let change_m: Vec<f32> = pair
+    let raw: Vec<f32> = pair
         .from
         .elevation_m
         .iter()
@@ -157,6 +194,7 @@ pub fn difference(
         low: p.coherence_low,
         high: p.coherence_high,
     };
+    let (change_m, local_shift_median_m) = coregistered(raw, &model, &spec, p, &coherence);
     let (calibration, sigma_m) = calibrate(&model, &change_m, &spec, p, &coherence);
     let sig = significance(
         &change_m,
@@ -232,6 +270,7 @@ pub fn difference(
         alignment,
         relative,
         change_m,
+        local_shift_median_m,
         sigma_m,
         sigma_model_m: model.sigma_model_m.clone(),
         calibration,

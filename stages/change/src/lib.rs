@@ -8,6 +8,8 @@
 //!
 //! * [`surfaces`] — the grids read back and put on one lattice (bilinear resampling of `to`);
 //! * [`align`] — rigid 3-D alignment of dr/aided/slam maps on stable ground;
+//! * [`local_shift`] — a horizontal shift per block fitted on stable ground, so shifted edges
+//!   do not read as change;
 //! * [`sigma`] — σ_Δ: sounding, intra-session, relative navigation × slope, vertical,
 //!   environmental terms, and the per-slope-class calibration;
 //! * [`significance`] — z-test, GCD-style Bayesian coherence, minimum area;
@@ -25,6 +27,7 @@ pub mod align;
 pub mod budget;
 pub mod difference;
 pub mod error;
+pub mod local_shift;
 pub mod method_run;
 pub mod multiscale;
 pub mod occupancy;

@@ -176,6 +176,7 @@ pub fn method_json(r: &MethodResult) -> Value {
             "sigma_down_m": num(a.sigma_ned_m[2]),
             "residual_sigma_m": num(a.residual_sigma_m),
             "masked_area_m2": num(a.masked_area_m2),
+            "local_shift_median_m": num(r.local_shift_median_m),
         },
         "error_model": {
             "relative_horizontal_sigma_m": num(r.relative.horizontal_m),

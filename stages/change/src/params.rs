@@ -55,6 +55,10 @@ pub struct ChangeParams {
     pub multiscale_alpha: f64,
     /// Detection probability the minimum detectable change is defined at.
     pub mdc_power: f64,
+    /// Block side of the local horizontal co-registration, m (0: off).
+    pub local_shift_block_m: f64,
+    /// Prior 1-σ of the local horizontal shift, m.
+    pub local_shift_sigma_m: f64,
 }
 
 impl Default for ChangeParams {
@@ -82,6 +86,8 @@ impl Default for ChangeParams {
             block_scales_m: vec![0.25, 0.5, 1.0, 2.0],
             multiscale_alpha: 0.05,
             mdc_power: 0.95,
+            local_shift_block_m: 2.0,
+            local_shift_sigma_m: 0.02,
         }
     }
 }
@@ -111,6 +117,13 @@ impl ChangeParams {
                 self.multiscale_alpha
             ));
         }
+        if !(self.local_shift_block_m == 0.0 || (0.25..=50.0).contains(&self.local_shift_block_m)) {
+            return Err(format!(
+                "local_shift_block_m = {}: 0 (off) or in [0.25, 50] m",
+                self.local_shift_block_m
+            ));
+        }
+        positive("local_shift_sigma_m", self.local_shift_sigma_m)?;
         if !(0.5..=0.999).contains(&self.mdc_power) {
             return Err(format!(
                 "mdc_power = {}: must be in [0.5, 0.999] (e.g. 0.95)",
@@ -310,5 +323,15 @@ pub const PARAM_DOCS: &[ParamDoc] = &[
         key: "mdc_power",
         unit: "",
         help: "detection probability at the minimum detectable change (mdc_<method>.tif)",
+    },
+    ParamDoc {
+        key: "local_shift_block_m",
+        unit: "m",
+        help: "block side of the local horizontal co-registration (a shift per block fitted on stable ground removes shifted-edge artifacts); 0 = off",
+    },
+    ParamDoc {
+        key: "local_shift_sigma_m",
+        unit: "m",
+        help: "prior 1-σ of the local horizontal shift (ridge towards 0; shifts are capped at 3×)",
     },
 ];
