@@ -108,7 +108,8 @@ fn calibrate(
 }
 
 /// Δ after the local horizontal co-registration (crate::local_shift), fitted on the cells the
-/// per-cell test leaves stable; and the median block shift (0 when off).
+/// per-cell test (σ calibrated once over all cells) leaves stable; and the median block shift
+/// (0 when off).
 fn coregistered(
     raw: Vec<f32>,
     model: &ErrorModel,
@@ -119,7 +120,10 @@ fn coregistered(
     if p.local_shift_block_m <= 0.0 {
         return (raw, 0.0);
     }
-    let (_, sigma) = calibrate(model, &raw, spec, p, coherence);
+    // One calibration over all cells and one test are enough to keep change out of the fit.
+    let all = vec![true; raw.len()];
+    let sigma =
+        model.calibrated(&model.calibration(&raw, &all, MIN_CLASS_CELLS, p.calibration_quantile));
     let sig = significance(&raw, &sigma, spec, p.confidence, coherence, p.min_area_m2);
     let usable = stable_mask(&sig, spec, p.coherence_window_cells);
     let gradient = (&model.gradient.0[..], &model.gradient.1[..]);
