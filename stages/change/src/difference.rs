@@ -209,7 +209,7 @@ pub fn difference(
         p.min_area_m2,
     );
     let settings = Settings::of(p);
-    let inputs = |variogram: &Variogram| {
+    let inputs = |variogram: &Variogram, settings: &Settings| {
         multiscale(
             &Inputs {
                 change: &change_m,
@@ -220,14 +220,21 @@ pub fn difference(
                 spec: &spec,
                 variogram,
             },
-            &settings,
+            settings,
         )
     };
     // Broad subtle change the per-cell test misses would pass for correlated error in the
     // variogram: fit it, run the block tests, refit without what they found, run them again.
-    let first = inputs(&stable_variogram(&change_m, &sig.class, &spec));
+    let detect_only = Settings {
+        mdc: false,
+        ..settings.clone()
+    };
+    let first = inputs(
+        &stable_variogram(&change_m, &sig.class, &spec),
+        &detect_only,
+    );
     let variogram = stable_variogram(&change_m, &first.class, &spec);
-    let ms = inputs(&variogram);
+    let ms = inputs(&variogram, &settings);
     let statistics = statistics(
         &change_m,
         &sigma_m,

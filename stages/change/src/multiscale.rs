@@ -88,6 +88,9 @@ pub struct Settings {
     pub z_cell: f64,
     /// Side of the local window that decides which cells of a significant block changed.
     pub local_cells: usize,
+    /// Compute the MDC maps and the injection check (false: detection only, MDC maps empty
+    /// and the check NaN — for a pass whose flags alone are needed).
+    pub mdc: bool,
 }
 
 impl Settings {
@@ -100,6 +103,7 @@ impl Settings {
             calibration_quantile: p.calibration_quantile,
             z_cell: crate::significance::z_threshold(p.confidence),
             local_cells: p.coherence_window_cells,
+            mdc: true,
         }
     }
 }
@@ -507,8 +511,14 @@ pub fn multiscale(inputs: &Inputs<'_>, settings: &Settings) -> Multiscale {
     let mut tests = Vec::new();
     for (j, s) in scales.iter().enumerate() {
         let (kf, used) = factors[j];
-        let map = mdc_map(&t, s.w, s.rho, (z[j] + power_z) * kf, &cell_ok);
-        let (at_mdc, at_half) = injection(s, &flagged, z[j], kf, power_z);
+        let (map, (at_mdc, at_half)) = if settings.mdc {
+            (
+                mdc_map(&t, s.w, s.rho, (z[j] + power_z) * kf, &cell_ok),
+                injection(s, &flagged, z[j], kf, power_z),
+            )
+        } else {
+            (Vec::new(), (f64::NAN, f64::NAN))
+        };
         tests.push(ScaleTest {
             scale_m: s.w as f64 * spec.cell_m,
             block_cells: s.w,
@@ -612,6 +622,7 @@ mod tests {
             calibration_quantile: 0.8,
             z_cell: 1.96,
             local_cells: 5,
+            mdc: true,
         }
     }
 
