@@ -335,3 +335,47 @@ pub const PARAM_DOCS: &[ParamDoc] = &[
         help: "prior 1-σ of the local horizontal shift (ridge towards 0; shifts are capped at 3×)",
     },
 ];
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    type Edit = Box<dyn FnOnce(&mut ChangeParams)>;
+
+    fn with(f: impl FnOnce(&mut ChangeParams)) -> Result<(), String> {
+        let mut p = ChangeParams::default();
+        f(&mut p);
+        p.check()
+    }
+
+    #[test]
+    fn defaults_pass_and_bad_multiscale_keys_name_themselves() {
+        assert_eq!(with(|_| {}), Ok(()));
+        assert_eq!(with(|p| p.block_scales_m.clear()), Ok(()));
+        assert_eq!(with(|p| p.local_shift_block_m = 0.0), Ok(()));
+        let cases: [(&str, Edit); 6] = [
+            (
+                "block_scales_m",
+                Box::new(|p| p.block_scales_m = vec![1.0, 0.5]),
+            ),
+            (
+                "block_scales_m",
+                Box::new(|p| p.block_scales_m = vec![0.01]),
+            ),
+            ("multiscale_alpha", Box::new(|p| p.multiscale_alpha = 0.0)),
+            ("mdc_power", Box::new(|p| p.mdc_power = 0.2)),
+            (
+                "local_shift_block_m",
+                Box::new(|p| p.local_shift_block_m = 0.1),
+            ),
+            (
+                "local_shift_sigma_m",
+                Box::new(|p| p.local_shift_sigma_m = -1.0),
+            ),
+        ];
+        for (key, f) in cases {
+            let e = with(f).expect_err(key);
+            assert!(e.starts_with(key), "{key}: {e}");
+        }
+    }
+}
