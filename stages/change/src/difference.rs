@@ -176,6 +176,58 @@ fn patch_members(class: &[f32], change: &[f32], spec: &GridSpec, grow: usize) ->
         .collect()
 }
 
+/// The maps a budget reads.
+struct Maps<'a> {
+    change: &'a [f32],
+    sigma: &'a [f32],
+    /// The per-cell test's classes.
+    cell_class: &'a [f32],
+    /// All tests' classes.
+    class: &'a [f32],
+    spec: &'a GridSpec,
+}
+
+/// The budgets of one method.
+struct Budgets {
+    raw: Budget,
+    thresholded: Budget,
+    regions: Budget,
+    zones: Vec<(String, Budget)>,
+}
+
+impl Budgets {
+    /// Raw (by sign), thresholded (per-cell patches grown by `grow` cells), regions (all tests'
+    /// patches grown likewise) and per zone (thresholded patches inside it).
+    fn of(m: &Maps<'_>, vg: &Variogram, sigma_v_m: f64, grow: usize, zones: &[Zone]) -> Self {
+        let (spec, cell) = (m.spec, m.spec.cell_m);
+        let sum = |member: &dyn Fn(usize) -> Member| {
+            budget(m.change, m.sigma, cell, vg, sigma_v_m, member)
+        };
+        let patches = patch_members(m.cell_class, m.change, spec, grow);
+        let regions = patch_members(m.class, m.change, spec, grow);
+        let zones = zones
+            .iter()
+            .map(|z| {
+                let inside = |i: usize| {
+                    let (n, e) = spec.center(i / spec.cols, i % spec.cols);
+                    if patches[i] != Member::None && z.contains(e, n) {
+                        patches[i]
+                    } else {
+                        Member::None
+                    }
+                };
+                (z.name.clone(), sum(&inside))
+            })
+            .collect();
+        Budgets {
+            raw: sum(&|i| by_sign(m.change[i])),
+            thresholded: sum(&|i| patches[i]),
+            regions: sum(&|i| regions[i]),
+            zones,
+        }
+    }
+}
+
 /// Difference one method of a pair.
 pub fn difference(
     pair: &PairGrid,
@@ -243,32 +295,20 @@ pub fn difference(
         &pair.from.elevation_m,
         (p.tvu_a_m, p.tvu_b),
     );
+    let budgets = Budgets::of(
+        &Maps {
+            change: &change_m,
+            sigma: &sigma_m,
+            cell_class: &sig.class,
+            class: &ms.class,
+            spec: &spec,
+        },
+        &variogram,
+        relative.vertical_m,
+        p.coherence_window_cells / 2,
+        zones,
+    );
     let cell = spec.cell_m;
-    let sv = relative.vertical_m;
-    let patches = patch_members(&sig.class, &change_m, &spec, p.coherence_window_cells / 2);
-    let budget_raw = budget(&change_m, &sigma_m, cell, &variogram, sv, |i| {
-        by_sign(change_m[i])
-    });
-    let budget_thresholded = budget(&change_m, &sigma_m, cell, &variogram, sv, |i| patches[i]);
-    let regions = patch_members(&ms.class, &change_m, &spec, p.coherence_window_cells / 2);
-    let budget_regions = budget(&change_m, &sigma_m, cell, &variogram, sv, |i| regions[i]);
-    let zones = zones
-        .iter()
-        .map(|z| {
-            let inside = |i: usize| {
-                let (n, e) = spec.center(i / spec.cols, i % spec.cols);
-                if patches[i] != Member::None && z.contains(e, n) {
-                    patches[i]
-                } else {
-                    Member::None
-                }
-            };
-            (
-                z.name.clone(),
-                budget(&change_m, &sigma_m, cell, &variogram, sv, inside),
-            )
-        })
-        .collect();
     let histogram = histogram(
         &change_m,
         &ms.class,
@@ -289,10 +329,10 @@ pub fn difference(
         significance: sig,
         multiscale: ms,
         statistics,
-        budget_raw,
-        budget_thresholded,
-        budget_regions,
-        zones,
+        budget_raw: budgets.raw,
+        budget_thresholded: budgets.thresholded,
+        budget_regions: budgets.regions,
+        zones: budgets.zones,
         variogram,
         histogram,
     }

@@ -469,15 +469,7 @@ pub fn multiscale(inputs: &Inputs<'_>, settings: &Settings) -> Multiscale {
     let mut factors = vec![(1.0, 0usize); scales.len()];
     let mut significant = vec![0usize; scales.len()];
     for _ in 0..ROUNDS {
-        let flagged = flagged_of(&class);
-        let mut inherited = 1.0;
-        for (j, s) in scales.iter().enumerate() {
-            factors[j] = calibrate(s, &flagged, settings.calibration_quantile);
-            if factors[j].1 < MIN_CALIBRATION_BLOCKS {
-                factors[j].0 = inherited;
-            }
-            inherited = factors[j].0;
-        }
+        factors = calibrate_scales(&scales, &flagged_of(&class), settings.calibration_quantile);
         let local = Membership {
             cells: settings.local_cells.max(1),
             rho: t.rho(settings.local_cells.max(1)),
@@ -495,19 +487,7 @@ pub fn multiscale(inputs: &Inputs<'_>, settings: &Settings) -> Multiscale {
     let cell_ok: Vec<bool> = (0..change.len())
         .map(|i| change[i].is_finite() && sigma[i].is_finite())
         .collect();
-    let mut mdc_m = vec![
-        sigma
-            .iter()
-            .zip(&cell_ok)
-            .map(|(s, ok)| {
-                if *ok {
-                    (settings.z_cell + power_z) as f32 * s
-                } else {
-                    f32::NAN
-                }
-            })
-            .collect::<Vec<f32>>(),
-    ];
+    let mut mdc_m = vec![cell_mdc(sigma, &cell_ok, settings.z_cell + power_z)];
     let mut tests = Vec::new();
     for (j, s) in scales.iter().enumerate() {
         let (kf, used) = factors[j];
@@ -542,6 +522,32 @@ pub fn multiscale(inputs: &Inputs<'_>, settings: &Settings) -> Multiscale {
         mdc_m,
         tests,
     }
+}
+
+/// Calibration factor and blocks used per scale; a scale with too few flag-free blocks takes
+/// the next finer scale's factor (1 for the finest).
+fn calibrate_scales(scales: &[Tested], flagged: &SummedArea, q: f64) -> Vec<(f64, usize)> {
+    let mut inherited = 1.0;
+    scales
+        .iter()
+        .map(|s| {
+            let (mut k, used) = calibrate(s, flagged, q);
+            if used < MIN_CALIBRATION_BLOCKS {
+                k = inherited;
+            }
+            inherited = k;
+            (k, used)
+        })
+        .collect()
+}
+
+/// The per-cell MDC, `factor · σ_Δ` (NaN where not compared).
+fn cell_mdc(sigma: &[f32], cell_ok: &[bool], factor: f64) -> Vec<f32> {
+    sigma
+        .iter()
+        .zip(cell_ok)
+        .map(|(s, ok)| if *ok { factor as f32 * s } else { f32::NAN })
+        .collect()
 }
 
 fn detection_scale(
