@@ -17,13 +17,7 @@ fn main() {
         .and_then(|s| s.parse().ok())
         .unwrap_or(3);
     let n = 1000;
-    let spec = GridSpec {
-        north0_m: 0.0,
-        east0_m: 0.0,
-        cell_m: 0.05,
-        rows: n,
-        cols: n,
-    };
+    let spec = GridSpec::at_origin(n, n, 0.05);
     // Deterministic terrain and noise: a gentle slope with ripples, 1.5 cm white noise, and a
     // 3 cm scour of 3 × 3 m.
     let mut s = 12345u64;

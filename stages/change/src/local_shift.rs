@@ -164,13 +164,7 @@ mod tests {
     #[test]
     fn a_known_shift_of_rough_ground_is_recovered_and_a_flat_scour_is_kept() {
         let n = 120;
-        let spec = GridSpec {
-            north0_m: 0.0,
-            east0_m: 0.0,
-            cell_m: 0.05,
-            rows: n,
-            cols: n,
-        };
+        let spec = GridSpec::at_origin(n, n, 0.05);
         // Rough ground: gradients of both signs; Δ = s·∇z with s = (1.5, −1.0) cm, plus a
         // 3 cm scour where the ground is flat-textured (its Δ does not project on ∇z).
         let gn: Vec<f32> = (0..n * n).map(|i| ((i % 7) as f32 - 3.0) * 0.1).collect();
@@ -214,13 +208,7 @@ mod tests {
     #[test]
     fn flat_ground_keeps_a_zero_shift() {
         let n = 60;
-        let spec = GridSpec {
-            north0_m: 0.0,
-            east0_m: 0.0,
-            cell_m: 0.05,
-            rows: n,
-            cols: n,
-        };
+        let spec = GridSpec::at_origin(n, n, 0.05);
         let zero = vec![0.0f32; n * n];
         let change = vec![-0.02f32; n * n];
         let f = fit_local_shift(

@@ -53,6 +53,7 @@
 //! the measured one.
 
 use crate::sigma::ErrorModel;
+use crate::significance::{two_sided_z, z_threshold};
 use crate::variogram::{Variogram, mean_correlation};
 use seachange_core::grid::GridSpec;
 use seachange_core::robust::{normal_cdf, normal_quantile, quantile};
@@ -101,7 +102,7 @@ impl Settings {
             alpha: p.multiscale_alpha,
             power: p.mdc_power,
             calibration_quantile: p.calibration_quantile,
-            z_cell: crate::significance::z_threshold(p.confidence),
+            z_cell: z_threshold(p.confidence),
             local_cells: p.coherence_window_cells,
             mdc: true,
         }
@@ -184,25 +185,30 @@ impl Tables {
     fn new(change: &[f32], model: &ErrorModel, k: &[f64], spec: &GridSpec, vg: &Variogram) -> Self {
         let (rows, cols) = (spec.rows, spec.cols);
         let ok = |i: usize| change[i].is_finite() && model.sigma_model_m[i].is_finite();
-        let kk = |i: usize| k[model.class_of(i)].powi(2);
-        let weight = |i: usize| {
-            if ok(i) {
-                1.0 / (kk(i) * f64::from(model.local_m2[i])).max(MIN_LOCAL_M2)
-            } else {
-                0.0
-            }
-        };
+        // k_i² and w_i once per cell; six tables read them.
+        let kk: Vec<f64> = (0..change.len())
+            .map(|i| k[model.class_of(i)].powi(2))
+            .collect();
+        let w: Vec<f64> = (0..change.len())
+            .map(|i| {
+                if ok(i) {
+                    1.0 / (kk[i] * f64::from(model.local_m2[i])).max(MIN_LOCAL_M2)
+                } else {
+                    0.0
+                }
+            })
+            .collect();
         let sat = |f: &dyn Fn(usize) -> f64| SummedArea::new(rows, cols, f);
         Tables {
             rows,
             cols,
             valid: sat(&|i| f64::from(u8::from(ok(i)))),
-            w: sat(&weight),
-            w_delta: sat(&|i| weight(i) * f64::from(change[i])),
-            sqrt_w: sat(&|i| weight(i).sqrt()),
-            w_k2: sat(&|i| weight(i) * kk(i)),
-            w_gn: sat(&|i| weight(i) * f64::from(model.gradient.0[i])),
-            w_ge: sat(&|i| weight(i) * f64::from(model.gradient.1[i])),
+            w: sat(&|i| w[i]),
+            w_delta: sat(&|i| w[i] * f64::from(change[i])),
+            sqrt_w: sat(&|i| w[i].sqrt()),
+            w_k2: sat(&|i| w[i] * kk[i]),
+            w_gn: sat(&|i| w[i] * f64::from(model.gradient.0[i])),
+            w_ge: sat(&|i| w[i] * f64::from(model.gradient.1[i])),
             phi: vg.correlated_fraction(),
             range_m: vg.range_m,
             cell_area_m2: spec.cell_m * spec.cell_m,
@@ -253,12 +259,6 @@ impl Tables {
     }
 }
 
-/// The two-sided z with tail probability `alpha` in total, from the lower tail (accurate for
-/// small `alpha`).
-fn two_sided_z(alpha: f64) -> f64 {
-    -normal_quantile(0.5 * alpha)
-}
-
 /// P(|N(μ, 1)| ≥ z).
 fn detection_probability(mu: f64, z: f64) -> f64 {
     normal_cdf(mu - z) + normal_cdf(-mu - z)
@@ -295,7 +295,7 @@ fn calibrate(blocks: &Tested, flagged: &SummedArea, q: f64) -> (f64, usize) {
         return (1.0, z.len());
     }
     let n = z.len();
-    let k = quantile(z, q) / normal_quantile(0.5 * (1.0 + q));
+    let k = quantile(z, q) / z_threshold(q);
     (if k.is_finite() && k > 0.0 { k } else { 1.0 }, n)
 }
 
@@ -611,13 +611,7 @@ mod tests {
     }
 
     fn spec(n: usize) -> GridSpec {
-        GridSpec {
-            north0_m: 0.0,
-            east0_m: 0.0,
-            cell_m: 0.05,
-            rows: n,
-            cols: n,
-        }
+        GridSpec::at_origin(n, n, 0.05)
     }
 
     fn settings() -> Settings {

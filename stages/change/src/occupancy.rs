@@ -231,13 +231,7 @@ mod tests {
     use super::*;
 
     fn spec(rows: usize, cols: usize) -> GridSpec {
-        GridSpec {
-            north0_m: 0.0,
-            east0_m: 0.0,
-            cell_m: 0.1,
-            rows,
-            cols,
-        }
+        GridSpec::at_origin(rows, cols, 0.1)
     }
 
     #[test]

@@ -34,9 +34,7 @@
 //!   on the cells not flagged as changed, so it is iterated with the significance test.
 
 use crate::surfaces::{Cells, PairGrid};
-use seachange_core::robust::{
-    median, normal_quantile, quantile as robust_quantile, quantile_sorted, sorted_finite,
-};
+use seachange_core::robust::{median, quantile as robust_quantile, quantile_sorted, sorted_finite};
 use seachange_grid::sounding_sigma::slope_of;
 
 /// The relative terms of a pair.
@@ -150,7 +148,7 @@ impl ErrorModel {
         min_cells: usize,
         quantile: f64,
     ) -> [f64; SLOPE_CLASSES] {
-        let z_q = normal_quantile(0.5 * (1.0 + quantile));
+        let z_q = crate::significance::z_threshold(quantile);
         let factor = |v: Vec<f64>| robust_quantile(v, quantile) / z_q;
         let mut per: Vec<Vec<f64>> = vec![Vec::new(); SLOPE_CLASSES];
         let mut all = Vec::new();
@@ -186,13 +184,7 @@ mod tests {
     use seachange_core::grid::GridSpec;
 
     fn flat_pair(n: usize, std: f32, count: f32) -> PairGrid {
-        let spec = GridSpec {
-            north0_m: 0.0,
-            east0_m: 0.0,
-            cell_m: 0.05,
-            rows: n,
-            cols: n,
-        };
+        let spec = GridSpec::at_origin(n, n, 0.05);
         let cells = Cells {
             elevation_m: vec![-10.0; n * n],
             std_m: vec![std; n * n],

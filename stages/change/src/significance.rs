@@ -17,6 +17,7 @@
 
 use seachange_core::grid::GridSpec;
 use seachange_core::robust::{normal_cdf, normal_quantile};
+use seachange_core::summed_area::SummedArea;
 
 /// The coherence filter's settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -40,9 +41,15 @@ pub struct Significance {
     pub per_cell: Vec<bool>,
 }
 
-/// The two-sided z threshold of `confidence`.
+/// The two-sided z threshold of `confidence` (also: the |z| quantile q of a unit normal).
 pub fn z_threshold(confidence: f64) -> f64 {
     normal_quantile(0.5 * (1.0 + confidence))
+}
+
+/// The same threshold given the total tail probability `alpha` = 1 − confidence, from the
+/// lower tail so that it stays accurate for family-wise α split over 10⁵ tests.
+pub fn two_sided_z(alpha: f64) -> f64 {
+    -normal_quantile(0.5 * alpha)
 }
 
 fn likelihood(f: f64, c: &Coherence) -> f64 {
@@ -53,25 +60,12 @@ fn likelihood(f: f64, c: &Coherence) -> f64 {
 /// neighbour), by summed-area tables of the positive and valid indicators.
 fn same_sign_fraction(change: &[f32], spec: &GridSpec, window: usize) -> Vec<f64> {
     let (rows, cols) = (spec.rows, spec.cols);
-    let w = cols + 1;
-    let mut pos = vec![0u32; (rows + 1) * w];
-    let mut valid = vec![0u32; (rows + 1) * w];
-    for r in 0..rows {
-        for c in 0..cols {
-            let d = change[r * cols + c];
-            let (p, v) = (
-                u32::from(d.is_finite() && d > 0.0),
-                u32::from(d.is_finite()),
-            );
-            let k = (r + 1) * w + c + 1;
-            pos[k] = p + pos[k - 1] + pos[k - w] - pos[k - w - 1];
-            valid[k] = v + valid[k - 1] + valid[k - w] - valid[k - w - 1];
-        }
-    }
+    let indicator = |b: bool| f64::from(u8::from(b));
+    let pos = SummedArea::new(rows, cols, |i| {
+        indicator(change[i].is_finite() && change[i] > 0.0)
+    });
+    let valid = SummedArea::new(rows, cols, |i| indicator(change[i].is_finite()));
     let half = window / 2;
-    let sum = |t: &[u32], r0: usize, c0: usize, r1: usize, c1: usize| -> u32 {
-        t[r1 * w + c1] + t[r0 * w + c0] - t[r0 * w + c1] - t[r1 * w + c0]
-    };
     let mut out = vec![f64::NAN; rows * cols];
     for r in 0..rows {
         let (r0, r1) = (r.saturating_sub(half), (r + half + 1).min(rows));
@@ -81,13 +75,13 @@ fn same_sign_fraction(change: &[f32], spec: &GridSpec, window: usize) -> Vec<f64
                 continue;
             }
             let (c0, c1) = (c.saturating_sub(half), (c + half + 1).min(cols));
-            let n_valid = sum(&valid, r0, c0, r1, c1) - 1;
-            let n_pos = sum(&pos, r0, c0, r1, c1) - u32::from(d > 0.0);
-            if n_valid == 0 {
+            let n_valid = valid.sum(r0, c0, r1, c1) - 1.0;
+            let n_pos = pos.sum(r0, c0, r1, c1) - indicator(d > 0.0);
+            if n_valid < 0.5 {
                 continue;
             }
             let same = if d > 0.0 { n_pos } else { n_valid - n_pos };
-            out[r * cols + c] = f64::from(same) / f64::from(n_valid);
+            out[r * cols + c] = same / n_valid;
         }
     }
     out
@@ -184,13 +178,7 @@ mod tests {
     use super::*;
 
     fn spec(n: usize) -> GridSpec {
-        GridSpec {
-            north0_m: 0.0,
-            east0_m: 0.0,
-            cell_m: 0.05,
-            rows: n,
-            cols: n,
-        }
+        GridSpec::at_origin(n, n, 0.05)
     }
 
     #[test]

@@ -22,6 +22,17 @@ pub struct GridSpec {
 }
 
 impl GridSpec {
+    /// A `rows × cols` grid of `cell_m` cells with its south-west corner at the origin.
+    pub fn at_origin(rows: usize, cols: usize, cell_m: f64) -> GridSpec {
+        GridSpec {
+            north0_m: 0.0,
+            east0_m: 0.0,
+            cell_m,
+            rows,
+            cols,
+        }
+    }
+
     /// Smallest grid with cell `cell_m` aligned to multiples of `cell_m` covering the box.
     pub fn covering(min_n: f64, min_e: f64, max_n: f64, max_e: f64, cell_m: f64) -> GridSpec {
         let n0 = (min_n / cell_m).floor() * cell_m;

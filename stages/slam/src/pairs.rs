@@ -13,6 +13,7 @@ use crate::heightfield::HeightField;
 use crate::pose4::Pose4;
 use crate::submaps::Submap;
 use rayon::prelude::*;
+use seachange_core::summed_area::SummedArea;
 use serde::{Deserialize, Serialize};
 
 /// Pair detection parameters (`[slam.pairs]`).
@@ -52,23 +53,16 @@ pub struct Candidate {
 #[derive(Debug, Clone)]
 pub struct Footprint {
     field: HeightField,
-    sat: Vec<u32>,
+    sat: SummedArea,
     cells: Vec<[f64; 2]>,
 }
 
 impl Footprint {
     /// From a surface level.
     pub fn new(field: &HeightField) -> Footprint {
-        let (r, c) = (field.rows, field.cols);
-        let mut sat = vec![0u32; (r + 1) * (c + 1)];
-        for i in 0..r {
-            for j in 0..c {
-                let v = u32::from(field.count[i * c + j] > 0);
-                sat[(i + 1) * (c + 1) + j + 1] =
-                    v + sat[i * (c + 1) + j + 1] + sat[(i + 1) * (c + 1) + j]
-                        - sat[i * (c + 1) + j];
-            }
-        }
+        let sat = SummedArea::new(field.rows, field.cols, |i| {
+            f64::from(u8::from(field.count[i] > 0))
+        });
         let cells = field
             .cell_points()
             .into_iter()
@@ -103,9 +97,8 @@ impl Footprint {
         if i0 >= i1 || j0 >= j1 {
             return false;
         }
-        let w = (c + 1) as usize;
-        let at = |i: i64, j: i64| self.sat[i as usize * w + j as usize] as i64;
-        at(i1, j1) - at(i0, j1) - at(i1, j0) + at(i0, j0) > 0
+        let (i0, i1, j0, j1) = (i0 as usize, i1 as usize, j0 as usize, j1 as usize);
+        self.sat.sum(i0, j0, i1, j1) > 0.5
     }
 
     /// World-frame bounding box under `world_from_level`.
