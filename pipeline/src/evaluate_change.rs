@@ -5,7 +5,8 @@
 //! stage's fitted projection) and shifted by the `from` session's mean horizontal navigation
 //! error of that method (the map lives in `from`'s frame), and the true elevation change is
 //! `depth_from_epoch − depth_to_epoch` there (bilinear in the truth terrains; 0 for two
-//! sessions of one epoch). Cells count as truly changed at |Δ_true| ≥ 10 cm, as subtly
+//! sessions of one epoch). An epoch pair uses the first session of each epoch for the truth and
+//! the offset (under `merged` all sessions share the common frame). Cells count as truly changed at |Δ_true| ≥ 10 cm, as subtly
 //! changed at 1.5–10 cm, as truly stable at |Δ_true| < 5 mm.
 
 use crate::cache::StatCache;
@@ -91,9 +92,16 @@ pub fn evaluate_changes(plan: &Plan, evals: &[SessionEvaluation]) -> Vec<ChangeM
     };
     let mut out = Vec::new();
     for pair in &plan.site.changes {
+        // An epoch pair's truth and frame offset come from the first session of each epoch
+        // (every session of a scenario carries all its epochs' terrains).
+        let [sf, st] = pair.sides(&plan.site.sessions);
+        let (Some(from), Some(to)) = (sf.first().map(|s| s.name()), st.first().map(|s| s.name()))
+        else {
+            continue;
+        };
         let (Ok(tf), Ok(tt)) = (
-            session_truth(plan, &statuses, pair.from()),
-            session_truth(plan, &statuses, pair.to()),
+            session_truth(plan, &statuses, from),
+            session_truth(plan, &statuses, to),
         ) else {
             continue;
         };
@@ -117,7 +125,7 @@ pub fn evaluate_changes(plan: &Plan, evals: &[SessionEvaluation]) -> Vec<ChangeM
                     .unwrap_or_default();
             let off = evals
                 .iter()
-                .find(|e| e.session == pair.from())
+                .find(|e| e.session == from)
                 .and_then(|e| e.navigation.get(method))
                 .map_or([0.0, 0.0], |n| [n.offset_north_m, n.offset_east_m]);
             out.push(score(
@@ -276,6 +284,103 @@ pub fn format_changes(rows: &[ChangeMetrics]) -> String {
             r.stable_beyond_1_96_sigma, r.stable_abs_median_m, r.stable_abs_p95_m,
             r.removed_m3, r.removed_sigma_m3, r.true_removed_m3, r.added_m3, r.added_sigma_m3, r.true_added_m3,
             r.removed_region_m3, r.removed_region_sigma_m3, r.added_region_m3, r.added_region_sigma_m3
+        ));
+    }
+    t
+}
+
+/// The monitoring series against truth: per method and epoch, the cumulative region volumes
+/// (sums over the consecutive pairs, σ in quadrature, as `changes/series.csv`) beside the
+/// cumulative true volumes over each pair's compared cells.
+#[derive(Debug, Clone, Serialize)]
+pub struct SeriesMetrics {
+    /// Method.
+    pub method: String,
+    /// The epoch the cumulative volumes reach.
+    pub epoch: String,
+    /// Cumulative true lowering, m³.
+    pub true_lowering_m3: f64,
+    /// Cumulative reported lowering (regions), m³.
+    pub lowering_m3: f64,
+    /// Its 1-σ, m³.
+    pub lowering_sigma_m3: f64,
+    /// Cumulative true raising, m³.
+    pub true_raising_m3: f64,
+    /// Cumulative reported raising (regions), m³.
+    pub raising_m3: f64,
+    /// Its 1-σ, m³.
+    pub raising_sigma_m3: f64,
+    /// (reported − true) / σ for lowering and raising.
+    pub z_lowering: f64,
+    /// (reported − true) / σ of the raising.
+    pub z_raising: f64,
+}
+
+/// Cumulative series metrics from the pair metrics of the consecutive epoch pairs.
+pub fn evaluate_series(plan: &Plan, pairs: &[ChangeMetrics]) -> Vec<SeriesMetrics> {
+    let epochs = plan.site.epochs();
+    let series = seachange_core::change_pairs::series_of(&plan.site.changes, &epochs);
+    if series.is_empty() || !plan.site.series {
+        return Vec::new();
+    }
+    let consecutive: Vec<String> = series
+        .iter()
+        .take(epochs.len() - 1)
+        .map(|p| p.scope())
+        .collect();
+    let mut out = Vec::new();
+    for method in crate::evaluate::METHODS {
+        let (mut acc, mut var) = ([0.0f64; 4], [0.0f64; 2]);
+        for (k, scope) in consecutive.iter().enumerate() {
+            let Some(r) = pairs
+                .iter()
+                .find(|r| &r.pair == scope && r.method == method)
+            else {
+                break;
+            };
+            acc[0] += r.true_removed_m3;
+            acc[1] += r.removed_region_m3;
+            acc[2] += r.true_added_m3;
+            acc[3] += r.added_region_m3;
+            var[0] += r.removed_region_sigma_m3.powi(2);
+            var[1] += r.added_region_sigma_m3.powi(2);
+            let (sl, sr) = (var[0].sqrt(), var[1].sqrt());
+            out.push(SeriesMetrics {
+                method: method.to_string(),
+                epoch: epochs[k + 1].clone(),
+                true_lowering_m3: acc[0],
+                lowering_m3: acc[1],
+                lowering_sigma_m3: sl,
+                true_raising_m3: acc[2],
+                raising_m3: acc[3],
+                raising_sigma_m3: sr,
+                z_lowering: (acc[1] - acc[0]) / sl,
+                z_raising: (acc[3] - acc[2]) / sr,
+            });
+        }
+    }
+    out
+}
+
+/// A plain-text table of the series metrics.
+pub fn format_series(rows: &[SeriesMetrics]) -> String {
+    let mut t = format!(
+        "{:<7} {:<12} {:>24} {:>7} {:>24} {:>7}\n",
+        "method", "epoch", "cum. lowering (true)", "z", "cum. raising (true)", "z"
+    );
+    for r in rows {
+        t.push_str(&format!(
+            "{:<7} {:<12} {:>8.3}±{:<5.3}({:>7.3}) {:>7.2} {:>8.3}±{:<5.3}({:>7.3}) {:>7.2}\n",
+            r.method,
+            r.epoch,
+            r.lowering_m3,
+            r.lowering_sigma_m3,
+            r.true_lowering_m3,
+            r.z_lowering,
+            r.raising_m3,
+            r.raising_sigma_m3,
+            r.true_raising_m3,
+            r.z_raising
         ));
     }
     t

@@ -70,6 +70,17 @@ pub const COMMON_KEYS: &[(&str, &str, &str, &str, &str)] = &[
     ),
 ];
 
+/// `[[changes]]`, commented out (its values name sessions or epochs of the config).
+const CHANGES_TEMPLATE: &str = "\
+# [[changes]]              # one entry per pair to difference (to − from), exactly one form:
+# from = \"pre\"            #   two session names,
+# to = \"post\"
+# from_epoch = \"pre\"      #   or two epoch labels (all sessions of each epoch gridded together)
+# to_epoch = \"post\"
+# ([change] series = true adds every consecutive epoch pair and the first-to-last pair.)
+
+";
+
 fn toml_scalar(v: &Value) -> Option<String> {
     match v {
         Value::Bool(b) => Some(b.to_string()),
@@ -144,6 +155,9 @@ pub fn template(stages: &[Box<dyn Stage>]) -> String {
         "# relative paths resolve against this file's folder. Reference: docs/config.md\n\n",
     );
     for section in ["site", "sessions", "output"] {
+        if section == "output" {
+            out.push_str(CHANGES_TEMPLATE);
+        }
         if section == "sessions" {
             out.push_str("[[sessions]]\n");
         } else {

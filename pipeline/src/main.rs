@@ -370,6 +370,16 @@ fn main() -> ExitCode {
                 let path = plan.site.output_dir.join("evaluation_change.json");
                 seachange_core::atomic::write_json_atomic(&path, &changes)?;
                 println!("wrote {}", path.display());
+                let series = seachange_pipeline::evaluate_change::evaluate_series(&plan, &changes);
+                if !series.is_empty() {
+                    print!(
+                        "{}",
+                        seachange_pipeline::evaluate_change::format_series(&series)
+                    );
+                    let path = plan.site.output_dir.join("evaluation_series.json");
+                    seachange_core::atomic::write_json_atomic(&path, &series)?;
+                    println!("wrote {}", path.display());
+                }
             }
             Ok(ExitCode::SUCCESS)
         }

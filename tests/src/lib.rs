@@ -47,6 +47,24 @@ dir = "out"
     Ok(path)
 }
 
+/// Write the four-epoch monitoring config (`data/monitoring.toml`) into `dir` with its scenario
+/// path made absolute and output folder `dir/out`.
+pub fn write_monitoring_config(dir: &Path) -> std::io::Result<PathBuf> {
+    let root = repo_root();
+    let text = std::fs::read_to_string(root.join("data/monitoring.toml"))?
+        .replace(
+            "scenarios/monitoring.toml",
+            &root
+                .join("data/scenarios/monitoring.toml")
+                .display()
+                .to_string(),
+        )
+        .replace("../reports/monitoring", "out");
+    let path = dir.join("site.toml");
+    std::fs::write(&path, text)?;
+    Ok(path)
+}
+
 /// BLAKE3-free content listing of an output folder (relative path → bytes), skipping the cache,
 /// provenance (timestamps) and evaluation files.
 pub fn published_files(out: &Path) -> std::collections::BTreeMap<String, Vec<u8>> {

@@ -21,7 +21,9 @@
 //! * [`zones`] — GeoJSON budget zones;
 //! * [`occupancy`] — time the vehicle spent over each cell near the seabed (Fig. 36);
 //! * [`difference`] — one method's whole computation; [`method_run`] — one method from its
-//!   grid folders to its files; [`stage`] — the pipeline stage.
+//!   grid folders to its files; [`stage`] — the pipeline stage (session pairs and epoch pairs,
+//!   whose sides are the epochs' surfaces of all their sessions);
+//! * [`series`] — the monitoring series over epochs: cumulative volumes with uncertainty.
 
 pub mod align;
 pub mod budget;
@@ -33,6 +35,7 @@ pub mod multiscale;
 pub mod occupancy;
 pub mod output;
 pub mod params;
+pub mod series;
 pub mod sigma;
 pub mod significance;
 pub mod stage;

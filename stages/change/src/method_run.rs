@@ -27,8 +27,9 @@ pub struct Job {
     pub grid_dirs: [PathBuf; 2],
     /// For merged: the relative σ and its source (`merge_link` or `merge_anchors`).
     pub merged_sigma: Option<([f64; 3], &'static str)>,
-    /// Both sessions' tracks for the occupancy map (None: not available).
-    pub tracks: Option<[Vec<TrackPoint>; 2]>,
+    /// Each side's session tracks for the occupancy map (one per session of the side; None:
+    /// not available).
+    pub tracks: Option<[Vec<Vec<TrackPoint>>; 2]>,
 }
 
 /// Seconds over each cell of the pair lattice, `from` then `to`.
@@ -110,8 +111,16 @@ fn compute(
     };
     let shift = [alignment.shift_ned_m[0], alignment.shift_ned_m[1]];
     let occupancy = job.tracks.as_ref().map(|[tf, tt]| {
-        let of = |t: &[TrackPoint], g: &SessionGrid, s: [f64; 2]| {
-            occupancy_s(t, &g.spec, &g.cells.elevation_m, &grid.spec, s, footprint)
+        // A side's seconds are the sum over its sessions (each timed along its own track).
+        let of = |ts: &[Vec<TrackPoint>], g: &SessionGrid, s: [f64; 2]| {
+            let mut acc = vec![0f32; grid.spec.len()];
+            for t in ts {
+                let o = occupancy_s(t, &g.spec, &g.cells.elevation_m, &grid.spec, s, footprint);
+                for (a, v) in acc.iter_mut().zip(o) {
+                    *a += v;
+                }
+            }
+            acc
         };
         [of(tf, from, [0.0; 2]), of(tt, to, shift)]
     });

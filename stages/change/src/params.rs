@@ -59,6 +59,9 @@ pub struct ChangeParams {
     pub local_shift_block_m: f64,
     /// Prior 1-σ of the local horizontal shift, m.
     pub local_shift_sigma_m: f64,
+    /// Monitoring series: compare every consecutive epoch pair and the first with the last
+    /// (the pairs are added to `[[changes]]` by the site config, see `change_pairs`).
+    pub series: bool,
 }
 
 impl Default for ChangeParams {
@@ -88,6 +91,7 @@ impl Default for ChangeParams {
             mdc_power: 0.95,
             local_shift_block_m: 2.0,
             local_shift_sigma_m: 0.02,
+            series: false,
         }
     }
 }
@@ -333,6 +337,11 @@ pub const PARAM_DOCS: &[ParamDoc] = &[
         key: "local_shift_sigma_m",
         unit: "m",
         help: "prior 1-σ of the local horizontal shift (ridge towards 0; shifts are capped at 3×)",
+    },
+    ParamDoc {
+        key: "series",
+        unit: "",
+        help: "monitoring series: also compare every consecutive pair of epochs (in order of first appearance in [[sessions]], which must be the order of their first pings) and the first epoch with the last, and write changes/series.csv with cumulative volumes",
     },
 ];
 

@@ -10,9 +10,10 @@ use crate::output::write_statistics;
 use crate::params::{ChangeParams, PARAM_DOCS};
 use crate::zones::read_zones;
 use rayon::prelude::*;
+use seachange_core::change_pairs::{PairKind, SERIES_SCOPE, series_of};
 use seachange_core::config::{ChangePair, ConfigDoc, ConfigError, SiteConfig};
 use seachange_core::geodesy::LocalFrame;
-use seachange_core::methods::{MERGED, NavMethod, SLAM};
+use seachange_core::methods::{MERGED, NavMethod, SLAM, epoch_grid_scope};
 use seachange_core::navtable::NavTable;
 use seachange_core::stage::{
     Instance, Manifest, NodeId, ParamDoc, SITE_SCOPE, Stage, StageContext, StageError, Warning,
@@ -30,21 +31,46 @@ fn zones_path(site: &SiteConfig, p: &ChangeParams) -> Option<PathBuf> {
     (!p.zones.is_empty()).then(|| site.doc.base_dir().join(&p.zones))
 }
 
-fn inputs_of(pair: &ChangePair, methods: &[NavMethod]) -> (Vec<NodeId>, Vec<NodeId>) {
-    let (f, t) = (pair.from(), pair.to());
-    let mut inputs = vec![NodeId::new("navigation", f), NodeId::new("navigation", t)];
+/// The grid node holding one side's surface of `method`: the session's own (or
+/// `<session>@merged`) node for a session pair, the epoch node for an epoch pair.
+fn grid_scope_of(pair: &ChangePair, side: &str, method: &NavMethod) -> String {
+    match pair.kind {
+        PairKind::Sessions => method.grid_scope(side),
+        PairKind::Epochs => epoch_grid_scope(side),
+    }
+}
+
+fn inputs_of(
+    pair: &ChangePair,
+    methods: &[NavMethod],
+    site: &SiteConfig,
+) -> (Vec<NodeId>, Vec<NodeId>) {
+    let sessions: Vec<&str> = pair
+        .sessions(&site.sessions)
+        .iter()
+        .map(|s| s.name())
+        .collect();
+    let mut inputs: Vec<NodeId> = sessions
+        .iter()
+        .map(|s| NodeId::new("navigation", s))
+        .collect();
     let mut optional = Vec::new();
-    if methods.iter().any(|m| !m.site_wide) {
-        inputs.push(NodeId::new("grid", f));
-        inputs.push(NodeId::new("grid", t));
+    let sides = [pair.from(), pair.to()];
+    match pair.kind {
+        PairKind::Sessions => {
+            if methods.iter().any(|m| !m.site_wide) {
+                inputs.extend(sides.map(|s| NodeId::new("grid", s)));
+            }
+            if methods.contains(&MERGED) {
+                optional.extend(sides.map(|s| NodeId::new("grid", &MERGED.grid_scope(s))));
+            }
+        }
+        PairKind::Epochs => inputs.extend(sides.map(|s| NodeId::new("grid", &epoch_grid_scope(s)))),
     }
     if methods.contains(&SLAM) {
-        optional.push(NodeId::new(SLAM.stage, f));
-        optional.push(NodeId::new(SLAM.stage, t));
+        optional.extend(sessions.iter().map(|s| NodeId::new(SLAM.stage, s)));
     }
     if methods.contains(&MERGED) {
-        optional.push(NodeId::new("grid", &MERGED.grid_scope(f)));
-        optional.push(NodeId::new("grid", &MERGED.grid_scope(t)));
         optional.push(NodeId::new(MERGED.stage, SITE_SCOPE));
     }
     (inputs, optional)
@@ -117,6 +143,34 @@ fn merged_relative(
     Ok((combined, "merge_anchors"))
 }
 
+/// The relative σ of two sides (sets of sessions) of a pair under `merged`: the largest of
+/// their session pairs' ([`merged_relative`]), from direct links only when every session pair
+/// has one.
+fn merged_relative_sides(
+    merge_dir: &Path,
+    sides: &[Vec<String>; 2],
+) -> Result<([f64; 3], &'static str), String> {
+    let mut worst = [0.0f64; 3];
+    let mut all_links = true;
+    for a in &sides[0] {
+        for b in &sides[1] {
+            let (s, source) = merged_relative(merge_dir, a, b)?;
+            for k in 0..3 {
+                worst[k] = worst[k].max(s[k]);
+            }
+            all_links &= source == "merge_link";
+        }
+    }
+    Ok((
+        worst,
+        if all_links {
+            "merge_link"
+        } else {
+            "merge_anchors"
+        },
+    ))
+}
+
 /// The environmental corrections' ranges over a session's dive, from its navigation summary.
 fn environment_of(nav_dir: &Path) -> Value {
     let Ok(m) = Manifest::read(nav_dir) else {
@@ -156,15 +210,81 @@ fn track(
     Ok(track_of(&nav, &frame))
 }
 
+/// Every side's session tracks under `method` (for the occupancy map).
+fn tracks_of(
+    ctx: &StageContext<'_>,
+    method: NavMethod,
+    sides: &[Vec<String>; 2],
+) -> Result<[Vec<Vec<TrackPoint>>; 2], String> {
+    let side = |names: &[String]| -> Result<Vec<Vec<TrackPoint>>, String> {
+        names.iter().map(|s| track(ctx, method, s)).collect()
+    };
+    Ok([side(&sides[0])?, side(&sides[1])?])
+}
+
+/// One job per method whose surfaces both sides have.
+fn jobs_of(
+    ctx: &mut StageContext<'_>,
+    pair: &ChangePair,
+    sides: &[Vec<String>; 2],
+    p: &ChangeParams,
+) -> Result<Vec<Job>, StageError> {
+    let scope = pair.scope();
+    let (from, to) = (pair.from(), pair.to());
+    let mut jobs = Vec::new();
+    for method in p.nav_methods() {
+        let m = method.name;
+        let dirs = (
+            ctx.input_of("grid", &grid_scope_of(pair, from, &method)),
+            ctx.input_of("grid", &grid_scope_of(pair, to, &method)),
+        );
+        let (Ok(fd), Ok(td)) = dirs else {
+            ctx.warn(Warning::new(
+                "change_method_missing",
+                format!("{scope}: no {m} grids (is `{m}` in [grid] methods?); skipped"),
+            ));
+            continue;
+        };
+        let grid_dirs = [fd.to_path_buf(), td.to_path_buf()];
+        let merged_sigma = if method.site_wide {
+            let merge_dir = ctx.input_of(method.stage, SITE_SCOPE)?;
+            let (s, source) = merged_relative_sides(merge_dir, sides).map_err(StageError::msg)?;
+            if source != "merge_link" {
+                ctx.warn(Warning::new("change_no_direct_link", format!("{scope}: the merge has no accepted link between every session of `{from}` and of `{to}`; their merged maps are aligned rigidly on stable ground like dr/aided/slam")));
+            }
+            Some((s, source))
+        } else {
+            None
+        };
+        let tracks = match tracks_of(ctx, method, sides) {
+            Ok(t) => Some(t),
+            Err(e) => {
+                ctx.warn(Warning::new(
+                    "change_occupancy_missing",
+                    format!("{scope}, {m}: no occupancy map ({e})"),
+                ));
+                None
+            }
+        };
+        jobs.push(Job {
+            method,
+            grid_dirs,
+            merged_sigma,
+            tracks,
+        });
+    }
+    Ok(jobs)
+}
+
 impl Stage for ChangeStage {
     fn name(&self) -> &'static str {
         "change"
     }
     fn version(&self) -> u32 {
-        11
+        12
     }
     fn about(&self) -> &'static str {
-        "Change between two sessions per navigation method: difference GeoTIFFs with σ, significance and probability, budgets, statistics, histograms."
+        "Change between two sessions or two epochs per navigation method: difference GeoTIFFs with σ, significance and probability, budgets, statistics, histograms; and the monitoring series over epochs."
     }
     fn section(&self) -> Option<&'static str> {
         Some("change")
@@ -181,11 +301,11 @@ impl Stage for ChangeStage {
     fn instances(&self, site: &SiteConfig) -> Result<Vec<Instance>, ConfigError> {
         let p: ChangeParams = typed_checked(&site.doc, "change", |p: &ChangeParams| p.check())?;
         let files: Vec<PathBuf> = zones_path(site, &p).into_iter().collect();
-        Ok(site
+        let mut out: Vec<Instance> = site
             .changes
             .iter()
             .map(|c| {
-                let (inputs, optional) = inputs_of(c, &p.nav_methods());
+                let (inputs, optional) = inputs_of(c, &p.nav_methods(), site);
                 Instance {
                     scope: c.scope(),
                     session: None,
@@ -194,11 +314,34 @@ impl Stage for ChangeStage {
                     input_files: files.clone(),
                 }
             })
-            .collect())
+            .collect();
+        let series = series_of(&site.changes, &site.epochs());
+        if p.series && !series.is_empty() {
+            let mut inputs: Vec<NodeId> = series
+                .iter()
+                .map(|c| NodeId::new("change", &c.scope()))
+                .collect();
+            inputs.extend(
+                site.sessions
+                    .iter()
+                    .map(|s| NodeId::new("navigation", s.name())),
+            );
+            out.push(Instance {
+                scope: SERIES_SCOPE.to_string(),
+                session: None,
+                inputs,
+                optional_inputs: Vec::new(),
+                input_files: Vec::new(),
+            });
+        }
+        Ok(out)
     }
     fn run(&self, ctx: &mut StageContext<'_>) -> Result<(), StageError> {
         let p: ChangeParams = ctx.params()?;
         p.check().map_err(StageError::Params)?;
+        if ctx.scope == SERIES_SCOPE {
+            return crate::series::run_series(ctx, &p);
+        }
         let pair = ctx
             .site
             .changes
@@ -212,49 +355,10 @@ impl Stage for ChangeStage {
             Some(path) => read_zones(&path).map_err(StageError::failed)?,
             None => Vec::new(),
         };
-        let mut jobs = Vec::new();
-        for method in p.nav_methods() {
-            let m = method.name;
-            let dirs = (
-                ctx.input_of("grid", &method.grid_scope(&from)),
-                ctx.input_of("grid", &method.grid_scope(&to)),
-            );
-            let (Ok(fd), Ok(td)) = dirs else {
-                ctx.warn(Warning::new(
-                    "change_method_missing",
-                    format!("{scope}: no {m} grids (is `{m}` in [grid] methods?); skipped"),
-                ));
-                continue;
-            };
-            let grid_dirs = [fd.to_path_buf(), td.to_path_buf()];
-            let merged_sigma = if method.site_wide {
-                let merge_dir = ctx.input_of(method.stage, SITE_SCOPE)?;
-                let (s, source) =
-                    merged_relative(merge_dir, &from, &to).map_err(StageError::msg)?;
-                if source != "merge_link" {
-                    ctx.warn(Warning::new("change_no_direct_link", format!("{scope}: the merge has no accepted link between `{from}` and `{to}`; their merged maps are aligned rigidly on stable ground like dr/aided/slam")));
-                }
-                Some((s, source))
-            } else {
-                None
-            };
-            let tracks = match (track(ctx, method, &from), track(ctx, method, &to)) {
-                (Ok(a), Ok(b)) => Some([a, b]),
-                (Err(e), _) | (_, Err(e)) => {
-                    ctx.warn(Warning::new(
-                        "change_occupancy_missing",
-                        format!("{scope}, {m}: no occupancy map ({e})"),
-                    ));
-                    None
-                }
-            };
-            jobs.push(Job {
-                method,
-                grid_dirs,
-                merged_sigma,
-                tracks,
-            });
-        }
+        let sides: [Vec<String>; 2] = pair
+            .sides(&ctx.site.sessions)
+            .map(|v| v.iter().map(|s| s.name().to_string()).collect());
+        let jobs = jobs_of(ctx, &pair, &sides, &p)?;
         ctx.progress(0, jobs.len() as u64);
         let dest = Destination {
             dir: ctx.artifact_dir,
@@ -296,15 +400,23 @@ impl Stage for ChangeStage {
         ctx.publish("statistics.csv", &format!("changes/{scope}/statistics.csv"));
         summary.insert("from".into(), json!(from));
         summary.insert("to".into(), json!(to));
-        let env = |s: &str| {
-            ctx.input_of("navigation", s)
-                .map(environment_of)
-                .unwrap_or(Value::Null)
-        };
+        summary.insert("kind".into(), json!(pair.kind));
+        summary.insert("sessions".into(), json!(sides));
+        let env: serde_json::Map<String, Value> = sides
+            .iter()
+            .flatten()
+            .map(|s| {
+                let e = ctx
+                    .input_of("navigation", s)
+                    .map(environment_of)
+                    .unwrap_or(Value::Null);
+                (s.clone(), e)
+            })
+            .collect();
         summary.insert(
             "environment".into(),
             json!({
-                "sessions": { from.clone(): env(&from), to.clone(): env(&to) },
+                "sessions": env,
                 "tide_residual_m": p.tide_residual_m,
                 "barometer_residual_hpa": p.barometer_residual_hpa,
             }),

@@ -266,35 +266,7 @@ impl Session {
     }
 }
 
-/// One `[[changes]]` entry: a pair of sessions to difference, `to` minus `from`.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ChangePair {
-    /// The earlier session (the reference surface).
-    pub from: Spanned<String>,
-    /// The later session.
-    pub to: Spanned<String>,
-}
-
-/// The separator between the two session names of a change pair's scope (`<from>__<to>`).
-pub const PAIR_SEPARATOR: &str = "__";
-
-impl ChangePair {
-    /// The earlier session's name.
-    pub fn from(&self) -> &str {
-        self.from.get_ref()
-    }
-
-    /// The later session's name.
-    pub fn to(&self) -> &str {
-        self.to.get_ref()
-    }
-
-    /// The pair's scope and output folder name, `<from>__<to>`.
-    pub fn scope(&self) -> String {
-        format!("{}{PAIR_SEPARATOR}{}", self.from(), self.to())
-    }
-}
+pub use crate::change_pairs::{ChangePair, PAIR_SEPARATOR};
 
 /// `[output]`.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -313,6 +285,8 @@ pub struct SiteConfig {
     pub sessions: Vec<Session>,
     /// `[[changes]]`: the session pairs to difference (empty when absent).
     pub changes: Vec<ChangePair>,
+    /// `[change] series = true`: the monitoring series over epochs is requested.
+    pub series: bool,
     /// Resolved output folder.
     pub output_dir: PathBuf,
     /// The document it came from.
@@ -364,6 +338,15 @@ impl SiteConfig {
             if !seen.insert(name.clone()) {
                 return Err(doc.error_at(at, format!("session name `{name}` is used twice")));
             }
+            if !crate::change_pairs::is_path_safe(&s.epoch) {
+                return Err(doc.error_at(
+                    at,
+                    format!(
+                        "session `{name}`: epoch label `{}` must be non-empty, use only letters, digits, '-', '_' and '.', and not contain `__` (it names the folder epochs/<epoch>/)",
+                        s.epoch
+                    ),
+                ));
+            }
             match (&s.path, &s.simulate) {
                 (Some(_), Some(_)) => {
                     return Err(doc.error_at(
@@ -389,12 +372,12 @@ impl SiteConfig {
         }
         let output: Output = doc.section("output")?.ok_or_else(|| missing("[output]"))?;
         let output_dir = base.join(output.dir.get_ref());
-        let changes: Vec<ChangePair> = doc.section("changes")?.unwrap_or_default();
-        check_changes(doc, &sessions, &changes)?;
+        let changes = crate::change_pairs::change_pairs(doc, &sessions)?;
         Ok(SiteConfig {
             site,
             sessions,
             changes,
+            series: crate::change_pairs::series_requested(doc)?,
             output_dir,
             doc: doc.clone(),
         })
@@ -407,55 +390,13 @@ impl SiteConfig {
 
     /// Epoch labels in order of first appearance.
     pub fn epochs(&self) -> Vec<String> {
-        let mut out: Vec<String> = Vec::new();
-        for s in &self.sessions {
-            if !out.contains(&s.epoch) {
-                out.push(s.epoch.clone());
-            }
-        }
-        out
+        crate::change_pairs::epochs_of(&self.sessions)
     }
-}
 
-/// Every `[[changes]]` entry names two different sessions of the config, and no pair twice
-/// (the pair's scope is a folder name, so it must be unique).
-fn check_changes(
-    doc: &ConfigDoc,
-    sessions: &[Session],
-    changes: &[ChangePair],
-) -> Result<(), ConfigError> {
-    let names: Vec<&str> = sessions.iter().map(|s| s.name()).collect();
-    let mut seen = std::collections::BTreeSet::new();
-    for c in changes {
-        for side in [&c.from, &c.to] {
-            let n = side.get_ref().as_str();
-            if !names.contains(&n) {
-                let hint = closest(n, names.iter().copied())
-                    .map(|c| format!("; did you mean `{c}`?"))
-                    .unwrap_or_default();
-                return Err(doc.error_at(
-                    side.span().start,
-                    format!(
-                        "[[changes]] names session `{n}`, which is not in [[sessions]]{hint} (sessions: {})",
-                        names.join(", ")
-                    ),
-                ));
-            }
-        }
-        if c.from() == c.to() {
-            return Err(doc.error_at(
-                c.to.span().start,
-                format!("[[changes]] compares session `{}` with itself", c.from()),
-            ));
-        }
-        if !seen.insert(c.scope()) {
-            return Err(doc.error_at(
-                c.from.span().start,
-                format!("[[changes]] lists `{}` → `{}` twice", c.from(), c.to()),
-            ));
-        }
+    /// The sessions of epoch `epoch`, in config order.
+    pub fn epoch_sessions(&self, epoch: &str) -> Vec<&Session> {
+        self.sessions.iter().filter(|s| s.epoch == epoch).collect()
     }
-    Ok(())
 }
 
 /// The names of the common sections (stages add theirs).

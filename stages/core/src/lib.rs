@@ -21,6 +21,7 @@
 //! * [`atomic`] — write-to-temp-then-rename helpers so nothing half-written looks valid.
 
 pub mod atomic;
+pub mod change_pairs;
 pub mod columns;
 pub mod config;
 pub mod cputime;

@@ -51,6 +51,18 @@ pub const NAV_METHODS: [NavMethod; 4] = [DR, AIDED, SLAM, MERGED];
 /// `@` is not allowed in session names, so such a scope never collides with a session.
 pub const SITE_METHOD_SEPARATOR: char = '@';
 
+/// The grid stage's node of an epoch surface (every method of the epoch in one node),
+/// `<epoch>@epoch`: no method is named `epoch`, so it never collides with a `<session>@<method>`
+/// node.
+pub fn epoch_grid_scope(epoch: &str) -> String {
+    format!("{epoch}{SITE_METHOD_SEPARATOR}epoch")
+}
+
+/// The epoch of an epoch-grid scope (`pre@epoch` → `pre`), `None` for any other scope.
+pub fn epoch_of_grid_scope(scope: &str) -> Option<&str> {
+    scope.strip_suffix("@epoch")
+}
+
 impl NavMethod {
     /// Look a method up by name.
     pub fn by_name(name: &str) -> Option<NavMethod> {
@@ -147,5 +159,8 @@ mod tests {
         assert_eq!(MERGED.nav_scope("pre"), "site");
         assert_eq!(SLAM.grid_scope("pre"), "pre");
         assert_eq!(MERGED.grid_scope("pre"), "pre@merged");
+        assert_eq!(epoch_grid_scope("pre"), "pre@epoch");
+        assert_eq!(epoch_of_grid_scope("pre@epoch"), Some("pre"));
+        assert_eq!(epoch_of_grid_scope("pre@merged"), None);
     }
 }

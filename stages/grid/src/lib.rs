@@ -55,6 +55,7 @@
 
 pub mod bathy;
 pub mod consistency;
+pub mod epoch;
 pub mod error;
 pub mod geotiff;
 pub mod projection;

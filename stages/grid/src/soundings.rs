@@ -37,6 +37,15 @@ impl Soundings {
         self.submap.push(submap);
     }
 
+    /// Append all soundings of `other` (e.g. another session of the same epoch).
+    pub fn append(&mut self, mut other: Soundings) {
+        self.north_m.append(&mut other.north_m);
+        self.east_m.append(&mut other.east_m);
+        self.down_m.append(&mut other.down_m);
+        self.sigma_m.append(&mut other.sigma_m);
+        self.submap.append(&mut other.submap);
+    }
+
     /// Check that all columns have the same length.
     pub fn check(&self) -> Result<(), GridError> {
         let n = self.north_m.len();

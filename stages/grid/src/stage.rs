@@ -10,7 +10,7 @@ use crate::stats::stats;
 use crate::submaps::{read_submaps_csv, submap_of_pings};
 use seachange_core::config::{ConfigDoc, ConfigError, SiteConfig};
 use seachange_core::geodesy::LocalFrame;
-use seachange_core::methods::{NAV_METHODS, NavMethod};
+use seachange_core::methods::{NAV_METHODS, NavMethod, epoch_grid_scope, epoch_of_grid_scope};
 use seachange_core::navtable::NavTable;
 use seachange_core::stage::{
     Instance, NodeId, ParamDoc, Stage, StageContext, StageError, Warning, default_typed,
@@ -157,6 +157,117 @@ fn methods_of_node(p: &GridStageParams, session: &str, scope: &str) -> Vec<NavMe
         .collect()
 }
 
+/// The longest finite slant range of a session's pings, m (how far soundings reach from the
+/// track).
+pub(crate) fn max_range_m(pings: &seachange_survey::types::Pings) -> f64 {
+    pings
+        .range_m
+        .iter()
+        .copied()
+        .filter(|r| r.is_finite())
+        .fold(0.0f32, f32::max) as f64
+}
+
+/// One projected frame for all methods of a node: fitted over the extent of all `tracks`
+/// widened by `reach_m`; `None` when no track has a finite position.
+pub(crate) fn frame_for(
+    ctx: &StageContext<'_>,
+    tracks: &[&NavTable],
+    reach_m: f64,
+) -> Result<Option<ProjectedFrame>, StageError> {
+    let mut ext = [
+        f64::INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::NEG_INFINITY,
+    ];
+    for nav in tracks {
+        for (&n, &e) in nav.north_m.iter().zip(&nav.east_m) {
+            if n.is_finite() && e.is_finite() {
+                ext = [ext[0].min(n), ext[1].min(e), ext[2].max(n), ext[3].max(e)];
+            }
+        }
+    }
+    if !ext.iter().all(|v| v.is_finite()) {
+        return Ok(None);
+    }
+    let ext = [
+        ext[0] - reach_m,
+        ext[1] - reach_m,
+        ext[2] + reach_m,
+        ext[3] + reach_m,
+    ];
+    let site = &ctx.site.site;
+    let local = LocalFrame::new(site.origin_lat_deg, site.origin_lon_deg);
+    ProjectedFrame::fit(&local, &site.crs, ext)
+        .map(Some)
+        .map_err(StageError::failed)
+}
+
+/// The summary entry `grid_projection` of a frame.
+pub(crate) fn projection_summary(frame: &ProjectedFrame) -> serde_json::Value {
+    json!({
+        "crs": frame.crs,
+        "affine_residual_m": frame.residual_m,
+        "true_north_azimuth_deg": frame.true_north_azimuth_deg(),
+        "scale_factor": frame.scale_factor(),
+    })
+}
+
+/// Grid one method's soundings (slope term added to their σ first), compute the consistency
+/// between their submap ids, write `bathymetry_<m>.tif` and `consistency_<m>.tif`, publish
+/// them under `publish_dir`, and return the summary entries (consistency statistics, cells).
+pub(crate) fn grid_and_write(
+    ctx: &mut StageContext<'_>,
+    mut pts: crate::soundings::Soundings,
+    sigma_h: &[[f32; 2]],
+    frame: &ProjectedFrame,
+    p: &GridStageParams,
+    m: &str,
+    publish_dir: &str,
+) -> Result<(serde_json::Value, serde_json::Value), StageError> {
+    add_slope_term(&mut pts, sigma_h, frame, p.cell_m, p.max_cells).map_err(StageError::failed)?;
+    let g = grid_soundings(
+        &pts,
+        frame,
+        &GridParams {
+            cell_m: p.cell_m,
+            median: p.median,
+            max_cells: p.max_cells,
+        },
+    )
+    .map_err(StageError::failed)?;
+    let c =
+        consistency(&pts, frame, &g.spec, &p.consistency, p.seed).map_err(StageError::failed)?;
+    let bathy_name = format!("bathymetry_{m}.tif");
+    let cons_name = format!("consistency_{m}.tif");
+    write_bathymetry_geotiff(&ctx.artifact_dir.join(&bathy_name), &g, frame)
+        .map_err(StageError::failed)?;
+    write_consistency_geotiff(&ctx.artifact_dir.join(&cons_name), &c, frame)
+        .map_err(StageError::failed)?;
+    ctx.publish(&bathy_name, &format!("{publish_dir}/{bathy_name}"));
+    ctx.publish(&cons_name, &format!("{publish_dir}/{cons_name}"));
+    let st = stats(&c);
+    let num = |v: f64| {
+        if v.is_finite() {
+            json!(v)
+        } else {
+            serde_json::Value::Null
+        }
+    };
+    Ok((
+        json!({ "median": num(st.median), "rms": num(st.rms), "p95": num(st.p95) }),
+        json!({
+            "rows": g.spec.rows,
+            "cols": g.spec.cols,
+            "cell_m": g.spec.cell_m,
+            "occupied": g.occupied_cells(),
+            "consistency_cells": st.cells,
+            "soundings_gridded": g.soundings_used,
+        }),
+    ))
+}
+
 impl Stage for GridStage {
     fn name(&self) -> &'static str {
         "grid"
@@ -167,7 +278,7 @@ impl Stage for GridStage {
     }
 
     fn about(&self) -> &'static str {
-        "bathymetry and self-consistency GeoTIFFs per session and navigation method"
+        "bathymetry and self-consistency GeoTIFFs per session and navigation method, and per epoch (all its sessions together)"
     }
 
     fn section(&self) -> Option<&'static str> {
@@ -219,12 +330,32 @@ impl Stage for GridStage {
                 }
             }
         }
+        if site.sessions.len() >= 2 {
+            for epoch in site.epochs() {
+                let names: Vec<&str> = site
+                    .epoch_sessions(&epoch)
+                    .iter()
+                    .map(|s| s.name())
+                    .collect();
+                out.push(Instance {
+                    scope: epoch_grid_scope(&epoch),
+                    session: None,
+                    inputs: crate::epoch::epoch_inputs(&p, &names),
+                    optional_inputs: Vec::new(),
+                    input_files: Vec::new(),
+                });
+            }
+        }
         Ok(out)
     }
 
     fn run(&self, ctx: &mut StageContext<'_>) -> Result<(), StageError> {
         let p: GridStageParams = ctx.params()?;
         p.check().map_err(StageError::Params)?;
+        if let Some(epoch) = epoch_of_grid_scope(ctx.scope) {
+            let epoch = epoch.to_string();
+            return crate::epoch::run_epoch(ctx, &p, &epoch);
+        }
         let session = ctx.session()?.name().to_string();
         let bundle = seachange_survey::artifact::read_ingested(ctx.input("ingest")?)
             .map_err(StageError::failed)?;
@@ -265,54 +396,19 @@ impl Stage for GridStage {
         };
         let ping_submap = submap_of_pings(&bundle.pings.ping_time_s, &spans, p.submap_chunk_s);
         // One projected frame for all methods: the extent of all tracks ± the longest range.
-        let reach = bundle
-            .pings
-            .range_m
-            .iter()
-            .copied()
-            .filter(|r| r.is_finite())
-            .fold(0.0f32, f32::max) as f64;
-        let mut ext = [
-            f64::INFINITY,
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-            f64::NEG_INFINITY,
-        ];
-        for (_, nav) in &navs {
-            for (&n, &e) in nav.north_m.iter().zip(&nav.east_m) {
-                if n.is_finite() && e.is_finite() {
-                    ext = [ext[0].min(n), ext[1].min(e), ext[2].max(n), ext[3].max(e)];
-                }
-            }
-        }
+        let reach = max_range_m(&bundle.pings);
+        let tracks: Vec<&NavTable> = navs.iter().map(|(_, n)| n).collect();
         let mut summary_cons = serde_json::Map::new();
         let mut summary_cells = serde_json::Map::new();
-        if navs.is_empty() || !ext.iter().all(|v| v.is_finite()) {
+        let Some(frame) = frame_for(ctx, &tracks, reach)? else {
             ctx.warn(Warning::new(
                 "grid_nothing",
                 format!("session {session}: no navigation to grid with"),
             ));
             ctx.summary("consistency_m", json!(summary_cons));
             return Ok(());
-        }
-        let ext = [
-            ext[0] - reach,
-            ext[1] - reach,
-            ext[2] + reach,
-            ext[3] + reach,
-        ];
-        let site = &ctx.site.site;
-        let local = LocalFrame::new(site.origin_lat_deg, site.origin_lon_deg);
-        let frame = ProjectedFrame::fit(&local, &site.crs, ext).map_err(StageError::failed)?;
-        ctx.summary(
-            "grid_projection",
-            json!({
-                "crs": frame.crs,
-                "affine_residual_m": frame.residual_m,
-                "true_north_azimuth_deg": frame.true_north_azimuth_deg(),
-                "scale_factor": frame.scale_factor(),
-            }),
-        );
+        };
+        ctx.summary("grid_projection", projection_summary(&frame));
         let noise = SigmaModel {
             range_m: bundle.meta.noise.range_m,
             roll_pitch_deg: bundle.meta.noise.roll_pitch_deg,
@@ -321,7 +417,7 @@ impl Stage for GridStage {
         let total = navs.len() as u64;
         for (done, (m, nav)) in navs.iter().enumerate() {
             ctx.progress(done as u64, total);
-            let (mut pts, sigma_h, outside) = soundings_for(
+            let (pts, sigma_h, outside) = soundings_for(
                 &bundle.pings,
                 &bundle.meta.sensors.sonar,
                 nav,
@@ -337,52 +433,17 @@ impl Stage for GridStage {
                     ),
                 ).with_lines(outside as u64, Vec::new()));
             }
-            add_slope_term(&mut pts, &sigma_h, &frame, p.cell_m, p.max_cells)
-                .map_err(StageError::failed)?;
-            drop(sigma_h);
-            let g = grid_soundings(
-                &pts,
+            let (cons, cells) = grid_and_write(
+                ctx,
+                pts,
+                &sigma_h,
                 &frame,
-                &GridParams {
-                    cell_m: p.cell_m,
-                    median: p.median,
-                    max_cells: p.max_cells,
-                },
-            )
-            .map_err(StageError::failed)?;
-            let c = consistency(&pts, &frame, &g.spec, &p.consistency, p.seed)
-                .map_err(StageError::failed)?;
-            let bathy_name = format!("bathymetry_{m}.tif");
-            let cons_name = format!("consistency_{m}.tif");
-            write_bathymetry_geotiff(&ctx.artifact_dir.join(&bathy_name), &g, &frame)
-                .map_err(StageError::failed)?;
-            write_consistency_geotiff(&ctx.artifact_dir.join(&cons_name), &c, &frame)
-                .map_err(StageError::failed)?;
-            ctx.publish(&bathy_name, &format!("sessions/{session}/{bathy_name}"));
-            ctx.publish(&cons_name, &format!("sessions/{session}/{cons_name}"));
-            let st = stats(&c);
-            let num = |v: f64| {
-                if v.is_finite() {
-                    json!(v)
-                } else {
-                    serde_json::Value::Null
-                }
-            };
-            summary_cons.insert(
-                m.clone(),
-                json!({ "median": num(st.median), "rms": num(st.rms), "p95": num(st.p95) }),
-            );
-            summary_cells.insert(
-                m.clone(),
-                json!({
-                    "rows": g.spec.rows,
-                    "cols": g.spec.cols,
-                    "cell_m": g.spec.cell_m,
-                    "occupied": g.occupied_cells(),
-                    "consistency_cells": st.cells,
-                    "soundings_gridded": g.soundings_used,
-                }),
-            );
+                &p,
+                m,
+                &format!("sessions/{session}"),
+            )?;
+            summary_cons.insert(m.clone(), cons);
+            summary_cells.insert(m.clone(), cells);
         }
         ctx.progress(total, total);
         ctx.summary("consistency_m", serde_json::Value::Object(summary_cons));

@@ -12,7 +12,9 @@ use crate::html::{Page, Table};
 use crate::inputs::{CsvTable, fmt_num};
 use crate::map::Overlay;
 use crate::stage::{Builder, site_map};
+use seachange_core::change_pairs::{ChangePair, PairKind};
 use seachange_core::methods::NAV_METHODS;
+use seachange_core::methods::epoch_grid_scope;
 use seachange_core::stage::{Manifest, SITE_SCOPE, StageContext};
 use std::path::Path;
 
@@ -211,9 +213,13 @@ fn environment_table(page: &mut Page, dir: &Path, scope: &str) {
     ));
 }
 
-fn from_surface(ctx: &StageContext<'_>, from: &str, method: &str) -> Option<GridView> {
+fn from_surface(ctx: &StageContext<'_>, pair: &ChangePair, method: &str) -> Option<GridView> {
     let m = NAV_METHODS.iter().find(|x| x.name == method)?;
-    let dir = ctx.input_of("grid", &m.grid_scope(from)).ok()?;
+    let scope = match pair.kind {
+        PairKind::Sessions => m.grid_scope(pair.from()),
+        PairKind::Epochs => epoch_grid_scope(pair.from()),
+    };
+    let dir = ctx.input_of("grid", &scope).ok()?;
     GridView::read_geotiff(&dir.join(format!("bathymetry_{method}.tif")), 1).ok()
 }
 
@@ -264,7 +270,19 @@ pub(crate) fn changes_section(ctx: &StageContext<'_>, page: &mut Page, b: &mut B
     page.paragraph("Δ = elevation(to) − elevation(from); blue = lowering (excavation, scour), red = raising (spoil, deposit). dr, aided and slam maps are first aligned rigidly (3-D translation) on stable ground, so they show each navigation's internal artifacts; merged is used as merged. σ_Δ is the relative uncertainty of the two maps (docs/change.md); significant change (posterior ≥ confidence after the spatial-coherence filter and the minimum area) is outlined in black.");
     for pair in &ctx.site.changes {
         let scope = pair.scope();
-        page.subsection(&format!("{} → {}", pair.from(), pair.to()));
+        match pair.kind {
+            PairKind::Sessions => page.subsection(&format!("{} → {}", pair.from(), pair.to())),
+            PairKind::Epochs => {
+                let [f, t] = pair
+                    .sides(&ctx.site.sessions)
+                    .map(|v| v.iter().map(|s| s.name()).collect::<Vec<_>>().join(", "));
+                page.subsection(&format!(
+                    "epoch {} → epoch {} ({f} → {t})",
+                    pair.from(),
+                    pair.to()
+                ))
+            }
+        };
         let Ok(dir) = ctx.input_of("change", &scope) else {
             page.not_available(&scope, "the change stage did not run for this pair");
             continue;
@@ -307,7 +325,7 @@ pub(crate) fn changes_section(ctx: &StageContext<'_>, page: &mut Page, b: &mut B
             .collect();
         page.begin_row();
         for (m, g, class) in &views {
-            let shade = from_surface(ctx, pair.from(), m);
+            let shade = from_surface(ctx, pair, m);
             let style = site_map(
                 b.p.figure_width_px,
                 (g.west_m, g.south_m()),

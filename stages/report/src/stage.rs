@@ -9,7 +9,9 @@ use crate::hillshade::Sun;
 use crate::html::{Figure, Page, Table};
 use crate::inputs::{Corrections, CsvTable, display_cell, fmt_num};
 use crate::map::{MapStyle, Overlay, render_map_png_with};
+use seachange_core::change_pairs::SERIES_SCOPE;
 use seachange_core::config::{ConfigDoc, ConfigError, SiteConfig};
+use seachange_core::methods::epoch_grid_scope;
 use seachange_core::methods::{AIDED, DR, MERGED, NAV_METHODS, SITE_METHOD_SEPARATOR, SLAM};
 use seachange_core::navtable::NavTable;
 use seachange_core::stage::{
@@ -186,7 +188,7 @@ impl Stage for ReportStage {
         "report"
     }
     fn version(&self) -> u32 {
-        4
+        5
     }
     fn about(&self) -> &'static str {
         "HTML report with maps, consistency, trajectory, factor graph and tables"
@@ -221,6 +223,10 @@ impl Stage for ReportStage {
         for c in &site.changes {
             optional.push(NodeId::new("change", &c.scope()));
         }
+        for e in site.epochs() {
+            optional.push(NodeId::new("grid", &epoch_grid_scope(&e)));
+        }
+        optional.push(NodeId::new("change", SERIES_SCOPE));
         Ok(vec![Instance::site(inputs).with_optional(optional)])
     }
     fn run(&self, ctx: &mut StageContext<'_>) -> Result<(), StageError> {
@@ -1336,6 +1342,7 @@ fn build_report(ctx: &StageContext<'_>, p: &ReportParams) -> Result<Output, Stag
     page.table_or_not_available(&t, "Consistency statistics", "no consistency grids");
 
     crate::changes::changes_section(ctx, &mut page, &mut b);
+    crate::epochs::epochs_section(ctx, &mut page, &mut b);
     truth_section(ctx, &mut page, &sessions);
 
     let n_sessions = sessions.len() as u64;
