@@ -50,6 +50,10 @@ to = "pre-small"
 from = "pre-large"
 to = "post"
 
+[[changes]]
+from_epoch = "pre"
+to_epoch = "post"
+
 [grid]
 methods = $list
 

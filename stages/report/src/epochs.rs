@@ -39,6 +39,7 @@ fn epoch_surfaces(ctx: &StageContext<'_>, page: &mut Page, b: &mut Builder<'_>) 
             "sessions' own, merged (cm)",
         ],
     );
+    let mut maps = Vec::new();
     for e in ctx.site.epochs() {
         let s = summary_of(ctx, "grid", &epoch_grid_scope(&e));
         let entry = &s["epochs"][&e];
@@ -70,9 +71,12 @@ fn epoch_surfaces(ctx: &StageContext<'_>, page: &mut Page, b: &mut Builder<'_>) 
             pair("merged"),
             own.join(", "),
         ]);
-        if sessions.len() < 2 {
-            continue;
+        if sessions.len() >= 2 {
+            maps.push((e.clone(), sessions));
         }
+    }
+    page.table_or_not_available(&t, "epoch surfaces", "the site has fewer than two sessions");
+    for (e, sessions) in maps {
         let Ok(dir) = ctx.input_of("grid", &epoch_grid_scope(&e)) else {
             continue;
         };
@@ -90,7 +94,6 @@ fn epoch_surfaces(ctx: &StageContext<'_>, page: &mut Page, b: &mut Builder<'_>) 
         );
         b.map_with(page, &format!("epoch_consistency_{e}"), &g, &style, &Overlay::default(), &format!("Worst-case disagreement between the sessions of epoch `{e}` ({}) where two of them cover a cell, after the merge; grey: one session only.", sessions.join(", ")));
     }
-    page.table_or_not_available(&t, "epoch surfaces", "the site has fewer than two sessions");
 }
 
 /// Rows of `changes/series.csv` for one method: (kind, to_epoch, time_s, columns by name).

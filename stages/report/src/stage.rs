@@ -188,7 +188,7 @@ impl Stage for ReportStage {
         "report"
     }
     fn version(&self) -> u32 {
-        5
+        6
     }
     fn about(&self) -> &'static str {
         "HTML report with maps, consistency, trajectory, factor graph and tables"
