@@ -22,8 +22,7 @@ fn summary_of(ctx: &StageContext<'_>, stage: &str, scope: &str) -> Value {
 }
 
 fn cm(v: &Value) -> String {
-    v.as_f64()
-        .map_or_else(|| "–".into(), |x| format!("{:.1}", 100.0 * x))
+    crate::subtle::num(v, 100.0, 1)
 }
 
 /// The epoch table and the consistency maps.

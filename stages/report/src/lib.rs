@@ -24,6 +24,7 @@
 pub mod changes;
 mod charts;
 pub mod colormap;
+pub(crate) mod dropouts;
 pub(crate) mod epochs;
 pub mod font;
 mod gridview;

@@ -188,7 +188,7 @@ impl Stage for ReportStage {
         "report"
     }
     fn version(&self) -> u32 {
-        6
+        7
     }
     fn about(&self) -> &'static str {
         "HTML report with maps, consistency, trajectory, factor graph and tables"
@@ -712,6 +712,7 @@ impl Builder<'_> {
         page.subsection("Corrections applied");
         self.corrections(page, s);
         page.subsection("Submaps and links");
+        crate::dropouts::dropout_table(page, &s.manifests);
         self.csv_tables(page, s);
         Ok(())
     }

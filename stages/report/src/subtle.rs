@@ -60,8 +60,10 @@ pub(crate) fn mdc_map(b: &mut Builder<'_>, page: &mut Page, dir: &Path, method: 
     b.map_with(page, &format!("mdc_{slug}_{method}"), &g, &style, &overlay, &format!("The smallest mean change over a block ({what}) centred on each cell that the block test would detect with probability `mdc_power`; other scales are bands of mdc_{method}.tif. Black outlines: change found at any scale."));
 }
 
-fn num(v: &serde_json::Value, scale: f64, digits: usize) -> String {
+/// A JSON number scaled and formatted with `digits` decimals, `–` when missing or not finite.
+pub(crate) fn num(v: &serde_json::Value, scale: f64, digits: usize) -> String {
     v.as_f64()
+        .filter(|x| x.is_finite())
         .map_or_else(|| "–".into(), |x| format!("{:.*}", digits, scale * x))
 }
 

@@ -46,6 +46,9 @@ pub struct NavMetrics {
     pub offset_east_m: f64,
     /// Horizontal RMS after removing the best constant offset, m.
     pub horizontal_rms_offset_removed_m: f64,
+    /// Largest horizontal error after removing the best constant offset, m (the worst place
+    /// of the map relative to the rest: what shows up as false change).
+    pub horizontal_max_offset_removed_m: f64,
     /// Depth RMS error, m.
     pub depth_rms_m: f64,
     /// Mean depth error (constant bias), m.
@@ -142,6 +145,11 @@ pub fn nav_metrics_against(truth: &NavTable, est: &NavTable) -> Result<NavMetric
         .zip(&ee)
         .map(|(a, b)| (a * a + b * b).sqrt())
         .fold(0.0, f64::max);
+    let hmax_c = en
+        .iter()
+        .zip(&ee)
+        .map(|(a, b)| (a - on).hypot(b - oe))
+        .fold(0.0, f64::max);
     let db = mean(&ed);
     Ok(NavMetrics {
         samples: n,
@@ -151,6 +159,7 @@ pub fn nav_metrics_against(truth: &NavTable, est: &NavTable) -> Result<NavMetric
         offset_north_m: on,
         offset_east_m: oe,
         horizontal_rms_offset_removed_m: (h2c / n as f64).sqrt(),
+        horizontal_max_offset_removed_m: hmax_c,
         depth_rms_m: rms(&ed, 0.0),
         depth_bias_m: db,
         depth_rms_bias_removed_m: rms(&ed, db),

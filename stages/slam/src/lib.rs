@@ -44,7 +44,16 @@
 //! until the accepted link set is unchanged. Corrected navigation at ping `i` of submap `k`:
 //! 3-DoF `p_i = p'_k + (p_i,DR − p_k,DR)` with the DR attitude; 4-DoF
 //! `T_i = T'_k ∘ T_k,DR⁻¹ ∘ T_i,DR`. 1-σ from the graph marginal of state `k` plus the DR
-//! variance growth inside the submap.
+//! variance growth inside the submap. Every accepted link's covariance also gets the
+//! submaps' internal DR drift (a third of each one's DR variance growth per axis: the variance
+//! of a random walk's mean).
+//!
+//! ## DVL dropouts ([`dropouts`])
+//! Submaps end where a DVL bottom-lock loss starts and where it ends; the dropout's pings form
+//! one never-registered submap per dropout, and their navigation is bridged between the
+//! corrected origins on both sides along a track with the body-frame velocity held
+//! (`p_i = p'_a + q_i + w_i·(p'_b − (p'_a + q_b))`, `w` linear in time), σ² with the
+//! Brownian-bridge term `ab/(a+b)` of the DR growth.
 //!
 //! ## Submap length and what terrain cannot observe
 //! Inside a rigid submap the DR track departs from truth by ≈ (heading bias + DVL
@@ -53,6 +62,7 @@
 //! constant heading bias plus misalignment rotates the whole DR-built map *rigidly*; links
 //! inside one session cannot observe that rotation (only USBL/LBL can), see docs/slam.md.
 
+pub mod dropouts;
 pub mod factors;
 pub mod georef;
 pub mod heightfield;

@@ -63,27 +63,13 @@ pub fn link_jacobian(a: &Submap, b: &Submap, a_from_b_xy: [f64; 2]) -> Option<[f
 /// `Λ' = Λ (I + S Λ)⁻¹`, `S = σ² J Jᵀ`; unobserved directions stay unobserved. The 1-σ of
 /// finite horizontal axes grow by `σ |J_axis|` in quadrature.
 pub fn inflate(reg: &mut crate::registration::Registration, jacobian: [f64; 2], sigma_rad: f64) {
-    use nalgebra::{Matrix4, Vector4};
-    let j = Vector4::new(jacobian[0], jacobian[1], 0.0, 0.0);
-    let s = j * j.transpose() * (sigma_rad * sigma_rad);
-    if !s.iter().all(|v| v.is_finite()) {
-        return;
-    }
-    let Some(inv) = (Matrix4::identity() + s * reg.information).try_inverse() else {
-        return;
-    };
-    let info = reg.information * inv;
-    reg.information = 0.5 * (info + info.transpose());
-    for k in 0..2 {
-        if reg.sigma[k].is_finite() {
-            reg.sigma[k] = (reg.sigma[k].powi(2) + s[(k, k)]).sqrt();
-            reg.covariance[(k, k)] += s[(k, k)];
-        }
-    }
-    if reg.sigma[0].is_finite() && reg.sigma[1].is_finite() {
-        reg.covariance[(0, 1)] += s[(0, 1)];
-        reg.covariance[(1, 0)] += s[(1, 0)];
-    }
+    let s = nalgebra::Matrix2::new(
+        jacobian[0] * jacobian[0],
+        jacobian[0] * jacobian[1],
+        jacobian[1] * jacobian[0],
+        jacobian[1] * jacobian[1],
+    ) * (sigma_rad * sigma_rad);
+    reg.add_horizontal_covariance(&s);
 }
 
 /// One link's contribution: `J`, the disagreement `d` with DR, the horizontal link
@@ -169,6 +155,7 @@ mod tests {
             surface: Some(Surface::from_finest(h, 1)),
             swath_m: vec![s; n],
             end: crate::submaps::SubmapEnd::End,
+            dropout: false,
         }
     }
 

@@ -226,6 +226,34 @@ impl Registration {
     }
 }
 
+impl Registration {
+    /// Add an independent horizontal error of covariance `s` (m², north/east of the level
+    /// frame) to the link: `Λ ← Λ(I + SΛ)⁻¹` (the information of the sum), σ and covariance
+    /// grown on the observed axes.
+    pub fn add_horizontal_covariance(&mut self, s: &nalgebra::Matrix2<f64>) {
+        let mut s4 = Matrix4::zeros();
+        s4.fixed_view_mut::<2, 2>(0, 0).copy_from(s);
+        if !s4.iter().all(|v| v.is_finite()) {
+            return;
+        }
+        let Some(inv) = (Matrix4::identity() + s4 * self.information).try_inverse() else {
+            return;
+        };
+        let info = self.information * inv;
+        self.information = 0.5 * (info + info.transpose());
+        for k in 0..2 {
+            if self.sigma[k].is_finite() {
+                self.sigma[k] = (self.sigma[k].powi(2) + s4[(k, k)]).sqrt();
+                self.covariance[(k, k)] += s4[(k, k)];
+            }
+        }
+        if self.sigma[0].is_finite() && self.sigma[1].is_finite() {
+            self.covariance[(0, 1)] += s4[(0, 1)];
+            self.covariance[(1, 0)] += s4[(1, 0)];
+        }
+    }
+}
+
 /// Horizontal information with z and yaw marginalised (Schur complement of the `[z, yaw]`
 /// block, pseudo-inverted): a sloping plane constrains a mix of x, y and z, and yaw about
 /// the submap's centroid mixes with translation, but neither constrains a horizontal

@@ -21,7 +21,7 @@ use crate::pairs::{self, Candidate, PairParams};
 use crate::pose4::Pose4;
 use crate::registration::{self, LinkReason, Prior, Registration, RegistrationParams};
 use crate::submaps::{self, Submap, SubmapParams};
-use nalgebra::{Matrix3, Matrix4, Matrix6, SMatrix, Vector3, Vector4};
+use nalgebra::{Matrix2, Matrix3, Matrix4, Matrix6, SMatrix, Vector3, Vector4};
 use rayon::prelude::*;
 use seachange_core::frames::{rotation_from_rpy, rpy_from_rotation, slerp_rpy, wrap_pi};
 use seachange_core::geodesy::LocalFrame;
@@ -198,6 +198,132 @@ pub struct SlamResult {
     pub dvl_misalignment_deg: f64,
     /// Its 1-σ (ignores the correlation of DR drift between links), degrees; NaN when none.
     pub dvl_misalignment_sigma_deg: f64,
+    /// The DVL bottom-lock dropouts the submaps were split at.
+    pub dropouts: Vec<crate::dropouts::Dropout>,
+}
+
+/// The navigation of a dropout submap's pings, bridged between the corrected origins of the
+/// dropout submap and of the next one: from the first corrected origin along a track with the
+/// body-frame velocity held (`held_track`), plus the track's miss of the next corrected origin
+/// spread linearly in time (the graph placed the next origin with the links after the
+/// dropout, so what the held track gets wrong is distributed over the dropout instead of
+/// appearing as a jump at lock regain). Attitude stays the DR attitude (absolute
+/// measurements). σ² per axis: the two origins' marginal variances interpolated,
+/// plus the Brownian-bridge variance `a·b/(a + b)` of the DR growth `a` since the first origin
+/// and `b` until the dropout's last ping.
+struct Bridge<'a> {
+    dr: &'a NavSolution,
+    /// The dropout submap, its corrected origin state and marginal covariance.
+    from: (&'a Submap, &'a [f64; 12], &'a SMatrix<f64, 12, 12>),
+    /// The next submap, its corrected origin state and marginal covariance.
+    to: (&'a Submap, &'a [f64; 12], &'a SMatrix<f64, 12, 12>),
+}
+
+impl Bridge<'_> {
+    /// The dropout track relative to the first origin at each ping and at the next origin's
+    /// time: the horizontal body-frame velocity at the dropout's start held and turned with the
+    /// measured heading (an ROV keeps its surge and sway through a bottom-lock loss far better
+    /// than its north and east velocity when it turns), depth from the DR (pressure).
+    fn held_track(
+        &self,
+        pings: std::ops::Range<usize>,
+        tb: f64,
+    ) -> (Vec<Vector3<f64>>, Vector3<f64>) {
+        let (ma, ..) = self.from;
+        let x0 = &ma.origin;
+        let (s0, c0) = x0[state::HEADING].sin_cos();
+        let (vn, ve) = (x0[state::VN], x0[state::VE]);
+        let body = [c0 * vn + s0 * ve, -s0 * vn + c0 * ve];
+        let ned = |psi: f64| {
+            let (s, c) = psi.sin_cos();
+            [c * body[0] - s * body[1], s * body[0] + c * body[1]]
+        };
+        let mut q = Vector3::zeros();
+        let mut prev: Option<(f64, f64)> = None;
+        let mut out = Vec::new();
+        for i in pings {
+            let (t, psi) = (self.dr.time_s[i], self.dr.state[i][state::HEADING]);
+            if let Some((tp, pp)) = prev {
+                let mid = pp + 0.5 * wrap_pi(psi - pp);
+                let v = ned(mid);
+                q.x += v[0] * (t - tp);
+                q.y += v[1] * (t - tp);
+            }
+            q.z = self.dr.state[i][state::D] - x0[state::D];
+            out.push(q);
+            prev = Some((t, psi));
+        }
+        let mut end = q;
+        if let Some((tp, pp)) = prev {
+            let v = ned(pp);
+            end.x += v[0] * (tb - tp);
+            end.y += v[1] * (tb - tp);
+        }
+        (out, end)
+    }
+
+    fn push(
+        &self,
+        nav: &mut NavTable,
+        drt: &mut NavTable,
+        pings: std::ops::Range<usize>,
+        from_new: Vector3<f64>,
+    ) {
+        let (ma, _, pa) = self.from;
+        let (mb, xb, pb) = self.to;
+        let pos = |x: &[f64; 12]| Vector3::new(x[state::N], x[state::E], x[state::D]);
+        let (ta, tb) = (ma.first_time_s, mb.first_time_s);
+        let last = ma.end_ping.saturating_sub(1).max(ma.first_ping);
+        let (track, end) = self.held_track(pings.clone(), tb);
+        // The held track misses the next (corrected) origin by `miss`; spread it over the
+        // dropout linearly in time.
+        let mut miss = pos(xb) - (from_new + end);
+        // Depth is absolute (pressure): only the origins' depth corrections are interpolated.
+        miss.z = (xb[state::D] - mb.origin[state::D]) - (from_new.z - ma.origin[state::D]);
+        let (ca, cb) = (
+            &self.dr.covariance[ma.first_ping],
+            &self.dr.covariance[last],
+        );
+        for (i, q) in pings.zip(track) {
+            let xi = &self.dr.state[i];
+            let t = self.dr.time_s[i];
+            let w = if tb > ta {
+                ((t - ta) / (tb - ta)).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            let p = from_new + q + miss * w;
+            let pi = &self.dr.covariance[i];
+            let sigma = [0, 1, 2].map(|j| {
+                let a = (pi[(j, j)] - ca[(j, j)]).max(0.0);
+                let b = (cb[(j, j)] - pi[(j, j)]).max(0.0);
+                let bridge = if a + b > 0.0 { a * b / (a + b) } else { 0.0 };
+                ((1.0 - w) * pa[(j, j)] + w * pb[(j, j)] + bridge)
+                    .max(0.0)
+                    .sqrt()
+            });
+            let rpy = [xi[state::ROLL], xi[state::PITCH], xi[state::HEADING]];
+            nav.push(t, [p.x, p.y, p.z], rpy, sigma);
+            drt.push(
+                t,
+                [xi[state::N], xi[state::E], xi[state::D]],
+                rpy,
+                [0, 1, 2].map(|j| pi[(j, j)].max(0.0).sqrt()),
+            );
+        }
+    }
+}
+
+/// Growth of the DR variance (north, east) from a submap's origin to its last ping, m². A
+/// rigid cloud built on DR is distorted by this random walk; the best-fit offset of two such
+/// clouds carries the variance of the walk's mean over the submap, one third of its growth
+/// (the mean of a Wiener process on [0, T] has variance T/3), added to the link.
+fn internal_growth_m2(dr: &NavSolution, m: &Submap) -> [f64; 2] {
+    let last = m.end_ping.saturating_sub(1).max(m.first_ping);
+    match (dr.covariance.get(m.first_ping), dr.covariance.get(last)) {
+        (Some(a), Some(b)) => [0, 1].map(|j| (b[(j, j)] - a[(j, j)]).max(0.0)),
+        _ => [0.0; 2],
+    }
 }
 
 /// DR pose and horizontal variance at an arbitrary time, interpolated between pings.
@@ -623,11 +749,18 @@ fn run_slam_pass(
         .iter()
         .map(|p| p[(0, 0)] + p[(1, 1)])
         .collect();
+    let dropouts = crate::dropouts::dvl_dropouts(&bundle.dvl, params.submaps.max_dvl_gap_s);
+    let in_dropout = if params.submaps.split_at_dvl_dropouts {
+        crate::dropouts::pings_in_dropout(&bundle.pings.ping_time_s, &dropouts)
+    } else {
+        Vec::new()
+    };
     let maps = submaps::build(
         &bundle.pings,
         &bundle.meta.sensors.sonar,
         &dr.state,
         &sigma_h2,
+        &in_dropout,
         &params.submaps,
     );
     let times: Vec<f64> = maps.iter().map(|m| m.first_time_s).collect();
@@ -719,6 +852,18 @@ fn run_slam_pass(
                         misalignment::inflate(&mut r, j, alignment_sigma_rad);
                     }
                 }
+                // The submaps' internal DR drift: their clouds are rigid only up to the DR
+                // growth from each origin to its last ping.
+                if r.accepted() {
+                    let g = |m: &Submap| internal_growth_m2(&dr, m);
+                    let (ga, gb) = (g(&maps[c.a]), g(&maps[c.b]));
+                    r.add_horizontal_covariance(&Matrix2::new(
+                        (ga[0] + gb[0]) / 3.0,
+                        0.0,
+                        0.0,
+                        (ga[1] + gb[1]) / 3.0,
+                    ));
+                }
                 Some((
                     (c.a, c.b),
                     (
@@ -782,6 +927,16 @@ fn run_slam_pass(
         let nan = SMatrix::<f64, 12, 12>::from_element(f64::NAN);
         let pk = s.marg.get(k).unwrap_or(&nan);
         let p_o = &dr.covariance[m.first_ping];
+        if let Some(next) = maps.get(k + 1).filter(|_| m.dropout) {
+            let next_new = s.states.get(k + 1).unwrap_or(&next.origin);
+            let bridge = Bridge {
+                dr: &dr,
+                from: (m, &m.origin, s.marg.get(k).unwrap_or(&nan)),
+                to: (next, next_new, s.marg.get(k + 1).unwrap_or(&nan)),
+            };
+            bridge.push(&mut nav, &mut drt, m.first_ping..m.end_ping, o_new.position);
+            continue;
+        }
         for i in m.first_ping..m.end_ping {
             let xi = &dr.state[i];
             let pi = BodyPose::from_state(xi);
@@ -833,6 +988,7 @@ fn run_slam_pass(
         dr_covariance_at_origin,
         dvl_misalignment_deg: f64::NAN,
         dvl_misalignment_sigma_deg: f64::NAN,
+        dropouts,
         origins_after: s.states.clone(),
         submaps: maps,
         links,

@@ -45,6 +45,16 @@ pub const PARAM_DOCS: &[ParamDoc] = &[
         help: "A gap between pings longer than this ends the submap.",
     },
     ParamDoc {
+        key: "submaps.split_at_dvl_dropouts",
+        unit: "",
+        help: "End submaps at DVL bottom-lock dropouts and bridge the dropouts' navigation (default true; false only to compare with the behaviour before).",
+    },
+    ParamDoc {
+        key: "submaps.max_dvl_gap_s",
+        unit: "s",
+        help: "A gap in the DVL records longer than this counts as a bottom-lock loss. Submaps end where a DVL dropout starts and where it ends; the dropout's pings are never registered and their navigation is bridged between the corrected states on both sides (docs/slam.md).",
+    },
+    ParamDoc {
         key: "submaps.min_soundings",
         unit: "",
         help: "Submaps with fewer soundings are not registered (their pings are still corrected).",
@@ -191,7 +201,7 @@ impl Stage for SlamStage {
         "slam"
     }
     fn version(&self) -> u32 {
-        9
+        10
     }
     fn about(&self) -> &'static str {
         "Submap SLAM: terrain-registered submaps + DR, USBL and LBL factors, solved per session."
@@ -291,6 +301,8 @@ impl Stage for SlamStage {
         ctx.summary("submaps", serde_json::json!(r.submaps.len()));
         ctx.summary("links_accepted", serde_json::json!(accepted));
         ctx.summary("links_rejected", serde_json::json!(rejected));
+        let reports = crate::dropouts::reports(&r.dropouts, &r.navigation, &r.dead_reckoning);
+        ctx.summary("dvl_dropouts", serde_json::json!(reports));
         ctx.summary("usbl_used", serde_json::json!(r.usbl_used));
         ctx.summary("usbl_rejected", serde_json::json!(r.usbl_rejected));
         if r.dvl_misalignment_deg.is_finite() {

@@ -35,6 +35,11 @@ pub struct SubmapParams {
     pub max_sigma_growth_m: f64,
     /// A gap between pings longer than this ends the submap, s.
     pub max_gap_s: f64,
+    /// A gap in the DVL records longer than this counts as a bottom-lock dropout, s.
+    pub max_dvl_gap_s: f64,
+    /// End submaps at DVL dropouts and bridge the dropouts' navigation (false: the rules
+    /// above only, as before dropouts were handled; for comparisons).
+    pub split_at_dvl_dropouts: bool,
     /// Submaps with fewer soundings are not registered.
     pub min_soundings: usize,
     /// Finest grid cell of the surface, m.
@@ -51,6 +56,8 @@ impl Default for SubmapParams {
             max_heading_change_deg: 15.0,
             max_sigma_growth_m: 0.2,
             max_gap_s: 2.0,
+            max_dvl_gap_s: 1.0,
+            split_at_dvl_dropouts: true,
             min_soundings: 5000,
             cell_m: 0.1,
             levels: 3,
@@ -73,6 +80,7 @@ impl SubmapParams {
         pos(self.max_heading_change_deg, "max_heading_change_deg")?;
         pos(self.max_sigma_growth_m, "max_sigma_growth_m")?;
         pos(self.max_gap_s, "max_gap_s")?;
+        pos(self.max_dvl_gap_s, "max_dvl_gap_s")?;
         pos(self.cell_m, "cell_m")?;
         if !(1..=6).contains(&self.levels) {
             return Err(format!(
@@ -98,6 +106,10 @@ pub enum SubmapEnd {
     SigmaGrowth,
     /// A gap in the pings.
     Gap,
+    /// The DVL lost bottom lock (the next submap holds the dropout's pings).
+    DvlLoss,
+    /// The DVL regained bottom lock (this submap held a dropout's pings).
+    DvlRegain,
     /// End of the session.
     End,
 }
@@ -111,6 +123,8 @@ impl SubmapEnd {
             SubmapEnd::Turn => "turn",
             SubmapEnd::SigmaGrowth => "sigma_growth",
             SubmapEnd::Gap => "gap",
+            SubmapEnd::DvlLoss => "dvl_loss",
+            SubmapEnd::DvlRegain => "dvl_regain",
             SubmapEnd::End => "end",
         }
     }
@@ -142,6 +156,8 @@ pub struct Submap {
     pub swath_m: Vec<[f32; 2]>,
     /// Why it ended.
     pub end: SubmapEnd,
+    /// Its pings fall inside a DVL dropout (never registered; navigation bridged).
+    pub dropout: bool,
 }
 
 impl Submap {
@@ -153,14 +169,19 @@ impl Submap {
 
 /// Split pings into runs by the rules: `(first, end, why)`.
 ///
-/// `states` and `sigma_h2_m2` (horizontal DR variance, σ²_N + σ²_E) are per ping.
+/// `states` and `sigma_h2_m2` (horizontal DR variance, σ²_N + σ²_E) and `in_dropout` are per
+/// ping. A run ends where a DVL dropout starts or ends, so no run mixes pings inside and
+/// outside one; inside a dropout only the gap and duration rules apply (one run per dropout:
+/// many short runs would each be a weakly tied graph state).
 pub fn split(
     ping_time_s: &[f64],
     states: &[[f64; 12]],
     sigma_h2_m2: &[f64],
+    in_dropout: &[bool],
     p: &SubmapParams,
 ) -> Vec<(usize, usize, SubmapEnd)> {
     let n = ping_time_s.len().min(states.len()).min(sigma_h2_m2.len());
+    let dropout = |k: usize| in_dropout.get(k).copied().unwrap_or(false);
     let mut out = Vec::new();
     let mut start = 0;
     let mut dist = 0.0;
@@ -170,10 +191,18 @@ pub fn split(
         let (a, b) = (&states[k - 1], &states[k]);
         let step = (b[state::N] - a[state::N]).hypot(b[state::E] - a[state::E]);
         let o = &states[start];
-        let why = if ping_time_s[k] - ping_time_s[k - 1] > p.max_gap_s {
+        let why = if dropout(k) != dropout(k - 1) {
+            Some(if dropout(k) {
+                SubmapEnd::DvlLoss
+            } else {
+                SubmapEnd::DvlRegain
+            })
+        } else if ping_time_s[k] - ping_time_s[k - 1] > p.max_gap_s {
             Some(SubmapEnd::Gap)
         } else if ping_time_s[k] - ping_time_s[start] > p.max_duration_s {
             Some(SubmapEnd::Duration)
+        } else if dropout(k) {
+            None
         } else if dist + step > p.max_distance_m {
             Some(SubmapEnd::Distance)
         } else if wrap_pi(b[state::HEADING] - o[state::HEADING]).abs() > max_turn {
@@ -204,9 +233,10 @@ pub fn build(
     mount: &SensorMount,
     states: &[[f64; 12]],
     sigma_h2_m2: &[f64],
+    in_dropout: &[bool],
     p: &SubmapParams,
 ) -> Vec<Submap> {
-    let runs = split(&pings.ping_time_s, states, sigma_h2_m2, p);
+    let runs = split(&pings.ping_time_s, states, sigma_h2_m2, in_dropout, p);
     let geo = SonarGeometry::new(mount);
     runs.par_iter()
         .enumerate()
@@ -228,7 +258,8 @@ pub fn build(
                     level.push([d.x as f32, d.y as f32, d.z as f32]);
                 }
             }
-            let surface = if pts.len() >= p.min_soundings {
+            let dropout = in_dropout.get(first).copied().unwrap_or(false);
+            let surface = if pts.len() >= p.min_soundings && !dropout {
                 HeightField::from_points(level.iter(), p.cell_m)
                     .map(|h| Surface::from_finest(h, p.levels))
             } else {
@@ -250,6 +281,7 @@ pub fn build(
                 surface,
                 swath_m,
                 end: why,
+                dropout,
             }
         })
         .collect()
@@ -309,20 +341,20 @@ mod tests {
         };
         // 200 pings at 0.2 m/s every 0.5 s = 19.9 m: two distance splits at 10 m.
         let (t, s) = line(200, 0.2, |_| 0.0);
-        let runs = split(&t, &s, &[0.0; 200], &p);
+        let runs = split(&t, &s, &[0.0; 200], &[], &p);
         assert_eq!(runs.len(), 2, "{runs:?}");
         assert_eq!(runs[0].2, SubmapEnd::Distance);
         assert_eq!(runs[0].1, 101); // pings 0..=100 span 100 steps of 0.1 m = 10 m.
         // A 90° turn half way.
         let (t, s) = line(60, 0.2, |k| if k < 30 { 0.0 } else { 1.6 });
-        let runs = split(&t, &s, &[0.0; 60], &p);
+        let runs = split(&t, &s, &[0.0; 60], &[], &p);
         assert_eq!(runs[0], (0, 30, SubmapEnd::Turn));
         // A gap.
         let (mut t, s) = line(20, 0.2, |_| 0.0);
         for x in t.iter_mut().skip(10) {
             *x += 5.0;
         }
-        let runs = split(&t, &s, &[0.0; 20], &p);
+        let runs = split(&t, &s, &[0.0; 20], &[], &p);
         assert_eq!(runs[0], (0, 10, SubmapEnd::Gap));
         // σ growth: variance grows 1e-4 m² per ping → (0.05 m)² after 25 pings.
         let (t, s) = line(60, 0.01, |_| 0.0);
@@ -331,13 +363,22 @@ mod tests {
             max_sigma_growth_m: 0.05,
             ..p
         };
-        let runs = split(&t, &s, &var, &p);
+        let runs = split(&t, &s, &var, &[], &p);
         assert_eq!(runs[0], (0, 26, SubmapEnd::SigmaGrowth));
         // Every ping belongs to exactly one run.
-        let runs = split(&t, &s, &var, &p);
+        let runs = split(&t, &s, &var, &[], &p);
         assert_eq!(runs.first().map(|r| r.0), Some(0));
         assert!(runs.windows(2).all(|w| w[0].1 == w[1].0));
         assert_eq!(runs.last().map(|r| r.1), Some(60));
+        // A dropout over pings 20..35: runs end where it starts and ends, and inside it the
+        // σ-growth rule does not fragment it.
+        let drop: Vec<bool> = (0..60).map(|k| (20..35).contains(&k)).collect();
+        let runs = split(&t, &s, &var, &drop, &p);
+        assert!(runs.contains(&(20, 35, SubmapEnd::DvlRegain)), "{runs:?}");
+        assert!(
+            runs.iter().any(|r| r.1 == 20 && r.2 == SubmapEnd::DvlLoss),
+            "{runs:?}"
+        );
     }
 
     #[test]
@@ -369,7 +410,7 @@ mod tests {
             min_soundings: 100,
             ..SubmapParams::default()
         };
-        let maps = build(&pings, &SensorMount::default(), &s, &[0.0; 40], &p);
+        let maps = build(&pings, &SensorMount::default(), &s, &[0.0; 40], &[], &p);
         assert!(maps.len() >= 2);
         let total: usize = maps.iter().map(|m| m.soundings()).sum();
         assert_eq!(total, 40 * beams as usize);

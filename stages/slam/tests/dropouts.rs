@@ -1,0 +1,75 @@
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+//! SLAM through DVL bottom-lock dropouts (CI-sized; the 20-seed version is the
+//! `dropouts_monte_carlo` example): on a session with four dropouts of 8–25 s the worst
+//! offset-removed error stays near the RMS, where the submap rules without dropout handling
+//! fail locally by metres; a session without dropouts is unchanged bit for bit.
+
+use seachange_core::geodesy::LocalFrame;
+use seachange_core::navtable::NavTable;
+use seachange_nav::NavParams;
+use seachange_sim::{Scenario, Truth, simulate_session};
+use seachange_slam::slam::{SlamParams, run_slam};
+
+fn scenario() -> Scenario {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../data/scenarios/dropouts.toml"
+    );
+    Scenario::load(path).unwrap()
+}
+
+/// Offset-removed horizontal RMS and maximum error.
+fn rms_max(truth: &Truth, nav: &NavTable) -> (f64, f64) {
+    let e: Vec<[f64; 2]> = (0..nav.len())
+        .filter_map(|i| {
+            let p = truth.pose_at(nav.time_s[i])?;
+            Some([nav.north_m[i] - p.north_m, nav.east_m[i] - p.east_m])
+        })
+        .collect();
+    let n = e.len() as f64;
+    let m = e
+        .iter()
+        .fold([0.0; 2], |a, x| [a[0] + x[0] / n, a[1] + x[1] / n]);
+    let d: Vec<f64> = e.iter().map(|x| (x[0] - m[0]).hypot(x[1] - m[1])).collect();
+    let rms = (d.iter().map(|v| v * v).sum::<f64>() / n).sqrt();
+    (rms, d.iter().copied().fold(0.0, f64::max))
+}
+
+fn slam(scenario: &Scenario, seed: u64, split: bool) -> (NavTable, Truth, usize) {
+    let (bundle, truth) = simulate_session(scenario, "survey", seed).unwrap();
+    let frame = LocalFrame::new(truth.meta.origin_lat_deg, truth.meta.origin_lon_deg);
+    let mut p = SlamParams::default();
+    p.submaps.split_at_dvl_dropouts = split;
+    let r = run_slam(&bundle, &frame, &NavParams::default(), &p).unwrap();
+    assert!(r.submaps.iter().all(|m| !m.dropout || m.surface.is_none()));
+    (r.navigation, truth, r.dropouts.len())
+}
+
+#[test]
+fn no_local_failure_after_dvl_dropouts() {
+    let s = scenario();
+    let (nav, truth, dropouts) = slam(&s, 2, true);
+    assert_eq!(dropouts, 4);
+    let (rms, max) = rms_max(&truth, &nav);
+    println!("with dropout handling: rms {rms:.3} m, max {max:.3} m");
+    assert!(max <= 0.4 && max <= 6.0 * rms, "rms {rms:.3} max {max:.3}");
+    // Without the dropout handling the same session fails locally by metres (the test above
+    // fails on that behaviour).
+    let (nav, truth, _) = slam(&s, 2, false);
+    let (rms0, max0) = rms_max(&truth, &nav);
+    println!("without: rms {rms0:.3} m, max {max0:.3} m");
+    assert!(
+        max0 > 1.0 && max0 > 10.0 * rms0,
+        "rms {rms0:.3} max {max0:.3}"
+    );
+}
+
+#[test]
+fn sessions_without_dropouts_are_unchanged() {
+    let mut s = scenario();
+    s.sensors.errors.dvl_dropouts_per_hour = 0.0;
+    let (a, _, n) = slam(&s, 3, true);
+    assert_eq!(n, 0);
+    let (b, _, _) = slam(&s, 3, false);
+    assert_eq!(a, b);
+}
