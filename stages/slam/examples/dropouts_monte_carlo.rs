@@ -6,7 +6,8 @@
 //!
 //! `cargo run --release -p seachange-slam --example dropouts_monte_carlo -- [runs] [scenario] [session]`
 //! (defaults: 20 runs of `data/scenarios/dropouts.toml`'s `survey`; `MC_NO_DROPOUT_SPLIT=1` runs
-//! the submap rules without the dropout handling, for comparison).
+//! the submap rules without the dropout handling, for comparison; `MC_VERBOSE=1` lists the
+//! links beyond 3σ with their distance in time to the nearest dropout).
 
 use seachange_core::geodesy::LocalFrame;
 use seachange_core::navtable::NavTable;
@@ -87,6 +88,31 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             .iter()
             .filter(|l| r.submaps[l.a].dropout || r.submaps[l.b].dropout)
             .count();
+        if std::env::var("MC_VERBOSE").is_ok() {
+            let near = |k: usize| {
+                let m = &r.submaps[k];
+                r.dropouts
+                    .iter()
+                    .map(|d| {
+                        let gap_after = m.first_time_s - d.end_s;
+                        let gap_before = d.start_s - m.last_time_s;
+                        gap_after.max(gap_before)
+                    })
+                    .fold(f64::INFINITY, f64::min)
+            };
+            for l in le.iter().filter(|l| l.beyond_3_sigma()) {
+                println!(
+                    "  seed {seed} link {}-{} d2 {:.1} error [{:.3} {:.3}] m; seconds to nearest dropout: {:.0} / {:.0}",
+                    l.a,
+                    l.b,
+                    l.d2,
+                    l.error[0],
+                    l.error[1],
+                    near(l.a),
+                    near(l.b)
+                );
+            }
+        }
         links += le.len();
         beyond += b;
         ratios.push(sm / sr);
