@@ -3,6 +3,7 @@
 //! epoch pair and first-to-last compared, cumulative volumes against the simulated truth.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
+use seachange_grid::RasterBands;
 use seachange_pipeline::engine::{self, Outcome, RunOptions};
 use seachange_pipeline::evaluate_change::{evaluate_changes, evaluate_series, format_series};
 use seachange_pipeline::{evaluate, plan, registry};
@@ -11,7 +12,10 @@ use std::collections::BTreeSet;
 use std::path::Path;
 
 fn occupied_cells_on(target: &seachange_core::grid::GridSpec, path: &Path) -> BTreeSet<usize> {
-    let r = seachange_grid::read_geotiff(path).unwrap();
+    occupied_of(target, &seachange_grid::read_geotiff(path).unwrap())
+}
+
+fn occupied_of(target: &seachange_core::grid::GridSpec, r: &RasterBands) -> BTreeSet<usize> {
     let mut out = BTreeSet::new();
     for row in 0..r.spec.rows {
         for col in 0..r.spec.cols {
@@ -75,10 +79,7 @@ fn four_epoch_series_recovers_cumulative_volumes() {
     // The baseline epoch surface covers the union of its two sessions' merged grids.
     let epoch =
         seachange_grid::read_geotiff(&out.join("epochs/baseline/bathymetry_merged.tif")).unwrap();
-    let own = occupied_cells_on(
-        &epoch.spec,
-        &out.join("epochs/baseline/bathymetry_merged.tif"),
-    );
+    let own = occupied_of(&epoch.spec, &epoch);
     let mut union = BTreeSet::new();
     for s in ["y2019", "y2019b"] {
         union.extend(occupied_cells_on(

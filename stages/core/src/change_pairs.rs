@@ -86,13 +86,10 @@ impl ChangePair {
     /// session of the epoch for an epoch pair.
     pub fn sides<'a>(&self, sessions: &'a [Session]) -> [Vec<&'a Session>; 2] {
         let of = |name: &str| -> Vec<&'a Session> {
-            sessions
-                .iter()
-                .filter(|s| match self.kind {
-                    PairKind::Sessions => s.name() == name,
-                    PairKind::Epochs => s.epoch == name,
-                })
-                .collect()
+            match self.kind {
+                PairKind::Sessions => sessions.iter().filter(|s| s.name() == name).collect(),
+                PairKind::Epochs => epoch_sessions(sessions, name),
+            }
         };
         [of(self.from()), of(self.to())]
     }
@@ -113,6 +110,11 @@ pub fn epochs_of(sessions: &[Session]) -> Vec<String> {
         }
     }
     out
+}
+
+/// The sessions labelled `epoch`, in config order.
+pub fn epoch_sessions<'a>(sessions: &'a [Session], epoch: &str) -> Vec<&'a Session> {
+    sessions.iter().filter(|s| s.epoch == epoch).collect()
 }
 
 /// True when a label can be a folder name: letters, digits, `-`, `_`, `.`, not starting with

@@ -395,7 +395,7 @@ impl SiteConfig {
 
     /// The sessions of epoch `epoch`, in config order.
     pub fn epoch_sessions(&self, epoch: &str) -> Vec<&Session> {
-        self.sessions.iter().filter(|s| s.epoch == epoch).collect()
+        crate::change_pairs::epoch_sessions(&self.sessions, epoch)
     }
 }
 

@@ -261,6 +261,17 @@ fn occupancy_map(b: &mut Builder<'_>, page: &mut Page, dir: &Path, method: &str,
     b.map_with(page, &format!("occupancy_{slug}_{method}"), &g, &style, &overlay, "Time the vehicle of both sessions spent over each cell within `occupancy_max_altitude_m` of the seabed (footprint radius `occupancy_radius_m`), log scale; grey: never. Black outlines: significant change — change under long hovering may be thruster wash rather than excavation.");
 }
 
+/// The ± colour range shared by several change maps: the 99th percentile of |Δ| over all of
+/// them, within [0.02, 2] m.
+pub(crate) fn shared_change_range_m<'a>(grids: impl Iterator<Item = &'a GridView>) -> f64 {
+    let mut abs: Vec<f64> = grids
+        .flat_map(|g| g.sorted_finite())
+        .map(f64::abs)
+        .collect();
+    abs.sort_by(f64::total_cmp);
+    quantile(&abs, 0.99).clamp(0.02, 2.0)
+}
+
 /// The whole section (nothing when the config has no `[[changes]]`).
 pub(crate) fn changes_section(ctx: &StageContext<'_>, page: &mut Page, b: &mut Builder<'_>) {
     if ctx.site.changes.is_empty() {
@@ -303,16 +314,7 @@ pub(crate) fn changes_section(ctx: &StageContext<'_>, page: &mut Page, b: &mut B
                 ))
             })
             .collect();
-        let abs: Vec<f64> = {
-            let mut v: Vec<f64> = views
-                .iter()
-                .flat_map(|(_, g, _)| g.sorted_finite())
-                .map(f64::abs)
-                .collect();
-            v.sort_by(f64::total_cmp);
-            v
-        };
-        let r = quantile(&abs, 0.99).clamp(0.02, 2.0);
+        let r = shared_change_range_m(views.iter().map(|(_, g, _)| g));
         let slug: String = scope
             .chars()
             .map(|c| {

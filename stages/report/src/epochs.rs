@@ -208,17 +208,7 @@ fn small_multiples(ctx: &StageContext<'_>, page: &mut Page, b: &mut Builder<'_>)
             ))
         })
         .collect();
-    let mut abs: Vec<f64> = views
-        .iter()
-        .flat_map(|(_, g, _)| g.sorted_finite())
-        .map(f64::abs)
-        .collect();
-    abs.sort_by(f64::total_cmp);
-    let r = abs
-        .get(abs.len().saturating_sub(1) * 99 / 100)
-        .copied()
-        .unwrap_or(0.1)
-        .clamp(0.02, 2.0);
+    let r = crate::changes::shared_change_range_m(views.iter().map(|(_, g, _)| g));
     page.begin_row();
     for (scope, g, class) in &views {
         let style = site_map(

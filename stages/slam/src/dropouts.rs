@@ -116,26 +116,24 @@ pub fn reports(dropouts: &[Dropout], corrected: &NavTable, dr: &NavTable) -> Vec
         .fold(f64::INFINITY, f64::min);
     dropouts
         .iter()
-        .filter_map(|d| {
+        .filter(|d| d.end_s >= t0 && d.start_s <= t[t.len() - 1])
+        .map(|d| {
             let before = t.iter().rposition(|&x| x <= d.start_s).unwrap_or(0);
             let after = t.iter().position(|&x| x >= d.end_s);
             let last_in = after.map_or(t.len() - 1, |a| a.saturating_sub(1));
             let pings = t.iter().filter(|&&x| x > d.start_s && x < d.end_s).count();
-            if d.end_s < t0 || d.start_s > t[t.len() - 1] {
-                return None;
-            }
             let growth = (sigma_h2(dr, last_in.max(before)) - sigma_h2(dr, before)).max(0.0);
             let after_h2 = after
                 .filter(|&a| a < corrected.len())
                 .map_or(f64::NAN, |a| sigma_h2(corrected, a));
-            Some(DropoutReport {
+            DropoutReport {
                 start_s: d.start_s - t0,
                 duration_s: d.duration_s(),
                 pings,
                 dr_sigma_growth_m: growth.sqrt(),
                 sigma_after_m: after_h2.sqrt(),
                 relative_sigma_after_m: (after_h2 - common).max(0.0).sqrt(),
-            })
+            }
         })
         .collect()
 }

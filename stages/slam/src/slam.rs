@@ -262,13 +262,7 @@ impl Bridge<'_> {
         (out, end)
     }
 
-    fn push(
-        &self,
-        nav: &mut NavTable,
-        drt: &mut NavTable,
-        pings: std::ops::Range<usize>,
-        from_new: Vector3<f64>,
-    ) {
+    fn push(&self, nav: &mut NavTable, pings: std::ops::Range<usize>, from_new: Vector3<f64>) {
         let (ma, _, pa) = self.from;
         let (mb, xb, pb) = self.to;
         let pos = |x: &[f64; 12]| Vector3::new(x[state::N], x[state::E], x[state::D]);
@@ -304,14 +298,23 @@ impl Bridge<'_> {
             });
             let rpy = [xi[state::ROLL], xi[state::PITCH], xi[state::HEADING]];
             nav.push(t, [p.x, p.y, p.z], rpy, sigma);
-            drt.push(
-                t,
-                [xi[state::N], xi[state::E], xi[state::D]],
-                rpy,
-                [0, 1, 2].map(|j| pi[(j, j)].max(0.0).sqrt()),
-            );
         }
     }
+}
+
+/// The dead reckoning at every ping as a navigation table (the submaps partition the pings, so
+/// this is the same row order as the corrected navigation).
+fn dr_table(dr: &NavSolution) -> NavTable {
+    let mut out = NavTable::default();
+    for (i, (x, p)) in dr.state.iter().zip(&dr.covariance).enumerate() {
+        out.push(
+            dr.time_s[i],
+            [x[state::N], x[state::E], x[state::D]],
+            [x[state::ROLL], x[state::PITCH], x[state::HEADING]],
+            [0, 1, 2].map(|j| p[(j, j)].max(0.0).sqrt()),
+        );
+    }
+    out
 }
 
 /// Growth of the DR variance (north, east) from a submap's origin to its last ping, m². A
@@ -920,7 +923,6 @@ fn run_slam_pass(
 
     // Corrected navigation at every ping.
     let mut nav = NavTable::default();
-    let mut drt = NavTable::default();
     for (k, m) in maps.iter().enumerate() {
         let o_dr = BodyPose::from_state(&m.origin);
         let o_new = BodyPose::from_state(s.states.get(k).unwrap_or(&m.origin));
@@ -934,7 +936,7 @@ fn run_slam_pass(
                 from: (m, &m.origin, s.marg.get(k).unwrap_or(&nan)),
                 to: (next, next_new, s.marg.get(k + 1).unwrap_or(&nan)),
             };
-            bridge.push(&mut nav, &mut drt, m.first_ping..m.end_ping, o_new.position);
+            bridge.push(&mut nav, m.first_ping..m.end_ping, o_new.position);
             continue;
         }
         for i in m.first_ping..m.end_ping {
@@ -971,18 +973,9 @@ fn run_slam_pass(
                 rpy,
                 [vn.max(0.0).sqrt(), ve.max(0.0).sqrt(), vd.max(0.0).sqrt()],
             );
-            drt.push(
-                dr.time_s[i],
-                [xi[state::N], xi[state::E], xi[state::D]],
-                [xi[state::ROLL], xi[state::PITCH], xi[state::HEADING]],
-                [
-                    pdr[(0, 0)].max(0.0).sqrt(),
-                    pdr[(1, 1)].max(0.0).sqrt(),
-                    pdr[(2, 2)].max(0.0).sqrt(),
-                ],
-            );
         }
     }
+    let drt = dr_table(&dr);
     let dr_covariance_at_origin = maps.iter().map(|m| dr.covariance[m.first_ping]).collect();
     Ok(SlamResult {
         dr_covariance_at_origin,
