@@ -130,6 +130,23 @@ impl StatCache {
         Ok(blake3)
     }
 
+    /// Remember the hash of a file just written (an artifact file), with its current stat, so
+    /// the next verification does not reread it.
+    pub fn record(&self, path: &Path, blake3: &str) {
+        if let (Ok((size, mtime_ns, inode)), Ok(mut entries)) = (stat_of(path), self.entries.lock())
+        {
+            entries.insert(
+                path.to_string_lossy().into_owned(),
+                StatEntry {
+                    size,
+                    mtime_ns,
+                    inode,
+                    blake3: blake3.to_string(),
+                },
+            );
+        }
+    }
+
     /// How many files were actually read and hashed (not served from the stat cache).
     pub fn rehashed(&self) -> u64 {
         self.rehashed.lock().map(|r| *r).unwrap_or(0)
@@ -151,6 +168,10 @@ pub struct KeyInputs {
     pub stage: String,
     /// Stage version.
     pub version: u32,
+    /// Code fingerprint: workspace crate (and `<crate> (dependencies)`) → hash
+    /// ([`crate::code_fingerprint::CodeTable::fingerprint_of`]).
+    #[serde(default)]
+    pub code: BTreeMap<String, String>,
     /// Resolved params.
     pub params: serde_json::Value,
     /// Canonical context JSON.
@@ -169,9 +190,13 @@ impl KeyInputs {
             h.update(&(s.len() as u64).to_le_bytes());
             h.update(s.as_bytes());
         };
-        put("seachange-cache-v1");
+        put("seachange-cache-v2");
         put(&self.stage);
         put(&self.version.to_string());
+        for (k, v) in &self.code {
+            put(k);
+            put(v);
+        }
         put(&seachange_core::stage::canonical_json(&self.params));
         put(&self.context);
         for (k, v) in &self.inputs {
@@ -223,6 +248,7 @@ mod tests {
         let base = KeyInputs {
             stage: "s".into(),
             version: 1,
+            code: BTreeMap::from([("c".to_string(), "h".to_string())]),
             params: serde_json::json!({"a": 1}),
             context: "{}".into(),
             inputs: BTreeMap::new(),
@@ -235,6 +261,9 @@ mod tests {
         let mut p = base.clone();
         p.params = serde_json::json!({"a": 2});
         assert_ne!(p.key(), k);
+        let mut c = base.clone();
+        c.code.insert("c".into(), "h2".into());
+        assert_ne!(c.key(), k);
         let mut f = base.clone();
         f.files.insert("x".into(), "h".into());
         assert_ne!(f.key(), k);

@@ -10,6 +10,7 @@ use seachange_core::atomic::write_json_atomic;
 use seachange_core::stage::{MANIFEST_FILE, Manifest, NodeId, StageContext, StageRecord};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::mpsc;
 use std::time::Instant;
 
@@ -78,7 +79,10 @@ pub struct NodeResult {
     pub outcome: Outcome,
     /// Wall time, s (0 for cached).
     pub wall_s: f64,
-    /// Peak RSS after the node, bytes.
+    /// CPU time of the process while the node ran, s; `None` when other nodes ran at the same
+    /// time (not attributable) and for cached nodes.
+    pub cpu_s: Option<f64>,
+    /// Peak RSS of the process while the node ran, bytes; `None` as for `cpu_s`.
     pub peak_rss_bytes: Option<u64>,
     /// Error message for failures.
     pub error: Option<String>,
@@ -132,34 +136,14 @@ pub fn decide(
             ));
         }
     }
-    let out_dir = &plan.site.output_dir;
-    let previous = cache::load_state(out_dir);
-    let mut statuses: Vec<NodeStatus> = Vec::with_capacity(plan.nodes.len());
-    for node in &plan.nodes {
-        let stage = plan.stage(node);
-        let mut files = BTreeMap::new();
-        for f in &node.instance.input_files {
-            files.insert(file_label(plan, f), stat.hash(f)?);
-        }
-        let inputs: BTreeMap<String, String> = node
-            .deps
-            .iter()
-            .map(|&d| (statuses[d].id.to_string(), statuses[d].key.clone()))
-            .collect();
-        let ki = KeyInputs {
-            stage: stage.name().to_string(),
-            version: stage.version(),
-            params: plan.params[node.stage_index].clone(),
-            context: plan.context_json(node),
-            inputs,
-            files,
-        };
-        let key = ki.key();
-        let artifact = cache::artifact_dir(out_dir, &node.id.stage, &node.id.scope, &key);
-        let why = if force.iter().any(|f| f == stage.name()) {
+    let previous = cache::load_state(&plan.site.output_dir);
+    let keyed = key_nodes(plan, stat)?;
+    let mut statuses: Vec<NodeStatus> = Vec::with_capacity(keyed.len());
+    for (node, (ki, key, artifact)) in plan.nodes.iter().zip(keyed) {
+        let why = if force.iter().any(|f| f == &ki.stage) {
             Why::Forced
         } else if artifact.join(MANIFEST_FILE).is_file() {
-            Why::Cached
+            cached_or_corrupt(&artifact, stat)
         } else {
             explain(previous.get(&node.id.to_string()), &ki)
         };
@@ -174,6 +158,71 @@ pub fn decide(
     Ok(statuses)
 }
 
+/// Every node's key inputs, key and artifact folder, in plan order.
+fn key_nodes(
+    plan: &Plan,
+    stat: &StatCache,
+) -> Result<Vec<(KeyInputs, String, PathBuf)>, PipelineError> {
+    let out_dir = &plan.site.output_dir;
+    let mut keyed: Vec<(KeyInputs, String, PathBuf)> = Vec::with_capacity(plan.nodes.len());
+    for node in &plan.nodes {
+        let stage = plan.stage(node);
+        let mut files = BTreeMap::new();
+        for f in &node.instance.input_files {
+            files.insert(file_label(plan, f), stat.hash(f)?);
+        }
+        let inputs: BTreeMap<String, String> = node
+            .deps
+            .iter()
+            .map(|&d| (plan.nodes[d].id.to_string(), keyed[d].1.clone()))
+            .collect();
+        let ki = KeyInputs {
+            stage: stage.name().to_string(),
+            version: stage.version(),
+            code: plan.code.fingerprint_of(
+                stage.package(),
+                &format!("{} {}", stage.package(), env!("CARGO_PKG_VERSION")),
+            ),
+            params: plan.params[node.stage_index].clone(),
+            context: plan.context_json(node),
+            inputs,
+            files,
+        };
+        let key = ki.key();
+        let artifact = cache::artifact_dir(out_dir, &node.id.stage, &node.id.scope, &key);
+        keyed.push((ki, key, artifact));
+    }
+    Ok(keyed)
+}
+
+/// Every node's id and the artifact folder of its current key (no verification).
+pub fn decide_keys(plan: &Plan, stat: &StatCache) -> Result<Vec<(NodeId, PathBuf)>, PipelineError> {
+    Ok(plan
+        .nodes
+        .iter()
+        .zip(key_nodes(plan, stat)?)
+        .map(|(n, (_, _, a))| (n.id.clone(), a))
+        .collect())
+}
+
+/// `Cached` when the artifact's files match its manifest, else `Corrupt` with the problems
+/// (the node reruns and its new artifact replaces the damaged one).
+fn cached_or_corrupt(artifact: &Path, stat: &StatCache) -> Why {
+    let problems = match Manifest::read(artifact) {
+        Ok(m) => crate::artifact::verify(artifact, &m, Some(stat)),
+        Err(e) => vec![format!("unreadable manifest: {e}")],
+    };
+    if problems.is_empty() {
+        return Why::Cached;
+    }
+    tracing::warn!(
+        "{}: cached artifact damaged ({}); it will be recomputed",
+        artifact.display(),
+        problems.join("; ")
+    );
+    Why::Corrupt(problems.join("; "))
+}
+
 fn peak_rss_bytes() -> Option<u64> {
     let s = std::fs::read_to_string("/proc/self/status").ok()?;
     let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
@@ -181,10 +230,77 @@ fn peak_rss_bytes() -> Option<u64> {
     Some(kb * 1024)
 }
 
+/// Reset the process's peak-RSS mark to its current RSS (Linux ≥ 4.0); false where unsupported.
+fn reset_peak_rss() -> bool {
+    std::fs::write("/proc/self/clear_refs", "5").is_ok()
+}
+
+/// Which nodes run at once, so CPU time and peak memory are attributed to a node only when it
+/// ran alone (they are process-wide figures).
+#[derive(Debug, Default)]
+struct Concurrency {
+    running: AtomicUsize,
+    starts: AtomicU64,
+}
+
+/// Resource figures of one node run.
+#[derive(Debug, Clone, Copy, Default)]
+struct Measured {
+    wall_s: f64,
+    cpu_s: Option<f64>,
+    peak_rss_bytes: Option<u64>,
+}
+
+/// Measures a node from [`Meter::start`] to [`Meter::stop`].
+struct Meter<'a> {
+    conc: &'a Concurrency,
+    t0: Instant,
+    cpu0: f64,
+    alone_at_start: bool,
+    peak_reset: bool,
+    start_no: u64,
+}
+
+impl<'a> Meter<'a> {
+    fn start(conc: &'a Concurrency) -> Self {
+        let alone_at_start = conc.running.fetch_add(1, Ordering::SeqCst) == 0;
+        let start_no = conc.starts.fetch_add(1, Ordering::SeqCst) + 1;
+        let peak_reset = alone_at_start && reset_peak_rss();
+        Meter {
+            conc,
+            t0: Instant::now(),
+            cpu0: seachange_core::cputime::process_cpu_s(),
+            alone_at_start,
+            peak_reset,
+            start_no,
+        }
+    }
+
+    fn stop(self) -> Measured {
+        let wall_s = self.t0.elapsed().as_secs_f64();
+        let alone = self.alone_at_start && self.conc.starts.load(Ordering::SeqCst) == self.start_no;
+        let cpu = seachange_core::cputime::process_cpu_s() - self.cpu0;
+        let m = Measured {
+            wall_s,
+            cpu_s: (alone && cpu.is_finite()).then_some(cpu),
+            peak_rss_bytes: if alone && self.peak_reset {
+                peak_rss_bytes()
+            } else {
+                None
+            },
+        };
+        self.conc.running.fetch_sub(1, Ordering::SeqCst);
+        m
+    }
+}
+
 fn lock_output(out_dir: &Path) -> Result<std::fs::File, PipelineError> {
     let dir = cache::cache_dir(out_dir);
-    std::fs::create_dir_all(&dir)
-        .map_err(|e| seachange_core::CoreError::io(&dir, "creating the cache folder", e))?;
+    std::fs::create_dir_all(&dir).map_err(|e| not_writable(out_dir, &dir, &e))?;
+    let probe = dir.join(format!("write-test-{}", std::process::id()));
+    std::fs::write(&probe, b"seachange")
+        .and_then(|()| std::fs::remove_file(&probe))
+        .map_err(|e| not_writable(out_dir, &probe, &e))?;
     let path = dir.join("lock");
     let f = std::fs::OpenOptions::new()
         .create(true)
@@ -198,18 +314,103 @@ fn lock_output(out_dir: &Path) -> Result<std::fs::File, PipelineError> {
     }
 }
 
+fn not_writable(out_dir: &Path, what: &Path, e: &std::io::Error) -> PipelineError {
+    PipelineError::NotWritable {
+        dir: out_dir.display().to_string(),
+        detail: format!("{}: {e}", what.display()),
+    }
+}
+
+/// Run a stage with its context into `tmp`, catching panics. Returns its record.
+fn run_stage(
+    plan: &Plan,
+    index: usize,
+    inputs: &[(NodeId, PathBuf)],
+    tmp: &Path,
+    progress_fn: &(dyn Fn(u64, u64) + Send + Sync),
+) -> Result<StageRecord, String> {
+    let node = &plan.nodes[index];
+    let stage = plan.stage(node);
+    let session = node
+        .instance
+        .session
+        .as_deref()
+        .and_then(|s| plan.site.session(s));
+    let mut ctx = StageContext::new(
+        &plan.site,
+        &node.id.scope,
+        session,
+        &plan.params[node.stage_index],
+        inputs,
+        &node.instance.input_files,
+        tmp,
+        progress_fn,
+    );
+    let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| stage.run(&mut ctx)));
+    let record = match r {
+        Ok(Ok(())) => ctx.into_record(),
+        Ok(Err(e)) => return Err(e.to_string()),
+        Err(p) => {
+            return Err(format!(
+                "panicked: {}",
+                p.downcast_ref::<&str>()
+                    .map(|s| s.to_string())
+                    .or_else(|| p.downcast_ref::<String>().cloned())
+                    .unwrap_or_else(|| "unknown panic".into())
+            ));
+        }
+    };
+    for p in &record.publish {
+        if !tmp.join(&p.from).is_file() {
+            return Err(format!(
+                "asked to publish `{}`, which it did not write",
+                p.from
+            ));
+        }
+    }
+    Ok(record)
+}
+
+/// Write the manifest (with the file list) into `tmp` and rename it into place as the
+/// artifact, under the commit lock; remembers the files' hashes in the stat cache.
+fn commit_artifact(
+    tmp: &Path,
+    artifact: &Path,
+    mut manifest: Manifest,
+    stat: &StatCache,
+) -> Result<(), String> {
+    manifest.files = crate::artifact::file_list(tmp).map_err(|e| e.to_string())?;
+    let _commit = crate::interrupt::commit_guard();
+    write_json_atomic(&tmp.join(MANIFEST_FILE), &manifest).map_err(|e| e.to_string())?;
+    if let Some(parent) = artifact.parent() {
+        std::fs::create_dir_all(parent).map_err(|e| format!("{}: {e}", parent.display()))?;
+    }
+    if artifact.exists() {
+        // A forced or corrupt artifact is replaced: move it aside first so the final name only
+        // ever holds a complete artifact.
+        let trash = tmp.with_extension("trash");
+        let _ = std::fs::remove_dir_all(&trash);
+        std::fs::rename(artifact, &trash).map_err(|e| format!("{}: {e}", artifact.display()))?;
+        let _ = std::fs::remove_dir_all(&trash);
+    }
+    std::fs::rename(tmp, artifact).map_err(|e| format!("{}: {e}", artifact.display()))?;
+    for (rel, f) in &manifest.files {
+        stat.record(&artifact.join(rel), &f.blake3);
+    }
+    Ok(())
+}
+
 /// Run one node into a temporary folder and move it into place. Returns the record.
 fn execute_node(
     plan: &Plan,
     index: usize,
     status: &NodeStatus,
     inputs: &[(NodeId, PathBuf)],
-    progress: &Progress,
-) -> Result<(StageRecord, f64, Option<u64>), String> {
+    env: &NodeEnv<'_>,
+) -> Result<(StageRecord, Measured), String> {
     let node = &plan.nodes[index];
     let stage = plan.stage(node);
-    let out_dir = &plan.site.output_dir;
-    let tmp_root = cache::cache_dir(out_dir).join("tmp");
+    let tmp_root = cache::cache_dir(&plan.site.output_dir).join("tmp");
     let short = status.key.get(..16).unwrap_or(&status.key);
     let tmp = tmp_root.join(format!(
         "{}-{}-{}-{}",
@@ -220,91 +421,39 @@ fn execute_node(
     ));
     let _ = std::fs::remove_dir_all(&tmp);
     std::fs::create_dir_all(&tmp).map_err(|e| format!("{}: {e}", tmp.display()))?;
-    let session = node
-        .instance
-        .session
-        .as_deref()
-        .and_then(|s| plan.site.session(s));
-    let bar = progress.start(&node.id.to_string());
+    crate::interrupt::started(&tmp);
+    let bar = env.progress.start(&node.id.to_string());
     let progress_fn = |done: u64, total: u64| bar.set(done, total);
-    let t0 = Instant::now();
-    let result = {
-        let mut ctx = StageContext::new(
-            &plan.site,
-            &node.id.scope,
-            session,
-            &plan.params[node.stage_index],
-            inputs,
-            &node.instance.input_files,
-            &tmp,
-            &progress_fn,
-        );
-        let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| stage.run(&mut ctx)));
-        match r {
-            Ok(Ok(())) => Ok(ctx.into_record()),
-            Ok(Err(e)) => Err(e.to_string()),
-            Err(p) => Err(format!(
-                "panicked: {}",
-                p.downcast_ref::<&str>()
-                    .map(|s| s.to_string())
-                    .or_else(|| p.downcast_ref::<String>().cloned())
-                    .unwrap_or_else(|| "unknown panic".into())
-            )),
-        }
-    };
-    let wall_s = t0.elapsed().as_secs_f64();
-    let record = match result {
-        Ok(r) => r,
-        Err(e) => {
-            bar.finish(false, wall_s);
-            let _ = std::fs::remove_dir_all(&tmp);
-            return Err(e);
-        }
-    };
-    for p in &record.publish {
-        if !tmp.join(&p.from).is_file() {
-            bar.finish(false, wall_s);
-            let _ = std::fs::remove_dir_all(&tmp);
-            return Err(format!(
-                "asked to publish `{}`, which it did not write",
-                p.from
-            ));
-        }
-    }
-    let rss = peak_rss_bytes();
-    let manifest = Manifest {
-        stage: node.id.stage.clone(),
-        version: stage.version(),
-        scope: node.id.scope.clone(),
-        key: status.key.clone(),
-        wall_s,
-        peak_rss_bytes: rss,
-        record: record.clone(),
-    };
-    let finish = || -> Result<(), String> {
-        write_json_atomic(&tmp.join(MANIFEST_FILE), &manifest).map_err(|e| e.to_string())?;
-        if let Some(parent) = status.artifact.parent() {
-            std::fs::create_dir_all(parent).map_err(|e| format!("{}: {e}", parent.display()))?;
-        }
-        if status.artifact.exists() {
-            // A forced rerun replaces the old artifact: move it aside first so the final
-            // name only ever holds a complete artifact.
-            let trash = tmp_root.join(format!("trash-{short}-{}", std::process::id()));
-            let _ = std::fs::remove_dir_all(&trash);
-            std::fs::rename(&status.artifact, &trash)
-                .map_err(|e| format!("{}: {e}", status.artifact.display()))?;
-            let _ = std::fs::remove_dir_all(&trash);
-        }
-        std::fs::rename(&tmp, &status.artifact)
-            .map_err(|e| format!("{}: {e}", status.artifact.display()))
-    };
-    if let Err(e) = finish() {
-        bar.finish(false, wall_s);
+    let meter = Meter::start(env.conc);
+    let result = run_stage(plan, index, inputs, &tmp, &progress_fn);
+    let measured = meter.stop();
+    let outcome = result.and_then(|record| {
+        let manifest = Manifest {
+            stage: node.id.stage.clone(),
+            version: stage.version(),
+            scope: node.id.scope.clone(),
+            key: status.key.clone(),
+            wall_s: measured.wall_s,
+            cpu_s: measured.cpu_s,
+            peak_rss_bytes: measured.peak_rss_bytes,
+            record: record.clone(),
+            files: BTreeMap::new(),
+        };
+        commit_artifact(&tmp, &status.artifact, manifest, env.stat).map(|()| record)
+    });
+    if outcome.is_err() {
         let _ = std::fs::remove_dir_all(&tmp);
-        return Err(e);
     }
-    bar.finish(true, wall_s);
-    Ok((record, wall_s, rss))
+    crate::interrupt::finished(&tmp);
+    bar.finish(outcome.is_ok(), measured.wall_s);
+    outcome.map(|r| (r, measured))
+}
+
+/// What every running node shares.
+struct NodeEnv<'a> {
+    progress: &'a Progress,
+    stat: &'a StatCache,
+    conc: &'a Concurrency,
 }
 
 /// Copy a published file into the output tree atomically (skipped when identical).
@@ -319,8 +468,8 @@ fn publish_file(src: &Path, dst: &Path) -> Result<(), seachange_core::CoreError>
     seachange_core::atomic::write_atomic(dst, &bytes)
 }
 
-/// What a node left: its record, wall time, peak RSS, error.
-type Finished = (Option<StageRecord>, f64, Option<u64>, Option<String>);
+/// What a node left: its record, resource figures, error.
+type Finished = (Option<StageRecord>, Measured, Option<String>);
 
 /// Plan, decide and (unless dry-run) execute.
 pub fn run(plan: &Plan, opts: &RunOptions) -> Result<RunReport, PipelineError> {
@@ -344,6 +493,7 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> Result<RunReport, PipelineError> {
                 },
                 status: s,
                 wall_s: 0.0,
+                cpu_s: None,
                 peak_rss_bytes: None,
                 error: None,
                 record: None,
@@ -382,9 +532,15 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> Result<RunReport, PipelineError> {
         opts.progress,
         statuses.iter().filter(|s| s.why.runs()).count(),
     );
+    let conc = Concurrency::default();
+    let env = NodeEnv {
+        progress: &progress,
+        stat: &stat,
+        conc: &conc,
+    };
 
     pool.in_place_scope(|scope| {
-        let (tx, rx) = mpsc::channel::<(usize, Result<(StageRecord, f64, Option<u64>), String>)>();
+        let (tx, rx) = mpsc::channel::<(usize, Result<(StageRecord, Measured), String>)>();
         let mut ready: Vec<usize> = (0..n).filter(|&i| remaining[i] == 0).collect();
         let mut running = 0usize;
         let mut done = 0usize;
@@ -411,7 +567,7 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> Result<RunReport, PipelineError> {
                 if !st.why.runs() {
                     let rec = Manifest::read(&st.artifact).ok().map(|m| m.record);
                     outcome[i] = Some(Outcome::Cached);
-                    results[i] = Some((rec, 0.0, None, None));
+                    results[i] = Some((rec, Measured::default(), None));
                     done += 1;
                     for &u in &users[i] {
                         remaining[u] -= 1;
@@ -428,10 +584,10 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> Result<RunReport, PipelineError> {
                     .collect();
                 let tx = tx.clone();
                 let status = st.clone();
-                let progress = &progress;
+                let env = &env;
                 running += 1;
                 scope.spawn(move |_| {
-                    let r = execute_node(plan, i, &status, &inputs, progress);
+                    let r = execute_node(plan, i, &status, &inputs, env);
                     let _ = tx.send((i, r));
                 });
             }
@@ -445,13 +601,13 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> Result<RunReport, PipelineError> {
             running -= 1;
             done += 1;
             match r {
-                Ok((rec, wall, rss)) => {
+                Ok((rec, measured)) => {
                     outcome[i] = Some(Outcome::Ran);
-                    results[i] = Some((Some(rec), wall, rss, None));
+                    results[i] = Some((Some(rec), measured, None));
                 }
                 Err(e) => {
                     outcome[i] = Some(Outcome::Failed);
-                    results[i] = Some((None, 0.0, None, Some(e)));
+                    results[i] = Some((None, Measured::default(), Some(e)));
                 }
             }
             for &u in &users[i] {
@@ -466,12 +622,16 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> Result<RunReport, PipelineError> {
 
     let mut nodes = Vec::with_capacity(n);
     for (i, st) in statuses.into_iter().enumerate() {
-        let (record, wall_s, peak, error) = results[i].take().unwrap_or((None, 0.0, None, None));
+        let (record, measured, error) =
+            results[i]
+                .take()
+                .unwrap_or((None, Measured::default(), None));
         nodes.push(NodeResult {
             status: st,
             outcome: outcome[i].clone().unwrap_or(Outcome::Skipped),
-            wall_s,
-            peak_rss_bytes: peak,
+            wall_s: measured.wall_s,
+            cpu_s: measured.cpu_s,
+            peak_rss_bytes: measured.peak_rss_bytes,
             error,
             record,
         });
@@ -481,10 +641,13 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> Result<RunReport, PipelineError> {
     for nr in &nodes {
         if let Some(rec) = &nr.record {
             for p in &rec.publish {
+                let _commit = crate::interrupt::commit_guard();
                 publish_file(&nr.status.artifact.join(&p.from), &out_dir.join(&p.to))?;
             }
         }
     }
+    let _commit = crate::interrupt::commit_guard();
+    stat.save()?;
     let summary = provenance::summary(plan, &nodes);
     write_json_atomic(&out_dir.join("summary.json"), &summary)?;
     let mut state = cache::load_state(&out_dir);
@@ -520,4 +683,28 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> Result<RunReport, PipelineError> {
         });
     }
     Ok(report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn resources_are_attributed_only_to_nodes_that_ran_alone() {
+        let conc = Concurrency::default();
+        let alone = Meter::start(&conc).stop();
+        assert!(alone.cpu_s.is_some_and(|c| c >= 0.0));
+        if std::path::Path::new("/proc/self/clear_refs").exists() {
+            assert!(alone.peak_rss_bytes.is_some_and(|b| b > 0));
+        }
+        // Overlapping: a starts, b starts, a stops, b stops.
+        let a = Meter::start(&conc);
+        let b = Meter::start(&conc);
+        let (ma, mb) = (a.stop(), b.stop());
+        assert!(ma.cpu_s.is_none() && ma.peak_rss_bytes.is_none());
+        assert!(mb.cpu_s.is_none() && mb.peak_rss_bytes.is_none());
+        let a = Meter::start(&conc);
+        let ma = a.stop();
+        assert!(ma.cpu_s.is_some(), "alone again once the others stopped");
+    }
 }

@@ -23,6 +23,16 @@ pub enum PipelineError {
     /// Another seachange process holds the output folder.
     #[error("{0}: another seachange run is using this output folder; wait for it to finish")]
     Locked(String),
+    /// The output folder cannot be written (checked before any work).
+    #[error(
+        "output folder {dir} is not writable ({detail}); choose another [output] dir or fix its permissions"
+    )]
+    NotWritable {
+        /// The output folder.
+        dir: String,
+        /// The failing operation.
+        detail: String,
+    },
     /// Anything else.
     #[error("{0}")]
     Other(String),

@@ -18,6 +18,10 @@ pub enum Why {
         /// Current version.
         to: u32,
     },
+    /// Workspace crates whose code (or locked dependencies) changed.
+    CodeChanged(Vec<String>),
+    /// The cached artifact's files do not match its manifest (edited, truncated or deleted).
+    Corrupt(String),
     /// Parameter keys whose values changed.
     ParamChanged(Vec<String>),
     /// Input files whose content changed (or that appeared / disappeared).
@@ -44,6 +48,8 @@ impl std::fmt::Display for Why {
             Why::New => write!(f, "new"),
             Why::Forced => write!(f, "forced"),
             Why::VersionBumped { from, to } => write!(f, "version bumped ({from} → {to})"),
+            Why::CodeChanged(k) => write!(f, "code changed: {}", k.join(", ")),
+            Why::Corrupt(m) => write!(f, "cached artifact corrupt ({m}); recomputing"),
             Why::ParamChanged(k) => write!(f, "param changed: {}", k.join(", ")),
             Why::InputChanged(k) => write!(f, "input changed: {}", k.join(", ")),
             Why::UpstreamChanged(k) => write!(f, "upstream changed: {}", k.join(", ")),
@@ -84,6 +90,22 @@ pub fn changed_keys(a: &serde_json::Value, b: &serde_json::Value, prefix: &str) 
     }
 }
 
+/// Keys whose values differ between two maps, or that are in only one, sorted.
+fn changed_map_keys(
+    a: &std::collections::BTreeMap<String, String>,
+    b: &std::collections::BTreeMap<String, String>,
+) -> Vec<String> {
+    let mut out: Vec<String> = b
+        .iter()
+        .filter(|(k, v)| a.get(*k) != Some(v))
+        .map(|(k, _)| k.clone())
+        .chain(a.keys().filter(|k| !b.contains_key(*k)).cloned())
+        .collect();
+    out.sort();
+    out.dedup();
+    out
+}
+
 /// Explain why `now` differs from `before` (the last run), most specific reason first.
 pub fn explain(before: Option<&KeyInputs>, now: &KeyInputs) -> Why {
     let Some(b) = before else {
@@ -95,40 +117,20 @@ pub fn explain(before: Option<&KeyInputs>, now: &KeyInputs) -> Why {
             to: now.version,
         };
     }
+    let code = changed_map_keys(&b.code, &now.code);
+    if !code.is_empty() {
+        return Why::CodeChanged(code);
+    }
     let params = changed_keys(&b.params, &now.params, "");
     if !params.is_empty() {
         return Why::ParamChanged(params);
     }
-    let mut files: Vec<String> = now
-        .files
-        .iter()
-        .filter(|(k, v)| b.files.get(*k) != Some(v))
-        .map(|(k, _)| k.clone())
-        .collect();
-    files.extend(
-        b.files
-            .keys()
-            .filter(|k| !now.files.contains_key(*k))
-            .cloned(),
-    );
+    let files = changed_map_keys(&b.files, &now.files);
     if !files.is_empty() {
-        files.sort();
         return Why::InputChanged(files);
     }
-    let mut ups: Vec<String> = now
-        .inputs
-        .iter()
-        .filter(|(k, v)| b.inputs.get(*k) != Some(v))
-        .map(|(k, _)| k.clone())
-        .collect();
-    ups.extend(
-        b.inputs
-            .keys()
-            .filter(|k| !now.inputs.contains_key(*k))
-            .cloned(),
-    );
+    let ups = changed_map_keys(&b.inputs, &now.inputs);
     if !ups.is_empty() {
-        ups.sort();
         return Why::UpstreamChanged(ups);
     }
     if b.context != now.context {
@@ -146,6 +148,7 @@ mod tests {
         KeyInputs {
             stage: "s".into(),
             version: 1,
+            code: BTreeMap::from([("seachange-grid".to_string(), "c1".to_string())]),
             params: serde_json::json!({"cell_m": 0.05, "sub": {"a": 1}}),
             context: "{}".into(),
             inputs: BTreeMap::new(),
@@ -167,6 +170,12 @@ mod tests {
         assert_eq!(
             explain(Some(&a), &c),
             Why::InputChanged(vec!["b/nav.csv".into()])
+        );
+        let mut e = ki();
+        e.code.insert("seachange-grid".into(), "c2".into());
+        assert_eq!(
+            explain(Some(&a), &e).to_string(),
+            "code changed: seachange-grid"
         );
         let mut d = ki();
         d.version = 2;

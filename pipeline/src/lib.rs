@@ -8,9 +8,12 @@
 //! 2. builds the DAG (per-session chains and cross-session nodes), rejecting dangling inputs
 //!    and cycles, in a stable topological order;
 //! 3. computes a cache key per node ([`cache`]):
-//!    `BLAKE3("seachange-cache-v1" ‖ stage ‖ version ‖ canonical(params) ‖ canonical(context)
-//!    ‖ sorted(input node keys) ‖ sorted(input file content hashes))`, where file hashes come
-//!    from a stat cache (size, mtime_ns, inode → hash) so unchanged large files are not reread;
+//!    `BLAKE3("seachange-cache-v2" ‖ stage ‖ version ‖ code ‖ canonical(params) ‖
+//!    canonical(context) ‖ sorted(input node keys) ‖ sorted(input file content hashes))`, where
+//!    `code` is the stage crate's code fingerprint ([`code_fingerprint`]: the sources of it and
+//!    of every workspace crate it depends on, and their locked dependencies, computed at build
+//!    time) and file hashes come from a stat cache (size, mtime_ns, inode → hash) so unchanged
+//!    large files are not reread;
 //! 4. runs what is not cached ([`engine`]) on a rayon pool of `--jobs` threads (stages' own
 //!    rayon work shares that pool, so nothing is oversubscribed), each into a temporary folder
 //!    renamed into place only on success — a failed, panicking or killed stage leaves nothing
@@ -18,16 +21,20 @@
 //! 5. publishes requested files into the output tree atomically and writes `summary.json` and
 //!    `provenance.json` with deterministic key order.
 
+pub mod artifact;
 pub mod cache;
+pub mod code_fingerprint;
 pub mod engine;
 pub mod error;
 pub mod evaluate;
 pub mod evaluate_change;
 pub mod explain;
 pub mod init;
+pub mod interrupt;
 pub mod plan;
 pub mod progress;
 pub mod provenance;
 pub mod registry;
+pub mod verify;
 
 pub use error::PipelineError;

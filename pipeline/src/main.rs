@@ -58,6 +58,12 @@ enum Command {
         /// Folder to write `seachange.toml` into.
         dir: PathBuf,
     },
+    /// Check a finished output tree: every artifact of the config against its manifest's file
+    /// hashes, and every published file against its artifact. Exit code 1 when anything differs.
+    Verify {
+        /// The config file.
+        config: PathBuf,
+    },
     /// Remove cache entries that no current stage references.
     Clean {
         /// The config file.
@@ -131,7 +137,17 @@ fn print_decisions(report: &RunReport) {
         let what = match n.outcome {
             Outcome::Cached => "cached".to_string(),
             Outcome::WouldRun => format!("would run: {}", n.status.why),
-            Outcome::Ran => format!("ran ({}) in {:.2} s", n.status.why, n.wall_s),
+            Outcome::Ran => format!(
+                "ran ({}) in {:.2} s{}",
+                n.status.why,
+                n.wall_s,
+                match (n.cpu_s, n.peak_rss_bytes) {
+                    (Some(c), Some(m)) => {
+                        format!(", CPU {c:.2} s, peak {:.0} MiB", m as f64 / 1048576.0)
+                    }
+                    _ => String::new(),
+                }
+            ),
             Outcome::Failed => format!("FAILED: {}", n.error.as_deref().unwrap_or("")),
             Outcome::Skipped => "skipped (an upstream stage failed)".to_string(),
         };
@@ -239,6 +255,40 @@ fn cmd_clean(config: &Path) -> Result<usize, PipelineError> {
     Ok(removed)
 }
 
+/// `seachange verify`: one line per node; true when everything matches.
+fn cmd_verify(config: &Path) -> Result<bool, PipelineError> {
+    let stages = registry::default_stages();
+    let plan = plan::load(config, &stages)?;
+    let results = seachange_pipeline::verify::verify_outputs(&plan)?;
+    let mut ok = true;
+    for r in &results {
+        if r.problems.is_empty() {
+            println!("{:<32} ok ({} files)", r.node, r.files);
+        } else {
+            ok = false;
+            println!("{:<32} {} problem(s)", r.node, r.problems.len());
+            for p in &r.problems {
+                println!("    {p}");
+            }
+        }
+    }
+    Ok(ok)
+}
+
+/// SIGINT / SIGTERM: finish the commit in flight, delete the running nodes' temporary folders
+/// and exit with 130; finished artifacts stay valid, the output lock goes with the process.
+fn install_signal_handler() {
+    let r = ctrlc::set_handler(|| {
+        eprintln!("seachange: interrupted; stopping (finished stages are kept)");
+        let n = seachange_pipeline::interrupt::abandon();
+        eprintln!("seachange: stopped; removed {n} unfinished stage folder(s)");
+        std::process::exit(130);
+    });
+    if let Err(e) = r {
+        eprintln!("warning: cannot install the interrupt handler: {e}");
+    }
+}
+
 fn exit_for(e: &PipelineError) -> ExitCode {
     eprintln!("error: {e}");
     ExitCode::from(e.exit_code() as u8)
@@ -263,6 +313,7 @@ fn main() -> ExitCode {
         )
         .with_writer(std::io::stderr)
         .try_init();
+    install_signal_handler();
     let result: anyhow::Result<ExitCode> = (|| match cli.command {
         Command::Run {
             config,
@@ -311,6 +362,14 @@ fn main() -> ExitCode {
             println!("wrote {}", path.display());
             Ok(ExitCode::SUCCESS)
         }
+        Command::Verify { config } => Ok(match cmd_verify(&config) {
+            Ok(true) => {
+                println!("verified: every artifact and published file matches");
+                ExitCode::SUCCESS
+            }
+            Ok(false) => ExitCode::from(1),
+            Err(e) => exit_for(&e),
+        }),
         Command::Clean { config } => Ok(match cmd_clean(&config) {
             Ok(n) => {
                 println!(

@@ -1,6 +1,7 @@
 //! Config → resolved parameters → DAG of nodes in a stable topological order.
 
 use crate::PipelineError;
+use crate::code_fingerprint::CodeTable;
 use seachange_core::config::{COMMON_SECTIONS, ConfigDoc, ConfigError, SiteConfig};
 use seachange_core::stage::{Instance, NodeId, Stage, canonical_json};
 use std::collections::{BTreeMap, BTreeSet};
@@ -29,6 +30,8 @@ pub struct Plan<'s> {
     pub params: Vec<serde_json::Value>,
     /// Nodes in topological order.
     pub nodes: Vec<Node>,
+    /// Code fingerprints of the workspace crates (built in; tests may replace them).
+    pub code: CodeTable,
 }
 
 impl std::fmt::Debug for Plan<'_> {
@@ -131,7 +134,16 @@ pub fn plan<'s>(doc: &ConfigDoc, stages: &'s [Box<dyn Stage>]) -> Result<Plan<'s
         site,
         params,
         nodes,
+        code: built_in_code(),
     })
+}
+
+/// The code fingerprints this binary was built from (pipeline/build.rs).
+pub fn built_in_code() -> CodeTable {
+    CodeTable::from_text(include_str!(concat!(
+        env!("OUT_DIR"),
+        "/code_fingerprints.txt"
+    )))
 }
 
 /// Kahn's algorithm, always taking the lowest-index ready node (stable and deterministic).

@@ -74,6 +74,26 @@ pub fn summary(plan: &Plan, nodes: &[crate::engine::NodeResult]) -> Value {
     sorted(&Value::Object(top))
 }
 
+/// The workspace crates in a node's code fingerprint (without the `(dependencies)` entries).
+fn code_crates(code: &std::collections::BTreeMap<String, String>) -> Vec<&str> {
+    code.keys()
+        .map(String::as_str)
+        .filter(|k| !k.ends_with(" (dependencies)"))
+        .collect()
+}
+
+/// The code fingerprint table of the binary: crate → sources and locked-dependency hashes.
+fn code_table(plan: &Plan) -> Value {
+    let mut m = Map::new();
+    for (name, c) in &plan.code.crates {
+        m.insert(
+            name.clone(),
+            json!({"sources": c.sources, "dependencies": c.dependencies}),
+        );
+    }
+    Value::Object(m)
+}
+
 /// The provenance record of a run.
 pub fn provenance(plan: &Plan, report: &RunReport, jobs: usize) -> Value {
     let mut stages = Vec::new();
@@ -95,7 +115,9 @@ pub fn provenance(plan: &Plan, report: &RunReport, jobs: usize) -> Value {
             "key": nr.status.key,
             "outcome": nr.outcome,
             "why": nr.status.why.to_string(),
+            "code_crates": code_crates(&nr.status.key_inputs.code),
             "wall_s": nr.wall_s,
+            "cpu_s": nr.cpu_s,
             "peak_rss_bytes": nr.peak_rss_bytes,
             "warnings": warnings,
             "error": nr.error,
@@ -142,6 +164,7 @@ pub fn provenance(plan: &Plan, report: &RunReport, jobs: usize) -> Value {
         },
         "input_files": files,
         "stages": stages,
+        "code": code_table(plan),
         "counts": counts,
         "jobs": jobs,
         "finished_unix_s": now,

@@ -1,11 +1,8 @@
 //! The `seachange` binary: exit codes and messages for config problems, `init`.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-use std::process::Command;
-
-fn seachange() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_seachange"))
-}
+mod common;
+use common::{outputs, seachange, tiny_config};
 
 #[test]
 fn init_writes_a_template_that_names_every_section() {
@@ -61,41 +58,6 @@ fn config_errors_exit_2_with_line_and_column() {
     assert_eq!(missing.status.code(), Some(2));
     let usage = seachange().arg("frobnicate").output().unwrap();
     assert_eq!(usage.status.code(), Some(2));
-}
-
-fn tiny_config(dir: &std::path::Path) -> std::path::PathBuf {
-    let scenario =
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/scenarios/tiny.toml");
-    let text = format!(
-        "[site]\nname = \"tiny\"\norigin_lat_deg = 27.52\norigin_lon_deg = -93.47\ncrs = \"EPSG:32615\"\n\n\
-         [[sessions]]\nname = \"pre\"\nsimulate = {{ scenario = \"{s}\", session = \"pre\", seed = 7 }}\nepoch = \"pre\"\n\n\
-         [[sessions]]\nname = \"post\"\nsimulate = {{ scenario = \"{s}\", session = \"post\", seed = 8 }}\nepoch = \"post\"\n\n\
-         [output]\ndir = \"out\"\n",
-        s = scenario.display()
-    );
-    let p = dir.join("site.toml");
-    std::fs::write(&p, text).unwrap();
-    p
-}
-
-fn outputs(out: &std::path::Path) -> std::collections::BTreeMap<String, Vec<u8>> {
-    let mut acc = std::collections::BTreeMap::new();
-    let mut stack = vec![out.to_path_buf()];
-    while let Some(d) = stack.pop() {
-        for e in std::fs::read_dir(&d).unwrap().flatten() {
-            let p = e.path();
-            let rel = p.strip_prefix(out).unwrap().to_string_lossy().into_owned();
-            if rel.starts_with(".cache") || rel == "provenance.json" {
-                continue;
-            }
-            if p.is_dir() {
-                stack.push(p);
-            } else {
-                acc.insert(rel, std::fs::read(&p).unwrap());
-            }
-        }
-    }
-    acc
 }
 
 #[test]

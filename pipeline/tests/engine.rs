@@ -33,6 +33,9 @@ impl Default for ReadParams {
 struct ReadStage;
 
 impl Stage for ReadStage {
+    fn package(&self) -> &'static str {
+        env!("CARGO_PKG_NAME")
+    }
     fn name(&self) -> &'static str {
         "read"
     }
@@ -93,6 +96,9 @@ struct CombineParams {
 struct CombineStage;
 
 impl Stage for CombineStage {
+    fn package(&self) -> &'static str {
+        env!("CARGO_PKG_NAME")
+    }
     fn name(&self) -> &'static str {
         "combine"
     }

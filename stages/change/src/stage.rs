@@ -277,6 +277,9 @@ fn jobs_of(
 }
 
 impl Stage for ChangeStage {
+    fn package(&self) -> &'static str {
+        env!("CARGO_PKG_NAME")
+    }
     fn name(&self) -> &'static str {
         "change"
     }

@@ -11,6 +11,7 @@ use crate::CoreError;
 use crate::config::{ConfigDoc, ConfigError, Session, SiteConfig};
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 use std::fmt;
 use std::path::{Path, PathBuf};
 
@@ -179,11 +180,29 @@ pub struct Manifest {
     pub key: String,
     /// Wall time of the run, s.
     pub wall_s: f64,
-    /// Peak resident set size of the process after the run, bytes (where available).
+    /// CPU time (user + system, all threads) of the process while the node ran, s — only when
+    /// no other node ran at the same time (otherwise it cannot be attributed: `null`).
+    #[serde(default)]
+    pub cpu_s: Option<f64>,
+    /// Peak resident set size of the process while the node ran (the high-water mark is reset
+    /// when it starts), bytes — only when no other node ran at the same time, else `null`.
     #[serde(default)]
     pub peak_rss_bytes: Option<u64>,
     /// What the stage recorded.
     pub record: StageRecord,
+    /// Every file of the artifact (relative path → size and BLAKE3), checked before the
+    /// artifact is served from the cache. Empty in manifests of older versions.
+    #[serde(default)]
+    pub files: BTreeMap<String, ArtifactFile>,
+}
+
+/// One file of an artifact as recorded in its manifest.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ArtifactFile {
+    /// Size, bytes.
+    pub size_bytes: u64,
+    /// BLAKE3 of the content, hex.
+    pub blake3: String,
 }
 
 impl Manifest {
@@ -379,8 +398,14 @@ impl<'a> StageContext<'a> {
 pub trait Stage: Send + Sync {
     /// Unique stage name (also its cache folder).
     fn name(&self) -> &'static str;
-    /// Version: bump whenever outputs for the same inputs and params would change.
+    /// Version: bump whenever outputs for the same inputs and params would change. The cache
+    /// key also holds the code fingerprint of [`Stage::package`], so a code change reruns the
+    /// stage even when this is not bumped; bump it to say *why* in `status`.
     fn version(&self) -> u32;
+    /// The Cargo package the stage is implemented in (`env!("CARGO_PKG_NAME")`): its sources,
+    /// those of the workspace crates it depends on, and their locked dependencies go into the
+    /// cache key.
+    fn package(&self) -> &'static str;
     /// One line saying what it does.
     fn about(&self) -> &'static str;
     /// The config section holding its parameters, if it has any.

@@ -269,6 +269,9 @@ pub(crate) fn grid_and_write(
 }
 
 impl Stage for GridStage {
+    fn package(&self) -> &'static str {
+        env!("CARGO_PKG_NAME")
+    }
     fn name(&self) -> &'static str {
         "grid"
     }

@@ -41,6 +41,9 @@ pub fn reference_index(site: &SiteConfig, p: &MergeParams) -> Result<usize, Stri
 }
 
 impl Stage for MergeStage {
+    fn package(&self) -> &'static str {
+        env!("CARGO_PKG_NAME")
+    }
     fn name(&self) -> &'static str {
         "merge"
     }

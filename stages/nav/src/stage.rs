@@ -50,6 +50,9 @@ fn write_depth_csv(sol: &NavSolution, path: &std::path::Path) -> Result<(), Stag
 }
 
 impl Stage for NavigationStage {
+    fn package(&self) -> &'static str {
+        env!("CARGO_PKG_NAME")
+    }
     fn name(&self) -> &'static str {
         "navigation"
     }

@@ -184,6 +184,9 @@ const DOCS: &[ParamDoc] = &[
 pub struct ReportStage;
 
 impl Stage for ReportStage {
+    fn package(&self) -> &'static str {
+        env!("CARGO_PKG_NAME")
+    }
     fn name(&self) -> &'static str {
         "report"
     }
@@ -1435,6 +1438,7 @@ fn build_report(ctx: &StageContext<'_>, p: &ReportParams) -> Result<Output, Stag
         }
     }
     page.table(&t);
+    page.paragraph("Per-stage wall time, CPU time and peak memory of the run are in provenance.json (`stages[].wall_s`, `cpu_s`, `peak_rss_bytes`; the latter two only for stages that ran alone). They are left out of this page so that the same config and inputs give the same bytes.");
     page.paragraph(&format!("Report stage version {}; parameters: figure width {} px, bathymetry colour map {}, consistency colour map {}.", ReportStage.version(), p.figure_width_px, p.bathymetry_colormap, p.consistency_colormap));
 
     let html = page.finish();

@@ -52,6 +52,9 @@ fn load(base_dir: &Path, scenario: &str) -> Result<Scenario, SimError> {
 }
 
 impl Stage for SimulateStage {
+    fn package(&self) -> &'static str {
+        env!("CARGO_PKG_NAME")
+    }
     fn name(&self) -> &'static str {
         "simulate"
     }

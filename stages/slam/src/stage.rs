@@ -197,6 +197,9 @@ pub const PARAM_DOCS: &[ParamDoc] = &[
 ];
 
 impl Stage for SlamStage {
+    fn package(&self) -> &'static str {
+        env!("CARGO_PKG_NAME")
+    }
     fn name(&self) -> &'static str {
         "slam"
     }

@@ -104,6 +104,9 @@ pub fn duration_s(b: &Bundle) -> f64 {
 }
 
 impl Stage for IngestStage {
+    fn package(&self) -> &'static str {
+        env!("CARGO_PKG_NAME")
+    }
     fn name(&self) -> &'static str {
         "ingest"
     }

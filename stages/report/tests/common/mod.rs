@@ -41,7 +41,9 @@ fn manifest(dir: &Path, stage: &str, scope: &str, warnings: Vec<Warning>) {
         scope: scope.into(),
         key: format!("{:0>64}", format!("{stage}{scope}abcdef").len()),
         wall_s: 1.25,
-        peak_rss_bytes: None,
+        cpu_s: Some(2.0),
+        peak_rss_bytes: Some(64 << 20),
+        files: Default::default(),
         record: StageRecord {
             warnings,
             ..Default::default()
