@@ -2,6 +2,7 @@
 
 use crate::PipelineError;
 use crate::cache::{self, KeyInputs, StatCache};
+use crate::error::NodeError;
 use crate::explain::{Why, explain};
 use crate::plan::Plan;
 use crate::progress::{Progress, ProgressMode};
@@ -328,7 +329,7 @@ fn run_stage(
     inputs: &[(NodeId, PathBuf)],
     tmp: &Path,
     progress_fn: &(dyn Fn(u64, u64) + Send + Sync),
-) -> Result<StageRecord, String> {
+) -> Result<StageRecord, NodeError> {
     let node = &plan.nodes[index];
     let stage = plan.stage(node);
     let session = node
@@ -349,23 +350,19 @@ fn run_stage(
     let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| stage.run(&mut ctx)));
     let record = match r {
         Ok(Ok(())) => ctx.into_record(),
-        Ok(Err(e)) => return Err(e.to_string()),
+        Ok(Err(e)) => return Err(e.into()),
         Err(p) => {
-            return Err(format!(
-                "panicked: {}",
+            return Err(NodeError::Panicked(
                 p.downcast_ref::<&str>()
                     .map(|s| s.to_string())
                     .or_else(|| p.downcast_ref::<String>().cloned())
-                    .unwrap_or_else(|| "unknown panic".into())
+                    .unwrap_or_else(|| "unknown panic".into()),
             ));
         }
     };
     for p in &record.publish {
         if !tmp.join(&p.from).is_file() {
-            return Err(format!(
-                "asked to publish `{}`, which it did not write",
-                p.from
-            ));
+            return Err(NodeError::NotWritten(p.from.clone()));
         }
     }
     Ok(record)
@@ -378,22 +375,26 @@ fn commit_artifact(
     artifact: &Path,
     mut manifest: Manifest,
     stat: &StatCache,
-) -> Result<(), String> {
-    manifest.files = crate::artifact::file_list(tmp).map_err(|e| e.to_string())?;
+) -> Result<(), NodeError> {
+    let io = |path: &Path, what: &'static str| {
+        let path = path.to_path_buf();
+        move |source| NodeError::Io { path, what, source }
+    };
+    manifest.files = crate::artifact::file_list(tmp)?;
     let _commit = crate::interrupt::commit_guard();
-    write_json_atomic(&tmp.join(MANIFEST_FILE), &manifest).map_err(|e| e.to_string())?;
+    write_json_atomic(&tmp.join(MANIFEST_FILE), &manifest)?;
     if let Some(parent) = artifact.parent() {
-        std::fs::create_dir_all(parent).map_err(|e| format!("{}: {e}", parent.display()))?;
+        std::fs::create_dir_all(parent).map_err(io(parent, "creating the artifact folder"))?;
     }
     if artifact.exists() {
         // A forced or corrupt artifact is replaced: move it aside first so the final name only
         // ever holds a complete artifact.
         let trash = tmp.with_extension("trash");
         let _ = std::fs::remove_dir_all(&trash);
-        std::fs::rename(artifact, &trash).map_err(|e| format!("{}: {e}", artifact.display()))?;
+        std::fs::rename(artifact, &trash).map_err(io(artifact, "moving the old artifact aside"))?;
         let _ = std::fs::remove_dir_all(&trash);
     }
-    std::fs::rename(tmp, artifact).map_err(|e| format!("{}: {e}", artifact.display()))?;
+    std::fs::rename(tmp, artifact).map_err(io(artifact, "renaming the artifact into place"))?;
     for (rel, f) in &manifest.files {
         stat.record(&artifact.join(rel), &f.blake3);
     }
@@ -407,7 +408,7 @@ fn execute_node(
     status: &NodeStatus,
     inputs: &[(NodeId, PathBuf)],
     env: &NodeEnv<'_>,
-) -> Result<(StageRecord, Measured), String> {
+) -> Result<(StageRecord, Measured), NodeError> {
     let node = &plan.nodes[index];
     let stage = plan.stage(node);
     let tmp_root = cache::cache_dir(&plan.site.output_dir).join("tmp");
@@ -420,7 +421,11 @@ fn execute_node(
         std::process::id()
     ));
     let _ = std::fs::remove_dir_all(&tmp);
-    std::fs::create_dir_all(&tmp).map_err(|e| format!("{}: {e}", tmp.display()))?;
+    std::fs::create_dir_all(&tmp).map_err(|source| NodeError::Io {
+        path: tmp.clone(),
+        what: "creating the temporary folder",
+        source,
+    })?;
     crate::interrupt::started(&tmp);
     let bar = env.progress.start(&node.id.to_string());
     let progress_fn = |done: u64, total: u64| bar.set(done, total);
@@ -540,7 +545,7 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> Result<RunReport, PipelineError> {
     };
 
     pool.in_place_scope(|scope| {
-        let (tx, rx) = mpsc::channel::<(usize, Result<(StageRecord, Measured), String>)>();
+        let (tx, rx) = mpsc::channel::<(usize, Result<(StageRecord, Measured), NodeError>)>();
         let mut ready: Vec<usize> = (0..n).filter(|&i| remaining[i] == 0).collect();
         let mut running = 0usize;
         let mut done = 0usize;
@@ -607,7 +612,7 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> Result<RunReport, PipelineError> {
                 }
                 Err(e) => {
                     outcome[i] = Some(Outcome::Failed);
-                    results[i] = Some((None, Measured::default(), Some(e)));
+                    results[i] = Some((None, Measured::default(), Some(e.to_string())));
                 }
             }
             for &u in &users[i] {

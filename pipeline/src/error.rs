@@ -2,6 +2,36 @@
 
 use seachange_core::CoreError;
 use seachange_core::config::ConfigError;
+use seachange_core::stage::StageError;
+use std::path::PathBuf;
+
+/// Why one node failed. The run goes on with the nodes that do not depend on it; the message is
+/// printed, recorded in provenance.json and returned in [`PipelineError::StagesFailed`].
+#[derive(Debug, thiserror::Error)]
+pub enum NodeError {
+    /// The stage returned an error.
+    #[error(transparent)]
+    Stage(#[from] StageError),
+    /// The stage panicked (a bug: please report it with the message).
+    #[error("panicked: {0}")]
+    Panicked(String),
+    /// The stage asked to publish a file it did not write (a bug in the stage).
+    #[error("asked to publish `{0}`, which it did not write")]
+    NotWritten(String),
+    /// Listing, hashing or writing the artifact's files.
+    #[error(transparent)]
+    Core(#[from] CoreError),
+    /// Creating or moving the artifact folder.
+    #[error("{}: {what}: {source}", path.display())]
+    Io {
+        /// The folder.
+        path: PathBuf,
+        /// What was being done.
+        what: &'static str,
+        /// The OS error.
+        source: std::io::Error,
+    },
+}
 
 /// Errors from planning or running a pipeline.
 #[derive(Debug, thiserror::Error)]
