@@ -28,6 +28,7 @@ pub mod engine;
 pub mod error;
 pub mod evaluate;
 pub mod evaluate_change;
+pub mod execute;
 pub mod explain;
 pub mod init;
 pub mod interrupt;
@@ -35,6 +36,8 @@ pub mod plan;
 pub mod progress;
 pub mod provenance;
 pub mod registry;
+pub mod resources;
+pub mod schedule;
 pub mod verify;
 
 pub use error::PipelineError;

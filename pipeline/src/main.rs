@@ -289,17 +289,108 @@ fn install_signal_handler() {
     }
 }
 
-fn exit_for(e: &PipelineError) -> ExitCode {
-    eprintln!("error: {e}");
-    ExitCode::from(e.exit_code() as u8)
+/// `seachange evaluate`: every metric against simulated truth, printed and written as JSON.
+fn cmd_evaluate(config: &Path) -> anyhow::Result<ExitCode> {
+    let stages = registry::default_stages();
+    let plan = match plan::load(config, &stages) {
+        Ok(p) => p,
+        Err(e) => return Ok(exit_for(&e)),
+    };
+    let evals = match seachange_pipeline::evaluate::evaluate(&plan) {
+        Ok(v) => v,
+        Err(e) => return Ok(exit_for(&e)),
+    };
+    print!("{}", seachange_pipeline::evaluate::format_table(&evals));
+    let path = plan.site.output_dir.join("evaluation.json");
+    seachange_core::atomic::write_json_atomic(&path, &evals)?;
+    println!("wrote {}", path.display());
+    let rel = seachange_pipeline::evaluate::relative_offsets(&evals);
+    if !rel.is_empty() {
+        print!("{}", seachange_pipeline::evaluate::format_relative(&rel));
+        let path = plan.site.output_dir.join("evaluation_relative.json");
+        seachange_core::atomic::write_json_atomic(&path, &rel)?;
+        println!("wrote {}", path.display());
+    }
+    let changes = seachange_pipeline::evaluate_change::evaluate_changes(&plan, &evals);
+    if !changes.is_empty() {
+        print!(
+            "{}",
+            seachange_pipeline::evaluate_change::format_changes(&changes)
+        );
+        let path = plan.site.output_dir.join("evaluation_change.json");
+        seachange_core::atomic::write_json_atomic(&path, &changes)?;
+        println!("wrote {}", path.display());
+        let series = seachange_pipeline::evaluate_change::evaluate_series(&plan, &changes);
+        if !series.is_empty() {
+            print!(
+                "{}",
+                seachange_pipeline::evaluate_change::format_series(&series)
+            );
+            let path = plan.site.output_dir.join("evaluation_series.json");
+            seachange_core::atomic::write_json_atomic(&path, &series)?;
+            println!("wrote {}", path.display());
+        }
+    }
+    Ok(ExitCode::SUCCESS)
 }
 
-fn main() -> ExitCode {
-    let cli = Cli::parse();
-    let level = if cli.quiet {
+/// `seachange init DIR`.
+fn cmd_init(dir: &Path) -> anyhow::Result<ExitCode> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let path = dir.join("seachange.toml");
+    if path.exists() {
+        eprintln!("error: {} exists; not overwriting it", path.display());
+        return Ok(ExitCode::from(2));
+    }
+    let text = init::template(&registry::default_stages());
+    seachange_core::atomic::write_atomic(&path, text.as_bytes())?;
+    println!("wrote {}", path.display());
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `seachange simulate`.
+fn cmd_simulate(scenario: &str, out: &Path, seed: u64) -> anyhow::Result<ExitCode> {
+    let summaries = seachange_sim::simulate_cli(scenario, out, seed)?;
+    for s in summaries {
+        println!(
+            "{:<12} epoch {:<6} {:>8} pings {:>10} soundings {:>8.0} s  → {}",
+            s.session,
+            s.epoch,
+            s.pings,
+            s.soundings,
+            s.duration_s,
+            out.join(&s.session).display()
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `seachange graph solve`.
+fn cmd_graph_solve(
+    input: &Path,
+    output: &Path,
+    init: InitArg,
+    solver: SolverArg,
+) -> anyhow::Result<ExitCode> {
+    let init = match init {
+        InitArg::Odometry => seachange_graph::cli::Init::Odometry,
+        InitArg::Chordal => seachange_graph::cli::Init::Chordal,
+    };
+    let method = match solver {
+        SolverArg::Lm => seachange_graph::solve::Method::Lm,
+        SolverArg::Gn => seachange_graph::solve::Method::Gn,
+    };
+    let report = seachange_graph::cli::solve_g2o_cli(input, output, init, method)?;
+    print!("{report}");
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Log to stderr at the level of `-q` / `-v` (or `RUST_LOG`).
+fn init_logging(quiet: bool, verbose: u8) {
+    let level = if quiet {
         "error"
     } else {
-        match cli.verbose {
+        match verbose {
             0 => "warn",
             1 => "info",
             2 => "debug",
@@ -313,8 +404,16 @@ fn main() -> ExitCode {
         )
         .with_writer(std::io::stderr)
         .try_init();
-    install_signal_handler();
-    let result: anyhow::Result<ExitCode> = (|| match cli.command {
+}
+
+fn exit_for(e: &PipelineError) -> ExitCode {
+    eprintln!("error: {e}");
+    ExitCode::from(e.exit_code() as u8)
+}
+
+/// Run one command.
+fn dispatch(command: Command, quiet: bool) -> anyhow::Result<ExitCode> {
+    match command {
         Command::Run {
             config,
             jobs,
@@ -325,9 +424,9 @@ fn main() -> ExitCode {
                 jobs,
                 force,
                 dry_run,
-                progress: progress_mode(cli.quiet),
+                progress: progress_mode(quiet),
             };
-            Ok(match cmd_run(&config, opts, cli.quiet) {
+            Ok(match cmd_run(&config, opts, quiet) {
                 Ok(()) => ExitCode::SUCCESS,
                 Err(e) => exit_for(&e),
             })
@@ -337,7 +436,7 @@ fn main() -> ExitCode {
                 dry_run: true,
                 ..RunOptions::default()
             };
-            Ok(match cmd_run(&config, opts, cli.quiet) {
+            Ok(match cmd_run(&config, opts, quiet) {
                 Ok(()) => ExitCode::SUCCESS,
                 Err(e) => exit_for(&e),
             })
@@ -350,18 +449,7 @@ fn main() -> ExitCode {
             Ok(false) => ExitCode::from(1),
             Err(e) => exit_for(&e),
         }),
-        Command::Init { dir } => {
-            std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-            let path = dir.join("seachange.toml");
-            if path.exists() {
-                eprintln!("error: {} exists; not overwriting it", path.display());
-                return Ok(ExitCode::from(2));
-            }
-            let text = init::template(&registry::default_stages());
-            seachange_core::atomic::write_atomic(&path, text.as_bytes())?;
-            println!("wrote {}", path.display());
-            Ok(ExitCode::SUCCESS)
-        }
+        Command::Init { dir } => cmd_init(&dir),
         Command::Verify { config } => Ok(match cmd_verify(&config) {
             Ok(true) => {
                 println!("verified: every artifact and published file matches");
@@ -384,64 +472,8 @@ fn main() -> ExitCode {
             scenario,
             out,
             seed,
-        } => {
-            let summaries = seachange_sim::simulate_cli(&scenario, &out, seed)?;
-            for s in summaries {
-                println!(
-                    "{:<12} epoch {:<6} {:>8} pings {:>10} soundings {:>8.0} s  → {}",
-                    s.session,
-                    s.epoch,
-                    s.pings,
-                    s.soundings,
-                    s.duration_s,
-                    out.join(&s.session).display()
-                );
-            }
-            Ok(ExitCode::SUCCESS)
-        }
-        Command::Evaluate { config } => {
-            let stages = registry::default_stages();
-            let plan = match plan::load(&config, &stages) {
-                Ok(p) => p,
-                Err(e) => return Ok(exit_for(&e)),
-            };
-            let evals = match seachange_pipeline::evaluate::evaluate(&plan) {
-                Ok(v) => v,
-                Err(e) => return Ok(exit_for(&e)),
-            };
-            print!("{}", seachange_pipeline::evaluate::format_table(&evals));
-            let path = plan.site.output_dir.join("evaluation.json");
-            seachange_core::atomic::write_json_atomic(&path, &evals)?;
-            println!("wrote {}", path.display());
-            let rel = seachange_pipeline::evaluate::relative_offsets(&evals);
-            if !rel.is_empty() {
-                print!("{}", seachange_pipeline::evaluate::format_relative(&rel));
-                let path = plan.site.output_dir.join("evaluation_relative.json");
-                seachange_core::atomic::write_json_atomic(&path, &rel)?;
-                println!("wrote {}", path.display());
-            }
-            let changes = seachange_pipeline::evaluate_change::evaluate_changes(&plan, &evals);
-            if !changes.is_empty() {
-                print!(
-                    "{}",
-                    seachange_pipeline::evaluate_change::format_changes(&changes)
-                );
-                let path = plan.site.output_dir.join("evaluation_change.json");
-                seachange_core::atomic::write_json_atomic(&path, &changes)?;
-                println!("wrote {}", path.display());
-                let series = seachange_pipeline::evaluate_change::evaluate_series(&plan, &changes);
-                if !series.is_empty() {
-                    print!(
-                        "{}",
-                        seachange_pipeline::evaluate_change::format_series(&series)
-                    );
-                    let path = plan.site.output_dir.join("evaluation_series.json");
-                    seachange_core::atomic::write_json_atomic(&path, &series)?;
-                    println!("wrote {}", path.display());
-                }
-            }
-            Ok(ExitCode::SUCCESS)
-        }
+        } => cmd_simulate(&scenario, &out, seed),
+        Command::Evaluate { config } => cmd_evaluate(&config),
         Command::Graph {
             command:
                 GraphCommand::Solve {
@@ -450,20 +482,15 @@ fn main() -> ExitCode {
                     init,
                     solver,
                 },
-        } => {
-            let init = match init {
-                InitArg::Odometry => seachange_graph::cli::Init::Odometry,
-                InitArg::Chordal => seachange_graph::cli::Init::Chordal,
-            };
-            let method = match solver {
-                SolverArg::Lm => seachange_graph::solve::Method::Lm,
-                SolverArg::Gn => seachange_graph::solve::Method::Gn,
-            };
-            let report = seachange_graph::cli::solve_g2o_cli(&input, &output, init, method)?;
-            print!("{report}");
-            Ok(ExitCode::SUCCESS)
-        }
-    })();
+        } => cmd_graph_solve(&input, &output, init, solver),
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    init_logging(cli.quiet, cli.verbose);
+    install_signal_handler();
+    let result = dispatch(cli.command, cli.quiet);
     match result {
         Ok(code) => code,
         Err(e) => {
