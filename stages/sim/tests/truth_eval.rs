@@ -113,3 +113,53 @@ fn shipped_demo_has_one_to_three_million_soundings() {
     }
     assert!((1_000_000..=3_000_000).contains(&total), "{total}");
 }
+
+/// CI-sized version of `shipped_demo_has_one_to_three_million_soundings`: the committed test
+/// scenario (`data/scenarios/tiny.toml`, "a few hundred thousand soundings") keeps its size,
+/// every ping has a truth pose at the session's ping rate, and the swath is filled as the sonar
+/// error model says: only the edge band's dropouts (probability falling linearly from
+/// `edge_dropout_probability` to 0 across `edge_dropout_deg` at either edge) and the random
+/// beam dropouts are missing.
+#[test]
+fn tiny_scenario_has_a_few_hundred_thousand_soundings() {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../data/scenarios/tiny.toml"
+    );
+    let s = Scenario::load(path).unwrap();
+    let (so, er) = (&s.sensors.sonar, &s.sensors.errors);
+    let beams = f64::from(so.beams);
+    let edge_loss = 2.0 * (er.edge_dropout_deg / so.fov_deg) * 0.5 * er.edge_dropout_probability;
+    let expected_fill = (1.0 - edge_loss) * (1.0 - er.beam_dropout_probability);
+    let mut total = 0;
+    for sess in &s.sessions {
+        let (b, t) = simulate_session(&s, &sess.name, 1).unwrap();
+        let pings = b.pings.len();
+        assert_eq!(t.trajectory.len(), pings);
+        assert_eq!(t.meta.pings, pings as u64);
+        assert_eq!(t.meta.soundings, b.pings.soundings() as u64);
+        // Pings: the pattern's duration at the ping rate.
+        let duration = t.trajectory.time_s[pings - 1] - t.trajectory.time_s[0];
+        let expected = duration * sess.ping_rate_hz;
+        assert!(
+            (pings as f64 - expected).abs() <= 2.0,
+            "{}: {pings} pings over {duration} s",
+            sess.name
+        );
+        let fill = b.pings.soundings() as f64 / (pings as f64 * beams);
+        println!(
+            "{}: {pings} pings over {duration:.0} s, {} soundings, fill {fill:.4} (model {expected_fill:.4})",
+            sess.name,
+            b.pings.soundings()
+        );
+        assert!(
+            (fill - expected_fill).abs() <= 0.005,
+            "{}: fill {fill}, model {expected_fill}",
+            sess.name
+        );
+        total += b.pings.soundings();
+    }
+    println!("tiny: {total} soundings");
+    // Measured 355 902 (seed 1); the file says "a few hundred thousand".
+    assert!((300_000..=420_000).contains(&total), "{total}");
+}
