@@ -212,3 +212,122 @@ fn nees_calibrated_over_seeds() {
         );
     }
 }
+
+/// The committed CI scenario (`data/scenarios/tiny.toml`): two ~6-minute sessions, USBL on
+/// both, LBL on `pre`.
+fn tiny_scenario() -> seachange_sim::Scenario {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../data/scenarios/tiny.toml"
+    );
+    seachange_sim::Scenario::load(path).unwrap()
+}
+
+/// χ² quantile for `k` degrees of freedom at the standard-normal quantile `z`
+/// (Wilson–Hilferty; within 1 % of the exact value for k ≥ 10 at the 0.5 %/99.5 % points).
+fn chi2_quantile(k: f64, z: f64) -> f64 {
+    let a = 2.0 / (9.0 * k);
+    k * (1.0 - a + z * a.sqrt()).powi(3)
+}
+
+/// Standard-normal 99.5 % point: the two-sided 99 % band.
+const Z_99: f64 = 2.575_829;
+
+/// CI-sized version of `demo_scenario_accuracy`: the tiny scenario's two sessions, both
+/// modes. Per-session accuracy against truth and the error against the filter's own σ.
+#[test]
+fn tiny_scenario_accuracy() {
+    let mut sc = tiny_scenario();
+    sc.sensors.sonar.beams = 4;
+    let frame = LocalFrame::new(sc.site.origin_lat_deg, sc.site.origin_lon_deg);
+    for (session, seed) in [("pre", 7), ("post", 8)] {
+        let (bundle, truth) = seachange_sim::simulate_session(&sc, session, seed).unwrap();
+        println!("== {session}: biases {:?}", truth.biases);
+        let tr = |t: f64| {
+            truth.pose_at(t).map(|p| {
+                [
+                    p.north_m,
+                    p.east_m,
+                    p.down_m,
+                    p.roll_rad,
+                    p.pitch_rad,
+                    p.heading_rad,
+                ]
+            })
+        };
+        let (dr, ai) = run_both(&bundle, &frame, &tr);
+        for a in [&dr, &ai] {
+            // Depth after corrections within 1 cm RMS about the sensor bias (measured 4–6 mm),
+            // the bias itself recovered within 5 mm.
+            assert!(a.depth_rms_about_bias_m <= 0.01, "{session}: {a:?}");
+            assert!(
+                (a.depth_bias_m - truth.biases.depth_bias_m).abs() <= 0.005,
+                "{session}: {a:?} vs {:?}",
+                truth.biases
+            );
+            // Heading: the attitude sensor's bias (not observable), its noise averaged.
+            assert!(
+                (a.heading_bias_deg - truth.biases.heading_bias_deg).abs() <= 0.05,
+                "{session}: {a:?}"
+            );
+            assert!(a.heading_rms_about_bias_deg <= 0.15, "{session}: {a:?}");
+            // Drift inside the DVL error model (≈ 0.5 % worst case).
+            assert!(a.drift_max_pct <= 0.5, "{session}: {a:?}");
+            // One session is one draw of the georeferencing error: its NEES must be a
+            // plausible single χ²₂ draw (99.9 %: 13.8); a σ scaled ×3 gives NEES/9.
+            assert!(
+                a.nees_horizontal > 0.02 && a.nees_horizontal < 13.8,
+                "{session}: {a:?}"
+            );
+        }
+    }
+}
+
+/// CI-sized version of `nees_calibrated_over_seeds`: the tiny scenario's two sessions over
+/// `NEES_CI_SEEDS` seeds (sonar thinned to 4 beams). A session is about one χ²₂ draw of its
+/// time-averaged horizontal NEES, so the sum over K sessions of a calibrated filter is about
+/// χ²(2K): the mean must lie in that distribution's two-sided 99 % band, computed from K.
+/// A σ scaled ×3 (NEES ÷ 9) or ÷2 (NEES × 4) falls outside it.
+#[test]
+fn nees_calibrated_over_seeds_ci() {
+    let seeds: u64 = std::env::var("NEES_CI_SEEDS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(NEES_CI_SEEDS);
+    let mut sc = tiny_scenario();
+    sc.sensors.sonar.beams = 4;
+    let frame = LocalFrame::new(sc.site.origin_lat_deg, sc.site.origin_lon_deg);
+    let params = NavParams::default();
+    let mut nees = [Vec::new(), Vec::new()];
+    for session in ["pre", "post"] {
+        for seed in 201..201 + seeds {
+            let (bundle, truth) = seachange_sim::simulate_session(&sc, session, seed).unwrap();
+            for (k, mode) in [Mode::Dr, Mode::Aided].into_iter().enumerate() {
+                let sol = run_navigation(&bundle, &frame, &params, mode).unwrap();
+                let (v, _) = seachange_nav::horizontal_nees(&sol, |t| {
+                    truth.pose_at(t).map(|p| [p.north_m, p.east_m])
+                })
+                .unwrap();
+                nees[k].push(v);
+            }
+        }
+    }
+    for (k, label) in ["dr", "aided"].into_iter().enumerate() {
+        let n = nees[k].len() as f64;
+        let mean = nees[k].iter().sum::<f64>() / n;
+        let dof = 2.0 * n;
+        let (lo, hi) = (chi2_quantile(dof, -Z_99) / n, chi2_quantile(dof, Z_99) / n);
+        println!(
+            "{label}: mean horizontal NEES over {n} sessions {mean:.3} (99 % band for χ²({dof})/{n}: [{lo:.3}, {hi:.3}]); sessions {:.2?}",
+            nees[k]
+        );
+        assert!(
+            (lo..=hi).contains(&mean),
+            "{label}: mean NEES {mean} outside [{lo}, {hi}] ({:?})",
+            nees[k]
+        );
+    }
+}
+
+/// Seeds per session in the CI NEES test.
+const NEES_CI_SEEDS: u64 = 8;
