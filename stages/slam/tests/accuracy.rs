@@ -343,3 +343,114 @@ fn demo_pre_large_accuracy() {
     );
     assert!(r.usbl_rejected + 1 >= outliers && r.usbl_rejected <= outliers + 3);
 }
+
+/// CI-sized version of `demo_pre_large_accuracy`: both sessions of the tiny scenario
+/// (`data/scenarios/tiny.toml`, ~6 minutes each) for seeds 1–4, default parameters. DR is
+/// already at 2–9 cm here and the graph's USBL/LBL alone already removes part of that, so the
+/// links are judged against the same graph without them (registration refused everything):
+/// over the eight sessions SLAM must beat both on the map's shape by a clear factor (pooled
+/// RMS), stay at the centimetre level in every session, with enough accepted links, calibrated
+/// links, depth and heading no worse than DR. A DR-only or link-less result, or a registration
+/// returning offsets wrong by 5 cm, fails.
+#[test]
+fn tiny_sessions_accuracy() {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../data/scenarios/tiny.toml"
+    );
+    let scenario = Scenario::load(path).unwrap();
+    let no_links = {
+        let mut p = SlamParams::default();
+        p.registration.min_overlap_fraction = 2.0;
+        p
+    };
+    let t0 = std::time::Instant::now();
+    // Sums of squared per-session RMS: [SLAM, SLAM without links, DR] × [offset removed,
+    // best rigid transform removed].
+    let mut sq = [[0.0; 2]; 3];
+    let mut n = 0.0;
+    for seed in 1..=4 {
+        for session in ["pre", "post"] {
+            let (bundle, truth) = simulate_session(&scenario, session, seed).unwrap();
+            let frame = LocalFrame::new(truth.meta.origin_lat_deg, truth.meta.origin_lon_deg);
+            let nav = NavParams::default();
+            let r = run_slam(&bundle, &frame, &nav, &SlamParams::default()).unwrap();
+            let r0 = run_slam(&bundle, &frame, &nav, &no_links).unwrap();
+            assert!(r0.links.iter().all(|l| !l.registration.accepted()));
+            let slam = errors(&r.navigation, &truth);
+            let unlinked = errors(&r0.navigation, &truth);
+            let dr = errors(&r.dead_reckoning, &truth);
+            let truth_ned = |t: f64| truth.pose_at(t).map(|p| [p.north_m, p.east_m, p.down_m]);
+            let link_errors = accepted_link_errors(&r, &truth_ned);
+            let acc = link_errors.len();
+            let beyond = link_errors.iter().filter(|le| le.beyond_3_sigma()).count();
+            println!(
+                "{session} seed {seed}: submaps {}, links {acc} accepted of {}, {beyond} beyond 3σ; \
+                 horizontal RMS offset removed SLAM {:.4} m, without links {:.4} m, DR {:.4} m; \
+                 rigid removed SLAM {:.4} m, without links {:.4} m, DR {:.4} m; depth RMS SLAM {:.4} DR {:.4}",
+                r.submaps.len(),
+                r.links.len(),
+                slam.horiz_rms_detrended,
+                unlinked.horiz_rms_detrended,
+                dr.horiz_rms_detrended,
+                slam.horiz_rms_rigid,
+                unlinked.horiz_rms_rigid,
+                dr.horiz_rms_rigid,
+                slam.depth_rms,
+                dr.depth_rms,
+            );
+            let what = format!("{session} seed {seed}");
+            assert!(acc >= TINY_MIN_LINKS, "{what}: {acc} accepted links");
+            assert!(
+                slam.horiz_rms_detrended <= TINY_MAX_OFFSET_REMOVED_M,
+                "{what}: SLAM {} (DR {})",
+                slam.horiz_rms_detrended,
+                dr.horiz_rms_detrended
+            );
+            assert!(
+                slam.horiz_rms_rigid <= TINY_MAX_RIGID_REMOVED_M,
+                "{what}: SLAM {} (DR {})",
+                slam.horiz_rms_rigid,
+                dr.horiz_rms_rigid
+            );
+            assert!(slam.depth_rms <= dr.depth_rms * 1.05 + 1e-3, "{what}");
+            assert!(
+                slam.heading_rms_deg <= dr.heading_rms_deg * 1.05 + 1e-4,
+                "{what}"
+            );
+            // Links calibrated: at most 1 % beyond their 99.73 % point, plus one.
+            assert!(
+                beyond as f64 <= 0.01 * acc as f64 + 1.0,
+                "{what}: {beyond} of {acc}"
+            );
+            for (k, e) in [&slam, &unlinked, &dr].into_iter().enumerate() {
+                sq[k][0] += e.horiz_rms_detrended.powi(2);
+                sq[k][1] += e.horiz_rms_rigid.powi(2);
+            }
+            n += 1.0;
+        }
+    }
+    let pooled = |k: usize, m: usize| (sq[k][m] / n).sqrt();
+    for (m, label) in ["offset removed", "rigid removed"].into_iter().enumerate() {
+        let (vs_unlinked, vs_dr) = (pooled(0, m) / pooled(1, m), pooled(0, m) / pooled(2, m));
+        println!(
+            "pooled over {n} sessions, {label}: SLAM {:.4} m, without links {:.4} m (ratio {vs_unlinked:.2}), \
+             DR {:.4} m (ratio {vs_dr:.2})",
+            pooled(0, m),
+            pooled(1, m),
+            pooled(2, m),
+        );
+        assert!(vs_unlinked <= TINY_MAX_RATIO_UNLINKED[m], "{label}");
+        assert!(vs_dr <= TINY_MAX_RATIO_DR[m], "{label}");
+    }
+    println!("{:.1} s", t0.elapsed().as_secs_f64());
+}
+
+/// Thresholds of `tiny_sessions_accuracy` (measured values in docs/validation.md): accepted
+/// links per session, SLAM RMS per session (offset removed; best rigid transform removed), and
+/// the pooled SLAM / without-links and SLAM / DR ratios (offset removed, rigid removed).
+const TINY_MIN_LINKS: usize = 10;
+const TINY_MAX_OFFSET_REMOVED_M: f64 = 0.04;
+const TINY_MAX_RIGID_REMOVED_M: f64 = 0.025;
+const TINY_MAX_RATIO_UNLINKED: [f64; 2] = [0.9, 0.7];
+const TINY_MAX_RATIO_DR: [f64; 2] = [0.8, 0.6];
