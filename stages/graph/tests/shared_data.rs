@@ -1,5 +1,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
-//! Standard pose graphs from ../shared (skipped with a message when absent).
+//! Standard pose graphs from ../shared (skipped with a message when absent): smallGrid3D and
+//! parking-garage always run when present (well under a second each in the test profile);
+//! sphere2500 is the heavy version, `--ignored`.
 
 use seachange_graph::{Init, Method, solve_g2o_cli};
 use std::path::PathBuf;
@@ -66,4 +68,28 @@ fn sphere2500_reaches_gtsam_cost() {
         "{}",
         r.final_cost
     );
+}
+
+/// CI-sized companion of `sphere2500_reaches_gtsam_cost`: parking-garage (1 661 poses) from
+/// odometry. GTSAM 4.3 LM reaches 0.634192 (docs/benchmarks.md, bench/posegraph/compare.py).
+#[test]
+fn parking_garage_reaches_gtsam_cost() {
+    let Some(path) = shared("parking-garage.g2o") else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let t0 = std::time::Instant::now();
+    let r = solve_g2o_cli(&path, &dir.path().join("o.g2o"), Init::Odometry, Method::Lm).unwrap();
+    println!(
+        "parking-garage: initial {} final {} ({:?}, {:.2} s)",
+        r.initial_cost,
+        r.final_cost,
+        r.termination,
+        t0.elapsed().as_secs_f64()
+    );
+    assert!(r.termination.converged(), "{r:?}");
+    // GTSAM's 6-digit value rounded up: 1.6e-6 relative slack.
+    assert!(r.final_cost < 0.634193, "{}", r.final_cost);
+    assert!(r.final_cost > 0.63, "{}", r.final_cost);
+    assert!(r.initial_cost > 10.0 * r.final_cost, "{r:?}");
 }
