@@ -20,6 +20,11 @@ fn run(config: &std::path::Path) -> engine::RunReport {
     .unwrap()
 }
 
+/// Accepted SLAM links per session, at least (summary.json `sessions.<s>.links_accepted`).
+const MIN_LINKS_ACCEPTED: u64 = 10;
+/// SLAM horizontal RMS (offset removed) over DR's, at most.
+const MAX_SLAM_OVER_DR: f64 = 0.85;
+
 #[test]
 fn tiny_survey_end_to_end_against_truth() {
     let dir = tempfile::tempdir().unwrap();
@@ -70,6 +75,13 @@ fn tiny_survey_end_to_end_against_truth() {
             "summary lacks {key}: {summary}"
         );
     }
+    // Registration works on both sessions: measured 22 (pre) and 16 (post) accepted links.
+    for s in ["pre", "post"] {
+        let links = summary["sessions"][s]["links_accepted"].as_u64().unwrap();
+        let rejected = summary["sessions"][s]["links_rejected"].as_u64().unwrap();
+        println!("{s}: {links} links accepted, {rejected} rejected");
+        assert!(links >= MIN_LINKS_ACCEPTED, "{s}: {links} accepted links");
+    }
     let slam_consistency = summary["sessions"]["pre"]["consistency_m"]["slam"]["median"]
         .as_f64()
         .unwrap();
@@ -98,10 +110,16 @@ fn tiny_survey_end_to_end_against_truth() {
             "{}: {dr:?}",
             ev.session
         );
-        // SLAM must not make navigation worse.
+        // SLAM's gain over DR with the offset removed (measured 0.72 on pre, 0.68 on post;
+        // without links the graph's USBL/LBL alone gives 0.8–1.0 on this scenario, see
+        // `stages/slam/tests/accuracy.rs`).
+        let ratio = slam.horizontal_rms_offset_removed_m / dr.horizontal_rms_offset_removed_m;
+        println!(
+            "{}: SLAM / DR horizontal RMS, offset removed: {ratio:.3}",
+            ev.session
+        );
         assert!(
-            slam.horizontal_rms_offset_removed_m
-                <= 1.25 * dr.horizontal_rms_offset_removed_m + 0.01,
+            ratio <= MAX_SLAM_OVER_DR,
             "{}: slam {slam:?} vs dr {dr:?}",
             ev.session
         );
