@@ -1,9 +1,12 @@
 //! Open a report in a real headless Chromium: every image loads, there are no console errors,
 //! and a screenshot is produced.
 //!
-//! Without Chromium the check is skipped with a message — unless `SEACHANGE_BROWSER_TESTS=1`
-//! (CI sets it, and `scripts/setup.sh` then installs `chromium`), when a missing browser is a
-//! failure. `SEACHANGE_SCREENSHOT=/path/shot.png` keeps the screenshot.
+//! Without Chromium (`chromium`, `chromium-browser` or `google-chrome` on `PATH`) the check is
+//! skipped with a message — unless `SEACHANGE_BROWSER_TESTS=1` (`scripts/test.sh`, the
+//! README's test command, sets it by default and CI keeps it; `scripts/setup.sh` then installs
+//! `chromium`), when a missing browser is a failure. `SEACHANGE_BROWSER_TESTS=0` (or any value
+//! other than 1) opts out explicitly: the check is skipped with a message saying so.
+//! `SEACHANGE_SCREENSHOT=/path/shot.png` keeps the screenshot.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -23,16 +26,21 @@ pub fn required() -> bool {
     std::env::var("SEACHANGE_BROWSER_TESTS").is_ok_and(|v| v == "1")
 }
 
-/// The Chromium executable, if installed.
+/// The value of `SEACHANGE_BROWSER_TESTS` when the caller set it to something other than 1
+/// (an explicit opt-out).
+fn opted_out() -> Option<String> {
+    std::env::var("SEACHANGE_BROWSER_TESTS")
+        .ok()
+        .filter(|v| v != "1")
+}
+
+/// The Chromium executable on `PATH` (what `scripts/setup.sh` checks and installs), if any.
 pub fn chromium() -> Option<PathBuf> {
-    [
-        "/usr/bin/chromium",
-        "/usr/bin/chromium-browser",
-        "/usr/bin/google-chrome",
-    ]
-    .iter()
-    .map(PathBuf::from)
-    .find(|p| p.is_file())
+    let path = std::env::var_os("PATH")?;
+    ["chromium", "chromium-browser", "google-chrome"]
+        .iter()
+        .flat_map(|name| std::env::split_paths(&path).map(move |dir| dir.join(name)))
+        .find(|p| p.is_file())
 }
 
 /// Run Chromium headless with a deadline; returns (stdout, stderr). Both go to files in
@@ -113,9 +121,20 @@ pub fn image_count(html: &str) -> usize {
 /// Check `report` (an HTML file whose figures sit beside it) in headless Chromium, using
 /// `work` for scratch files. `Ok(None)` when Chromium is missing and not [`required`].
 pub fn check_report(report: &Path, work: &Path) -> Result<Option<BrowserCheck>, String> {
+    if let Some(v) = opted_out() {
+        eprintln!(
+            "SKIPPED: SEACHANGE_BROWSER_TESTS={v} set by the caller — browser check not run \
+             (bash scripts/test.sh requires it unless told otherwise)"
+        );
+        return Ok(None);
+    }
     let Some(exe) = chromium() else {
         if required() {
-            return Err("SEACHANGE_BROWSER_TESTS=1 but chromium is not installed (apt-get install -y chromium)".into());
+            return Err(
+                "SEACHANGE_BROWSER_TESTS=1 but chromium is not on PATH (scripts/setup.sh installs it; \
+                 set SEACHANGE_BROWSER_TESTS=0 to skip the browser check)"
+                    .into(),
+            );
         }
         eprintln!(
             "SKIPPED: chromium not found (apt-get install -y chromium) — browser check not run"
