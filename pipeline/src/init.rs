@@ -108,8 +108,10 @@ fn doc_for<'a>(docs: &'a [ParamDoc], key: &str) -> Option<&'a ParamDoc> {
 
 fn comment(doc: Option<&ParamDoc>) -> String {
     match doc {
-        Some(d) if !d.unit.is_empty() => format!("  # {} — {}", d.unit, d.help),
-        Some(d) => format!("  # {}", d.help),
+        Some(d) if !d.unit.is_empty() => {
+            format!("  # {}, {} — {}", d.unit, d.allowed.short(), d.help)
+        }
+        Some(d) => format!("  # {} — {}", d.allowed.short(), d.help),
         None => String::new(),
     }
 }
@@ -222,7 +224,8 @@ pub fn all_keys(stages: &[Box<dyn Stage>]) -> Vec<(String, String)> {
     keys
 }
 
-/// Markdown reference tables of every stage section (key, unit, default, meaning), as kept in
+/// Markdown reference tables of every stage section (key, unit, default, allowed values,
+/// meaning), as kept in
 /// docs/config.md between the `<!-- stage-sections -->` markers.
 pub fn markdown_reference(stages: &[Box<dyn Stage>]) -> String {
     fn walk(prefix: &str, v: &Value, out: &mut Vec<(String, Value)>) {
@@ -247,7 +250,7 @@ pub fn markdown_reference(stages: &[Box<dyn Stage>]) -> String {
             continue;
         };
         md.push_str(&format!(
-            "## `[{section}]` (optional)\n\n{} — stage `{}`.\n\n| key | unit | default | meaning |\n|---|---|---|---|\n",
+            "## `[{section}]` (optional)\n\n{} — stage `{}`.\n\n| key | unit | default | allowed | meaning |\n|---|---|---|---|---|\n",
             st.about(),
             st.name()
         ));
@@ -259,10 +262,16 @@ pub fn markdown_reference(stages: &[Box<dyn Stage>]) -> String {
                 Value::Null => "unset".to_string(),
                 other => toml_scalar(other).unwrap_or_else(|| other.to_string()),
             };
+            let allowed = match d {
+                Some(d) if v.is_array() => format!("each {}", d.allowed.short()),
+                Some(d) => d.allowed.short(),
+                None => String::new(),
+            };
             md.push_str(&format!(
-                "| `{k}` | {} | `{}` | {} |\n",
+                "| `{k}` | {} | `{}` | {} | {} |\n",
                 d.map(|d| d.unit).unwrap_or(""),
                 default.replace('|', "\\|"),
+                allowed.replace('|', "\\|"),
                 d.map(|d| d.help).unwrap_or("").replace('|', "\\|")
             ));
         }

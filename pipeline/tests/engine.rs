@@ -52,7 +52,7 @@ impl Stage for ReadStage {
         &[]
     }
     fn resolve_params(&self, doc: &ConfigDoc) -> Result<serde_json::Value, ConfigError> {
-        resolve_typed::<ReadParams>(doc, "read")
+        resolve_typed::<ReadParams>(doc, "read", &[])
     }
     fn instances(&self, site: &SiteConfig) -> Result<Vec<Instance>, ConfigError> {
         Ok(site
@@ -109,7 +109,7 @@ impl Stage for CombineStage {
         default_typed::<CombineParams>()
     }
     fn resolve_params(&self, doc: &ConfigDoc) -> Result<serde_json::Value, ConfigError> {
-        resolve_typed::<CombineParams>(doc, "combine")
+        resolve_typed::<CombineParams>(doc, "combine", &[])
     }
     fn instances(&self, site: &SiteConfig) -> Result<Vec<Instance>, ConfigError> {
         Ok(vec![Instance::site(

@@ -1,6 +1,7 @@
 //! `[change]`: the defaults every `[[changes]]` pair uses.
 
-use seachange_core::methods::{NAV_METHODS, NavMethod};
+use seachange_core::methods::{METHOD_NAMES, NAV_METHODS, NavMethod};
+use seachange_core::params::{Allowed, Bound, check_typed};
 use seachange_core::stage::ParamDoc;
 use serde::{Deserialize, Serialize};
 
@@ -96,109 +97,34 @@ impl Default for ChangeParams {
     }
 }
 
-fn positive(name: &str, v: f64) -> Result<(), String> {
-    if v > 0.0 && v.is_finite() {
-        Ok(())
-    } else {
-        Err(format!("{name} = {v}: must be a positive number"))
-    }
-}
-
 impl ChangeParams {
-    fn check_multiscale(&self) -> Result<(), String> {
+    /// Check every value against its declared range ([`PARAM_DOCS`]), then the rules that
+    /// involve several values or more than a range; a message naming the key on failure.
+    pub fn check(&self) -> Result<(), String> {
+        check_typed(PARAM_DOCS, self)?;
+        NavMethod::check_list(&self.methods)?;
+        let w = self.coherence_window_cells;
+        if w.is_multiple_of(2) {
+            return Err(format!("coherence_window_cells = {w}: must be odd"));
+        }
+        if self.coherence_high <= self.coherence_low {
+            return Err(format!(
+                "coherence_low = {}, coherence_high = {}: need low < high",
+                self.coherence_low, self.coherence_high
+            ));
+        }
         let s = &self.block_scales_m;
-        let ok = s.len() <= 8
-            && s.iter().all(|v| v.is_finite() && (0.05..=20.0).contains(v))
-            && s.windows(2).all(|w| w[0] < w[1]);
-        if !ok {
+        if s.len() > 8 || !s.windows(2).all(|w| w[0] < w[1]) {
             return Err(format!(
-                "block_scales_m = {s:?}: at most 8 increasing sides in [0.05, 20] m (e.g. [0.25, 0.5, 1.0, 2.0])"
+                "block_scales_m = {s:?}: at most 8 increasing sides (e.g. [0.25, 0.5, 1.0, 2.0])"
             ));
         }
-        if !(self.multiscale_alpha > 0.0 && self.multiscale_alpha <= 0.5) {
-            return Err(format!(
-                "multiscale_alpha = {}: must be in (0, 0.5] (e.g. 0.05)",
-                self.multiscale_alpha
-            ));
-        }
-        if !(self.local_shift_block_m == 0.0 || (0.25..=50.0).contains(&self.local_shift_block_m)) {
+        if self.local_shift_block_m != 0.0 && self.local_shift_block_m < 0.25 {
             return Err(format!(
                 "local_shift_block_m = {}: 0 (off) or in [0.25, 50] m",
                 self.local_shift_block_m
             ));
         }
-        positive("local_shift_sigma_m", self.local_shift_sigma_m)?;
-        if !(0.5..=0.999).contains(&self.mdc_power) {
-            return Err(format!(
-                "mdc_power = {}: must be in [0.5, 0.999] (e.g. 0.95)",
-                self.mdc_power
-            ));
-        }
-        Ok(())
-    }
-
-    /// Check values (a message naming the key on failure).
-    pub fn check(&self) -> Result<(), String> {
-        if !(0.5..=0.9999).contains(&self.confidence) {
-            return Err(format!(
-                "confidence = {}: must be in [0.5, 0.9999] (e.g. 0.95)",
-                self.confidence
-            ));
-        }
-        NavMethod::check_list(&self.methods)?;
-        let w = self.coherence_window_cells;
-        if w < 3 || w.is_multiple_of(2) || w > 51 {
-            return Err(format!(
-                "coherence_window_cells = {w}: must be odd, between 3 and 51"
-            ));
-        }
-        let ordered = (0.0..1.0).contains(&self.coherence_low)
-            && self.coherence_high > self.coherence_low
-            && self.coherence_high <= 1.0;
-        if !ordered {
-            return Err(format!(
-                "coherence_low = {}, coherence_high = {}: need 0 ≤ low < high ≤ 1",
-                self.coherence_low, self.coherence_high
-            ));
-        }
-        if !(self.min_area_m2 >= 0.0 && self.min_area_m2.is_finite()) {
-            return Err(format!("min_area_m2 = {}: must be ≥ 0", self.min_area_m2));
-        }
-        if !(0.5..=0.99).contains(&self.calibration_quantile) {
-            return Err(format!(
-                "calibration_quantile = {}: must be in [0.5, 0.99] (0.5 = NMAD, default 0.8)",
-                self.calibration_quantile
-            ));
-        }
-        if self.independent_looks == 0 {
-            return Err("independent_looks must be ≥ 1".into());
-        }
-        for (name, v) in [
-            ("tide_residual_m", self.tide_residual_m),
-            ("barometer_residual_hpa", self.barometer_residual_hpa),
-            ("tvu_a_m", self.tvu_a_m),
-            ("tvu_b", self.tvu_b),
-        ] {
-            if !(v >= 0.0 && v.is_finite()) {
-                return Err(format!("{name} = {v}: must be ≥ 0"));
-            }
-        }
-        if !(self.search_radius_m >= 0.0 && self.search_radius_m <= 100.0) {
-            return Err(format!(
-                "search_radius_m = {}: must be in [0, 100] m",
-                self.search_radius_m
-            ));
-        }
-        positive("histogram_bin_m", self.histogram_bin_m)?;
-        positive("occupancy_max_altitude_m", self.occupancy_max_altitude_m)?;
-        if !(self.occupancy_radius_m >= 0.05 && self.occupancy_radius_m <= 20.0) {
-            return Err(format!(
-                "occupancy_radius_m = {}: must be in [0.05, 20] m (about half the vehicle's width)",
-                self.occupancy_radius_m
-            ));
-        }
-        positive("histogram_range_m", self.histogram_range_m)?;
-        self.check_multiscale()?;
         if self.histogram_range_m / self.histogram_bin_m > 100_000.0 {
             return Err(
                 "histogram_range_m / histogram_bin_m: more than 100 000 bins per side".into(),
@@ -222,126 +148,154 @@ pub const PARAM_DOCS: &[ParamDoc] = &[
         key: "confidence",
         unit: "",
         help: "confidence of the per-cell test and of the posterior probability a cell must reach to count as changed (0.95)",
+        allowed: Allowed::closed(0.5, 0.9999),
     },
     ParamDoc {
         key: "methods",
         unit: "",
         help: "navigation methods to difference: any of \"dr\", \"aided\", \"slam\", \"merged\"",
+        allowed: Allowed::OneOf(&METHOD_NAMES),
     },
     ParamDoc {
         key: "coherence_window_cells",
         unit: "cells",
         help: "side of the Bayesian spatial-coherence window (odd; 5 = the GCD default 5 × 5)",
+        allowed: Allowed::count(3, 51),
     },
     ParamDoc {
         key: "coherence_low",
         unit: "",
         help: "fraction of same-sign neighbours at or below which coherence gives the least support (0.5 = what noise gives)",
+        allowed: Allowed::Number {
+            min: Bound::Closed(0.0),
+            max: Bound::Open(1.0),
+        },
     },
     ParamDoc {
         key: "coherence_high",
         unit: "",
         help: "fraction of same-sign neighbours at or above which coherence gives the most support",
+        allowed: Allowed::positive(1.0),
     },
     ParamDoc {
         key: "min_area_m2",
         unit: "m²",
         help: "smallest connected patch of significant change kept (smaller patches are cleared)",
+        allowed: Allowed::closed(0.0, 1_000_000.0),
     },
     ParamDoc {
         key: "independent_looks",
         unit: "",
         help: "most independent looks a cell's soundings count as in the sounding term of σ",
+        allowed: Allowed::count(1, 10_000),
     },
     ParamDoc {
         key: "tide_residual_m",
         unit: "m",
         help: "1-σ of the tide model's residual varying within a session (the constant part is aligned away)",
+        allowed: Allowed::closed(0.0, 10.0),
     },
     ParamDoc {
         key: "barometer_residual_hpa",
         unit: "hPa",
         help: "1-σ of the barometric correction's residual varying within a session (1 hPa ≈ 1 cm)",
+        allowed: Allowed::closed(0.0, 100.0),
     },
     ParamDoc {
         key: "calibrate_sigma",
         unit: "",
         help: "scale σ_Δ per slope class so |Δ|/σ_Δ has unit NMAD on stable ground (false: the error model alone)",
+        allowed: Allowed::Bool,
     },
     ParamDoc {
         key: "calibration_quantile",
         unit: "",
         help: "quantile of |Δ|/σ_Δ on stable ground the calibration matches to a unit normal's: 0.5 = xDEM's NMAD; higher values calibrate nearer the tail the significance test works in but are more sensitive to undetected change (0.8)",
+        allowed: Allowed::closed(0.5, 0.99),
     },
     ParamDoc {
         key: "search_radius_m",
         unit: "m",
         help: "global search radius of the rigid alignment of dr, aided and slam maps (merged is used as merged)",
+        allowed: Allowed::closed(0.0, 100.0),
     },
     ParamDoc {
         key: "tvu_a_m",
         unit: "m",
         help: "IHO S-44 total vertical uncertainty constant a (0.15 = Exclusive Order)",
+        allowed: Allowed::closed(0.0, 10.0),
     },
     ParamDoc {
         key: "tvu_b",
         unit: "",
         help: "IHO S-44 depth-dependent coefficient b (0.0075 = Exclusive Order)",
+        allowed: Allowed::closed(0.0, 1.0),
     },
     ParamDoc {
         key: "histogram_bin_m",
         unit: "m",
         help: "width of the elevation-change distribution's bins",
+        allowed: Allowed::positive(10.0),
     },
     ParamDoc {
         key: "histogram_range_m",
         unit: "m",
         help: "the histogram covers ± this; larger changes fall into the end bins",
+        allowed: Allowed::positive(1000.0),
     },
     ParamDoc {
         key: "zones",
         unit: "",
         help: "GeoJSON file of budget zones (Polygon/MultiPolygon features in the site CRS, `name` property), relative to the config; \"\" for none",
+        allowed: Allowed::Text,
     },
     ParamDoc {
         key: "occupancy_radius_m",
         unit: "m",
         help: "radius of the vehicle's footprint in the occupancy map (about half a work-class ROV's width)",
+        allowed: Allowed::closed(0.05, 20.0),
     },
     ParamDoc {
         key: "occupancy_max_altitude_m",
         unit: "m",
         help: "time is counted in the occupancy map only while the vehicle is at most this high above the seabed",
+        allowed: Allowed::positive(1000.0),
     },
     ParamDoc {
         key: "block_scales_m",
         unit: "m",
         help: "block sides of the multi-scale significance test (mean change over blocks with a spatially correlated σ; half-overlapping lattice); [] for the per-cell test only",
+        allowed: Allowed::closed(0.05, 20.0),
     },
     ParamDoc {
         key: "multiscale_alpha",
         unit: "",
         help: "family-wise false-alarm probability of all block tests of one pair and method (Bonferroni over scales and blocks)",
+        allowed: Allowed::positive(0.5),
     },
     ParamDoc {
         key: "mdc_power",
         unit: "",
         help: "detection probability at the minimum detectable change (mdc_<method>.tif)",
+        allowed: Allowed::closed(0.5, 0.999),
     },
     ParamDoc {
         key: "local_shift_block_m",
         unit: "m",
         help: "block side of the local horizontal co-registration (a shift per block fitted on stable ground removes shifted-edge artifacts); 0 = off",
+        allowed: Allowed::closed(0.0, 50.0),
     },
     ParamDoc {
         key: "local_shift_sigma_m",
         unit: "m",
         help: "prior 1-σ of the local horizontal shift (ridge towards 0; shifts are capped at 3×)",
+        allowed: Allowed::positive(10.0),
     },
     ParamDoc {
         key: "series",
         unit: "",
         help: "monitoring series: also compare every consecutive pair of epochs (in order of first appearance in [[sessions]], which must be the order of their first pings) and the first epoch with the last, and write changes/series.csv with cumulative volumes",
+        allowed: Allowed::Bool,
     },
 ];
 

@@ -296,10 +296,13 @@ impl Stage for ChangeStage {
         PARAM_DOCS
     }
     fn resolve_params(&self, doc: &ConfigDoc) -> Result<Value, ConfigError> {
-        resolve_checked::<ChangeParams, _>(doc, "change", |p| p.check())
+        resolve_checked::<ChangeParams, _>(doc, "change", PARAM_DOCS, |p| p.check())
     }
     fn instances(&self, site: &SiteConfig) -> Result<Vec<Instance>, ConfigError> {
-        let p: ChangeParams = typed_checked(&site.doc, "change", |p: &ChangeParams| p.check())?;
+        let p: ChangeParams =
+            typed_checked(&site.doc, "change", PARAM_DOCS, |p: &ChangeParams| {
+                p.check()
+            })?;
         let files: Vec<PathBuf> = zones_path(site, &p).into_iter().collect();
         let mut out: Vec<Instance> = site
             .changes

@@ -14,6 +14,8 @@
 //! * [`summed_area`] — summed-area tables: rectangle sums of a raster in four lookups.
 //! * [`navtable`] — the navigation CSV of the output contract.
 //! * [`robust`] — quantiles, median, NMAD and the standard normal distribution.
+//! * [`chi2`] — the χ² CDF and its exact quantile for any degrees of freedom.
+//! * [`params`] — declared allowed ranges of parameters and the one checker applying them.
 //! * [`methods`] — the navigation methods (`dr`, `aided`, `slam`, `merged`), defined once.
 //! * [`config`] — the site configuration common to all stages, and span-aware section parsing
 //!   that reports `file:line:column` and the closest valid key.
@@ -22,6 +24,7 @@
 
 pub mod atomic;
 pub mod change_pairs;
+pub mod chi2;
 pub mod columns;
 pub mod config;
 pub mod cputime;
@@ -31,6 +34,7 @@ pub mod geodesy;
 pub mod grid;
 pub mod methods;
 pub mod navtable;
+pub mod params;
 pub mod robust;
 pub mod series;
 pub mod stage;

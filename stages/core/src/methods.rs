@@ -47,6 +47,9 @@ pub const MERGED: NavMethod = NavMethod {
 /// Every method, in report order.
 pub const NAV_METHODS: [NavMethod; 4] = [DR, AIDED, SLAM, MERGED];
 
+/// Their names, in the same order (the allowed values of `methods = [...]` lists).
+pub const METHOD_NAMES: [&str; 4] = [DR.name, AIDED.name, SLAM.name, MERGED.name];
+
 /// The scope suffix of per-session nodes that serve a site-wide method (`<session>@merged`).
 /// `@` is not allowed in session names, so such a scope never collides with a session.
 pub const SITE_METHOD_SEPARATOR: char = '@';

@@ -9,6 +9,7 @@
 
 use crate::CoreError;
 use crate::config::{ConfigDoc, ConfigError, Session, SiteConfig};
+use crate::params::{Allowed, check_section};
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 use std::fmt;
@@ -92,7 +93,7 @@ impl Instance {
 }
 
 /// Documentation of one parameter key (for `init` and docs/config.md).
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ParamDoc {
     /// Key (dotted for nested tables).
     pub key: &'static str,
@@ -100,6 +101,8 @@ pub struct ParamDoc {
     pub unit: &'static str,
     /// What it does.
     pub help: &'static str,
+    /// The values it may take (checked after defaults are filled; docs/config.md lists them).
+    pub allowed: Allowed,
 }
 
 /// A recorded, non-fatal problem (repaired input, fallback used, outlier rejected, ...).
@@ -414,31 +417,38 @@ pub trait Stage: Send + Sync {
     fn run(&self, ctx: &mut StageContext<'_>) -> Result<(), StageError>;
 }
 
-/// Resolve typed parameters from `section` (defaults when absent) into JSON.
-pub fn resolve_typed<P>(doc: &ConfigDoc, section: &str) -> Result<serde_json::Value, ConfigError>
+/// Resolve typed parameters from `section` (defaults when absent) into JSON, checking every
+/// documented key against its declared range ([`check_section`]).
+pub fn resolve_typed<P>(
+    doc: &ConfigDoc,
+    section: &str,
+    docs: &[ParamDoc],
+) -> Result<serde_json::Value, ConfigError>
 where
     P: DeserializeOwned + Serialize + Default,
 {
-    let p: P = doc.section(section)?.unwrap_or_default();
-    serde_json::to_value(&p).map_err(|e| ConfigError::File {
-        file: doc.path.clone(),
-        message: format!("[{section}]: {e}"),
-    })
+    resolve_checked::<P, String>(doc, section, docs, |_| Ok(()))
 }
 
-/// The typed parameters of `section` (defaults filled) after the stage's own value checks; a
-/// failed check becomes a config error naming the section. For stages that need their
-/// parameters when declaring instances.
+/// The typed parameters of `section` (defaults filled) after the range check of every key in
+/// `docs` and then the stage's own (cross-field) checks; a failed check becomes a config error
+/// naming the section. For stages that need their parameters when declaring instances.
 pub fn typed_checked<P, E>(
     doc: &ConfigDoc,
     section: &str,
+    docs: &[ParamDoc],
     check: impl FnOnce(&P) -> Result<(), E>,
 ) -> Result<P, ConfigError>
 where
-    P: DeserializeOwned + Default,
+    P: DeserializeOwned + Serialize + Default,
     E: fmt::Display,
 {
     let p: P = doc.section(section)?.unwrap_or_default();
+    let json = serde_json::to_value(&p).map_err(|e| ConfigError::File {
+        file: doc.path.clone(),
+        message: format!("[{section}]: {e}"),
+    })?;
+    check_section(doc, section, docs, &json)?;
     check(&p).map_err(|e| ConfigError::File {
         file: doc.path.clone(),
         message: format!("[{section}] {e}"),
@@ -446,18 +456,19 @@ where
     Ok(p)
 }
 
-/// Resolve typed parameters (defaults filled) and run the stage's own value checks
-/// ([`typed_checked`]), as JSON.
+/// Resolve typed parameters (defaults filled), check their ranges and run the stage's own
+/// checks ([`typed_checked`]), as JSON.
 pub fn resolve_checked<P, E>(
     doc: &ConfigDoc,
     section: &str,
+    docs: &[ParamDoc],
     check: impl FnOnce(&P) -> Result<(), E>,
 ) -> Result<serde_json::Value, ConfigError>
 where
     P: DeserializeOwned + Serialize + Default,
     E: fmt::Display,
 {
-    let p: P = typed_checked(doc, section, check)?;
+    let p: P = typed_checked(doc, section, docs, check)?;
     serde_json::to_value(&p).map_err(|e| ConfigError::File {
         file: doc.path.clone(),
         message: format!("[{section}]: {e}"),
@@ -512,13 +523,38 @@ mod tests {
     #[test]
     fn typed_params_defaults_and_errors() {
         let doc = ConfigDoc::from_text(Path::new("c.toml"), "[grid]\ncell_m = 0.1\n");
-        let v = resolve_typed::<P>(&doc, "grid").unwrap();
+        let v = resolve_typed::<P>(&doc, "grid", &[]).unwrap();
         assert_eq!(v["cell_m"], 0.1);
-        let v = resolve_typed::<P>(&doc, "other").unwrap();
+        let v = resolve_typed::<P>(&doc, "other", &[]).unwrap();
         assert_eq!(v["cell_m"], 0.0);
         let doc = ConfigDoc::from_text(Path::new("c.toml"), "[grid]\n\ncel_m = 0.1\n");
-        let e = resolve_typed::<P>(&doc, "grid").unwrap_err().to_string();
+        let e = resolve_typed::<P>(&doc, "grid", &[])
+            .unwrap_err()
+            .to_string();
         assert!(e.starts_with("c.toml:3:1"), "{e}");
         assert!(e.contains("did you mean `cell_m`"), "{e}");
+    }
+
+    #[test]
+    fn typed_params_are_range_checked_before_the_stage_check() {
+        const DOCS: &[ParamDoc] = &[ParamDoc {
+            key: "cell_m",
+            unit: "m",
+            help: "cell",
+            allowed: Allowed::positive(10.0),
+        }];
+        let doc = ConfigDoc::from_text(Path::new("c.toml"), "[grid]\n\ncell_m = 20\n");
+        let e = resolve_checked::<P, String>(&doc, "grid", DOCS, |_| Err("cross".into()))
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            e,
+            "c.toml:3:1: [grid] cell_m = 20: must be a number in (0, 10] m"
+        );
+        let doc = ConfigDoc::from_text(Path::new("c.toml"), "[grid]\ncell_m = 2\n");
+        let e = resolve_checked::<P, String>(&doc, "grid", DOCS, |_| Err("cross".into()))
+            .unwrap_err()
+            .to_string();
+        assert_eq!(e, "c.toml: [grid] cross");
     }
 }

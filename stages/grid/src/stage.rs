@@ -10,8 +10,11 @@ use crate::stats::stats;
 use crate::submaps::{read_submaps_csv, submap_of_pings};
 use seachange_core::config::{ConfigDoc, ConfigError, SiteConfig};
 use seachange_core::geodesy::LocalFrame;
-use seachange_core::methods::{NAV_METHODS, NavMethod, epoch_grid_scope, epoch_of_grid_scope};
+use seachange_core::methods::{
+    METHOD_NAMES, NAV_METHODS, NavMethod, epoch_grid_scope, epoch_of_grid_scope,
+};
 use seachange_core::navtable::NavTable;
+use seachange_core::params::{Allowed, check_typed};
 use seachange_core::stage::{
     Instance, NodeId, ParamDoc, Stage, StageContext, StageError, Warning, default_typed,
     resolve_checked, typed_checked,
@@ -54,28 +57,11 @@ impl Default for GridStageParams {
 }
 
 impl GridStageParams {
-    /// Check values (a message naming the key on failure).
+    /// Check every value against its declared range ([`PARAM_DOCS`]) and the methods list
+    /// (non-empty, none twice); a message naming the key on failure.
     pub fn check(&self) -> Result<(), String> {
-        if !(self.cell_m > 0.0 && self.cell_m.is_finite()) {
-            return Err(format!(
-                "cell_m = {}: must be a positive number of metres (e.g. 0.05)",
-                self.cell_m
-            ));
-        }
-        NavMethod::check_list(&self.methods)?;
-        if !(self.submap_chunk_s > 0.0 && self.submap_chunk_s.is_finite()) {
-            return Err(format!(
-                "submap_chunk_s = {}: must be positive",
-                self.submap_chunk_s
-            ));
-        }
-        let c = &self.consistency;
-        if c.samples_per_submap == 0 || c.draws == 0 || c.min_points == 0 {
-            return Err(
-                "consistency.samples_per_submap, .draws and .min_points must be ≥ 1".into(),
-            );
-        }
-        Ok(())
+        check_typed(&PARAM_DOCS, self)?;
+        NavMethod::check_list(&self.methods)
     }
 }
 
@@ -85,51 +71,61 @@ pub const PARAM_DOCS: [ParamDoc; 10] = [
         key: "cell_m",
         unit: "m",
         help: "grid cell size in the site's projected CRS (0.05 default; 0.025 supported)",
+        allowed: Allowed::closed(0.001, 100.0),
     },
     ParamDoc {
         key: "methods",
         unit: "",
         help: "navigation methods to grid: any of \"dr\", \"aided\", \"slam\", \"merged\" (merged only where the site has two or more sessions; its grids are separate nodes `<session>@merged`)",
+        allowed: Allowed::OneOf(&METHOD_NAMES),
     },
     ParamDoc {
         key: "median",
         unit: "",
         help: "elevation band from the per-cell median (true) or mean (false)",
+        allowed: Allowed::Bool,
     },
     ParamDoc {
         key: "submap_chunk_s",
         unit: "s",
         help: "submap length for consistency when the SLAM stage wrote no submaps.csv",
+        allowed: Allowed::positive(3600.0),
     },
     ParamDoc {
         key: "seed",
         unit: "",
         help: "seed of the random draws of the consistency metric",
+        allowed: Allowed::count(0, u64::MAX),
     },
     ParamDoc {
         key: "max_cells",
         unit: "",
         help: "refuse grids with more cells than this (memory guard)",
+        allowed: Allowed::count(1, u32::MAX as u64 - 1),
     },
     ParamDoc {
         key: "consistency.samples_per_submap",
         unit: "",
         help: "soundings sampled per submap per cell per draw",
+        allowed: Allowed::count(1, 10_000),
     },
     ParamDoc {
         key: "consistency.draws",
         unit: "",
         help: "random draws averaged per cell",
+        allowed: Allowed::count(1, 1000),
     },
     ParamDoc {
         key: "consistency.min_points",
         unit: "",
         help: "soundings a submap needs in a cell to count as covering it",
+        allowed: Allowed::count(1, 10_000),
     },
     ParamDoc {
         key: "consistency.distance",
         unit: "",
         help: "\"vertical\" (|dz| to the horizontally nearest point) or \"3d\" (nearest point in 3-D)",
+        allowed: Allowed::OneOf(&["vertical", "3d"]),
     },
 ];
 
@@ -294,11 +290,14 @@ impl Stage for GridStage {
     }
 
     fn resolve_params(&self, doc: &ConfigDoc) -> Result<serde_json::Value, ConfigError> {
-        resolve_checked::<GridStageParams, _>(doc, "grid", |p| p.check())
+        resolve_checked::<GridStageParams, _>(doc, "grid", &PARAM_DOCS, |p| p.check())
     }
 
     fn instances(&self, site: &SiteConfig) -> Result<Vec<Instance>, ConfigError> {
-        let p: GridStageParams = typed_checked(&site.doc, "grid", |p: &GridStageParams| p.check())?;
+        let p: GridStageParams =
+            typed_checked(&site.doc, "grid", &PARAM_DOCS, |p: &GridStageParams| {
+                p.check()
+            })?;
         let mut out = Vec::new();
         for s in &site.sessions {
             let n = s.name();

@@ -1,5 +1,6 @@
 //! `[merge]` parameters, their checks and their documentation.
 
+use seachange_core::params::{Allowed, Bound, check_typed};
 use seachange_core::stage::ParamDoc;
 use serde::{Deserialize, Serialize};
 
@@ -69,57 +70,11 @@ impl Default for MergeParams {
     }
 }
 
-fn positive(name: &str, v: f64) -> Result<(), String> {
-    if v > 0.0 && v.is_finite() {
-        Ok(())
-    } else {
-        Err(format!("{name} = {v}: must be a positive finite number"))
-    }
-}
-
 impl MergeParams {
-    /// Check every value; the message names the key.
+    /// Check every value against its declared range ([`PARAM_DOCS`]) and the size of the
+    /// global search; the message names the key.
     pub fn check(&self) -> Result<(), String> {
-        positive("cell_m", self.cell_m)?;
-        positive("search_radius_m", self.search_radius_m)?;
-        positive("change_threshold_sigma", self.change_threshold_sigma)?;
-        positive("min_sigma_m", self.min_sigma_m)?;
-        if !(self.change_window_m >= 0.0 && self.change_window_m <= 10.0) {
-            return Err(format!(
-                "change_window_m = {}: must be in [0, 10] m",
-                self.change_window_m
-            ));
-        }
-        positive("depth_bias_sigma_m", self.depth_bias_sigma_m)?;
-        positive("heading_sigma_deg", self.heading_sigma_deg)?;
-        positive("link_gate_chi2", self.link_gate_chi2)?;
-        if !(self.min_change_m >= 0.0 && self.min_change_m.is_finite()) {
-            return Err(format!("min_change_m = {}: must be ≥ 0", self.min_change_m));
-        }
-        if !(self.mask_dilation_m >= 0.0 && self.mask_dilation_m <= 10.0) {
-            return Err(format!(
-                "mask_dilation_m = {}: must be in [0, 10] m",
-                self.mask_dilation_m
-            ));
-        }
-        if !(1..=8).contains(&self.levels) {
-            return Err(format!("levels = {}: must be 1 to 8", self.levels));
-        }
-        if !(1..=20).contains(&self.max_rounds) {
-            return Err(format!("max_rounds = {}: must be 1 to 20", self.max_rounds));
-        }
-        if self.cell_m < 0.01 {
-            return Err(format!(
-                "cell_m = {}: below 1 cm the session maps would not fit in memory",
-                self.cell_m
-            ));
-        }
-        if !(0.0..1.0).contains(&self.min_distinctiveness) {
-            return Err(format!(
-                "min_distinctiveness = {}: must be in [0, 1)",
-                self.min_distinctiveness
-            ));
-        }
+        check_typed(PARAM_DOCS, self)?;
         let lvl = self.search_level.min(self.levels - 1) as u32;
         let coarse = self.cell_m * f64::from(1u32 << lvl);
         let offsets = (2.0 * self.search_radius_m / coarse + 1.0).powi(2);
@@ -140,86 +95,106 @@ pub const PARAM_DOCS: &[ParamDoc] = &[
         key: "reference",
         unit: "",
         help: "Session the others are reported against (\"\" = the first session in the config).",
+        allowed: Allowed::Text,
     },
     ParamDoc {
         key: "cell_m",
         unit: "m",
         help: "Finest cell of the session height fields used for session-to-session registration.",
+        allowed: Allowed::closed(0.01, 10.0),
     },
     ParamDoc {
         key: "levels",
         unit: "",
         help: "Pyramid levels (each twice coarser); the coarsest is searched exhaustively.",
+        allowed: Allowed::count(1, 8),
     },
     ParamDoc {
         key: "search_radius_m",
         unit: "m",
         help: "Half-width of the global horizontal search between two sessions' maps (USBL offsets of 5-10 m are normal).",
+        allowed: Allowed::positive(500.0),
     },
     ParamDoc {
         key: "search_level",
         unit: "",
         help: "Pyramid level of the global offset search (0 = finest; 1 = 2 x cell_m). Coarser levels are faster but lose small sites' detail.",
+        allowed: Allowed::count(0, 7),
     },
     ParamDoc {
         key: "min_distinctiveness",
         unit: "",
         help: "A session pair is rejected as ambiguous when (s2 - s1)/s2 of the global search's best and second local minima is below this.",
+        allowed: Allowed::Number {
+            min: Bound::Closed(0.0),
+            max: Bound::Open(1.0),
+        },
     },
     ParamDoc {
         key: "estimate_yaw",
         unit: "",
         help: "Estimate a relative heading between sessions' maps besides the 3-D offset.",
+        allowed: Allowed::Bool,
     },
     ParamDoc {
         key: "max_rounds",
         unit: "",
         help: "Most register -> mask changed ground -> re-register rounds per session pair (stops when the mask is stable).",
+        allowed: Allowed::count(1, 20),
     },
     ParamDoc {
         key: "change_threshold_sigma",
         unit: "sigma",
         help: "Cells whose height residual after alignment exceeds this many robust sigmas are masked as changed ground.",
+        allowed: Allowed::positive(100.0),
     },
     ParamDoc {
         key: "min_change_m",
         unit: "m",
         help: "The change mask never flags a residual smaller than this.",
+        allowed: Allowed::closed(0.0, 100.0),
     },
     ParamDoc {
         key: "change_window_m",
         unit: "m",
         help: "Height residuals are averaged over a box this wide before the change test (change is spatially coherent; noise is not).",
+        allowed: Allowed::closed(0.0, 10.0),
     },
     ParamDoc {
         key: "mask_dilation_m",
         unit: "m",
         help: "Cells masked as changed are dilated by this distance.",
+        allowed: Allowed::closed(0.0, 10.0),
     },
     ParamDoc {
         key: "min_overlap_cells",
         unit: "",
         help: "Session pairs with fewer overlapping finest cells give no link.",
+        allowed: Allowed::count(1, 1_000_000_000),
     },
     ParamDoc {
         key: "min_sigma_m",
         unit: "m",
         help: "No session-pair link is reported more certain than this 1-sigma per axis (map distortion the rigid model cannot represent).",
+        allowed: Allowed::positive(10.0),
     },
     ParamDoc {
         key: "depth_bias_sigma_m",
         unit: "m",
         help: "Prior 1-sigma of each session's depth-sensor bias; the common vertical datum is their weighted mean.",
+        allowed: Allowed::positive(100.0),
     },
     ParamDoc {
         key: "heading_sigma_deg",
         unit: "deg",
         help: "Prior 1-sigma of each session map's heading error (heading bias + DVL misalignment).",
+        allowed: Allowed::positive(180.0),
     },
     ParamDoc {
         key: "link_gate_chi2",
         unit: "",
         help: "Session-pair links with a squared Mahalanobis residual above this after the joint solve are rejected (18.47 = 99.9 %, 4 dof).",
+        allowed: Allowed::positive(10_000.0),
     },
 ];
 

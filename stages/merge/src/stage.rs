@@ -60,13 +60,14 @@ impl Stage for MergeStage {
         PARAM_DOCS
     }
     fn resolve_params(&self, doc: &ConfigDoc) -> Result<serde_json::Value, ConfigError> {
-        resolve_checked::<MergeParams, _>(doc, "merge", |p| p.check())
+        resolve_checked::<MergeParams, _>(doc, "merge", PARAM_DOCS, |p| p.check())
     }
     fn instances(&self, site: &SiteConfig) -> Result<Vec<Instance>, ConfigError> {
         if site.sessions.len() < 2 {
             return Ok(Vec::new());
         }
-        let p: MergeParams = typed_checked(&site.doc, "merge", |p: &MergeParams| p.check())?;
+        let p: MergeParams =
+            typed_checked(&site.doc, "merge", PARAM_DOCS, |p: &MergeParams| p.check())?;
         reference_index(site, &p).map_err(|message| ConfigError::File {
             file: site.doc.path.clone(),
             message: format!("[merge] {message}"),

@@ -1,6 +1,7 @@
 //! Typed parameters of the `[navigation]` config section.
 
 use crate::NavError;
+use seachange_core::params::{Allowed, check_values};
 use seachange_core::stage::ParamDoc;
 use serde::{Deserialize, Serialize};
 
@@ -86,139 +87,101 @@ pub const PARAM_DOCS: &[ParamDoc] = &[
         key: "accel_noise_horizontal_mps2",
         unit: "m/s²/√Hz",
         help: "white-acceleration process noise on north and east (constant-velocity model)",
+        allowed: Allowed::positive(10.0),
     },
     ParamDoc {
         key: "accel_noise_vertical_mps2",
         unit: "m/s²/√Hz",
         help: "white-acceleration process noise on down",
+        allowed: Allowed::positive(10.0),
     },
     ParamDoc {
         key: "angular_accel_noise_roll_pitch_radps2",
         unit: "rad/s²/√Hz",
         help: "white angular-acceleration process noise on roll and pitch",
+        allowed: Allowed::positive(10.0),
     },
     ParamDoc {
         key: "angular_accel_noise_heading_radps2",
         unit: "rad/s²/√Hz",
         help: "white angular-acceleration process noise on heading",
+        allowed: Allowed::positive(10.0),
     },
     ParamDoc {
         key: "dvl_bias_correlation_s",
         unit: "s",
         help: "correlation time of DVL scale / heading-bias errors (equivalent white noise 2σ²τ/Δt)",
+        allowed: Allowed::closed(0.0, 31_536_000.0),
     },
     ParamDoc {
         key: "lbl_bias_correlation_s",
         unit: "s",
         help: "correlation time of LBL beacon-position errors (equivalent white noise 2σ²τ/Δt, capped at the number of ranges to the beacon = a constant error; the default, a day, is that cap)",
+        allowed: Allowed::closed(0.0, 31_536_000.0),
     },
     ParamDoc {
         key: "gate_chi2_usbl",
         unit: "",
         help: "chi-square innovation gate for USBL fixes, 3 dof (16.27 = 99.9 %)",
+        allowed: Allowed::positive(10_000.0),
     },
     ParamDoc {
         key: "gate_chi2_lbl",
         unit: "",
         help: "chi-square innovation gate for LBL ranges, 1 dof (10.83 = 99.9 %)",
+        allowed: Allowed::positive(10_000.0),
     },
     ParamDoc {
         key: "init_window_s",
         unit: "s",
         help: "USBL fixes within this time of the first one georeference the DR track (median offset; default: all)",
+        allowed: Allowed::positive(31_536_000.0),
     },
     ParamDoc {
         key: "initial_position_sigma_m",
         unit: "m",
         help: "initial horizontal 1-σ when no USBL fix exists (start at the site origin)",
+        allowed: Allowed::positive(100_000.0),
     },
     ParamDoc {
         key: "initial_velocity_sigma_mps",
         unit: "m/s",
         help: "initial velocity 1-σ",
+        allowed: Allowed::positive(100.0),
     },
     ParamDoc {
         key: "initial_rate_sigma_radps",
         unit: "rad/s",
         help: "initial Euler-rate 1-σ",
+        allowed: Allowed::positive(100.0),
     },
     ParamDoc {
         key: "dvl_max_speed_mps",
         unit: "m/s",
         help: "DVL samples with a larger velocity component are dropped",
+        allowed: Allowed::positive(50.0),
     },
     ParamDoc {
         key: "phi_table_intervals_s",
         unit: "s",
         help: "SLAM-interval lengths of the Φ-diagonal table (phi_diagonal.csv)",
+        allowed: Allowed::positive(86_400.0),
     },
 ];
 
 impl NavParams {
-    /// Check ranges; errors name the key.
+    /// Check every value against its declared range ([`PARAM_DOCS`]); errors name the key.
     pub fn validate(&self) -> Result<(), NavError> {
-        let positive: [(&'static str, f64); 12] = [
-            (
-                "accel_noise_horizontal_mps2",
-                self.accel_noise_horizontal_mps2,
-            ),
-            ("accel_noise_vertical_mps2", self.accel_noise_vertical_mps2),
-            (
-                "angular_accel_noise_roll_pitch_radps2",
-                self.angular_accel_noise_roll_pitch_radps2,
-            ),
-            (
-                "angular_accel_noise_heading_radps2",
-                self.angular_accel_noise_heading_radps2,
-            ),
-            ("gate_chi2_usbl", self.gate_chi2_usbl),
-            ("gate_chi2_lbl", self.gate_chi2_lbl),
-            ("init_window_s", self.init_window_s),
-            ("initial_position_sigma_m", self.initial_position_sigma_m),
-            (
-                "initial_velocity_sigma_mps",
-                self.initial_velocity_sigma_mps,
-            ),
-            ("initial_rate_sigma_radps", self.initial_rate_sigma_radps),
-            ("dvl_max_speed_mps", self.dvl_max_speed_mps),
-            (
-                "dvl_bias_correlation_s",
-                self.dvl_bias_correlation_s.max(1e-300),
-            ),
-        ];
-        for (key, v) in positive {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(NavError::Param {
-                    key,
-                    value: v.to_string(),
-                    message: "must be a finite number > 0".into(),
-                });
-            }
-        }
-        for (key, v) in [
-            ("dvl_bias_correlation_s", self.dvl_bias_correlation_s),
-            ("lbl_bias_correlation_s", self.lbl_bias_correlation_s),
-        ] {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(NavError::Param {
-                    key,
-                    value: v.to_string(),
-                    message: "must be a finite number ≥ 0 (0 disables the bias term)".into(),
-                });
-            }
-        }
-        if self
-            .phi_table_intervals_s
-            .iter()
-            .any(|v| !(v.is_finite() && *v > 0.0))
-        {
-            return Err(NavError::Param {
-                key: "phi_table_intervals_s",
-                value: format!("{:?}", self.phi_table_intervals_s),
-                message: "every interval must be a finite number > 0".into(),
-            });
-        }
-        Ok(())
+        let v = serde_json::to_value(self).map_err(|e| NavError::Param {
+            key: "(all)",
+            value: String::new(),
+            message: e.to_string(),
+        })?;
+        check_values(PARAM_DOCS, &v).map_err(|e| NavError::Param {
+            key: e.key,
+            message: e.allowed.to_string(),
+            value: e.value,
+        })
     }
 }
 

@@ -6,7 +6,7 @@ use crate::{Mode, NavParams, NavSolution, navtable, phi_table, run_navigation};
 use seachange_core::config::{ConfigDoc, ConfigError, SiteConfig};
 use seachange_core::geodesy::LocalFrame;
 use seachange_core::stage::{
-    Instance, NodeId, ParamDoc, Stage, StageContext, StageError, default_typed, resolve_checked,
+    Instance, NodeId, ParamDoc, Stage, StageContext, StageError, default_typed, resolve_typed,
 };
 use serde_json::json;
 use std::io::Write;
@@ -75,7 +75,7 @@ impl Stage for NavigationStage {
     }
 
     fn resolve_params(&self, doc: &ConfigDoc) -> Result<serde_json::Value, ConfigError> {
-        resolve_checked::<NavParams, _>(doc, "navigation", |p| p.validate())
+        resolve_typed::<NavParams>(doc, "navigation", PARAM_DOCS)
     }
 
     fn instances(&self, site: &SiteConfig) -> Result<Vec<Instance>, ConfigError> {

@@ -10,6 +10,9 @@
 
 use crate::ReportError;
 
+/// The colour maps' names (the allowed values of the `*_colormap` keys).
+pub const COLORMAP_NAMES: [&str; 3] = ["viridis", "cividis", "rdbu"];
+
 /// An RGB colour, 8 bits per channel.
 pub type Rgb = [u8; 3];
 

@@ -3,7 +3,7 @@
 
 use crate::ReportError;
 use crate::charts::{Legend, Series, XyChart, histogram_outline, palette, render_chart};
-use crate::colormap::Colormap;
+use crate::colormap::{COLORMAP_NAMES, Colormap};
 use crate::gridview::{GridView, quantile};
 use crate::hillshade::Sun;
 use crate::html::{Figure, Page, Table};
@@ -14,9 +14,10 @@ use seachange_core::config::{ConfigDoc, ConfigError, SiteConfig};
 use seachange_core::methods::epoch_grid_scope;
 use seachange_core::methods::{AIDED, DR, MERGED, NAV_METHODS, SITE_METHOD_SEPARATOR, SLAM};
 use seachange_core::navtable::NavTable;
+use seachange_core::params::{Allowed, check_typed};
 use seachange_core::stage::{
     Instance, Manifest, NodeId, ParamDoc, Stage, StageContext, StageError, Warning, default_typed,
-    resolve_checked,
+    resolve_typed,
 };
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, BTreeSet};
@@ -97,37 +98,9 @@ impl Default for ReportParams {
 }
 
 impl ReportParams {
-    /// Check ranges and names.
+    /// Check every value against its declared range (`DOCS`).
     pub fn check(&self) -> Result<(), ReportError> {
-        if !(400..=8000).contains(&self.figure_width_px) {
-            return Err(ReportError::Params(format!(
-                "figure_width_px = {} must be within 400..=8000",
-                self.figure_width_px
-            )));
-        }
-        Colormap::from_name(&self.bathymetry_colormap)?;
-        Colormap::from_name(&self.consistency_colormap)?;
-        if !(self.hillshade_altitude_deg > 0.0 && self.hillshade_altitude_deg <= 90.0) {
-            return Err(ReportError::Params(format!(
-                "hillshade_altitude_deg = {} must be in (0, 90]",
-                self.hillshade_altitude_deg
-            )));
-        }
-        if !(self.hillshade_azimuth_deg.is_finite()
-            && self.hillshade_z_factor.is_finite()
-            && self.hillshade_z_factor > 0.0)
-        {
-            return Err(ReportError::Params(
-                "hillshade_azimuth_deg must be finite and hillshade_z_factor > 0".into(),
-            ));
-        }
-        if !(1..=1000).contains(&self.histogram_bins) {
-            return Err(ReportError::Params(format!(
-                "histogram_bins = {} must be within 1..=1000",
-                self.histogram_bins
-            )));
-        }
-        Ok(())
+        check_typed(DOCS, self).map_err(ReportError::Params)
     }
 }
 
@@ -136,46 +109,55 @@ const DOCS: &[ParamDoc] = &[
         key: "figure_width_px",
         unit: "px",
         help: "Figure width; text is sized for printing at 16 cm (≥ 10 pt).",
+        allowed: Allowed::count(400, 8000),
     },
     ParamDoc {
         key: "bathymetry_colormap",
         unit: "",
         help: "Colour map of the bathymetry maps: viridis, cividis or rdbu.",
+        allowed: Allowed::OneOf(&COLORMAP_NAMES),
     },
     ParamDoc {
         key: "consistency_colormap",
         unit: "",
         help: "Colour map of the consistency maps: viridis, cividis or rdbu.",
+        allowed: Allowed::OneOf(&COLORMAP_NAMES),
     },
     ParamDoc {
         key: "hillshade_azimuth_deg",
         unit: "deg",
         help: "Sun azimuth of the hillshade, clockwise from north.",
+        allowed: Allowed::closed(0.0, 360.0),
     },
     ParamDoc {
         key: "hillshade_altitude_deg",
         unit: "deg",
         help: "Sun elevation of the hillshade above the horizon.",
+        allowed: Allowed::positive(90.0),
     },
     ParamDoc {
         key: "hillshade_z_factor",
         unit: "",
         help: "Vertical exaggeration of the hillshade.",
+        allowed: Allowed::positive(1000.0),
     },
     ParamDoc {
         key: "histogram_bins",
         unit: "",
         help: "Bins of the consistency histograms.",
+        allowed: Allowed::count(1, 1000),
     },
     ParamDoc {
         key: "max_table_rows",
         unit: "",
         help: "Longest submap/link/warning table shown; the rest is counted.",
+        allowed: Allowed::count(1, 1_000_000),
     },
     ParamDoc {
         key: "svg",
         unit: "",
         help: "Also write SVG versions of the line figures.",
+        allowed: Allowed::Bool,
     },
 ];
 
@@ -203,7 +185,7 @@ impl Stage for ReportStage {
         DOCS
     }
     fn resolve_params(&self, doc: &ConfigDoc) -> Result<serde_json::Value, ConfigError> {
-        resolve_checked::<ReportParams, _>(doc, "report", |p| p.check())
+        resolve_typed::<ReportParams>(doc, "report", DOCS)
     }
     fn instances(&self, site: &SiteConfig) -> Result<Vec<Instance>, ConfigError> {
         let mut inputs = Vec::new();

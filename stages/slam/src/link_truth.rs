@@ -9,8 +9,15 @@ use crate::pose4::Pose4;
 use crate::slam::SlamResult;
 use nalgebra::Vector4;
 
-/// χ² 99.73 % points ("3σ") for 1–4 degrees of freedom.
+/// χ² 99.73 % points ("3σ") for 1–4 degrees of freedom, rounded to 2 decimals: kept for
+/// callers indexing by rank; [`beyond_3sigma_d2`] is the exact value for any rank.
 pub const CHI2_3SIGMA: [f64; 4] = [9.0, 11.83, 14.16, 16.25];
+
+/// The exact "3σ" point of a χ² with `rank` degrees of freedom (the probability of ±3σ of a
+/// normal, 0.9973).
+pub fn beyond_3sigma_d2(rank: usize) -> f64 {
+    seachange_core::chi2::chi2_quantile(rank, seachange_core::chi2::sigma_probability(3.0))
+}
 
 /// The true pose of submap `k` given the true position (north, east, down) at a time; `None`
 /// when the submap or the truth at one of its pings is missing.
@@ -57,7 +64,7 @@ pub struct LinkError {
 impl LinkError {
     /// Beyond the χ² 99.73 % point of its rank.
     pub fn beyond_3_sigma(&self) -> bool {
-        self.d2 > CHI2_3SIGMA[self.rank.clamp(1, 4) - 1]
+        self.d2 > beyond_3sigma_d2(self.rank.max(1))
     }
 }
 
@@ -86,4 +93,17 @@ pub fn accepted_link_errors(
             })
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rounded_table_matches_the_exact_quantile() {
+        for (k, t) in CHI2_3SIGMA.iter().enumerate() {
+            assert!((beyond_3sigma_d2(k + 1) - t).abs() < 5e-3, "rank {}", k + 1);
+        }
+        assert!((beyond_3sigma_d2(1) - 9.0).abs() < 1e-9);
+    }
 }

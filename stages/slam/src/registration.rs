@@ -32,6 +32,7 @@ use crate::heightfield::HeightField;
 use crate::pose4::Pose4;
 use nalgebra::{Matrix2, Matrix4, SymmetricEigen, Vector2, Vector4};
 use rayon::prelude::*;
+use seachange_core::chi2::chi2_quantile;
 use serde::{Deserialize, Serialize};
 
 /// Registration parameters (`[slam.registration]`).
@@ -274,21 +275,6 @@ pub fn horizontal_information(information: &Matrix4<f64>) -> Matrix2<f64> {
     let pinv = e.eigenvectors * Matrix2::from_diagonal(&inv) * e.eigenvectors.transpose();
     let h = ixx - ixo * pinv * ixo.transpose();
     (h + h.transpose()) * 0.5
-}
-
-/// χ² quantiles at 99.9 % / 99 % / 95 % for 1–4 degrees of freedom.
-fn chi2_quantile(dof: usize, p: f64) -> f64 {
-    const Q999: [f64; 4] = [10.828, 13.816, 16.266, 18.467];
-    const Q99: [f64; 4] = [6.635, 9.210, 11.345, 13.277];
-    const Q95: [f64; 4] = [3.841, 5.991, 7.815, 9.488];
-    let i = dof.clamp(1, 4) - 1;
-    if p >= 0.999 {
-        Q999[i]
-    } else if p >= 0.99 {
-        Q99[i]
-    } else {
-        Q95[i]
-    }
 }
 
 /// The coarse exhaustive search: score map over integer offsets.
@@ -1255,8 +1241,10 @@ pub(crate) mod tests {
     }
 
     #[test]
-    fn chi2_table() {
-        assert!((chi2_quantile(2, 0.999) - 13.816).abs() < 1e-9);
-        assert!(chi2_quantile(1, 0.95) < chi2_quantile(1, 0.99));
+    fn gate_threshold_is_the_exact_quantile() {
+        // The former table's 99.9 % points, now exact for any probability.
+        assert!((chi2_quantile(2, 0.999) - 13.8155).abs() < 1e-4);
+        assert!(chi2_quantile(1, 0.95) < chi2_quantile(1, 0.97));
+        assert!(chi2_quantile(1, 0.97) < chi2_quantile(1, 0.99));
     }
 }

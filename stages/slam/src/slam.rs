@@ -100,6 +100,14 @@ impl Default for SlamParams {
     }
 }
 
+impl SlamParams {
+    /// Check every value against its declared range ([`crate::stage::PARAM_DOCS`]); the
+    /// message names the key, the value and the range.
+    pub fn check(&self) -> Result<(), String> {
+        seachange_core::params::check_typed(crate::stage::PARAM_DOCS, self)
+    }
+}
+
 /// Errors of a SLAM run.
 #[derive(Debug, thiserror::Error)]
 pub enum SlamError {
@@ -729,7 +737,7 @@ fn run_slam_pass(
     params: &SlamParams,
 ) -> Result<SlamResult, SlamError> {
     let session = bundle.meta.name.clone();
-    params.submaps.check().map_err(SlamError::Params)?;
+    params.check().map_err(SlamError::Params)?;
     let nav_err = |source| SlamError::Nav {
         session: session.clone(),
         source,

@@ -7,11 +7,13 @@ use crate::output;
 use crate::slam::{SlamParams, run_slam};
 use seachange_core::config::{ConfigDoc, ConfigError, SiteConfig};
 use seachange_core::geodesy::LocalFrame;
+use seachange_core::params::{Allowed, Bound};
 use seachange_core::stage::{
     Instance, NodeId, ParamDoc, Stage, StageContext, StageError, Warning, default_typed,
     resolve_typed,
 };
 use seachange_nav::NavParams;
+use seachange_nav::params::PARAM_DOCS as NAV_PARAM_DOCS;
 
 /// The slam stage.
 #[derive(Debug, Clone, Copy, Default)]
@@ -23,176 +25,214 @@ pub const PARAM_DOCS: &[ParamDoc] = &[
         key: "submaps.max_duration_s",
         unit: "s",
         help: "Maximum duration of a submap.",
+        allowed: Allowed::positive(3600.0),
     },
     ParamDoc {
         key: "submaps.max_distance_m",
         unit: "m",
         help: "Maximum distance travelled inside a submap.",
+        allowed: Allowed::positive(1000.0),
     },
     ParamDoc {
         key: "submaps.max_heading_change_deg",
         unit: "deg",
         help: "A heading change from the submap origin beyond this ends the submap (turns).",
+        allowed: Allowed::positive(360.0),
     },
     ParamDoc {
         key: "submaps.max_sigma_growth_m",
         unit: "m",
         help: "Maximum growth of the horizontal dead-reckoning 1-sigma inside a submap.",
+        allowed: Allowed::positive(100.0),
     },
     ParamDoc {
         key: "submaps.max_gap_s",
         unit: "s",
         help: "A gap between pings longer than this ends the submap.",
+        allowed: Allowed::positive(3600.0),
     },
     ParamDoc {
         key: "submaps.split_at_dvl_dropouts",
         unit: "",
         help: "End submaps at DVL bottom-lock dropouts and bridge the dropouts' navigation (default true; false only to compare with the behaviour before).",
+        allowed: Allowed::Bool,
     },
     ParamDoc {
         key: "submaps.max_dvl_gap_s",
         unit: "s",
         help: "A gap in the DVL records longer than this counts as a bottom-lock loss. Submaps end where a DVL dropout starts and where it ends; the dropout's pings are never registered and their navigation is bridged between the corrected states on both sides (docs/slam.md).",
+        allowed: Allowed::positive(3600.0),
     },
     ParamDoc {
         key: "submaps.min_soundings",
         unit: "",
         help: "Submaps with fewer soundings are not registered (their pings are still corrected).",
+        allowed: Allowed::count(1, 1_000_000_000),
     },
     ParamDoc {
         key: "submaps.cell_m",
         unit: "m",
         help: "Finest cell of the submap height field used for registration.",
+        allowed: Allowed::closed(0.005, 10.0),
     },
     ParamDoc {
         key: "submaps.levels",
         unit: "",
         help: "Pyramid levels of the height field (each twice coarser); the coarsest is used for the global search.",
+        allowed: Allowed::count(1, 6),
     },
     ParamDoc {
         key: "registration.search_radius_m",
         unit: "m",
         help: "Half-width of the exhaustive horizontal search around the current estimate.",
+        allowed: Allowed::positive(50.0),
     },
     ParamDoc {
         key: "registration.max_iterations",
         unit: "",
         help: "Gauss-Newton iterations per pyramid level.",
+        allowed: Allowed::count(1, 1000),
     },
     ParamDoc {
         key: "registration.huber_k",
         unit: "sigma",
         help: "Huber threshold of the height residuals in robust sigmas.",
+        allowed: Allowed::positive(100.0),
     },
     ParamDoc {
         key: "registration.min_overlap_fraction",
         unit: "",
         help: "Reject links whose aligned overlap is below this fraction of the smaller submap.",
+        allowed: Allowed::closed(0.0, 1.0),
     },
     ParamDoc {
         key: "registration.min_overlap_cells",
         unit: "",
         help: "Reject links with fewer overlapping finest cells.",
+        allowed: Allowed::count(1, 1_000_000_000),
     },
     ParamDoc {
         key: "registration.max_residual_rms_m",
         unit: "m",
         help: "Reject links whose robust residual RMS after alignment exceeds this.",
+        allowed: Allowed::positive(100.0),
     },
     ParamDoc {
         key: "registration.min_distinctiveness",
         unit: "",
         help: "Reject as ambiguous when (s2 - s1)/s2 of the best and second search minima is below this.",
+        allowed: Allowed::Number {
+            min: Bound::Closed(0.0),
+            max: Bound::Open(1.0),
+        },
     },
     ParamDoc {
         key: "registration.max_sigma_m",
         unit: "m",
         help: "Directions whose 1-sigma exceeds this are treated as unobserved (zero information).",
+        allowed: Allowed::positive(1000.0),
     },
     ParamDoc {
         key: "registration.relative_eigen_floor",
         unit: "",
         help: "Information eigenvalues below this fraction of the largest are treated as unobserved.",
+        allowed: Allowed::open(0.0, 1.0),
     },
     ParamDoc {
         key: "registration.fine_ambiguity_radius_m",
         unit: "m",
         help: "Half-width of a second ambiguity search at the finest level around the refined offset (0: off); catches pairs refined onto the wrong crest of short-wavelength texture that the coarse level aliases.",
+        allowed: Allowed::closed(0.0, 20.0),
     },
     ParamDoc {
         key: "registration.min_sigma_m",
         unit: "m",
         help: "No direction of a link is reported more certain than this 1-sigma, or than the sonar's range noise (session.toml noise.range_m) if that is larger.",
+        allowed: Allowed::positive(10.0),
     },
     ParamDoc {
         key: "registration.min_signal_to_noise",
         unit: "",
         help: "A direction is observed only when its terrain information exceeds this many standard deviations of that information on a featureless floor.",
+        allowed: Allowed::closed(0.0, 1000.0),
     },
     ParamDoc {
         key: "registration.estimate_yaw",
         unit: "",
         help: "Estimate yaw from terrain (4-DoF links); by default links are 3-DoF translations and heading comes from the attitude sensor.",
+        allowed: Allowed::Bool,
     },
     ParamDoc {
         key: "registration.gate_probability",
         unit: "",
-        help: "Chi-square probability of the Mahalanobis gate against dead reckoning (0.95, 0.99 or 0.999).",
+        help: "Probability of the Mahalanobis gate against dead reckoning: a link is rejected when its squared Mahalanobis distance exceeds the exact chi-square quantile of this probability for the link's rank (any value in (0, 1); 0.999 → 13.82 at rank 2).",
+        allowed: Allowed::PROBABILITY,
     },
     ParamDoc {
         key: "pairs.min_overlap_fraction",
         unit: "",
         help: "Candidate pairs need at least this footprint overlap under the current estimate.",
+        allowed: Allowed::closed(0.0, 1.0),
     },
     ParamDoc {
         key: "pairs.sigma_multiplier",
         unit: "sigma",
         help: "Footprints are dilated by this many relative 1-sigma when testing overlap.",
+        allowed: Allowed::closed(0.0, 100.0),
     },
     ParamDoc {
         key: "pairs.max_dilation_m",
         unit: "m",
         help: "Upper bound of the footprint dilation.",
+        allowed: Allowed::closed(0.0, 1000.0),
     },
     ParamDoc {
         key: "max_rounds",
         unit: "",
         help: "Maximum register -> solve -> re-detect rounds (stops earlier when the link set is unchanged).",
+        allowed: Allowed::count(1, 100),
     },
     ParamDoc {
         key: "link_kernel",
         unit: "",
         help: "Robust kernel of registration links: cauchy, huber, gnc or none.",
+        allowed: Allowed::OneOf(&["cauchy", "huber", "gnc", "none"]),
     },
     ParamDoc {
         key: "link_kernel_scale",
         unit: "sigma",
         help: "Scale of the link kernel on the whitened residual.",
+        allowed: Allowed::positive(1000.0),
     },
     ParamDoc {
         key: "use_usbl",
         unit: "",
         help: "Use USBL fixes as absolute position factors.",
+        allowed: Allowed::Bool,
     },
     ParamDoc {
         key: "use_lbl",
         unit: "",
         help: "Use LBL ranges, with beacon positions estimated jointly from the session.toml prior.",
+        allowed: Allowed::Bool,
     },
     ParamDoc {
         key: "absolute_kernel_scale",
         unit: "sigma",
         help: "Huber threshold of USBL and LBL factors.",
+        allowed: Allowed::positive(1000.0),
     },
     ParamDoc {
         key: "usbl_gate_chi2",
         unit: "",
         help: "USBL fixes farther from the dead-reckoned track than this chi-square value (2 dof, horizontal; 13.82 = 99.9 %) are left out of the graph.",
+        allowed: Allowed::positive(10_000.0),
     },
     ParamDoc {
         key: "alignment_uncertainty",
         unit: "",
         help: "Add to every 3-DoF link the offset uncertainty of a DVL yaw misalignment of 1-sigma = session.toml noise.heading_deg.",
+        allowed: Allowed::Bool,
     },
 ];
 
@@ -201,7 +241,7 @@ impl Stage for SlamStage {
         "slam"
     }
     fn version(&self) -> u32 {
-        10
+        11
     }
     fn about(&self) -> &'static str {
         "Submap SLAM: terrain-registered submaps + DR, USBL and LBL factors, solved per session."
@@ -216,16 +256,7 @@ impl Stage for SlamStage {
         PARAM_DOCS
     }
     fn resolve_params(&self, doc: &ConfigDoc) -> Result<serde_json::Value, ConfigError> {
-        let v = resolve_typed::<SlamParams>(doc, "slam")?;
-        let p: SlamParams = serde_json::from_value(v.clone()).map_err(|e| ConfigError::File {
-            file: doc.path.clone(),
-            message: format!("[slam]: {e}"),
-        })?;
-        p.submaps.check().map_err(|message| ConfigError::File {
-            file: doc.path.clone(),
-            message,
-        })?;
-        Ok(v)
+        resolve_typed::<SlamParams>(doc, "slam", PARAM_DOCS)
     }
     fn instances(&self, site: &SiteConfig) -> Result<Vec<Instance>, ConfigError> {
         Ok(site
@@ -250,7 +281,7 @@ impl Stage for SlamStage {
         let _navigation = ctx.input("navigation")?;
         let bundle =
             seachange_survey::artifact::read_ingested(ingest).map_err(StageError::failed)?;
-        let nav_json = resolve_typed::<NavParams>(&ctx.site.doc, "navigation")
+        let nav_json = resolve_typed::<NavParams>(&ctx.site.doc, "navigation", NAV_PARAM_DOCS)
             .map_err(|e| StageError::Params(e.to_string()))?;
         let nav_params: NavParams =
             serde_json::from_value(nav_json).map_err(|e| StageError::Params(e.to_string()))?;

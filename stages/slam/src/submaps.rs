@@ -65,33 +65,6 @@ impl Default for SubmapParams {
     }
 }
 
-impl SubmapParams {
-    /// Check ranges; the message names the key.
-    pub fn check(&self) -> Result<(), String> {
-        let pos = |v: f64, k: &str| {
-            if v > 0.0 && v.is_finite() {
-                Ok(())
-            } else {
-                Err(format!("slam.submaps.{k} must be > 0 (got {v})"))
-            }
-        };
-        pos(self.max_duration_s, "max_duration_s")?;
-        pos(self.max_distance_m, "max_distance_m")?;
-        pos(self.max_heading_change_deg, "max_heading_change_deg")?;
-        pos(self.max_sigma_growth_m, "max_sigma_growth_m")?;
-        pos(self.max_gap_s, "max_gap_s")?;
-        pos(self.max_dvl_gap_s, "max_dvl_gap_s")?;
-        pos(self.cell_m, "cell_m")?;
-        if !(1..=6).contains(&self.levels) {
-            return Err(format!(
-                "slam.submaps.levels must be 1..=6 (got {})",
-                self.levels
-            ));
-        }
-        Ok(())
-    }
-}
-
 /// Why a submap ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]

@@ -56,26 +56,9 @@ impl Default for IngestOptions {
 }
 
 impl IngestOptions {
-    /// Check that every threshold is a finite number > 0.
+    /// Check every threshold against its declared range (`[ingest]` docs).
     pub fn check(&self) -> Result<(), String> {
-        let all = [
-            ("attitude_gap_s", self.attitude_gap_s),
-            ("dvl_gap_s", self.dvl_gap_s),
-            ("depth_gap_s", self.depth_gap_s),
-            ("usbl_gap_s", self.usbl_gap_s),
-            ("lbl_gap_s", self.lbl_gap_s),
-            ("pings_gap_s", self.pings_gap_s),
-            ("tide_gap_s", self.tide_gap_s),
-            ("barometer_gap_s", self.barometer_gap_s),
-        ];
-        for (k, v) in all {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(format!(
-                    "{k} = {v}: a gap threshold must be a number > 0 (s)"
-                ));
-            }
-        }
-        Ok(())
+        seachange_core::params::check_typed(&crate::stage::PARAM_DOCS, self)
     }
 }
 

@@ -6,9 +6,10 @@ use crate::artifact::write_ingested;
 use crate::read::{IngestOptions, read_bundle_with};
 use crate::types::Bundle;
 use seachange_core::config::{ConfigDoc, ConfigError, SiteConfig};
+use seachange_core::params::Allowed;
 use seachange_core::stage::{
     Instance, NodeId, ParamDoc, Stage, StageContext, StageError, Warning, default_typed,
-    resolve_checked,
+    resolve_typed,
 };
 use std::path::{Path, PathBuf};
 
@@ -22,41 +23,49 @@ pub const PARAM_DOCS: [ParamDoc; 8] = [
         key: "attitude_gap_s",
         unit: "s",
         help: "nav/attitude.csv: list gaps between consecutive records longer than this",
+        allowed: Allowed::positive(604_800.0),
     },
     ParamDoc {
         key: "dvl_gap_s",
         unit: "s",
         help: "nav/dvl.csv: list gaps between consecutive records longer than this",
+        allowed: Allowed::positive(604_800.0),
     },
     ParamDoc {
         key: "depth_gap_s",
         unit: "s",
         help: "nav/depth.csv: list gaps between consecutive records longer than this",
+        allowed: Allowed::positive(604_800.0),
     },
     ParamDoc {
         key: "usbl_gap_s",
         unit: "s",
         help: "nav/usbl.csv: list gaps between consecutive fixes longer than this",
+        allowed: Allowed::positive(604_800.0),
     },
     ParamDoc {
         key: "lbl_gap_s",
         unit: "s",
         help: "nav/lbl.csv: list gaps between consecutive ranges longer than this",
+        allowed: Allowed::positive(604_800.0),
     },
     ParamDoc {
         key: "pings_gap_s",
         unit: "s",
         help: "sonar/pings.*: list gaps between consecutive pings longer than this",
+        allowed: Allowed::positive(604_800.0),
     },
     ParamDoc {
         key: "tide_gap_s",
         unit: "s",
         help: "env/tide.csv: list gaps between consecutive records longer than this",
+        allowed: Allowed::positive(604_800.0),
     },
     ParamDoc {
         key: "barometer_gap_s",
         unit: "s",
         help: "env/barometer.csv: list gaps between consecutive records longer than this",
+        allowed: Allowed::positive(604_800.0),
     },
 ];
 
@@ -129,7 +138,7 @@ impl Stage for IngestStage {
     }
 
     fn resolve_params(&self, doc: &ConfigDoc) -> Result<serde_json::Value, ConfigError> {
-        resolve_checked::<IngestOptions, _>(doc, "ingest", |p| p.check())
+        resolve_typed::<IngestOptions>(doc, "ingest", &PARAM_DOCS)
     }
 
     fn instances(&self, site: &SiteConfig) -> Result<Vec<Instance>, ConfigError> {
@@ -349,6 +358,10 @@ dir = "out"
         assert!(e.contains("c.toml:2:1"), "{e}");
         assert!(e.contains("did you mean `pings_gap_s`"), "{e}");
         let doc = ConfigDoc::from_text(Path::new("c.toml"), "[ingest]\npings_gap_s = -1.0\n");
-        assert!(IngestStage.resolve_params(&doc).is_err());
+        let e = IngestStage.resolve_params(&doc).unwrap_err().to_string();
+        assert!(
+            e.starts_with("c.toml:2:1: [ingest] pings_gap_s = -1.0"),
+            "{e}"
+        );
     }
 }
