@@ -3,7 +3,7 @@
 
 use seachange_core::stage::Stage;
 
-/// All stages, in the order simulate → ingest → navigation → SLAM → merge → grids → change → report.
+/// All stages, in the order simulate → ingest → navigation → SLAM → merge → grids → change → export → report.
 pub fn default_stages() -> Vec<Box<dyn Stage>> {
     vec![
         Box::new(seachange_sim::SimulateStage),
@@ -13,6 +13,7 @@ pub fn default_stages() -> Vec<Box<dyn Stage>> {
         Box::new(seachange_merge::MergeStage),
         Box::new(seachange_grid::stage::GridStage),
         Box::new(seachange_change::ChangeStage),
+        Box::new(seachange_export::ExportStage),
         Box::new(seachange_report::ReportStage),
     ]
 }

@@ -1,0 +1,214 @@
+//! The `export` stage: one site node after the grids and change maps. It reads the grid and
+//! change artifacts' manifests to find every published bathymetry and difference GeoTIFF, and
+//! writes beside each (same output folder) its BAG, hillshade and contours, then `site.qgs` at the
+//! root of the output folder.
+
+use crate::params::{ExportParams, PARAM_DOCS};
+use crate::products::{GridJob, GridProducts, export_grid};
+use crate::project::{ChangeLayer, groups};
+use crate::qgis::project_xml;
+use crate::{ExportError, date::utc_date_time};
+use rayon::prelude::*;
+use seachange_core::change_pairs::SERIES_SCOPE;
+use seachange_core::config::{ConfigDoc, ConfigError, SiteConfig};
+use seachange_core::methods::{NAV_METHODS, SITE_METHOD_SEPARATOR, epoch_grid_scope};
+use seachange_core::navtable::NavTable;
+use seachange_core::stage::{
+    Instance, Manifest, NodeId, ParamDoc, Stage, StageContext, StageError, default_typed,
+    resolve_typed,
+};
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// The export stage.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct ExportStage;
+
+/// The first ping time (UNIX s) of every session, from its DR navigation.
+fn first_pings(ctx: &StageContext<'_>) -> Result<BTreeMap<String, f64>, StageError> {
+    let mut out = BTreeMap::new();
+    for (scope, dir) in ctx.inputs_of("navigation") {
+        let nav = NavTable::read_csv(&dir.join("navigation_dr.csv")).map_err(StageError::failed)?;
+        let t = nav.time_s.iter().copied().fold(f64::INFINITY, f64::min);
+        out.insert(scope.to_string(), t);
+    }
+    Ok(out)
+}
+
+/// Sessions a grid scope is made of: `s`, `s@<method>` → s; `<epoch>@epoch` → the epoch's.
+fn sessions_of(site: &SiteConfig, scope: &str) -> Vec<String> {
+    match scope.split_once(SITE_METHOD_SEPARATOR) {
+        Some((e, "epoch")) => site
+            .epoch_sessions(e)
+            .iter()
+            .map(|s| s.name().to_string())
+            .collect(),
+        Some((s, _)) => vec![s.to_string()],
+        None => vec![scope.to_string()],
+    }
+}
+
+/// Published files of an artifact whose name is `<prefix><method>.tif`: (from, to, method).
+fn published_tifs(dir: &Path, prefix: &str) -> Result<Vec<(String, String, String)>, StageError> {
+    let m = Manifest::read(dir).map_err(StageError::failed)?;
+    Ok(m.record
+        .publish
+        .into_iter()
+        .filter_map(|p| {
+            let name = p.from.rsplit('/').next().unwrap_or(&p.from).to_string();
+            let method = name.strip_prefix(prefix)?.strip_suffix(".tif")?.to_string();
+            Some((p.from, p.to, method))
+        })
+        .collect())
+}
+
+fn grid_jobs(ctx: &StageContext<'_>) -> Result<Vec<GridJob>, StageError> {
+    let firsts = first_pings(ctx)?;
+    let mut jobs = Vec::new();
+    for (scope, dir) in ctx.inputs_of("grid") {
+        let consistency = published_tifs(dir, "consistency_")?;
+        let t = sessions_of(ctx.site, scope)
+            .iter()
+            .filter_map(|s| firsts.get(s).copied())
+            .fold(f64::INFINITY, f64::min);
+        for (from, to, method) in published_tifs(dir, "bathymetry_")? {
+            jobs.push(GridJob {
+                scope: scope.to_string(),
+                consistency: consistency
+                    .iter()
+                    .find(|c| c.2 == method)
+                    .map(|c| c.1.clone()),
+                source: dir.join(from),
+                published: to,
+                method,
+                date: utc_date_time(t),
+            });
+        }
+    }
+    Ok(jobs)
+}
+
+fn change_layers(ctx: &StageContext<'_>) -> Result<Vec<ChangeLayer>, StageError> {
+    let mut out = Vec::new();
+    for (scope, dir) in ctx.inputs_of("change") {
+        if scope == SERIES_SCOPE {
+            continue;
+        }
+        for (from, to, method) in published_tifs(dir, "difference_")? {
+            let d = seachange_grid::read_geotiff(&dir.join(from)).map_err(StageError::failed)?;
+            let abs = d.bands.first().map_or(Vec::new(), |b| {
+                b.iter().map(|&v| f64::from(v).abs()).collect::<Vec<f64>>()
+            });
+            out.push(ChangeLayer {
+                pair: scope.to_string(),
+                method,
+                published: to,
+                range_m: seachange_core::robust::quantile(abs, 0.99).max(0.01),
+            });
+        }
+    }
+    Ok(out)
+}
+
+fn write_project(
+    ctx: &mut StageContext<'_>,
+    grids: &[GridProducts],
+    changes: &[ChangeLayer],
+) -> Result<usize, StageError> {
+    let crs_wkt = grids.first().map_or(String::new(), |g| g.crs_wkt.clone());
+    let gs = groups(grids, changes);
+    let xml = project_xml(&ctx.site.site.name, &crs_wkt, &ctx.site.site.crs, &gs);
+    let path = ctx.artifact_dir.join("site.qgs");
+    seachange_core::atomic::write_atomic(&path, xml.as_bytes())?;
+    ctx.publish("site.qgs", "site.qgs");
+    Ok(gs.iter().map(|g| g.layers.len()).sum())
+}
+
+impl Stage for ExportStage {
+    fn name(&self) -> &'static str {
+        "export"
+    }
+    fn version(&self) -> u32 {
+        1
+    }
+    fn package(&self) -> &'static str {
+        env!("CARGO_PKG_NAME")
+    }
+    fn about(&self) -> &'static str {
+        "Products for GIS and hydrographic tools beside every bathymetry GeoTIFF (BAG, hillshade, contours) and a styled QGIS project of the run"
+    }
+    fn section(&self) -> Option<&'static str> {
+        Some("export")
+    }
+    fn default_params(&self) -> serde_json::Value {
+        default_typed::<ExportParams>()
+    }
+    fn param_docs(&self) -> &'static [ParamDoc] {
+        PARAM_DOCS
+    }
+    fn resolve_params(&self, doc: &ConfigDoc) -> Result<serde_json::Value, ConfigError> {
+        resolve_typed::<ExportParams>(doc, "export", PARAM_DOCS)
+    }
+    fn instances(&self, site: &SiteConfig) -> Result<Vec<Instance>, ConfigError> {
+        let mut inputs = Vec::new();
+        let mut optional = Vec::new();
+        for s in &site.sessions {
+            inputs.push(NodeId::new("navigation", s.name()));
+            inputs.push(NodeId::new("grid", s.name()));
+            for m in NAV_METHODS.iter().filter(|m| m.site_wide) {
+                optional.push(NodeId::new("grid", &m.grid_scope(s.name())));
+            }
+        }
+        for e in site.epochs() {
+            optional.push(NodeId::new("grid", &epoch_grid_scope(&e)));
+        }
+        for c in &site.changes {
+            optional.push(NodeId::new("change", &c.scope()));
+        }
+        Ok(vec![Instance::site(inputs).with_optional(optional)])
+    }
+    fn run(&self, ctx: &mut StageContext<'_>) -> Result<(), StageError> {
+        let p: ExportParams = ctx.params()?;
+        let jobs = grid_jobs(ctx)?;
+        let dir = ctx.artifact_dir.to_path_buf();
+        let site = ctx.site.site.name.clone();
+        let done: Vec<Result<GridProducts, ExportError>> = jobs
+            .into_par_iter()
+            .map(|j| export_grid(j, &dir, &p, &site))
+            .collect();
+        let grids: Vec<GridProducts> = done
+            .into_iter()
+            .collect::<Result<_, _>>()
+            .map_err(StageError::failed)?;
+        for g in &grids {
+            for f in [
+                &g.bag,
+                &g.hillshade,
+                &g.contours.as_ref().map(|c| c.0.clone()),
+            ]
+            .into_iter()
+            .flatten()
+            {
+                ctx.publish(f, f);
+            }
+        }
+        let changes = change_layers(ctx)?;
+        let layers = if p.qgis_project {
+            write_project(ctx, &grids, &changes)?
+        } else {
+            0
+        };
+        let count = |f: fn(&GridProducts) -> bool| grids.iter().filter(|g| f(g)).count();
+        ctx.summary(
+            "export",
+            serde_json::json!({
+                "bag_files": count(|g| g.bag.is_some()),
+                "hillshades": count(|g| g.hillshade.is_some()),
+                "contour_files": count(|g| g.contours.is_some()),
+                "contour_lines": grids.iter().filter_map(|g| g.contours.as_ref().map(|c| c.1)).sum::<usize>(),
+                "qgis_layers": layers,
+            }),
+        );
+        Ok(())
+    }
+}
