@@ -37,4 +37,15 @@ pub enum ChangeError {
     /// Writing an output failed.
     #[error(transparent)]
     Core(#[from] seachange_core::CoreError),
+    /// The common grid's arrays would need more memory than the budget.
+    #[error("change {pair}, {method}: {source}")]
+    Memory {
+        /// The pair scope `<from>__<to>`.
+        pair: String,
+        /// The navigation method.
+        method: String,
+        /// The budget check.
+        #[source]
+        source: seachange_core::memory::MemoryError,
+    },
 }

@@ -14,6 +14,7 @@ use crate::params::ChangeParams;
 use crate::sigma::RelativeTerms;
 use crate::surfaces::{SessionGrid, pair_grid, read_session_grid};
 use crate::zones::Zone;
+use seachange_core::memory::{MemoryBudget, MemoryError, array_bytes};
 use seachange_core::methods::NavMethod;
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
@@ -78,6 +79,28 @@ pub fn headline(r: &MethodResult) -> Value {
     })
 }
 
+/// Per-cell arrays of the change computation on the common grid (difference, σ terms,
+/// significance, probability, MDC, occupancy, classes, ...), counted as 8 bytes each, plus one
+/// byte per block scale for the multi-scale flags: an upper estimate for the memory budget.
+const CHANGE_ARRAYS_PER_CELL: usize = 16;
+
+/// Check the common grid's arrays against `budget`.
+pub fn check_change_memory(
+    spec: &seachange_core::grid::GridSpec,
+    block_scales: usize,
+    budget: &MemoryBudget,
+) -> Result<(), MemoryError> {
+    let cells = spec.rows as f64 * spec.cols as f64;
+    budget.check(
+        &format!(
+            "common grid of {} × {} cells at {} m × {CHANGE_ARRAYS_PER_CELL} arrays",
+            spec.rows, spec.cols, spec.cell_m
+        ),
+        array_bytes(cells, CHANGE_ARRAYS_PER_CELL * 8 + block_scales),
+        "use a larger [grid] cell_m (change works on the grid stage's cells)",
+    )
+}
+
 /// Difference two grids: the alignment (merged maps are trusted only with a direct merge
 /// link; without one their relative placement rests on the anchors' priors, possibly metres,
 /// so they are aligned rigidly like the single-session methods), the common lattice, the
@@ -99,6 +122,14 @@ fn compute(
         method: job.method.name.to_string(),
         message: "the two grids do not overlap (or their cell sizes differ)".into(),
     })?;
+    let budget = MemoryBudget::from_env();
+    budget
+        .and_then(|b| check_change_memory(&grid.spec, p.block_scales_m.len(), &b))
+        .map_err(|source| ChangeError::Memory {
+            pair: pair.to_string(),
+            method: job.method.name.to_string(),
+            source,
+        })?;
     let finite = |v: f64| if v.is_finite() { v } else { 0.0 };
     let relative = RelativeTerms {
         horizontal_m: finite(horizontal(&alignment.sigma_ned_m)),
@@ -171,4 +202,25 @@ pub fn process(
         headline: head,
         files,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use seachange_core::grid::GridSpec;
+
+    #[test]
+    fn change_memory_counts_cells_arrays_and_scales() {
+        let spec = GridSpec::at_origin(1000, 500, 0.05);
+        // 500 000 cells × (16 × 8 + 4) B = 66 MB.
+        assert!(check_change_memory(&spec, 4, &MemoryBudget::bytes(66_000_000)).is_ok());
+        let e = check_change_memory(&spec, 4, &MemoryBudget::bytes(65_999_999))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("common grid of 1000 × 500 cells at 0.05 m"),
+            "{e}"
+        );
+        assert!(e.contains("use a larger [grid] cell_m"), "{e}");
+    }
 }

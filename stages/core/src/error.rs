@@ -33,6 +33,9 @@ pub enum CoreError {
         #[source]
         source: serde_json::Error,
     },
+    /// An allocation sized by parameters or data would exceed the memory budget.
+    #[error(transparent)]
+    Memory(#[from] crate::memory::MemoryError),
 }
 
 impl CoreError {

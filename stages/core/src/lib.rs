@@ -16,6 +16,7 @@
 //! * [`robust`] — quantiles, median, NMAD and the standard normal distribution.
 //! * [`chi2`] — the χ² CDF and its exact quantile for any degrees of freedom.
 //! * [`params`] — declared allowed ranges of parameters and the one checker applying them.
+//! * [`memory`] — the memory budget large allocations are checked against.
 //! * [`methods`] — the navigation methods (`dr`, `aided`, `slam`, `merged`), defined once.
 //! * [`config`] — the site configuration common to all stages, and span-aware section parsing
 //!   that reports `file:line:column` and the closest valid key.
@@ -32,6 +33,7 @@ pub mod error;
 pub mod frames;
 pub mod geodesy;
 pub mod grid;
+pub mod memory;
 pub mod methods;
 pub mod navtable;
 pub mod params;

@@ -20,6 +20,7 @@ use crate::projection::ProjectedFrame;
 use crate::soundings::Soundings;
 use rayon::prelude::*;
 use seachange_core::grid::{Grid, GridSpec};
+use seachange_core::memory::{MemoryBudget, MemoryError, array_bytes};
 use serde::{Deserialize, Serialize};
 
 /// Parameters of the gridding.
@@ -228,6 +229,22 @@ pub fn grid_soundings(
     grid_soundings_on(pts, frame, spec, params)
 }
 
+/// Bands of a bathymetry grid (count, mean, median, σ, min, max, uncertainty), 4 bytes each.
+pub const BATHY_BANDS: usize = 7;
+
+/// Check that the bathymetry arrays of `spec` fit in `budget`.
+pub fn check_grid_memory(spec: &GridSpec, budget: &MemoryBudget) -> Result<(), MemoryError> {
+    let cells = spec.rows as f64 * spec.cols as f64;
+    budget.check(
+        &format!(
+            "grid: {} × {} cells × {BATHY_BANDS} bands at cell_m = {} m",
+            spec.rows, spec.cols, spec.cell_m
+        ),
+        array_bytes(cells * BATHY_BANDS as f64, 4),
+        "use a larger [grid] cell_m",
+    )
+}
+
 /// Grid the soundings on a given projected grid (soundings outside it are ignored).
 pub fn grid_soundings_on(
     pts: &Soundings,
@@ -245,6 +262,7 @@ pub fn grid_soundings_on(
             params.max_cells
         )));
     }
+    check_grid_memory(&spec, &MemoryBudget::from_env()?)?;
     let z_ref = pts
         .down_m
         .iter()
@@ -589,6 +607,22 @@ pub(crate) fn median_in_place(v: &mut [f32]) -> Option<f32> {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn grid_memory_names_cells_and_parameter() {
+        let spec = GridSpec::at_origin(210_000, 190_000, 0.001);
+        let e = check_grid_memory(&spec, &MemoryBudget::bytes(18 << 30))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("grid: 210000 × 190000 cells × 7 bands at cell_m = 0.001 m need 1040 GiB, above the memory budget of 18 GiB"),
+            "{e}"
+        );
+        assert!(e.ends_with("use a larger [grid] cell_m"), "{e}");
+        let small = GridSpec::at_origin(1000, 1000, 0.05);
+        assert!(check_grid_memory(&small, &MemoryBudget::bytes(28_000_000)).is_ok());
+        assert!(check_grid_memory(&small, &MemoryBudget::bytes(27_999_999)).is_err());
+    }
+
     use super::*;
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;

@@ -50,6 +50,9 @@ pub enum GridError {
     /// The input does not fit (lengths, sizes, parameters).
     #[error("{0}")]
     Input(String),
+    /// The grid would need more memory than the budget.
+    #[error(transparent)]
+    Memory(#[from] seachange_core::memory::MemoryError),
 }
 
 impl GridError {

@@ -61,4 +61,7 @@ pub enum MergeError {
     /// Writing an output failed.
     #[error(transparent)]
     Core(#[from] seachange_core::CoreError),
+    /// A session map would need more memory than the budget.
+    #[error(transparent)]
+    Memory(#[from] seachange_core::memory::MemoryError),
 }

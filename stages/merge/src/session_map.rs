@@ -4,6 +4,7 @@
 //! sessions' maps), gridded into a height-field pyramid.
 
 use crate::MergeError;
+use seachange_core::memory::{MemoryBudget, MemoryError, array_bytes};
 use seachange_core::navtable::NavTable;
 use seachange_slam::heightfield::HeightField;
 use seachange_slam::registration::Surface;
@@ -76,6 +77,38 @@ pub fn session_points(
         .collect())
 }
 
+/// Bytes of one height-field cell (z, mean z, mean x, mean y as f64 and a u32 count).
+const HEIGHTFIELD_CELL_BYTES: usize = 4 * 8 + 4;
+
+/// Check that the session map of `points` at `cell_m` (its finest level and the pyramid
+/// above it, 4/3 of the finest) fits in `budget`.
+pub fn check_map_memory(
+    name: &str,
+    points: &[[f32; 3]],
+    cell_m: f64,
+    budget: &MemoryBudget,
+) -> Result<(), MemoryError> {
+    let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+    for p in points {
+        for k in 0..2 {
+            lo[k] = lo[k].min(f64::from(p[k]));
+            hi[k] = hi[k].max(f64::from(p[k]));
+        }
+    }
+    if points.is_empty() {
+        return Ok(());
+    }
+    let rows = ((hi[0] - lo[0]) / cell_m).floor() + 1.0;
+    let cols = ((hi[1] - lo[1]) / cell_m).floor() + 1.0;
+    budget.check(
+        &format!(
+            "merge: session `{name}` map of {rows:.0} × {cols:.0} cells at cell_m = {cell_m} m (with its pyramid)"
+        ),
+        array_bytes(rows * cols * 4.0 / 3.0, HEIGHTFIELD_CELL_BYTES),
+        "use a larger [merge] cell_m",
+    )
+}
+
 /// Grid the points into a session map; `None` when there are none.
 pub fn session_map(
     name: &str,
@@ -106,6 +139,28 @@ pub fn site_centre(nav: &NavTable) -> Option<[f64; 3]> {
         }
     }
     (n > 0).then(|| s.map(|v| v / n as f64))
+}
+
+#[cfg(test)]
+mod memory_tests {
+    use super::*;
+
+    #[test]
+    fn map_memory_follows_extent_and_cell() {
+        let pts = [[0.0f32, 0.0, 10.0], [999.95, 499.95, 10.0]];
+        // 20 000 × 10 000 cells × 4/3 × 36 B = 9.6 GB.
+        let budget = MemoryBudget::bytes(8 << 30);
+        let e = check_map_memory("pre", &pts, 0.05, &budget)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("session `pre` map of 20000 × 10000 cells"),
+            "{e}"
+        );
+        assert!(e.ends_with("use a larger [merge] cell_m"), "{e}");
+        assert!(check_map_memory("pre", &pts, 0.1, &budget).is_ok());
+        assert!(check_map_memory("pre", &[], 1e-9, &budget).is_ok());
+    }
 }
 
 #[cfg(test)]

@@ -7,9 +7,10 @@ use crate::MergeError;
 use crate::merge::{MergeResult, merge_sessions};
 use crate::output::{AnchorMode, link_status, write_anchors, write_links};
 use crate::params::{MergeParams, PARAM_DOCS};
-use crate::session_map::{SessionMap, session_map, session_points, site_centre};
+use crate::session_map::{SessionMap, check_map_memory, session_map, session_points, site_centre};
 use rayon::prelude::*;
 use seachange_core::config::{ConfigDoc, ConfigError, SiteConfig};
+use seachange_core::memory::MemoryBudget;
 use seachange_core::methods::{MERGED, SLAM};
 use seachange_core::navtable::NavTable;
 use seachange_core::stage::{
@@ -106,6 +107,7 @@ impl Stage for MergeStage {
             .iter()
             .map(|n| ctx.input_of("ingest", n))
             .collect::<Result<_, _>>()?;
+        let budget = MemoryBudget::from_env().map_err(StageError::failed)?;
         let maps: Vec<SessionMap> = names
             .par_iter()
             .zip(&ingest)
@@ -114,6 +116,7 @@ impl Stage for MergeStage {
                 let bundle = seachange_survey::artifact::read_ingested(dir)
                     .map_err(|e| MergeError::Input(format!("session {name}: {e}")))?;
                 let pts = session_points(&bundle, nav, centre)?;
+                check_map_memory(name, &pts, p.cell_m, &budget)?;
                 session_map(name, pts, p.cell_m, p.levels).ok_or_else(|| {
                     MergeError::Input(format!(
                         "session {name}: no sounding falls inside its slam navigation"

@@ -33,6 +33,7 @@ use crate::pose4::Pose4;
 use nalgebra::{Matrix2, Matrix4, SymmetricEigen, Vector2, Vector4};
 use rayon::prelude::*;
 use seachange_core::chi2::chi2_quantile;
+use seachange_core::memory::{MemoryBudget, MemoryError, array_bytes};
 use serde::{Deserialize, Serialize};
 
 /// Registration parameters (`[slam.registration]`).
@@ -275,6 +276,41 @@ pub fn horizontal_information(information: &Matrix4<f64>) -> Matrix2<f64> {
     let pinv = e.eigenvectors * Matrix2::from_diagonal(&inv) * e.eigenvectors.transpose();
     let h = ixx - ixo * pinv * ixo.transpose();
     (h + h.transpose()) * 0.5
+}
+
+/// Check the memory of the exhaustive offset searches against `budget`: per registration
+/// (one per worker thread) a score map of (2r + 1)² offsets and the second surface resampled
+/// on a lattice at least as large, r = radius / cell, for the coarse search
+/// (`search_radius_m` at the coarsest of `levels` levels of `cell_m`) and the fine ambiguity
+/// search (`fine_ambiguity_radius_m` at `cell_m`).
+pub fn check_search_memory(
+    p: &RegistrationParams,
+    cell_m: f64,
+    levels: usize,
+    threads: usize,
+    budget: &MemoryBudget,
+) -> Result<(), MemoryError> {
+    let coarse_m = cell_m * f64::from(1u32 << levels.saturating_sub(1).min(31));
+    for (key, radius_m, cell, level) in [
+        ("search_radius_m", p.search_radius_m, coarse_m, "coarsest"),
+        (
+            "fine_ambiguity_radius_m",
+            p.fine_ambiguity_radius_m,
+            cell_m,
+            "finest",
+        ),
+    ] {
+        let side = 2.0 * (radius_m / cell).round() + 1.0;
+        let bytes = array_bytes(2.0 * side * side * threads.max(1) as f64, 8);
+        budget.check(
+            &format!(
+                "slam registration search: {side:.0} × {side:.0} offsets ({key} = {radius_m} m at the {level} cell {cell} m) × 2 arrays × {threads} threads"
+            ),
+            bytes,
+            &format!("use a smaller [slam.registration] {key} or a larger [slam.submaps] cell_m"),
+        )?;
+    }
+    Ok(())
 }
 
 /// The coarse exhaustive search: score map over integer offsets.
@@ -1238,6 +1274,30 @@ pub(crate) mod tests {
             r.reason,
             LinkReason::NoOverlap | LinkReason::LowOverlap
         ));
+    }
+
+    #[test]
+    fn search_memory_is_bounded_by_the_budget() {
+        let p = RegistrationParams::default();
+        let budget = MemoryBudget::bytes(64 << 20);
+        assert!(check_search_memory(&p, 0.1, 3, 4, &budget).is_ok());
+        let wide = RegistrationParams {
+            search_radius_m: 50.0,
+            ..p
+        };
+        // 50 m at 0.01 m × 4 = 0.04 m cells: 2501² offsets × 2 × 4 threads × 8 B = 400 MB.
+        let e = check_search_memory(&wide, 0.01, 3, 4, &budget)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("2501 × 2501 offsets (search_radius_m = 50 m"),
+            "{e}"
+        );
+        assert!(e.contains("above the memory budget of 64.0 MiB"), "{e}");
+        assert!(
+            e.contains("use a smaller [slam.registration] search_radius_m"),
+            "{e}"
+        );
     }
 
     #[test]

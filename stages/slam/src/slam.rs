@@ -132,6 +132,9 @@ pub enum SlamError {
     /// Bad parameters.
     #[error("invalid [slam] parameters: {0}")]
     Params(String),
+    /// The parameters would need more memory than the budget.
+    #[error(transparent)]
+    Memory(#[from] seachange_core::memory::MemoryError),
     /// Nothing to do.
     #[error("session `{session}`: {message}")]
     Data {
@@ -738,6 +741,13 @@ fn run_slam_pass(
 ) -> Result<SlamResult, SlamError> {
     let session = bundle.meta.name.clone();
     params.check().map_err(SlamError::Params)?;
+    crate::registration::check_search_memory(
+        &params.registration,
+        params.submaps.cell_m,
+        params.submaps.levels,
+        rayon::current_num_threads(),
+        &seachange_core::memory::MemoryBudget::from_env()?,
+    )?;
     let nav_err = |source| SlamError::Nav {
         session: session.clone(),
         source,
