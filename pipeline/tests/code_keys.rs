@@ -182,7 +182,7 @@ fn an_edited_library_reruns_exactly_the_stages_built_on_it() {
     let d = tempfile::tempdir().unwrap();
     let cfg = one_session_config(d.path(), "out");
     let first = run(&cfg, &base);
-    assert_eq!(ran(&first).len(), 6);
+    assert_eq!(ran(&first).len(), 7);
     let before = outputs(&d.path().join("out"));
 
     let w = whys(&cfg, &graph_edited);
@@ -195,6 +195,7 @@ fn an_edited_library_reruns_exactly_the_stages_built_on_it() {
         w["grid[pre]"],
         Why::UpstreamChanged(vec!["slam[pre]".into()])
     );
+    assert!(matches!(w["export[site]"], Why::UpstreamChanged(_)));
     assert!(matches!(w["report[site]"], Why::UpstreamChanged(_)));
     assert_eq!(
         w["slam[pre]"].to_string(),
@@ -212,7 +213,10 @@ fn an_edited_library_reruns_exactly_the_stages_built_on_it() {
 
     // The rerun does exactly that, and a no-op edit gives the same bytes.
     let second = run(&cfg, &graph_edited);
-    assert_eq!(ran(&second), vec!["slam[pre]", "grid[pre]", "report[site]"]);
+    assert_eq!(
+        ran(&second),
+        vec!["slam[pre]", "grid[pre]", "export[site]", "report[site]"]
+    );
     let after = outputs(&d.path().join("out"));
     // The report's provenance table lists the (new) cache keys; everything else is identical.
     assert_eq!(differing(&before, &after), vec!["report.html"]);

@@ -83,6 +83,11 @@ pub fn published_files(out: &Path) -> std::collections::BTreeMap<String, Vec<u8>
             }
             if p.is_dir() {
                 walk(root, &p, acc);
+            } else if rel.ends_with(".bag") {
+                // BAG files carry libhdf5 object times: compare what they hold.
+                if let Ok(content) = seachange_export::bag::bag_content(&p) {
+                    acc.insert(rel, content);
+                }
             } else if let Ok(bytes) = std::fs::read(&p) {
                 acc.insert(rel, bytes);
             }

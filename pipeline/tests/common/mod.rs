@@ -58,6 +58,9 @@ pub fn outputs(out: &Path) -> BTreeMap<String, Vec<u8>> {
             }
             if p.is_dir() {
                 stack.push(p);
+            } else if rel.ends_with(".bag") {
+                // BAG files carry libhdf5 object times: compare what they hold.
+                acc.insert(rel, seachange_export::bag::bag_content(&p).unwrap());
             } else {
                 acc.insert(rel, std::fs::read(&p).unwrap());
             }

@@ -73,27 +73,39 @@ pub fn write_bag(
     })
 }
 
+/// What a BAG holds, as bytes: both bands (f32, little-endian, file order) then the metadata
+/// XML. Two BAGs of the same surface give the same content even though libhdf5's object times
+/// make their files differ; reproducibility checks compare this.
+pub fn bag_content(path: &Path) -> Result<Vec<u8>, ExportError> {
+    use gdal::Metadata;
+    let shown = path.display().to_string();
+    let ds = gdal::Dataset::open(path).map_err(ExportError::gdal(format!("opening {shown}")))?;
+    let (cols, rows) = ds.raster_size();
+    let mut out = Vec::new();
+    for i in 1..=2 {
+        let band = ds
+            .rasterband(i)
+            .map_err(ExportError::gdal(format!("{shown}: band {i}")))?;
+        let v = band
+            .read_as::<f32>((0, 0), (cols, rows), (cols, rows), None)
+            .map_err(ExportError::gdal(format!("{shown}: reading band {i}")))?;
+        for x in v.data() {
+            out.extend_from_slice(&x.to_le_bytes());
+        }
+    }
+    out.extend(
+        ds.metadata_domain("xml:BAG")
+            .unwrap_or_default()
+            .join("")
+            .bytes(),
+    );
+    Ok(out)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use gdal::spatial_ref::SpatialRef;
-
-    /// Both bands and the metadata XML.
-    fn bag_content(p: &Path) -> (Vec<f32>, Vec<f32>, String) {
-        use gdal::Metadata;
-        let ds = gdal::Dataset::open(p).unwrap();
-        let (c, r) = ds.raster_size();
-        let read = |i| {
-            ds.rasterband(i)
-                .unwrap()
-                .read_as::<f32>((0, 0), (c, r), (c, r), None)
-                .unwrap()
-                .data()
-                .to_vec()
-        };
-        let xml = ds.metadata_domain("xml:BAG").unwrap_or_default().join("");
-        (read(1), read(2), xml)
-    }
 
     fn utm15() -> String {
         SpatialRef::from_epsg(32615).unwrap().to_wkt().unwrap()
@@ -148,7 +160,9 @@ mod tests {
         std::thread::sleep(std::time::Duration::from_millis(1100));
         let b = d.path().join("b.bag");
         write_bag(&b, &spec, &utm15(), &elev_gap, &unc, &meta).unwrap();
-        assert_eq!(bag_content(&a), bag_content(&b));
-        assert!(bag_content(&a).2.contains("2026-12-17"));
+        assert_ne!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+        assert_eq!(bag_content(&a).unwrap(), bag_content(&b).unwrap());
+        let xml = String::from_utf8_lossy(&bag_content(&a).unwrap()).into_owned();
+        assert!(xml.contains("2026-12-17") && xml.contains("test site, session pre"));
     }
 }

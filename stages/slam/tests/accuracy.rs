@@ -361,7 +361,8 @@ fn tiny_sessions_accuracy() {
     let scenario = Scenario::load(path).unwrap();
     let no_links = {
         let mut p = SlamParams::default();
-        p.registration.min_overlap_fraction = 2.0;
+        // The largest overlap requirement the parameter ranges allow: no pair qualifies.
+        p.registration.min_overlap_cells = 1_000_000_000;
         p
     };
     let t0 = std::time::Instant::now();

@@ -1,0 +1,110 @@
+//! The export stage on a real run: every product reopens in its reference reader with the right
+//! content, and `site.qgs` references only files that exist, by relative path, so the output
+//! folder can be moved.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+mod common;
+use common::{one_session_config, run_cli};
+use gdal::vector::LayerAccess;
+use std::path::Path;
+
+fn band(path: &Path, i: usize) -> (Vec<f32>, Option<f64>) {
+    let ds = gdal::Dataset::open(path).unwrap();
+    let (c, r) = ds.raster_size();
+    let b = ds.rasterband(i).unwrap();
+    let v = b.read_as::<f32>((0, 0), (c, r), (c, r), None).unwrap();
+    (v.data().to_vec(), b.no_data_value())
+}
+
+/// Every `<datasource>` of a project, without `|layername=…`.
+fn sources(qgs: &Path) -> Vec<String> {
+    let xml = std::fs::read_to_string(qgs).unwrap();
+    let opts = roxmltree::ParsingOptions {
+        allow_dtd: true,
+        ..Default::default()
+    };
+    let doc = roxmltree::Document::parse_with_options(&xml, opts).unwrap();
+    doc.descendants()
+        .filter(|n| n.has_tag_name("datasource"))
+        .filter_map(|n| n.text())
+        .map(|s| s.split('|').next().unwrap_or(s).to_string())
+        .collect()
+}
+
+#[test]
+fn products_reopen_in_their_readers_and_the_project_moves_with_the_folder() {
+    let d = tempfile::tempdir().unwrap();
+    let cfg = one_session_config(d.path(), "out");
+    let (code, err) = run_cli(&cfg, &[]);
+    assert_eq!(code, Some(0), "{err}");
+    let out = d.path().join("out");
+    let s = out.join("sessions/pre");
+    let mut lines_total = 0;
+    for m in ["dr", "aided", "slam"] {
+        let tif = s.join(format!("bathymetry_{m}.tif"));
+        let (elev, _) = band(&tif, 1);
+        let (unc, _) = band(&tif, 4);
+        // BAG: GDAL's BAG driver, UTM 15N, elevation and uncertainty of the GeoTIFF, 1e6 nodata.
+        let bag = s.join(format!("bathymetry_{m}.bag"));
+        let ds = gdal::Dataset::open(&bag).unwrap();
+        assert_eq!(ds.driver().short_name(), "BAG");
+        assert!(
+            ds.spatial_ref()
+                .unwrap()
+                .to_wkt()
+                .unwrap()
+                .contains("UTM zone 15N")
+        );
+        drop(ds);
+        let (be, nd) = band(&bag, 1);
+        let (bu, _) = band(&bag, 2);
+        assert_eq!(nd, Some(1.0e6));
+        assert_eq!(be.len(), elev.len());
+        for i in 0..elev.len() {
+            if elev[i].is_finite() {
+                assert_eq!(be[i], elev[i], "{m}: elevation at {i}");
+                assert_eq!(bu[i], unc[i], "{m}: uncertainty at {i}");
+            } else {
+                assert_eq!(be[i], 1.0e6, "{m}: a gap is BAG nodata");
+            }
+        }
+        // Hillshade: same lattice, no data exactly where the grid has none.
+        let (hs, hnd) = band(&s.join(format!("hillshade_{m}.tif")), 1);
+        assert_eq!(hnd, Some(0.0));
+        assert_eq!(hs.len(), elev.len());
+        let gaps_kept = (0..elev.len())
+            .filter(|&i| !elev[i].is_finite())
+            .all(|i| hs[i] == 0.0);
+        assert!(gaps_kept, "{m}: hillshade invents data in gaps");
+        assert!(
+            hs.iter().filter(|&&v| v > 0.0).count() * 10
+                > elev.iter().filter(|v| v.is_finite()).count() * 9
+        );
+        // Contours: a GeoPackage with LineStrings inside the grid's extent.
+        let ds = gdal::Dataset::open(s.join(format!("contours_{m}.gpkg"))).unwrap();
+        let layer = ds.layer_by_name("contours").unwrap();
+        let n = layer.feature_count() as usize;
+        assert!(n > 10, "{m}: {n} contour lines");
+        lines_total += n;
+    }
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["export"]["contour_lines"], lines_total);
+    assert_eq!(summary["export"]["bag_files"], 3);
+
+    // The project: only existing files, relative paths; still true after moving the folder.
+    let srcs = sources(&out.join("site.qgs"));
+    assert!(srcs.len() >= 15, "{srcs:?}");
+    for src in &srcs {
+        assert!(src.starts_with("./"), "absolute path in the project: {src}");
+        assert!(out.join(src).is_file(), "{src} does not exist");
+    }
+    let moved = d.path().join("moved-elsewhere");
+    std::fs::rename(&out, &moved).unwrap();
+    for src in sources(&moved.join("site.qgs")) {
+        assert!(
+            moved.join(&src).is_file(),
+            "{src} lost after moving the folder"
+        );
+    }
+}
