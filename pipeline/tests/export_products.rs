@@ -87,10 +87,26 @@ fn products_reopen_in_their_readers_and_the_project_moves_with_the_folder() {
         assert!(n > 10, "{m}: {n} contour lines");
         lines_total += n;
     }
+    // Trajectories: one line per method, in the site CRS near the grids.
+    for m in ["dr", "aided", "slam"] {
+        let ds = gdal::Dataset::open(s.join(format!("trajectory_{m}.gpkg"))).unwrap();
+        let mut layer = ds.layer_by_name("trajectory").unwrap();
+        assert_eq!(layer.feature_count(), 1);
+        let f = layer.features().next().unwrap();
+        assert_eq!(f.field_as_string(1).unwrap().as_deref(), Some(m));
+        let env = f.geometry().unwrap().envelope();
+        let grid = gdal::Dataset::open(s.join(format!("bathymetry_{m}.tif"))).unwrap();
+        let gt = grid.geo_transform().unwrap();
+        assert!(
+            (env.MinX - gt[0]).abs() < 50.0 && (env.MaxY - gt[3]).abs() < 50.0,
+            "{env:?} vs {gt:?}"
+        );
+    }
     let summary: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["export"]["contour_lines"], lines_total);
     assert_eq!(summary["export"]["bag_files"], 3);
+    assert_eq!(summary["export"]["trajectories"], 3);
 
     // The project: only existing files, relative paths; still true after moving the folder.
     let srcs = sources(&out.join("site.qgs"));

@@ -1,5 +1,5 @@
-//! Contour lines to a GeoPackage (OGC GPKG through GDAL): one `contours` layer of LineStrings in
-//! the grid's CRS with an `elevation_m` attribute. GeoPackages record a "last change" time; it is
+//! Lines to a GeoPackage (OGC GPKG through GDAL): one LineString layer in the site CRS with
+//! real or text attributes — the contours (`contours`, `elevation_m`) and the trajectories. GeoPackages record a "last change" time; it is
 //! pinned (GDAL's `OGR_CURRENT_DATE`) so the same contours give the same bytes.
 
 use crate::ExportError;
@@ -15,53 +15,98 @@ use std::path::Path;
 /// The timestamp written into every GeoPackage (a fixed value: outputs are reproducible).
 pub const GPKG_TIMESTAMP: &str = "2000-01-01T00:00:00.000Z";
 
-/// Write `lines` to `path` (a `.gpkg`).
+/// One line feature: vertices `(east, north)`, then one value per field.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LineFeature {
+    /// Vertices in the layer's CRS.
+    pub points: Vec<(f64, f64)>,
+    /// Values, in the order of the layer's fields.
+    pub values: Vec<Value>,
+}
+
+/// A field value.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Value {
+    /// A real number.
+    Real(f64),
+    /// Text.
+    Text(String),
+}
+
+/// Write `lines` to `path` (a `.gpkg`) as the contour layer.
 pub fn write_contours(path: &Path, crs_wkt: &str, lines: &[Contour]) -> Result<(), ExportError> {
+    let features: Vec<LineFeature> = lines
+        .iter()
+        .map(|l| LineFeature {
+            points: l.points.clone(),
+            values: vec![Value::Real(l.level_m)],
+        })
+        .collect();
+    write_lines(
+        path,
+        crs_wkt,
+        "contours",
+        &[("elevation_m", true)],
+        &features,
+    )
+}
+
+/// Write a GeoPackage with one LineString layer `layer` whose fields are `(name, is_real)`
+/// (text otherwise), one feature per entry of `features`.
+pub fn write_lines(
+    path: &Path,
+    crs_wkt: &str,
+    layer: &str,
+    fields: &[(&str, bool)],
+    features: &[LineFeature],
+) -> Result<(), ExportError> {
     let shown = path.display().to_string();
     gdal::config::set_config_option("OGR_CURRENT_DATE", GPKG_TIMESTAMP)
         .map_err(ExportError::gdal("pinning the GeoPackage timestamp"))?;
     let driver =
         DriverManager::get_driver_by_name("GPKG").map_err(ExportError::gdal("GPKG driver"))?;
     let srs = SpatialRef::from_wkt(crs_wkt).map_err(ExportError::gdal(format!("{shown}: CRS")))?;
+    let err = |what: &str| ExportError::gdal(format!("{shown}: {what}"));
     write_then_rename(path, |tmp| {
-        let mut ds = driver
-            .create_vector_only(tmp)
-            .map_err(ExportError::gdal(format!("creating {shown}")))?;
-        let mut tx = ds
-            .start_transaction()
-            .map_err(ExportError::gdal(format!("{shown}: transaction")))?;
-        let layer = tx
+        let mut ds = driver.create_vector_only(tmp).map_err(err("creating"))?;
+        let mut tx = ds.start_transaction().map_err(err("transaction"))?;
+        let lyr = tx
             .create_layer(LayerOptions {
-                name: "contours",
+                name: layer,
                 srs: Some(&srs),
                 ty: OGRwkbGeometryType::wkbLineString,
                 options: None,
             })
-            .map_err(ExportError::gdal(format!("{shown}: layer")))?;
-        FieldDefn::new("elevation_m", OGRFieldType::OFTReal)
-            .and_then(|f| f.add_to_layer(&layer))
-            .map_err(ExportError::gdal(format!("{shown}: field")))?;
-        let field = layer
-            .defn()
-            .field_index("elevation_m")
-            .map_err(ExportError::gdal(format!("{shown}: field")))?;
-        for l in lines {
-            let mut g = Geometry::empty(OGRwkbGeometryType::wkbLineString)
-                .map_err(ExportError::gdal(format!("{shown}: geometry")))?;
-            for &p in &l.points {
+            .map_err(err("layer"))?;
+        for (name, real) in fields {
+            let ty = if *real {
+                OGRFieldType::OFTReal
+            } else {
+                OGRFieldType::OFTString
+            };
+            FieldDefn::new(name, ty)
+                .and_then(|f| f.add_to_layer(&lyr))
+                .map_err(err("field"))?;
+        }
+        for feat in features {
+            let mut g =
+                Geometry::empty(OGRwkbGeometryType::wkbLineString).map_err(err("geometry"))?;
+            for &p in &feat.points {
                 g.add_point_2d(p);
             }
-            let mut f = gdal::vector::Feature::new(layer.defn())
-                .map_err(ExportError::gdal(format!("{shown}: feature")))?;
-            f.set_geometry(g)
-                .and_then(|()| f.set_field_double(field, l.level_m))
-                .and_then(|()| f.create(&layer))
-                .map_err(ExportError::gdal(format!("{shown}: feature")))?;
+            let mut f = gdal::vector::Feature::new(lyr.defn()).map_err(err("feature"))?;
+            f.set_geometry(g).map_err(err("geometry"))?;
+            for (i, v) in feat.values.iter().enumerate() {
+                match v {
+                    Value::Real(x) => f.set_field_double(i, *x),
+                    Value::Text(t) => f.set_field_string(i, t),
+                }
+                .map_err(err("field value"))?;
+            }
+            f.create(&lyr).map_err(err("feature"))?;
         }
-        tx.commit()
-            .map_err(ExportError::gdal(format!("{shown}: commit")))?;
-        ds.close()
-            .map_err(ExportError::gdal(format!("{shown}: closing")))
+        tx.commit().map_err(err("commit"))?;
+        ds.close().map_err(err("closing"))
     })
 }
 

@@ -14,6 +14,8 @@
 //!   between corner values a and b at t = (L − a)/(b − a), saddles by the mean of the four
 //!   corners, no line through a square with a gap — chained into polylines and written to a
 //!   GeoPackage `contours` layer with `elevation_m`.
+//! * **Trajectories** ([`trajectory`]): every session's track of every navigation method as a
+//!   GeoPackage line in the site CRS (`sessions/<s>/trajectory_<method>.gpkg`).
 //! * **QGIS project** ([`qgis`], [`project`]): `site.qgs` at the root of the output folder with
 //!   every surface (bathymetry ramp over its hillshade, contours, uncertainty, consistency) and
 //!   change map (diverging ramp centred on 0, significance palette), paths relative to the
@@ -35,6 +37,7 @@ pub mod project;
 pub mod qgis;
 pub mod raster;
 pub mod stage;
+pub mod trajectory;
 
 pub use error::ExportError;
 pub use stage::ExportStage;

@@ -16,6 +16,8 @@ pub struct ExportParams {
     pub contours: bool,
     /// Contour interval, m.
     pub contour_interval_m: f64,
+    /// Write `trajectory_<method>.gpkg` per session.
+    pub trajectories: bool,
     /// Write `site.qgs`.
     pub qgis_project: bool,
     /// Hillshade light azimuth, degrees clockwise from north.
@@ -33,6 +35,7 @@ impl Default for ExportParams {
             hillshade: true,
             contours: true,
             contour_interval_m: 0.25,
+            trajectories: true,
             qgis_project: true,
             hillshade_azimuth_deg: 315.0,
             hillshade_altitude_deg: 45.0,
@@ -66,6 +69,12 @@ pub const PARAM_DOCS: &[ParamDoc] = &[
         unit: "m",
         help: "Contour interval; levels are its multiples.",
         allowed: Allowed::positive(1000.0),
+    },
+    ParamDoc {
+        key: "trajectories",
+        unit: "",
+        help: "Write sessions/<s>/trajectory_<method>.gpkg, the vehicle track of every navigation method in the site CRS.",
+        allowed: Allowed::Bool,
     },
     ParamDoc {
         key: "qgis_project",

@@ -18,6 +18,17 @@ pub struct ChangeLayer {
     pub range_m: f64,
 }
 
+/// A trajectory to show.
+#[derive(Debug, Clone)]
+pub struct TrackLayer {
+    /// Session.
+    pub session: String,
+    /// Navigation method.
+    pub method: String,
+    /// `sessions/<s>/trajectory_<m>.gpkg`.
+    pub published: String,
+}
+
 /// Rank of a method for "shown when the project opens": the last of NAV_METHODS present wins.
 fn rank(method: &str) -> usize {
     NAV_METHODS
@@ -103,8 +114,41 @@ fn surface_layers(g: &GridProducts, visible: bool) -> Vec<Layer> {
     out
 }
 
-/// Groups for the surfaces (in the order given) and the change maps.
-pub fn groups(grids: &[GridProducts], changes: &[ChangeLayer]) -> Vec<Group> {
+/// Trajectory layers on top of their session's group (the best method shown where the group is).
+fn add_tracks(out: &mut Vec<Group>, tracks: &[TrackLayer]) {
+    for t in tracks {
+        let name = folder(&t.published);
+        let best = tracks
+            .iter()
+            .filter(|o| o.session == t.session)
+            .map(|o| rank(&o.method))
+            .max()
+            .unwrap_or(0);
+        let first = out.first().is_some_and(|g| g.name == name);
+        let layer = Layer {
+            name: format!("trajectory {}", t.method),
+            path: t.published.clone(),
+            kind: LayerKind::Lines {
+                layer: "trajectory".into(),
+            },
+            visible: first && rank(&t.method) == best,
+        };
+        match out.iter_mut().find(|g| g.name == name) {
+            Some(g) => g.layers.insert(0, layer),
+            None => out.push(Group {
+                name,
+                layers: vec![layer],
+            }),
+        }
+    }
+}
+
+/// Groups for the surfaces (in the order given), the trajectories and the change maps.
+pub fn groups(
+    grids: &[GridProducts],
+    tracks: &[TrackLayer],
+    changes: &[ChangeLayer],
+) -> Vec<Group> {
     let mut out: Vec<Group> = Vec::new();
     let mut first_folder: Option<String> = None;
     // Folders in order of appearance; inside each, the best method on top.
@@ -139,6 +183,7 @@ pub fn groups(grids: &[GridProducts], changes: &[ChangeLayer]) -> Vec<Group> {
             None => out.push(Group { name, layers }),
         }
     }
+    add_tracks(&mut out, tracks);
     for c in changes {
         let name = format!("changes/{}", c.pair);
         let layers = vec![

@@ -5,12 +5,13 @@
 
 use crate::params::{ExportParams, PARAM_DOCS};
 use crate::products::{GridJob, GridProducts, export_grid};
-use crate::project::{ChangeLayer, groups};
+use crate::project::{ChangeLayer, TrackLayer, groups};
 use crate::qgis::project_xml;
 use crate::{ExportError, date::utc_date_time};
 use rayon::prelude::*;
 use seachange_core::change_pairs::SERIES_SCOPE;
 use seachange_core::config::{ConfigDoc, ConfigError, SiteConfig};
+use seachange_core::geodesy::LocalFrame;
 use seachange_core::methods::{NAV_METHODS, SITE_METHOD_SEPARATOR, epoch_grid_scope};
 use seachange_core::navtable::NavTable;
 use seachange_core::stage::{
@@ -110,13 +111,53 @@ fn change_layers(ctx: &StageContext<'_>) -> Result<Vec<ChangeLayer>, StageError>
     Ok(out)
 }
 
+/// Every session's track of every navigation method present, written into the artifact.
+fn write_tracks(ctx: &StageContext<'_>) -> Result<Vec<TrackLayer>, StageError> {
+    let local = LocalFrame::new(ctx.site.site.origin_lat_deg, ctx.site.site.origin_lon_deg);
+    let mut out = Vec::new();
+    for s in &ctx.site.sessions {
+        for m in NAV_METHODS {
+            let Ok(dir) = ctx.input_of(m.stage, &m.nav_scope(s.name())) else {
+                continue;
+            };
+            let file = dir.join(m.nav_file_in_artifact(s.name()));
+            if !file.is_file() {
+                continue;
+            }
+            let nav = NavTable::read_csv(&file).map_err(StageError::failed)?;
+            let rel = format!("sessions/{}/trajectory_{}.gpkg", s.name(), m.name);
+            let path = ctx.artifact_dir.join(&rel);
+            if let Some(parent) = path.parent() {
+                std::fs::create_dir_all(parent)
+                    .map_err(|e| StageError::msg(format!("{}: {e}", parent.display())))?;
+            }
+            crate::trajectory::write_trajectory(
+                &path,
+                &nav,
+                &local,
+                &ctx.site.site.crs,
+                s.name(),
+                m.name,
+            )
+            .map_err(StageError::failed)?;
+            out.push(TrackLayer {
+                session: s.name().to_string(),
+                method: m.name.to_string(),
+                published: rel,
+            });
+        }
+    }
+    Ok(out)
+}
+
 fn write_project(
     ctx: &mut StageContext<'_>,
     grids: &[GridProducts],
+    tracks: &[TrackLayer],
     changes: &[ChangeLayer],
 ) -> Result<usize, StageError> {
     let crs_wkt = grids.first().map_or(String::new(), |g| g.crs_wkt.clone());
-    let gs = groups(grids, changes);
+    let gs = groups(grids, tracks, changes);
     let xml = project_xml(&ctx.site.site.name, &crs_wkt, &ctx.site.site.crs, &gs);
     let path = ctx.artifact_dir.join("site.qgs");
     seachange_core::atomic::write_atomic(&path, xml.as_bytes())?;
@@ -158,6 +199,12 @@ impl Stage for ExportStage {
             for m in NAV_METHODS.iter().filter(|m| m.site_wide) {
                 optional.push(NodeId::new("grid", &m.grid_scope(s.name())));
             }
+            for m in &NAV_METHODS {
+                let producer = NodeId::new(m.stage, &m.nav_scope(s.name()));
+                if !inputs.contains(&producer) && !optional.contains(&producer) {
+                    optional.push(producer);
+                }
+            }
         }
         for e in site.epochs() {
             optional.push(NodeId::new("grid", &epoch_grid_scope(&e)));
@@ -192,9 +239,17 @@ impl Stage for ExportStage {
                 ctx.publish(f, f);
             }
         }
+        let tracks = if p.trajectories {
+            write_tracks(ctx)?
+        } else {
+            Vec::new()
+        };
+        for t in &tracks {
+            ctx.publish(&t.published, &t.published);
+        }
         let changes = change_layers(ctx)?;
         let layers = if p.qgis_project {
-            write_project(ctx, &grids, &changes)?
+            write_project(ctx, &grids, &tracks, &changes)?
         } else {
             0
         };
@@ -206,6 +261,7 @@ impl Stage for ExportStage {
                 "hillshades": count(|g| g.hillshade.is_some()),
                 "contour_files": count(|g| g.contours.is_some()),
                 "contour_lines": grids.iter().filter_map(|g| g.contours.as_ref().map(|c| c.1)).sum::<usize>(),
+                "trajectories": tracks.len(),
                 "qgis_layers": layers,
             }),
         );
