@@ -1,4 +1,6 @@
-//! GeoTIFF export through GDAL: named float32 bands, NaN nodata, north-up, CRS from OSR.
+//! GeoTIFF export through GDAL: named float32 bands, NaN nodata, north-up, CRS from OSR, in
+//! the Cloud-Optimized GeoTIFF layout (256 × 256 tiles, DEFLATE with the floating-point
+//! predictor, overviews averaged down to a tile).
 //!
 //! Grids in this crate are row-major with row 0 at the *south* edge; GeoTIFFs are north-up, so
 //! rows are written in reverse. The geotransform is
@@ -88,26 +90,13 @@ fn write_to(
     frame: &ProjectedFrame,
     bands: &[Band<'_>],
 ) -> Result<(), GridError> {
-    let driver = DriverManager::get_driver_by_name("GTiff")
-        .map_err(GridError::gdal("GTiff driver not available"))?;
-    let options: RasterCreationOptions = [
-        "COMPRESS=DEFLATE",
-        "PREDICTOR=3",
-        "ZLEVEL=1",
-        "TILED=YES",
-        "BIGTIFF=IF_SAFER",
-    ]
-    .into_iter()
-    .collect();
-    let mut ds = driver
-        .create_with_band_type_with_options::<f32, _>(
-            tmp,
-            spec.cols,
-            spec.rows,
-            bands.len(),
-            &options,
-        )
-        .map_err(GridError::gdal(format!("creating {shown}")))?;
+    // Bands are assembled in memory and copied out as a Cloud-Optimized GeoTIFF (tiles,
+    // overviews by averaging, so large grids open fast in GIS and over HTTP).
+    let mem = DriverManager::get_driver_by_name("MEM")
+        .map_err(GridError::gdal("MEM driver not available"))?;
+    let mut ds = mem
+        .create_with_band_type::<f32, _>("", spec.cols, spec.rows, bands.len())
+        .map_err(GridError::gdal(format!("creating {shown} in memory")))?;
     let srs = SpatialRef::from_wkt(&frame.crs_wkt).map_err(|e| GridError::Crs {
         crs: frame.crs.clone(),
         message: format!("WKT does not parse: {e}"),
@@ -147,7 +136,24 @@ fn write_to(
                 i + 1
             )))?;
     }
-    ds.close()
+    let cog = DriverManager::get_driver_by_name("COG").map_err(GridError::gdal(
+        "COG driver not available (GDAL ≥ 3.1 is needed)",
+    ))?;
+    let options: RasterCreationOptions = [
+        "COMPRESS=DEFLATE",
+        "PREDICTOR=YES",
+        "LEVEL=1",
+        "BLOCKSIZE=256",
+        "OVERVIEWS=AUTO",
+        "RESAMPLING=AVERAGE",
+        "BIGTIFF=IF_SAFER",
+    ]
+    .into_iter()
+    .collect();
+    let out = ds
+        .create_copy(&cog, tmp, &options)
+        .map_err(GridError::gdal(format!("writing {shown}")))?;
+    out.close()
         .map_err(GridError::gdal(format!("closing {shown}")))?;
     Ok(())
 }
@@ -384,6 +390,58 @@ mod tests {
             .collect();
         assert!(!top.is_empty() && !bot.is_empty());
         assert!(top[0] > bot[0], "{} {}", top[0], bot[0]);
+    }
+
+    #[test]
+    fn large_grids_are_cloud_optimized_with_averaged_overviews() {
+        let frame = ProjectedFrame::fit(
+            &LocalFrame::new(27.52, -93.47),
+            "EPSG:32615",
+            [0.0, 0.0, 1.0, 1.0],
+        )
+        .unwrap();
+        let spec = GridSpec {
+            north0_m: 3_044_000.0,
+            east0_m: 452_000.0,
+            cell_m: 0.05,
+            rows: 700,
+            cols: 600,
+        };
+        let d: Vec<f32> = (0..spec.len())
+            .map(|i| {
+                if i % 7 == 0 {
+                    f32::NAN
+                } else {
+                    (i % 600) as f32 * 0.01
+                }
+            })
+            .collect();
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("big.tif");
+        let band = Band {
+            description: "elevation_m",
+            unit: "m",
+            data: &d,
+        };
+        write_geotiff(&p, &spec, &frame, &[band]).unwrap();
+        let ds = Dataset::open(&p).unwrap();
+        assert_eq!(
+            ds.metadata_item("LAYOUT", "IMAGE_STRUCTURE").as_deref(),
+            Some("COG")
+        );
+        let b = ds.rasterband(1).unwrap();
+        assert_eq!(b.block_size(), (256, 256));
+        assert!(b.overview_count().unwrap() >= 1);
+        // Read back unchanged, and deterministic.
+        let back = read_geotiff(&p).unwrap();
+        let same = back.bands[0]
+            .iter()
+            .zip(&d)
+            .all(|(a, b)| a == b || (a.is_nan() && b.is_nan()));
+        assert!(same && back.descriptions[0] == "elevation_m");
+        let q = dir.path().join("again.tif");
+        write_geotiff(&q, &spec, &frame, &[band]).unwrap();
+        assert!(std::fs::read(&p).unwrap() == std::fs::read(&q).unwrap());
     }
 
     #[test]

@@ -273,7 +273,7 @@ impl Stage for GridStage {
     }
 
     fn version(&self) -> u32 {
-        3
+        4
     }
 
     fn about(&self) -> &'static str {
