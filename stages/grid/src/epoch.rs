@@ -136,6 +136,7 @@ pub(crate) fn run_epoch(
     let tracks: Vec<&NavTable> = methods.iter().flat_map(|(_, n)| n.iter()).collect();
     let mut cons = serde_json::Map::new();
     let mut cells = serde_json::Map::new();
+    let mut surface = serde_json::Map::new();
     let Some(frame) = frame_for(ctx, &tracks, reach)? else {
         ctx.warn(Warning::new(
             "grid_nothing",
@@ -147,9 +148,10 @@ pub(crate) fn run_epoch(
     for (done, (m, navs)) in methods.iter().enumerate() {
         ctx.progress(done as u64, total);
         let (pts, sigma_h) = epoch_soundings(ctx, &bundles, navs, m)?;
-        let (c, n) = grid_and_write(ctx, pts, &sigma_h, &frame, p, m, &format!("epochs/{epoch}"))?;
-        cons.insert(m.to_string(), c);
-        cells.insert(m.to_string(), n);
+        let out = grid_and_write(ctx, pts, &sigma_h, &frame, p, m, &format!("epochs/{epoch}"))?;
+        cons.insert(m.to_string(), out.consistency);
+        cells.insert(m.to_string(), out.cells);
+        surface.insert(m.to_string(), out.surface);
     }
     ctx.progress(total, total);
     ctx.summary(
@@ -158,6 +160,7 @@ pub(crate) fn run_epoch(
             "sessions": sessions,
             "between_session_consistency_m": cons,
             "grid_cells": cells,
+            "surface": surface,
             "grid_projection": projection_summary(&frame),
         }}),
     );

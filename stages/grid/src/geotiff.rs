@@ -285,6 +285,41 @@ pub fn write_consistency_geotiff(
     )
 }
 
+/// Descriptions of the surface bands, in band order.
+pub const SURFACE_BANDS: [&str; 3] = [
+    "elevation_m (positive up = -depth; observed cells and gap-filled cells)",
+    "uncertainty_m (1-sigma; filled cells: sqrt(sum w_i u_i^2 + (k d)^2))",
+    "interpolated (0 observed, 1 gap-filled by natural-neighbour interpolation)",
+];
+
+/// Write `surface_<method>.tif`: elevation (observed + filled), 1-σ uncertainty and the
+/// interpolated flag as float32 bands, NaN where the surface has no value.
+pub fn write_surface_geotiff(
+    path: &Path,
+    surface: &crate::gapfill::Surface,
+    frame: &ProjectedFrame,
+) -> Result<(), GridError> {
+    let flag = surface.interpolated_band();
+    let bands = [
+        Band {
+            description: SURFACE_BANDS[0],
+            unit: "m",
+            data: &surface.elevation_m,
+        },
+        Band {
+            description: SURFACE_BANDS[1],
+            unit: "m",
+            data: &surface.uncertainty_m,
+        },
+        Band {
+            description: SURFACE_BANDS[2],
+            unit: "flag",
+            data: &flag,
+        },
+    ];
+    write_geotiff(path, &surface.spec, frame, &bands)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

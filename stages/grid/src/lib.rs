@@ -42,6 +42,12 @@
 //! one submap and the nearest soundings of another (3 × 3 cell neighbourhood), averaged over
 //! random draws. See the module docs for the exact procedure.
 //!
+//! ## Gap-filled surfaces ([`gapfill`])
+//! Small gaps between observed cells (no wider than `fill_max_gap_m` along a row, column or
+//! diagonal, bracketed by data on both sides) are filled by natural-neighbour interpolation
+//! (`spade`) in `surface_<method>.tif`, with σ² = Σwᵢuᵢ² + (k·d)², k calibrated by leave-out
+//! cross-validation on the grid itself. The bathymetry grid is unchanged.
+//!
 //! ## Speed
 //! The mean/std/count pass uses the six output arrays (24 bytes per cell) as its accumulators.
 //! A branch-free block loop computes cell keys, in parallel over input chunks, and each chunk
@@ -57,6 +63,7 @@ pub mod bathy;
 pub mod consistency;
 pub mod epoch;
 pub mod error;
+pub mod gapfill;
 pub mod geotiff;
 pub mod projection;
 pub mod sounding_sigma;
@@ -68,9 +75,10 @@ pub mod submaps;
 pub use bathy::{BathyGrid, GridParams, grid_soundings, grid_soundings_on, grid_spec_for};
 pub use consistency::{ConsistencyParams, Distance, consistency};
 pub use error::GridError;
+pub use gapfill::{Calibration, FillParams, Surface, fill_surface};
 pub use geotiff::{
     Band, RasterBands, read_geotiff, write_bathymetry_geotiff, write_consistency_geotiff,
-    write_geotiff,
+    write_geotiff, write_surface_geotiff,
 };
 pub use projection::ProjectedFrame;
 pub use soundings::Soundings;

@@ -3,7 +3,8 @@
 
 use crate::bathy::{GridParams, grid_soundings};
 use crate::consistency::{ConsistencyParams, consistency};
-use crate::geotiff::{write_bathymetry_geotiff, write_consistency_geotiff};
+use crate::gapfill::{FillParams, fill_surface};
+use crate::geotiff::{write_bathymetry_geotiff, write_consistency_geotiff, write_surface_geotiff};
 use crate::projection::ProjectedFrame;
 use crate::sounding_sigma::{SigmaModel, add_slope_term, soundings_for};
 use crate::stats::stats;
@@ -38,6 +39,10 @@ pub struct GridStageParams {
     pub seed: u64,
     /// Refuse grids with more cells than this.
     pub max_cells: usize,
+    /// Widest run of empty cells filled in `surface_<method>.tif`, m (0: no filling).
+    pub fill_max_gap_m: f64,
+    /// Observed cells hidden to cross-validate the filled cells' uncertainty.
+    pub fill_cv_cells: usize,
     /// The consistency metric.
     pub consistency: ConsistencyParams,
 }
@@ -51,6 +56,8 @@ impl Default for GridStageParams {
             submap_chunk_s: 60.0,
             seed: 1,
             max_cells: GridParams::default().max_cells,
+            fill_max_gap_m: 0.15,
+            fill_cv_cells: 20_000,
             consistency: ConsistencyParams::default(),
         }
     }
@@ -66,7 +73,7 @@ impl GridStageParams {
 }
 
 /// Documentation of every key of `[grid]`.
-pub const PARAM_DOCS: [ParamDoc; 10] = [
+pub const PARAM_DOCS: [ParamDoc; 12] = [
     ParamDoc {
         key: "cell_m",
         unit: "m",
@@ -102,6 +109,18 @@ pub const PARAM_DOCS: [ParamDoc; 10] = [
         unit: "",
         help: "refuse grids with more cells than this (memory guard)",
         allowed: Allowed::count(1, u32::MAX as u64 - 1),
+    },
+    ParamDoc {
+        key: "fill_max_gap_m",
+        unit: "m",
+        help: "surface_<method>.tif: fill an empty cell by natural-neighbour interpolation when observed cells bracket it along a row, column or diagonal with a run of empty cells no wider than this (0 disables filling; keep it below the sonar footprint)",
+        allowed: Allowed::closed(0.0, 10.0),
+    },
+    ParamDoc {
+        key: "fill_cv_cells",
+        unit: "",
+        help: "observed cells hidden (seeded by `seed`) to cross-validate and calibrate the uncertainty of filled cells",
+        allowed: Allowed::count(0, 10_000_000),
     },
     ParamDoc {
         key: "consistency.samples_per_submap",
@@ -211,8 +230,9 @@ pub(crate) fn projection_summary(frame: &ProjectedFrame) -> serde_json::Value {
 }
 
 /// Grid one method's soundings (slope term added to their σ first), compute the consistency
-/// between their submap ids, write `bathymetry_<m>.tif` and `consistency_<m>.tif`, publish
-/// them under `publish_dir`, and return the summary entries (consistency statistics, cells).
+/// between their submap ids and the gap-filled surface, write `bathymetry_<m>.tif`,
+/// `consistency_<m>.tif` and `surface_<m>.tif`, publish them under `publish_dir`, and return
+/// the summary entries (consistency statistics, cells, surface).
 pub(crate) fn grid_and_write(
     ctx: &mut StageContext<'_>,
     mut pts: crate::soundings::Soundings,
@@ -221,7 +241,7 @@ pub(crate) fn grid_and_write(
     p: &GridStageParams,
     m: &str,
     publish_dir: &str,
-) -> Result<(serde_json::Value, serde_json::Value), StageError> {
+) -> Result<GridSummary, StageError> {
     add_slope_term(&mut pts, sigma_h, frame, p.cell_m, p.max_cells).map_err(StageError::failed)?;
     let g = grid_soundings(
         &pts,
@@ -235,14 +255,29 @@ pub(crate) fn grid_and_write(
     .map_err(StageError::failed)?;
     let c =
         consistency(&pts, frame, &g.spec, &p.consistency, p.seed).map_err(StageError::failed)?;
+    let surface = fill_surface(
+        &g.spec,
+        &g.elevation_m(),
+        &g.uncertainty_m,
+        &FillParams {
+            max_gap_m: p.fill_max_gap_m,
+            cv_cells: p.fill_cv_cells,
+            seed: p.seed,
+        },
+    )
+    .map_err(StageError::failed)?;
     let bathy_name = format!("bathymetry_{m}.tif");
     let cons_name = format!("consistency_{m}.tif");
+    let surface_name = format!("surface_{m}.tif");
     write_bathymetry_geotiff(&ctx.artifact_dir.join(&bathy_name), &g, frame)
         .map_err(StageError::failed)?;
     write_consistency_geotiff(&ctx.artifact_dir.join(&cons_name), &c, frame)
         .map_err(StageError::failed)?;
+    write_surface_geotiff(&ctx.artifact_dir.join(&surface_name), &surface, frame)
+        .map_err(StageError::failed)?;
     ctx.publish(&bathy_name, &format!("{publish_dir}/{bathy_name}"));
     ctx.publish(&cons_name, &format!("{publish_dir}/{cons_name}"));
+    ctx.publish(&surface_name, &format!("{publish_dir}/{surface_name}"));
     let st = stats(&c);
     let num = |v: f64| {
         if v.is_finite() {
@@ -251,9 +286,21 @@ pub(crate) fn grid_and_write(
             serde_json::Value::Null
         }
     };
-    Ok((
-        json!({ "median": num(st.median), "rms": num(st.rms), "p95": num(st.p95) }),
-        json!({
+    let cal = surface.calibration;
+    Ok(GridSummary {
+        consistency: json!({ "median": num(st.median), "rms": num(st.rms), "p95": num(st.p95) }),
+        surface: json!({
+            "fill_max_gap_m": p.fill_max_gap_m,
+            "observed_cells": surface.observed_cells,
+            "filled_cells": surface.filled_cells,
+            "fillable_cells": surface.fillable_cells,
+            "roughness_rate_m_per_m": num(cal.roughness_rate_m_per_m),
+            "cv_fit_cells": cal.fit_cells,
+            "cv_test_cells": cal.test_cells,
+            "cv_coverage_1_96_sigma": num(cal.coverage),
+            "cv_rms_error_m": num(cal.rms_error_m),
+        }),
+        cells: json!({
             "rows": g.spec.rows,
             "cols": g.spec.cols,
             "cell_m": g.spec.cell_m,
@@ -261,7 +308,18 @@ pub(crate) fn grid_and_write(
             "consistency_cells": st.cells,
             "soundings_gridded": g.soundings_used,
         }),
-    ))
+    })
+}
+
+/// The summary entries of one gridded method.
+#[derive(Debug)]
+pub(crate) struct GridSummary {
+    /// Consistency statistics.
+    pub(crate) consistency: serde_json::Value,
+    /// Grid size and occupancy.
+    pub(crate) cells: serde_json::Value,
+    /// Gap filling: cells filled and the calibration.
+    pub(crate) surface: serde_json::Value,
 }
 
 impl Stage for GridStage {
@@ -273,7 +331,7 @@ impl Stage for GridStage {
     }
 
     fn version(&self) -> u32 {
-        3
+        4
     }
 
     fn about(&self) -> &'static str {
@@ -402,6 +460,7 @@ impl Stage for GridStage {
         let tracks: Vec<&NavTable> = navs.iter().map(|(_, n)| n).collect();
         let mut summary_cons = serde_json::Map::new();
         let mut summary_cells = serde_json::Map::new();
+        let mut summary_surface = serde_json::Map::new();
         let Some(frame) = frame_for(ctx, &tracks, reach)? else {
             ctx.warn(Warning::new(
                 "grid_nothing",
@@ -435,7 +494,7 @@ impl Stage for GridStage {
                     ),
                 ).with_lines(outside as u64, Vec::new()));
             }
-            let (cons, cells) = grid_and_write(
+            let out = grid_and_write(
                 ctx,
                 pts,
                 &sigma_h,
@@ -444,12 +503,14 @@ impl Stage for GridStage {
                 m,
                 &format!("sessions/{session}"),
             )?;
-            summary_cons.insert(m.clone(), cons);
-            summary_cells.insert(m.clone(), cells);
+            summary_cons.insert(m.clone(), out.consistency);
+            summary_cells.insert(m.clone(), out.cells);
+            summary_surface.insert(m.clone(), out.surface);
         }
         ctx.progress(total, total);
         ctx.summary("consistency_m", serde_json::Value::Object(summary_cons));
         ctx.summary("grid_cells", serde_json::Value::Object(summary_cells));
+        ctx.summary("surface", serde_json::Value::Object(summary_surface));
         Ok(())
     }
 }

@@ -117,8 +117,33 @@ fn grid_stage_end_to_end() {
     assert!(art.join("bathymetry_dr.tif").exists());
     assert!(art.join("consistency_dr.tif").exists());
     assert!(!art.join("bathymetry_slam.tif").exists());
-    assert_eq!(rec.publish.len(), 2);
+    assert_eq!(rec.publish.len(), 3);
     assert_eq!(rec.publish[0].to, "sessions/s1/bathymetry_dr.tif");
+    assert_eq!(rec.publish[2].to, "sessions/s1/surface_dr.tif");
+    // The surface: observed cells as in the bathymetry, filled cells flagged, on the lattice.
+    let bathy = seachange_grid::read_geotiff(&art.join("bathymetry_dr.tif")).unwrap();
+    let surf = seachange_grid::read_geotiff(&art.join("surface_dr.tif")).unwrap();
+    assert_eq!(surf.spec, bathy.spec);
+    assert_eq!(surf.bands.len(), 3);
+    assert!(surf.descriptions[2].starts_with("interpolated"));
+    let mut filled = 0;
+    for i in 0..surf.spec.len() {
+        let (z, u, flag) = (surf.bands[0][i], surf.bands[1][i], surf.bands[2][i]);
+        if bathy.bands[0][i].is_finite() {
+            assert_eq!((z, u, flag), (bathy.bands[0][i], bathy.bands[3][i], 0.0));
+        } else if flag == 1.0 {
+            assert!(z > -100.06 && z < -99.99 && u >= 0.02 - 1e-6, "{z} {u}");
+            filled += 1;
+        } else {
+            assert!(z.is_nan() && u.is_nan() && flag.is_nan());
+        }
+    }
+    let sf = &rec.summary["surface"]["dr"];
+    assert_eq!(sf["filled_cells"].as_u64().unwrap(), filled);
+    assert!(
+        sf["roughness_rate_m_per_m"].as_f64().unwrap() >= 0.0,
+        "{sf}"
+    );
     let cons = &rec.summary["consistency_m"]["dr"];
     let median = cons["median"].as_f64().unwrap();
     // Two legs 5 cm apart vertically over a flat seabed: consistency = 5 cm.
