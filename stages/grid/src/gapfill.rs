@@ -13,8 +13,12 @@
 //! ## Interpolation
 //! Sibson natural-neighbour interpolation (`spade`) over the centres of the observed cells,
 //! triangulated per tile of [`TILE`] × [`TILE`] cells with a halo of `2·g + 2` cells (g the
-//! widest fillable run in cells) around it, only for tiles holding a cell to fill. With wᵢ the
-//! natural-neighbour weights of the observed cells i (elevation zᵢ, 1-σ uᵢ):
+//! widest fillable run in cells) around it, only for tiles holding a cell to fill and only with
+//! the observed cells within `2·g + 2` cells of one. Nodes are offset by < [`JITTER_CELLS`]
+//! (a hash of the cell index) so that the lattice's cocircular quadruples do not send every
+//! in-circle test down the exact-arithmetic path; a cell on a straight data edge that falls
+//! just outside the offset hull is interpolated linearly between its bracketing pair. With wᵢ
+//! the natural-neighbour weights of the observed cells i (elevation zᵢ, 1-σ uᵢ):
 //!
 //! ```text
 //! z_fill = Σ wᵢ zᵢ

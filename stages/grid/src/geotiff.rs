@@ -471,4 +471,58 @@ mod tests {
         assert!(matches!(bad, Err(GridError::Input(_))));
         assert!(!dir.path().join("bad.tif").exists());
     }
+
+    #[test]
+    fn surface_bands_round_trip_and_same_bytes_twice() {
+        let frame = ProjectedFrame::fit(
+            &LocalFrame::new(-33.0, 151.0),
+            "EPSG:32756",
+            [0.0, 0.0, 1.0, 1.0],
+        )
+        .unwrap();
+        let spec = GridSpec {
+            north0_m: 6_347_000.0,
+            east0_m: 334_000.0,
+            cell_m: 0.05,
+            rows: 30,
+            cols: 20,
+        };
+        // A tilted plane with every other row empty and a 6-column hole.
+        let z: Vec<f32> = (0..spec.len())
+            .map(|i| {
+                let (r, c) = (i / 20, i % 20);
+                if r % 2 == 1 || (8..14).contains(&c) && (10..20).contains(&r) {
+                    f32::NAN
+                } else {
+                    -50.0 + 0.01 * r as f32 + 0.02 * c as f32
+                }
+            })
+            .collect();
+        let u = vec![0.02f32; spec.len()];
+        let p = crate::gapfill::FillParams {
+            max_gap_m: 0.15,
+            cv_cells: 100,
+            seed: 1,
+        };
+        let surface = crate::gapfill::fill_surface(&spec, &z, &u, &p).unwrap();
+        assert!(surface.filled_cells > 100);
+        let dir = tempfile::tempdir().unwrap();
+        let (a, b) = (dir.path().join("a.tif"), dir.path().join("b.tif"));
+        write_surface_geotiff(&a, &surface, &frame).unwrap();
+        write_surface_geotiff(&b, &surface, &frame).unwrap();
+        assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+        let back = read_geotiff(&a).unwrap();
+        assert_eq!(back.spec, spec);
+        assert_eq!(back.descriptions, SURFACE_BANDS);
+        let same = |x: &[f32], y: &[f32]| {
+            x.iter()
+                .zip(y)
+                .all(|(p, q)| p.to_bits() == q.to_bits() || p.is_nan() && q.is_nan())
+        };
+        assert!(same(&back.bands[0], &surface.elevation_m));
+        assert!(same(&back.bands[1], &surface.uncertainty_m));
+        assert!(same(&back.bands[2], &surface.interpolated_band()));
+        let flagged = back.bands[2].iter().filter(|&&f| f == 1.0).count();
+        assert_eq!(flagged, surface.filled_cells);
+    }
 }
