@@ -16,7 +16,23 @@ use std::path::Path;
 fn filled_cells_are_within_their_stated_uncertainty_of_the_true_terrain() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
     let scenario = Scenario::from_file(&root.join("data/scenarios/tiny.toml")).unwrap();
-    let (bundle, truth) = simulate_session(&scenario, "pre", 7).unwrap();
+    check_against_truth(&scenario, "pre", 7);
+}
+
+/// The same measurement on another scenario's session (e.g. the demo's, ~1–2 M soundings):
+/// `SEACHANGE_GAPFILL_SCENARIO=demo SEACHANGE_GAPFILL_SESSION=pre-large cargo test --release
+/// -p seachange-grid --test gapfill_truth -- --ignored --nocapture`.
+#[test]
+#[ignore = "slow: simulates a full session; run by hand for measurements"]
+fn measure_against_truth_on_a_chosen_scenario() {
+    let name = std::env::var("SEACHANGE_GAPFILL_SCENARIO").unwrap_or_else(|_| "demo".into());
+    let session = std::env::var("SEACHANGE_GAPFILL_SESSION").unwrap_or_else(|_| "pre-large".into());
+    let scenario = Scenario::load(&name).unwrap();
+    check_against_truth(&scenario, &session, 1);
+}
+
+fn check_against_truth(scenario: &Scenario, session: &str, seed: u64) {
+    let (bundle, truth) = simulate_session(scenario, session, seed).unwrap();
     let noise = SigmaModel {
         range_m: bundle.meta.noise.range_m,
         roll_pitch_deg: bundle.meta.noise.roll_pitch_deg,
@@ -39,7 +55,12 @@ fn filled_cells_are_within_their_stated_uncertainty_of_the_true_terrain() {
         s.north0_m + s.rows as f64 * s.cell_m,
         s.east0_m + s.cols as f64 * s.cell_m,
     ];
-    let frame = ProjectedFrame::fit(&LocalFrame::new(27.52, -93.47), "EPSG:32615", extent).unwrap();
+    let frame = ProjectedFrame::fit(
+        &LocalFrame::new(scenario.site.origin_lat_deg, scenario.site.origin_lon_deg),
+        "EPSG:32615",
+        extent,
+    )
+    .unwrap();
     let gp = GridParams::default();
     add_slope_term(&mut pts, &sigma_h, &frame, gp.cell_m, gp.max_cells).unwrap();
     let g = grid_soundings(&pts, &frame, &gp).unwrap();
@@ -94,9 +115,10 @@ fn filled_cells_are_within_their_stated_uncertainty_of_the_true_terrain() {
     let coverage = inside as f64 / n as f64;
     let cal = surface.calibration;
     println!(
-        "tiny/pre: {} × {} cells, {} observed, {} filled ({:.1} % of {} empty interior cells), fill {:.3} s\n\
+        "{}/{session}: {} × {} cells, {} observed, {} filled ({:.1} % of {} empty interior cells), fill {:.3} s\n\
          filled vs truth: rms {:.4} m, within 1.96σ {:.4} (n = {n}); observed rms {:.4} m (n = {obs_n})\n\
          calibration: k = {:.4} m/m, CV coverage {:.4} (fit {}, test {}), CV rms {:.4} m",
+        scenario.name,
         spec.rows,
         spec.cols,
         surface.observed_cells,
