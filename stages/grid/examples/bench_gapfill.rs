@@ -40,7 +40,7 @@ fn main() -> Res<()> {
     let u = vec![0.01f32; spec.len()];
     let p = FillParams {
         max_gap_m: 0.15,
-        cv_cells: 20_000,
+        cv_cells: 5_000,
         seed: 1,
     };
     for run in 0..3 {

@@ -57,7 +57,7 @@ impl Default for GridStageParams {
             seed: 1,
             max_cells: GridParams::default().max_cells,
             fill_max_gap_m: 0.15,
-            fill_cv_cells: 20_000,
+            fill_cv_cells: 5_000,
             consistency: ConsistencyParams::default(),
         }
     }

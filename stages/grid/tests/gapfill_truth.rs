@@ -66,7 +66,7 @@ fn check_against_truth(scenario: &Scenario, session: &str, seed: u64) {
     let g = grid_soundings(&pts, &frame, &gp).unwrap();
     let fp = FillParams {
         max_gap_m: 0.15,
-        cv_cells: 20_000,
+        cv_cells: 5_000,
         seed: 1,
     };
     let t0 = std::time::Instant::now();
