@@ -76,6 +76,7 @@ fn check_against_truth(scenario: &Scenario, session: &str, seed: u64) {
     let spec = g.spec;
     let (mut n, mut inside, mut sq) = (0usize, 0usize, 0.0f64);
     let mut obs_n = 0usize;
+    let mut filled_sigma = Vec::new();
     let mut obs_sq = 0.0f64;
     for r in 0..spec.rows {
         for c in 0..spec.cols {
@@ -95,6 +96,7 @@ fn check_against_truth(scenario: &Scenario, session: &str, seed: u64) {
             }
             let err = -f64::from(z) - t;
             if surface.interpolated[i] {
+                filled_sigma.push(f64::from(surface.uncertainty_m[i]));
                 n += 1;
                 sq += err * err;
                 if err.abs() <= 1.96 * f64::from(surface.uncertainty_m[i]) {
@@ -113,10 +115,15 @@ fn check_against_truth(scenario: &Scenario, session: &str, seed: u64) {
         .filter(|&i| !mask[i] && fillable(&spec, &mask, i / spec.cols, i % spec.cols, 1.0))
         .count();
     let coverage = inside as f64 / n as f64;
+    filled_sigma.sort_by(f64::total_cmp);
+    let median_sigma = filled_sigma
+        .get(filled_sigma.len() / 2)
+        .copied()
+        .unwrap_or(f64::NAN);
     let cal = surface.calibration;
     println!(
         "{}/{session}: {} × {} cells, {} observed, {} filled ({:.1} % of {} empty interior cells), fill {:.3} s\n\
-         filled vs truth: rms {:.4} m, within 1.96σ {:.4} (n = {n}); observed rms {:.4} m (n = {obs_n})\n\
+         filled vs truth: rms {:.4} m, within 1.96σ {:.4} (n = {n}), median σ {:.4} m; observed rms {:.4} m (n = {obs_n})\n\
          calibration: k = {:.4} m/m, CV coverage {:.4} (fit {}, test {}), CV rms {:.4} m",
         scenario.name,
         spec.rows,
@@ -128,6 +135,7 @@ fn check_against_truth(scenario: &Scenario, session: &str, seed: u64) {
         fill_s,
         (sq / n as f64).sqrt(),
         coverage,
+        median_sigma,
         (obs_sq / obs_n as f64).sqrt(),
         cal.roughness_rate_m_per_m,
         cal.coverage,
