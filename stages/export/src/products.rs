@@ -23,6 +23,8 @@ pub struct GridJob {
     pub published: String,
     /// The consistency GeoTIFF published beside it, if any.
     pub consistency: Option<String>,
+    /// The gap-filled surface published beside it (`surface_<m>.tif`), if any.
+    pub surface: Option<String>,
     /// Survey date of the surface (first ping, UTC): `YYYY-MM-DD`, date-time.
     pub date: (String, String),
 }

@@ -68,15 +68,24 @@ fn surface_layers(g: &GridProducts, visible: bool) -> Vec<Layer> {
     }
     let (lo, hi) = g.elevation_range_m;
     let opacity = if g.hillshade.is_some() { 0.6 } else { 1.0 };
+    let ramp = || RasterStyle::Ramp {
+        band: 1,
+        stops: bathymetry(lo, hi),
+        opacity,
+    };
+    if let Some(surface) = &g.job.surface {
+        out.push(raster(
+            format!("surface {m} (small gaps filled)"),
+            surface,
+            ramp(),
+            visible,
+        ));
+    }
     out.push(raster(
-        format!("bathymetry {m}"),
+        format!("bathymetry {m} (observed cells)"),
         &g.job.published,
-        RasterStyle::Ramp {
-            band: 1,
-            stops: bathymetry(lo, hi),
-            opacity,
-        },
-        visible,
+        ramp(),
+        visible && g.job.surface.is_none(),
     ));
     if let Some(h) = &g.hillshade {
         out.push(raster(

@@ -68,6 +68,7 @@ fn grid_jobs(ctx: &StageContext<'_>) -> Result<Vec<GridJob>, StageError> {
     let mut jobs = Vec::new();
     for (scope, dir) in ctx.inputs_of("grid") {
         let consistency = published_tifs(dir, "consistency_")?;
+        let surfaces = published_tifs(dir, "surface_")?;
         let t = sessions_of(ctx.site, scope)
             .iter()
             .filter_map(|s| firsts.get(s).copied())
@@ -79,6 +80,7 @@ fn grid_jobs(ctx: &StageContext<'_>) -> Result<Vec<GridJob>, StageError> {
                     .iter()
                     .find(|c| c.2 == method)
                     .map(|c| c.1.clone()),
+                surface: surfaces.iter().find(|c| c.2 == method).map(|c| c.1.clone()),
                 source: dir.join(from),
                 published: to,
                 method,
@@ -170,7 +172,7 @@ impl Stage for ExportStage {
         "export"
     }
     fn version(&self) -> u32 {
-        1
+        2
     }
     fn package(&self) -> &'static str {
         env!("CARGO_PKG_NAME")

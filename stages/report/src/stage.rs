@@ -173,7 +173,7 @@ impl Stage for ReportStage {
         "report"
     }
     fn version(&self) -> u32 {
-        7
+        8
     }
     fn about(&self) -> &'static str {
         "HTML report with maps, consistency, trajectory, factor graph and tables"
@@ -240,6 +240,9 @@ struct SessionData {
     submaps: Option<CsvTable>,
     links: Option<CsvTable>,
     bathy: BTreeMap<&'static str, GridView>,
+    /// Methods whose map is the gap-filled surface (surface_<m>.tif) rather than the
+    /// observed cells alone.
+    filled: BTreeMap<&'static str, usize>,
     soundings: BTreeMap<&'static str, f64>,
     consistency: BTreeMap<&'static str, GridView>,
     manifests: Vec<(String, Manifest)>,
@@ -302,6 +305,7 @@ fn load_session(
         submaps: None,
         links: None,
         bathy: BTreeMap::new(),
+        filled: BTreeMap::new(),
         soundings: BTreeMap::new(),
         consistency: BTreeMap::new(),
         manifests: Vec::new(),
@@ -374,7 +378,21 @@ fn load_session(
             let p = d.join(&file);
             match GridView::read_geotiff(&p, 1) {
                 Ok(g) => {
-                    s.bathy.insert(m, g);
+                    // The continuous surface (small gaps filled, marked in its band 3) where
+                    // the grid stage wrote one; the observed cells otherwise.
+                    let surface = d.join(format!("surface_{m}.tif"));
+                    let filled = GridView::read_geotiff(&surface, 3)
+                        .ok()
+                        .map(|f| f.values.iter().filter(|&&v| v == 1.0).count());
+                    match (filled, GridView::read_geotiff(&surface, 1)) {
+                        (Some(n), Ok(sg)) => {
+                            s.filled.insert(m, n);
+                            s.bathy.insert(m, sg);
+                        }
+                        _ => {
+                            s.bathy.insert(m, g);
+                        }
+                    }
                     match GridView::read_geotiff(&p, 3) {
                         Ok(c) => {
                             let n: f64 = c
@@ -611,8 +629,12 @@ impl Builder<'_> {
                     "elevation (m, positive up)",
                     Some(sun),
                 );
+                let fill_note = match s.filled.get(m) {
+                    Some(n) => format!(" Continuous surface: {n} cells in small gaps between soundings filled by natural-neighbour interpolation (surface_{m}.tif, band 3 marks them); wider gaps, shadows and swath edges stay empty."),
+                    None => String::new(),
+                };
                 let caption = format!(
-                    "Hillshaded bathymetry gridded with {m} navigation ({} × {} cells of {} m). Common colour scale for all methods: {} to {} m (2–98 % of cells); sun from {}° at {}°, vertical exaggeration {}. Grey: no data. {origin_note}",
+                    "Hillshaded bathymetry gridded with {m} navigation ({} × {} cells of {} m).{fill_note} Common colour scale for all methods: {} to {} m (2–98 % of cells); sun from {}° at {}°, vertical exaggeration {}. Grey: no data. {origin_note}",
                     g.cols,
                     g.rows,
                     fmt_num(g.cell_m),
