@@ -44,13 +44,13 @@
 //! the output is identical for any thread count.
 
 use crate::GridError;
-use rand::seq::SliceRandom;
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use seachange_core::grid::GridSpec;
 use seachange_core::memory::{MemoryBudget, array_bytes};
+use seachange_core::summed_area::SummedArea;
 use spade::{DelaunayTriangulation, HasPosition, Point2, Triangulation};
+
+pub use crate::fill_calibration::{CvSample, calibrate, cross_validation_samples};
 
 /// Tile side of the triangulation, cells.
 pub const TILE: usize = 128;
@@ -59,7 +59,7 @@ pub const TILE: usize = 128;
 pub const CV_HIDE_FRACTION: f64 = 0.05;
 
 /// Two-sided 95 % normal quantile.
-const Z95: f64 = 1.96;
+pub(crate) const Z95: f64 = 1.96;
 
 /// Parameters of the gap filling.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -139,7 +139,7 @@ pub struct Estimate {
 }
 
 /// Widest fillable run of empty cells along an axis, in cells.
-fn max_run_cells(max_gap_m: f64, cell_m: f64) -> usize {
+pub(crate) fn max_run_cells(max_gap_m: f64, cell_m: f64) -> usize {
     if !(max_gap_m > 0.0 && cell_m > 0.0) {
         return 0;
     }
@@ -285,6 +285,80 @@ pub fn interpolate_cells(
     Ok(out)
 }
 
+/// The window of a tile with its halo: rows `r0..r1`, columns `c0..c1`.
+#[derive(Debug, Clone, Copy)]
+struct Window {
+    r0: usize,
+    c0: usize,
+    r1: usize,
+    c1: usize,
+}
+
+impl Window {
+    fn of_tile(spec: &GridSpec, tile: usize, tcols: usize, halo: usize) -> Window {
+        let (tr, tc) = (tile / tcols, tile % tcols);
+        Window {
+            r0: (tr * TILE).saturating_sub(halo),
+            c0: (tc * TILE).saturating_sub(halo),
+            r1: ((tr + 1) * TILE + halo).min(spec.rows),
+            c1: ((tc + 1) * TILE + halo).min(spec.cols),
+        }
+    }
+
+    /// Local coordinates in cells from the window's corner (cell centres at +0.5).
+    fn local(&self, r: usize, c: usize) -> Point2<f64> {
+        Point2::new((c - self.c0) as f64 + 0.5, (r - self.r0) as f64 + 0.5)
+    }
+}
+
+/// Observed cells of the window within `halo` cells (box) of a target, as triangulation
+/// nodes: only data that can be a natural neighbour of a cell to fill is triangulated.
+fn nodes_near_targets(
+    spec: &GridSpec,
+    elev: &[f32],
+    sigma: &[f32],
+    mask: &[bool],
+    group: &[(usize, usize, usize)],
+    w: Window,
+    halo: usize,
+) -> Vec<Node> {
+    let (wr, wc) = (w.r1 - w.r0, w.c1 - w.c0);
+    let mut targets = vec![0.0f64; wr * wc];
+    for &(_, cell, _) in group {
+        let (r, c) = (cell / spec.cols, cell % spec.cols);
+        if (w.r0..w.r1).contains(&r) && (w.c0..w.c1).contains(&c) {
+            targets[(r - w.r0) * wc + (c - w.c0)] += 1.0;
+        }
+    }
+    let near = SummedArea::new(wr, wc, |i| targets[i]);
+    let targets_within = |r: usize, c: usize| {
+        let (ra, rb) = (r.saturating_sub(halo), (r + halo + 1).min(wr));
+        let (ca, cb) = (c.saturating_sub(halo), (c + halo + 1).min(wc));
+        near.sum(ra, ca, rb, cb) > 0.0
+    };
+    let mut nodes = Vec::new();
+    for r in w.r0..w.r1 {
+        for c in w.c0..w.c1 {
+            let i = r * spec.cols + c;
+            let z = f64::from(elev[i]);
+            if !mask[i] || !z.is_finite() || !targets_within(r - w.r0, c - w.c0) {
+                continue;
+            }
+            let s = f64::from(sigma[i]);
+            let var = if s.is_finite() { s * s } else { 0.0 };
+            let (jx, jy) = jitter(i);
+            let p = w.local(r, c);
+            nodes.push(Node {
+                pos: Point2::new(p.x + jx, p.y + jy),
+                z,
+                var,
+            });
+        }
+    }
+    nodes
+}
+
+/// Natural-neighbour estimates of the cells of one tile (`group`: tile, cell, output index).
 #[allow(clippy::too_many_arguments)]
 fn estimate_tile(
     spec: &GridSpec,
@@ -299,55 +373,8 @@ fn estimate_tile(
     let Some(&(tile, _, _)) = group.first() else {
         return Ok(Vec::new());
     };
-    let (tr, tc) = (tile / tcols, tile % tcols);
-    let r0 = (tr * TILE).saturating_sub(halo);
-    let c0 = (tc * TILE).saturating_sub(halo);
-    let r1 = ((tr + 1) * TILE + halo).min(spec.rows);
-    let c1 = ((tc + 1) * TILE + halo).min(spec.cols);
-    // Only data within `halo` cells (box) of a target is triangulated: a prefix sum of the
-    // targets over the window.
-    let (wr, wc) = (r1 - r0, c1 - c0);
-    let mut near = vec![0u32; (wr + 1) * (wc + 1)];
-    for &(_, cell, _) in group {
-        let (r, c) = (cell / spec.cols, cell % spec.cols);
-        if (r0..r1).contains(&r) && (c0..c1).contains(&c) {
-            near[(r - r0 + 1) * (wc + 1) + (c - c0 + 1)] += 1;
-        }
-    }
-    for r in 1..=wr {
-        for c in 1..=wc {
-            let k = r * (wc + 1) + c;
-            near[k] = near[k] + near[k - 1] + near[k - wc - 1] - near[k - wc - 2];
-        }
-    }
-    let targets_within = |r: usize, c: usize| {
-        let (ra, rb) = (r.saturating_sub(halo), (r + halo + 1).min(wr));
-        let (ca, cb) = (c.saturating_sub(halo), (c + halo + 1).min(wc));
-        let at = |rr: usize, cc: usize| i64::from(near[rr * (wc + 1) + cc]);
-        at(rb, cb) - at(ra, cb) - at(rb, ca) + at(ra, ca) > 0
-    };
-    // Local coordinates in cells from the tile window's corner (cell centres at +0.5).
-    let mut nodes = Vec::new();
-    for r in r0..r1 {
-        for c in c0..c1 {
-            let i = r * spec.cols + c;
-            if !mask[i] || !targets_within(r - r0, c - c0) {
-                continue;
-            }
-            let z = f64::from(elev[i]);
-            if !z.is_finite() {
-                continue;
-            }
-            let s = f64::from(sigma[i]);
-            let var = if s.is_finite() { s * s } else { 0.0 };
-            let (jx, jy) = jitter(i);
-            nodes.push(Node {
-                pos: Point2::new((c - c0) as f64 + 0.5 + jx, (r - r0) as f64 + 0.5 + jy),
-                z,
-                var,
-            });
-        }
-    }
+    let w = Window::of_tile(spec, tile, tcols, halo);
+    let nodes = nodes_near_targets(spec, elev, sigma, mask, group, w, halo);
     if nodes.len() < 3 {
         return Ok(group.iter().map(|&(_, _, k)| (k, None)).collect());
     }
@@ -358,7 +385,7 @@ fn estimate_tile(
     let mut out = Vec::with_capacity(group.len());
     for &(_, cell, k) in group {
         let (r, c) = (cell / spec.cols, cell % spec.cols);
-        let q = Point2::new((c - c0) as f64 + 0.5, (r - r0) as f64 + 0.5);
+        let q = w.local(r, c);
         nn.get_weights(q, &mut weights);
         // Empty outside the hull; two weights on a hull edge (linear along it). A cell on a
         // straight data edge of the lattice can fall just outside the jittered hull: there the
@@ -368,11 +395,11 @@ fn estimate_tile(
             continue;
         }
         let (mut z, mut var, mut d2) = (0.0, 0.0, f64::INFINITY);
-        for &(h, w) in &weights {
+        for &(h, wt) in &weights {
             let v = tri.vertex(h);
             let node = v.data();
-            z += w * node.z;
-            var += w * node.var;
+            z += wt * node.z;
+            var += wt * node.var;
             let (dx, dy) = (node.pos.x - q.x, node.pos.y - q.y);
             d2 = d2.min(dx * dx + dy * dy);
         }
@@ -430,125 +457,6 @@ pub fn fillable_cells(spec: &GridSpec, mask: &[bool], max_gap_m: f64) -> Vec<usi
             })
         })
         .collect()
-}
-
-/// The q-quantile order statistic (⌈q·n⌉-th smallest) of `v`; NaN when empty.
-fn order_statistic(mut v: Vec<f64>, q: f64) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(f64::total_cmp);
-    let k = ((q * v.len() as f64).ceil() as usize).clamp(1, v.len());
-    v[k - 1]
-}
-
-/// One cross-validation sample: the estimate at a hidden cell and its observed value.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct CvSample {
-    /// z_interp − z_obs, m.
-    pub error_m: f64,
-    /// Σ wᵢuᵢ² + u_obs², m².
-    pub variance_m2: f64,
-    /// Distance to the nearest observed (not hidden) cell, m.
-    pub nearest_m: f64,
-}
-
-/// Fit k on the even-indexed samples and test it on the odd-indexed ones (see module docs).
-pub fn calibrate(samples: &[CvSample]) -> Calibration {
-    let need = |s: &CvSample| {
-        let excess = (s.error_m / Z95).powi(2) - s.variance_m2;
-        if excess <= 0.0 {
-            0.0
-        } else if s.nearest_m > 0.0 {
-            excess.sqrt() / s.nearest_m
-        } else {
-            f64::INFINITY
-        }
-    };
-    let fit: Vec<f64> = samples.iter().step_by(2).map(need).collect();
-    let fit_cells = fit.len();
-    let k = order_statistic(fit, 0.95);
-    let k = if k.is_finite() { k } else { 0.0 };
-    let test: Vec<&CvSample> = samples.iter().skip(1).step_by(2).collect();
-    let inside = test
-        .iter()
-        .filter(|s| s.error_m.abs() <= Z95 * (s.variance_m2 + (k * s.nearest_m).powi(2)).sqrt())
-        .count();
-    let coverage = if test.is_empty() {
-        f64::NAN
-    } else {
-        inside as f64 / test.len() as f64
-    };
-    let rms_error_m = if samples.is_empty() {
-        f64::NAN
-    } else {
-        (samples.iter().map(|s| s.error_m * s.error_m).sum::<f64>() / samples.len() as f64).sqrt()
-    };
-    Calibration {
-        roughness_rate_m_per_m: k,
-        fit_cells,
-        test_cells: test.len(),
-        coverage,
-        rms_error_m,
-    }
-}
-
-/// Hide a seeded random subset of observed cells and interpolate them from the rest with the
-/// same rule; the samples in draw order.
-pub fn cross_validation_samples(
-    spec: &GridSpec,
-    elev: &[f32],
-    sigma: &[f32],
-    mask: &[bool],
-    p: &FillParams,
-) -> Result<Vec<CvSample>, GridError> {
-    if p.cv_cells == 0 || max_run_cells(p.max_gap_m, spec.cell_m) == 0 || spec.cols == 0 {
-        return Ok(Vec::new());
-    }
-    let tcols = spec.cols.div_ceil(TILE);
-    let trows = spec.rows.div_ceil(TILE);
-    let mut tiles: Vec<usize> = (0..trows * tcols).collect();
-    let mut rng = ChaCha8Rng::seed_from_u64(p.seed ^ 0x6761_7066_696c_6c00);
-    tiles.shuffle(&mut rng);
-    let mut hidden = Vec::new();
-    for t in tiles {
-        if hidden.len() >= p.cv_cells {
-            break;
-        }
-        let (tr, tc) = (t / tcols, t % tcols);
-        for r in tr * TILE..((tr + 1) * TILE).min(spec.rows) {
-            for c in tc * TILE..((tc + 1) * TILE).min(spec.cols) {
-                let i = r * spec.cols + c;
-                if mask[i] && rng.gen_bool(CV_HIDE_FRACTION) {
-                    hidden.push(i);
-                }
-            }
-        }
-    }
-    hidden.truncate(p.cv_cells);
-    let mut reduced = mask.to_vec();
-    for &i in &hidden {
-        reduced[i] = false;
-    }
-    let targets: Vec<usize> = hidden
-        .into_iter()
-        .filter(|&i| fillable(spec, &reduced, i / spec.cols, i % spec.cols, p.max_gap_m))
-        .collect();
-    let est = interpolate_cells(spec, elev, sigma, &reduced, &targets, p.max_gap_m)?;
-    Ok(targets
-        .iter()
-        .zip(est)
-        .filter_map(|(&i, e)| {
-            let e = e?;
-            let u = f64::from(sigma[i]);
-            let u2 = if u.is_finite() { u * u } else { 0.0 };
-            Some(CvSample {
-                error_m: e.elevation_m - f64::from(elev[i]),
-                variance_m2: e.variance_nn_m2 + u2,
-                nearest_m: e.nearest_m,
-            })
-        })
-        .collect())
 }
 
 /// Build the continuous surface of a grid: observed cells (finite `elevation_m`) as they are,
@@ -627,6 +535,8 @@ pub fn fill_surface(
 #[allow(clippy::needless_range_loop)]
 mod tests {
     use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
     use rand_distr::{Distribution, Normal};
 
     const H: f64 = 0.05;

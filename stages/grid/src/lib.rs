@@ -63,6 +63,7 @@ pub mod bathy;
 pub mod consistency;
 pub mod epoch;
 pub mod error;
+pub mod fill_calibration;
 pub mod gapfill;
 pub mod geotiff;
 pub mod projection;
