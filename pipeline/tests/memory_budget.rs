@@ -3,37 +3,14 @@
 //! parameter to change (instead of allocating); a malformed budget is refused by name.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-use std::path::Path;
-use std::process::{Command, Output};
-
-fn tiny_one_session(dir: &Path) -> std::path::PathBuf {
-    let scenario = Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/scenarios/tiny.toml");
-    let text = format!(
-        r#"[site]
-name = "tiny-wreck"
-origin_lat_deg = 27.52
-origin_lon_deg = -93.47
-crs = "EPSG:32615"
-
-[[sessions]]
-name = "pre"
-simulate = {{ scenario = "{}", session = "pre", seed = 7 }}
-epoch = "pre"
-
-[output]
-dir = "out"
-"#,
-        scenario.display()
-    );
-    let path = dir.join("site.toml");
-    std::fs::write(&path, text).unwrap();
-    path
-}
+mod common;
+use common::{one_session_config, seachange};
+use std::process::Output;
 
 fn run_with_budget(budget: &str) -> Output {
     let dir = tempfile::tempdir().unwrap();
-    let config = tiny_one_session(dir.path());
-    Command::new(env!("CARGO_BIN_EXE_seachange"))
+    let config = one_session_config(dir.path(), "out");
+    seachange()
         .arg("run")
         .arg(&config)
         .env("SEACHANGE_MEMORY_BUDGET_GIB", budget)

@@ -138,11 +138,11 @@ pub fn export_grid(
     } else {
         None
     };
-    let finite = |b: &[f32]| b.iter().map(|&v| f64::from(v)).collect::<Vec<f64>>();
-    let e = finite(elevation);
+    let as_f64 = |b: &[f32]| b.iter().map(|&v| f64::from(v)).collect::<Vec<f64>>();
+    let e = as_f64(elevation);
     Ok(GridProducts {
         elevation_range_m: (quantile(e.iter().copied(), 0.02), quantile(e, 0.98)),
-        uncertainty_p98_m: quantile(finite(uncertainty), 0.98),
+        uncertainty_p98_m: quantile(as_f64(uncertainty), 0.98),
         crs_wkt: grid.crs_wkt.clone(),
         job,
         bag,

@@ -12,7 +12,7 @@ use rayon::prelude::*;
 use seachange_core::change_pairs::SERIES_SCOPE;
 use seachange_core::config::{ConfigDoc, ConfigError, SiteConfig};
 use seachange_core::geodesy::LocalFrame;
-use seachange_core::methods::{NAV_METHODS, SITE_METHOD_SEPARATOR, epoch_grid_scope};
+use seachange_core::methods::{DR, NAV_METHODS, SITE_METHOD_SEPARATOR, epoch_grid_scope};
 use seachange_core::navtable::NavTable;
 use seachange_core::stage::{
     Instance, Manifest, NodeId, ParamDoc, Stage, StageContext, StageError, default_typed,
@@ -25,15 +25,25 @@ use std::path::Path;
 #[derive(Debug, Clone, Copy, Default)]
 pub struct ExportStage;
 
-/// The first ping time (UNIX s) of every session, from its DR navigation.
-fn first_pings(ctx: &StageContext<'_>) -> Result<BTreeMap<String, f64>, StageError> {
+/// Every session's DR navigation (read once: its first ping dates the surfaces, and it is the
+/// `dr` trajectory).
+fn dr_tables(ctx: &StageContext<'_>) -> Result<BTreeMap<String, NavTable>, StageError> {
     let mut out = BTreeMap::new();
     for (scope, dir) in ctx.inputs_of("navigation") {
         let nav = NavTable::read_csv(&dir.join("navigation_dr.csv")).map_err(StageError::failed)?;
-        let t = nav.time_s.iter().copied().fold(f64::INFINITY, f64::min);
-        out.insert(scope.to_string(), t);
+        out.insert(scope.to_string(), nav);
     }
     Ok(out)
+}
+
+/// The first ping time (UNIX s) of every session.
+fn first_pings(dr: &BTreeMap<String, NavTable>) -> BTreeMap<String, f64> {
+    dr.iter()
+        .map(|(s, nav)| {
+            let t = nav.time_s.iter().copied().fold(f64::INFINITY, f64::min);
+            (s.clone(), t)
+        })
+        .collect()
 }
 
 /// Sessions a grid scope is made of: `s`, `s@<method>` → s; `<epoch>@epoch` → the epoch's.
@@ -63,8 +73,10 @@ fn published_tifs(dir: &Path, prefix: &str) -> Result<Vec<(String, String, Strin
         .collect())
 }
 
-fn grid_jobs(ctx: &StageContext<'_>) -> Result<Vec<GridJob>, StageError> {
-    let firsts = first_pings(ctx)?;
+fn grid_jobs(
+    ctx: &StageContext<'_>,
+    firsts: &BTreeMap<String, f64>,
+) -> Result<Vec<GridJob>, StageError> {
     let mut jobs = Vec::new();
     for (scope, dir) in ctx.inputs_of("grid") {
         let consistency = published_tifs(dir, "consistency_")?;
@@ -114,7 +126,10 @@ fn change_layers(ctx: &StageContext<'_>) -> Result<Vec<ChangeLayer>, StageError>
 }
 
 /// Every session's track of every navigation method present, written into the artifact.
-fn write_tracks(ctx: &StageContext<'_>) -> Result<Vec<TrackLayer>, StageError> {
+fn write_tracks(
+    ctx: &StageContext<'_>,
+    dr: &BTreeMap<String, NavTable>,
+) -> Result<Vec<TrackLayer>, StageError> {
     let local = LocalFrame::new(ctx.site.site.origin_lat_deg, ctx.site.site.origin_lon_deg);
     let mut out = Vec::new();
     for s in &ctx.site.sessions {
@@ -126,7 +141,14 @@ fn write_tracks(ctx: &StageContext<'_>) -> Result<Vec<TrackLayer>, StageError> {
             if !file.is_file() {
                 continue;
             }
-            let nav = NavTable::read_csv(&file).map_err(StageError::failed)?;
+            let read;
+            let nav = match dr.get(s.name()) {
+                Some(t) if m.name == DR.name => t,
+                _ => {
+                    read = NavTable::read_csv(&file).map_err(StageError::failed)?;
+                    &read
+                }
+            };
             let rel = format!("sessions/{}/trajectory_{}.gpkg", s.name(), m.name);
             let path = ctx.artifact_dir.join(&rel);
             if let Some(parent) = path.parent() {
@@ -135,7 +157,7 @@ fn write_tracks(ctx: &StageContext<'_>) -> Result<Vec<TrackLayer>, StageError> {
             }
             crate::trajectory::write_trajectory(
                 &path,
-                &nav,
+                nav,
                 &local,
                 &ctx.site.site.crs,
                 s.name(),
@@ -218,7 +240,8 @@ impl Stage for ExportStage {
     }
     fn run(&self, ctx: &mut StageContext<'_>) -> Result<(), StageError> {
         let p: ExportParams = ctx.params()?;
-        let jobs = grid_jobs(ctx)?;
+        let dr = dr_tables(ctx)?;
+        let jobs = grid_jobs(ctx, &first_pings(&dr))?;
         let dir = ctx.artifact_dir.to_path_buf();
         let site = ctx.site.site.name.clone();
         let done: Vec<Result<GridProducts, ExportError>> = jobs
@@ -242,7 +265,7 @@ impl Stage for ExportStage {
             }
         }
         let tracks = if p.trajectories {
-            write_tracks(ctx)?
+            write_tracks(ctx, &dr)?
         } else {
             Vec::new()
         };

@@ -83,6 +83,59 @@ pub fn write_geotiff(
     }
 }
 
+/// An in-memory float32 GDAL dataset of `bands` (row-major, row 0 south, as this crate's
+/// grids) on `spec`, north-up, in `srs`. Every band's no-data value is `nodata`, and NaN cells
+/// are written as `nodata`. Both the GeoTIFF writer and the export products start from it.
+pub fn mem_dataset(
+    spec: &GridSpec,
+    srs: &SpatialRef,
+    bands: &[&[f32]],
+    nodata: f32,
+) -> Result<gdal::Dataset, GridError> {
+    if let Some(b) = bands.iter().find(|b| b.len() != spec.len()) {
+        return Err(GridError::Input(format!(
+            "a band has {} values, the grid {} × {} = {}",
+            b.len(),
+            spec.rows,
+            spec.cols,
+            spec.len()
+        )));
+    }
+    let mem = DriverManager::get_driver_by_name("MEM")
+        .map_err(GridError::gdal("MEM driver not available"))?;
+    let mut ds = mem
+        .create_with_band_type::<f32, _>("", spec.cols, spec.rows, bands.len())
+        .map_err(GridError::gdal("creating an in-memory raster"))?;
+    ds.set_spatial_ref(srs)
+        .map_err(GridError::gdal("setting the CRS of an in-memory raster"))?;
+    let top = spec.north0_m + spec.rows as f64 * spec.cell_m;
+    ds.set_geo_transform(&[spec.east0_m, spec.cell_m, 0.0, top, 0.0, -spec.cell_m])
+        .map_err(GridError::gdal(
+            "setting the geotransform of an in-memory raster",
+        ))?;
+    for (i, data) in bands.iter().enumerate() {
+        let mut band = ds
+            .rasterband(i + 1)
+            .map_err(GridError::gdal(format!("in-memory band {}", i + 1)))?;
+        band.set_no_data_value(Some(f64::from(nodata)))
+            .map_err(GridError::gdal(format!("in-memory band {} nodata", i + 1)))?;
+        let mut north_up = Vec::with_capacity(spec.len());
+        for r in (0..spec.rows).rev() {
+            let row = &data[r * spec.cols..(r + 1) * spec.cols];
+            if nodata.is_nan() {
+                // NaN payloads are written as they are (the files stay byte-identical).
+                north_up.extend_from_slice(row);
+            } else {
+                north_up.extend(row.iter().map(|&v| if v.is_nan() { nodata } else { v }));
+            }
+        }
+        let mut buf = Buffer::new((spec.cols, spec.rows), north_up);
+        band.write((0, 0), (spec.cols, spec.rows), &mut buf)
+            .map_err(GridError::gdal(format!("writing in-memory band {}", i + 1)))?;
+    }
+    Ok(ds)
+}
+
 fn write_to(
     tmp: &Path,
     shown: &str,
@@ -92,22 +145,13 @@ fn write_to(
 ) -> Result<(), GridError> {
     // Bands are assembled in memory and copied out as a Cloud-Optimized GeoTIFF (tiles,
     // overviews by averaging, so large grids open fast in GIS and over HTTP).
-    let mem = DriverManager::get_driver_by_name("MEM")
-        .map_err(GridError::gdal("MEM driver not available"))?;
-    let mut ds = mem
-        .create_with_band_type::<f32, _>("", spec.cols, spec.rows, bands.len())
-        .map_err(GridError::gdal(format!("creating {shown} in memory")))?;
     let srs = SpatialRef::from_wkt(&frame.crs_wkt).map_err(|e| GridError::Crs {
         crs: frame.crs.clone(),
         message: format!("WKT does not parse: {e}"),
     })?;
-    ds.set_spatial_ref(&srs)
-        .map_err(GridError::gdal(format!("setting the CRS of {shown}")))?;
-    let top = spec.north0_m + spec.rows as f64 * spec.cell_m;
-    ds.set_geo_transform(&[spec.east0_m, spec.cell_m, 0.0, top, 0.0, -spec.cell_m])
-        .map_err(GridError::gdal(format!(
-            "setting the geotransform of {shown}"
-        )))?;
+    let data: Vec<&[f32]> = bands.iter().map(|b| b.data).collect();
+    let mut ds = mem_dataset(spec, &srs, &data, f32::NAN)
+        .map_err(|e| GridError::Input(format!("{shown}: {e}")))?;
     ds.set_metadata_item("AREA_OR_POINT", "Area", "")
         .map_err(GridError::gdal(format!("metadata of {shown}")))?;
     for (i, b) in bands.iter().enumerate() {
@@ -121,20 +165,6 @@ fn write_to(
             )))?;
         band.set_metadata_item("UNIT", b.unit, "")
             .map_err(GridError::gdal(format!("band {} unit of {shown}", i + 1)))?;
-        band.set_no_data_value(Some(f64::NAN))
-            .map_err(GridError::gdal(format!("band {} nodata of {shown}", i + 1)))?;
-        let mut north_up = Vec::with_capacity(spec.len());
-        for r in (0..spec.rows).rev() {
-            if let Some(row) = b.data.get(r * spec.cols..(r + 1) * spec.cols) {
-                north_up.extend_from_slice(row);
-            }
-        }
-        let mut buf = Buffer::new((spec.cols, spec.rows), north_up);
-        band.write((0, 0), (spec.cols, spec.rows), &mut buf)
-            .map_err(GridError::gdal(format!(
-                "writing band {} of {shown}",
-                i + 1
-            )))?;
     }
     let cog = DriverManager::get_driver_by_name("COG").map_err(GridError::gdal(
         "COG driver not available (GDAL ≥ 3.1 is needed)",

@@ -78,8 +78,8 @@ pub use consistency::{ConsistencyParams, Distance, consistency};
 pub use error::GridError;
 pub use gapfill::{Calibration, FillParams, Surface, fill_surface};
 pub use geotiff::{
-    Band, RasterBands, read_geotiff, write_bathymetry_geotiff, write_consistency_geotiff,
-    write_geotiff, write_surface_geotiff,
+    Band, RasterBands, mem_dataset, read_geotiff, write_bathymetry_geotiff,
+    write_consistency_geotiff, write_geotiff, write_surface_geotiff,
 };
 pub use projection::ProjectedFrame;
 pub use soundings::Soundings;
