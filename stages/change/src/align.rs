@@ -103,8 +103,20 @@ fn centroid(g: &SessionGrid) -> Option<[f64; 3]> {
     (n > 0).then(|| acc.map(|v| v / n as f64))
 }
 
-/// Align `to` onto `from` (translation only) within `search_radius_m`.
-pub fn align(from: &SessionGrid, to: &SessionGrid, search_radius_m: f64) -> Alignment {
+/// Search radius around the merge's guess, m: the guess holds the sessions' absolute offsets
+/// (metres); what remains is each method's mean disagreement with the merged navigation
+/// over the overlap instead of over the whole dive (centimetres to decimetres).
+pub const GUESS_SEARCH_RADIUS_M: f64 = 1.0;
+
+/// Align `to` onto `from` (translation only): within `search_radius_m` of zero, or, with
+/// the merge's `guess_ned_m`, within [`GUESS_SEARCH_RADIUS_M`] of it on the merge's finer
+/// search level.
+pub fn align(
+    from: &SessionGrid,
+    to: &SessionGrid,
+    search_radius_m: f64,
+    guess_ned_m: Option<[f64; 3]>,
+) -> Alignment {
     let failed = |why: &str| Alignment {
         shift_ned_m: [0.0; 3],
         sigma_ned_m: [f64::INFINITY; 3],
@@ -122,16 +134,34 @@ pub fn align(from: &SessionGrid, to: &SessionGrid, search_radius_m: f64) -> Alig
         .filter(|z| z.is_finite())
         .count();
     let base = MergeParams::default();
-    let level = search_level(cells, from.spec.cell_m, search_radius_m, base.cell_m);
+    let guess = guess_ned_m.unwrap_or([0.0; 3]);
+    let (radius, level) = match guess_ned_m {
+        Some(_) => (GUESS_SEARCH_RADIUS_M, SEARCH_LEVEL),
+        None => (
+            search_radius_m,
+            search_level(cells, from.spec.cell_m, search_radius_m, base.cell_m),
+        ),
+    };
     let p = MergeParams {
         estimate_yaw: false,
-        search_radius_m,
+        // Around the merge's guess the coarse search's second-minimum test has nothing to
+        // decide (the merge link behind the guess passed it over the whole search radius);
+        // in a 1 m window neighbouring bumps would trip it. The registration's own
+        // finest-level ambiguity test still runs.
+        min_distinctiveness: if guess_ned_m.is_some() {
+            0.0
+        } else {
+            base.min_distinctiveness
+        },
+        search_radius_m: radius,
         search_level: level.min(base.levels - 1),
         max_rounds: MASK_ROUNDS,
         ..base
     };
+    // `to`'s points moved by the guess: the registration finds what remains.
+    let to_centre: [f64; 3] = std::array::from_fn(|k| centre[k] - guess[k]);
     let a = session_map("from", points(from, centre), p.cell_m, p.levels);
-    let b = session_map("to", points(to, centre), p.cell_m, p.levels);
+    let b = session_map("to", points(to, to_centre), p.cell_m, p.levels);
     let (Some(a), Some(b)) = (a, b) else {
         return failed("empty_to_grid");
     };
@@ -139,7 +169,11 @@ pub fn align(from: &SessionGrid, to: &SessionGrid, search_radius_m: f64) -> Alig
     let reg = &link.registration;
     let cell_area = p.cell_m * p.cell_m;
     Alignment {
-        shift_ned_m: [reg.a_from_b.x_m, reg.a_from_b.y_m, reg.a_from_b.z_m],
+        shift_ned_m: [
+            guess[0] + reg.a_from_b.x_m,
+            guess[1] + reg.a_from_b.y_m,
+            guess[2] + reg.a_from_b.z_m,
+        ],
         sigma_ned_m: [reg.sigma[0], reg.sigma[1], reg.sigma[2]],
         status: reg.reason.as_str().to_string(),
         residual_sigma_m: link.residual_sigma_m,

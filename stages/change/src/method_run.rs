@@ -28,6 +28,9 @@ pub struct Job {
     pub grid_dirs: [PathBuf; 2],
     /// For merged: the relative σ and its source (`merge_link` or `merge_anchors`).
     pub merged_sigma: Option<([f64; 3], &'static str)>,
+    /// For dr, aided and slam: the merge's placement of `to` relative to `from` (the shift
+    /// to add to `to`), the alignment's starting point; `None`: a global search.
+    pub guess_ned_m: Option<[f64; 3]>,
     /// Each side's session tracks for the occupancy map (one per session of the side; None:
     /// not available).
     pub tracks: Option<[Vec<Vec<TrackPoint>>; 2]>,
@@ -115,7 +118,7 @@ fn compute(
     let (from, to) = grids;
     let alignment = match job.merged_sigma {
         Some((s, source)) if source == "merge_link" => Alignment::identity(s, source),
-        _ => align(from, to, p.search_radius_m),
+        _ => align(from, to, p.search_radius_m, job.guess_ned_m),
     };
     let grid = pair_grid(from, to, alignment.shift_ned_m).ok_or_else(|| ChangeError::Input {
         pair: pair.to_string(),

@@ -246,7 +246,7 @@ pub const PARAM_DOCS: &[ParamDoc] = &[
     ParamDoc {
         key: "zones",
         unit: "",
-        help: "GeoJSON file of budget zones (Polygon/MultiPolygon features in the site CRS, `name` property), relative to the config; \"\" for none",
+        help: "GeoJSON file of budget zones (Polygon/MultiPolygon features in the site CRS or in EPSG:4326 longitude/latitude, `name` property), relative to the config; \"\" for none",
         allowed: Allowed::Text,
     },
     ParamDoc {

@@ -70,9 +70,9 @@ fn inputs_of(
     if methods.contains(&SLAM) {
         optional.extend(sessions.iter().map(|s| NodeId::new(SLAM.stage, s)));
     }
-    if methods.contains(&MERGED) {
-        optional.push(NodeId::new(MERGED.stage, SITE_SCOPE));
-    }
+    // The merge places every session; with it the single-session methods' rigid alignment
+    // starts from the merge's relative placement instead of a blind global search.
+    optional.push(NodeId::new(MERGED.stage, SITE_SCOPE));
     (inputs, optional)
 }
 
@@ -192,17 +192,81 @@ fn environment_of(nav_dir: &Path) -> Value {
     json!({ "tide_range_m": range("tide"), "barometric_range_m": range("barometric"), "density_range_m": range("density") })
 }
 
+/// A session's navigation table under `method`.
+fn nav_of(ctx: &StageContext<'_>, method: NavMethod, session: &str) -> Result<NavTable, String> {
+    let dir = ctx
+        .input_of(method.stage, &method.nav_scope(session))
+        .map_err(|e| e.to_string())?;
+    let path = dir.join(method.nav_file_in_artifact(session));
+    NavTable::read_csv(&path).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+/// The shift that puts `to`'s `method` map onto `from`'s, from the merge: every session's
+/// `method` navigation sits `dₛ = mean(p_method − p_merged)` from its merged navigation, and
+/// the merged maps coincide, so the shift is `d̄_from − d̄_to` (each side's sessions
+/// averaged, weighted by pings). `None` without a direct merge link between the sides or when
+/// a table is missing or its pings differ.
+fn merge_guess(
+    ctx: &StageContext<'_>,
+    method: NavMethod,
+    sides: &[Vec<String>; 2],
+) -> Option<[f64; 3]> {
+    let merge_dir = ctx.input_of(MERGED.stage, SITE_SCOPE).ok()?;
+    let (_, source) = merged_relative_sides(merge_dir, sides).ok()?;
+    if source != "merge_link" {
+        return None;
+    }
+    let side = |names: &[String]| -> Option<[f64; 3]> {
+        let (mut acc, mut n) = ([0.0; 3], 0usize);
+        for s in names {
+            let a = nav_of(ctx, method, s).ok()?;
+            let b = nav_of(ctx, MERGED, s).ok()?;
+            let (d, k) = mean_offset(&a, &b)?;
+            for i in 0..3 {
+                acc[i] += d[i] * k as f64;
+            }
+            n += k;
+        }
+        (n > 0).then(|| acc.map(|v| v / n as f64))
+    };
+    let (f, t) = (side(&sides[0])?, side(&sides[1])?);
+    Some(std::array::from_fn(|i| f[i] - t[i]))
+}
+
+/// Mean of `a − b` (north, east, down) over rows finite in both, and their count; `None`
+/// when the tables' pings differ.
+pub fn mean_offset(a: &NavTable, b: &NavTable) -> Option<([f64; 3], usize)> {
+    if a.time_s.len() != b.time_s.len() {
+        return None;
+    }
+    let (mut acc, mut n) = ([0.0; 3], 0usize);
+    for i in 0..a.time_s.len() {
+        if (a.time_s[i] - b.time_s[i]).abs() > 1e-6 {
+            return None;
+        }
+        let d = [
+            a.north_m[i] - b.north_m[i],
+            a.east_m[i] - b.east_m[i],
+            a.down_m[i] - b.down_m[i],
+        ];
+        if d.iter().all(|v| v.is_finite()) {
+            for k in 0..3 {
+                acc[k] += d[k];
+            }
+            n += 1;
+        }
+    }
+    (n > 0).then(|| (acc.map(|v| v / n as f64), n))
+}
+
 /// A session's navigation under `method` in grid coordinates (for the occupancy map).
 fn track(
     ctx: &StageContext<'_>,
     method: NavMethod,
     session: &str,
 ) -> Result<Vec<TrackPoint>, String> {
-    let dir = ctx
-        .input_of(method.stage, &method.nav_scope(session))
-        .map_err(|e| e.to_string())?;
-    let path = dir.join(method.nav_file_in_artifact(session));
-    let nav = NavTable::read_csv(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let nav = nav_of(ctx, method, session)?;
+    let path = method.nav_file_in_artifact(session);
     let ext = extent_of(&nav).ok_or_else(|| format!("{}: no finite positions", path.display()))?;
     let site = &ctx.site.site;
     let local = LocalFrame::new(site.origin_lat_deg, site.origin_lon_deg);
@@ -266,10 +330,16 @@ fn jobs_of(
                 None
             }
         };
+        let guess_ned_m = if method.site_wide {
+            None
+        } else {
+            merge_guess(ctx, method, sides)
+        };
         jobs.push(Job {
             method,
             grid_dirs,
             merged_sigma,
+            guess_ned_m,
             tracks,
         });
     }
@@ -284,7 +354,7 @@ impl Stage for ChangeStage {
         "change"
     }
     fn version(&self) -> u32 {
-        13
+        14
     }
     fn about(&self) -> &'static str {
         "Change between two sessions or two epochs per navigation method: difference GeoTIFFs with σ, significance and probability, budgets, statistics, histograms; and the monitoring series over epochs."
@@ -358,7 +428,7 @@ impl Stage for ChangeStage {
         let (from, to) = (pair.from().to_string(), pair.to().to_string());
         let scope = ctx.scope.to_string();
         let zones = match zones_path(ctx.site, &p) {
-            Some(path) => read_zones(&path).map_err(StageError::failed)?,
+            Some(path) => read_zones(&path, &ctx.site.site.crs).map_err(StageError::failed)?,
             None => Vec::new(),
         };
         let sides: [Vec<String>; 2] = pair

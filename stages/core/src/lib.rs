@@ -42,5 +42,6 @@ pub mod series;
 pub mod stage;
 pub mod state;
 pub mod summed_area;
+pub mod zones;
 
 pub use error::CoreError;

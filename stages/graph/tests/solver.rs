@@ -176,6 +176,7 @@ fn linear_chain_matches_dense_least_squares() {
         position_ned: [0.3, -0.2, 0.1],
         covariance: Matrix3::identity() * 0.01,
         kernel: Kernel::None,
+        bias: None,
     };
     g.add_factor(fix).unwrap();
     let rep = solve(&mut g, &SolverOptions::default()).unwrap();
@@ -592,6 +593,7 @@ fn rank_deficient_registration_leaves_direction_to_other_factors() {
         position_ned: [7.0, 5.0, 5.0],
         covariance: Matrix3::identity() * 1.0,
         kernel: Kernel::None,
+        bias: None,
     })
     .unwrap();
     let rep = solve(&mut g, &SolverOptions::default()).unwrap();
@@ -630,6 +632,7 @@ fn rank_deficient_registration_leaves_direction_to_other_factors() {
         position_ned: [7.0, 5.0, 5.0],
         covariance: Matrix3::identity(),
         kernel: Kernel::None,
+        bias: None,
     })
     .unwrap();
     solve(&mut g2, &SolverOptions::default()).unwrap();

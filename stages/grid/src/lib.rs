@@ -67,6 +67,7 @@ pub mod fill_calibration;
 pub mod gapfill;
 pub mod geotiff;
 pub mod projection;
+pub mod site_zones;
 pub mod sounding_sigma;
 pub mod soundings;
 pub mod stage;

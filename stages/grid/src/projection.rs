@@ -45,7 +45,7 @@ pub struct ProjectedFrame {
 type Lattice = (Vec<[f64; 2]>, Vec<[f64; 2]>);
 
 /// Parse a CRS definition into an OSR spatial reference with easting/northing order.
-fn spatial_ref(crs: &str) -> Result<SpatialRef, GridError> {
+pub(crate) fn spatial_ref(crs: &str) -> Result<SpatialRef, GridError> {
     let mut srs = SpatialRef::from_definition(crs).map_err(|e| GridError::Crs {
         crs: crs.to_string(),
         message: format!("cannot parse: {e}"),

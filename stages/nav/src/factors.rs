@@ -2,7 +2,7 @@
 
 use crate::engine::{CondAcc, Engine, symmetrize};
 use crate::filter::{
-    Event, Obs, apply, build_events, forward, georef_offset, initial_engine, prepare,
+    Event, Obs, UsblInput, apply, build_events, forward, georef_offset, initial_engine, prepare,
     shift_horizontal, sort_events,
 };
 use crate::model::{Mat12, Vec12};
@@ -206,7 +206,7 @@ pub fn conditional_chain(
             ),
         });
     }
-    let prep = prepare(bundle, frame, params, false)?;
+    let prep = prepare(bundle, frame, params, false, [0.0; 2])?;
     if slam_times_s[0] < prep.t0 {
         return Err(NavError::SlamTimes {
             session,
@@ -226,7 +226,7 @@ pub fn conditional_chain(
         &prep.depth,
         params,
         Mode::Dr,
-        &[],
+        UsblInput::default(),
         &mut stats,
     );
     for (k, t) in slam_times_s.iter().enumerate() {
@@ -263,6 +263,8 @@ pub fn conditional_chain(
     if !prep.fixes.is_empty() {
         // Georeference: exact shift of the DR run from (0, 0) (see `shift_horizontal`).
         let (c, s0) = georef_offset(&prep.fixes, &rel, bundle.meta.noise.usbl_m);
+        // The georeferenced start carries the session's constant USBL bias as well.
+        let s0 = s0.hypot(bundle.usbl_bias_sigma_m().unwrap_or(0.0));
         let s_run = prep.sigma_ne0;
         if let Some(p) = prior.as_mut() {
             shift_horizontal(&mut p.mean, Some(&mut p.covariance), c, s_run, s0);

@@ -14,6 +14,7 @@ use seachange_core::geodesy::LocalFrame;
 use seachange_core::stage::Warning;
 use seachange_core::state::{D, DIM, E, HEADING, N, PITCH, ROLL};
 use seachange_survey::Bundle;
+use seachange_survey::types::Usbl;
 use serde::Serialize;
 
 /// One measurement (or output mark) of the merged, time-sorted stream.
@@ -258,6 +259,26 @@ pub fn process_noise(params: &NavParams) -> ProcessNoise {
     ])
 }
 
+/// How the USBL fixes enter the event stream.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct UsblInput<'a> {
+    /// Per USBL record: `false` to leave it out (pre-screened); missing entries count as kept.
+    pub keep: &'a [bool],
+    /// Horizontal shift added to every fix, m (north, east): zero except when measuring the
+    /// solution's sensitivity to a common USBL bias.
+    pub shift_ne_m: [f64; 2],
+}
+
+impl UsblInput<'_> {
+    /// Fix `i` in the site frame, shifted.
+    pub fn fix_ned(&self, frame: &LocalFrame, u: &Usbl, i: usize) -> [f64; 3] {
+        let mut ned = frame.to_ned(u.lat_deg[i], u.lon_deg[i], u.depth_m[i]);
+        ned[0] += self.shift_ne_m[0];
+        ned[1] += self.shift_ne_m[1];
+        ned
+    }
+}
+
 /// The merged event stream of a bundle (dead-reckoning sensors, plus USBL/LBL in aided mode).
 pub fn build_events(
     bundle: &Bundle,
@@ -265,9 +286,10 @@ pub fn build_events(
     depth: &DepthSolution,
     params: &NavParams,
     mode: Mode,
-    usbl_keep: &[bool],
+    usbl: UsblInput<'_>,
     stats: &mut NavStats,
 ) -> Vec<Event> {
+    let usbl_keep = usbl.keep;
     let a = &bundle.attitude;
     let d = &bundle.dvl;
     let mut ev = Vec::with_capacity(a.time_s.len() + d.time_s.len() + depth.time_s.len() + 16);
@@ -334,7 +356,7 @@ pub fn build_events(
                 if !usbl_keep.get(i).copied().unwrap_or(true) {
                     continue;
                 }
-                let ned = frame.to_ned(u.lat_deg[i], u.lon_deg[i], u.depth_m[i]);
+                let ned = usbl.fix_ned(frame, u, i);
                 if u.time_s[i].is_finite() && ned.iter().all(|x| x.is_finite()) {
                     ev.push(Event {
                         t: u.time_s[i],
@@ -692,7 +714,12 @@ pub fn prepare(
     frame: &LocalFrame,
     params: &NavParams,
     georef_pass: bool,
+    usbl_shift_ne_m: [f64; 2],
 ) -> Result<Prepared, NavError> {
+    let shifted = UsblInput {
+        keep: &[],
+        shift_ne_m: usbl_shift_ne_m,
+    };
     params.validate()?;
     let session = bundle.meta.name.clone();
     if bundle.attitude.time_s.is_empty() {
@@ -743,7 +770,7 @@ pub fn prepare(
                 if !(t.is_finite() && t <= tf + params.init_window_s) {
                     continue;
                 }
-                let ned = frame.to_ned(u.lat_deg[i], u.lon_deg[i], u.depth_m[i]);
+                let ned = shifted.fix_ned(frame, u, i);
                 if ned.iter().all(|x| x.is_finite()) {
                     let a = attitude_at(&bundle.attitude, t).unwrap_or([0.0; 3]);
                     let body = Vector3::from(ned)
@@ -774,7 +801,7 @@ pub fn prepare(
             &depth,
             params,
             Mode::Dr,
-            &[],
+            UsblInput::default(),
             &mut NavStats::default(),
         );
         let t_end = fixes.iter().fold(t0, |a, f| a.max(f.0));
@@ -853,7 +880,8 @@ pub fn run_navigation(
 }
 
 /// The filter with the measurement set of `mode`, smoothed (RTS) or not, sampled at ping
-/// times.
+/// times; the horizontal covariance includes the session's constant USBL bias
+/// ([`add_usbl_bias`]).
 pub fn run_filter(
     bundle: &Bundle,
     frame: &LocalFrame,
@@ -861,23 +889,92 @@ pub fn run_filter(
     mode: Mode,
     smooth: bool,
 ) -> Result<NavSolution, NavError> {
+    let mut sol = filter_solution(bundle, frame, params, mode, smooth, [0.0; 2])?;
+    add_usbl_bias(&mut sol, bundle, frame, params, smooth)?;
+    Ok(sol)
+}
+
+/// Add the constant per-session USBL bias `b ~ N(0, σ_b² I₂)` (north, east) to the
+/// solution's horizontal covariance: the estimator ignores `b`, so its error is
+/// `e₀ + G b` with `e₀` independent of `b` and `G = ∂x̂/∂b`, and the covariance grows by
+/// `σ_b² G Gᵀ`. Without LBL every horizontal constraint is a USBL fix or relative, and a
+/// common shift of all fixes shifts the whole track: `G = I` exactly (the DR georeferencing
+/// median and the aided smoother alike). With LBL ranges used the beacons hold part of the
+/// frame and `G` is measured by two more runs with every fix shifted by 1 mm north / east.
+pub fn add_usbl_bias(
+    sol: &mut NavSolution,
+    bundle: &Bundle,
+    frame: &LocalFrame,
+    params: &NavParams,
+    smooth: bool,
+) -> Result<(), NavError> {
+    let Some(sigma_b) = bundle.usbl_bias_sigma_m() else {
+        return Ok(());
+    };
+    let used = sol.stats.init_usbl_fixes > 0 || sol.stats.usbl_used > 0;
+    if !used || sigma_b <= 0.0 {
+        return Ok(());
+    }
+    let s2 = sigma_b * sigma_b;
+    if sol.mode == Mode::Dr || sol.stats.lbl_used == 0 {
+        for p in &mut sol.covariance {
+            p[(N, N)] += s2;
+            p[(E, E)] += s2;
+        }
+        return Ok(());
+    }
+    const STEP_M: f64 = 1e-3;
+    let runs = [[STEP_M, 0.0], [0.0, STEP_M]]
+        .map(|d| filter_solution(bundle, frame, params, sol.mode, smooth, d));
+    let [Ok(sn), Ok(se)] = runs else {
+        let [a, b] = runs;
+        a?;
+        b?;
+        return Ok(());
+    };
+    for (i, p) in sol.covariance.iter_mut().enumerate() {
+        let (Some(x), Some(xn), Some(xe)) = (sol.state.get(i), sn.state.get(i), se.state.get(i))
+        else {
+            continue;
+        };
+        // G = [[∂n/∂b_n, ∂n/∂b_e], [∂e/∂b_n, ∂e/∂b_e]]
+        let g = nalgebra::Matrix2::new(
+            (xn[N] - x[N]) / STEP_M,
+            (xe[N] - x[N]) / STEP_M,
+            (xn[E] - x[E]) / STEP_M,
+            (xe[E] - x[E]) / STEP_M,
+        );
+        let add = g * g.transpose() * s2;
+        p[(N, N)] += add[(0, 0)];
+        p[(N, E)] += add[(0, 1)];
+        p[(E, N)] += add[(1, 0)];
+        p[(E, E)] += add[(1, 1)];
+    }
+    Ok(())
+}
+
+/// [`run_filter`] without the USBL bias, with every USBL fix shifted by `usbl_shift_ne_m`.
+fn filter_solution(
+    bundle: &Bundle,
+    frame: &LocalFrame,
+    params: &NavParams,
+    mode: Mode,
+    smooth: bool,
+    usbl_shift_ne_m: [f64; 2],
+) -> Result<NavSolution, NavError> {
     // Plain DR: one pass from (0, 0), georeferenced afterwards by an exact shift. Otherwise
     // (aided, or smoothed) a georeferencing pre-pass gives the start.
     let shift = mode == Mode::Dr && !smooth;
-    let prep = prepare(bundle, frame, params, !shift)?;
+    let prep = prepare(bundle, frame, params, !shift, usbl_shift_ne_m)?;
     let mut stats = NavStats {
         init_usbl_fixes: prep.init_fixes,
         ..NavStats::default()
     };
-    let mut ev = build_events(
-        bundle,
-        frame,
-        &prep.depth,
-        params,
-        mode,
-        &prep.usbl_keep,
-        &mut stats,
-    );
+    let usbl = UsblInput {
+        keep: &prep.usbl_keep,
+        shift_ne_m: usbl_shift_ne_m,
+    };
+    let mut ev = build_events(bundle, frame, &prep.depth, params, mode, usbl, &mut stats);
     if mode == Mode::Aided {
         stats.usbl_rejected += prep.usbl_screened_out;
     }
@@ -1034,7 +1131,8 @@ mod tests {
     #[test]
     fn aided_counts_each_usbl_fix_once() {
         let c = usbl_only();
-        let (bundle, _) = generate(&c);
+        let (mut bundle, _) = generate(&c);
+        bundle.meta.noise.usbl_bias_m = Some(0.0);
         let n = bundle.usbl.as_ref().map_or(0, |u| u.time_s.len()) as f64;
         assert!(n > 30.0, "{n} fixes");
         let sol = run_navigation(&bundle, &frame(&c), &NavParams::default(), Mode::Aided).unwrap();
@@ -1052,6 +1150,57 @@ mod tests {
             "{} vs {bound}",
             mid[(N, N)].sqrt()
         );
+    }
+
+    /// Without LBL, shifting every USBL fix shifts the whole aided (smoothed) and DR track by
+    /// the same amount (`G = I`), so the bias adds exactly `σ_b²` to the horizontal variance;
+    /// with LBL the beacons hold part of the frame (`0 < G < I`) and the measured `G` is used.
+    #[test]
+    fn usbl_bias_adds_g_sigma_g_to_the_horizontal_covariance() {
+        let c = usbl_only();
+        let (mut bundle, _) = generate(&c);
+        let f = frame(&c);
+        let p = NavParams::default();
+        for mode in [Mode::Dr, Mode::Aided] {
+            let smooth = mode == Mode::Aided;
+            let base = filter_solution(&bundle, &f, &p, mode, smooth, [0.0; 2]).unwrap();
+            let moved = filter_solution(&bundle, &f, &p, mode, smooth, [0.5, -0.25]).unwrap();
+            for (a, b) in base.state.iter().zip(&moved.state) {
+                assert!(
+                    (b[N] - a[N] - 0.5).abs() < 1e-6,
+                    "{mode:?} north {}",
+                    b[N] - a[N]
+                );
+                assert!(
+                    (b[E] - a[E] + 0.25).abs() < 1e-6,
+                    "{mode:?} east {}",
+                    b[E] - a[E]
+                );
+            }
+            bundle.meta.noise.usbl_bias_m = Some(0.0);
+            let without = run_filter(&bundle, &f, &p, mode, smooth).unwrap();
+            bundle.meta.noise.usbl_bias_m = Some(3.0);
+            let with = run_filter(&bundle, &f, &p, mode, smooth).unwrap();
+            for (a, b) in without.covariance.iter().zip(&with.covariance) {
+                assert!((b[(N, N)] - a[(N, N)] - 9.0).abs() < 1e-9);
+                assert!((b[(E, E)] - a[(E, E)] - 9.0).abs() < 1e-9);
+            }
+        }
+        // With LBL: part of the shift stays with the beacons.
+        let c = SynthConfig {
+            usbl_outlier_fraction: 0.0,
+            lbl_outlier_fraction: 0.0,
+            ..SynthConfig::default()
+        };
+        let (mut bundle, _) = generate(&c);
+        bundle.meta.noise.usbl_bias_m = Some(0.0);
+        let without = run_filter(&bundle, &f, &p, Mode::Aided, true).unwrap();
+        assert!(without.stats.lbl_used > 0);
+        bundle.meta.noise.usbl_bias_m = Some(3.0);
+        let with = run_filter(&bundle, &f, &p, Mode::Aided, true).unwrap();
+        let mid = without.covariance.len() / 2;
+        let added = with.covariance[mid][(N, N)] - without.covariance[mid][(N, N)];
+        assert!(added > 0.0 && added < 9.0 * 0.9, "added {added} m²");
     }
 
     /// A gross outlier as the very first fix (where the filter's own gate has no horizontal

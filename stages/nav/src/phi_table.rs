@@ -46,7 +46,7 @@ pub fn phi_table(
     params: &NavParams,
     intervals_s: &[f64],
 ) -> Result<PhiTable, NavError> {
-    let prep = prepare(bundle, frame, params, false)?;
+    let prep = prepare(bundle, frame, params, false, [0.0; 2])?;
     let mut t_end = prep.t0;
     for s in [
         bundle.attitude.time_s.last(),

@@ -286,7 +286,7 @@ fn proof2_nonlinear_survey() {
     // Linearisation tolerance: start the nonlinear filter (Σ = 0) from x̄_k + δ and compare its
     // end state with Φ(x̄_k + δ) + u.
     let setup = crate::filter::sensor_setup(&bundle, &frame, &params);
-    let prep = crate::filter::prepare(&bundle, &frame, &params, false).unwrap();
+    let prep = crate::filter::prepare(&bundle, &frame, &params, false, [0.0; 2]).unwrap();
     let mut st = crate::NavStats::default();
     let mut all = crate::filter::build_events(
         &bundle,
@@ -294,7 +294,7 @@ fn proof2_nonlinear_survey() {
         &prep.depth,
         &params,
         Mode::Dr,
-        &[],
+        crate::filter::UsblInput::default(),
         &mut st,
     );
     sort_events(&mut all);

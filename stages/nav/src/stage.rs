@@ -58,7 +58,7 @@ impl Stage for NavigationStage {
     }
 
     fn version(&self) -> u32 {
-        3
+        4
     }
 
     fn about(&self) -> &'static str {

@@ -66,7 +66,11 @@ impl Default for SynthConfig {
             line_length_m: 30.0,
             line_spacing_m: 2.0,
             depth_m: 1300.0,
-            noise: Noise::default(),
+            // The synthetic USBL has white noise only, and says so.
+            noise: Noise {
+                usbl_bias_m: Some(0.0),
+                ..Noise::default()
+            },
             heading_bias_deg: 0.05,
             dvl_scale_error: 0.002,
             dvl_misalignment_deg: 0.05,

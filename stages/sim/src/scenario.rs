@@ -574,6 +574,10 @@ pub struct ErrorSpec {
     pub dvl_dropout_s: [f64; 2],
     /// σ of the per-session depth-sensor bias, m (drawn per session; unmodelled).
     pub depth_bias_sigma_m: f64,
+    /// σ per axis of the constant per-session USBL bias as a fraction of the site depth
+    /// (drawn per session; session.toml gives no `usbl_bias_m`, so navigation uses its
+    /// documented default, the same 0.2 % of slant range).
+    pub usbl_bias_fraction: f64,
     /// Fraction of USBL fixes that are outliers.
     pub usbl_outlier_fraction: f64,
     /// σ of an outlier's extra horizontal error, m.
@@ -603,6 +607,7 @@ impl Default for ErrorSpec {
             dvl_dropouts_per_hour: 4.0,
             dvl_dropout_s: [2.0, 12.0],
             depth_bias_sigma_m: 0.03,
+            usbl_bias_fraction: 0.002,
             usbl_outlier_fraction: 0.03,
             usbl_outlier_m: 40.0,
             lbl_outlier_fraction: 0.01,

@@ -88,6 +88,9 @@ pub struct Biases {
     pub depth_bias_m: f64,
     /// The same bias in dbar as added to the pressure.
     pub pressure_bias_dbar: f64,
+    /// Constant USBL bias of the session, NED m (added to every fix; not in session.toml).
+    #[serde(default)]
+    pub usbl_bias_ned_m: [f64; 3],
     /// Bottom-lock dropout episodes.
     pub dvl_dropouts: u64,
     /// DVL samples without bottom lock.
@@ -239,25 +242,35 @@ pub fn depth(
     Ok((out, bias_dbar))
 }
 
+/// The USBL's unmodelled errors: a constant bias and outliers.
+#[derive(Debug, Clone, Copy)]
+pub struct UsblErrors {
+    /// Constant bias added to every fix, NED m.
+    pub bias_ned_m: [f64; 3],
+    /// Fraction of fixes that are outliers.
+    pub outlier_fraction: f64,
+    /// σ of an outlier's extra horizontal error, m.
+    pub outlier_m: f64,
+}
+
 /// USBL fixes at `rate_hz`; returns the series and the outlier count.
-#[allow(clippy::too_many_arguments)]
 pub fn usbl(
     tr: &TruthTrajectory,
     rate_hz: f64,
     mount: &SensorMount,
     noise: &Noise,
     frame: &LocalFrame,
-    outlier_fraction: f64,
-    outlier_m: f64,
+    errs: &UsblErrors,
     rng: &mut ChaCha8Rng,
 ) -> (Usbl, u64) {
+    let (outlier_fraction, outlier_m, b) = (errs.outlier_fraction, errs.outlier_m, errs.bias_ned_m);
     let mut u = Usbl::default();
     let mut outliers = 0;
     for t in times(tr.start_time_s, tr.end_time_s(), rate_hz) {
         let (p, _) = lever_world(tr, t, mount);
-        let mut n = p[0] + noise.usbl_m * normal(rng);
-        let mut e = p[1] + noise.usbl_m * normal(rng);
-        let d = p[2] + noise.usbl_m * normal(rng);
+        let mut n = p[0] + b[0] + noise.usbl_m * normal(rng);
+        let mut e = p[1] + b[1] + noise.usbl_m * normal(rng);
+        let d = p[2] + b[2] + noise.usbl_m * normal(rng);
         if rng.gen_bool(outlier_fraction.clamp(0.0, 1.0)) {
             n += outlier_m * normal(rng);
             e += outlier_m * normal(rng);

@@ -161,6 +161,13 @@ pub fn simulate_session(
         &mut stream(seed, session, 5),
     )
     .map_err(|e| SimError::sim(session, e.to_string()))?;
+    // The USBL bias: its own stream, so the fixes' noise draws are those without it.
+    let mut rng_usbl_bias = stream(seed, session, 8);
+    let s_b = errs.usbl_bias_fraction * scenario.site.depth_m;
+    let usbl_bias_ned_m: [f64; 3] = std::array::from_fn(|_| {
+        let z: f64 = StandardNormal.sample(&mut rng_usbl_bias);
+        s_b * z
+    });
     let (usbl, usbl_outliers) = if spec.usbl {
         let (u, o) = sensors::usbl(
             &tr,
@@ -168,8 +175,11 @@ pub fn simulate_session(
             &mounts.usbl,
             &noise,
             &frame,
-            errs.usbl_outlier_fraction,
-            errs.usbl_outlier_m,
+            &sensors::UsblErrors {
+                bias_ned_m: usbl_bias_ned_m,
+                outlier_fraction: errs.usbl_outlier_fraction,
+                outlier_m: errs.usbl_outlier_m,
+            },
             &mut stream(seed, session, 6),
         );
         (Some(u), o)
@@ -296,6 +306,7 @@ pub fn simulate_session(
             dvl_misalignment_deg: errs.dvl_misalignment_deg,
             depth_bias_m,
             pressure_bias_dbar,
+            usbl_bias_ned_m,
             dvl_dropouts: dropouts,
             dvl_samples_unlocked: unlocked,
             usbl_outliers,

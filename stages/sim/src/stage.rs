@@ -60,7 +60,7 @@ impl Stage for SimulateStage {
     }
 
     fn version(&self) -> u32 {
-        3
+        4
     }
 
     fn about(&self) -> &'static str {

@@ -109,8 +109,8 @@ fn every_sensor_has_its_configured_noise_and_biases_go_to_truth() {
             seachange_core::frames::rotation_from_rpy(st.rpy_rad[0], st.rpy_rad[1], st.rpy_rad[2]);
         let l = r * Vector3::from(b.meta.sensors.usbl.lever_arm_m);
         let ned = frame.to_ned(u.lat_deg[i], u.lon_deg[i], u.depth_m[i]);
-        eu.push(ned[0] - st.pos_m[0] - l.x);
-        eu.push(ned[1] - st.pos_m[1] - l.y);
+        eu.push(ned[0] - st.pos_m[0] - l.x - bias.usbl_bias_ned_m[0]);
+        eu.push(ned[1] - st.pos_m[1] - l.y - bias.usbl_bias_ned_m[1]);
     }
     close(robust_sigma(&eu), n.usbl_m, 0.12, "usbl");
     assert!(bias.usbl_outliers > 0);

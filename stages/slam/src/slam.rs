@@ -485,6 +485,21 @@ impl Problem<'_> {
         if self.params.use_usbl
             && let Some(u) = &self.bundle.usbl
         {
+            // The constant per-session USBL bias: one point variable shared by every fix,
+            // prior N(0, σ_b² I); the submap marginals then carry it.
+            let bias = match self.bundle.usbl_bias_sigma_m() {
+                Some(s_b) if s_b > 0.0 => {
+                    let v = g.add_point3([0.0; 3]);
+                    g.add_factor(PriorPoint3 {
+                        var: v,
+                        mean: [0.0; 3],
+                        covariance: Matrix3::identity() * (s_b * s_b),
+                    })
+                    .map_err(gerr)?;
+                    Some(v)
+                }
+                _ => None,
+            };
             for i in 0..u.time_s.len() {
                 let Some((k, lever, growth)) =
                     self.lever_in_origin(u.time_s[i], &sensors.usbl.lever_arm_m)
@@ -518,6 +533,7 @@ impl Problem<'_> {
                     position_ned: z,
                     covariance: cov,
                     kernel: huber,
+                    bias,
                 })
                 .map_err(gerr)?;
                 usbl_used += 1;

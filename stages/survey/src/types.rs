@@ -285,6 +285,13 @@ impl Default for SonarInfo {
     }
 }
 
+/// Default 1-σ of a USBL's constant per-session bias as a fraction of slant range: the
+/// systematic residual of a calibrated ship-mounted USBL, about 0.1° of mounting misalignment
+/// (0.17 %) and 0.1 % of sound-speed error, combined (≈ 0.2 %). Per-fix noise specifications
+/// of such systems are 0.2–1 % of slant range (Kongsberg HiPAP, Sonardyne Ranger, LinkQuest
+/// Tracklink data sheets); the bias is the part averaging many fixes does not remove.
+pub const USBL_BIAS_FRACTION_OF_SLANT_RANGE: f64 = 0.002;
+
 /// `[noise]` of session.toml: 1-σ sensor noise. Defaults follow the ROV Hercules suite
 /// (Octans attitude, RDI DVL, Paroscientific depth, Tracklink USBL, BlueView MB1350).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -300,8 +307,13 @@ pub struct Noise {
     pub dvl_scale: f64,
     /// Depth, m.
     pub depth_m: f64,
-    /// USBL horizontal and vertical position, m.
+    /// USBL horizontal and vertical position, m (the white noise of each fix).
     pub usbl_m: f64,
+    /// 1-σ per axis of the USBL's constant per-session bias, m (residual mounting
+    /// misalignment and sound-speed error, common to every fix of a dive). Absent: the
+    /// default [`USBL_BIAS_FRACTION_OF_SLANT_RANGE`] × the median transponder depth.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub usbl_bias_m: Option<f64>,
     /// LBL range, m.
     pub lbl_m: f64,
     /// Multibeam range, m.
@@ -317,6 +329,7 @@ impl Default for Noise {
             dvl_scale: 0.003,
             depth_m: 0.02,
             usbl_m: 10.0,
+            usbl_bias_m: None,
             lbl_m: 0.2,
             range_m: 0.02,
         }
@@ -342,7 +355,16 @@ impl Noise {
     pub fn first_invalid(&self) -> Option<(&'static str, f64)> {
         self.entries()
             .into_iter()
+            .chain(self.usbl_bias_m.map(|v| ("usbl_bias_m", v)))
             .find(|(_, v)| !(v.is_finite() && *v >= 0.0))
+    }
+
+    /// 1-σ per axis of the session's constant USBL bias, m: `usbl_bias_m` when given, else
+    /// [`USBL_BIAS_FRACTION_OF_SLANT_RANGE`] × `slant_range_m` (the median transponder depth
+    /// is the slant range's lower bound, reached with the ship overhead).
+    pub fn usbl_bias_sigma_m(&self, slant_range_m: f64) -> f64 {
+        self.usbl_bias_m
+            .unwrap_or(USBL_BIAS_FRACTION_OF_SLANT_RANGE * slant_range_m.abs())
     }
 }
 
@@ -436,4 +458,17 @@ pub struct Bundle {
     pub ctd: Option<Ctd>,
     /// Non-fatal problems found and repaired while reading.
     pub warnings: Vec<Warning>,
+}
+
+impl Bundle {
+    /// 1-σ per axis of this session's constant USBL bias, m ([`Noise::usbl_bias_sigma_m`]
+    /// with the median finite transponder depth of nav/usbl.csv); `None` without USBL fixes.
+    pub fn usbl_bias_sigma_m(&self) -> Option<f64> {
+        let u = self.usbl.as_ref()?;
+        let median = seachange_core::robust::median(u.depth_m.iter().copied());
+        if !median.is_finite() {
+            return None;
+        }
+        Some(self.meta.noise.usbl_bias_sigma_m(median))
+    }
 }

@@ -28,7 +28,9 @@ fn sensor_position(
     Ok((q, dq, jp))
 }
 
-/// Absolute position of a sensor on the vehicle (USBL fix): `e = t + R l − z`, `e ~ N(0, Σ)`.
+/// Absolute position of a sensor on the vehicle (USBL fix): `e = t + R l + b − z`,
+/// `e ~ N(0, Σ)`, with `b` the optional constant bias shared by every fix of the sensor (a
+/// point variable; without it `b = 0`).
 #[derive(Debug, Clone)]
 pub struct AbsolutePosition {
     /// State (or pose) variable.
@@ -41,15 +43,23 @@ pub struct AbsolutePosition {
     pub covariance: Matrix3<f64>,
     /// Robust kernel.
     pub kernel: Kernel,
+    /// The sensor's constant bias (a `Point3` variable), if modelled.
+    pub bias: Option<VarId>,
 }
 
 impl Measurement for AbsolutePosition {
     const NAME: &'static str = "AbsolutePosition";
     fn keys(&self) -> Vec<VarId> {
-        vec![self.var]
+        let mut k = vec![self.var];
+        k.extend(self.bias);
+        k
     }
     fn slot_kinds(&self) -> Vec<SlotKind> {
-        vec![SlotKind::PoseLike]
+        let mut k = vec![SlotKind::PoseLike];
+        if self.bias.is_some() {
+            k.push(SlotKind::Exact(VarKind::Point3));
+        }
+        k
     }
     fn error_dim(&self) -> usize {
         3
@@ -61,14 +71,22 @@ impl Measurement for AbsolutePosition {
         jacobian: Option<&mut DMatrix<f64>>,
     ) -> Result<(), GraphError> {
         let (q, dq, jp) = sensor_position(values, self.var, &self.lever_arm_body, Self::NAME)?;
+        let b = match self.bias {
+            Some(v) => *values.point3(v, Self::NAME)?,
+            None => Vector3::zeros(),
+        };
         let z = Vector3::new(
             self.position_ned[0],
             self.position_ned[1],
             self.position_ned[2],
         );
-        error.copy_from_slice((q - z).as_slice());
+        error.copy_from_slice((q + b - z).as_slice());
         if let Some(j) = jacobian {
             jp.chain_into(&dq, j, 0, 0);
+            if self.bias.is_some() {
+                let c = jp.dim();
+                j.view_mut((0, c), (3, 3)).fill_with_identity();
+            }
         }
         Ok(())
     }
@@ -209,6 +227,7 @@ mod tests {
                 position_ned: [1.0, 2.0, 3.0],
                 covariance: cov,
                 kernel: Kernel::None,
+                bias: Some(b),
             }
             .into_factor()
             .unwrap(),
@@ -218,6 +237,7 @@ mod tests {
                 position_ned: [1.0, 2.0, 3.0],
                 covariance: cov,
                 kernel: Kernel::None,
+                bias: None,
             }
             .into_factor()
             .unwrap(),
