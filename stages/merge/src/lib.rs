@@ -39,6 +39,7 @@
 pub mod anchors;
 pub mod apply;
 pub mod global_search;
+pub mod mask_raster;
 pub mod merge;
 pub mod output;
 pub mod pair;

@@ -15,7 +15,7 @@ use std::path::Path;
 /// Header of anchors.csv (output contract).
 pub const ANCHORS_HEADER: &str = "session,mode,north_m,east_m,down_m,heading_deg,sigma_north_m,sigma_east_m,sigma_down_m,sigma_heading_deg";
 /// Header of links.csv.
-pub const LINKS_HEADER: &str = "session_a,session_b,status,reason,rounds,mask_stable,north_m,east_m,down_m,yaw_deg,sigma_north_m,sigma_east_m,sigma_down_m,sigma_yaw_deg,overlap_cells,compared_cells,masked_cells,masked_area_m2,residual_rms_m,residual_sigma_m,distinctiveness,chi2";
+pub const LINKS_HEADER: &str = "session_a,session_b,status,reason,rounds,mask_stable,north_m,east_m,down_m,yaw_deg,sigma_north_m,sigma_east_m,sigma_down_m,sigma_yaw_deg,overlap_cells,compared_cells,masked_cells,masked_area_m2,residual_rms_m,residual_sigma_m,distinctiveness,chi2,user_masked_cells";
 
 /// How a session is placed in the common frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -94,7 +94,7 @@ pub fn write_links(
             };
             writeln!(
                 w,
-                "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+                "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
                 names[l.a],
                 names[l.b],
                 link_status(l, active),
@@ -116,7 +116,8 @@ pub fn write_links(
                 r.residual_rms_m,
                 l.residual_sigma_m,
                 r.distinctiveness,
-                chi2
+                chi2,
+                l.user_masked_cells()
             )?;
         }
         Ok(())

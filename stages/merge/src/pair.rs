@@ -34,8 +34,10 @@ pub struct PairLink {
     pub mask_stable: bool,
     /// The last round's registration (its `reason` decides whether the link is used).
     pub registration: Registration,
-    /// Mask of changed ground on `b`'s finest lattice.
+    /// Mask of changed ground on `b`'s finest lattice (the user's exclusion included).
     pub mask: Vec<bool>,
+    /// The part of `mask` the user's exclusion zones put there before the first round.
+    pub user_mask: Vec<bool>,
     /// Finest cells of `b` compared with `a` in the last round (overlap, unmasked).
     pub compared_cells: usize,
     /// Robust σ of the height residual over the unmasked overlap, m.
@@ -46,6 +48,11 @@ impl PairLink {
     /// Masked cells.
     pub fn masked_cells(&self) -> usize {
         self.mask.iter().filter(|&&m| m).count()
+    }
+
+    /// Cells masked by the user's exclusion zones.
+    pub fn user_masked_cells(&self) -> usize {
+        self.user_mask.iter().filter(|&&m| m).count()
     }
 }
 
@@ -193,13 +200,35 @@ fn grow_mask(
 
 /// Register `maps[b]` to `maps[a]` with the change-mask loop.
 pub fn register_pair(maps: &[SessionMap], a: usize, b: usize, p: &MergeParams) -> PairLink {
+    let cells = maps[b].finest().count.len();
+    register_pair_masked(maps, a, b, p, vec![false; cells])
+}
+
+/// [`register_pair`] with `user_mask` (on `b`'s finest lattice) kept out from the start.
+pub fn register_pair_masked(
+    maps: &[SessionMap],
+    a: usize,
+    b: usize,
+    p: &MergeParams,
+    user_mask: Vec<bool>,
+) -> PairLink {
     let (ma, mb) = (&maps[a], &maps[b]);
     let fb = mb.finest();
     // Refinement starts at the global search's level: the levels above it are too coarse to
     // hold a small site's shape and only let Gauss–Newton drift from the found offset.
     let refine_levels = (p.search_level + 1).min(ma.surface.levels.len());
     let surface_a = truncated(&ma.surface, refine_levels);
-    let mut surface_b = truncated(&mb.surface, refine_levels);
+    let user_mask = if user_mask.len() == fb.count.len() {
+        user_mask
+    } else {
+        vec![false; fb.count.len()]
+    };
+    let masked_b = user_mask
+        .iter()
+        .any(|&m| m)
+        .then(|| mb.masked_surface(&user_mask, refine_levels))
+        .flatten();
+    let mut surface_b = masked_b.unwrap_or_else(|| truncated(&mb.surface, refine_levels));
     let lvl = surface_a.levels.len().min(surface_b.levels.len()) - 1;
     let (mut prior, mut radius, mut distinctiveness) = (Pose4::default(), p.search_radius_m, 1.0);
     if let Some(g) = global_offset(&surface_a.levels[lvl], &surface_b.levels[lvl], radius, 20) {
@@ -214,7 +243,7 @@ pub fn register_pair(maps: &[SessionMap], a: usize, b: usize, p: &MergeParams) -
             1.0
         };
     }
-    let mut mask = vec![false; fb.count.len()];
+    let mut mask = user_mask.clone();
     let (mut rounds, mut stable, mut compared, mut sigma) = (0, false, 0, f64::NAN);
     let registration = loop {
         rounds += 1;
@@ -263,6 +292,7 @@ pub fn register_pair(maps: &[SessionMap], a: usize, b: usize, p: &MergeParams) -
         mask_stable: stable,
         registration,
         mask,
+        user_mask,
         compared_cells: compared,
         residual_sigma_m: sigma,
     }

@@ -44,6 +44,8 @@ pub struct MergeParams {
     /// Session-pair links whose squared Mahalanobis residual after the joint solve exceeds
     /// this are rejected (one at a time, worst first) and the anchors re-solved.
     pub link_gate_chi2: f64,
+    /// GeoJSON zones kept out of the alignment ("" = none), relative to the config.
+    pub exclude: String,
 }
 
 impl Default for MergeParams {
@@ -66,6 +68,7 @@ impl Default for MergeParams {
             depth_bias_sigma_m: 0.05,
             heading_sigma_deg: 0.3,
             link_gate_chi2: 18.47,
+            exclude: String::new(),
         }
     }
 }
@@ -195,6 +198,12 @@ pub const PARAM_DOCS: &[ParamDoc] = &[
         unit: "",
         help: "Session-pair links with a squared Mahalanobis residual above this after the joint solve are rejected (18.47 = 99.9 %, 4 dof).",
         allowed: Allowed::positive(10_000.0),
+    },
+    ParamDoc {
+        key: "exclude",
+        unit: "",
+        help: "GeoJSON file of zones kept out of every session-pair registration (Polygon/MultiPolygon in the site CRS or EPSG:4326), relative to the config; drawn on the merged maps (the common frame), applied after a first merge places the sessions; \"\" for none. The zones are band 2 of merge/mask.tif.",
+        allowed: Allowed::Text,
     },
 ];
 

@@ -4,12 +4,14 @@
 //! `sessions/<session>/navigation_merged.csv`.
 
 use crate::MergeError;
-use crate::merge::{MergeResult, merge_sessions};
+use crate::mask_raster::{MaskRaster, mask_raster};
+use crate::merge::{Exclusion, MergeResult, merge_sessions};
 use crate::output::{AnchorMode, link_status, write_anchors, write_links};
 use crate::params::{MergeParams, PARAM_DOCS};
 use crate::session_map::{SessionMap, check_map_memory, session_map, session_points, site_centre};
 use rayon::prelude::*;
 use seachange_core::config::{ConfigDoc, ConfigError, SiteConfig};
+use seachange_core::geodesy::LocalFrame;
 use seachange_core::memory::MemoryBudget;
 use seachange_core::methods::{MERGED, SLAM};
 use seachange_core::navtable::NavTable;
@@ -17,6 +19,9 @@ use seachange_core::stage::{
     Instance, NodeId, ParamDoc, Stage, StageContext, StageError, Warning, default_typed,
     resolve_checked, typed_checked,
 };
+use seachange_core::zones::in_any;
+use seachange_grid::site_zones::read_site_zones;
+use seachange_grid::{Band, ProjectedFrame, write_geotiff};
 use serde_json::json;
 
 /// The merge stage.
@@ -49,7 +54,7 @@ impl Stage for MergeStage {
         "merge"
     }
     fn version(&self) -> u32 {
-        1
+        2
     }
     fn about(&self) -> &'static str {
         "All sessions in one frame: session maps registered with a change mask, one anchor per session, merged navigation."
@@ -81,7 +86,11 @@ impl Stage for MergeStage {
             inputs.push(NodeId::new("ingest", s.name()));
             inputs.push(NodeId::new(SLAM.stage, s.name()));
         }
-        Ok(vec![Instance::site(inputs)])
+        let mut instance = Instance::site(inputs);
+        if !p.exclude.is_empty() {
+            instance.input_files = vec![site.doc.base_dir().join(&p.exclude)];
+        }
+        Ok(vec![instance])
     }
     fn run(&self, ctx: &mut StageContext<'_>) -> Result<(), StageError> {
         let p: MergeParams = ctx.params()?;
@@ -128,10 +137,23 @@ impl Stage for MergeStage {
             })
             .collect::<Result<_, MergeError>>()
             .map_err(StageError::failed)?;
-        let r = merge_sessions(&maps, &navs, reference, centre, &p);
+        let frame = site_frame(ctx.site, &navs, p.search_radius_m).map_err(StageError::failed)?;
+        let zones = match p.exclude.as_str() {
+            "" => Vec::new(),
+            f => read_site_zones(&ctx.site.doc.base_dir().join(f), &ctx.site.site.crs)
+                .map_err(StageError::failed)?,
+        };
+        let in_zone = |n: f64, e: f64| {
+            let (x, y) = frame.to_projected(n, e);
+            in_any(&zones, x, y)
+        };
+        let exclude: Option<Exclusion<'_>> = (!zones.is_empty()).then_some(&in_zone);
+        let r = merge_sessions(&maps, &navs, reference, centre, &p, exclude);
+        let mask = mask_raster(&maps, &r, centre, &frame, &zones, p.cell_m);
         drop(maps);
         write_outputs(ctx, &names, &r, &p)?;
-        record(ctx, &names, reference, centre, &r, &p);
+        let areas = write_mask(ctx, mask.as_ref(), &frame)?;
+        record(ctx, &names, reference, centre, &r, &p, areas);
         Ok(())
     }
 }
@@ -173,6 +195,75 @@ fn write_outputs(
     Ok(())
 }
 
+/// The projected frame over every session's navigation, padded by the search radius (maps
+/// move by up to that much).
+fn site_frame(
+    site: &SiteConfig,
+    navs: &[NavTable],
+    pad_m: f64,
+) -> Result<ProjectedFrame, MergeError> {
+    let mut b = [
+        f64::INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::NEG_INFINITY,
+    ];
+    for nav in navs {
+        for (n, e) in nav.north_m.iter().zip(&nav.east_m) {
+            if n.is_finite() && e.is_finite() {
+                b = [b[0].min(*n), b[1].min(*e), b[2].max(*n), b[3].max(*e)];
+            }
+        }
+    }
+    let ext = [b[0] - pad_m, b[1] - pad_m, b[2] + pad_m, b[3] + pad_m];
+    let local = LocalFrame::new(site.site.origin_lat_deg, site.site.origin_lon_deg);
+    ProjectedFrame::fit(&local, &site.site.crs, ext).map_err(|e| MergeError::Input(e.to_string()))
+}
+
+/// Areas of the mask raster, m²: changed ground and user zones, over covered ground.
+#[derive(Debug, Clone, Copy, Default)]
+struct MaskAreas {
+    changed_m2: f64,
+    excluded_m2: f64,
+}
+
+/// Write `mask.tif` (published as `merge/mask.tif`).
+fn write_mask(
+    ctx: &mut StageContext<'_>,
+    mask: Option<&MaskRaster>,
+    frame: &ProjectedFrame,
+) -> Result<MaskAreas, StageError> {
+    let Some(m) = mask else {
+        return Ok(MaskAreas::default());
+    };
+    let path = ctx.artifact_dir.join("mask.tif");
+    write_geotiff(
+        &path,
+        &m.spec,
+        frame,
+        &[
+            Band {
+                description: "changed (1: kept out of the alignment as changed ground by the iterative change mask)",
+                unit: "flag",
+                data: &m.changed,
+            },
+            Band {
+                description: "excluded (1: inside a [merge] exclude zone)",
+                unit: "flag",
+                data: &m.excluded,
+            },
+        ],
+    )
+    .map_err(StageError::failed)?;
+    ctx.publish("mask.tif", "merge/mask.tif");
+    let area =
+        |v: &[f32]| v.iter().filter(|&&x| x == 1.0).count() as f64 * m.spec.cell_m * m.spec.cell_m;
+    Ok(MaskAreas {
+        changed_m2: area(&m.changed),
+        excluded_m2: area(&m.excluded),
+    })
+}
+
 fn record(
     ctx: &mut StageContext<'_>,
     names: &[String],
@@ -180,6 +271,7 @@ fn record(
     centre: [f64; 3],
     r: &MergeResult,
     p: &MergeParams,
+    areas: MaskAreas,
 ) {
     for (i, m) in r.modes.iter().enumerate() {
         if *m == AnchorMode::Unaligned {
@@ -214,6 +306,7 @@ fn record(
             "reason": l.registration.reason.as_str(),
             "rounds": l.rounds,
             "masked_area_m2": area,
+            "user_masked_area_m2": l.user_masked_cells() as f64 * p.cell_m * p.cell_m,
             "residual_sigma_m": finite(l.residual_sigma_m),
         }));
     }
@@ -240,6 +333,11 @@ fn record(
             "links": links,
             "anchors": anchors,
             "excluded_area_m2": excluded,
+            "mask": {
+                "changed_area_m2": areas.changed_m2,
+                "user_excluded_area_m2": areas.excluded_m2,
+                "user_zones": p.exclude,
+            },
         }),
     );
 }
