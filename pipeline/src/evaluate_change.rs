@@ -6,7 +6,9 @@
 //! error of that method (the map lives in `from`'s frame), and the true elevation change is
 //! `depth_from_epoch − depth_to_epoch` there (bilinear in the truth terrains; 0 for two
 //! sessions of one epoch). An epoch pair uses the first session of each epoch for the truth and
-//! the offset (under `merged` all sessions share the common frame). Cells count as truly changed at |Δ_true| ≥ 10 cm, as subtly
+//! the truth and the ping-weighted mean of its sessions' mean navigation errors for the offset
+//! (under `merged` all sessions share the common frame; under a single-session method the
+//! grid places them rigidly at that mean). Cells count as truly changed at |Δ_true| ≥ 10 cm, as subtly
 //! changed at 1.5–10 cm, as truly stable at |Δ_true| < 5 mm.
 
 use crate::cache::StatCache;
@@ -83,6 +85,35 @@ fn band_budget(v: &serde_json::Value, which: &str, part: &str) -> (f64, f64) {
     )
 }
 
+/// Where the `from` side's map sits against truth under `method`: the ping-weighted mean of
+/// its sessions' mean navigation errors (north, east). One session: its own offset. An epoch
+/// under a single-session method is gridded with its sessions placed rigidly at their
+/// ping-weighted mean placement (the grid crate's `epoch::placed`), and under `merged` all
+/// sessions share the common frame, so the same mean holds for both.
+fn side_offset(
+    evals: &[SessionEvaluation],
+    side: &[&seachange_core::config::Session],
+    method: &str,
+) -> [f64; 2] {
+    let (mut acc, mut n) = ([0.0; 2], 0usize);
+    for s in side {
+        if let Some(m) = evals
+            .iter()
+            .find(|e| e.session == s.name())
+            .and_then(|e| e.navigation.get(method))
+            .filter(|m| m.offset_north_m.is_finite() && m.offset_east_m.is_finite())
+        {
+            acc[0] += m.offset_north_m * m.samples as f64;
+            acc[1] += m.offset_east_m * m.samples as f64;
+            n += m.samples;
+        }
+    }
+    if n == 0 {
+        return [0.0, 0.0];
+    }
+    acc.map(|v| v / n as f64)
+}
+
 /// Evaluate every change pair against truth; pairs or methods without truth or files are
 /// skipped.
 pub fn evaluate_changes(plan: &Plan, evals: &[SessionEvaluation]) -> Vec<ChangeMetrics> {
@@ -123,11 +154,7 @@ pub fn evaluate_changes(plan: &Plan, evals: &[SessionEvaluation]) -> Vec<ChangeM
                     .ok()
                     .and_then(|t| serde_json::from_str(&t).ok())
                     .unwrap_or_default();
-            let off = evals
-                .iter()
-                .find(|e| e.session == from)
-                .and_then(|e| e.navigation.get(method))
-                .map_or([0.0, 0.0], |n| [n.offset_north_m, n.offset_east_m]);
+            let off = side_offset(evals, &sf, method);
             out.push(score(
                 pair.scope(),
                 method,

@@ -14,7 +14,7 @@ use seachange_core::change_pairs::{PairKind, SERIES_SCOPE, series_of};
 use seachange_core::config::{ChangePair, ConfigDoc, ConfigError, SiteConfig};
 use seachange_core::geodesy::LocalFrame;
 use seachange_core::methods::{MERGED, NavMethod, SLAM, epoch_grid_scope};
-use seachange_core::navtable::NavTable;
+use seachange_core::navtable::{NavTable, weighted_mean_offset};
 use seachange_core::stage::{
     Instance, Manifest, NodeId, ParamDoc, SITE_SCOPE, Stage, StageContext, StageError, Warning,
     default_typed, resolve_checked, typed_checked,
@@ -217,46 +217,16 @@ fn merge_guess(
         return None;
     }
     let side = |names: &[String]| -> Option<[f64; 3]> {
-        let (mut acc, mut n) = ([0.0; 3], 0usize);
+        let mut offsets = Vec::new();
         for s in names {
             let a = nav_of(ctx, method, s).ok()?;
             let b = nav_of(ctx, MERGED, s).ok()?;
-            let (d, k) = mean_offset(&a, &b)?;
-            for i in 0..3 {
-                acc[i] += d[i] * k as f64;
-            }
-            n += k;
+            offsets.push(a.mean_offset_from(&b)?);
         }
-        (n > 0).then(|| acc.map(|v| v / n as f64))
+        weighted_mean_offset(&offsets)
     };
     let (f, t) = (side(&sides[0])?, side(&sides[1])?);
     Some(std::array::from_fn(|i| f[i] - t[i]))
-}
-
-/// Mean of `a − b` (north, east, down) over rows finite in both, and their count; `None`
-/// when the tables' pings differ.
-pub fn mean_offset(a: &NavTable, b: &NavTable) -> Option<([f64; 3], usize)> {
-    if a.time_s.len() != b.time_s.len() {
-        return None;
-    }
-    let (mut acc, mut n) = ([0.0; 3], 0usize);
-    for i in 0..a.time_s.len() {
-        if (a.time_s[i] - b.time_s[i]).abs() > 1e-6 {
-            return None;
-        }
-        let d = [
-            a.north_m[i] - b.north_m[i],
-            a.east_m[i] - b.east_m[i],
-            a.down_m[i] - b.down_m[i],
-        ];
-        if d.iter().all(|v| v.is_finite()) {
-            for k in 0..3 {
-                acc[k] += d[k];
-            }
-            n += 1;
-        }
-    }
-    (n > 0).then(|| (acc.map(|v| v / n as f64), n))
 }
 
 /// A session's navigation under `method` in grid coordinates (for the occupancy map).

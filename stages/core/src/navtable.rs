@@ -81,7 +81,54 @@ pub struct NavPose {
     pub heading_rad: f64,
 }
 
+/// The ping-weighted mean of per-session offsets `(mean, pings)`; `None` without pings.
+pub fn weighted_mean_offset(offsets: &[([f64; 3], usize)]) -> Option<[f64; 3]> {
+    let n: usize = offsets.iter().map(|o| o.1).sum();
+    (n > 0).then(|| {
+        std::array::from_fn(|k| {
+            offsets.iter().map(|(d, c)| d[k] * *c as f64).sum::<f64>() / n as f64
+        })
+    })
+}
+
 impl NavTable {
+    /// Mean of `self − other` (north, east, down) over the rows finite in both, with their
+    /// count; `None` when the tables' pings differ or no row is finite. (How far one
+    /// navigation of a session sits from another, e.g. its dead reckoning from its merged
+    /// navigation.)
+    pub fn mean_offset_from(&self, other: &NavTable) -> Option<([f64; 3], usize)> {
+        if self.len() != other.len() {
+            return None;
+        }
+        let (mut acc, mut n) = ([0.0; 3], 0usize);
+        for i in 0..self.len() {
+            if (self.time_s[i] - other.time_s[i]).abs() > 1e-6 {
+                return None;
+            }
+            let d = [
+                self.north_m[i] - other.north_m[i],
+                self.east_m[i] - other.east_m[i],
+                self.down_m[i] - other.down_m[i],
+            ];
+            if d.iter().all(|v| v.is_finite()) {
+                for k in 0..3 {
+                    acc[k] += d[k];
+                }
+                n += 1;
+            }
+        }
+        (n > 0).then(|| (acc.map(|v| v / n as f64), n))
+    }
+
+    /// Every position moved by `d_ned_m` (σ and attitude unchanged).
+    pub fn shifted(&self, d_ned_m: [f64; 3]) -> NavTable {
+        let mut out = self.clone();
+        out.north_m.iter_mut().for_each(|v| *v += d_ned_m[0]);
+        out.east_m.iter_mut().for_each(|v| *v += d_ned_m[1]);
+        out.down_m.iter_mut().for_each(|v| *v += d_ned_m[2]);
+        out
+    }
+
     /// Number of rows.
     pub fn len(&self) -> usize {
         self.time_s.len()
@@ -228,6 +275,25 @@ impl NavTable {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn offsets_between_navigations() {
+        let mut a = NavTable::default();
+        for i in 0..4 {
+            a.push(f64::from(i), [f64::from(i), 2.0, 100.0], [0.0; 3], [0.1; 3]);
+        }
+        let b = a.shifted([0.5, -1.0, 0.02]);
+        let (d, n) = a.mean_offset_from(&b).unwrap();
+        assert_eq!(n, 4);
+        assert!((d[0] + 0.5).abs() < 1e-12 && (d[1] - 1.0).abs() < 1e-12);
+        assert!((d[2] + 0.02).abs() < 1e-12);
+        let mut c = b.clone();
+        c.time_s[1] += 1.0;
+        assert!(a.mean_offset_from(&c).is_none(), "different pings");
+        let w = weighted_mean_offset(&[([1.0, 0.0, 0.0], 1), ([4.0, 3.0, 0.0], 2)]).unwrap();
+        assert_eq!(w, [3.0, 2.0, 0.0]);
+        assert!(weighted_mean_offset(&[]).is_none());
+    }
 
     #[test]
     fn csv_round_trip_is_exact() {

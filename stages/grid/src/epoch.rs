@@ -7,8 +7,14 @@
 //! (after Roman & Singh) with the *session* as the unit instead of the submap: the worst-case
 //! disagreement between two sessions of the epoch covering a cell. Within an epoch the seabed is
 //! assumed unchanged, so this is a direct check of how well the sessions were brought into one
-//! frame: metres-scale under `dr`, a few centimetres under `merged`. A cell covered by one
+//! frame: centimetres under `merged`; under `dr` after the rigid placement, DR's internal drift. A cell covered by one
 //! session only has no value (NaN), so a one-session epoch has an empty consistency map.
+//!
+//! Under the single-session methods (dr, aided, slam) each session's map is first placed
+//! rigidly by the merge (see [`placed`]): two sessions of one epoch sit metres apart under
+//! their own georeferencing, and a surface of both would smear; placed, the epoch surface and
+//! its between-session consistency show the method's *internal* artifacts, as a session pair's
+//! rigid alignment does. `merged` is used as merged.
 //!
 //! A method is gridded only when every session of the epoch has its navigation (otherwise the
 //! surface would silently cover part of the epoch); a missing one is a recorded warning.
@@ -16,8 +22,8 @@
 use crate::sounding_sigma::{SigmaModel, soundings_for};
 use crate::soundings::Soundings;
 use crate::stage::{GridStageParams, frame_for, grid_and_write, max_range_m, projection_summary};
-use seachange_core::methods::{NAV_METHODS, NavMethod};
-use seachange_core::navtable::NavTable;
+use seachange_core::methods::{MERGED, NAV_METHODS, NavMethod};
+use seachange_core::navtable::{NavTable, weighted_mean_offset};
 use seachange_core::stage::{NodeId, StageContext, StageError, Warning};
 use seachange_survey::types::Bundle as IngestedBundle;
 use serde_json::json;
@@ -57,6 +63,46 @@ fn navs_of(
         out.push(NavTable::read_csv(&path).map_err(StageError::failed)?);
     }
     Ok(Ok(out))
+}
+
+/// A single-session method's navigations of an epoch's sessions placed rigidly by the
+/// merge: session `s` sits `dₛ = mean(p_method − p_merged)` from its merged navigation;
+/// each is moved by `d̄ − dₛ` (`d̄` the ping-weighted mean), so the sessions keep their own
+/// internal shape but share one placement, and the epoch surface as a whole stays `d̄` from
+/// the merged one (where the change stage's alignment guess puts it). Without the merge (or
+/// for `merged` itself, or a one-session epoch) the navigations are returned as they are.
+fn placed(
+    ctx: &StageContext<'_>,
+    method: &NavMethod,
+    sessions: &[String],
+    navs: Vec<NavTable>,
+) -> Result<(Vec<NavTable>, Option<serde_json::Value>), StageError> {
+    if method.site_wide || sessions.len() < 2 {
+        return Ok((navs, None));
+    }
+    let merged = match navs_of(ctx, &MERGED, sessions) {
+        Ok(Ok(m)) => m,
+        _ => return Ok((navs, None)),
+    };
+    let offsets: Option<Vec<([f64; 3], usize)>> = navs
+        .iter()
+        .zip(&merged)
+        .map(|(a, b)| a.mean_offset_from(b))
+        .collect();
+    let Some(offsets) = offsets else {
+        return Ok((navs, None));
+    };
+    let Some(mean) = weighted_mean_offset(&offsets) else {
+        return Ok((navs, None));
+    };
+    let mut out = Vec::with_capacity(navs.len());
+    let mut shifts = serde_json::Map::new();
+    for ((nav, (d, _)), name) in navs.iter().zip(&offsets).zip(sessions) {
+        let shift: [f64; 3] = std::array::from_fn(|k| mean[k] - d[k]);
+        shifts.insert(name.clone(), json!(shift));
+        out.push(nav.shifted(shift));
+    }
+    Ok((out, Some(serde_json::Value::Object(shifts))))
 }
 
 /// The soundings of all sessions under one method, session `k` with submap id `k`, and their
@@ -117,12 +163,19 @@ pub(crate) fn run_epoch(
         bundles.push((s.clone(), b));
     }
     let mut methods = Vec::new();
+    let mut placements = serde_json::Map::new();
     for method in NAV_METHODS
         .iter()
         .filter(|m| p.methods.iter().any(|n| n == m.name))
     {
         match navs_of(ctx, method, &sessions)? {
-            Ok(navs) => methods.push((method.name, navs)),
+            Ok(navs) => {
+                let (navs, placement) = placed(ctx, method, &sessions, navs)?;
+                if let Some(pl) = placement {
+                    placements.insert(method.name.to_string(), pl);
+                }
+                methods.push((method.name, navs));
+            }
             Err(s) => ctx.warn(Warning::new(
                 "grid_method_missing",
                 format!("epoch {epoch}: session {s} has no {} navigation; the epoch's {} surface is skipped", method.name, method.name),
@@ -162,6 +215,7 @@ pub(crate) fn run_epoch(
             "grid_cells": cells,
             "surface": surface,
             "grid_projection": projection_summary(&frame),
+            "placement_ned_m": placements,
         }}),
     );
     Ok(())

@@ -12,7 +12,7 @@ use crate::submaps::{read_submaps_csv, submap_of_pings};
 use seachange_core::config::{ConfigDoc, ConfigError, SiteConfig};
 use seachange_core::geodesy::LocalFrame;
 use seachange_core::methods::{
-    METHOD_NAMES, NAV_METHODS, NavMethod, epoch_grid_scope, epoch_of_grid_scope,
+    MERGED, METHOD_NAMES, NAV_METHODS, NavMethod, epoch_grid_scope, epoch_of_grid_scope,
 };
 use seachange_core::navtable::NavTable;
 use seachange_core::params::{Allowed, check_typed};
@@ -331,7 +331,7 @@ impl Stage for GridStage {
     }
 
     fn version(&self) -> u32 {
-        5
+        6
     }
 
     fn about(&self) -> &'static str {
@@ -397,11 +397,19 @@ impl Stage for GridStage {
                     .iter()
                     .map(|s| s.name())
                     .collect();
+                let inputs = crate::epoch::epoch_inputs(&p, &names);
+                // The merge places the sessions of an epoch for the single-session methods.
+                let merge = NodeId::new(MERGED.stage, &MERGED.nav_scope(""));
+                let optional_inputs = if names.len() > 1 && !inputs.contains(&merge) {
+                    vec![merge]
+                } else {
+                    Vec::new()
+                };
                 out.push(Instance {
                     scope: epoch_grid_scope(&epoch),
                     session: None,
-                    inputs: crate::epoch::epoch_inputs(&p, &names),
-                    optional_inputs: Vec::new(),
+                    inputs,
+                    optional_inputs,
                     input_files: Vec::new(),
                 });
             }
