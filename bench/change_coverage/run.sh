@@ -2,7 +2,9 @@
 # Change-volume coverage over seeds: runs the demo site (configs/demo.toml's sessions and pairs)
 # with N different noise seeds, evaluates each run against the simulator's truth and prints,
 # per pair and method, how often the reported volume uncertainty covers the true removed and
-# added volumes (±1σ and ±1.96σ), with detection and false-change rates.
+# added volumes (±1σ and ±1.96σ), with detection and false-change rates; then the absolute-σ
+# calibration (mean horizontal NEES per method over all sessions) and the merge's worst
+# relative offset between sessions (nees.py).
 # usage: bench/change_coverage/run.sh [SEEDS=20] [METHODS="dr merged"]   (from anywhere)
 # Outputs under bench/out/change_coverage/ (git-ignored); ~1 min per seed on 2 cores.
 set -euo pipefail
@@ -12,8 +14,14 @@ seeds="${1:-20}"
 methods="${2:-dr merged}"
 out="$root/bench/out/change_coverage"
 mkdir -p "$out"
-(cd "$root" && cargo build --release --locked -p seachange-pipeline)
-exe="${CARGO_TARGET_DIR:-$root/target}/release/seachange"
+# SEACHANGE_EXE: a binary to use instead of building one (e.g. a copy, so the workspace can
+# be rebuilt while the benchmark runs).
+if [ -n "${SEACHANGE_EXE:-}" ]; then
+  exe="$SEACHANGE_EXE"
+else
+  (cd "$root" && cargo build --release --locked -p seachange-pipeline)
+  exe="${CARGO_TARGET_DIR:-$root/target}/release/seachange"
+fi
 list=$(printf '"%s",' $methods); list="[${list%,}]"
 echo "machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2- | sed 's/^ *//'), $(date -u +%Y-%m-%d)"
 start=$(date +%s)
@@ -69,3 +77,4 @@ TOML
   echo "seed $k done ($(( $(date +%s) - start )) s)"
 done
 python3 "$here/coverage.py" "$out"/seed_*/out/evaluation_change.json
+python3 "$here/nees.py" "$out"/seed_*/out

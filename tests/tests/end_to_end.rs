@@ -61,7 +61,12 @@ fn tiny_survey_end_to_end_against_truth() {
         }
     }
     assert!(out.join("report.html").is_file());
-    for f in ["merge/anchors.csv", "merge/links.csv"] {
+    for f in [
+        "merge/anchors.csv",
+        "merge/links.csv",
+        "merge/mask.tif",
+        "merge/submap_links.csv",
+    ] {
         assert!(out.join(f).is_file(), "{f} missing");
     }
     let summary: serde_json::Value =
@@ -150,6 +155,16 @@ fn tiny_survey_end_to_end_against_truth() {
     );
     let m = &summary["merge"];
     assert_eq!(m["links"][0]["status"], "accepted", "{m}");
+    // The non-rigid joint solve linked submaps across the sessions and brought the maps
+    // closer than the rigid merge alone can (tiny, seeds 7/8: rigid 1.68 cm, non-rigid 0.17 cm;
+    // a broken or skipped solve falls back to the rigid result).
+    let accepted = m["nonrigid"]["accepted"].as_u64().unwrap_or(0);
+    assert!(accepted >= 10, "non-rigid links: {m}");
+    assert!(merged.horizontal_m <= 0.008, "non-rigid merge: {merged:?}");
+    assert!(
+        m["mask"]["changed_area_m2"].as_f64().unwrap_or(0.0) >= 1.0,
+        "{m}"
+    );
     // pre → post has true change (pits, spoil, recovered objects): some ground is masked.
     assert!(m["excluded_area_m2"].as_f64().unwrap() >= 1.0, "{m}");
     for ev in &evals {

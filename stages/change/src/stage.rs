@@ -82,28 +82,7 @@ fn merge_columns(
     name: &str,
     wanted: &[&str],
 ) -> Result<Vec<Vec<String>>, String> {
-    let text =
-        std::fs::read_to_string(merge_dir.join(name)).map_err(|e| format!("merge/{name}: {e}"))?;
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
-    let cols: Vec<usize> = wanted
-        .iter()
-        .map(|w| header.iter().position(|h| h == w))
-        .collect::<Option<_>>()
-        .ok_or_else(|| {
-            format!(
-                "merge/{name} lacks one of the columns {}",
-                wanted.join(", ")
-            )
-        })?;
-    Ok(lines
-        .map(|line| {
-            let f: Vec<&str> = line.split(',').collect();
-            cols.iter()
-                .map(|&k| f.get(k).copied().unwrap_or_default().to_string())
-                .collect()
-        })
-        .collect())
+    seachange_core::csv_columns::read_csv_columns(&merge_dir.join(name), wanted)
 }
 
 const SIGMA_COLUMNS: [&str; 3] = ["sigma_north_m", "sigma_east_m", "sigma_down_m"];

@@ -29,6 +29,7 @@ pub mod chi2;
 pub mod columns;
 pub mod config;
 pub mod cputime;
+pub mod csv_columns;
 pub mod error;
 pub mod frames;
 pub mod geodesy;

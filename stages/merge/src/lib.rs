@@ -33,14 +33,23 @@
 //! 4. **Merged navigation** ([`apply`]): `p_c = c + Rz(−ψ)(p_s − c − t)`, heading `ψ_s − ψ`,
 //!    with 1-σ from the anchor's covariance plus the ping's within-session σ.
 //!
-//! Not yet here (see the closing note): the non-rigid joint graph with inter-session
-//! submap links, shared LBL beacons, and a per-session USBL bias in navigation and slam.
+//! 5. **Non-rigid alignment with anchor nodes** ([`nonrigid`], `nonrigid = true`): after the
+//!    rigid merge, one joint least-squares problem over every session's submaps (a horizontal
+//!    correction each, tied by the session's dead-reckoning chain and its accepted slam
+//!    links) and every session's anchor, with inter-session submap registrations (changed
+//!    ground of `mask.tif` left out, χ²-gated after the solve); the merged navigation then
+//!    follows each submap's correction. User zones (`exclude`) join the mask
+//!    ([`merge::merge_sessions`], [`mask_raster`]).
+//!
+//! Not yet here: shared LBL beacons as one variable.
 
 pub mod anchors;
 pub mod apply;
 pub mod global_search;
 pub mod mask_raster;
 pub mod merge;
+pub mod nonrigid;
+pub mod nonrigid_inputs;
 pub mod output;
 pub mod pair;
 pub mod params;

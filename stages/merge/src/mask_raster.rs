@@ -26,6 +26,24 @@ pub struct MaskRaster {
     pub excluded: Vec<f32>,
 }
 
+impl MaskRaster {
+    /// True when the cell holding site-CRS `(easting, northing)` is changed ground or inside
+    /// a user zone.
+    pub fn flagged(&self, easting: f64, northing: f64) -> bool {
+        let fr = (northing - self.spec.north0_m) / self.spec.cell_m;
+        let fc = (easting - self.spec.east0_m) / self.spec.cell_m;
+        if !(fr >= 0.0 && fc >= 0.0) {
+            return false;
+        }
+        let (r, c) = (fr as usize, fc as usize);
+        if r >= self.spec.rows || c >= self.spec.cols {
+            return false;
+        }
+        let i = r * self.spec.cols + c;
+        self.changed[i] == 1.0 || self.excluded[i] == 1.0
+    }
+}
+
 /// The site-CRS box `[min_n, min_e, max_n, max_e]` of every session map's finest extent
 /// moved into the common frame.
 fn extent(

@@ -22,6 +22,8 @@ pub const LINKS_HEADER: &str = "session_a,session_b,status,reason,rounds,mask_st
 pub enum AnchorMode {
     /// Registered (through accepted links) to the reference session's map.
     Rigid,
+    /// Rigidly registered, then moved with its submaps by the non-rigid joint solve.
+    Anchored,
     /// No accepted link reaches it: its anchor is its own absolute prior only.
     Unaligned,
 }
@@ -31,9 +33,51 @@ impl AnchorMode {
     pub fn as_str(&self) -> &'static str {
         match self {
             AnchorMode::Rigid => "rigid",
+            AnchorMode::Anchored => "anchored",
             AnchorMode::Unaligned => "unaligned",
         }
     }
+}
+
+/// Header of submap_links.csv.
+pub const SUBMAP_LINKS_HEADER: &str =
+    "session_a,submap_a,session_b,submap_b,status,north_m,east_m,info_nn,info_ne,info_ee,chi2";
+
+/// Write submap_links.csv: every accepted inter-session submap registration and whether the
+/// joint solve kept it (`accepted`) or its χ² gate rejected it (`rejected_gate`).
+pub fn write_submap_links(
+    path: &Path,
+    names: &[String],
+    owner: &[(usize, usize)],
+    links: &[crate::nonrigid::InterLink],
+) -> Result<(), CoreError> {
+    write_atomic_with(path, |w| {
+        writeln!(w, "{SUBMAP_LINKS_HEADER}")?;
+        for l in links {
+            let (sa, ka) = owner[l.a];
+            let (sb, kb) = owner[l.b];
+            writeln!(
+                w,
+                "{},{},{},{},{},{},{},{},{},{},{}",
+                names[sa],
+                ka,
+                names[sb],
+                kb,
+                if l.active {
+                    "accepted"
+                } else {
+                    "rejected_gate"
+                },
+                l.m[0],
+                l.m[1],
+                l.info[(0, 0)],
+                l.info[(0, 1)],
+                l.info[(1, 1)],
+                l.chi2
+            )?;
+        }
+        Ok(())
+    })
 }
 
 /// What links.csv says of a link.

@@ -46,6 +46,8 @@ pub struct MergeParams {
     pub link_gate_chi2: f64,
     /// GeoJSON zones kept out of the alignment ("" = none), relative to the config.
     pub exclude: String,
+    /// After the rigid merge, the non-rigid joint solve over every session's submaps.
+    pub nonrigid: bool,
 }
 
 impl Default for MergeParams {
@@ -69,6 +71,7 @@ impl Default for MergeParams {
             heading_sigma_deg: 0.3,
             link_gate_chi2: 18.47,
             exclude: String::new(),
+            nonrigid: true,
         }
     }
 }
@@ -204,6 +207,12 @@ pub const PARAM_DOCS: &[ParamDoc] = &[
         unit: "",
         help: "GeoJSON file of zones kept out of every session-pair registration (Polygon/MultiPolygon in the site CRS or EPSG:4326), relative to the config; drawn on the merged maps (the common frame), applied after a first merge places the sessions; \"\" for none. The zones are band 2 of merge/mask.tif.",
         allowed: Allowed::Text,
+    },
+    ParamDoc {
+        key: "nonrigid",
+        unit: "",
+        help: "After the rigid merge, solve one graph of every session's submaps (inter-session submap registrations, each session's dead-reckoning chain and slam links, one anchor per session) so sessions may bend into each other (docs/merge.md); false: rigid only.",
+        allowed: Allowed::Bool,
     },
 ];
 

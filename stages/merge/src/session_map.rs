@@ -54,6 +54,15 @@ pub fn session_points(
     nav: &NavTable,
     centre_ned_m: [f64; 3],
 ) -> Result<Vec<[f32; 3]>, MergeError> {
+    Ok(session_points_by_ping(bundle, nav, centre_ned_m)?.0)
+}
+
+/// [`session_points`] with the ping index of every point.
+pub fn session_points_by_ping(
+    bundle: &Bundle,
+    nav: &NavTable,
+    centre_ned_m: [f64; 3],
+) -> Result<(Vec<[f32; 3]>, Vec<u32>), MergeError> {
     let poses: Vec<PoseAtPing> = bundle
         .pings
         .ping_time_s
@@ -65,16 +74,24 @@ pub fn session_points(
         .collect();
     let s = georeference(&bundle.pings, &bundle.meta.sensors.sonar, &poses)
         .map_err(|e| MergeError::Input(e.to_string()))?;
-    Ok((0..s.len())
+    let keep: Vec<usize> = (0..s.len())
         .filter(|&i| s.north_m[i].is_finite() && s.east_m[i].is_finite() && s.down_m[i].is_finite())
-        .map(|i| {
+        .collect();
+    let points = keep
+        .iter()
+        .map(|&i| {
             [
                 (s.north_m[i] - centre_ned_m[0]) as f32,
                 (s.east_m[i] - centre_ned_m[1]) as f32,
                 (s.down_m[i] - centre_ned_m[2]) as f32,
             ]
         })
-        .collect())
+        .collect();
+    let pings = keep
+        .iter()
+        .map(|&i| s.ping.get(i).copied().unwrap_or(u32::MAX))
+        .collect();
+    Ok((points, pings))
 }
 
 /// Bytes of one height-field cell (z, mean z, mean x, mean y as f64 and a u32 count).

@@ -4,16 +4,22 @@
 //! `sessions/<session>/navigation_merged.csv`.
 
 use crate::MergeError;
+use crate::apply::merged_navigation;
 use crate::mask_raster::{MaskRaster, mask_raster};
 use crate::merge::{Exclusion, MergeResult, merge_sessions};
+use crate::nonrigid::{NonRigid, inter_links, solve, submap_centroids};
+use crate::nonrigid_inputs::{corrected, session_submaps};
+use crate::output::write_submap_links;
 use crate::output::{AnchorMode, link_status, write_anchors, write_links};
 use crate::params::{MergeParams, PARAM_DOCS};
-use crate::session_map::{SessionMap, check_map_memory, session_map, session_points, site_centre};
+use crate::session_map::{
+    SessionMap, check_map_memory, session_map, session_points_by_ping, site_centre,
+};
 use rayon::prelude::*;
 use seachange_core::config::{ConfigDoc, ConfigError, SiteConfig};
 use seachange_core::geodesy::LocalFrame;
 use seachange_core::memory::MemoryBudget;
-use seachange_core::methods::{MERGED, SLAM};
+use seachange_core::methods::{DR, MERGED, SLAM};
 use seachange_core::navtable::NavTable;
 use seachange_core::stage::{
     Instance, NodeId, ParamDoc, Stage, StageContext, StageError, Warning, default_typed,
@@ -54,7 +60,7 @@ impl Stage for MergeStage {
         "merge"
     }
     fn version(&self) -> u32 {
-        2
+        3
     }
     fn about(&self) -> &'static str {
         "All sessions in one frame: session maps registered with a change mask, one anchor per session, merged navigation."
@@ -85,6 +91,9 @@ impl Stage for MergeStage {
         for s in &site.sessions {
             inputs.push(NodeId::new("ingest", s.name()));
             inputs.push(NodeId::new(SLAM.stage, s.name()));
+            if p.nonrigid {
+                inputs.push(NodeId::new(DR.stage, &DR.nav_scope(s.name())));
+            }
         }
         let mut instance = Instance::site(inputs);
         if !p.exclude.is_empty() {
@@ -119,24 +128,7 @@ impl Stage for MergeStage {
             .iter()
             .map(|n| ctx.input_of("ingest", n))
             .collect::<Result<_, _>>()?;
-        let budget = MemoryBudget::from_env().map_err(StageError::failed)?;
-        let maps: Vec<SessionMap> = names
-            .par_iter()
-            .zip(&ingest)
-            .zip(&navs)
-            .map(|((name, dir), nav)| {
-                let bundle = seachange_survey::artifact::read_ingested(dir)
-                    .map_err(|e| MergeError::Input(format!("session {name}: {e}")))?;
-                let pts = session_points(&bundle, nav, centre)?;
-                check_map_memory(name, &pts, p.cell_m, &budget)?;
-                session_map(name, pts, p.cell_m, p.levels).ok_or_else(|| {
-                    MergeError::Input(format!(
-                        "session {name}: no sounding falls inside its slam navigation"
-                    ))
-                })
-            })
-            .collect::<Result<_, MergeError>>()
-            .map_err(StageError::failed)?;
+        let (maps, pings) = build_maps(&names, &ingest, &navs, centre, &p)?;
         let frame = site_frame(ctx.site, &navs, p.search_radius_m).map_err(StageError::failed)?;
         let zones = match p.exclude.as_str() {
             "" => Vec::new(),
@@ -148,12 +140,38 @@ impl Stage for MergeStage {
             in_any(&zones, x, y)
         };
         let exclude: Option<Exclusion<'_>> = (!zones.is_empty()).then_some(&in_zone);
-        let r = merge_sessions(&maps, &navs, reference, centre, &p, exclude);
+        let mut r = merge_sessions(&maps, &navs, reference, centre, &p, exclude);
         let mask = mask_raster(&maps, &r, centre, &frame, &zones, p.cell_m);
+        let nonrigid = if p.nonrigid {
+            let input = NonRigidInput {
+                names: &names,
+                maps: &maps,
+                pings: &pings,
+                navs: &navs,
+                centre,
+                frame: &frame,
+                mask: mask.as_ref(),
+            };
+            nonrigid_step(ctx, &input, &mut r)?
+        } else {
+            None
+        };
         drop(maps);
         write_outputs(ctx, &names, &r, &p)?;
+        if let Some((nr, owner)) = &nonrigid {
+            write_submap_links(
+                &ctx.artifact_dir.join("submap_links.csv"),
+                &names,
+                owner,
+                &nr.links,
+            )?;
+            ctx.publish("submap_links.csv", "merge/submap_links.csv");
+        }
         let areas = write_mask(ctx, mask.as_ref(), &frame)?;
-        record(ctx, &names, reference, centre, &r, &p, areas);
+        let nr_summary = nonrigid
+            .as_ref()
+            .map(|(nr, owner)| nonrigid_summary(&names, nr, owner));
+        record(ctx, &names, reference, centre, &r, &p, (areas, nr_summary));
         Ok(())
     }
 }
@@ -193,6 +211,137 @@ fn write_outputs(
         ctx.publish(&rel, &rel);
     }
     Ok(())
+}
+
+/// Every session's map and the ping index of each of its points.
+fn build_maps(
+    names: &[String],
+    ingest: &[&std::path::Path],
+    navs: &[NavTable],
+    centre: [f64; 3],
+    p: &MergeParams,
+) -> Result<(Vec<SessionMap>, Vec<Vec<u32>>), StageError> {
+    let budget = MemoryBudget::from_env().map_err(StageError::failed)?;
+    let built: Vec<(SessionMap, Vec<u32>)> = names
+        .par_iter()
+        .zip(ingest)
+        .zip(navs)
+        .map(|((name, dir), nav)| {
+            let bundle = seachange_survey::artifact::read_ingested(dir)
+                .map_err(|e| MergeError::Input(format!("session {name}: {e}")))?;
+            let (pts, pings) = session_points_by_ping(&bundle, nav, centre)?;
+            check_map_memory(name, &pts, p.cell_m, &budget)?;
+            let map = session_map(name, pts, p.cell_m, p.levels).ok_or_else(|| {
+                MergeError::Input(format!(
+                    "session {name}: no sounding falls inside its slam navigation"
+                ))
+            })?;
+            Ok((map, pings))
+        })
+        .collect::<Result<_, MergeError>>()
+        .map_err(StageError::failed)?;
+    Ok(built.into_iter().unzip())
+}
+
+/// What the non-rigid step reads.
+struct NonRigidInput<'a> {
+    names: &'a [String],
+    maps: &'a [SessionMap],
+    pings: &'a [Vec<u32>],
+    navs: &'a [NavTable],
+    centre: [f64; 3],
+    frame: &'a ProjectedFrame,
+    mask: Option<&'a MaskRaster>,
+}
+
+/// The non-rigid joint solve after the rigid merge: submap links between sessions, one graph
+/// of every session's submaps and anchors; on success `r`'s anchors and navigation are
+/// replaced. Returns the solution and each global submap's `(session, submap)`.
+#[allow(clippy::type_complexity)]
+fn nonrigid_step(
+    ctx: &mut StageContext<'_>,
+    input: &NonRigidInput<'_>,
+    r: &mut MergeResult,
+) -> Result<Option<(NonRigid, Vec<(usize, usize)>)>, StageError> {
+    let mut sessions = Vec::with_capacity(input.names.len());
+    for (s, name) in input.names.iter().enumerate() {
+        let slam_dir = ctx.input_of(SLAM.stage, name)?;
+        let dr_path = ctx
+            .input_of(DR.stage, &DR.nav_scope(name))?
+            .join(DR.nav_file_in_artifact(name));
+        let dr = NavTable::read_csv(&dr_path).map_err(StageError::failed)?;
+        let sub = session_submaps(slam_dir, &dr, &input.maps[s], &input.pings[s], s)
+            .map_err(|m| StageError::failed(MergeError::Input(format!("session {name}: {m}"))))?;
+        sessions.push(sub);
+    }
+    let anchors = r.solution.anchors.clone();
+    let masked = |x: f64, y: f64| {
+        input.mask.is_some_and(|m| {
+            let (e, n) = input
+                .frame
+                .to_projected(input.centre[0] + x, input.centre[1] + y);
+            m.flagged(e, n)
+        })
+    };
+    let links = inter_links(&sessions, &anchors, &masked);
+    let centroids = submap_centroids(&sessions, &anchors);
+    let Some(nr) = solve(&sessions, &anchors, &r.prior_sigma, links, &centroids) else {
+        ctx.warn(Warning::new(
+            "nonrigid_failed",
+            "the non-rigid joint problem is singular; the rigid merge is published".to_string(),
+        ));
+        return Ok(None);
+    };
+    let mut owner = Vec::new();
+    let mut first = 0;
+    for (s, sub) in sessions.iter().enumerate() {
+        let nav = &input.navs[s];
+        let (shifted, anchor, cov) = corrected(
+            nav,
+            s,
+            sub,
+            first,
+            &nr,
+            &r.solution.anchors[s],
+            &r.solution.covariance[s],
+        );
+        r.navigation[s] = merged_navigation(&shifted, &anchor, &cov, input.centre);
+        r.solution.anchors[s] = anchor;
+        r.solution.covariance[s] = cov;
+        if r.modes[s] == AnchorMode::Rigid {
+            r.modes[s] = AnchorMode::Anchored;
+        }
+        owner.extend((0..sub.submaps.len()).map(|k| (s, k)));
+        first += sub.submaps.len();
+    }
+    Ok(Some((nr, owner)))
+}
+
+/// `summary.json` → `merge.nonrigid`.
+fn nonrigid_summary(
+    names: &[String],
+    nr: &NonRigid,
+    owner: &[(usize, usize)],
+) -> serde_json::Value {
+    let mut pairs = serde_json::Map::new();
+    for l in &nr.links {
+        let key = format!("{}__{}", names[owner[l.a].0], names[owner[l.b].0]);
+        let e = pairs
+            .entry(key)
+            .or_insert_with(|| json!({"accepted": 0, "rejected_gate": 0}));
+        let k = if l.active {
+            "accepted"
+        } else {
+            "rejected_gate"
+        };
+        e[k] = json!(e[k].as_u64().unwrap_or(0) + 1);
+    }
+    json!({
+        "submap_links": nr.links.len(),
+        "accepted": nr.links.iter().filter(|l| l.active).count(),
+        "gate_rounds": nr.rounds,
+        "per_pair": pairs,
+    })
 }
 
 /// The projected frame over every session's navigation, padded by the search radius (maps
@@ -271,7 +420,7 @@ fn record(
     centre: [f64; 3],
     r: &MergeResult,
     p: &MergeParams,
-    areas: MaskAreas,
+    (areas, nonrigid): (MaskAreas, Option<serde_json::Value>),
 ) {
     for (i, m) in r.modes.iter().enumerate() {
         if *m == AnchorMode::Unaligned {
@@ -338,6 +487,7 @@ fn record(
                 "user_excluded_area_m2": areas.excluded_m2,
                 "user_zones": p.exclude,
             },
+            "nonrigid": nonrigid.unwrap_or(serde_json::Value::Null),
         }),
     );
 }

@@ -1,0 +1,65 @@
+#!/usr/bin/env python3
+"""Absolute-sigma calibration and merge accuracy over the seeded demo runs.
+
+usage: nees.py OUT/seed_*/out   (folders holding evaluation.json and evaluation_relative.json)
+
+Per navigation method: the mean over all sessions of each session's time-averaged horizontal
+NEES (one chi-square(2) draw per session, since a session's absolute error is dominated by its
+constant georeferencing error), with the two-sided 99 % band of chi-square(2K)/K for K sessions
+(Wilson-Hilferty). Per method: the worst relative offset between any two sessions' mean
+navigation errors (how far apart their maps sit), median and max over runs.
+"""
+import json
+import math
+import sys
+from pathlib import Path
+
+
+def chi2_band(k):
+    dof = 2 * k
+    z = 2.5758293035489004
+    q = lambda s: dof * (1 - 2 / (9 * dof) + s * z * math.sqrt(2 / (9 * dof))) ** 3
+    return q(-1) / k, q(1) / k
+
+
+def main(dirs):
+    nees, rel = {}, {}
+    for d in dirs:
+        d = Path(d)
+        try:
+            ev = json.loads((d / "evaluation.json").read_text())
+            rv = json.loads((d / "evaluation_relative.json").read_text())
+        except (OSError, ValueError):
+            continue
+        for s in ev:
+            for m, n in (s.get("navigation") or {}).items():
+                v = n.get("horizontal_nees_mean")
+                if v is not None and math.isfinite(v):
+                    nees.setdefault(m, []).append(v)
+        worst = {}
+        for r in rv:
+            m = r["method"]
+            h, v = r["horizontal_m"], r["vertical_m"]
+            w = worst.get(m, (0.0, 0.0))
+            worst[m] = (max(w[0], h), max(w[1], v))
+        for m, w in worst.items():
+            rel.setdefault(m, []).append(w)
+    print("method   sessions  mean NEES  99 % band         fraction > 9.21 (99 % of chi2(2))")
+    for m in sorted(nees):
+        v = nees[m]
+        lo, hi = chi2_band(len(v))
+        mean = sum(v) / len(v)
+        tail = sum(1 for x in v if x > 9.21) / len(v)
+        ok = "in" if lo <= mean <= hi else "OUT"
+        print(f"{m:8} {len(v):8d} {mean:10.2f}  [{lo:.2f}, {hi:.2f}] {ok:3}  {tail:.1%}")
+    print()
+    print("method   runs  worst pair horizontal m (median / max)   vertical cm (median / max)")
+    for m in sorted(rel):
+        h = sorted(x[0] for x in rel[m])
+        v = sorted(x[1] for x in rel[m])
+        med = lambda a: a[len(a) // 2]
+        print(f"{m:8} {len(h):5d}  {med(h):8.4f} / {h[-1]:8.4f}                  {100 * med(v):6.2f} / {100 * v[-1]:6.2f}")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])

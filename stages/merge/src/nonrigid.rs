@@ -1,0 +1,561 @@
+//! Non-rigid alignment with anchor nodes (Kim et al. 2010): one joint least-squares problem
+//! over every session's submaps and every session's anchor, solved after the rigid merge.
+//!
+//! ## Unknowns
+//! Per submap `k` of session `s` a horizontal correction `δₛₖ` of its origin in the session's
+//! own frame (relative to the single-session SLAM solution); per session an anchor correction
+//! `(dtₛ, dψₛ)` of the rigid anchor `θₛ = (tₛ, ψₛ)` (`p_s − c = Rz(ψ)(p_c − c) + t`). A point
+//! of submap `k` at `u` in the common frame (about the site centre `c`) moves by
+//! `Δ = Rz(−ψₛ)(δₛₖ − dtₛ) + dψₛ·[u_y, −u_x]` (first order).
+//!
+//! ## Factors
+//! * **Inside a session** — what SLAM already knew, as zero-mean factors about its solution:
+//!   consecutive submaps `δₖ₊₁ − δₖ ~ N(0, Qₖ)` with `Qₖ` the dead-reckoning variance growth
+//!   between the submaps' middle pings (per axis), and every accepted intra-session link
+//!   `δ_b − δ_a ~ N(0, diag σ²)` (slam's links.csv). The session's mean correction is held at
+//!   zero (`Σδₖ/n = 0`, 1 mm): the anchor carries the session's absolute placement.
+//! * **Anchors** — the rigid merge's priors: `θₛ + dₛ ~ N(0, diag(σₙ², σₑ², σ_ψ²))`.
+//! * **Between sessions** — submap `j` of session `s` registered onto submap `i` of session `r`
+//!   in the common frame (the slam crate's terrain registration, 3-DoF, search radius
+//!   [`LINK_SEARCH_RADIUS_M`], changed ground of the merge's mask left out):
+//!   `Δⱼ − Δᵢ = m ~ N(·, Λₘ⁻¹)` with `Λₘ` the registration's horizontal information (z
+//!   marginalised).
+//!
+//! Solved by Cholesky of the normal equations; inter-session links whose `eᵀΛe` exceeds
+//! [`LINK_GATE_CHI2`] are rejected worst first (all beyond four times the gate at once) and the
+//! problem re-solved, at most [`MAX_GATE_ROUNDS`] times: changed ground that slipped through
+//! the mask cannot pull the solution. Vertical placement stays the rigid merge's (per-session
+//! depth bias); the non-rigid part is horizontal.
+
+use crate::session_map::SessionMap;
+use nalgebra::{DMatrix, DVector, Matrix2, Vector2};
+use rayon::prelude::*;
+use seachange_slam::heightfield::HeightField;
+use seachange_slam::pose4::Pose4;
+use seachange_slam::registration::{Prior, RegistrationParams, Surface, register};
+
+/// Search radius of an inter-session submap registration about the rigid merge's placement, m.
+pub const LINK_SEARCH_RADIUS_M: f64 = 0.3;
+/// Largest distance between two submaps' centroids (common frame) for a candidate link, m.
+pub const LINK_DISTANCE_M: f64 = 2.0;
+/// Inter-session links kept per submap (nearest first).
+pub const LINKS_PER_SUBMAP: usize = 3;
+/// χ² gate of an inter-session link after the solve (2 dof, 99 %).
+pub const LINK_GATE_CHI2: f64 = 9.21;
+/// Most gate rounds.
+pub const MAX_GATE_ROUNDS: usize = 30;
+
+/// One submap of one session: its soundings in the session's frame (about the centre).
+#[derive(Debug, Clone)]
+pub struct SubmapCloud {
+    /// Session index.
+    pub session: usize,
+    /// Time of the submap's middle ping, s.
+    pub t_mid_s: f64,
+    /// First ping and one past the last.
+    pub pings: (usize, usize),
+    /// Points in the session frame about the centre (NED), m.
+    pub points: Vec<[f32; 3]>,
+}
+
+/// What one session brings: its submaps in time order, the chain variances between
+/// consecutive submaps and its accepted intra-session links.
+#[derive(Debug, Clone, Default)]
+pub struct SessionSubmaps {
+    /// Submaps in time order.
+    pub submaps: Vec<SubmapCloud>,
+    /// `Qₖ` per axis between submap `k` and `k + 1`, m².
+    pub chain_var_m2: Vec<[f64; 2]>,
+    /// Accepted intra-session links `(a, b, [σ_x, σ_y])` (indices into `submaps`).
+    pub links: Vec<(usize, usize, [f64; 2])>,
+}
+
+/// An inter-session link.
+#[derive(Debug, Clone, PartialEq)]
+pub struct InterLink {
+    /// Global submap index of `a` (registered against) and `b`.
+    pub a: usize,
+    /// Global submap index of `b`.
+    pub b: usize,
+    /// Measured shift of `b` onto `a` in the common frame (north, east), m.
+    pub m: [f64; 2],
+    /// Horizontal information.
+    pub info: Matrix2<f64>,
+    /// `eᵀΛe` at the solution (NaN before).
+    pub chi2: f64,
+    /// Kept in the solve.
+    pub active: bool,
+}
+
+/// The joint solution.
+#[derive(Debug, Clone)]
+pub struct NonRigid {
+    /// Per global submap: `δ` in its session's frame (north, east), m.
+    pub delta_m: Vec<[f64; 2]>,
+    /// Per session: anchor correction `(dt_north, dt_east, dψ)` (m, m, rad).
+    pub anchor_delta: Vec<[f64; 3]>,
+    /// Per session: covariance of `(t_north, t_east, ψ)` after the solve.
+    pub anchor_cov: Vec<nalgebra::Matrix3<f64>>,
+    /// The inter-session links considered.
+    pub links: Vec<InterLink>,
+    /// Gate rounds run.
+    pub rounds: usize,
+}
+
+/// The common-frame points of a submap under `anchor` (about the centre).
+fn common_points(c: &SubmapCloud, anchor: &Pose4) -> Vec<[f32; 3]> {
+    let inv = anchor.inverse();
+    c.points
+        .iter()
+        .map(|p| {
+            let q = inv.apply(&[f64::from(p[0]), f64::from(p[1]), f64::from(p[2])]);
+            [q[0] as f32, q[1] as f32, q[2] as f32]
+        })
+        .collect()
+}
+
+fn centroid(points: &[[f32; 3]]) -> Option<[f64; 2]> {
+    if points.is_empty() {
+        return None;
+    }
+    let n = points.len() as f64;
+    let (sx, sy) = points.iter().fold((0.0, 0.0), |a, p| {
+        (a.0 + f64::from(p[0]), a.1 + f64::from(p[1]))
+    });
+    Some([sx / n, sy / n])
+}
+
+/// A registrable surface of common-frame points, changed ground (`masked`, about the centre)
+/// left out.
+fn surface(points: &[[f32; 3]], masked: &(dyn Fn(f64, f64) -> bool + Sync)) -> Option<Surface> {
+    let kept: Vec<[f32; 3]> = points
+        .iter()
+        .filter(|p| !masked(f64::from(p[0]), f64::from(p[1])))
+        .copied()
+        .collect();
+    let f = HeightField::from_points(kept.iter(), 0.1)?;
+    Some(Surface::from_finest(f, 3))
+}
+
+/// The horizontal information of a registration with z marginalised (yaw not estimated).
+fn horizontal_information(info: &nalgebra::Matrix4<f64>) -> Matrix2<f64> {
+    let a = Matrix2::new(info[(0, 0)], info[(0, 1)], info[(1, 0)], info[(1, 1)]);
+    let b = Vector2::new(info[(0, 2)], info[(1, 2)]);
+    let z = info[(2, 2)];
+    if z > 0.0 {
+        a - b * b.transpose() / z
+    } else {
+        a
+    }
+}
+
+/// Candidate inter-session pairs: each submap of a later session with its nearest submaps of
+/// every earlier session within [`LINK_DISTANCE_M`].
+fn candidates(centroids: &[Option<[f64; 2]>], session_of: &[usize]) -> Vec<(usize, usize)> {
+    let mut out = Vec::new();
+    for b in 0..centroids.len() {
+        let Some(cb) = centroids[b] else { continue };
+        let mut near: Vec<(f64, usize)> = (0..centroids.len())
+            .filter(|&a| session_of[a] < session_of[b])
+            .filter_map(|a| {
+                let ca = centroids[a]?;
+                let d = (ca[0] - cb[0]).hypot(ca[1] - cb[1]);
+                (d <= LINK_DISTANCE_M).then_some((d, a))
+            })
+            .collect();
+        near.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+        out.extend(near.iter().take(LINKS_PER_SUBMAP).map(|&(_, a)| (a, b)));
+    }
+    out
+}
+
+/// Register every candidate pair in the common frame under the rigid anchors.
+pub fn inter_links(
+    sessions: &[SessionSubmaps],
+    anchors: &[Pose4],
+    masked: &(dyn Fn(f64, f64) -> bool + Sync),
+) -> Vec<InterLink> {
+    let flat: Vec<&SubmapCloud> = sessions.iter().flat_map(|s| s.submaps.iter()).collect();
+    let common: Vec<Vec<[f32; 3]>> = flat
+        .par_iter()
+        .map(|c| common_points(c, &anchors[c.session]))
+        .collect();
+    let centroids: Vec<Option<[f64; 2]>> = common.iter().map(|p| centroid(p)).collect();
+    let session_of: Vec<usize> = flat.iter().map(|c| c.session).collect();
+    let pairs = candidates(&centroids, &session_of);
+    let params = RegistrationParams {
+        search_radius_m: LINK_SEARCH_RADIUS_M,
+        estimate_yaw: false,
+        ..RegistrationParams::default()
+    };
+    let surfaces: Vec<Option<Surface>> = common.par_iter().map(|p| surface(p, masked)).collect();
+    pairs
+        .par_iter()
+        .filter_map(|&(a, b)| {
+            let (sa, sb) = (surfaces[a].as_ref()?, surfaces[b].as_ref()?);
+            let prior = Prior {
+                a_from_b: Pose4::default(),
+                gate: None,
+            };
+            let r = register(sa, sb, &prior, &params);
+            if !r.accepted() {
+                return None;
+            }
+            let info = horizontal_information(&r.information);
+            (info.determinant() > 0.0 && info.iter().all(|v| v.is_finite())).then_some(InterLink {
+                a,
+                b,
+                m: [r.a_from_b.x_m, r.a_from_b.y_m],
+                info,
+                chi2: f64::NAN,
+                active: true,
+            })
+        })
+        .collect()
+}
+
+/// The normal equations `H x = g` of the linear problem `Σ Jᵢ xᵢ − r ~ N(0, Λ⁻¹)`.
+struct Problem {
+    h: DMatrix<f64>,
+    g: DVector<f64>,
+}
+
+impl Problem {
+    fn new(n: usize) -> Self {
+        Problem {
+            h: DMatrix::zeros(n, n),
+            g: DVector::zeros(n),
+        }
+    }
+
+    /// Add `Σ Jᵢ xᵢ = r` with information `info` (`terms`: (first unknown, 2×w block)).
+    fn add(&mut self, terms: &[(usize, DMatrix<f64>)], r: Vector2<f64>, info: &Matrix2<f64>) {
+        for (i, ji) in terms {
+            let jt_info = ji.transpose() * info;
+            let gi = &jt_info * r;
+            for a in 0..ji.ncols() {
+                self.g[i + a] += gi[a];
+            }
+            for (k, jk) in terms {
+                let block = &jt_info * jk;
+                for a in 0..ji.ncols() {
+                    for b in 0..jk.ncols() {
+                        self.h[(i + a, k + b)] += block[(a, b)];
+                    }
+                }
+            }
+        }
+    }
+
+    /// A scalar prior `x_i = v` with variance `var`.
+    fn prior(&mut self, i: usize, v: f64, var: f64) {
+        self.h[(i, i)] += 1.0 / var;
+        self.g[i] += v / var;
+    }
+}
+
+/// Unknown layout: every submap's `δ` (2 each), then every session's `(dtₙ, dtₑ, dψ)`.
+struct Layout {
+    submap_base: Vec<usize>,
+    anchor_base: usize,
+    n: usize,
+}
+
+impl Layout {
+    fn new(sessions: &[SessionSubmaps]) -> Self {
+        let mut submap_base = Vec::new();
+        let mut k = 0;
+        for s in sessions {
+            submap_base.push(k);
+            k += 2 * s.submaps.len();
+        }
+        Layout {
+            submap_base,
+            anchor_base: k,
+            n: k + 3 * sessions.len(),
+        }
+    }
+    fn delta(&self, s: usize, k: usize) -> usize {
+        self.submap_base[s] + 2 * k
+    }
+    fn anchor(&self, s: usize) -> usize {
+        self.anchor_base + 3 * s
+    }
+}
+
+fn rot(psi: f64) -> Matrix2<f64> {
+    let (s, c) = psi.sin_cos();
+    Matrix2::new(c, -s, s, c)
+}
+
+fn dm(m: &Matrix2<f64>) -> DMatrix<f64> {
+    DMatrix::from_iterator(2, 2, m.iter().copied())
+}
+
+/// The session-internal and anchor factors.
+fn add_session_factors(
+    pb: &mut Problem,
+    lay: &Layout,
+    sessions: &[SessionSubmaps],
+    anchors: &[Pose4],
+    prior_sigma: &[[f64; 4]],
+) {
+    let eye = dm(&Matrix2::identity());
+    let neg = dm(&(-Matrix2::identity()));
+    for (s, ss) in sessions.iter().enumerate() {
+        let floor = 1e-6;
+        for (k, q) in ss.chain_var_m2.iter().enumerate() {
+            if k + 1 >= ss.submaps.len() {
+                break;
+            }
+            let info = Matrix2::new(1.0 / q[0].max(floor), 0.0, 0.0, 1.0 / q[1].max(floor));
+            let terms = [
+                (lay.delta(s, k + 1), eye.clone()),
+                (lay.delta(s, k), neg.clone()),
+            ];
+            pb.add(&terms, Vector2::zeros(), &info);
+        }
+        for &(a, b, sig) in &ss.links {
+            let iv = |v: f64| {
+                if v.is_finite() && v > 0.0 {
+                    1.0 / (v * v)
+                } else {
+                    0.0
+                }
+            };
+            let info = Matrix2::new(iv(sig[0]), 0.0, 0.0, iv(sig[1]));
+            let terms = [
+                (lay.delta(s, b), eye.clone()),
+                (lay.delta(s, a), neg.clone()),
+            ];
+            pb.add(&terms, Vector2::zeros(), &info);
+        }
+        let n = ss.submaps.len().max(1) as f64;
+        let mean: Vec<(usize, DMatrix<f64>)> = (0..ss.submaps.len())
+            .map(|k| (lay.delta(s, k), dm(&(Matrix2::identity() / n))))
+            .collect();
+        pb.add(&mean, Vector2::zeros(), &(Matrix2::identity() * 1e6));
+        let a = &anchors[s];
+        let p = prior_sigma[s];
+        let base = lay.anchor(s);
+        pb.prior(base, -a.x_m, p[0] * p[0]);
+        pb.prior(base + 1, -a.y_m, p[1] * p[1]);
+        pb.prior(base + 2, -a.yaw_rad, p[3] * p[3]);
+    }
+}
+
+/// `∂Δ/∂(δ, anchor)` of a point at common `u` of session `s`: (δ block, anchor block 2×3).
+fn move_jacobian(anchor: &Pose4, u: [f64; 2]) -> (DMatrix<f64>, DMatrix<f64>) {
+    let r = rot(-anchor.yaw_rad);
+    let mut ja = DMatrix::zeros(2, 3);
+    for i in 0..2 {
+        for j in 0..2 {
+            ja[(i, j)] = -r[(i, j)];
+        }
+    }
+    ja[(0, 2)] = u[1];
+    ja[(1, 2)] = -u[0];
+    (dm(&r), ja)
+}
+
+/// Solve the joint problem with the gate loop.
+pub fn solve(
+    sessions: &[SessionSubmaps],
+    anchors: &[Pose4],
+    prior_sigma: &[[f64; 4]],
+    mut links: Vec<InterLink>,
+    centroids_common: &[[f64; 2]],
+) -> Option<NonRigid> {
+    let lay = Layout::new(sessions);
+    let mut owner = Vec::new();
+    for (s, ss) in sessions.iter().enumerate() {
+        for k in 0..ss.submaps.len() {
+            owner.push((s, k));
+        }
+    }
+    let mut rounds = 0;
+    loop {
+        rounds += 1;
+        let mut pb = Problem::new(lay.n);
+        add_session_factors(&mut pb, &lay, sessions, anchors, prior_sigma);
+        let rows: Vec<Vec<(usize, DMatrix<f64>)>> = links
+            .iter()
+            .map(|l| {
+                let mut terms = Vec::new();
+                for (idx, sign) in [(l.b, 1.0), (l.a, -1.0)] {
+                    let (s, k) = owner[idx];
+                    let (jd, ja) = move_jacobian(&anchors[s], centroids_common[idx]);
+                    terms.push((lay.delta(s, k), jd * sign));
+                    terms.push((lay.anchor(s), ja * sign));
+                }
+                terms
+            })
+            .collect();
+        for (l, t) in links.iter().zip(&rows) {
+            if l.active {
+                pb.add(t, Vector2::new(l.m[0], l.m[1]), &l.info);
+            }
+        }
+        let chol = pb.h.clone().cholesky()?;
+        let x = chol.solve(&pb.g);
+        let mut worst: Option<(f64, usize)> = None;
+        let mut beyond = Vec::new();
+        for (i, (l, t)) in links.iter_mut().zip(&rows).enumerate() {
+            let mut pred = Vector2::zeros();
+            for (start, j) in t {
+                let xi = x.rows(*start, j.ncols());
+                pred += j * xi;
+            }
+            let e = pred - Vector2::new(l.m[0], l.m[1]);
+            l.chi2 = (e.transpose() * l.info * e)[(0, 0)];
+            if l.active && l.chi2 > LINK_GATE_CHI2 {
+                beyond.push(i);
+                if worst.is_none_or(|w| l.chi2 > w.0) {
+                    worst = Some((l.chi2, i));
+                }
+            }
+        }
+        let far: Vec<usize> = beyond
+            .iter()
+            .copied()
+            .filter(|&i| links[i].chi2 > 4.0 * LINK_GATE_CHI2)
+            .collect();
+        let done = worst.is_none() || rounds >= MAX_GATE_ROUNDS;
+        if !done {
+            if far.is_empty() {
+                if let Some((_, i)) = worst {
+                    links[i].active = false;
+                }
+            } else {
+                far.iter().for_each(|&i| links[i].active = false);
+            }
+            continue;
+        }
+        let cov = chol.inverse();
+        let delta_m = (0..owner.len())
+            .map(|g| {
+                let (s, k) = owner[g];
+                let i = lay.delta(s, k);
+                [x[i], x[i + 1]]
+            })
+            .collect();
+        let anchor_delta = (0..sessions.len())
+            .map(|s| {
+                let i = lay.anchor(s);
+                [x[i], x[i + 1], x[i + 2]]
+            })
+            .collect();
+        let anchor_cov = (0..sessions.len())
+            .map(|s| {
+                let i = lay.anchor(s);
+                cov.fixed_view::<3, 3>(i, i).into_owned()
+            })
+            .collect();
+        return Some(NonRigid {
+            delta_m,
+            anchor_delta,
+            anchor_cov,
+            links,
+            rounds,
+        });
+    }
+}
+
+/// The common-frame centroid of every submap (global order) under the rigid anchors.
+pub fn submap_centroids(sessions: &[SessionSubmaps], anchors: &[Pose4]) -> Vec<[f64; 2]> {
+    sessions
+        .iter()
+        .flat_map(|s| s.submaps.iter())
+        .map(|c| centroid(&common_points(c, &anchors[c.session])).unwrap_or([0.0; 2]))
+        .collect()
+}
+
+/// A session's submap clouds from its map's points and their ping indices, given each
+/// submap's ping range and middle time.
+pub fn submap_clouds(
+    map: &SessionMap,
+    ping_of_point: &[u32],
+    ranges: &[(usize, usize, f64)],
+    session: usize,
+) -> Vec<SubmapCloud> {
+    let mut out: Vec<SubmapCloud> = ranges
+        .iter()
+        .map(|&(a, b, t)| SubmapCloud {
+            session,
+            t_mid_s: t,
+            pings: (a, b),
+            points: Vec::new(),
+        })
+        .collect();
+    for (p, &ping) in map.points.iter().zip(ping_of_point) {
+        let ping = ping as usize;
+        let k = ranges.partition_point(|r| r.1 <= ping);
+        if let Some(c) = out.get_mut(k)
+            && c.pings.0 <= ping
+            && ping < c.pings.1
+        {
+            c.points.push(*p);
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Two sessions over one terrain: session 1's second half is bent 5 cm east of where its
+    /// rigid placement puts it. The joint solve moves those submaps, not the first half.
+    #[test]
+    fn a_bent_session_is_straightened_by_inter_session_links() {
+        let terrain = |x: f64, y: f64| {
+            0.3 * (0.9 * x).sin() * (0.7 * y).cos() + 0.1 * (2.3 * x + 1.1 * y).sin()
+        };
+        let cloud = |s: usize, x0: f64, bend: f64| {
+            let mut pts = Vec::new();
+            for i in 0..40 {
+                for j in 0..40 {
+                    let (x, y) = (x0 + i as f64 * 0.05, -1.0 + j as f64 * 0.05);
+                    pts.push([x as f32, (y + bend) as f32, terrain(x, y) as f32]);
+                }
+            }
+            SubmapCloud {
+                session: s,
+                t_mid_s: x0,
+                pings: (0, 1),
+                points: pts,
+            }
+        };
+        let n = 6;
+        // Session 0 is stiff; session 1 is stiff too except between submaps 2 and 3, where
+        // the bend is.
+        let s0 = SessionSubmaps {
+            submaps: (0..n).map(|k| cloud(0, k as f64 * 1.5, 0.0)).collect(),
+            chain_var_m2: vec![[1e-8, 1e-8]; n - 1],
+            links: Vec::new(),
+        };
+        let mut chain = vec![[1e-8, 1e-8]; n - 1];
+        chain[n / 2 - 1] = [1.0, 1.0];
+        let s1 = SessionSubmaps {
+            submaps: (0..n)
+                .map(|k| cloud(1, k as f64 * 1.5, if k >= n / 2 { 0.05 } else { 0.0 }))
+                .collect(),
+            chain_var_m2: chain,
+            links: Vec::new(),
+        };
+        let sessions = vec![s0, s1];
+        let anchors = vec![Pose4::default(); 2];
+        let links = inter_links(&sessions, &anchors, &|_, _| false);
+        assert!(links.len() >= n, "{} links", links.len());
+        let centroids = submap_centroids(&sessions, &anchors);
+        let prior = vec![[1.0, 1.0, 0.05, 0.01]; 2];
+        let r = solve(&sessions, &anchors, &prior, links, &centroids).unwrap();
+        // Session 1's bent submaps move back (−5 cm east) relative to its straight ones.
+        let d = |g: usize| r.delta_m[g][1] - r.anchor_delta[1][1];
+        let (first, last) = (d(n), d(2 * n - 1));
+        assert!(
+            ((last - first) + 0.05).abs() < 0.015,
+            "bend removed: {first} {last}"
+        );
+    }
+}
