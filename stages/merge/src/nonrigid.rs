@@ -183,8 +183,11 @@ pub fn inter_links(
     let centroids: Vec<Option<[f64; 2]>> = common.iter().map(|p| centroid(p)).collect();
     let session_of: Vec<usize> = flat.iter().map(|c| c.session).collect();
     let pairs = candidates(&centroids, &session_of);
+    // The finest-level ambiguity search needs to look no farther than the search window:
+    // a second minimum beyond it cannot be chosen.
     let params = RegistrationParams {
         search_radius_m: LINK_SEARCH_RADIUS_M,
+        fine_ambiguity_radius_m: LINK_SEARCH_RADIUS_M,
         estimate_yaw: false,
         ..RegistrationParams::default()
     };
