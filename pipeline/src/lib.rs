@@ -28,6 +28,7 @@ pub mod engine;
 pub mod error;
 pub mod evaluate;
 pub mod evaluate_change;
+pub mod evaluate_links;
 pub mod execute;
 pub mod explain;
 pub mod init;

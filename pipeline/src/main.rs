@@ -311,6 +311,15 @@ fn cmd_evaluate(config: &Path) -> anyhow::Result<ExitCode> {
         seachange_core::atomic::write_json_atomic(&path, &rel)?;
         println!("wrote {}", path.display());
     }
+    if let Some(links) = seachange_pipeline::evaluate_links::evaluate_links(&plan) {
+        print!(
+            "{}",
+            seachange_pipeline::evaluate_links::format_links(&links)
+        );
+        let path = plan.site.output_dir.join("evaluation_links.json");
+        seachange_core::atomic::write_json_atomic(&path, &links)?;
+        println!("wrote {}", path.display());
+    }
     let changes = seachange_pipeline::evaluate_change::evaluate_changes(&plan, &evals);
     if !changes.is_empty() {
         print!(

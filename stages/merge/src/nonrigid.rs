@@ -42,6 +42,10 @@ pub const LINK_DISTANCE_M: f64 = 2.0;
 pub const LINKS_PER_SUBMAP: usize = 3;
 /// χ² gate of an inter-session link after the solve (2 dof, 99 %).
 pub const LINK_GATE_CHI2: f64 = 9.21;
+/// Floor of an inter-session link's 1-σ per axis, m: the class of the multibeam's range
+/// noise, as slam's own links (`noise.range_m`, 2 cm). With slam's 1 cm floor 11.7 % of the
+/// demo's accepted links were beyond 3σ of truth (mean NEES 2.9).
+pub const LINK_MIN_SIGMA_M: f64 = 0.02;
 /// Most gate rounds.
 pub const MAX_GATE_ROUNDS: usize = 30;
 
@@ -81,6 +85,8 @@ pub struct InterLink {
     pub m: [f64; 2],
     /// Horizontal information.
     pub info: Matrix2<f64>,
+    /// Residual `(Δ_b − Δ_a) − m` at the solution (north, east), m (NaN before).
+    pub residual_m: [f64; 2],
     /// `eᵀΛe` at the solution (NaN before).
     pub chi2: f64,
     /// Kept in the solve.
@@ -188,6 +194,7 @@ pub fn inter_links(
     let params = RegistrationParams {
         search_radius_m: LINK_SEARCH_RADIUS_M,
         fine_ambiguity_radius_m: LINK_SEARCH_RADIUS_M,
+        min_sigma_m: LINK_MIN_SIGMA_M,
         estimate_yaw: false,
         ..RegistrationParams::default()
     };
@@ -210,6 +217,7 @@ pub fn inter_links(
                 b,
                 m: [r.a_from_b.x_m, r.a_from_b.y_m],
                 info,
+                residual_m: [f64::NAN; 2],
                 chi2: f64::NAN,
                 active: true,
             })
@@ -410,6 +418,7 @@ pub fn solve(
                 pred += j * xi;
             }
             let e = pred - Vector2::new(l.m[0], l.m[1]);
+            l.residual_m = [e[0], e[1]];
             l.chi2 = (e.transpose() * l.info * e)[(0, 0)];
             if l.active && l.chi2 > LINK_GATE_CHI2 {
                 beyond.push(i);

@@ -40,8 +40,7 @@ impl AnchorMode {
 }
 
 /// Header of submap_links.csv.
-pub const SUBMAP_LINKS_HEADER: &str =
-    "session_a,submap_a,session_b,submap_b,status,north_m,east_m,info_nn,info_ne,info_ee,chi2";
+pub const SUBMAP_LINKS_HEADER: &str = "session_a,submap_a,session_b,submap_b,status,north_m,east_m,info_nn,info_ne,info_ee,residual_north_m,residual_east_m,chi2";
 
 /// Write submap_links.csv: every accepted inter-session submap registration and whether the
 /// joint solve kept it (`accepted`) or its χ² gate rejected it (`rejected_gate`).
@@ -58,7 +57,7 @@ pub fn write_submap_links(
             let (sb, kb) = owner[l.b];
             writeln!(
                 w,
-                "{},{},{},{},{},{},{},{},{},{},{}",
+                "{},{},{},{},{},{},{},{},{},{},{},{},{}",
                 names[sa],
                 ka,
                 names[sb],
@@ -73,6 +72,8 @@ pub fn write_submap_links(
                 l.info[(0, 0)],
                 l.info[(0, 1)],
                 l.info[(1, 1)],
+                l.residual_m[0],
+                l.residual_m[1],
                 l.chi2
             )?;
         }

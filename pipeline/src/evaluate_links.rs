@@ -1,0 +1,142 @@
+//! The merge's inter-session submap links against the simulator's truth
+//! (`evaluation_links.json`).
+//!
+//! A link measured `m`, the shift of submap b's cloud onto submap a's under the rigid
+//! placement; its true value is `e_rigid(a) − e_rigid(b)`, with `e(k)` a submap's mean
+//! horizontal navigation error over its pings. The published merged navigation is the rigid
+//! placement moved by the solve's corrections, `e_final = e_rigid + Δ`, and the link's solve
+//! residual is `r = (Δ_b − Δ_a) − m`, so the link's error is
+//! `ε = m − m_true = e_final(b) − e_final(a) − r`, scored by `εᵀΛε` against the χ²(2)
+//! 99.73 % point (11.83): the share of accepted links beyond "3σ".
+
+use crate::cache::StatCache;
+use crate::engine;
+use crate::evaluate::session_truth;
+use crate::plan::Plan;
+use seachange_core::csv_columns::read_csv_columns;
+use seachange_core::navtable::NavTable;
+use seachange_sim::Truth;
+use serde::Serialize;
+use std::collections::BTreeMap;
+
+/// χ²(2) at 99.73 % (the two-dimensional "3σ").
+pub const CHI2_2_3SIGMA: f64 = 11.829;
+
+/// The links' scores.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct LinkMetrics {
+    /// Links in `merge/submap_links.csv`.
+    pub links: usize,
+    /// Of them accepted by the solve.
+    pub accepted: usize,
+    /// Accepted links with `εᵀΛε` beyond [`CHI2_2_3SIGMA`].
+    pub accepted_beyond_3sigma: usize,
+    /// Rejected links whose error was beyond 3σ (the gate caught a bad link).
+    pub rejected_beyond_3sigma: usize,
+    /// Median |ε| of accepted links, m.
+    pub accepted_error_median_m: f64,
+    /// Mean `εᵀΛε / 2` of accepted links (1 when the link σ is calibrated).
+    pub accepted_nees_mean: f64,
+}
+
+fn num(s: &str) -> f64 {
+    s.trim().parse().unwrap_or(f64::NAN)
+}
+
+/// Every submap's mean horizontal error of `nav` against `truth`, by submap id.
+fn submap_errors(nav: &NavTable, truth: &Truth, submaps: &[Vec<String>]) -> Vec<Option<[f64; 2]>> {
+    submaps
+        .iter()
+        .map(|r| {
+            let (first, n) = (num(&r[0]) as usize, num(&r[1]) as usize);
+            let (mut acc, mut k) = ([0.0; 2], 0usize);
+            for i in first..(first + n).min(nav.len()) {
+                let Some(t) = truth.pose_at(nav.time_s[i]) else {
+                    continue;
+                };
+                let e = [nav.north_m[i] - t.north_m, nav.east_m[i] - t.east_m];
+                if e.iter().all(|v| v.is_finite()) {
+                    acc[0] += e[0];
+                    acc[1] += e[1];
+                    k += 1;
+                }
+            }
+            (k > 0).then(|| acc.map(|v| v / k as f64))
+        })
+        .collect()
+}
+
+/// Score the merge's submap links; `None` without links, truth or merged navigation.
+pub fn evaluate_links(plan: &Plan) -> Option<LinkMetrics> {
+    let out = &plan.site.output_dir;
+    let rows = read_csv_columns(
+        &out.join("merge").join("submap_links.csv"),
+        &[
+            "session_a",
+            "submap_a",
+            "session_b",
+            "submap_b",
+            "status",
+            "info_nn",
+            "info_ne",
+            "info_ee",
+            "residual_north_m",
+            "residual_east_m",
+        ],
+    )
+    .ok()?;
+    let stat = StatCache::load(out);
+    let statuses = engine::decide(plan, &stat, &[]).ok()?;
+    let mut errors: BTreeMap<String, Vec<Option<[f64; 2]>>> = BTreeMap::new();
+    for s in &plan.site.sessions {
+        let dir = out.join("sessions").join(s.name());
+        let truth = session_truth(plan, &statuses, s.name()).ok()?;
+        let nav = NavTable::read_csv(&dir.join("navigation_merged.csv")).ok()?;
+        let submaps = read_csv_columns(&dir.join("submaps.csv"), &["first_ping", "pings"]).ok()?;
+        errors.insert(s.name().to_string(), submap_errors(&nav, &truth, &submaps));
+    }
+    let mut m = LinkMetrics {
+        links: rows.len(),
+        ..LinkMetrics::default()
+    };
+    let (mut abs, mut nees) = (Vec::new(), Vec::new());
+    for r in &rows {
+        let e = |s: &str, k: &str| errors.get(s)?.get(num(k) as usize).copied().flatten();
+        let (Some(ea), Some(eb)) = (e(&r[0], &r[1]), e(&r[2], &r[3])) else {
+            continue;
+        };
+        let eps = [eb[0] - ea[0] - num(&r[8]), eb[1] - ea[1] - num(&r[9])];
+        let (a, b, c) = (num(&r[5]), num(&r[6]), num(&r[7]));
+        let chi2 = a * eps[0] * eps[0] + 2.0 * b * eps[0] * eps[1] + c * eps[1] * eps[1];
+        let accepted = r[4] == "accepted";
+        if accepted {
+            m.accepted += 1;
+            m.accepted_beyond_3sigma += usize::from(chi2 > CHI2_2_3SIGMA);
+            abs.push(eps[0].hypot(eps[1]));
+            nees.push(chi2 / 2.0);
+        } else {
+            m.rejected_beyond_3sigma += usize::from(chi2 > CHI2_2_3SIGMA);
+        }
+    }
+    m.accepted_error_median_m = seachange_core::robust::median(abs);
+    m.accepted_nees_mean = if nees.is_empty() {
+        f64::NAN
+    } else {
+        nees.iter().sum::<f64>() / nees.len() as f64
+    };
+    Some(m)
+}
+
+/// One line of text.
+pub fn format_links(m: &LinkMetrics) -> String {
+    format!(
+        "merge submap links: {} ({} accepted); accepted beyond 3σ of truth: {} ({:.2} %); rejected that were beyond: {}; median |error| {:.4} m; mean NEES {:.2}\n",
+        m.links,
+        m.accepted,
+        m.accepted_beyond_3sigma,
+        100.0 * m.accepted_beyond_3sigma as f64 / m.accepted.max(1) as f64,
+        m.rejected_beyond_3sigma,
+        m.accepted_error_median_m,
+        m.accepted_nees_mean
+    )
+}
