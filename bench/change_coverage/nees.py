@@ -24,6 +24,7 @@ def chi2_band(k):
 
 def main(dirs):
     nees, rel = {}, {}
+    links = []
     for d in dirs:
         d = Path(d)
         try:
@@ -44,6 +45,10 @@ def main(dirs):
             worst[m] = (max(w[0], h), max(w[1], v))
         for m, w in worst.items():
             rel.setdefault(m, []).append(w)
+        try:
+            links.append(json.loads((d / "evaluation_links.json").read_text()))
+        except (OSError, ValueError):
+            pass
     print("method   sessions  mean NEES  99 % band         fraction > 9.21 (99 % of chi2(2))")
     for m in sorted(nees):
         v = nees[m]
@@ -59,6 +64,22 @@ def main(dirs):
         v = sorted(x[1] for x in rel[m])
         med = lambda a: a[len(a) // 2]
         print(f"{m:8} {len(h):5d}  {med(h):8.4f} / {h[-1]:8.4f}                  {100 * med(v):6.2f} / {100 * v[-1]:6.2f}")
+    print_links(links)
+
+
+def print_links(links):
+    if not links:
+        return
+    acc = sum(l["accepted"] for l in links)
+    beyond = sum(l["accepted_beyond_3sigma"] for l in links)
+    rej = sum(l["links"] - l["accepted"] for l in links)
+    nees = [l["accepted_nees_mean"] for l in links if l["accepted"]]
+    med = sorted(l["accepted_error_median_m"] for l in links if l["accepted"])
+    print()
+    print(f"merge submap links over {len(links)} runs: {sum(l['links'] for l in links)} considered, "
+          f"{acc} accepted, {rej} rejected by the gate; accepted beyond 3 sigma of truth: "
+          f"{beyond} ({100 * beyond / max(acc, 1):.2f} %); per-run mean link NEES "
+          f"{sum(nees) / max(len(nees), 1):.2f}; median |error| {med[len(med) // 2] if med else float('nan'):.4f} m")
 
 
 if __name__ == "__main__":
