@@ -13,7 +13,7 @@ use crate::cache::StatCache;
 use crate::engine;
 use crate::evaluate::session_truth;
 use crate::plan::Plan;
-use seachange_core::csv_columns::read_csv_columns;
+use seachange_core::csv_columns::{number, read_csv_columns};
 use seachange_core::navtable::NavTable;
 use seachange_sim::Truth;
 use serde::Serialize;
@@ -39,16 +39,12 @@ pub struct LinkMetrics {
     pub accepted_nees_mean: f64,
 }
 
-fn num(s: &str) -> f64 {
-    s.trim().parse().unwrap_or(f64::NAN)
-}
-
 /// Every submap's mean horizontal error of `nav` against `truth`, by submap id.
 fn submap_errors(nav: &NavTable, truth: &Truth, submaps: &[Vec<String>]) -> Vec<Option<[f64; 2]>> {
     submaps
         .iter()
         .map(|r| {
-            let (first, n) = (num(&r[0]) as usize, num(&r[1]) as usize);
+            let (first, n) = (number(&r[0]) as usize, number(&r[1]) as usize);
             let (mut acc, mut k) = ([0.0; 2], 0usize);
             for i in first..(first + n).min(nav.len()) {
                 let Some(t) = truth.pose_at(nav.time_s[i]) else {
@@ -101,12 +97,12 @@ pub fn evaluate_links(plan: &Plan) -> Option<LinkMetrics> {
     };
     let (mut abs, mut nees) = (Vec::new(), Vec::new());
     for r in &rows {
-        let e = |s: &str, k: &str| errors.get(s)?.get(num(k) as usize).copied().flatten();
+        let e = |s: &str, k: &str| errors.get(s)?.get(number(k) as usize).copied().flatten();
         let (Some(ea), Some(eb)) = (e(&r[0], &r[1]), e(&r[2], &r[3])) else {
             continue;
         };
-        let eps = [eb[0] - ea[0] - num(&r[8]), eb[1] - ea[1] - num(&r[9])];
-        let (a, b, c) = (num(&r[5]), num(&r[6]), num(&r[7]));
+        let eps = [eb[0] - ea[0] - number(&r[8]), eb[1] - ea[1] - number(&r[9])];
+        let (a, b, c) = (number(&r[5]), number(&r[6]), number(&r[7]));
         let chi2 = a * eps[0] * eps[0] + 2.0 * b * eps[0] * eps[1] + c * eps[1] * eps[1];
         let accepted = r[4] == "accepted";
         if accepted {

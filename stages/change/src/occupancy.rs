@@ -35,20 +35,6 @@ pub fn track_of(nav: &NavTable, frame: &ProjectedFrame) -> Vec<TrackPoint> {
         .collect()
 }
 
-/// The NED extent `[min_n, min_e, max_n, max_e]` of a navigation table (None when empty or
-/// not finite).
-pub fn extent_of(nav: &NavTable) -> Option<[f64; 4]> {
-    let lo_hi = |v: &[f64]| {
-        v.iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
-                (a.min(x), b.max(x))
-            })
-    };
-    let (n, e) = (lo_hi(&nav.north_m), lo_hi(&nav.east_m));
-    let ext = [n.0, e.0, n.1, e.1];
-    ext.iter().all(|v| v.is_finite()).then_some(ext)
-}
-
 /// One navigation sample in grid coordinates.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TrackPoint {

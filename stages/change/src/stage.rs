@@ -5,14 +5,13 @@
 use crate::difference::MethodResult;
 use crate::error::ChangeError;
 use crate::method_run::{Destination, Done, Job, process};
-use crate::occupancy::{TrackPoint, extent_of, track_of};
+use crate::occupancy::{TrackPoint, track_of};
 use crate::output::write_statistics;
 use crate::params::{ChangeParams, PARAM_DOCS};
 use crate::zones::read_zones;
 use rayon::prelude::*;
 use seachange_core::change_pairs::{PairKind, SERIES_SCOPE, series_of};
 use seachange_core::config::{ChangePair, ConfigDoc, ConfigError, SiteConfig};
-use seachange_core::geodesy::LocalFrame;
 use seachange_core::methods::{MERGED, NavMethod, SLAM, epoch_grid_scope};
 use seachange_core::navtable::{NavTable, weighted_mean_offset};
 use seachange_core::stage::{
@@ -216,10 +215,9 @@ fn track(
 ) -> Result<Vec<TrackPoint>, String> {
     let nav = nav_of(ctx, method, session)?;
     let path = method.nav_file_in_artifact(session);
-    let ext = extent_of(&nav).ok_or_else(|| format!("{}: no finite positions", path.display()))?;
-    let site = &ctx.site.site;
-    let local = LocalFrame::new(site.origin_lat_deg, site.origin_lon_deg);
-    let frame = ProjectedFrame::fit(&local, &site.crs, ext).map_err(|e| e.to_string())?;
+    let frame = ProjectedFrame::over_tracks(&ctx.site.site, &[&nav], 0.0)
+        .map_err(|e| e.to_string())?
+        .ok_or_else(|| format!("{}: no finite positions", path.display()))?;
     Ok(track_of(&nav, &frame))
 }
 

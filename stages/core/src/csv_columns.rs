@@ -3,6 +3,11 @@
 
 use std::path::Path;
 
+/// A numeric cell of such a table; NaN when empty or not a number (e.g. `inf` parses).
+pub fn number(cell: &str) -> f64 {
+    cell.trim().parse().unwrap_or(f64::NAN)
+}
+
 /// The `wanted` columns of every data row of the CSV at `path`, in that order; an error names
 /// the file and the missing column.
 pub fn read_csv_columns(path: &Path, wanted: &[&str]) -> Result<Vec<Vec<String>>, String> {

@@ -21,7 +21,9 @@
 use crate::GridError;
 use gdal::spatial_ref::{AxisMappingStrategy, CoordTransform, SpatialRef};
 use nalgebra::{Matrix3, Vector3};
+use seachange_core::config::Site;
 use seachange_core::geodesy::LocalFrame;
+use seachange_core::navtable::NavTable;
 
 /// Largest allowed misfit of the affine map, m.
 pub const MAX_RESIDUAL_M: f64 = 1e-3;
@@ -55,6 +57,39 @@ pub(crate) fn spatial_ref(crs: &str) -> Result<SpatialRef, GridError> {
 }
 
 impl ProjectedFrame {
+    /// Fit the map for `site` over the NED extent of every finite position of `tracks`, padded
+    /// by `pad_m` on each side; `None` when no position is finite.
+    pub fn over_tracks(
+        site: &Site,
+        tracks: &[&NavTable],
+        pad_m: f64,
+    ) -> Result<Option<Self>, GridError> {
+        let mut ext = [
+            f64::INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NEG_INFINITY,
+        ];
+        for nav in tracks {
+            for (&n, &e) in nav.north_m.iter().zip(&nav.east_m) {
+                if n.is_finite() && e.is_finite() {
+                    ext = [ext[0].min(n), ext[1].min(e), ext[2].max(n), ext[3].max(e)];
+                }
+            }
+        }
+        if !ext.iter().all(|v| v.is_finite()) {
+            return Ok(None);
+        }
+        let ext = [
+            ext[0] - pad_m,
+            ext[1] - pad_m,
+            ext[2] + pad_m,
+            ext[3] + pad_m,
+        ];
+        let local = LocalFrame::new(site.origin_lat_deg, site.origin_lon_deg);
+        Self::fit(&local, &site.crs, ext).map(Some)
+    }
+
     /// Fit the map from `local` NED coordinates to `crs` over `extent_m` =
     /// `[min_n, min_e, max_n, max_e]` (padded to at least 1 m on each axis).
     pub fn fit(local: &LocalFrame, crs: &str, extent_m: [f64; 4]) -> Result<Self, GridError> {

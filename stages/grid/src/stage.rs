@@ -10,7 +10,6 @@ use crate::sounding_sigma::{SigmaModel, add_slope_term, soundings_for};
 use crate::stats::stats;
 use crate::submaps::{read_submaps_csv, submap_of_pings};
 use seachange_core::config::{ConfigDoc, ConfigError, SiteConfig};
-use seachange_core::geodesy::LocalFrame;
 use seachange_core::methods::{
     MERGED, METHOD_NAMES, NAV_METHODS, NavMethod, epoch_grid_scope, epoch_of_grid_scope,
 };
@@ -190,33 +189,7 @@ pub(crate) fn frame_for(
     tracks: &[&NavTable],
     reach_m: f64,
 ) -> Result<Option<ProjectedFrame>, StageError> {
-    let mut ext = [
-        f64::INFINITY,
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-        f64::NEG_INFINITY,
-    ];
-    for nav in tracks {
-        for (&n, &e) in nav.north_m.iter().zip(&nav.east_m) {
-            if n.is_finite() && e.is_finite() {
-                ext = [ext[0].min(n), ext[1].min(e), ext[2].max(n), ext[3].max(e)];
-            }
-        }
-    }
-    if !ext.iter().all(|v| v.is_finite()) {
-        return Ok(None);
-    }
-    let ext = [
-        ext[0] - reach_m,
-        ext[1] - reach_m,
-        ext[2] + reach_m,
-        ext[3] + reach_m,
-    ];
-    let site = &ctx.site.site;
-    let local = LocalFrame::new(site.origin_lat_deg, site.origin_lon_deg);
-    ProjectedFrame::fit(&local, &site.crs, ext)
-        .map(Some)
-        .map_err(StageError::failed)
+    ProjectedFrame::over_tracks(&ctx.site.site, tracks, reach_m).map_err(StageError::failed)
 }
 
 /// The summary entry `grid_projection` of a frame.

@@ -175,12 +175,14 @@ fn candidates(centroids: &[Option<[f64; 2]>], session_of: &[usize]) -> Vec<(usiz
     out
 }
 
-/// Register every candidate pair in the common frame under the rigid anchors.
+/// Register every candidate pair in the common frame under the rigid anchors; also returns
+/// every submap's common-frame centroid (global order; `[0, 0]` for an empty submap), which
+/// the joint solve linearises the anchors' yaw about.
 pub fn inter_links(
     sessions: &[SessionSubmaps],
     anchors: &[Pose4],
     masked: &(dyn Fn(f64, f64) -> bool + Sync),
-) -> Vec<InterLink> {
+) -> (Vec<InterLink>, Vec<[f64; 2]>) {
     let flat: Vec<&SubmapCloud> = sessions.iter().flat_map(|s| s.submaps.iter()).collect();
     let common: Vec<Vec<[f32; 3]>> = flat
         .par_iter()
@@ -199,7 +201,7 @@ pub fn inter_links(
         ..RegistrationParams::default()
     };
     let surfaces: Vec<Option<Surface>> = common.par_iter().map(|p| surface(p, masked)).collect();
-    pairs
+    let links = pairs
         .par_iter()
         .filter_map(|&(a, b)| {
             let (sa, sb) = (surfaces[a].as_ref()?, surfaces[b].as_ref()?);
@@ -222,7 +224,12 @@ pub fn inter_links(
                 active: true,
             })
         })
-        .collect()
+        .collect();
+    let centroids = centroids
+        .into_iter()
+        .map(|c| c.unwrap_or([0.0; 2]))
+        .collect();
+    (links, centroids)
 }
 
 /// The normal equations `H x = g` of the linear problem `Σ Jᵢ xᵢ − r ~ N(0, Λ⁻¹)`.
@@ -473,15 +480,6 @@ pub fn solve(
     }
 }
 
-/// The common-frame centroid of every submap (global order) under the rigid anchors.
-pub fn submap_centroids(sessions: &[SessionSubmaps], anchors: &[Pose4]) -> Vec<[f64; 2]> {
-    sessions
-        .iter()
-        .flat_map(|s| s.submaps.iter())
-        .map(|c| centroid(&common_points(c, &anchors[c.session])).unwrap_or([0.0; 2]))
-        .collect()
-}
-
 /// A session's submap clouds from its map's points and their ping indices, given each
 /// submap's ping range and middle time.
 pub fn submap_clouds(
@@ -557,9 +555,8 @@ mod tests {
         };
         let sessions = vec![s0, s1];
         let anchors = vec![Pose4::default(); 2];
-        let links = inter_links(&sessions, &anchors, &|_, _| false);
+        let (links, centroids) = inter_links(&sessions, &anchors, &|_, _| false);
         assert!(links.len() >= n, "{} links", links.len());
-        let centroids = submap_centroids(&sessions, &anchors);
         let prior = vec![[1.0, 1.0, 0.05, 0.01]; 2];
         let r = solve(&sessions, &anchors, &prior, links, &centroids).unwrap();
         // Session 1's bent submaps move back (−5 cm east) relative to its straight ones.

@@ -8,14 +8,10 @@
 
 use crate::nonrigid::{NonRigid, SessionSubmaps, submap_clouds};
 use crate::session_map::SessionMap;
-use seachange_core::csv_columns::read_csv_columns;
+use seachange_core::csv_columns::{number, read_csv_columns};
 use seachange_core::navtable::NavTable;
 use seachange_slam::pose4::Pose4;
 use std::path::Path;
-
-fn num(s: &str) -> f64 {
-    s.trim().parse().unwrap_or(f64::NAN)
-}
 
 /// One session's submaps with their clouds, chain variances and intra-session links.
 pub fn session_submaps(
@@ -37,7 +33,7 @@ pub fn session_submaps(
     )?;
     let mut ranges = Vec::with_capacity(rows.len());
     for (k, r) in rows.iter().enumerate() {
-        let (id, first, n) = (num(&r[0]), num(&r[1]), num(&r[2]));
+        let (id, first, n) = (number(&r[0]), number(&r[1]), number(&r[2]));
         if id != k as f64 || !(first >= 0.0 && n >= 0.0) {
             return Err(format!(
                 "{}: row {} has id {} (submaps must be numbered 0, 1, … in order)",
@@ -46,7 +42,7 @@ pub fn session_submaps(
                 r[0]
             ));
         }
-        let t = 0.5 * (num(&r[3]) + num(&r[4]));
+        let t = 0.5 * (number(&r[3]) + number(&r[4]));
         ranges.push((first as usize, (first + n) as usize, t));
     }
     let submaps = submap_clouds(map, ping_of_point, &ranges, session);
@@ -72,9 +68,9 @@ pub fn session_submaps(
     .iter()
     .filter(|r| r[2].trim() == "1")
     .filter_map(|r| {
-        let (a, b) = (num(&r[0]), num(&r[1]));
+        let (a, b) = (number(&r[0]), number(&r[1]));
         let ok = |v: f64| v >= 0.0 && (v as usize) < ranges.len();
-        (ok(a) && ok(b)).then(|| (a as usize, b as usize, [num(&r[3]), num(&r[4])]))
+        (ok(a) && ok(b)).then(|| (a as usize, b as usize, [number(&r[3]), number(&r[4])]))
     })
     .collect();
     Ok(SessionSubmaps {

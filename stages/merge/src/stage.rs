@@ -7,7 +7,7 @@ use crate::MergeError;
 use crate::apply::merged_navigation;
 use crate::mask_raster::{MaskRaster, mask_raster};
 use crate::merge::{Exclusion, MergeResult, merge_sessions};
-use crate::nonrigid::{NonRigid, inter_links, solve, submap_centroids};
+use crate::nonrigid::{NonRigid, inter_links, solve};
 use crate::nonrigid_inputs::{corrected, session_submaps};
 use crate::output::write_submap_links;
 use crate::output::{AnchorMode, link_status, write_anchors, write_links};
@@ -17,7 +17,6 @@ use crate::session_map::{
 };
 use rayon::prelude::*;
 use seachange_core::config::{ConfigDoc, ConfigError, SiteConfig};
-use seachange_core::geodesy::LocalFrame;
 use seachange_core::memory::MemoryBudget;
 use seachange_core::methods::{DR, MERGED, SLAM};
 use seachange_core::navtable::NavTable;
@@ -283,8 +282,7 @@ fn nonrigid_step(
             m.flagged(e, n)
         })
     };
-    let links = inter_links(&sessions, &anchors, &masked);
-    let centroids = submap_centroids(&sessions, &anchors);
+    let (links, centroids) = inter_links(&sessions, &anchors, &masked);
     let Some(nr) = solve(&sessions, &anchors, &r.prior_sigma, links, &centroids) else {
         ctx.warn(Warning::new(
             "nonrigid_failed",
@@ -351,22 +349,10 @@ fn site_frame(
     navs: &[NavTable],
     pad_m: f64,
 ) -> Result<ProjectedFrame, MergeError> {
-    let mut b = [
-        f64::INFINITY,
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-        f64::NEG_INFINITY,
-    ];
-    for nav in navs {
-        for (n, e) in nav.north_m.iter().zip(&nav.east_m) {
-            if n.is_finite() && e.is_finite() {
-                b = [b[0].min(*n), b[1].min(*e), b[2].max(*n), b[3].max(*e)];
-            }
-        }
-    }
-    let ext = [b[0] - pad_m, b[1] - pad_m, b[2] + pad_m, b[3] + pad_m];
-    let local = LocalFrame::new(site.site.origin_lat_deg, site.site.origin_lon_deg);
-    ProjectedFrame::fit(&local, &site.site.crs, ext).map_err(|e| MergeError::Input(e.to_string()))
+    let tracks: Vec<&NavTable> = navs.iter().collect();
+    ProjectedFrame::over_tracks(&site.site, &tracks, pad_m)
+        .map_err(|e| MergeError::Input(e.to_string()))?
+        .ok_or_else(|| MergeError::Input("no session has a finite navigation row".into()))
 }
 
 /// Areas of the mask raster, m²: changed ground and user zones, over covered ground.
