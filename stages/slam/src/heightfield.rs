@@ -35,6 +35,30 @@ pub struct HeightField {
     pub count: Vec<u32>,
 }
 
+/// Per-cell sums of the points of a lattice laid out as [`HeightField`]'s (row-major, rows
+/// along x), the input of [`HeightField::from_sums`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct CellSums {
+    /// x of the lattice's south edge, m.
+    pub x0_m: f64,
+    /// y of the lattice's west edge, m.
+    pub y0_m: f64,
+    /// Cell size, m.
+    pub cell_m: f64,
+    /// Rows (along x).
+    pub rows: usize,
+    /// Columns (along y).
+    pub cols: usize,
+    /// Σ x of each cell's points, m.
+    pub sum_x_m: Vec<f64>,
+    /// Σ y of each cell's points, m.
+    pub sum_y_m: Vec<f64>,
+    /// Σ z of each cell's points, m.
+    pub sum_z_m: Vec<f64>,
+    /// Points per cell.
+    pub count: Vec<u32>,
+}
+
 /// A height sample with its gradient.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Sample {
@@ -93,6 +117,31 @@ impl HeightField {
             count[i] += 1;
         }
         Some(Self::finish(x0, y0, cell_m, rows, cols, sx, sy, sz, count))
+    }
+
+    /// A field from per-cell sums of point coordinates (e.g. accumulated ping by ping, or
+    /// from the cells of a raster): `None` when the cell size is not positive or a vector's
+    /// length is not `rows × cols`.
+    pub fn from_sums(sums: CellSums) -> Option<HeightField> {
+        let n = sums.rows.checked_mul(sums.cols)?;
+        let lengths_ok = [&sums.sum_x_m, &sums.sum_y_m, &sums.sum_z_m]
+            .iter()
+            .all(|v| v.len() == n)
+            && sums.count.len() == n;
+        if !(sums.cell_m > 0.0 && sums.cell_m.is_finite() && lengths_ok) {
+            return None;
+        }
+        Some(Self::finish(
+            sums.x0_m,
+            sums.y0_m,
+            sums.cell_m,
+            sums.rows,
+            sums.cols,
+            sums.sum_x_m,
+            sums.sum_y_m,
+            sums.sum_z_m,
+            sums.count,
+        ))
     }
 
     #[allow(clippy::too_many_arguments)]
@@ -385,6 +434,36 @@ mod tests {
         );
         let s = c.sample(1.3, 0.4).unwrap();
         assert!((s.z_m - (0.3 * 1.3 - 0.2 * 0.4 + 10.0)).abs() < 1e-4);
+    }
+
+    #[test]
+    fn from_sums_matches_from_points() {
+        let pts = plane_points(20);
+        let h = HeightField::from_points(pts.iter(), 0.2).unwrap();
+        let mut sums = CellSums {
+            x0_m: h.x0_m,
+            y0_m: h.y0_m,
+            cell_m: h.cell_m,
+            rows: h.rows,
+            cols: h.cols,
+            sum_x_m: vec![0.0; h.rows * h.cols],
+            sum_y_m: vec![0.0; h.rows * h.cols],
+            sum_z_m: vec![0.0; h.rows * h.cols],
+            count: vec![0; h.rows * h.cols],
+        };
+        for p in &pts {
+            let i = h.cell_index(p[0] as f64, p[1] as f64).unwrap();
+            sums.sum_x_m[i] += p[0] as f64;
+            sums.sum_y_m[i] += p[1] as f64;
+            sums.sum_z_m[i] += p[2] as f64;
+            sums.count[i] += 1;
+        }
+        let bad = CellSums {
+            count: vec![0; 3],
+            ..sums.clone()
+        };
+        assert!(HeightField::from_sums(bad).is_none());
+        assert_eq!(HeightField::from_sums(sums).unwrap(), h);
     }
 
     #[test]

@@ -313,15 +313,20 @@ pub fn check_search_memory(
     Ok(())
 }
 
-/// The coarse exhaustive search: score map over integer offsets.
-struct SearchMap {
-    radius_cells: i64,
-    cell_m: f64,
-    score: Vec<f64>,
+/// The exhaustive search: score map over integer-cell offsets.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SearchMap {
+    /// Half-width of the map, cells.
+    pub radius_cells: i64,
+    /// Cell size of the searched level, m.
+    pub cell_m: f64,
+    /// Scores `(2r + 1)²`, row-major over `(i, j) ∈ [−r, r]²` (NaN: too little overlap), m².
+    pub score: Vec<f64>,
 }
 
 impl SearchMap {
-    fn at(&self, i: i64, j: i64) -> f64 {
+    /// Score at offset `(i, j)` cells, NaN outside the map.
+    pub fn at(&self, i: i64, j: i64) -> f64 {
         let w = 2 * self.radius_cells + 1;
         if i.abs() > self.radius_cells || j.abs() > self.radius_cells {
             return f64::NAN;
@@ -332,7 +337,7 @@ impl SearchMap {
 
 impl SearchMap {
     /// The lowest score within one cell of the centre (the refined offset), if any.
-    fn best_near_centre(&self) -> Option<(i64, i64, f64)> {
+    pub fn best_near_centre(&self) -> Option<(i64, i64, f64)> {
         let mut best: Option<(i64, i64, f64)> = None;
         for i in -1..=1 {
             for j in -1..=1 {
@@ -348,7 +353,7 @@ impl SearchMap {
 
 /// The lowest local minimum of `map` (lower than its 8 neighbours) separated from `best` by
 /// more than 1.5 cells along an observable direction (`informative`, unit vectors).
-fn second_minimum(map: &SearchMap, best: (i64, i64), informative: &[Vector2<f64>]) -> f64 {
+pub fn second_minimum(map: &SearchMap, best: (i64, i64), informative: &[Vector2<f64>]) -> f64 {
     let rad = map.radius_cells;
     let mut second = f64::INFINITY;
     for i in -rad..=rad {
@@ -381,7 +386,7 @@ fn second_minimum(map: &SearchMap, best: (i64, i64), informative: &[Vector2<f64>
 }
 
 /// `(s₂ − s₁)/s₂`, 1 when there is no second minimum.
-fn distinctiveness_of(best: f64, second: f64) -> f64 {
+pub fn distinctiveness_of(best: f64, second: f64) -> f64 {
     if second.is_finite() && second > 0.0 {
         ((second - best) / second).max(0.0)
     } else {
@@ -389,7 +394,10 @@ fn distinctiveness_of(best: f64, second: f64) -> f64 {
     }
 }
 
-fn search(
+/// Score map of `b` (under `prior`) shifted against `a` by every integer-cell offset within
+/// `radius_m`: the variance of the height difference over the overlap (at least `min_n`
+/// cells; every `stride`-th row and column of `a`), blind to a vertical offset.
+pub fn search(
     a: &HeightField,
     b: &HeightField,
     prior: &Pose4,
@@ -585,8 +593,10 @@ fn normal(res: &[Option<(f64, Vector4<f64>)>], sigma: f64, k: f64) -> Normal {
     nm
 }
 
-/// The truncated eigen-decomposition of an information matrix in scaled units.
-struct Spectrum {
+/// The truncated eigen-decomposition of an information matrix in scaled units: what the
+/// registration reports as observed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Spectrum {
     /// Scale: θ_scaled = S θ, S = diag(1, 1, 1, rho).
     rho: f64,
     vectors: Matrix4<f64>,
@@ -594,9 +604,11 @@ struct Spectrum {
 }
 
 impl Spectrum {
-    /// `noise` (scaled units, same scale as `h`) is the standard deviation of each
+    /// Truncate `h` (`[x, y, z, yaw]`, yaw scaled by `rho` m): eigenvalues with `1/√λ` above
+    /// `max_sigma_m` or below `rel_floor·λ_max` become zero, the others are capped at `cap`.
+    /// `noise = (F, κ)` (scaled units, same scale as `h`): `F` the standard deviation of each
     /// direction's information estimate; eigenvalues below `κ·uᵀ F u` are unobserved.
-    fn new(
+    pub fn new(
         h: &Matrix4<f64>,
         rho: f64,
         max_sigma_m: f64,
@@ -638,7 +650,7 @@ impl Spectrum {
     }
 
     /// The clamped matrix in unscaled units.
-    fn information(&self) -> Matrix4<f64> {
+    pub fn information(&self) -> Matrix4<f64> {
         let s = self.scale();
         let hs = self.vectors * Matrix4::from_diagonal(&self.values) * self.vectors.transpose();
         s * hs * s
@@ -660,7 +672,8 @@ impl Spectrum {
         sinv * p * self.scale()
     }
 
-    fn rank(&self) -> usize {
+    /// Number of observed directions.
+    pub fn rank(&self) -> usize {
         self.values.iter().filter(|&&l| l > 0.0).count()
     }
 }
@@ -701,6 +714,17 @@ fn lag_one(
         if n == 0 { 0.0 } else { s / n as f64 / var }
     };
     (corr(1, 0), corr(0, 1))
+}
+
+/// The effective-sample factor `η = ((1−ρ_x)/(1+ρ_x))·((1−ρ_y)/(1+ρ_y))` of an AR(1) residual
+/// field with lag-one correlations `ρ` along rows and columns (each clamped to [0, 0.99]),
+/// kept within [10⁻³, 1].
+pub fn effective_sample_factor(rho_x: f64, rho_y: f64) -> f64 {
+    let eta = |r: f64| {
+        let r = r.clamp(0.0, 0.99);
+        (1.0 - r) / (1.0 + r)
+    };
+    (eta(rho_x) * eta(rho_y)).clamp(1e-3, 1.0)
 }
 
 /// Register surface `b` to surface `a`, starting from `prior` (a_from_b in level frames).
@@ -801,11 +825,7 @@ pub fn register(a: &Surface, b: &Surface, prior: &Prior, p: &RegistrationParams)
         f64::NAN
     };
     let (rx, ry) = lag_one(b0, &idx, &res);
-    let eta = |r: f64| {
-        let r = r.clamp(0.0, 0.99);
-        (1.0 - r) / (1.0 + r)
-    };
-    let inflation = (eta(rx) * eta(ry)).clamp(1e-3, 1.0);
+    let inflation = effective_sample_factor(rx, ry);
     // Signal information from independent gradient estimates of a and b (noise-free in
     // expectation), and the spread of that estimate on a featureless floor.
     let b_pts: Vec<[f64; 3]> = idx
