@@ -85,6 +85,24 @@ enum Command {
         /// The config file.
         config: PathBuf,
     },
+    /// Terrain matchability of a bathymetry GeoTIFF (band 1): writes DIR/matchability.tif with
+    /// the predicted registration 1-σ per direction, z-variance, rugosity and ambiguity.
+    Matchability {
+        /// The GeoTIFF (any bathymetry grid with a projected CRS; elevation or depth).
+        grid: PathBuf,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// Registration residual 1-σ of the survey that will be matched, m.
+        #[arg(long, default_value_t = 0.015)]
+        residual_sigma_m: f64,
+        /// Side of the scored window (a typical submap footprint), m.
+        #[arg(long, default_value_t = 4.0)]
+        window_m: f64,
+        /// Spacing of the window centres (the map's cell), m.
+        #[arg(long, default_value_t = 1.0)]
+        step_m: f64,
+    },
     /// Factor-graph tools.
     Graph {
         #[command(subcommand)]
@@ -374,6 +392,37 @@ fn cmd_simulate(scenario: &str, out: &Path, seed: u64) -> anyhow::Result<ExitCod
     Ok(ExitCode::SUCCESS)
 }
 
+/// `seachange matchability`.
+fn cmd_matchability(
+    grid: &Path,
+    out: &Path,
+    residual_sigma_m: f64,
+    window_m: f64,
+    step_m: f64,
+) -> anyhow::Result<ExitCode> {
+    let params = seachange_matchability::MatchabilityParams {
+        window_m,
+        step_m,
+        ..Default::default()
+    };
+    let q = seachange_matchability::cli::quick_look(grid, out, &params, residual_sigma_m)
+        .with_context(|| format!("matchability of {}", grid.display()))?;
+    let s = &q.summary;
+    let mm = |v: Option<f64>| v.map_or("—".to_string(), |v| format!("{:.1} mm", 1e3 * v));
+    println!(
+        "{} windows scored of {}: {} unconstrained, {} constrained in one direction, {} ambiguous; weak 1-σ where both are constrained: median {}, p90 {}",
+        s.scored,
+        s.windows,
+        s.unconstrained,
+        s.one_direction,
+        s.ambiguous,
+        mm(s.median_sigma_weak_m),
+        mm(s.p90_sigma_weak_m)
+    );
+    println!("wrote {}", q.path.display());
+    Ok(ExitCode::SUCCESS)
+}
+
 /// `seachange graph solve`.
 fn cmd_graph_solve(
     input: &Path,
@@ -483,6 +532,13 @@ fn dispatch(command: Command, quiet: bool) -> anyhow::Result<ExitCode> {
             seed,
         } => cmd_simulate(&scenario, &out, seed),
         Command::Evaluate { config } => cmd_evaluate(&config),
+        Command::Matchability {
+            grid,
+            out,
+            residual_sigma_m,
+            window_m,
+            step_m,
+        } => cmd_matchability(&grid, &out, residual_sigma_m, window_m, step_m),
         Command::Graph {
             command:
                 GraphCommand::Solve {

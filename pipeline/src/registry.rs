@@ -3,7 +3,7 @@
 
 use seachange_core::stage::Stage;
 
-/// All stages, in the order simulate → ingest → navigation → SLAM → merge → grids → change → export → report.
+/// All stages, in the order simulate → ingest → navigation → SLAM → merge → grids → matchability → change → export → report.
 pub fn default_stages() -> Vec<Box<dyn Stage>> {
     vec![
         Box::new(seachange_sim::SimulateStage),
@@ -12,6 +12,7 @@ pub fn default_stages() -> Vec<Box<dyn Stage>> {
         Box::new(seachange_slam::SlamStage),
         Box::new(seachange_merge::MergeStage),
         Box::new(seachange_grid::stage::GridStage),
+        Box::new(seachange_matchability::MatchabilityStage),
         Box::new(seachange_change::ChangeStage),
         Box::new(seachange_export::ExportStage),
         Box::new(seachange_report::ReportStage),

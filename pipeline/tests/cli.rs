@@ -181,3 +181,36 @@ fn validate_reports_a_clean_bundle_as_clean_and_a_broken_one_precisely() {
         "line number missing: {out}"
     );
 }
+
+#[test]
+fn matchability_quick_look_of_a_geotiff() {
+    use seachange_matchability::synthetic::{TerrainKind, write_example_geotiff};
+    let dir = tempfile::tempdir().unwrap();
+    let grid = dir.path().join("bathy.tif");
+    write_example_geotiff(&grid, TerrainKind::Wreck, 2, 8.0).unwrap();
+    let out = seachange()
+        .args(["matchability"])
+        .arg(&grid)
+        .arg("--out")
+        .arg(dir.path().join("m"))
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(stdout.contains("windows scored of 64"), "{stdout}");
+    let map = seachange_grid::read_geotiff(&dir.path().join("m/matchability.tif")).unwrap();
+    assert_eq!(map.bands.len(), 9);
+    assert!(map.descriptions[0].starts_with("sigma_weak_m"));
+    // A missing file is a processing error naming it.
+    let missing = seachange()
+        .args(["matchability", "nope.tif", "--out"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert_eq!(missing.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&missing.stderr).contains("nope.tif"));
+}

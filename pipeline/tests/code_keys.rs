@@ -182,7 +182,7 @@ fn an_edited_library_reruns_exactly_the_stages_built_on_it() {
     let d = tempfile::tempdir().unwrap();
     let cfg = one_session_config(d.path(), "out");
     let first = run(&cfg, &base);
-    assert_eq!(ran(&first).len(), 7);
+    assert_eq!(ran(&first).len(), 8);
     let before = outputs(&d.path().join("out"));
 
     let w = whys(&cfg, &graph_edited);
@@ -215,7 +215,13 @@ fn an_edited_library_reruns_exactly_the_stages_built_on_it() {
     let second = run(&cfg, &graph_edited);
     assert_eq!(
         ran(&second),
-        vec!["slam[pre]", "grid[pre]", "export[site]", "report[site]"]
+        vec![
+            "slam[pre]",
+            "grid[pre]",
+            "matchability[pre]",
+            "export[site]",
+            "report[site]"
+        ]
     );
     let after = outputs(&d.path().join("out"));
     // The report's provenance table lists the (new) cache keys; everything else is identical.

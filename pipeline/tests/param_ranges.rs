@@ -38,6 +38,13 @@ const CROSS_FIELD: &[(&str, &str)] = &[
     // histogram_range_m / histogram_bin_m ≤ 100 000.
     ("change", "histogram_bin_m"),
     ("change", "histogram_range_m"),
+    // the window holds at least 4 coarsest cells (cell_m × 2^(levels − 1)).
+    ("matchability", "window_m"),
+    ("matchability", "cell_m"),
+    ("matchability", "levels"),
+    // unconstrained_sigma_m > max_sigma_m (0.25 and 10 by default).
+    ("matchability", "max_sigma_m"),
+    ("matchability", "unconstrained_sigma_m"),
 ];
 
 fn toml_number(x: f64) -> String {

@@ -53,6 +53,8 @@ fn tiny_survey_end_to_end_against_truth() {
             "navigation_merged.csv",
             "bathymetry_merged.tif",
             "consistency_merged.tif",
+            "matchability.tif",
+            "matchability_slam.csv",
         ] {
             assert!(
                 out.join("sessions").join(s).join(f).is_file(),

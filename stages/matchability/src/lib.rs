@@ -80,18 +80,25 @@
 //! of simulated window pairs from random initial offsets against the predicted σ.
 
 pub mod ambiguity;
+pub mod cli;
 pub mod error;
 pub mod gradients;
 pub mod information;
 pub mod lattice;
+pub mod links;
 pub mod map;
 pub mod metrics;
 pub mod noise;
 pub mod normals;
+pub mod online;
 pub mod output;
 pub mod params;
 pub mod principal;
 pub mod rugosity;
+pub mod source;
+pub mod stage;
+pub mod submaps;
+pub mod summary;
 pub mod synthetic;
 pub mod validation;
 pub mod validation_table;
@@ -102,3 +109,4 @@ pub use error::MatchabilityError;
 pub use map::{MatchabilityMap, matchability_map};
 pub use metrics::{Model, WindowMetrics, evaluate_window};
 pub use params::MatchabilityParams;
+pub use stage::MatchabilityStage;

@@ -107,34 +107,8 @@ pub(crate) mod tests {
     use crate::params::MatchabilityParams;
     use crate::synthetic::{Terrain, TerrainKind};
 
-    /// A 5 cm depth raster of `kind` over `side_m` (south-west corner at `origin`), with a
-    /// NaN strip along the west edge.
-    pub(crate) fn raster(kind: TerrainKind, side_m: f64, origin: [f64; 2]) -> (GridSpec, Vec<f32>) {
-        let t = Terrain::new(kind, 5);
-        let cell = 0.05;
-        let n = (side_m / cell).round() as usize;
-        let spec = GridSpec {
-            north0_m: origin[0],
-            east0_m: origin[1],
-            cell_m: cell,
-            rows: n,
-            cols: n,
-        };
-        let depth = (0..spec.len())
-            .map(|i| {
-                let (r, c) = (i / n, i % n);
-                if c < 10 {
-                    return f32::NAN;
-                }
-                let (x, y) = spec.center(r, c);
-                t.height_m(x - origin[0], y - origin[1]) as f32
-            })
-            .collect();
-        (spec, depth)
-    }
-
     pub(crate) fn map_with_threads(threads: usize, kind: TerrainKind) -> MatchabilityMap {
-        let (spec, depth) = raster(kind, 10.0, [3_044_000.0, 452_000.0]);
+        let (spec, depth) = Terrain::new(kind, 5).raster([3_044_000.0, 452_000.0], 10.0, 10);
         let raster = DepthRaster {
             spec,
             depth_m: &depth,

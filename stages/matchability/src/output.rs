@@ -116,16 +116,10 @@ mod tests {
     use super::*;
     use crate::map::tests::map_with_threads;
     use crate::synthetic::TerrainKind;
-    use seachange_core::geodesy::LocalFrame;
 
     #[test]
     fn the_geotiff_has_the_bands_and_the_same_bytes_for_any_thread_count() {
-        let frame = ProjectedFrame::fit(
-            &LocalFrame::new(27.52, -93.47),
-            "EPSG:32615",
-            [0.0, 0.0, 1.0, 1.0],
-        )
-        .unwrap();
+        let frame = crate::synthetic::example_frame().unwrap();
         let dir = tempfile::tempdir().unwrap();
         let (a, b) = (dir.path().join("a.tif"), dir.path().join("b.tif"));
         let one = map_with_threads(1, TerrainKind::Textured);

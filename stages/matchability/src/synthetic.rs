@@ -14,10 +14,15 @@
 //!
 //! Heights are z down (a block or crest is a *smaller* z).
 
+use crate::MatchabilityError;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
+use seachange_core::geodesy::LocalFrame;
+use seachange_core::grid::GridSpec;
+use seachange_grid::{Band, ProjectedFrame, write_geotiff};
 use std::f64::consts::PI;
+use std::path::Path;
 
 /// The terrain types of the experiment, from least to most matchable.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
@@ -175,6 +180,32 @@ impl Terrain {
         z - top
     }
 
+    /// A 5 cm raster of the heights over a `side_m` square whose south-west corner is at
+    /// `origin` (the terrain's origin at the corner), row 0 south; the first `empty_cols`
+    /// columns are NaN.
+    pub fn raster(&self, origin: [f64; 2], side_m: f64, empty_cols: usize) -> (GridSpec, Vec<f32>) {
+        let n = (side_m / 0.05).round() as usize;
+        let spec = GridSpec {
+            north0_m: origin[0],
+            east0_m: origin[1],
+            cell_m: 0.05,
+            rows: n,
+            cols: n,
+        };
+        let heights = (0..spec.len())
+            .map(|i| {
+                let (r, c) = (i / n, i % n);
+                let (x, y) = spec.center(r, c);
+                if c < empty_cols {
+                    f32::NAN
+                } else {
+                    self.height_m(x - origin[0], y - origin[1]) as f32
+                }
+            })
+            .collect();
+        (spec, heights)
+    }
+
     /// Points `[x, y, z]` of a survey of the square `[−half_m, half_m]²`: a lattice of
     /// `spacing_m` jittered within each lattice cell, heights with Gaussian noise of
     /// `sigma_m`, returned in a frame shifted by `frame_offset_m` (`p_frame = p − offset`).
@@ -205,6 +236,35 @@ impl Terrain {
         }
         v
     }
+}
+
+/// The projected frame of the examples: EPSG:32615 at the simulator's tiny site.
+pub fn example_frame() -> Result<ProjectedFrame, MatchabilityError> {
+    let local = LocalFrame::new(27.52, -93.47);
+    Ok(ProjectedFrame::fit(
+        &local,
+        "EPSG:32615",
+        [0.0, 0.0, 1.0, 1.0],
+    )?)
+}
+
+/// Write a synthetic bathymetry GeoTIFF (band 1 elevation = −height, 5 cm cells) of a
+/// `side_m` square of `kind` at (452 000 E, 3 044 000 N) in EPSG:32615, for demos and tests.
+pub fn write_example_geotiff(
+    path: &Path,
+    kind: TerrainKind,
+    seed: u64,
+    side_m: f64,
+) -> Result<GridSpec, MatchabilityError> {
+    let (spec, heights) = Terrain::new(kind, seed).raster([3_044_000.0, 452_000.0], side_m, 0);
+    let elevation: Vec<f32> = heights.iter().map(|h| -h).collect();
+    let band = Band {
+        description: "elevation_m",
+        unit: "m",
+        data: &elevation,
+    };
+    write_geotiff(path, &spec, &example_frame()?, &[band])?;
+    Ok(spec)
 }
 
 #[cfg(test)]

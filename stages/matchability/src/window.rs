@@ -116,6 +116,17 @@ fn accumulate(s: &mut CellSums, i: usize, x: f64, y: f64, z: f64) {
 }
 
 impl WindowSums {
+    /// Add the sums of `count` points (x, y in the window frame) to cell `i` and to half
+    /// `half % 2`.
+    pub fn add_cell(&mut self, i: usize, half: usize, sum_xyz_m: [f64; 3], count: u32) {
+        for s in [&mut self.all, &mut self.halves[half % 2]] {
+            s.sum_x_m[i] += sum_xyz_m[0];
+            s.sum_y_m[i] += sum_xyz_m[1];
+            s.sum_z_m[i] += sum_xyz_m[2];
+            s.count[i] += count;
+        }
+    }
+
     /// Add a point (world north, east, down) to the window and to half `half % 2`; false when
     /// it is outside the window or not finite.
     #[inline]
