@@ -43,6 +43,10 @@ pub struct KindSummary {
     pub ambiguous: usize,
     /// Registrations rejected for low overlap (the search's best offset was far off).
     pub low_overlap: usize,
+    /// RMS per axis of the accepted registrations' errors, m.
+    pub accepted_rms_error_m: f64,
+    /// Accepted registrations more than 10 cm off.
+    pub accepted_gross: usize,
     /// Windows predicted ambiguous.
     pub predicted_ambiguous: usize,
     /// Windows predicted with 0, 1 and 2 observed directions.
@@ -127,6 +131,13 @@ pub fn summarise_kind(e: &Experiment, kind: TerrainKind) -> KindSummary {
         featureless: reason(LinkReason::Featureless),
         ambiguous: reason(LinkReason::Ambiguous),
         low_overlap: reason(LinkReason::LowOverlap),
+        accepted_rms_error_m: rms(pairs
+            .iter()
+            .filter(|p| p.run.reason == LinkReason::Accepted)
+            .flat_map(|p| p.run.error_m)),
+        accepted_gross: count(&|p| {
+            p.run.reason == LinkReason::Accepted && p.run.error_m[0].hypot(p.run.error_m[1]) > 0.1
+        }),
         predicted_ambiguous: count(&|p| p.predicted.is_some_and(|m| m.ambiguity.ambiguous)),
         predicted_observed: [observed(0), observed(1), observed(2)],
         observed_agree: count(&|p| {
@@ -151,19 +162,28 @@ pub fn summarise(e: &Experiment) -> Vec<KindSummary> {
 /// The outcomes as a markdown table.
 pub fn format_outcomes(rows: &[KindSummary]) -> String {
     let mut s = String::from(
-        "| terrain | pairs | registration: accepted / featureless / ambiguous / low overlap | predicted observed directions 0 / 1 / 2 | predicted ambiguous | observed directions agree | median σ_weak | median σ_strong |\n|---|---:|---|---|---:|---:|---:|---:|\n",
+        "| terrain | pairs | registration: accepted / featureless / ambiguous / low overlap | accepted: RMS error per axis, > 10 cm | predicted observed directions 0 / 1 / 2 | predicted ambiguous | observed directions agree | median σ_weak | median σ_strong |\n|---|---:|---|---|---|---:|---:|---:|---:|\n",
     );
     for r in rows {
         let [o0, o1, o2] = r.predicted_observed;
         let _ = writeln!(
             s,
-            "| {} | {} | {} / {} / {} / {} | {o0} / {o1} / {o2} | {} | {} | {:.4} m | {:.4} m |",
+            "| {} | {} | {} / {} / {} / {} | {} | {o0} / {o1} / {o2} | {} | {} | {:.4} m | {:.4} m |",
             r.kind.name(),
             r.pairs,
             r.accepted,
             r.featureless,
             r.ambiguous,
             r.low_overlap,
+            if r.accepted > 0 {
+                format!(
+                    "{:.1} mm, {}",
+                    1e3 * r.accepted_rms_error_m,
+                    r.accepted_gross
+                )
+            } else {
+                "—".to_string()
+            },
             r.predicted_ambiguous,
             r.observed_agree,
             r.median_sigma_weak_m,
