@@ -1,27 +1,27 @@
 //! The residual σ of a session's registrations, from the slam stage's `links.csv`.
 
 use crate::MatchabilityError;
+use seachange_core::csv_columns::read_csv_columns;
 use seachange_core::robust::median;
-use serde::Deserialize;
 use std::path::Path;
-
-#[derive(Debug, Deserialize)]
-struct LinkRow {
-    accepted: u8,
-    residual_rms_m: f64,
-}
 
 /// Median `residual_rms_m` of the accepted links in `links.csv` and how many there are
 /// (`None` for the median without an accepted link with a finite residual).
 pub fn accepted_residual_rms(path: &Path) -> Result<(Option<f64>, usize), MatchabilityError> {
-    let shown = path.display().to_string();
-    let mut reader = csv::Reader::from_path(path)
-        .map_err(|e| MatchabilityError::Input(format!("{shown}: {e}")))?;
+    let rows = read_csv_columns(path, &["accepted", "residual_rms_m"])
+        .map_err(MatchabilityError::Input)?;
     let mut residuals = Vec::new();
-    for (i, row) in reader.deserialize::<LinkRow>().enumerate() {
-        let row = row.map_err(|e| MatchabilityError::Input(format!("{shown}:{}: {e}", i + 2)))?;
-        if row.accepted == 1 && row.residual_rms_m.is_finite() {
-            residuals.push(row.residual_rms_m);
+    for (i, row) in rows.iter().enumerate() {
+        let (accepted, residual) = (row[0].trim(), row[1].trim());
+        let r: f64 = residual.parse().map_err(|_| {
+            MatchabilityError::Input(format!(
+                "{}:{}: residual_rms_m = `{residual}` is not a number",
+                path.display(),
+                i + 2
+            ))
+        })?;
+        if accepted == "1" && r.is_finite() {
+            residuals.push(r);
         }
     }
     let n = residuals.len();
@@ -43,7 +43,7 @@ mod tests {
         .unwrap();
         let (m, n) = accepted_residual_rms(&p).unwrap();
         assert_eq!((m, n), (Some(0.014), 3));
-        std::fs::write(&p, "a,b,accepted,residual_rms_m\n0,1,yes,0.01\n").unwrap();
+        std::fs::write(&p, "a,b,accepted,residual_rms_m\n0,1,1,small\n").unwrap();
         let e = accepted_residual_rms(&p).unwrap_err().to_string();
         assert!(e.contains("links.csv:2"), "{e}");
         assert!(accepted_residual_rms(&dir.path().join("none.csv")).is_err());
