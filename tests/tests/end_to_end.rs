@@ -55,6 +55,7 @@ fn tiny_survey_end_to_end_against_truth() {
             "consistency_merged.tif",
             "matchability.tif",
             "matchability_slam.csv",
+            "information_slam.csv",
         ] {
             assert!(
                 out.join("sessions").join(s).join(f).is_file(),
@@ -91,6 +92,23 @@ fn tiny_survey_end_to_end_against_truth() {
         let rejected = summary["sessions"][s]["links_rejected"].as_u64().unwrap();
         println!("{s}: {links} links accepted, {rejected} rejected");
         assert!(links >= MIN_LINKS_ACCEPTED, "{s}: {links} accepted links");
+    }
+    // The information view (issue 13): the links predicted from matchability shrink the
+    // offset-removed σ below dead reckoning's, the DR chain is calibrated against truth, and
+    // the predicted σ is within a factor ~3 of SLAM's achieved error (tiny, seeds 7/8,
+    // 2026-12-17: DR NEES 1.24/1.72, predicted NEES 6.96/4.68; 2 when calibrated).
+    for s in ["pre", "post"] {
+        let i = &summary["sessions"][s]["matchability"]["information"];
+        let get = |k: &str| i[k].as_f64().unwrap_or(f64::NAN);
+        println!("{s}: information view {i}");
+        assert!(i["links_predicted"].as_u64().unwrap_or(0) >= MIN_LINKS_ACCEPTED, "{i}");
+        assert!(i["truth_submaps"].as_u64() == i["submaps"].as_u64(), "{i}");
+        assert!(
+            get("median_predicted_relative_sigma_m") < 0.6 * get("median_dr_relative_sigma_m"),
+            "{i}"
+        );
+        assert!((0.5..=4.0).contains(&get("dr_nees_mean")), "{i}");
+        assert!((0.5..=18.0).contains(&get("nees_mean")), "{i}");
     }
     let slam_consistency = summary["sessions"]["pre"]["consistency_m"]["slam"]["median"]
         .as_f64()

@@ -80,10 +80,12 @@
 //! of simulated window pairs from random initial offsets against the predicted σ.
 
 pub mod ambiguity;
+pub mod chain_graph;
 pub mod cli;
 pub mod error;
 pub mod gradients;
 pub mod information;
+pub mod information_view;
 pub mod lattice;
 pub mod links;
 pub mod map;

@@ -3,15 +3,18 @@
 //! residual σ from the session's SLAM links, and writes `matchability.tif` and the per-submap
 //! table `matchability_<method>.csv`, published to `sessions/<s>/`.
 
+use crate::information_view::{
+    InformationSummary, information_view, read_accepted_links, write_information_csv,
+};
 use crate::links::accepted_residual_rms;
 use crate::map::matchability_map;
 use crate::metrics::Model;
 use crate::output::write_map;
 use crate::params::{MatchabilityParams, PARAM_DOCS};
 use crate::source::read_heights;
-use crate::submaps::{score_submaps, write_submaps_csv};
+use crate::submaps::{SubmapRow, score_submaps, write_submaps_csv};
 use crate::summary::summarise_map;
-use crate::window::DepthRaster;
+use crate::window::{DepthRaster, WindowLattice};
 use seachange_core::config::{ConfigDoc, ConfigError, SiteConfig};
 use seachange_core::geodesy::LocalFrame;
 use seachange_core::navtable::NavTable;
@@ -21,7 +24,11 @@ use seachange_core::stage::{
 };
 use seachange_grid::ProjectedFrame;
 use seachange_grid::submaps::read_submaps_csv;
+use seachange_survey::artifact::ingested_bundle_dir;
 use std::path::{Path, PathBuf};
+
+/// The navigation stage's dead-reckoning table.
+const DR_FILE: &str = "navigation_dr.csv";
 
 /// The matchability stage.
 #[derive(Debug, Clone, Copy, Default)]
@@ -58,7 +65,7 @@ fn submap_table(
     raster: &DepthRaster<'_>,
     model: &Model,
     session: &str,
-) -> Result<usize, StageError> {
+) -> Result<Vec<SubmapRow>, StageError> {
     let slam = ctx.input("slam")?;
     let (spans_path, nav_path) = (slam.join("submaps.csv"), slam.join("navigation_slam.csv"));
     if !(spans_path.is_file() && nav_path.is_file()) {
@@ -68,7 +75,7 @@ fn submap_table(
                 "session {session}: no submaps.csv or navigation_slam.csv; no per-submap table"
             ),
         ));
-        return Ok(0);
+        return Ok(Vec::new());
     }
     let spans = read_submaps_csv(&spans_path).map_err(StageError::failed)?;
     let nav = NavTable::read_csv(&nav_path).map_err(StageError::failed)?;
@@ -90,7 +97,7 @@ fn submap_table(
         ext[3] + reach,
     ];
     if !ext.iter().all(|v| v.is_finite()) {
-        return Ok(0);
+        return Ok(Vec::new());
     }
     let local = LocalFrame::new(site.origin_lat_deg, site.origin_lon_deg);
     let frame = ProjectedFrame::fit(&local, &site.crs, ext).map_err(StageError::failed)?;
@@ -104,7 +111,63 @@ fn submap_table(
     let name = format!("matchability_{}.csv", model.params.method);
     write_submaps_csv(&ctx.artifact_dir.join(&name), &rows).map_err(StageError::failed)?;
     ctx.publish(&name, &format!("sessions/{session}/{name}"));
-    Ok(rows.len())
+    Ok(rows)
+}
+
+/// The true trajectory of the session's bundle, when it is simulated.
+fn truth_trajectory(
+    ctx: &mut StageContext<'_>,
+    session: &str,
+) -> Result<Option<NavTable>, StageError> {
+    let Ok(bundle) = ingested_bundle_dir(ctx.input("ingest")?) else {
+        return Ok(None);
+    };
+    let dir = bundle.join("truth");
+    if !dir.is_dir() {
+        return Ok(None);
+    }
+    match seachange_sim::Truth::read(&dir) {
+        Ok(t) => Ok(Some(t.trajectory)),
+        Err(e) => {
+            ctx.warn(Warning::new(
+                "matchability_truth_unreadable",
+                format!(
+                    "session {session}: {}: {e}; no errors in the information view",
+                    dir.display()
+                ),
+            ));
+            Ok(None)
+        }
+    }
+}
+
+/// The information view (`information_<method>.csv`) of the session; its summary.
+fn information_table(
+    ctx: &mut StageContext<'_>,
+    windows: &[SubmapRow],
+    raster: &DepthRaster<'_>,
+    model: &Model,
+    session: &str,
+) -> Result<Option<InformationSummary>, StageError> {
+    let slam = ctx.input("slam")?;
+    let (links_path, slam_path) = (slam.join("links.csv"), slam.join("navigation_slam.csv"));
+    let dr_path = ctx.input("navigation")?.join(DR_FILE);
+    if windows.is_empty() || !(links_path.is_file() && dr_path.is_file()) {
+        return Ok(None);
+    }
+    let links = read_accepted_links(&links_path).map_err(StageError::failed)?;
+    let slam_nav = NavTable::read_csv(&slam_path).map_err(StageError::failed)?;
+    let dr = NavTable::read_csv(&dr_path).map_err(StageError::failed)?;
+    let truth = truth_trajectory(ctx, session)?;
+    let cell_m = model.params.cell_m.max(raster.spec.cell_m);
+    let side = WindowLattice::new(0.0, 0.0, model.params.window_m, cell_m).cells as f64;
+    let (rows, summary) =
+        information_view(windows, &links, &dr, &slam_nav, truth.as_ref(), side * side)
+            .map_err(StageError::failed)?;
+    let name = format!("information_{}.csv", model.params.method);
+    write_information_csv(&ctx.artifact_dir.join(&name), &rows).map_err(StageError::failed)?;
+    ctx.publish(&name, &format!("sessions/{session}/{name}"));
+    Ok(Some(summary))
 }
 
 impl Stage for MatchabilityStage {
@@ -112,7 +175,7 @@ impl Stage for MatchabilityStage {
         "matchability"
     }
     fn version(&self) -> u32 {
-        1
+        2
     }
     fn package(&self) -> &'static str {
         env!("CARGO_PKG_NAME")
@@ -140,7 +203,12 @@ impl Stage for MatchabilityStage {
                 let n = s.name();
                 Instance::session(
                     n,
-                    vec![NodeId::new("grid", n), NodeId::new("slam", n)],
+                    vec![
+                        NodeId::new("ingest", n),
+                        NodeId::new("navigation", n),
+                        NodeId::new("slam", n),
+                        NodeId::new("grid", n),
+                    ],
                     Vec::new(),
                 )
             })
@@ -172,14 +240,21 @@ impl Stage for MatchabilityStage {
             "matchability.tif",
             &format!("sessions/{session}/matchability.tif"),
         );
-        let submaps = submap_table(ctx, &raster, &model, &session)?;
+        let windows = submap_table(ctx, &raster, &model, &session)?;
+        let information = information_table(ctx, &windows, &raster, &model, &session)?;
         let mut summary =
             serde_json::to_value(summarise_map(&map, sigma)).map_err(StageError::failed)?;
         if let Some(o) = summary.as_object_mut() {
             o.insert("method".into(), p.method.clone().into());
             o.insert("residual_sigma_source".into(), source.into());
             o.insert("accepted_links".into(), links.into());
-            o.insert("submaps".into(), submaps.into());
+            o.insert("submaps".into(), windows.len().into());
+            if let Some(i) = information {
+                o.insert(
+                    "information".into(),
+                    serde_json::to_value(i).map_err(StageError::failed)?,
+                );
+            }
         }
         ctx.summary("matchability", summary);
         Ok(())

@@ -1,0 +1,535 @@
+//! The information view of a session (dissertation §4.2, issue 13): what SLAM should achieve
+//! if its links were as informative as matchability predicts, against dead reckoning, against
+//! the registrations' own σ and, on simulated data, against the true errors.
+//!
+//! Three horizontal graphs of the session's submaps ([`crate::chain_graph`]), each the DR
+//! chain (`Qₖ` = growth of the DR variance between the submaps' middle times, per axis, as
+//! the merge's non-rigid solve; prior = DR variance at the first submap) plus:
+//! * **dr**: nothing;
+//! * **predicted**: every accepted link of slam's `links.csv` with the information predicted
+//!   from the two submaps' windows (`matchability_<method>.csv`): `Λ = s·½(Λ_a + Λ_b)`, `Λ_w =
+//!   u_w u_wᵀ/σ_weak² + u_s u_sᵀ/σ_strong²` (the predicted σ along the weak/strong directions,
+//!   `unconstrained_sigma_m` where unobserved), scaled by `s` = the link's `overlap_cells` over
+//!   the window's observed cells (information is a sum over the overlap);
+//! * **registered**: the same links with the registration's own `sigma_x_m`/`sigma_y_m`
+//!   (`inf` = no information).
+//!
+//! USBL/LBL are left out: the graphs hold only relative information, so their absolute σ is
+//! the DR prior's, and the comparison that means something is *offset-removed*: the
+//! covariance of `δₖ − mean δ`. With truth, the SLAM error at each submap's middle time
+//! (navigation_slam.csv − truth, offset removed over the submaps compared) is scored against
+//! the predicted offset-removed covariance (`nees`, 2 dof: 2 when calibrated); slam's own
+//! graph also has the USBL/LBL, which can only make its error smaller than predicted.
+
+use crate::MatchabilityError;
+use crate::chain_graph::{ChainGraph, MIN_CHAIN_VAR_M2, Marginals, nees, rms_sigma_m};
+use crate::metrics::WindowMetrics;
+use crate::submaps::SubmapRow;
+use nalgebra::{Matrix2, Vector2};
+use seachange_core::atomic::write_atomic_with;
+use seachange_core::csv_columns::{number, read_csv_columns};
+use seachange_core::navtable::NavTable;
+use seachange_core::robust::median;
+use serde::Serialize;
+use std::io::Write;
+use std::path::Path;
+
+/// Header of `information_<method>.csv`.
+pub const INFORMATION_HEADER: &str = "id,time_s,dr_sigma_m,slam_sigma_m,predicted_sigma_m,dr_relative_sigma_m,predicted_relative_sigma_m,registered_relative_sigma_m,predicted_links,slam_error_north_m,slam_error_east_m,slam_error_m,dr_error_m,nees";
+
+/// An accepted link of slam's `links.csv`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AcceptedLink {
+    /// Submap ids.
+    pub a: u32,
+    /// Second submap id.
+    pub b: u32,
+    /// Registration 1-σ (north, east), m (`inf` = unconstrained).
+    pub sigma_m: [f64; 2],
+    /// Overlapping cells at the finest level.
+    pub overlap_cells: f64,
+}
+
+/// A submap's (SLAM, DR) horizontal errors against truth (north, east), m.
+type ErrorPair = (Option<[f64; 2]>, Option<[f64; 2]>);
+
+/// The accepted links of `links.csv`.
+pub fn read_accepted_links(path: &Path) -> Result<Vec<AcceptedLink>, MatchabilityError> {
+    let rows = read_csv_columns(
+        path,
+        &[
+            "a",
+            "b",
+            "accepted",
+            "sigma_x_m",
+            "sigma_y_m",
+            "overlap_cells",
+        ],
+    )
+    .map_err(MatchabilityError::Input)?;
+    let mut out = Vec::new();
+    for (i, r) in rows.iter().enumerate() {
+        if r[2].trim() != "1" {
+            continue;
+        }
+        let id = |s: &str| s.trim().parse::<u32>().ok();
+        let (Some(a), Some(b)) = (id(&r[0]), id(&r[1])) else {
+            return Err(MatchabilityError::Input(format!(
+                "{}:{}: submap ids `{}`, `{}` are not integers",
+                path.display(),
+                i + 2,
+                r[0],
+                r[1]
+            )));
+        };
+        out.push(AcceptedLink {
+            a,
+            b,
+            sigma_m: [number(&r[3]), number(&r[4])],
+            overlap_cells: number(&r[5]),
+        });
+    }
+    Ok(out)
+}
+
+/// One submap's row of `information_<method>.csv`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct InformationRow {
+    /// Submap id.
+    pub id: u32,
+    /// Middle time of the submap, s.
+    pub time_s: f64,
+    /// DR 1-σ (RMS per horizontal axis) at that time (navigation_dr.csv), m.
+    pub dr_sigma_m: f64,
+    /// SLAM's achieved marginal 1-σ there (navigation_slam.csv; with USBL/LBL), m.
+    pub slam_sigma_m: f64,
+    /// Predicted graph, absolute (DR prior, no USBL), m.
+    pub predicted_sigma_m: f64,
+    /// DR chain, offset removed, m.
+    pub dr_relative_sigma_m: f64,
+    /// Predicted graph, offset removed, m.
+    pub predicted_relative_sigma_m: f64,
+    /// Graph with the registrations' own link σ, offset removed, m.
+    pub registered_relative_sigma_m: f64,
+    /// Accepted links of this submap with a predicted information.
+    pub predicted_links: usize,
+    /// SLAM error against truth, offset removed (north, east), m (NaN without truth).
+    pub slam_error_m: [f64; 2],
+    /// DR error against truth, offset removed, norm, m.
+    pub dr_error_m: f64,
+    /// `eᵀC⁻¹e` of the SLAM error against the predicted offset-removed covariance.
+    pub nees: f64,
+}
+
+/// The session's numbers (summary.json `sessions.<s>.matchability.information`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct InformationSummary {
+    /// Submaps in the graphs.
+    pub submaps: usize,
+    /// Accepted links of links.csv.
+    pub links: usize,
+    /// Of which with a predicted information (both windows scored).
+    pub links_predicted: usize,
+    /// Medians over the submaps of the offset-removed 1-σ, m.
+    pub median_dr_relative_sigma_m: Option<f64>,
+    /// Predicted.
+    pub median_predicted_relative_sigma_m: Option<f64>,
+    /// Registered.
+    pub median_registered_relative_sigma_m: Option<f64>,
+    /// Submaps compared with truth (0 without truth).
+    pub truth_submaps: usize,
+    /// RMS of the SLAM error per axis, offset removed, m.
+    pub slam_rms_error_m: Option<f64>,
+    /// RMS of the DR error per axis, offset removed, m.
+    pub dr_rms_error_m: Option<f64>,
+    /// Mean NEES (2 dof) of the SLAM error against the predicted covariance.
+    pub nees_mean: Option<f64>,
+    /// Mean NEES of the SLAM error against the registered graph's covariance.
+    pub registered_nees_mean: Option<f64>,
+    /// Mean NEES of the DR error against the DR chain's covariance.
+    pub dr_nees_mean: Option<f64>,
+}
+
+/// Horizontal variance (north, east) of `nav` at `t`, linear between samples; `None` outside.
+fn var_at(nav: &NavTable, t: f64) -> Option<[f64; 2]> {
+    let n = nav.len();
+    if n == 0 || !t.is_finite() {
+        return None;
+    }
+    let v = |i: usize| [nav.sigma_north_m[i].powi(2), nav.sigma_east_m[i].powi(2)];
+    let k = nav.time_s.partition_point(|&x| x <= t);
+    let out = match k {
+        0 => (nav.time_s[0] == t).then(|| v(0))?,
+        k if k >= n => (nav.time_s[n - 1] == t).then(|| v(n - 1))?,
+        k => {
+            let (t0, t1) = (nav.time_s[k - 1], nav.time_s[k]);
+            let w = if t1 > t0 { (t - t0) / (t1 - t0) } else { 0.0 };
+            let (a, b) = (v(k - 1), v(k));
+            [a[0] + w * (b[0] - a[0]), a[1] + w * (b[1] - a[1])]
+        }
+    };
+    out.iter().all(|x| x.is_finite()).then_some(out)
+}
+
+/// The predicted 2 × 2 horizontal information of a window (north, east), m⁻².
+pub fn window_information(m: &WindowMetrics) -> Matrix2<f64> {
+    let i = &m.information;
+    let t = if i.weak_direction_deg.is_finite() {
+        i.weak_direction_deg.to_radians()
+    } else {
+        0.0
+    };
+    let (u, v) = (
+        Vector2::new(t.cos(), t.sin()),
+        Vector2::new(-t.sin(), t.cos()),
+    );
+    let inv = |s: f64| {
+        if s.is_finite() && s > 0.0 {
+            1.0 / (s * s)
+        } else {
+            0.0
+        }
+    };
+    u * u.transpose() * inv(i.sigma_weak_m) + v * v.transpose() * inv(i.sigma_strong_m)
+}
+
+/// The information view's rows and summary. `windows` are the per-submap rows of
+/// [`crate::submaps::score_submaps`] (submaps.csv order), `window_cells` the cells of a full
+/// window, `truth` the true trajectory when the bundle has one.
+pub fn information_view(
+    windows: &[SubmapRow],
+    links: &[AcceptedLink],
+    dr: &NavTable,
+    slam: &NavTable,
+    truth: Option<&NavTable>,
+    window_cells: f64,
+) -> Result<(Vec<InformationRow>, InformationSummary), MatchabilityError> {
+    let mut summary = InformationSummary {
+        submaps: 0,
+        links: links.len(),
+        links_predicted: 0,
+        median_dr_relative_sigma_m: None,
+        median_predicted_relative_sigma_m: None,
+        median_registered_relative_sigma_m: None,
+        truth_submaps: 0,
+        slam_rms_error_m: None,
+        dr_rms_error_m: None,
+        nees_mean: None,
+        registered_nees_mean: None,
+        dr_nees_mean: None,
+    };
+    // Submaps with a DR variance at their middle time, in time order.
+    let mut nodes: Vec<(usize, f64, [f64; 2])> = windows
+        .iter()
+        .enumerate()
+        .filter_map(|(k, w)| {
+            let t = 0.5 * (w.span.first_ping_time_s + w.span.last_ping_time_s);
+            var_at(dr, t).map(|v| (k, t, v))
+        })
+        .collect();
+    nodes.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
+    if nodes.is_empty() {
+        return Ok((Vec::new(), summary));
+    }
+    let index_of = |id: u32| nodes.iter().position(|&(k, _, _)| windows[k].span.id == id);
+    let chain: Vec<[f64; 2]> = nodes
+        .windows(2)
+        .map(|w| std::array::from_fn(|a| (w[1].2[a] - w[0].2[a]).max(MIN_CHAIN_VAR_M2)))
+        .collect();
+    let dr_graph = ChainGraph {
+        first_var_m2: nodes[0].2,
+        chain_var_m2: chain,
+        links: Vec::new(),
+    };
+    let (mut predicted, mut registered) = (dr_graph.clone(), dr_graph.clone());
+    let mut per_submap = vec![0usize; nodes.len()];
+    for l in links {
+        let (Some(a), Some(b)) = (index_of(l.a), index_of(l.b)) else {
+            continue;
+        };
+        let reg = |s: f64| {
+            if s.is_finite() && s > 0.0 {
+                1.0 / (s * s)
+            } else {
+                0.0
+            }
+        };
+        registered.links.push((
+            a,
+            b,
+            Matrix2::new(reg(l.sigma_m[0]), 0.0, 0.0, reg(l.sigma_m[1])),
+        ));
+        let (wa, wb) = (&windows[nodes[a].0].metrics, &windows[nodes[b].0].metrics);
+        let (Some(wa), Some(wb)) = (wa, wb) else {
+            continue;
+        };
+        let cells = 0.5 * (wa.coverage + wb.coverage) * window_cells;
+        let s = if l.overlap_cells.is_finite() && l.overlap_cells > 0.0 && cells > 0.0 {
+            l.overlap_cells / cells
+        } else {
+            1.0
+        };
+        let info = (window_information(wa) + window_information(wb)) * (0.5 * s);
+        predicted.links.push((a, b, info));
+        per_submap[a] += 1;
+        per_submap[b] += 1;
+        summary.links_predicted += 1;
+    }
+    // Errors against truth at the middle times, offset removed over the submaps with both.
+    let err = |nav: &NavTable, t: f64| -> Option<[f64; 2]> {
+        let (e, p) = (nav.pose_at(t)?, truth?.pose_at(t)?);
+        let v = [e.north_m - p.north_m, e.east_m - p.east_m];
+        v.iter().all(|x| x.is_finite()).then_some(v)
+    };
+    let raw: Vec<ErrorPair> = nodes
+        .iter()
+        .map(|&(_, t, _)| match (err(slam, t), err(dr, t)) {
+            (Some(s), Some(d)) => (Some(s), Some(d)),
+            _ => (None, None),
+        })
+        .collect();
+    let compared: Vec<bool> = raw.iter().map(|r| r.0.is_some()).collect();
+    let m = compared.iter().filter(|c| **c).count();
+    let centred = |pick: fn(&ErrorPair) -> Option<[f64; 2]>| {
+        let mean = raw.iter().filter_map(pick).fold([0.0; 2], |s, e| {
+            [s[0] + e[0] / m as f64, s[1] + e[1] / m as f64]
+        });
+        raw.iter()
+            .map(|r| pick(r).map(|e| [e[0] - mean[0], e[1] - mean[1]]))
+            .collect::<Vec<_>>()
+    };
+    let (slam_err, dr_err) = if m > 0 {
+        (centred(|r| r.0), centred(|r| r.1))
+    } else {
+        (vec![None; nodes.len()], vec![None; nodes.len()])
+    };
+    let over = if m > 0 { compared.clone() } else { Vec::new() };
+    let solve = |g: &ChainGraph| -> Result<Marginals, MatchabilityError> { g.marginals(&over) };
+    let (d, p, r) = (solve(&dr_graph)?, solve(&predicted)?, solve(&registered)?);
+    let sigma =
+        |nav: &NavTable, t: f64| var_at(nav, t).map_or(f64::NAN, |v| (0.5 * (v[0] + v[1])).sqrt());
+    let mut rows = Vec::with_capacity(nodes.len());
+    let (mut nees_p, mut nees_r, mut nees_d) = (Vec::new(), Vec::new(), Vec::new());
+    for (i, &(k, t, _)) in nodes.iter().enumerate() {
+        let (se, de) = (slam_err[i], dr_err[i]);
+        let n = se.map_or(f64::NAN, |e| nees(e, &p.relative[i]));
+        if let (Some(se), Some(de)) = (se, de) {
+            nees_p.push(n);
+            nees_r.push(nees(se, &r.relative[i]));
+            nees_d.push(nees(de, &d.relative[i]));
+        }
+        rows.push(InformationRow {
+            id: windows[k].span.id,
+            time_s: t,
+            dr_sigma_m: sigma(dr, t),
+            slam_sigma_m: sigma(slam, t),
+            predicted_sigma_m: rms_sigma_m(&p.absolute[i]),
+            dr_relative_sigma_m: rms_sigma_m(&d.relative[i]),
+            predicted_relative_sigma_m: rms_sigma_m(&p.relative[i]),
+            registered_relative_sigma_m: rms_sigma_m(&r.relative[i]),
+            predicted_links: per_submap[i],
+            slam_error_m: se.unwrap_or([f64::NAN; 2]),
+            dr_error_m: de.map_or(f64::NAN, |e| e[0].hypot(e[1])),
+            nees: n,
+        });
+    }
+    let finite = |v: f64| v.is_finite().then_some(v);
+    let med = |f: fn(&InformationRow) -> f64| finite(median(rows.iter().map(f)));
+    let mean = |v: &[f64]| {
+        let ok: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
+        (!ok.is_empty()).then(|| ok.iter().sum::<f64>() / ok.len() as f64)
+    };
+    let rms = |e: &[Option<[f64; 2]>]| {
+        let v: Vec<f64> = e
+            .iter()
+            .flatten()
+            .map(|e| 0.5 * (e[0] * e[0] + e[1] * e[1]))
+            .collect();
+        mean(&v).map(f64::sqrt)
+    };
+    summary.submaps = rows.len();
+    summary.median_dr_relative_sigma_m = med(|r| r.dr_relative_sigma_m);
+    summary.median_predicted_relative_sigma_m = med(|r| r.predicted_relative_sigma_m);
+    summary.median_registered_relative_sigma_m = med(|r| r.registered_relative_sigma_m);
+    summary.truth_submaps = m;
+    summary.slam_rms_error_m = rms(&slam_err);
+    summary.dr_rms_error_m = rms(&dr_err);
+    summary.nees_mean = mean(&nees_p);
+    summary.registered_nees_mean = mean(&nees_r);
+    summary.dr_nees_mean = mean(&nees_d);
+    Ok((rows, summary))
+}
+
+/// Write the rows to `path`.
+pub fn write_information_csv(
+    path: &Path,
+    rows: &[InformationRow],
+) -> Result<(), MatchabilityError> {
+    write_atomic_with(path, |w| {
+        writeln!(w, "{INFORMATION_HEADER}")?;
+        for r in rows {
+            writeln!(
+                w,
+                "{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+                r.id,
+                r.time_s,
+                r.dr_sigma_m,
+                r.slam_sigma_m,
+                r.predicted_sigma_m,
+                r.dr_relative_sigma_m,
+                r.predicted_relative_sigma_m,
+                r.registered_relative_sigma_m,
+                r.predicted_links,
+                r.slam_error_m[0],
+                r.slam_error_m[1],
+                r.slam_error_m[0].hypot(r.slam_error_m[1]),
+                r.dr_error_m,
+                r.nees
+            )?;
+        }
+        Ok(())
+    })?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::metrics::evaluate_window;
+    use crate::metrics::tests::{model, sums_of};
+    use seachange_grid::submaps::SubmapSpan;
+
+    /// A straight track over 0–30 s whose DR variance grows by 0.01 m² per second.
+    fn nav(offset_m: [f64; 2], wobble: f64) -> NavTable {
+        let mut t = NavTable::default();
+        for i in 0..=30 {
+            let s = f64::from(i);
+            let e = wobble * (s / 5.0).sin();
+            let sd = (1.0 + 0.01 * s).sqrt();
+            t.push(
+                s,
+                [s + offset_m[0] + e, offset_m[1] - e, 20.0],
+                [0.0; 3],
+                [sd, sd, 0.01],
+            );
+        }
+        t
+    }
+
+    fn row(id: u32, t0: f64, metrics: Option<WindowMetrics>) -> SubmapRow {
+        SubmapRow {
+            span: SubmapSpan {
+                id,
+                first_ping_time_s: t0,
+                last_ping_time_s: t0 + 10.0,
+            },
+            ned_m: [t0, 0.0],
+            projected_m: [t0, 0.0],
+            metrics,
+        }
+    }
+
+    #[test]
+    fn the_view_is_the_dr_chain_plus_the_predicted_links() {
+        let m = model();
+        let bump = |x: f64, y: f64| 20.0 - 0.3 * (-(x * x + y * y) / (2.0 * 0.6 * 0.6)).exp();
+        let w = evaluate_window(sums_of(&bump, 4.0, 0.1), &m).unwrap();
+        let info = window_information(&w);
+        let sw = w.information.sigma_weak_m;
+        assert!((info.symmetric_eigenvalues().min() - 1.0 / (sw * sw)).abs() < 1e-6 / (sw * sw));
+        let windows = [
+            row(0, 0.0, Some(w)),
+            row(1, 10.0, None),
+            row(2, 20.0, Some(w)),
+        ];
+        let cells = 1600.0;
+        let links = [
+            AcceptedLink {
+                a: 0,
+                b: 2,
+                sigma_m: [f64::INFINITY; 2],
+                overlap_cells: w.coverage * cells,
+            },
+            // Touches a submap without a scored window: registered only.
+            AcceptedLink {
+                a: 1,
+                b: 2,
+                sigma_m: [0.05, f64::INFINITY],
+                overlap_cells: 100.0,
+            },
+        ];
+        let (dr, slam) = (nav([0.0; 2], 0.2), nav([0.3, -0.1], 0.0));
+        let truth = nav([1.0, 2.0], 0.0);
+        let (rows, s) =
+            information_view(&windows, &links, &dr, &slam, Some(&truth), cells).unwrap();
+        assert_eq!(rows.len(), 3);
+        assert_eq!((s.links, s.links_predicted, s.truth_submaps), (2, 1, 3));
+        // DR σ at the middle times 5, 15, 25 s; the predicted absolute σ of the first is DR's.
+        for (r, t) in rows.iter().zip([5.0f64, 15.0, 25.0]) {
+            assert!(
+                (r.dr_sigma_m - (1.0 + 0.01 * t).sqrt()).abs() < 1e-9,
+                "{r:?}"
+            );
+            // (the middle one keeps 2q/9 offset removed: the link moves only the ends)
+            assert!(r.predicted_relative_sigma_m <= r.dr_relative_sigma_m + 1e-9);
+        }
+        assert!((rows[0].predicted_sigma_m - rows[0].dr_sigma_m).abs() < 1e-3);
+        // Chain steps of 0.1 m²: offset-removed DR variance (5/9, 2/9, 5/9)·0.1.
+        for (r, f) in rows.iter().zip([5.0 / 9.0, 2.0 / 9.0, 5.0 / 9.0]) {
+            assert!(
+                (r.dr_relative_sigma_m - f64::sqrt(f * 0.1)).abs() < 1e-6,
+                "{r:?}"
+            );
+        }
+        // The link ties submaps 0 and 2 (to ~1 cm): x₁ − x₀ ~ N(0, q/2), so offset removed
+        // var(x₀) = var(x₂) = q/18 and var(x₁) = 2q/9 (q = 0.1 m²).
+        for (r, v) in rows.iter().zip([0.1 / 18.0, 0.2 / 9.0, 0.1 / 18.0]) {
+            let d = r.predicted_relative_sigma_m - f64::sqrt(v);
+            assert!(d.abs() < 0.003, "{r:?}");
+        }
+        assert_eq!(
+            rows.iter().map(|r| r.predicted_links).collect::<Vec<_>>(),
+            [1, 0, 1]
+        );
+        // The registered graph has only the second link (north, 5 cm).
+        assert!(rows[1].registered_relative_sigma_m < rows[1].dr_relative_sigma_m);
+        // SLAM is truth shifted: no error once the offset is removed; DR wobbles.
+        for r in &rows {
+            assert!(r.slam_error_m[0].abs() < 1e-9 && r.nees < 1e-9, "{r:?}");
+        }
+        assert!(s.dr_rms_error_m.unwrap() > 0.05 && s.nees_mean.unwrap() < 1e-9);
+        // Without truth the errors are NaN, the σ the same.
+        let (none, s2) = information_view(&windows, &links, &dr, &slam, None, cells).unwrap();
+        assert!(none[1].nees.is_nan() && s2.nees_mean.is_none() && s2.truth_submaps == 0);
+        assert_eq!(
+            none[2].predicted_relative_sigma_m,
+            rows[2].predicted_relative_sigma_m
+        );
+    }
+
+    #[test]
+    fn accepted_links_are_read_and_bad_ids_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("links.csv");
+        std::fs::write(
+            &p,
+            "a,b,accepted,sigma_x_m,sigma_y_m,overlap_cells\n0,1,1,0.02,inf,500\n1,2,0,inf,inf,0\n",
+        )
+        .unwrap();
+        let l = read_accepted_links(&p).unwrap();
+        assert_eq!(l.len(), 1);
+        assert_eq!((l[0].a, l[0].b, l[0].overlap_cells), (0, 1, 500.0));
+        assert!(l[0].sigma_m[1].is_infinite());
+        std::fs::write(
+            &p,
+            "a,b,accepted,sigma_x_m,sigma_y_m,overlap_cells\nx,1,1,0,0,0\n",
+        )
+        .unwrap();
+        assert!(
+            read_accepted_links(&p)
+                .unwrap_err()
+                .to_string()
+                .contains("links.csv:2")
+        );
+    }
+}
