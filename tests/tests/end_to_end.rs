@@ -101,7 +101,10 @@ fn tiny_survey_end_to_end_against_truth() {
         let i = &summary["sessions"][s]["matchability"]["information"];
         let get = |k: &str| i[k].as_f64().unwrap_or(f64::NAN);
         println!("{s}: information view {i}");
-        assert!(i["links_predicted"].as_u64().unwrap_or(0) >= MIN_LINKS_ACCEPTED, "{i}");
+        assert!(
+            i["links_predicted"].as_u64().unwrap_or(0) >= MIN_LINKS_ACCEPTED,
+            "{i}"
+        );
         assert!(i["truth_submaps"].as_u64() == i["submaps"].as_u64(), "{i}");
         assert!(
             get("median_predicted_relative_sigma_m") < 0.6 * get("median_dr_relative_sigma_m"),

@@ -32,6 +32,7 @@ pub mod hillshade;
 pub mod html;
 mod inputs;
 mod map;
+pub(crate) mod matchability;
 mod stage;
 mod subtle;
 

@@ -173,7 +173,7 @@ impl Stage for ReportStage {
         "report"
     }
     fn version(&self) -> u32 {
-        8
+        9
     }
     fn about(&self) -> &'static str {
         "HTML report with maps, consistency, trajectory, factor graph and tables"
@@ -204,6 +204,9 @@ impl Stage for ReportStage {
                     optional.push(node);
                 }
             }
+        }
+        for s in &site.sessions {
+            optional.push(NodeId::new("matchability", s.name()));
         }
         for c in &site.changes {
             optional.push(NodeId::new("change", &c.scope()));
@@ -1352,6 +1355,7 @@ fn build_report(ctx: &StageContext<'_>, p: &ReportParams) -> Result<Output, Stag
     crate::changes::changes_section(ctx, &mut page, &mut b);
     crate::epochs::epochs_section(ctx, &mut page, &mut b);
     truth_section(ctx, &mut page, &sessions);
+    crate::matchability::matchability_section(ctx, &mut page, &mut b);
 
     let n_sessions = sessions.len() as u64;
     for (i, s) in sessions.iter().enumerate() {
