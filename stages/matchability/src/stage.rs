@@ -181,7 +181,7 @@ impl Stage for MatchabilityStage {
         env!("CARGO_PKG_NAME")
     }
     fn about(&self) -> &'static str {
-        "Terrain matchability per session: predicted registration 1-sigma per direction, z-variance, rugosity and ambiguity of submap-sized windows (matchability.tif) and of each submap"
+        "Terrain matchability per session: predicted registration 1-sigma per direction, z-variance, rugosity and ambiguity of submap-sized windows (matchability.tif) and of each submap; the information view (predicted SLAM sigma per submap)"
     }
     fn section(&self) -> Option<&'static str> {
         Some("matchability")
