@@ -278,6 +278,10 @@ fn tiny_survey_end_to_end_against_truth() {
         "id=\"changes\"",
         "figures/occupancy_pre__post_merged.png",
         "figures/change_pre__post_dr.png",
+        "id=\"matchability\"",
+        "figures/matchability_pre_sigma_weak.png",
+        "figures/matchability_pre_comparison.png",
+        "figures/matchability_post_information.png",
     ] {
         assert!(html.contains(id), "report lacks {id}");
     }
