@@ -41,10 +41,13 @@
 //!    follows each submap's correction. User zones (`exclude`) join the mask
 //!    ([`merge::merge_sessions`], [`mask_raster`]).
 //!
-//! Not yet here: shared LBL beacons as one variable.
+//! 6. **Shared LBL beacons** ([`beacons`]): a beacon ranged by several sessions is one
+//!    unknown of the anchor solve (and of the non-rigid one), tied to each session by its
+//!    estimate relative to the session's own map (slam's `relative_cov_*`).
 
 pub mod anchors;
 pub mod apply;
+pub mod beacons;
 pub mod global_search;
 pub mod mask_raster;
 pub mod merge;

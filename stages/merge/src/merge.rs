@@ -1,7 +1,8 @@
 //! The merge of all sessions: session-pair links → anchors → merged navigation.
 
-use crate::anchors::{AnchorLink, AnchorSolution, solve_anchors};
+use crate::anchors::{AnchorInputs, AnchorLink, AnchorSolution, solve_anchors};
 use crate::apply::{common_sigma, merged_navigation};
+use crate::beacons::BeaconObs;
 use crate::output::AnchorMode;
 use crate::pair::{PairLink, candidate_pairs, register_pair, register_pair_masked};
 use crate::params::MergeParams;
@@ -88,6 +89,7 @@ pub fn excluded_cells(
 /// anchors solved again (the zones are drawn on merged maps: in the common frame).
 pub fn merge_sessions(
     maps: &[SessionMap],
+    beacons: &SharedBeacons,
     navs: &[NavTable],
     reference: usize,
     centre_ned_m: [f64; 3],
@@ -99,7 +101,7 @@ pub fn merge_sessions(
         .par_iter()
         .map(|&(a, b)| register_pair(maps, a, b, p))
         .collect();
-    let first = solve_links(links, navs, reference, centre_ned_m, p);
+    let first = solve_links(links, beacons, navs, reference, centre_ned_m, p);
     let Some(exclude) = exclude else {
         return first;
     };
@@ -110,12 +112,41 @@ pub fn merge_sessions(
             register_pair_masked(maps, a, b, p, user)
         })
         .collect();
-    solve_links(links, navs, reference, centre_ned_m, p)
+    solve_links(links, beacons, navs, reference, centre_ned_m, p)
 }
 
-/// Anchors from the registered pairs, and the merged navigation.
+/// Sessions tied through a beacon both ranged (active factors).
+fn beacon_edges(obs: &[BeaconObs], active: &[bool]) -> Vec<(usize, usize)> {
+    let kept: Vec<&BeaconObs> = obs
+        .iter()
+        .zip(active)
+        .filter(|(_, a)| **a)
+        .map(|(o, _)| o)
+        .collect();
+    let mut edges = Vec::new();
+    for (i, a) in kept.iter().enumerate() {
+        for b in &kept[i + 1..] {
+            if a.beacon == b.beacon && a.session != b.session {
+                edges.push((a.session, b.session));
+            }
+        }
+    }
+    edges
+}
+
+/// The shared LBL beacons of a merge: the factors and the ids they index.
+#[derive(Debug, Clone, Default)]
+pub struct SharedBeacons {
+    /// One factor per (beacon, session).
+    pub obs: Vec<BeaconObs>,
+    /// Shared beacon ids.
+    pub ids: Vec<String>,
+}
+
+/// Anchors from the registered pairs and the shared beacons, and the merged navigation.
 fn solve_links(
     links: Vec<PairLink>,
+    beacons: &SharedBeacons,
     navs: &[NavTable],
     reference: usize,
     centre_ned_m: [f64; 3],
@@ -137,13 +168,20 @@ fn solve_links(
         }
     }
     let prior: Vec<[f64; 4]> = navs.iter().map(|n| prior_sigma(n, p)).collect();
-    let solution = solve_anchors(&prior, &anchor_links, p.link_gate_chi2);
-    let edges: Vec<(usize, usize)> = anchor_links
+    let inputs = AnchorInputs {
+        prior_sigma: &prior,
+        links: &anchor_links,
+        beacons: &beacons.obs,
+        beacon_count: beacons.ids.len(),
+    };
+    let solution = solve_anchors(&inputs, p.link_gate_chi2);
+    let mut edges: Vec<(usize, usize)> = anchor_links
         .iter()
         .zip(&solution.link_active)
         .filter(|(_, a)| **a)
         .map(|(l, _)| (l.a, l.b))
         .collect();
+    edges.extend(beacon_edges(&beacons.obs, &solution.beacon_active));
     let reach = connected(navs.len(), reference, &edges);
     let modes = reach
         .iter()

@@ -15,6 +15,10 @@
 //!   `δ_b − δ_a ~ N(0, diag σ²)` (slam's links.csv). The session's mean correction is held at
 //!   zero (`Σδₖ/n = 0`, 1 mm): the anchor carries the session's absolute placement.
 //! * **Anchors** — the rigid merge's priors: `θₛ + dₛ ~ N(0, diag(σₙ², σₑ², σ_ψ²))`.
+//! * **Shared LBL beacons** — each beacon the rigid merge kept is one unknown (its horizontal
+//!   correction) tied to the anchor of every session that ranged it, with the horizontal block
+//!   of the session's relative covariance ([`crate::beacons`]); the beacon moves with the
+//!   anchor because the session's mean correction is zero.
 //! * **Between sessions** — submap `j` of session `s` registered onto submap `i` of session `r`
 //!   in the common frame (the slam crate's terrain registration, 3-DoF, search radius
 //!   [`LINK_SEARCH_RADIUS_M`], changed ground of the merge's mask left out):
@@ -27,6 +31,7 @@
 //! the mask cannot pull the solution. Vertical placement stays the rigid merge's (per-session
 //! depth bias); the non-rigid part is horizontal.
 
+use crate::beacons::BeaconObs;
 use crate::session_map::SessionMap;
 use nalgebra::{DMatrix, DVector, Matrix2, Vector2};
 use rayon::prelude::*;
@@ -272,26 +277,33 @@ impl Problem {
     }
 }
 
-/// Unknown layout: every submap's `δ` (2 each), then every session's `(dtₙ, dtₑ, dψ)`.
+/// Unknown layout: every submap's `δ` (2 each), then every session's `(dtₙ, dtₑ, dψ)`, then
+/// every shared beacon's horizontal correction (2 each).
 struct Layout {
     submap_base: Vec<usize>,
     anchor_base: usize,
+    beacon_base: usize,
     n: usize,
 }
 
 impl Layout {
-    fn new(sessions: &[SessionSubmaps]) -> Self {
+    fn new(sessions: &[SessionSubmaps], beacon_count: usize) -> Self {
         let mut submap_base = Vec::new();
         let mut k = 0;
         for s in sessions {
             submap_base.push(k);
             k += 2 * s.submaps.len();
         }
+        let beacon_base = k + 3 * sessions.len();
         Layout {
             submap_base,
             anchor_base: k,
-            n: k + 3 * sessions.len(),
+            beacon_base,
+            n: beacon_base + 2 * beacon_count,
         }
+    }
+    fn beacon(&self, k: usize) -> usize {
+        self.beacon_base + 2 * k
     }
     fn delta(&self, s: usize, k: usize) -> usize {
         self.submap_base[s] + 2 * k
@@ -376,6 +388,41 @@ fn move_jacobian(anchor: &Pose4, u: [f64; 2]) -> (DMatrix<f64>, DMatrix<f64>) {
     (dm(&r), ja)
 }
 
+/// The shared LBL beacons the rigid merge kept: their factors and common-frame positions.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Beacons<'a> {
+    /// Active factors.
+    pub obs: &'a [BeaconObs],
+    /// The rigid solution's position of each shared beacon (common frame about the centre), m.
+    pub positions_m: &'a [[f64; 3]],
+}
+
+/// A beacon factor as a horizontal constraint on its session's anchor correction: the
+/// beacon at `u` (common frame under the rigid anchor) moves with the anchor (the session's
+/// mean `δ` is zero) and must meet the beacon's corrected position `p₀ + dp`:
+/// `J_a·da − dp = p₀ − u`, with the horizontal block of `Σₛ` (z marginalised).
+fn add_beacon_factors(pb: &mut Problem, lay: &Layout, anchors: &[Pose4], beacons: &Beacons<'_>) {
+    for o in beacons.obs {
+        let (Some(anchor), Some(p0)) = (anchors.get(o.session), beacons.positions_m.get(o.beacon))
+        else {
+            continue;
+        };
+        let Some(cov) = o.information.try_inverse() else {
+            continue;
+        };
+        let Some(info) = cov.fixed_view::<2, 2>(0, 0).into_owned().try_inverse() else {
+            continue;
+        };
+        let u = anchor.inverse().apply(&o.position_m);
+        let (_, ja) = move_jacobian(anchor, [u[0], u[1]]);
+        let terms = [
+            (lay.anchor(o.session), ja),
+            (lay.beacon(o.beacon), dm(&(-Matrix2::identity()))),
+        ];
+        pb.add(&terms, Vector2::new(p0[0] - u[0], p0[1] - u[1]), &info);
+    }
+}
+
 /// Solve the joint problem with the gate loop.
 pub fn solve(
     sessions: &[SessionSubmaps],
@@ -383,8 +430,9 @@ pub fn solve(
     prior_sigma: &[[f64; 4]],
     mut links: Vec<InterLink>,
     centroids_common: &[[f64; 2]],
+    beacons: &Beacons<'_>,
 ) -> Option<NonRigid> {
-    let lay = Layout::new(sessions);
+    let lay = Layout::new(sessions, beacons.positions_m.len());
     let mut owner = Vec::new();
     for (s, ss) in sessions.iter().enumerate() {
         for k in 0..ss.submaps.len() {
@@ -396,6 +444,12 @@ pub fn solve(
         rounds += 1;
         let mut pb = Problem::new(lay.n);
         add_session_factors(&mut pb, &lay, sessions, anchors, prior_sigma);
+        add_beacon_factors(&mut pb, &lay, anchors, beacons);
+        for k in 0..beacons.positions_m.len() {
+            // A beacon without an active factor stays where the rigid merge put it.
+            pb.prior(lay.beacon(k), 0.0, 1e6);
+            pb.prior(lay.beacon(k) + 1, 0.0, 1e6);
+        }
         let rows: Vec<Vec<(usize, DMatrix<f64>)>> = links
             .iter()
             .map(|l| {
@@ -558,7 +612,15 @@ mod tests {
         let (links, centroids) = inter_links(&sessions, &anchors, &|_, _| false);
         assert!(links.len() >= n, "{} links", links.len());
         let prior = vec![[1.0, 1.0, 0.05, 0.01]; 2];
-        let r = solve(&sessions, &anchors, &prior, links, &centroids).unwrap();
+        let r = solve(
+            &sessions,
+            &anchors,
+            &prior,
+            links,
+            &centroids,
+            &Beacons::default(),
+        )
+        .unwrap();
         // Session 1's bent submaps move back (−5 cm east) relative to its straight ones.
         let d = |g: usize| r.delta_m[g][1] - r.anchor_delta[1][1];
         let (first, last) = (d(n), d(2 * n - 1));

@@ -1,4 +1,5 @@
-//! The CSV outputs of the merge: `merge/anchors.csv` and `merge/links.csv`.
+//! The CSV outputs of the merge: `merge/anchors.csv`, `merge/links.csv`, `merge/beacons.csv`
+//! and `merge/submap_links.csv`.
 //!
 //! Anchors are `session_from_common` (see [`crate::anchors`]): `north_m`, `east_m` the
 //! session's horizontal offset from the common frame, `down_m` its depth bias (+ = the
@@ -37,6 +38,48 @@ impl AnchorMode {
             AnchorMode::Unaligned => "unaligned",
         }
     }
+}
+
+/// Header of beacons.csv.
+pub const BEACONS_HEADER: &str =
+    "id,session,status,north_m,east_m,down_m,residual_north_m,residual_east_m,residual_down_m,chi2";
+
+/// Write beacons.csv: one row per (shared beacon, session that ranged it) — the beacon's
+/// solved position in the common frame (absolute site NED), the factor's residual
+/// `θₛ(p) − bₛ` and χ², and whether the gate kept it (`accepted` | `rejected_gate`).
+pub fn write_beacons(
+    path: &Path,
+    names: &[String],
+    beacons: &crate::merge::SharedBeacons,
+    s: &AnchorSolution,
+    centre_ned_m: [f64; 3],
+) -> Result<(), CoreError> {
+    write_atomic_with(path, |w| {
+        writeln!(w, "{BEACONS_HEADER}")?;
+        let mut rows: Vec<usize> = (0..beacons.obs.len()).collect();
+        rows.sort_by_key(|&i| (beacons.obs[i].beacon, beacons.obs[i].session));
+        for i in rows {
+            let o = &beacons.obs[i];
+            let p = s.beacons_m.get(o.beacon).copied().unwrap_or([f64::NAN; 3]);
+            let e = s.beacon_residual_m.get(i).copied().unwrap_or([f64::NAN; 3]);
+            let active = s.beacon_active.get(i).copied().unwrap_or(false);
+            writeln!(
+                w,
+                "{},{},{},{},{},{},{},{},{},{}",
+                beacons.ids[o.beacon],
+                names[o.session],
+                if active { "accepted" } else { "rejected_gate" },
+                centre_ned_m[0] + p[0],
+                centre_ned_m[1] + p[1],
+                centre_ned_m[2] + p[2],
+                e[0],
+                e[1],
+                e[2],
+                s.beacon_chi2.get(i).copied().unwrap_or(f64::NAN)
+            )?;
+        }
+        Ok(())
+    })
 }
 
 /// Header of submap_links.csv.

@@ -48,6 +48,8 @@ pub struct MergeParams {
     pub exclude: String,
     /// After the rigid merge, the non-rigid joint solve over every session's submaps.
     pub nonrigid: bool,
+    /// LBL beacons with the same id in several sessions are one variable of the merge.
+    pub shared_beacons: bool,
 }
 
 impl Default for MergeParams {
@@ -72,6 +74,7 @@ impl Default for MergeParams {
             link_gate_chi2: 18.47,
             exclude: String::new(),
             nonrigid: true,
+            shared_beacons: true,
         }
     }
 }
@@ -212,6 +215,12 @@ pub const PARAM_DOCS: &[ParamDoc] = &[
         key: "nonrigid",
         unit: "",
         help: "After the rigid merge, solve one graph of every session's submaps (inter-session submap registrations, each session's dead-reckoning chain and slam links, one anchor per session) so sessions may bend into each other (docs/merge.md); false: rigid only.",
+        allowed: Allowed::Bool,
+    },
+    ParamDoc {
+        key: "shared_beacons",
+        unit: "",
+        help: "LBL beacons with the same id in several sessions' session.toml are one variable of the merge, tied to each session by its beacon estimate relative to its own map (slam's beacons.csv); false when a beacon was moved between sessions under the same id.",
         allowed: Allowed::Bool,
     },
 ];

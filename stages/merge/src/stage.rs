@@ -5,12 +5,14 @@
 
 use crate::MergeError;
 use crate::apply::merged_navigation;
+use crate::beacons::BeaconObs;
+use crate::beacons::{read_session_beacons, shared};
 use crate::mask_raster::{MaskRaster, mask_raster};
-use crate::merge::{Exclusion, MergeResult, merge_sessions};
-use crate::nonrigid::{NonRigid, inter_links, solve};
+use crate::merge::{Exclusion, MergeResult, SharedBeacons, merge_sessions};
+use crate::nonrigid::{Beacons, NonRigid, inter_links, solve};
 use crate::nonrigid_inputs::{corrected, session_submaps};
 use crate::output::write_submap_links;
-use crate::output::{AnchorMode, link_status, write_anchors, write_links};
+use crate::output::{AnchorMode, link_status, write_anchors, write_beacons, write_links};
 use crate::params::{MergeParams, PARAM_DOCS};
 use crate::session_map::{
     SessionMap, check_map_memory, session_map, session_points_by_ping, site_centre,
@@ -59,7 +61,7 @@ impl Stage for MergeStage {
         "merge"
     }
     fn version(&self) -> u32 {
-        3
+        4
     }
     fn about(&self) -> &'static str {
         "All sessions in one frame: session maps registered with a change mask, one anchor per session, merged navigation."
@@ -139,7 +141,12 @@ impl Stage for MergeStage {
             in_any(&zones, x, y)
         };
         let exclude: Option<Exclusion<'_>> = (!zones.is_empty()).then_some(&in_zone);
-        let mut r = merge_sessions(&maps, &navs, reference, centre, &p, exclude);
+        let beacons = if p.shared_beacons {
+            read_beacons(ctx, &names, centre)?
+        } else {
+            SharedBeacons::default()
+        };
+        let mut r = merge_sessions(&maps, &beacons, &navs, reference, centre, &p, exclude);
         let mask = mask_raster(&maps, &r, centre, &frame, &zones, p.cell_m);
         let nonrigid = if p.nonrigid {
             let input = NonRigidInput {
@@ -150,6 +157,7 @@ impl Stage for MergeStage {
                 centre,
                 frame: &frame,
                 mask: mask.as_ref(),
+                beacons: &beacons,
             };
             nonrigid_step(ctx, &input, &mut r)?
         } else {
@@ -157,6 +165,16 @@ impl Stage for MergeStage {
         };
         drop(maps);
         write_outputs(ctx, &names, &r, &p)?;
+        if !beacons.ids.is_empty() {
+            write_beacons(
+                &ctx.artifact_dir.join("beacons.csv"),
+                &names,
+                &beacons,
+                &r.solution,
+                centre,
+            )?;
+            ctx.publish("beacons.csv", "merge/beacons.csv");
+        }
         if let Some((nr, owner)) = &nonrigid {
             write_submap_links(
                 &ctx.artifact_dir.join("submap_links.csv"),
@@ -170,7 +188,16 @@ impl Stage for MergeStage {
         let nr_summary = nonrigid
             .as_ref()
             .map(|(nr, owner)| nonrigid_summary(&names, nr, owner));
-        record(ctx, &names, reference, centre, &r, &p, (areas, nr_summary));
+        let beacon_summary = beacons_summary(&names, &beacons, &r);
+        record(
+            ctx,
+            &names,
+            reference,
+            centre,
+            &r,
+            &p,
+            (areas, nr_summary, beacon_summary),
+        );
         Ok(())
     }
 }
@@ -212,6 +239,23 @@ fn write_outputs(
     Ok(())
 }
 
+/// The LBL beacons ranged by two or more sessions (slam's `beacons.csv`, about `centre`).
+fn read_beacons(
+    ctx: &StageContext<'_>,
+    names: &[String],
+    centre: [f64; 3],
+) -> Result<SharedBeacons, StageError> {
+    let mut all = Vec::new();
+    for (s, n) in names.iter().enumerate() {
+        let path = ctx.input_of(SLAM.stage, n)?.join("beacons.csv");
+        let own = read_session_beacons(&path, s, centre)
+            .map_err(|m| StageError::failed(MergeError::Input(format!("session {n}: {m}"))))?;
+        all.extend(own);
+    }
+    let (obs, ids) = shared(&all);
+    Ok(SharedBeacons { obs, ids })
+}
+
 /// Every session's map and the ping index of each of its points.
 fn build_maps(
     names: &[String],
@@ -251,6 +295,7 @@ struct NonRigidInput<'a> {
     centre: [f64; 3],
     frame: &'a ProjectedFrame,
     mask: Option<&'a MaskRaster>,
+    beacons: &'a SharedBeacons,
 }
 
 /// The non-rigid joint solve after the rigid merge: submap links between sessions, one graph
@@ -283,7 +328,26 @@ fn nonrigid_step(
         })
     };
     let (links, centroids) = inter_links(&sessions, &anchors, &masked);
-    let Some(nr) = solve(&sessions, &anchors, &r.prior_sigma, links, &centroids) else {
+    let active: Vec<BeaconObs> = input
+        .beacons
+        .obs
+        .iter()
+        .zip(&r.solution.beacon_active)
+        .filter(|(_, a)| **a)
+        .map(|(o, _)| o.clone())
+        .collect();
+    let beacons = Beacons {
+        obs: &active,
+        positions_m: &r.solution.beacons_m,
+    };
+    let Some(nr) = solve(
+        &sessions,
+        &anchors,
+        &r.prior_sigma,
+        links,
+        &centroids,
+        &beacons,
+    ) else {
         ctx.warn(Warning::new(
             "nonrigid_failed",
             "the non-rigid joint problem is singular; the rigid merge is published".to_string(),
@@ -406,7 +470,7 @@ fn record(
     centre: [f64; 3],
     r: &MergeResult,
     p: &MergeParams,
-    (areas, nonrigid): (MaskAreas, Option<serde_json::Value>),
+    (areas, nonrigid, beacons): (MaskAreas, Option<serde_json::Value>, serde_json::Value),
 ) {
     for (i, m) in r.modes.iter().enumerate() {
         if *m == AnchorMode::Unaligned {
@@ -474,8 +538,33 @@ fn record(
                 "user_zones": p.exclude,
             },
             "nonrigid": nonrigid.unwrap_or(serde_json::Value::Null),
+            "beacons": beacons,
         }),
     );
+}
+
+/// `summary.json` → `merge.beacons`: per shared beacon, the sessions whose factor was kept
+/// and rejected and the largest kept χ².
+fn beacons_summary(names: &[String], b: &SharedBeacons, r: &MergeResult) -> serde_json::Value {
+    let mut out = serde_json::Map::new();
+    for (k, id) in b.ids.iter().enumerate() {
+        let mut kept = Vec::new();
+        let mut rejected = Vec::new();
+        let mut max_chi2: f64 = 0.0;
+        for (i, o) in b.obs.iter().enumerate().filter(|(_, o)| o.beacon == k) {
+            if r.solution.beacon_active.get(i).copied().unwrap_or(false) {
+                kept.push(names[o.session].clone());
+                max_chi2 = max_chi2.max(r.solution.beacon_chi2[i]);
+            } else {
+                rejected.push(names[o.session].clone());
+            }
+        }
+        out.insert(
+            id.clone(),
+            json!({"sessions": kept, "rejected_sessions": rejected, "max_chi2": finite(max_chi2)}),
+        );
+    }
+    serde_json::Value::Object(out)
 }
 
 fn finite(v: f64) -> serde_json::Value {

@@ -62,6 +62,7 @@
 //! constant heading bias plus misalignment rotates the whole DR-built map *rigidly*; links
 //! inside one session cannot observe that rotation (only USBL/LBL can), see docs/slam.md.
 
+pub mod beacon_relative;
 pub mod dropouts;
 pub mod factors;
 pub mod georef;

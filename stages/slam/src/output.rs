@@ -17,7 +17,7 @@ pub const SUBMAPS_HEADER: &str = "id,first_ping_time,last_ping_time,first_ping,p
 /// Header of links.csv.
 pub const LINKS_HEADER: &str = "a,b,accepted,reason,round,x_m,y_m,z_m,yaw_deg,sigma_x_m,sigma_y_m,sigma_z_m,sigma_yaw_deg,rank,residual_rms_m,overlap_fraction,overlap_cells,candidate_overlap,distinctiveness,mahalanobis2,solver_weight";
 /// Header of beacons.csv.
-pub const BEACONS_HEADER: &str = "id,given_north_m,given_east_m,given_down_m,north_m,east_m,down_m,sigma_north_m,sigma_east_m,sigma_down_m,ranges";
+pub const BEACONS_HEADER: &str = "id,given_north_m,given_east_m,given_down_m,north_m,east_m,down_m,sigma_north_m,sigma_east_m,sigma_down_m,ranges,relative_cov_nn_m2,relative_cov_ne_m2,relative_cov_nd_m2,relative_cov_ee_m2,relative_cov_ed_m2,relative_cov_dd_m2";
 
 fn pose_cols(x: &[f64; 12]) -> String {
     format!(
@@ -98,10 +98,29 @@ pub fn write_beacons(path: &Path, r: &SlamResult) -> Result<(), CoreError> {
         writeln!(w, "{BEACONS_HEADER}")?;
         for b in &r.beacons {
             let (g, e, s) = (b.given_ned_m, b.estimated_ned_m, b.sigma_ned_m);
+            let c = b
+                .relative_covariance_m2
+                .unwrap_or_else(|| nalgebra::Matrix3::from_element(f64::NAN));
             writeln!(
                 w,
-                "{},{},{},{},{},{},{},{},{},{},{}",
-                b.id, g[0], g[1], g[2], e[0], e[1], e[2], s[0], s[1], s[2], b.ranges
+                "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+                b.id,
+                g[0],
+                g[1],
+                g[2],
+                e[0],
+                e[1],
+                e[2],
+                s[0],
+                s[1],
+                s[2],
+                b.ranges,
+                c[(0, 0)],
+                c[(0, 1)],
+                c[(0, 2)],
+                c[(1, 1)],
+                c[(1, 2)],
+                c[(2, 2)]
             )?;
         }
         Ok(())

@@ -175,6 +175,10 @@ pub struct Beacon {
     pub sigma_ned_m: [f64; 3],
     /// Ranges used.
     pub ranges: usize,
+    /// Covariance of the estimate relative to the session's solved track (the ranges' own
+    /// information; `beacon_relative`), m²; `None` when the ranges do not observe all three
+    /// axes.
+    pub relative_covariance_m2: Option<Matrix3<f64>>,
 }
 
 /// Everything a SLAM run produces.
@@ -557,6 +561,7 @@ impl Problem<'_> {
             .map_err(gerr)?;
         }
         let mut beacon_vars: Vec<(String, VarId, [f64; 3], usize)> = Vec::new();
+        let mut range_uses: Vec<crate::beacon_relative::RangeUse> = Vec::new();
         let mut lbl_used = 0;
         if self.params.use_lbl
             && let Some(l) = &self.bundle.lbl
@@ -600,6 +605,13 @@ impl Problem<'_> {
                     kernel: huber,
                 })
                 .map_err(gerr)?;
+                range_uses.push(crate::beacon_relative::RangeUse {
+                    beacon: bv,
+                    submap: k,
+                    lever_origin_m: lever,
+                    range_m: l.range_m[i],
+                    sigma_m: sigma,
+                });
                 beacon_vars[bv].3 += 1;
                 lbl_used += 1;
             }
@@ -678,6 +690,12 @@ impl Problem<'_> {
                     estimated_ned_m: est,
                     sigma_ned_m: [sig(0), sig(1), sig(2)],
                     ranges: *n,
+                    relative_covariance_m2: crate::beacon_relative::relative_covariance(
+                        i,
+                        est,
+                        &range_uses,
+                        &states,
+                    ),
                 }
             })
             .collect();
