@@ -90,7 +90,7 @@ fn band_budget(v: &serde_json::Value, which: &str, part: &str) -> (f64, f64) {
 /// under a single-session method is gridded with its sessions placed rigidly at their
 /// ping-weighted mean placement (the grid crate's `epoch::placed`), and under `merged` all
 /// sessions share the common frame, so the same mean holds for both.
-fn side_offset(
+pub(crate) fn side_offset(
     evals: &[SessionEvaluation],
     side: &[&seachange_core::config::Session],
     method: &str,

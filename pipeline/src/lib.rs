@@ -29,6 +29,7 @@ pub mod error;
 pub mod evaluate;
 pub mod evaluate_change;
 pub mod evaluate_links;
+pub mod evaluate_mask;
 pub mod execute;
 pub mod explain;
 pub mod init;

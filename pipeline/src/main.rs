@@ -338,6 +338,13 @@ fn cmd_evaluate(config: &Path) -> anyhow::Result<ExitCode> {
         seachange_core::atomic::write_json_atomic(&path, &links)?;
         println!("wrote {}", path.display());
     }
+    let mask = seachange_pipeline::evaluate_mask::evaluate_mask(&plan, &evals);
+    if !mask.is_empty() {
+        print!("{}", seachange_pipeline::evaluate_mask::format_mask(&mask));
+        let path = plan.site.output_dir.join("evaluation_mask.json");
+        seachange_core::atomic::write_json_atomic(&path, &mask)?;
+        println!("wrote {}", path.display());
+    }
     let changes = seachange_pipeline::evaluate_change::evaluate_changes(&plan, &evals);
     if !changes.is_empty() {
         print!(
