@@ -145,7 +145,7 @@ fn histogram_chart(
     b.chart(page, stem, &chart, "elevation-change distribution", "Areal distribution of Δ over all compared cells, per method (log scale; ±60 cm shown). Navigation artifacts widen the central peak and add shoulders; real change sits in the tails.");
 }
 
-fn depth_bias_table(page: &mut Page, ctx: &StageContext<'_>) {
+pub(crate) fn depth_bias_table(page: &mut Page, ctx: &StageContext<'_>) {
     let Ok(dir) = ctx.input_of("merge", SITE_SCOPE) else {
         return;
     };

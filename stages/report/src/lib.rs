@@ -32,6 +32,7 @@ pub mod hillshade;
 pub mod html;
 mod inputs;
 mod map;
+mod merge_section;
 mod stage;
 mod subtle;
 

@@ -173,7 +173,7 @@ impl Stage for ReportStage {
         "report"
     }
     fn version(&self) -> u32 {
-        8
+        9
     }
     fn about(&self) -> &'static str {
         "HTML report with maps, consistency, trajectory, factor graph and tables"
@@ -1349,6 +1349,7 @@ fn build_report(ctx: &StageContext<'_>, p: &ReportParams) -> Result<Output, Stag
     }
     page.table_or_not_available(&t, "Consistency statistics", "no consistency grids");
 
+    crate::merge_section::merge_section(ctx, &mut page, &mut b);
     crate::changes::changes_section(ctx, &mut page, &mut b);
     crate::epochs::epochs_section(ctx, &mut page, &mut b);
     truth_section(ctx, &mut page, &sessions);
