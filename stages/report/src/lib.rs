@@ -33,6 +33,7 @@ pub mod html;
 mod inputs;
 mod map;
 pub(crate) mod matchability;
+mod merge_section;
 mod stage;
 mod subtle;
 
