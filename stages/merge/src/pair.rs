@@ -237,11 +237,7 @@ pub fn register_pair_masked(
         // re-sample the coarse lattice, so it is switched off (its finest-level ambiguity
         // search still runs).
         radius = 0.0;
-        distinctiveness = if g.second_score.is_finite() && g.second_score > 0.0 {
-            (g.second_score - g.score) / g.second_score
-        } else {
-            1.0
-        };
+        distinctiveness = distinctiveness_of(&g);
     }
     let mut mask = user_mask.clone();
     let (mut rounds, mut stable, mut compared, mut sigma) = (0, false, 0, f64::NAN);
@@ -284,6 +280,12 @@ pub fn register_pair_masked(
             Some(s) => surface_b = s,
             None => break reg,
         }
+        // Changed ground adds disagreement at the right offset only, so it can make the
+        // global search look ambiguous: judge its distinctiveness again without that ground,
+        // and only if it still finds the current estimate.
+        if distinctiveness < p.min_distinctiveness {
+            distinctiveness = masked_distinctiveness(&surface_a, &surface_b, lvl, &prior, p);
+        }
     };
     PairLink {
         a,
@@ -296,6 +298,34 @@ pub fn register_pair_masked(
         compared_cells: compared,
         residual_sigma_m: sigma,
     }
+}
+
+/// `(s₂ − s₁)/s₂` of a global search (1 without a second minimum).
+fn distinctiveness_of(g: &crate::global_search::GlobalOffset) -> f64 {
+    if g.second_score.is_finite() && g.second_score > 0.0 {
+        (g.second_score - g.score) / g.second_score
+    } else {
+        1.0
+    }
+}
+
+/// The global search's distinctiveness on the masked maps, when its best offset is within two
+/// search cells of `estimate`; 0 (ambiguous) when it lands elsewhere or finds nothing.
+fn masked_distinctiveness(
+    a: &Surface,
+    b: &Surface,
+    lvl: usize,
+    estimate: &Pose4,
+    p: &MergeParams,
+) -> f64 {
+    let (Some(la), Some(lb)) = (a.levels.get(lvl), b.levels.get(lvl)) else {
+        return 0.0;
+    };
+    let Some(g) = global_offset(la, lb, p.search_radius_m, 20) else {
+        return 0.0;
+    };
+    let near = (g.north_m - estimate.x_m).hypot(g.east_m - estimate.y_m) <= 2.0 * la.cell_m;
+    if near { distinctiveness_of(&g) } else { 0.0 }
 }
 
 /// Session pairs whose finest extents, dilated by the search radius, overlap.
@@ -388,6 +418,42 @@ mod tests {
         let masked = link.masked_cells();
         assert!((300..1200).contains(&masked), "masked {masked}");
         assert!(link.rounds >= 2);
+    }
+
+    #[test]
+    fn changed_ground_does_not_leave_a_pair_ambiguous() {
+        // The same pair as above; the global search's distinctiveness with the pit in `b`
+        // and without it (masked) bracket the threshold set here, so the pair is judged on
+        // the masked maps.
+        let maps = vec![
+            map("a", [0.0, 0.0, 0.0], 8.0, false),
+            map("b", [4.3, -6.1, 0.04], 8.0, true),
+        ];
+        let p = MergeParams::default();
+        let lvl = p.search_level;
+        let (sa, sb) = (&maps[0].surface, &maps[1].surface);
+        let g = global_offset(&sa.levels[lvl], &sb.levels[lvl], p.search_radius_m, 20).unwrap();
+        let raw = distinctiveness_of(&g);
+        let link = register_pair(&maps, 0, 1, &p);
+        let masked = maps[1].masked_surface(&link.mask, lvl + 1).unwrap();
+        let clean = masked_distinctiveness(sa, &masked, lvl, &link.registration.a_from_b, &p);
+        assert!(
+            clean > raw,
+            "masking the pit must make the search more distinctive"
+        );
+        let p = MergeParams {
+            min_distinctiveness: 0.5 * (raw + clean),
+            ..p
+        };
+        let link = register_pair(&maps, 0, 1, &p);
+        assert!(
+            link.registration.accepted(),
+            "{:?}",
+            link.registration.reason
+        );
+        // Far from the estimate, the masked search does not vouch for it.
+        let far = Pose4::translation(0.0, 0.0, 0.0);
+        assert_eq!(masked_distinctiveness(sa, &masked, lvl, &far, &p), 0.0);
     }
 
     #[test]
