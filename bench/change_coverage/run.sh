@@ -6,7 +6,9 @@
 # calibration (mean horizontal NEES per method over all sessions) and the merge's worst
 # relative offset between sessions (nees.py).
 # usage: bench/change_coverage/run.sh [SEEDS=20] [METHODS="dr merged"]   (from anywhere)
-# Outputs under bench/out/change_coverage/ (git-ignored); ~1 min per seed on 2 cores.
+# Outputs under bench/out/change_coverage/ (git-ignored); ~1 min per seed on 2 cores. Each
+# seed's run is ~0.7 GB: after its evaluation only evaluation*.json and merge/*.csv are kept,
+# unless KEEP_OUTPUTS=1 (then the next run of the same seed is cached).
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 root="$(cd "$here/../.." && pwd)"
@@ -74,6 +76,11 @@ TOML
   # Cached: a rerun after a code change recomputes only the stages whose version changed.
   "$exe" run "$dir/config.toml" --jobs 2 > "$dir/run.log" 2>&1 || { echo "seed $k: run failed (see $dir/run.log)"; continue; }
   "$exe" evaluate "$dir/config.toml" > "$dir/evaluate.log" 2>&1 || { echo "seed $k: evaluate failed"; continue; }
+  if [ "${KEEP_OUTPUTS:-0}" != 1 ]; then
+    mkdir -p "$dir/merge"
+    cp "$dir"/out/merge/*.csv "$dir/merge/" 2>/dev/null || true
+    find "$dir/out" -mindepth 1 -maxdepth 1 ! -name 'evaluation*.json' -exec rm -rf {} +
+  fi
   echo "seed $k done ($(( $(date +%s) - start )) s)"
 done
 python3 "$here/coverage.py" "$out"/seed_*/out/evaluation_change.json
