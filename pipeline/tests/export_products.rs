@@ -31,6 +31,29 @@ fn sources(qgs: &Path) -> Vec<String> {
         .collect()
 }
 
+/// `pdal info --summary` agrees on the point count, when PDAL is installed (skipped with a
+/// message otherwise).
+fn pdal_count(laz: &Path, want: u64) {
+    let Ok(out) = std::process::Command::new("pdal")
+        .args(["info", "--summary"])
+        .arg(laz)
+        .output()
+    else {
+        eprintln!(
+            "pdal not installed: skipping the `pdal info` check of {}",
+            laz.display()
+        );
+        return;
+    };
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["summary"]["num_points"].as_u64(), Some(want), "{v}");
+}
+
 #[test]
 fn products_reopen_in_their_readers_and_the_project_moves_with_the_folder() {
     let d = tempfile::tempdir().unwrap();
@@ -86,6 +109,48 @@ fn products_reopen_in_their_readers_and_the_project_moves_with_the_folder() {
         let n = layer.feature_count() as usize;
         assert!(n > 10, "{m}: {n} contour lines");
         lines_total += n;
+        // Soundings: the LAZ reopens in the `las` reader (LASzip), one point per sounding the
+        // grid counted (band 3 `count` summed), in the grid's extent, with σ and beam.
+        let (count, _) = band(&tif, 3);
+        let gridded: f64 = count
+            .iter()
+            .filter(|c| c.is_finite())
+            .map(|&c| f64::from(c))
+            .sum();
+        let laz = s.join(format!("soundings_{m}.laz"));
+        let mut r = las::Reader::from_path(&laz).unwrap();
+        let h = r.header().clone();
+        assert_eq!(h.number_of_points() as f64, gridded, "{m}: LAS points");
+        assert!(gridded > 1000.0, "{m}: {gridded} soundings");
+        assert!(h.point_format().is_compressed);
+        assert_eq!(h.point_format().extra_bytes, 6);
+        assert!(String::from_utf8_lossy(h.get_wkt_crs_bytes().unwrap()).contains("UTM zone 15N"));
+        assert_eq!(h.system_identifier(), format!("pre {m}"));
+        let grid = gdal::Dataset::open(&tif).unwrap();
+        let gt = grid.geo_transform().unwrap();
+        let (cols, rows) = grid.raster_size();
+        let b = h.bounds();
+        let (x1, y0) = (gt[0] + gt[1] * cols as f64, gt[3] + gt[5] * rows as f64);
+        assert!(
+            b.min.x >= gt[0] - 0.001 && b.max.x <= x1 + 0.001,
+            "{b:?} {gt:?}"
+        );
+        assert!(
+            b.min.y >= y0 - 0.001 && b.max.y <= gt[3] + 0.001,
+            "{b:?} {gt:?}"
+        );
+        let pts = r.read_points(1000).unwrap();
+        let (elev_min, elev_max) = elev
+            .iter()
+            .filter(|v| v.is_finite())
+            .fold((f32::MAX, f32::MIN), |(a, b), &v| (a.min(v), b.max(v)));
+        for p in pts.points().map(|p| p.unwrap()) {
+            let sigma = f32::from_le_bytes(p.extra_bytes[0..4].try_into().unwrap());
+            assert!(sigma.is_finite() && sigma > 0.0, "{m}: sigma {sigma}");
+            assert!(p.gps_time.unwrap() > 0.0);
+            assert!(p.z > f64::from(elev_min) - 5.0 && p.z < f64::from(elev_max) + 5.0);
+        }
+        pdal_count(&laz, h.number_of_points());
     }
     // Trajectories: one line per method, in the site CRS near the grids.
     for m in ["dr", "aided", "slam"] {

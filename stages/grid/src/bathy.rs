@@ -146,6 +146,15 @@ impl Binner {
         Some((fr as usize, fc as usize))
     }
 
+    /// True when [`grid_soundings_on`] counts the sounding: the acceptance test of `keys_of`
+    /// over all rows (inside the grid, depth accepted by `depth_ok`).
+    #[inline(always)]
+    pub(crate) fn gridded(&self, n: f64, e: f64, d: f64) -> bool {
+        let fr = self.frow(n, e);
+        let fc = self.fcol(n, e);
+        (fr >= 0.0) & (fr < self.rows_f) & (fc >= 0.0) & (fc < self.cols_f) & depth_ok(d)
+    }
+
     pub(crate) fn cols(&self) -> usize {
         self.cols
     }

@@ -201,7 +201,16 @@ pub(crate) fn run_epoch(
     for (done, (m, navs)) in methods.iter().enumerate() {
         ctx.progress(done as u64, total);
         let (pts, sigma_h) = epoch_soundings(ctx, &bundles, navs, m)?;
-        let out = grid_and_write(ctx, pts, &sigma_h, &frame, p, m, &format!("epochs/{epoch}"))?;
+        let out = grid_and_write(
+            ctx,
+            pts,
+            &sigma_h,
+            &frame,
+            p,
+            m,
+            &format!("epochs/{epoch}"),
+            None,
+        )?;
         cons.insert(m.to_string(), out.consistency);
         cells.insert(m.to_string(), out.cells);
         surface.insert(m.to_string(), out.surface);

@@ -47,6 +47,15 @@ pub enum GridError {
         #[source]
         source: std::io::Error,
     },
+    /// Writing a LAS/LAZ point cloud failed.
+    #[error("{path}: LAS: {source}")]
+    Las {
+        /// File.
+        path: PathBuf,
+        /// Cause.
+        #[source]
+        source: Box<las::Error>,
+    },
     /// The input does not fit (lengths, sizes, parameters).
     #[error("{0}")]
     Input(String),

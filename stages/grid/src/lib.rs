@@ -66,6 +66,7 @@ pub mod error;
 pub mod fill_calibration;
 pub mod gapfill;
 pub mod geotiff;
+pub mod point_cloud;
 pub mod projection;
 pub mod site_zones;
 pub mod sounding_sigma;
@@ -82,6 +83,7 @@ pub use geotiff::{
     Band, RasterBands, mem_dataset, read_geotiff, write_bathymetry_geotiff,
     write_consistency_geotiff, write_geotiff, write_surface_geotiff,
 };
+pub use point_cloud::{CloudMeta, SoundingsFormat, write_soundings_cloud};
 pub use projection::ProjectedFrame;
 pub use soundings::Soundings;
 pub use stage::{GridStage, GridStageParams};

@@ -5,6 +5,7 @@ use crate::bathy::{GridParams, grid_soundings};
 use crate::consistency::{ConsistencyParams, consistency};
 use crate::gapfill::{FillParams, fill_surface};
 use crate::geotiff::{write_bathymetry_geotiff, write_consistency_geotiff, write_surface_geotiff};
+use crate::point_cloud::{CloudMeta, SoundingsFormat, write_soundings_cloud};
 use crate::projection::ProjectedFrame;
 use crate::sounding_sigma::{SigmaModel, add_slope_term, soundings_for};
 use crate::stats::stats;
@@ -42,6 +43,8 @@ pub struct GridStageParams {
     pub fill_max_gap_m: f64,
     /// Observed cells hidden to cross-validate the filled cells' uncertainty.
     pub fill_cv_cells: usize,
+    /// Point cloud of the gridded soundings per session and method.
+    pub soundings: SoundingsFormat,
     /// The consistency metric.
     pub consistency: ConsistencyParams,
 }
@@ -57,6 +60,7 @@ impl Default for GridStageParams {
             max_cells: GridParams::default().max_cells,
             fill_max_gap_m: 0.15,
             fill_cv_cells: 5_000,
+            soundings: SoundingsFormat::Laz,
             consistency: ConsistencyParams::default(),
         }
     }
@@ -72,7 +76,7 @@ impl GridStageParams {
 }
 
 /// Documentation of every key of `[grid]`.
-pub const PARAM_DOCS: [ParamDoc; 12] = [
+pub const PARAM_DOCS: [ParamDoc; 13] = [
     ParamDoc {
         key: "cell_m",
         unit: "m",
@@ -120,6 +124,12 @@ pub const PARAM_DOCS: [ParamDoc; 12] = [
         unit: "",
         help: "observed cells hidden (seeded by `seed`) to cross-validate and calibrate the uncertainty of filled cells",
         allowed: Allowed::count(0, 10_000_000),
+    },
+    ParamDoc {
+        key: "soundings",
+        unit: "",
+        help: "sessions/<s>/soundings_<method>.laz (\"laz\", LASzip), .las (\"las\", uncompressed) or none (\"none\"): every sounding the bathymetry grid counted, LAS 1.4 point format 6 in the site CRS (1 mm), ping time as adjusted GPS time, extra bytes sigma_m and beam (docs/outputs.md)",
+        allowed: Allowed::OneOf(&["laz", "las", "none"]),
     },
     ParamDoc {
         key: "consistency.samples_per_submap",
@@ -205,7 +215,9 @@ pub(crate) fn projection_summary(frame: &ProjectedFrame) -> serde_json::Value {
 /// Grid one method's soundings (slope term added to their σ first), compute the consistency
 /// between their submap ids and the gap-filled surface, write `bathymetry_<m>.tif`,
 /// `consistency_<m>.tif` and `surface_<m>.tif`, publish them under `publish_dir`, and return
-/// the summary entries (consistency statistics, cells, surface).
+/// the summary entries (consistency statistics, cells, surface). With `cloud` (session nodes)
+/// also `soundings_<m>.laz`/`.las`: the soundings the grid counted, with their final σ.
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn grid_and_write(
     ctx: &mut StageContext<'_>,
     mut pts: crate::soundings::Soundings,
@@ -214,6 +226,7 @@ pub(crate) fn grid_and_write(
     p: &GridStageParams,
     m: &str,
     publish_dir: &str,
+    cloud: Option<CloudJob<'_>>,
 ) -> Result<GridSummary, StageError> {
     add_slope_term(&mut pts, sigma_h, frame, p.cell_m, p.max_cells).map_err(StageError::failed)?;
     let g = grid_soundings(
@@ -226,6 +239,35 @@ pub(crate) fn grid_and_write(
         },
     )
     .map_err(StageError::failed)?;
+    let mut cloud_points = None;
+    if let Some(job) = cloud
+        && let Some(ext) = job.format.extension()
+    {
+        let name = format!("soundings_{m}.{ext}");
+        let meta = CloudMeta {
+            site: &ctx.site.site.name,
+            session: job.session,
+            session_id: job.session_id,
+            method: m,
+            compressed: job.format == SoundingsFormat::Laz,
+        };
+        let n = write_soundings_cloud(
+            &ctx.artifact_dir.join(&name),
+            &pts,
+            job.pings,
+            frame,
+            &g.spec,
+            &meta,
+        )
+        .map_err(StageError::failed)?;
+        if n != g.soundings_used {
+            return Err(StageError::failed(crate::GridError::Input(format!(
+                "{name}: {n} points written but the grid counted {} soundings",
+                g.soundings_used
+            ))));
+        }
+        cloud_points = Some((name, n));
+    }
     let c =
         consistency(&pts, frame, &g.spec, &p.consistency, p.seed).map_err(StageError::failed)?;
     let surface = fill_surface(
@@ -251,6 +293,9 @@ pub(crate) fn grid_and_write(
     ctx.publish(&bathy_name, &format!("{publish_dir}/{bathy_name}"));
     ctx.publish(&cons_name, &format!("{publish_dir}/{cons_name}"));
     ctx.publish(&surface_name, &format!("{publish_dir}/{surface_name}"));
+    if let Some((name, _)) = &cloud_points {
+        ctx.publish(name, &format!("{publish_dir}/{name}"));
+    }
     let st = stats(&c);
     let num = |v: f64| {
         if v.is_finite() {
@@ -280,8 +325,22 @@ pub(crate) fn grid_and_write(
             "occupied": g.occupied_cells(),
             "consistency_cells": st.cells,
             "soundings_gridded": g.soundings_used,
+            "soundings_exported": cloud_points.map(|(_, n)| n),
         }),
     })
+}
+
+/// The point cloud a session node writes beside its grids.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct CloudJob<'a> {
+    /// The pings the soundings come from.
+    pub(crate) pings: &'a seachange_survey::types::Pings,
+    /// Session name.
+    pub(crate) session: &'a str,
+    /// 1-based position of the session in the config.
+    pub(crate) session_id: u16,
+    /// LAZ, LAS or none.
+    pub(crate) format: SoundingsFormat,
 }
 
 /// The summary entries of one gridded method.
@@ -304,11 +363,11 @@ impl Stage for GridStage {
     }
 
     fn version(&self) -> u32 {
-        6
+        7
     }
 
     fn about(&self) -> &'static str {
-        "bathymetry and self-consistency GeoTIFFs per session and navigation method, and per epoch (all its sessions together)"
+        "bathymetry and self-consistency GeoTIFFs per session and navigation method (with the gridded soundings as LAZ), and per epoch (all its sessions together)"
     }
 
     fn section(&self) -> Option<&'static str> {
@@ -456,6 +515,12 @@ impl Stage for GridStage {
             roll_pitch_deg: bundle.meta.noise.roll_pitch_deg,
             heading_deg: bundle.meta.noise.heading_deg,
         };
+        let session_id = ctx
+            .site
+            .sessions
+            .iter()
+            .position(|s| s.name() == session)
+            .map_or(0, |k| u16::try_from(k + 1).unwrap_or(u16::MAX));
         let total = navs.len() as u64;
         for (done, (m, nav)) in navs.iter().enumerate() {
             ctx.progress(done as u64, total);
@@ -483,6 +548,12 @@ impl Stage for GridStage {
                 &p,
                 m,
                 &format!("sessions/{session}"),
+                Some(CloudJob {
+                    pings: &bundle.pings,
+                    session: &session,
+                    session_id,
+                    format: p.soundings,
+                }),
             )?;
             summary_cons.insert(m.clone(), out.consistency);
             summary_cells.insert(m.clone(), out.cells);

@@ -117,12 +117,22 @@ fn grid_stage_end_to_end() {
     assert!(art.join("bathymetry_dr.tif").exists());
     assert!(art.join("consistency_dr.tif").exists());
     assert!(!art.join("bathymetry_slam.tif").exists());
-    assert_eq!(rec.publish.len(), 3);
+    assert_eq!(rec.publish.len(), 4);
     assert_eq!(rec.publish[0].to, "sessions/s1/bathymetry_dr.tif");
     assert_eq!(rec.publish[2].to, "sessions/s1/surface_dr.tif");
+    assert_eq!(rec.publish[3].to, "sessions/s1/soundings_dr.laz");
     // The surface: observed cells as in the bathymetry, filled cells flagged, on the lattice.
     let bathy = seachange_grid::read_geotiff(&art.join("bathymetry_dr.tif")).unwrap();
     let surf = seachange_grid::read_geotiff(&art.join("surface_dr.tif")).unwrap();
+    // The point cloud holds exactly the soundings the grid counted (band 3).
+    let counted: f64 = bathy.bands[2]
+        .iter()
+        .filter(|c| c.is_finite())
+        .map(|&c| f64::from(c))
+        .sum();
+    let laz = las::Reader::from_path(art.join("soundings_dr.laz")).unwrap();
+    assert_eq!(laz.header().number_of_points() as f64, counted);
+    assert!(counted > 0.0);
     assert_eq!(surf.spec, bathy.spec);
     assert_eq!(surf.bands.len(), 3);
     assert!(surf.descriptions[2].starts_with("interpolated"));
