@@ -7,12 +7,38 @@ use crate::CoreError;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-fn temp_sibling(path: &Path) -> PathBuf {
+/// A hidden temporary sibling of `path` that ends with `path`'s file name, so writers that pick
+/// a format by extension (GDAL drivers) still do.
+pub fn temp_sibling(path: &Path) -> PathBuf {
     let name = path
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_else(|| "out".to_string());
-    path.with_file_name(format!(".{name}.tmp-{}", std::process::id()))
+    path.with_file_name(format!(".tmp-{}-{name}", std::process::id()))
+}
+
+/// Run `write` on a [`temp_sibling`] of `path`, then rename it into place; when `write` fails
+/// the temporary is removed and nothing appears under `path`. `rename_err` maps a failed
+/// rename into the caller's error type. For writers that need a path (GDAL, LAS).
+pub fn write_via_temp<T, E>(
+    path: &Path,
+    write: impl FnOnce(&Path) -> Result<T, E>,
+    rename_err: impl FnOnce(std::io::Error) -> E,
+) -> Result<T, E> {
+    let tmp = temp_sibling(path);
+    let _ = std::fs::remove_file(&tmp);
+    let value = match write(&tmp) {
+        Ok(v) => v,
+        Err(e) => {
+            let _ = std::fs::remove_file(&tmp);
+            return Err(e);
+        }
+    };
+    std::fs::rename(&tmp, path).map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        rename_err(e)
+    })?;
+    Ok(value)
 }
 
 /// Write `bytes` to `path` atomically, creating parent folders.
@@ -95,5 +121,38 @@ mod tests {
         assert!(r.is_err());
         assert!(!p.exists());
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
+    }
+
+    #[test]
+    fn write_via_temp_renames_on_success_and_leaves_nothing_on_failure() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("d.laz");
+        let n = write_via_temp(
+            &p,
+            |tmp| {
+                assert!(
+                    tmp.to_string_lossy().ends_with("d.laz"),
+                    "{}",
+                    tmp.display()
+                );
+                std::fs::write(tmp, b"x").map(|()| 7)
+            },
+            |e| e,
+        )
+        .unwrap();
+        assert_eq!(n, 7);
+        assert_eq!(std::fs::read(&p).unwrap(), b"x");
+        let q = dir.path().join("e.tif");
+        let r: Result<(), std::io::Error> = write_via_temp(
+            &q,
+            |tmp| {
+                std::fs::write(tmp, b"partial")?;
+                Err(std::io::Error::other("boom"))
+            },
+            |e| e,
+        );
+        assert!(r.is_err());
+        assert!(!q.exists());
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
     }
 }

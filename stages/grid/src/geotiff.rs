@@ -62,25 +62,14 @@ pub fn write_geotiff(
             )));
         }
     }
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().to_string())
-        .unwrap_or_else(|| "grid.tif".to_string());
-    let tmp = path.with_file_name(format!(".{name}.tmp-{}", std::process::id()));
-    let result = write_to(&tmp, &shown, spec, frame, bands);
-    match result {
-        Ok(()) => std::fs::rename(&tmp, path).map_err(|source| {
-            let _ = std::fs::remove_file(&tmp);
-            GridError::Io {
-                path: path.to_path_buf(),
-                source,
-            }
-        }),
-        Err(e) => {
-            let _ = std::fs::remove_file(&tmp);
-            Err(e)
-        }
-    }
+    seachange_core::atomic::write_via_temp(
+        path,
+        |tmp| write_to(tmp, &shown, spec, frame, bands),
+        |source| GridError::Io {
+            path: path.to_path_buf(),
+            source,
+        },
+    )
 }
 
 /// An in-memory float32 GDAL dataset of `bands` (row-major, row 0 south, as this crate's

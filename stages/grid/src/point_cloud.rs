@@ -28,7 +28,7 @@ use seachange_core::grid::GridSpec;
 use seachange_survey::types::Pings;
 use serde::{Deserialize, Serialize};
 use std::io::{BufWriter, Write};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// Which point cloud the grid stage writes per session and method (`[grid] soundings`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -265,28 +265,11 @@ pub fn write_soundings_cloud(
     {
         std::fs::create_dir_all(parent).map_err(io_err(parent))?;
     }
-    let tmp = temp_sibling(path);
-    let result = write_points(&tmp, header, pts, pings, frame, spec, meta.session_id);
-    let n = match result {
-        Ok(n) => n,
-        Err(e) => {
-            let _ = std::fs::remove_file(&tmp);
-            return Err(e);
-        }
-    };
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        io_err(path)(e)
-    })?;
-    Ok(n)
-}
-
-fn temp_sibling(path: &Path) -> PathBuf {
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "out".to_string());
-    path.with_file_name(format!(".{name}.tmp-{}", std::process::id()))
+    seachange_core::atomic::write_via_temp(
+        path,
+        |tmp| write_points(tmp, header, pts, pings, frame, spec, meta.session_id),
+        io_err(path),
+    )
 }
 
 fn write_points(
