@@ -50,78 +50,152 @@ fn plane(f: &HeightField) -> Option<[f64; 3]> {
     Some([s[0], s[1], s[2]])
 }
 
-/// Cells as `(x, y, z)`.
-type Cells = Vec<(f64, f64, f64)>;
+/// A map's detrended heights on its own lattice, dense: `z` (0 where empty), `z²` and the
+/// occupancy mask (1 / 0), row-major.
+struct Dense {
+    rows: usize,
+    cols: usize,
+    z: Vec<f64>,
+    z2: Vec<f64>,
+    m: Vec<f64>,
+}
 
-/// Detrended cells `(x, y, z − plane)` and the plane.
-fn detrended(f: &HeightField) -> Option<(Cells, [f64; 3])> {
-    let pl = plane(f)?;
-    let mut out = Vec::new();
+/// `f`'s heights minus the plane `pl` at each cell centre, as a [`Dense`] lattice, and the
+/// number of occupied cells.
+fn dense(f: &HeightField, pl: [f64; 3]) -> (Dense, usize) {
+    let n = f.rows * f.cols;
+    let mut d = Dense {
+        rows: f.rows,
+        cols: f.cols,
+        z: vec![0.0; n],
+        z2: vec![0.0; n],
+        m: vec![0.0; n],
+    };
+    let mut occupied = 0;
     for r in 0..f.rows {
         for c in 0..f.cols {
             let z = f.at(r, c);
             if z.is_finite() {
                 let (x, y) = f.center(r, c);
-                out.push((x, y, z - (pl[0] + pl[1] * x + pl[2] * y)));
+                let v = z - (pl[0] + pl[1] * x + pl[2] * y);
+                let k = r * f.cols + c;
+                d.z[k] = v;
+                d.z2[k] = v * v;
+                d.m[k] = 1.0;
+                occupied += 1;
             }
         }
     }
-    Some((out, pl))
+    (d, occupied)
 }
 
-/// Search `b`'s offset onto `a` over `±radius_m` on `a`'s lattice (both the same cell size).
+/// Sums over the cells both maps cover when a's cell (r, c) meets b's cell (r + sr, c + sc):
+/// count, Σa, Σa², Σb, Σb², Σab.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct PairSums {
+    n: f64,
+    sa: f64,
+    saa: f64,
+    sb: f64,
+    sbb: f64,
+    sab: f64,
+}
+
+/// [`PairSums`] at the integer lattice shift (sr, sc): only the overlapping rectangle is
+/// visited, each row as contiguous slices (no per-cell lookups or branches; empty cells carry
+/// 0 in `z`, `z²` and the mask).
+fn pair_sums(a: &Dense, b: &Dense, sr: i64, sc: i64) -> PairSums {
+    let range = |len_a: usize, len_b: usize, s: i64| -> (usize, usize) {
+        let lo = (-s).max(0);
+        let hi = (len_a as i64).min(len_b as i64 - s);
+        (lo.max(0) as usize, hi.max(lo).max(0) as usize)
+    };
+    let (r0, r1) = range(a.rows, b.rows, sr);
+    let (c0, c1) = range(a.cols, b.cols, sc);
+    let mut s = PairSums::default();
+    if c1 <= c0 {
+        return s;
+    }
+    for r in r0..r1 {
+        let ka = r * a.cols;
+        let kb = (r as i64 + sr) as usize * b.cols;
+        let cb0 = (c0 as i64 + sc) as usize;
+        let w = c1 - c0;
+        let (Some(za), Some(za2), Some(ma)) = (
+            a.z.get(ka + c0..ka + c0 + w),
+            a.z2.get(ka + c0..ka + c0 + w),
+            a.m.get(ka + c0..ka + c0 + w),
+        ) else {
+            continue;
+        };
+        let (Some(zb), Some(zb2), Some(mb)) = (
+            b.z.get(kb + cb0..kb + cb0 + w),
+            b.z2.get(kb + cb0..kb + cb0 + w),
+            b.m.get(kb + cb0..kb + cb0 + w),
+        ) else {
+            continue;
+        };
+        for k in 0..w {
+            s.n += ma[k] * mb[k];
+            s.sa += za[k] * mb[k];
+            s.saa += za2[k] * mb[k];
+            s.sb += zb[k] * ma[k];
+            s.sbb += zb2[k] * ma[k];
+            s.sab += za[k] * zb[k];
+        }
+    }
+    s
+}
+
+/// (score, overlap cells, mean d) from the sums; NaN score below `min_cells` or without
+/// variance.
+fn score_of(s: &PairSums, min_cells: usize) -> (f64, usize, f64) {
+    let n = s.n.round() as usize;
+    if n < min_cells.max(3) {
+        return (f64::NAN, 0, 0.0);
+    }
+    let nf = n as f64;
+    let var = |t: f64, tt: f64| (tt - t * t / nf) / nf;
+    let (sd, sdd) = (s.sa - s.sb, s.saa - 2.0 * s.sab + s.sbb);
+    let denom = var(s.sa, s.saa) + var(s.sb, s.sbb);
+    if denom > 0.0 {
+        (var(sd, sdd) / denom, n, sd / nf)
+    } else {
+        (f64::NAN, 0, 0.0)
+    }
+}
+
+/// Search `b`'s offset onto `a` over `±radius_m` on `a`'s lattice. Both maps must have the
+/// same cell size (`None` otherwise): an offset of whole cells then pairs every cell of `a`
+/// with one cell of `b` at a fixed lattice shift, so each offset's score is a sum over the
+/// overlapping rectangle of the two dense lattices ([`pair_sums`]).
 pub fn global_offset(
     a: &HeightField,
     b: &HeightField,
     radius_m: f64,
     min_cells: usize,
 ) -> Option<GlobalOffset> {
-    let (cells_a, pa) = detrended(a)?;
-    let (_, pb) = detrended(b)?;
-    let zb = |x: f64, y: f64| -> Option<f64> {
-        let i = b.cell_index(x, y)?;
-        let z = b.z_m[i];
-        z.is_finite().then(|| z - (pb[0] + pb[1] * x + pb[2] * y))
-    };
     let cell = a.cell_m;
+    if cell.is_nan() || cell <= 0.0 || (b.cell_m - cell).abs() > 1e-9 * cell {
+        return None;
+    }
+    let pa = plane(a)?;
+    let pb = plane(b)?;
+    let (da, occupied_a) = dense(a, pa);
+    let (db, _) = dense(b, pb);
+    // a's cell centre x = x0a + (r + ½)h, moved by −i·h, falls in b's row r − i + k0.
+    let k0 = |d0: f64| ((d0 / cell) + 0.5).floor() as i64;
+    let (k0r, k0c) = (k0(a.x0_m - b.x0_m), k0(a.y0_m - b.y0_m));
     let rad = (radius_m / cell).round().max(0.0) as i64;
     let w = (2 * rad + 1) as usize;
-    // (score, n, mean d) per offset; offsets are independent, so rows run in parallel (the
-    // result does not depend on the thread count).
-    let score_at = |i: i64, j: i64| {
-        let (on, oe) = (i as f64 * cell, j as f64 * cell);
-        let (mut n, mut sa, mut saa, mut sb, mut sbb, mut sd, mut sdd) =
-            (0usize, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
-        for &(x, y, za) in &cells_a {
-            if let Some(zbv) = zb(x - on, y - oe) {
-                let d = za - zbv;
-                n += 1;
-                sa += za;
-                saa += za * za;
-                sb += zbv;
-                sbb += zbv * zbv;
-                sd += d;
-                sdd += d * d;
-            }
-        }
-        if n < min_cells.max(3) {
-            return (f64::NAN, 0usize, 0.0);
-        }
-        let nf = n as f64;
-        let var = |s: f64, ss: f64| (ss - s * s / nf) / nf;
-        let denom = var(sa, saa) + var(sb, sbb);
-        if denom > 0.0 {
-            (var(sd, sdd) / denom, n, sd / nf)
-        } else {
-            (f64::NAN, 0usize, 0.0)
-        }
-    };
+    // Offsets are independent, so rows run in parallel (the result does not depend on the
+    // thread count).
+    let (da, db) = (&da, &db);
     let grid: Vec<(f64, usize, f64)> = (-rad..=rad)
         .into_par_iter()
         .flat_map_iter(|i| {
             (-rad..=rad)
-                .map(move |j| (i, j))
-                .map(|(i, j)| score_at(i, j))
+                .map(move |j| score_of(&pair_sums(da, db, k0r - i, k0c - j), min_cells))
                 .collect::<Vec<_>>()
         })
         .collect();
@@ -133,8 +207,51 @@ pub fn global_offset(
         .filter(|(_, g)| ok(g))
         .min_by(|x, y| x.1.0.total_cmp(&y.1.0))?;
     let (bi, bj) = ((kbest / w) as i64 - rad, (kbest % w) as i64 - rad);
-    // Second-best *local minimum* (no better valid neighbour) more than 2 cells away: a
-    // valley of the score along a weakly observed direction is not a second solution.
+    let second = second_minimum(&grid, w, rad, (bi, bj), &ok);
+    let (on, oe) = (bi as f64 * cell, bj as f64 * cell);
+    // b's heights were detrended at its own cell centres, which sit `ε` (less than a cell)
+    // from a's shifted centres; the plane's change over ε restores the plane at the shifted
+    // centres. Then the plane offset at the centre of a's cells: the raw maps' vertical offset.
+    let eps_x = b.x0_m + k0r as f64 * cell - a.x0_m;
+    let eps_y = b.y0_m + k0c as f64 * cell - a.y0_m;
+    let (cx, cy) = occupied_centre(a, occupied_a);
+    let plane_gap =
+        (pa[0] + pa[1] * cx + pa[2] * cy) - (pb[0] + pb[1] * (cx - on) + pb[2] * (cy - oe));
+    Some(GlobalOffset {
+        north_m: on,
+        east_m: oe,
+        down_m: best.2 - (pb[1] * eps_x + pb[2] * eps_y) + plane_gap,
+        score: best.0,
+        second_score: second,
+        overlap_cells: best.1,
+    })
+}
+
+/// Mean centre of `f`'s occupied cells.
+fn occupied_centre(f: &HeightField, occupied: usize) -> (f64, f64) {
+    let mut s = (0.0, 0.0);
+    for r in 0..f.rows {
+        for c in 0..f.cols {
+            if f.at(r, c).is_finite() {
+                let (x, y) = f.center(r, c);
+                s = (s.0 + x, s.1 + y);
+            }
+        }
+    }
+    let nf = occupied.max(1) as f64;
+    (s.0 / nf, s.1 / nf)
+}
+
+/// Best score of another *local minimum* (no better valid neighbour) more than 2 cells from
+/// the best offset `(bi, bj)`: a valley of the score along a weakly observed direction is not
+/// a second solution. ∞ when there is none.
+fn second_minimum(
+    grid: &[(f64, usize, f64)],
+    w: usize,
+    rad: i64,
+    (bi, bj): (i64, i64),
+    ok: &dyn Fn(&(f64, usize, f64)) -> bool,
+) -> f64 {
     let local_min = |k: usize| {
         let (i, j) = ((k / w) as i64, (k % w) as i64);
         let sk = grid[k].0;
@@ -149,32 +266,14 @@ pub fn global_offset(
             })
         })
     };
-    let second = grid
-        .iter()
+    grid.iter()
         .enumerate()
         .filter(|(k, g)| {
             let (i, j) = ((*k / w) as i64 - rad, (*k % w) as i64 - rad);
             ok(g) && (i - bi).abs().max((j - bj).abs()) > 2 && local_min(*k)
         })
         .map(|(_, g)| g.0)
-        .fold(f64::INFINITY, f64::min);
-    let (on, oe) = (bi as f64 * cell, bj as f64 * cell);
-    // Plane offset at the centre of a's cells: the vertical offset of the raw maps.
-    let (cx, cy) = cells_a
-        .iter()
-        .fold((0.0, 0.0), |s, c| (s.0 + c.0, s.1 + c.1));
-    let nf = cells_a.len().max(1) as f64;
-    let (cx, cy) = (cx / nf, cy / nf);
-    let plane_gap =
-        (pa[0] + pa[1] * cx + pa[2] * cy) - (pb[0] + pb[1] * (cx - on) + pb[2] * (cy - oe));
-    Some(GlobalOffset {
-        north_m: on,
-        east_m: oe,
-        down_m: best.2 + plane_gap,
-        score: best.0,
-        second_score: second,
-        overlap_cells: best.1,
-    })
+        .fold(f64::INFINITY, f64::min)
 }
 
 #[cfg(test)]
@@ -197,6 +296,107 @@ mod tests {
         HeightField::from_points(pts.iter(), 0.1)
             .unwrap()
             .coarsen(4)
+    }
+
+    /// The search as first written: every offset scored by looking up b's cell under each of
+    /// a's shifted cell centres (b's plane evaluated there).
+    fn brute_force(a: &HeightField, b: &HeightField, radius_m: f64) -> Vec<(f64, usize, f64)> {
+        let (pa, pb) = (plane(a).unwrap(), plane(b).unwrap());
+        let rad = (radius_m / a.cell_m).round() as i64;
+        let mut out = Vec::new();
+        for i in -rad..=rad {
+            for j in -rad..=rad {
+                let (on, oe) = (i as f64 * a.cell_m, j as f64 * a.cell_m);
+                let mut s = PairSums::default();
+                for r in 0..a.rows {
+                    for c in 0..a.cols {
+                        let za = a.at(r, c);
+                        if !za.is_finite() {
+                            continue;
+                        }
+                        let (x, y) = a.center(r, c);
+                        let Some(k) = b.cell_index(x - on, y - oe) else {
+                            continue;
+                        };
+                        if !b.z_m[k].is_finite() {
+                            continue;
+                        }
+                        let za = za - (pa[0] + pa[1] * x + pa[2] * y);
+                        let zb = b.z_m[k] - (pb[0] + pb[1] * (x - on) + pb[2] * (y - oe));
+                        s.n += 1.0;
+                        s.sa += za;
+                        s.saa += za * za;
+                        s.sb += zb;
+                        s.sbb += zb * zb;
+                        s.sab += za * zb;
+                    }
+                }
+                out.push(score_of(&s, 20));
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn lattice_sums_match_the_per_cell_lookup_oracle() {
+        // b's lattice is offset from a's by a fraction of a cell; b has holes.
+        let a = field((0.0, 0.0), 6.0);
+        let mut b = field((-2.3, 1.7), 5.0);
+        for k in (0..b.z_m.len()).step_by(7) {
+            b.z_m[k] = f64::NAN;
+        }
+        b.x0_m += 0.37 * b.cell_m;
+        b.y0_m -= 0.21 * b.cell_m;
+        let radius = 4.0;
+        let oracle = brute_force(&a, &b, radius);
+        let (pa, pb) = (plane(&a).unwrap(), plane(&b).unwrap());
+        let ((da, _), (db, _)) = (dense(&a, pa), dense(&b, pb));
+        let h = a.cell_m;
+        let k0r = ((a.x0_m - b.x0_m) / h + 0.5).floor() as i64;
+        let k0c = ((a.y0_m - b.y0_m) / h + 0.5).floor() as i64;
+        let rad = (radius / h).round() as i64;
+        let mut k = 0;
+        let mut compared = 0;
+        for i in -rad..=rad {
+            for j in -rad..=rad {
+                let fast = score_of(&pair_sums(&da, &db, k0r - i, k0c - j), 20);
+                let slow = oracle[k];
+                k += 1;
+                assert_eq!(fast.1, slow.1, "overlap at ({i}, {j})");
+                if slow.0.is_finite() {
+                    // Same cells; b's plane evaluated a fixed sub-cell distance apart only
+                    // shifts the mean difference, never the score.
+                    assert!((fast.0 - slow.0).abs() < 1e-9, "score at ({i}, {j})");
+                    compared += 1;
+                } else {
+                    assert!(fast.0.is_nan());
+                }
+            }
+        }
+        assert!(compared > 100, "{compared}");
+        // The reported vertical offset matches the oracle's at the best offset.
+        let g = global_offset(&a, &b, radius, 20).unwrap();
+        let w = (2 * rad + 1) as usize;
+        let (bi, bj) = (
+            (g.north_m / h).round() as i64 + rad,
+            (g.east_m / h).round() as i64 + rad,
+        );
+        let slow = oracle[bi as usize * w + bj as usize];
+        let (cx, cy) = occupied_centre(&a, a.z_m.iter().filter(|z| z.is_finite()).count());
+        let gap = (pa[0] + pa[1] * cx + pa[2] * cy)
+            - (pb[0] + pb[1] * (cx - g.north_m) + pb[2] * (cy - g.east_m));
+        assert!(
+            (g.down_m - (slow.2 + gap)).abs() < 1e-9,
+            "{g:?} vs {slow:?}"
+        );
+    }
+
+    #[test]
+    fn different_cell_sizes_are_refused() {
+        let a = field((0.0, 0.0), 4.0);
+        let b =
+            HeightField::from_points([[0.0f32, 0.0, 1.0], [1.0, 1.0, 2.0]].iter(), 0.3).unwrap();
+        assert!(global_offset(&a, &b, 2.0, 1).is_none());
     }
 
     #[test]
