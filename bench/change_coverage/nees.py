@@ -24,7 +24,7 @@ def chi2_band(k):
 
 def main(dirs):
     nees, rel = {}, {}
-    links = []
+    links, rel_cal = [], []
     for d in dirs:
         d = Path(d)
         try:
@@ -39,6 +39,8 @@ def main(dirs):
                     nees.setdefault(m, []).append(v)
         worst = {}
         for r in rv:
+            if r.get("horizontal_nees") is not None:
+                rel_cal.append((r["horizontal_nees"], r.get("vertical_z")))
             m = r["method"]
             h, v = r["horizontal_m"], r["vertical_m"]
             w = worst.get(m, (0.0, 0.0))
@@ -64,7 +66,23 @@ def main(dirs):
         v = sorted(x[1] for x in rel[m])
         med = lambda a: a[len(a) // 2]
         print(f"{m:8} {len(h):5d}  {med(h):8.4f} / {h[-1]:8.4f}                  {100 * med(v):6.2f} / {100 * v[-1]:6.2f}")
+    print_relative(rel_cal)
     print_links(links)
+
+
+def print_relative(cal):
+    """The merged pairs against merge/relative.csv (evaluate's nees_h and z_v)."""
+    if not cal:
+        return
+    h = [c[0] for c in cal]
+    z = sorted(c[1] for c in cal if c[1] is not None)
+    lo, hi = chi2_band(len(h))
+    print()
+    print(f"merged session pairs vs merge/relative.csv: {len(h)} pairs, mean relative NEES "
+          f"{sum(h) / len(h):.2f} (99 % band [{lo:.2f}, {hi:.2f}]), beyond 9.21: "
+          f"{sum(1 for x in h if 2 * x > 9.21)}; depth-bias difference |z| median "
+          f"{z[len(z) // 2] if z else float('nan'):.2f}, max {z[-1] if z else float('nan'):.2f}, "
+          f"beyond 3: {sum(1 for x in z if x > 3)}")
 
 
 def print_links(links):

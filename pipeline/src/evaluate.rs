@@ -235,6 +235,14 @@ pub struct RelativeOffset {
     pub horizontal_m: f64,
     /// |b̄_b − b̄_a| (mean depth errors), m.
     pub vertical_m: f64,
+    /// The signed differences (north, east, down), m.
+    pub error_ned_m: [f64; 3],
+    /// `eᵀ Σ_rel⁻¹ e / 2` of the horizontal difference against the merge's relative
+    /// covariance (`merge/relative.csv`; method merged only, else null): 1 when calibrated.
+    pub horizontal_nees: Option<f64>,
+    /// `|Δ down| / σ_rel,down` against the same file (merged only): the depth-bias
+    /// difference's error in σ.
+    pub vertical_z: Option<f64>,
 }
 
 /// Relative offsets of every pair of evaluated sessions, per method, sorted by method order.
@@ -253,6 +261,13 @@ pub fn relative_offsets(evals: &[SessionEvaluation]) -> Vec<RelativeOffset> {
                     horizontal_m: (nb.offset_north_m - na.offset_north_m)
                         .hypot(nb.offset_east_m - na.offset_east_m),
                     vertical_m: (nb.depth_bias_m - na.depth_bias_m).abs(),
+                    error_ned_m: [
+                        nb.offset_north_m - na.offset_north_m,
+                        nb.offset_east_m - na.offset_east_m,
+                        nb.depth_bias_m - na.depth_bias_m,
+                    ],
+                    horizontal_nees: None,
+                    vertical_z: None,
                 });
             }
         }
@@ -263,13 +278,20 @@ pub fn relative_offsets(evals: &[SessionEvaluation]) -> Vec<RelativeOffset> {
 /// A plain-text table of the relative offsets with each method's worst pair.
 pub fn format_relative(rel: &[RelativeOffset]) -> String {
     let mut t = format!(
-        "{:<8} {:<12} {:<12} {:>14} {:>12}\n",
-        "method", "session_a", "session_b", "horizontal_m", "vertical_m"
+        "{:<8} {:<12} {:<12} {:>14} {:>12} {:>8} {:>8}\n",
+        "method", "session_a", "session_b", "horizontal_m", "vertical_m", "nees_h", "z_v"
     );
+    let opt = |v: Option<f64>| v.map_or_else(|| "-".to_string(), |x| format!("{x:.2}"));
     for r in rel {
         t.push_str(&format!(
-            "{:<8} {:<12} {:<12} {:>14.4} {:>12.4}\n",
-            r.method, r.a, r.b, r.horizontal_m, r.vertical_m
+            "{:<8} {:<12} {:<12} {:>14.4} {:>12.4} {:>8} {:>8}\n",
+            r.method,
+            r.a,
+            r.b,
+            r.horizontal_m,
+            r.vertical_m,
+            opt(r.horizontal_nees),
+            opt(r.vertical_z)
         ));
     }
     t

@@ -30,6 +30,7 @@ pub mod evaluate;
 pub mod evaluate_change;
 pub mod evaluate_links;
 pub mod evaluate_mask;
+pub mod evaluate_relative;
 pub mod execute;
 pub mod explain;
 pub mod init;

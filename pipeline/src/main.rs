@@ -322,7 +322,8 @@ fn cmd_evaluate(config: &Path) -> anyhow::Result<ExitCode> {
     let path = plan.site.output_dir.join("evaluation.json");
     seachange_core::atomic::write_json_atomic(&path, &evals)?;
     println!("wrote {}", path.display());
-    let rel = seachange_pipeline::evaluate::relative_offsets(&evals);
+    let mut rel = seachange_pipeline::evaluate::relative_offsets(&evals);
+    seachange_pipeline::evaluate_relative::attach_relative_sigma(&mut rel, &plan.site.output_dir);
     if !rel.is_empty() {
         print!("{}", seachange_pipeline::evaluate::format_relative(&rel));
         let path = plan.site.output_dir.join("evaluation_relative.json");

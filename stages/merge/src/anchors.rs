@@ -47,6 +47,8 @@ pub struct AnchorSolution {
     pub anchors: Vec<Pose4>,
     /// Covariance of each anchor's `[x, y, z, yaw]`.
     pub covariance: Vec<Matrix4<f64>>,
+    /// Covariance of every session pair's relative anchor ([`crate::relative`]).
+    pub relative: Vec<crate::relative::RelativeCov>,
     /// Squared Mahalanobis residual of each link at the solution.
     pub link_chi2: Vec<f64>,
     /// Links kept (false: rejected by the gate).
@@ -308,6 +310,7 @@ pub fn solve_anchors(inp: &AnchorInputs<'_>, gate_chi2: f64) -> AnchorSolution {
             covariance: (0..n)
                 .map(|s| cov.fixed_view::<4, 4>(4 * s, 4 * s).into_owned())
                 .collect(),
+            relative: crate::relative::rigid(&cov, n),
             link_chi2: chi2,
             link_active: active,
             beacons_m: (0..inp.beacon_count).map(|k| beacon_at(&x, n, k)).collect(),

@@ -56,6 +56,7 @@ pub mod nonrigid_inputs;
 pub mod output;
 pub mod pair;
 pub mod params;
+pub mod relative;
 pub mod session_map;
 pub mod stage;
 

@@ -161,6 +161,7 @@ mod tests {
             solution: AnchorSolution {
                 anchors: vec![Pose4::default(), Pose4::translation(2.0, 0.0, 0.0)],
                 covariance: vec![Matrix4::identity(); 2],
+                relative: vec![],
                 link_chi2: vec![],
                 link_active: vec![],
                 beacons_m: vec![],

@@ -25,6 +25,9 @@
 //!   `Δⱼ − Δᵢ = m ~ N(·, Λₘ⁻¹)` with `Λₘ` the registration's horizontal information (z
 //!   marginalised).
 //!
+//! A link along a ridge or a straight wall constrains one direction: its `Λₘ` is kept exactly
+//! rank 1 ([`horizontal_information`]) and gated at [`LINK_GATE_CHI2_RANK1`].
+//!
 //! Solved by Cholesky of the normal equations; inter-session links whose `eᵀΛe` exceeds
 //! [`LINK_GATE_CHI2`] are rejected worst first (all beyond four times the gate at once) and the
 //! problem re-solved, at most [`MAX_GATE_ROUNDS`] times: changed ground that slipped through
@@ -47,6 +50,8 @@ pub const LINK_DISTANCE_M: f64 = 2.0;
 pub const LINKS_PER_SUBMAP: usize = 3;
 /// χ² gate of an inter-session link after the solve (2 dof, 99 %).
 pub const LINK_GATE_CHI2: f64 = 9.21;
+/// The gate of a link that constrains one direction only (1 dof, 99 %).
+pub const LINK_GATE_CHI2_RANK1: f64 = 6.635;
 /// Floor of an inter-session link's 1-σ per axis, m: the class of the multibeam's range
 /// noise, as slam's own links (`noise.range_m`, 2 cm). With slam's 1 cm floor 11.7 % of the
 /// demo's accepted links were beyond 3σ of truth (mean NEES 2.9).
@@ -94,6 +99,8 @@ pub struct InterLink {
     pub residual_m: [f64; 2],
     /// `eᵀΛe` at the solution (NaN before).
     pub chi2: f64,
+    /// The χ² gate for its rank: [`LINK_GATE_CHI2`] or [`LINK_GATE_CHI2_RANK1`].
+    pub gate_chi2: f64,
     /// Kept in the solve.
     pub active: bool,
 }
@@ -107,6 +114,8 @@ pub struct NonRigid {
     pub anchor_delta: Vec<[f64; 3]>,
     /// Per session: covariance of `(t_north, t_east, ψ)` after the solve.
     pub anchor_cov: Vec<nalgebra::Matrix3<f64>>,
+    /// Per session pair `(a, b)`, a < b: covariance of the relative `(t_north, t_east, ψ)`.
+    pub relative: Vec<(usize, usize, nalgebra::Matrix3<f64>)>,
     /// The inter-session links considered.
     pub links: Vec<InterLink>,
     /// Gate rounds run.
@@ -148,15 +157,45 @@ fn surface(points: &[[f32; 3]], masked: &(dyn Fn(f64, f64) -> bool + Sync)) -> O
     Some(Surface::from_finest(f, 3))
 }
 
-/// The horizontal information of a registration with z marginalised (yaw not estimated).
-fn horizontal_information(info: &nalgebra::Matrix4<f64>) -> Matrix2<f64> {
+/// Eigenvalues below this fraction of the largest count as zero information.
+const RANK_TOLERANCE: f64 = 1e-9;
+
+/// The horizontal information of a registration with z marginalised (yaw not estimated),
+/// symmetrised and projected onto the positive semidefinite matrices: eigenvalues below
+/// [`RANK_TOLERANCE`] of the largest become 0. A direction the terrain does not constrain (a
+/// rank-1 link, along a ridge or a straight wall) thus carries exactly no information, instead
+/// of a tiny positive or negative one left by rounding, and the link keeps the direction it
+/// does constrain. `None` when nothing is constrained or a value is not finite.
+fn horizontal_information(info: &nalgebra::Matrix4<f64>) -> Option<Matrix2<f64>> {
     let a = Matrix2::new(info[(0, 0)], info[(0, 1)], info[(1, 0)], info[(1, 1)]);
     let b = Vector2::new(info[(0, 2)], info[(1, 2)]);
     let z = info[(2, 2)];
-    if z > 0.0 {
+    let h = if z > 0.0 {
         a - b * b.transpose() / z
     } else {
         a
+    };
+    if !h.iter().all(|v| v.is_finite()) {
+        return None;
+    }
+    let e = nalgebra::SymmetricEigen::new((h + h.transpose()) * 0.5);
+    let top = e.eigenvalues.max();
+    if top.is_nan() || top <= 0.0 {
+        return None;
+    }
+    let lam = e
+        .eigenvalues
+        .map(|l| if l > RANK_TOLERANCE * top { l } else { 0.0 });
+    Some(e.eigenvectors * Matrix2::from_diagonal(&lam) * e.eigenvectors.transpose())
+}
+
+/// The χ² gate of a link with (projected) horizontal information `info`, by its rank.
+fn gate_for(info: &Matrix2<f64>) -> f64 {
+    let e = info.symmetric_eigenvalues();
+    if e.min() > RANK_TOLERANCE * e.max() {
+        LINK_GATE_CHI2
+    } else {
+        LINK_GATE_CHI2_RANK1
     }
 }
 
@@ -218,8 +257,9 @@ pub fn inter_links(
             if !r.accepted() {
                 return None;
             }
-            let info = horizontal_information(&r.information);
-            (info.determinant() > 0.0 && info.iter().all(|v| v.is_finite())).then_some(InterLink {
+            let info = horizontal_information(&r.information)?;
+            Some(InterLink {
+                gate_chi2: gate_for(&info),
                 a,
                 b,
                 m: [r.a_from_b.x_m, r.a_from_b.y_m],
@@ -481,17 +521,18 @@ pub fn solve(
             let e = pred - Vector2::new(l.m[0], l.m[1]);
             l.residual_m = [e[0], e[1]];
             l.chi2 = (e.transpose() * l.info * e)[(0, 0)];
-            if l.active && l.chi2 > LINK_GATE_CHI2 {
+            if l.active && l.chi2 > l.gate_chi2 {
                 beyond.push(i);
-                if worst.is_none_or(|w| l.chi2 > w.0) {
-                    worst = Some((l.chi2, i));
+                let excess = l.chi2 / l.gate_chi2;
+                if worst.is_none_or(|w| excess > w.0) {
+                    worst = Some((excess, i));
                 }
             }
         }
         let far: Vec<usize> = beyond
             .iter()
             .copied()
-            .filter(|&i| links[i].chi2 > 4.0 * LINK_GATE_CHI2)
+            .filter(|&i| links[i].chi2 > 4.0 * links[i].gate_chi2)
             .collect();
         let done = worst.is_none() || rounds >= MAX_GATE_ROUNDS;
         if !done {
@@ -524,10 +565,16 @@ pub fn solve(
                 cov.fixed_view::<3, 3>(i, i).into_owned()
             })
             .collect();
+        let starts: Vec<usize> = (0..sessions.len()).map(|s| lay.anchor(s)).collect();
+        let relative = crate::relative::pair_blocks(&cov, &starts, 3)
+            .into_iter()
+            .map(|(a, b, m)| (a, b, m.fixed_view::<3, 3>(0, 0).into_owned()))
+            .collect();
         return Some(NonRigid {
             delta_m,
             anchor_delta,
             anchor_cov,
+            relative,
             links,
             rounds,
         });
@@ -570,6 +617,42 @@ mod tests {
 
     /// Two sessions over one terrain: session 1's second half is bent 5 cm east of where its
     /// rigid placement puts it. The joint solve moves those submaps, not the first half.
+    #[test]
+    fn rank_one_information_is_kept_along_its_direction_whatever_the_rounding() {
+        // Information only along u = (cos 30°, sin 30°), plus ± rounding noise across it.
+        let (c, s) = (30f64.to_radians().cos(), 30f64.to_radians().sin());
+        for noise in [1e-12, -1e-12, 0.0] {
+            let mut info = nalgebra::Matrix4::<f64>::zeros();
+            info[(0, 0)] = 1e4 * c * c + noise;
+            info[(0, 1)] = 1e4 * c * s;
+            info[(1, 0)] = 1e4 * c * s;
+            info[(1, 1)] = 1e4 * s * s;
+            info[(2, 2)] = 1e3;
+            let h = horizontal_information(&info).unwrap();
+            // Exactly singular, positive along u.
+            let e = nalgebra::SymmetricEigen::new(h);
+            assert!(
+                e.eigenvalues.min().abs() <= 1e-9 * e.eigenvalues.max(),
+                "{noise}: {h}"
+            );
+            let u = Vector2::new(c, s);
+            assert!(((u.transpose() * h * u)[0] - 1e4).abs() < 1e-6);
+            assert_eq!(gate_for(&h), LINK_GATE_CHI2_RANK1);
+        }
+        // A full-rank block is unchanged; nothing or NaN gives no link.
+        let mut full = nalgebra::Matrix4::<f64>::zeros();
+        full[(0, 0)] = 4.0;
+        full[(1, 1)] = 9.0;
+        full[(0, 1)] = 1.0;
+        full[(1, 0)] = 1.0;
+        let h = horizontal_information(&full).unwrap();
+        assert!((h - Matrix2::new(4.0, 1.0, 1.0, 9.0)).norm() < 1e-12);
+        assert_eq!(gate_for(&h), LINK_GATE_CHI2);
+        assert!(horizontal_information(&nalgebra::Matrix4::zeros()).is_none());
+        full[(0, 0)] = f64::NAN;
+        assert!(horizontal_information(&full).is_none());
+    }
+
     #[test]
     fn a_bent_session_is_straightened_by_inter_session_links() {
         let terrain = |x: f64, y: f64| {

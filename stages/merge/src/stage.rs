@@ -61,7 +61,7 @@ impl Stage for MergeStage {
         "merge"
     }
     fn version(&self) -> u32 {
-        5
+        6
     }
     fn about(&self) -> &'static str {
         "All sessions in one frame: session maps registered with a change mask, one anchor per session, merged navigation."
@@ -218,7 +218,9 @@ fn write_outputs(
         &r.link_index,
         p.cell_m,
     )?;
+    crate::relative::write_relative(&dir.join("relative.csv"), names, &r.solution.relative)?;
     ctx.publish("anchors.csv", "merge/anchors.csv");
+    ctx.publish("relative.csv", "merge/relative.csv");
     ctx.publish("links.csv", "merge/links.csv");
     for (name, nav) in names.iter().zip(&r.navigation) {
         let rel = MERGED.nav_file_in_artifact(name);
@@ -376,6 +378,7 @@ fn nonrigid_step(
         owner.extend((0..sub.submaps.len()).map(|k| (s, k)));
         first += sub.submaps.len();
     }
+    crate::relative::with_nonrigid(&mut r.solution.relative, &nr.relative);
     Ok(Some((nr, owner)))
 }
 
