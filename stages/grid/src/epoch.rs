@@ -18,10 +18,18 @@
 //!
 //! A method is gridded only when every session of the epoch has its navigation (otherwise the
 //! surface would silently cover part of the epoch); a missing one is a recorded warning.
+//!
+//! Beside each surface the node writes `soundings_<method>.laz` (`[grid] soundings`): every
+//! sounding the epoch grid counted, each tagged with its session (LAS point source id), by the
+//! same writer as a session's cloud and with the same check (points = the grid's count).
 
+use crate::point_cloud::CloudSource;
 use crate::sounding_sigma::{SigmaModel, soundings_for};
 use crate::soundings::Soundings;
-use crate::stage::{GridStageParams, frame_for, grid_and_write, max_range_m, projection_summary};
+use crate::stage::{
+    CloudJob, GridStageParams, frame_for, grid_and_write, max_range_m, projection_summary,
+    session_id,
+};
 use seachange_core::methods::{MERGED, NAV_METHODS, NavMethod};
 use seachange_core::navtable::{NavTable, weighted_mean_offset};
 use seachange_core::stage::{NodeId, StageContext, StageError, Warning};
@@ -201,6 +209,18 @@ pub(crate) fn run_epoch(
     for (done, (m, navs)) in methods.iter().enumerate() {
         ctx.progress(done as u64, total);
         let (pts, sigma_h) = epoch_soundings(ctx, &bundles, navs, m)?;
+        let cloud = CloudJob {
+            sources: bundles
+                .iter()
+                .map(|(name, b)| CloudSource {
+                    pings: &b.pings,
+                    session_id: session_id(ctx.site, name),
+                    session: name,
+                })
+                .collect(),
+            label: format!("epoch {epoch}"),
+            format: p.soundings,
+        };
         let out = grid_and_write(
             ctx,
             pts,
@@ -209,7 +229,7 @@ pub(crate) fn run_epoch(
             p,
             m,
             &format!("epochs/{epoch}"),
-            None,
+            Some(cloud),
         )?;
         cons.insert(m.to_string(), out.consistency);
         cells.insert(m.to_string(), out.cells);

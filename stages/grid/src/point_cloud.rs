@@ -1,5 +1,7 @@
 //! `soundings_<method>.laz` / `.las`: the corrected soundings that a bathymetry grid counted, as
-//! an ASPRS LAS 1.4 point cloud (point format 6) in the site's projected CRS.
+//! an ASPRS LAS 1.4 point cloud (point format 6) in the site's projected CRS — one per session
+//! and method (`sessions/<s>/`), and one per epoch and method with every session of the epoch
+//! (`epochs/<e>/`, the soundings its epoch surface gridded).
 //!
 //! | LAS field | content |
 //! |---|---|
@@ -7,15 +9,16 @@
 //! | z | elevation, m, positive up (= −depth below the vertical datum, as band 1 of the GeoTIFF), scale 1 mm |
 //! | gps_time | ping time as adjusted standard GPS time (GPS seconds − 10⁹; global encoding bit 0 set) |
 //! | scan_angle | beam angle in the sonar frame, degrees (+ = starboard) |
-//! | point_source_id | the session's 1-based position in the config's `[[sessions]]` (= file_source_id) |
+//! | point_source_id | the session's 1-based position in the config's `[[sessions]]` (= file_source_id of a session's cloud; an epoch's has file_source_id 0) |
 //! | return number / of | 1 / 1 |
 //! | classification | 40 (bathymetric point, LAS 1.4 R15) |
 //! | extra bytes `sigma_m` | float32: the sounding's total vertical 1-σ (slope term included), m |
 //! | extra bytes `beam` | uint16: beam number within the ping |
 //!
-//! The header's system identifier holds `<session> <method>`, its creation day and year are the
-//! survey date (the first ping's UTC day, never the clock), the GUID is zero; a VLR
-//! (`seachange`, record 1) holds site, session, method and field notes as JSON; the CRS is an
+//! The header's system identifier holds `<session> <method>` (`epoch <e> <method>`), its
+//! creation day and year are the survey date (the first ping's UTC day, never the clock), the
+//! GUID is zero; a VLR (`seachange`, record 1) holds site, session (or `epoch <e>`), the
+//! sessions with their point source ids, method and field notes as JSON; the CRS is an
 //! OGC WKT VLR (`LASF_Projection`, 2112), the extra bytes are described by the standard VLR
 //! (`LASF_Spec`, 4). Points are written in input order (ping by ping, beam by beam), streamed
 //! from the soundings, so the same inputs give the same bytes.
@@ -54,15 +57,25 @@ impl SoundingsFormat {
     }
 }
 
+/// The pings behind one run of soundings: one session's, in the soundings' order (one
+/// sounding per beam sample).
+#[derive(Debug, Clone, Copy)]
+pub struct CloudSource<'a> {
+    /// The pings the run of soundings was georeferenced from.
+    pub pings: &'a Pings,
+    /// The session's 1-based position in the config (the points' point source id).
+    pub session_id: u16,
+    /// The session's name.
+    pub session: &'a str,
+}
+
 /// What the header says about the soundings.
 #[derive(Debug, Clone)]
 pub struct CloudMeta<'a> {
     /// Site name.
     pub site: &'a str,
-    /// Session name.
-    pub session: &'a str,
-    /// The session's 1-based position in the config (point source id).
-    pub session_id: u16,
+    /// What the cloud covers: the session's name, or `epoch <name>` for an epoch surface.
+    pub label: &'a str,
     /// Navigation method.
     pub method: &'a str,
     /// LAZ (true) or LAS.
@@ -160,9 +173,14 @@ fn header(
     frame: &ProjectedFrame,
     spec: &GridSpec,
     meta: &CloudMeta<'_>,
-    first_ping_unix_s: f64,
+    sources: &[CloudSource<'_>],
     path: &Path,
 ) -> Result<las::Header, GridError> {
+    let first_ping_unix_s = sources
+        .iter()
+        .flat_map(|s| s.pings.ping_time_s.iter().copied())
+        .filter(|t| t.is_finite())
+        .fold(f64::INFINITY, f64::min);
     let mut format = las::point::Format::new(6).map_err(las_err(path))?;
     format.extra_bytes = 6;
     format.is_compressed = meta.compressed;
@@ -175,8 +193,12 @@ fn header(
     } else {
         None
     };
-    b.file_source_id = meta.session_id;
-    b.system_identifier = truncated(&format!("{} {}", meta.session, meta.method), 31);
+    // One session: its id; several (an epoch): 0, "not assigned" (LAS 1.4 R15).
+    b.file_source_id = match sources {
+        [one] => one.session_id,
+        _ => 0,
+    };
+    b.system_identifier = truncated(&format!("{} {}", meta.label, meta.method), 31);
     b.generating_software = truncated(&format!("seachange {}", env!("CARGO_PKG_VERSION")), 31);
     let km = |v: f64| (v / 1000.0).floor() * 1000.0;
     b.transforms = las::Vector {
@@ -207,13 +229,17 @@ fn header(
     });
     let info = serde_json::json!({
         "site": meta.site,
-        "session": meta.session,
+        "session": meta.label,
+        "sessions": sources
+            .iter()
+            .map(|s| (s.session.to_string(), serde_json::json!(s.session_id)))
+            .collect::<serde_json::Map<String, serde_json::Value>>(),
         "method": meta.method,
         "software": format!("seachange {}", env!("CARGO_PKG_VERSION")),
         "crs": frame.crs,
         "z": "elevation, m, positive up (= -depth below the vertical datum)",
         "gps_time": "ping time, adjusted standard GPS time (GPS seconds - 1e9)",
-        "point_source_id": "1-based position of the session in [[sessions]]",
+        "point_source_id": "1-based position of the session in [[sessions]] (see sessions)",
         "scan_angle": "beam angle in the sonar frame, degrees, + = starboard",
         "extra_bytes": ["sigma_m (float32, vertical 1-sigma, m)", "beam (uint16)"],
     });
@@ -232,34 +258,37 @@ fn header(
 
 /// Write the soundings of `pts` that [`crate::grid_soundings_on`] counts on `spec` (the same
 /// acceptance test) to `path` atomically (a sibling temporary file renamed into place).
-/// `pings` are the pings the soundings were georeferenced from (one sounding per beam sample,
-/// in order). Returns the number of points written.
+/// `sources` are the pings the soundings were georeferenced from, in order: the first
+/// source's beam samples are the first soundings, and so on (one session for a session grid,
+/// every session of the epoch for an epoch grid). Returns the number of points written.
 pub fn write_soundings_cloud(
     path: &Path,
     pts: &Soundings,
-    pings: &Pings,
+    sources: &[CloudSource<'_>],
     frame: &ProjectedFrame,
     spec: &GridSpec,
     meta: &CloudMeta<'_>,
 ) -> Result<u64, GridError> {
     pts.check()?;
-    if pts.len() != pings.beam.len() || pings.ping_start.len() != pings.ping_time_s.len() + 1 {
+    let samples: usize = sources.iter().map(|s| s.pings.beam.len()).sum();
+    let bad_offsets = sources
+        .iter()
+        .find(|s| s.pings.ping_start.len() != s.pings.ping_time_s.len() + 1);
+    if pts.len() != samples || bad_offsets.is_some() {
         return Err(GridError::Input(format!(
-            "{}: {} soundings for {} beam samples and {} pings ({} ping offsets)",
+            "{}: {} soundings for {samples} beam samples of {} session(s){}",
             path.display(),
             pts.len(),
-            pings.beam.len(),
-            pings.ping_time_s.len(),
-            pings.ping_start.len()
+            sources.len(),
+            bad_offsets.map_or(String::new(), |s| format!(
+                "; session {}: {} pings but {} ping offsets",
+                s.session,
+                s.pings.ping_time_s.len(),
+                s.pings.ping_start.len()
+            ))
         )));
     }
-    let first = pings
-        .ping_time_s
-        .iter()
-        .copied()
-        .filter(|t| t.is_finite())
-        .fold(f64::INFINITY, f64::min);
-    let header = header(frame, spec, meta, first, path)?;
+    let header = header(frame, spec, meta, sources, path)?;
     if let Some(parent) = path.parent()
         && !parent.as_os_str().is_empty()
     {
@@ -267,7 +296,7 @@ pub fn write_soundings_cloud(
     }
     seachange_core::atomic::write_via_temp(
         path,
-        |tmp| write_points(tmp, header, pts, pings, frame, spec, meta.session_id),
+        |tmp| write_points(tmp, header, pts, sources, frame, spec),
         io_err(path),
     )
 }
@@ -276,73 +305,94 @@ fn write_points(
     tmp: &Path,
     header: las::Header,
     pts: &Soundings,
-    pings: &Pings,
+    sources: &[CloudSource<'_>],
     frame: &ProjectedFrame,
     spec: &GridSpec,
-    session_id: u16,
 ) -> Result<u64, GridError> {
     let file = std::fs::File::create(tmp).map_err(io_err(tmp))?;
     let mut w = las::Writer::new(BufWriter::new(file), header).map_err(las_err(tmp))?;
     let binner = Binner::new(frame, spec);
     let class = las::point::Classification::new(CLASS_BATHYMETRY).map_err(las_err(tmp))?;
     let mut written = 0u64;
-    for (span, &t) in pings.ping_start.windows(2).zip(&pings.ping_time_s) {
-        let (lo, hi) = (span[0] as usize, span[1] as usize);
-        let gps = adjusted_gps_time(t);
-        for i in lo..hi {
-            let (Some(&n), Some(&e), Some(&d), Some(&s), Some(&beam)) = (
-                pts.north_m.get(i),
-                pts.east_m.get(i),
-                pts.down_m.get(i),
-                pts.sigma_m.get(i),
-                pings.beam.get(i),
-            ) else {
-                return Err(GridError::Input(format!(
-                    "{}: ping offsets run past the {} soundings",
-                    tmp.display(),
-                    pts.len()
-                )));
-            };
-            if !binner.gridded(n, e, d) {
-                continue;
+    let mut base = 0usize;
+    for src in sources {
+        let pings = src.pings;
+        for (span, &t) in pings.ping_start.windows(2).zip(&pings.ping_time_s) {
+            let gps = adjusted_gps_time(t);
+            for i in span[0] as usize..span[1] as usize {
+                let Some(point) = point_of(pts, base + i, pings, i, (frame, &binner), tmp)? else {
+                    continue;
+                };
+                let point = las::Point {
+                    classification: class,
+                    point_source_id: src.session_id,
+                    gps_time: Some(gps),
+                    ..point
+                };
+                w.write_point(point).map_err(las_err(tmp))?;
+                written += 1;
             }
-            let beam = u16::try_from(beam).map_err(|_| {
-                GridError::Input(format!(
-                    "{}: beam number {beam} does not fit the uint16 `beam` attribute",
-                    tmp.display()
-                ))
-            })?;
-            let (x, y) = frame.to_projected(n, e);
-            let mut extra = Vec::with_capacity(6);
-            extra.extend_from_slice(&s.to_le_bytes());
-            extra.extend_from_slice(&beam.to_le_bytes());
-            let angle = pings.angle_deg.get(i).copied().unwrap_or(0.0);
-            let point = las::Point {
-                x,
-                y,
-                z: -d,
-                return_number: 1,
-                number_of_returns: 1,
-                classification: class,
-                scan_angle: if angle.is_finite() {
-                    angle.clamp(-180.0, 180.0)
-                } else {
-                    0.0
-                },
-                point_source_id: session_id,
-                gps_time: Some(gps),
-                extra_bytes: extra,
-                ..Default::default()
-            };
-            w.write_point(point).map_err(las_err(tmp))?;
-            written += 1;
         }
+        base += pings.beam.len();
     }
     let buf = w.into_inner().map_err(las_err(tmp))?;
     let mut file = buf.into_inner().map_err(|e| io_err(tmp)(e.into_error()))?;
     file.flush().map_err(io_err(tmp))?;
     file.sync_all().map_err(io_err(tmp))?;
     Ok(written)
+}
+
+/// Sounding `k` of `pts` (beam sample `i` of `pings`) as a point (position, z, scan angle,
+/// returns, extra bytes), or `None` when the grid does not count it.
+fn point_of(
+    pts: &Soundings,
+    k: usize,
+    pings: &Pings,
+    i: usize,
+    (frame, binner): (&ProjectedFrame, &Binner),
+    tmp: &Path,
+) -> Result<Option<las::Point>, GridError> {
+    let (Some(&n), Some(&e), Some(&d), Some(&s), Some(&beam)) = (
+        pts.north_m.get(k),
+        pts.east_m.get(k),
+        pts.down_m.get(k),
+        pts.sigma_m.get(k),
+        pings.beam.get(i),
+    ) else {
+        return Err(GridError::Input(format!(
+            "{}: ping offsets run past the {} soundings",
+            tmp.display(),
+            pts.len()
+        )));
+    };
+    if !binner.gridded(n, e, d) {
+        return Ok(None);
+    }
+    let beam = u16::try_from(beam).map_err(|_| {
+        GridError::Input(format!(
+            "{}: beam number {beam} does not fit the uint16 `beam` attribute",
+            tmp.display()
+        ))
+    })?;
+    let (x, y) = frame.to_projected(n, e);
+    let mut extra = Vec::with_capacity(6);
+    extra.extend_from_slice(&s.to_le_bytes());
+    extra.extend_from_slice(&beam.to_le_bytes());
+    let angle = pings.angle_deg.get(i).copied().unwrap_or(0.0);
+    Ok(Some(las::Point {
+        x,
+        y,
+        z: -d,
+        return_number: 1,
+        number_of_returns: 1,
+        scan_angle: if angle.is_finite() {
+            angle.clamp(-180.0, 180.0)
+        } else {
+            0.0
+        },
+        extra_bytes: extra,
+        ..Default::default()
+    }))
 }
 
 #[cfg(test)]
@@ -412,12 +462,16 @@ mod tests {
             let path = dir.path().join(if compressed { "s.laz" } else { "s.las" });
             let meta = CloudMeta {
                 site: "wreck",
-                session: "2026a",
-                session_id: 2,
+                label: "2026a",
                 method: "slam",
                 compressed,
             };
-            let n = write_soundings_cloud(&path, &pts, &pings, &frame, &spec, &meta).unwrap();
+            let src = [CloudSource {
+                pings: &pings,
+                session_id: 2,
+                session: "2026a",
+            }];
+            let n = write_soundings_cloud(&path, &pts, &src, &frame, &spec, &meta).unwrap();
             assert_eq!(n, 11);
             let mut r = las::Reader::from_path(&path).unwrap();
             let h = r.header().clone();
@@ -469,7 +523,7 @@ mod tests {
             }
             // Deterministic bytes: the same inputs write the same file.
             let a = std::fs::read(&path).unwrap();
-            write_soundings_cloud(&path, &pts, &pings, &frame, &spec, &meta).unwrap();
+            write_soundings_cloud(&path, &pts, &src, &frame, &spec, &meta).unwrap();
             assert_eq!(a, std::fs::read(&path).unwrap());
             bytes.push(a.len());
             // No temporary file left behind.
@@ -488,20 +542,75 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let meta = CloudMeta {
             site: "s",
-            session: "a",
-            session_id: 1,
+            label: "a",
             method: "dr",
             compressed: false,
         };
-        let e = write_soundings_cloud(
-            &dir.path().join("x.las"),
-            &pts,
-            &pings,
-            &frame,
-            &spec,
-            &meta,
-        )
-        .unwrap_err();
+        let src = [CloudSource {
+            pings: &pings,
+            session_id: 1,
+            session: "a",
+        }];
+        let e = write_soundings_cloud(&dir.path().join("x.las"), &pts, &src, &frame, &spec, &meta)
+            .unwrap_err();
         assert!(e.to_string().contains("beam samples"), "{e}");
+    }
+
+    /// An epoch: two sessions' soundings in one file, each point tagged with its session, the
+    /// file with the epoch's label, no single file source and the earlier session's date.
+    #[test]
+    fn several_sessions_share_one_cloud_with_their_own_source_ids() {
+        let (pts_a, pings_a, frame, spec) = fixture();
+        let (pts_b, mut pings_b, _, _) = fixture();
+        for t in &mut pings_b.ping_time_s {
+            *t -= 86_400.0;
+        }
+        let mut pts = pts_a.clone();
+        pts.append(pts_b);
+        let src = [
+            CloudSource {
+                pings: &pings_a,
+                session_id: 3,
+                session: "a",
+            },
+            CloudSource {
+                pings: &pings_b,
+                session_id: 5,
+                session: "b",
+            },
+        ];
+        let meta = CloudMeta {
+            site: "wreck",
+            label: "epoch e",
+            method: "merged",
+            compressed: true,
+        };
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("e.laz");
+        let n = write_soundings_cloud(&path, &pts, &src, &frame, &spec, &meta).unwrap();
+        assert_eq!(n, 22);
+        let mut r = las::Reader::from_path(&path).unwrap();
+        let h = r.header().clone();
+        assert_eq!(h.number_of_points(), 22);
+        assert_eq!(h.file_source_id(), 0);
+        assert_eq!(h.system_identifier(), "epoch e merged");
+        assert_eq!(h.date().unwrap().to_string(), "2026-06-16");
+        let info = h.vlrs().iter().find(|v| v.user_id == "seachange").unwrap();
+        let info: serde_json::Value = serde_json::from_slice(&info.data).unwrap();
+        assert_eq!(info["sessions"], serde_json::json!({"a": 3, "b": 5}));
+        let ids: Vec<u16> = r
+            .read_all()
+            .unwrap()
+            .points()
+            .map(|p| p.unwrap().point_source_id)
+            .collect();
+        assert_eq!(ids, [vec![3; 11], vec![5; 11]].concat());
+        // A source whose samples do not add up to the soundings is a typed error.
+        let short = &src[..1];
+        let e = write_soundings_cloud(&path, &pts, short, &frame, &spec, &meta).unwrap_err();
+        assert!(
+            e.to_string().contains("24 soundings for 12 beam samples"),
+            "{e}"
+        );
     }
 }

@@ -5,7 +5,7 @@ use crate::bathy::{GridParams, grid_soundings};
 use crate::consistency::{ConsistencyParams, consistency};
 use crate::gapfill::{FillParams, fill_surface};
 use crate::geotiff::{write_bathymetry_geotiff, write_consistency_geotiff, write_surface_geotiff};
-use crate::point_cloud::{CloudMeta, SoundingsFormat, write_soundings_cloud};
+use crate::point_cloud::{CloudMeta, CloudSource, SoundingsFormat, write_soundings_cloud};
 use crate::projection::ProjectedFrame;
 use crate::sounding_sigma::{SigmaModel, add_slope_term, soundings_for};
 use crate::stats::stats;
@@ -128,7 +128,7 @@ pub const PARAM_DOCS: [ParamDoc; 13] = [
     ParamDoc {
         key: "soundings",
         unit: "",
-        help: "sessions/<s>/soundings_<method>.laz (\"laz\", LASzip), .las (\"las\", uncompressed) or none (\"none\"): every sounding the bathymetry grid counted, LAS 1.4 point format 6 in the site CRS (1 mm), ping time as adjusted GPS time, extra bytes sigma_m and beam (docs/outputs.md)",
+        help: "sessions/<s>/ and epochs/<e>/soundings_<method>.laz (\"laz\", LASzip), .las (\"las\", uncompressed) or none (\"none\"): every sounding the bathymetry grid counted (an epoch's: all its sessions', point source id = the session), LAS 1.4 point format 6 in the site CRS (1 mm), ping time as adjusted GPS time, extra bytes sigma_m and beam (docs/outputs.md)",
         allowed: Allowed::OneOf(&["laz", "las", "none"]),
     },
     ParamDoc {
@@ -215,8 +215,9 @@ pub(crate) fn projection_summary(frame: &ProjectedFrame) -> serde_json::Value {
 /// Grid one method's soundings (slope term added to their σ first), compute the consistency
 /// between their submap ids and the gap-filled surface, write `bathymetry_<m>.tif`,
 /// `consistency_<m>.tif` and `surface_<m>.tif`, publish them under `publish_dir`, and return
-/// the summary entries (consistency statistics, cells, surface). With `cloud` (session nodes)
-/// also `soundings_<m>.laz`/`.las`: the soundings the grid counted, with their final σ.
+/// the summary entries (consistency statistics, cells, surface). With `cloud` also
+/// `soundings_<m>.laz`/`.las`: the soundings the grid counted, with their final σ (checked:
+/// as many points as the grid counted).
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn grid_and_write(
     ctx: &mut StageContext<'_>,
@@ -246,15 +247,14 @@ pub(crate) fn grid_and_write(
         let name = format!("soundings_{m}.{ext}");
         let meta = CloudMeta {
             site: &ctx.site.site.name,
-            session: job.session,
-            session_id: job.session_id,
+            label: &job.label,
             method: m,
             compressed: job.format == SoundingsFormat::Laz,
         };
         let n = write_soundings_cloud(
             &ctx.artifact_dir.join(&name),
             &pts,
-            job.pings,
+            &job.sources,
             frame,
             &g.spec,
             &meta,
@@ -330,17 +330,24 @@ pub(crate) fn grid_and_write(
     })
 }
 
-/// The point cloud a session node writes beside its grids.
-#[derive(Debug, Clone, Copy)]
+/// The point cloud a grid node writes beside its grids.
+#[derive(Debug, Clone)]
 pub(crate) struct CloudJob<'a> {
-    /// The pings the soundings come from.
-    pub(crate) pings: &'a seachange_survey::types::Pings,
-    /// Session name.
-    pub(crate) session: &'a str,
-    /// 1-based position of the session in the config.
-    pub(crate) session_id: u16,
+    /// The pings the soundings come from, in the soundings' order (one session's for a
+    /// session node, every session of the epoch for an epoch node).
+    pub(crate) sources: Vec<CloudSource<'a>>,
+    /// The session's name, or `epoch <name>`.
+    pub(crate) label: String,
     /// LAZ, LAS or none.
     pub(crate) format: SoundingsFormat,
+}
+
+/// The 1-based position of `session` in the config's `[[sessions]]` (the LAS point source id).
+pub(crate) fn session_id(site: &SiteConfig, session: &str) -> u16 {
+    site.sessions
+        .iter()
+        .position(|s| s.name() == session)
+        .map_or(0, |k| u16::try_from(k + 1).unwrap_or(u16::MAX))
 }
 
 /// The summary entries of one gridded method.
@@ -363,11 +370,11 @@ impl Stage for GridStage {
     }
 
     fn version(&self) -> u32 {
-        7
+        8
     }
 
     fn about(&self) -> &'static str {
-        "bathymetry and self-consistency GeoTIFFs per session and navigation method (with the gridded soundings as LAZ), and per epoch (all its sessions together)"
+        "bathymetry and self-consistency GeoTIFFs per session and navigation method, and per epoch (all its sessions together), each with the gridded soundings as LAZ"
     }
 
     fn section(&self) -> Option<&'static str> {
@@ -515,12 +522,7 @@ impl Stage for GridStage {
             roll_pitch_deg: bundle.meta.noise.roll_pitch_deg,
             heading_deg: bundle.meta.noise.heading_deg,
         };
-        let session_id = ctx
-            .site
-            .sessions
-            .iter()
-            .position(|s| s.name() == session)
-            .map_or(0, |k| u16::try_from(k + 1).unwrap_or(u16::MAX));
+        let session_id = session_id(ctx.site, &session);
         let total = navs.len() as u64;
         for (done, (m, nav)) in navs.iter().enumerate() {
             ctx.progress(done as u64, total);
@@ -549,9 +551,12 @@ impl Stage for GridStage {
                 m,
                 &format!("sessions/{session}"),
                 Some(CloudJob {
-                    pings: &bundle.pings,
-                    session: &session,
-                    session_id,
+                    sources: vec![CloudSource {
+                        pings: &bundle.pings,
+                        session_id,
+                        session: &session,
+                    }],
+                    label: session.clone(),
                     format: p.soundings,
                 }),
             )?;
