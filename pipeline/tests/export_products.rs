@@ -4,7 +4,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 mod common;
-use common::{one_session_config, run_cli};
+use common::{one_epoch_config, one_session_config, run_cli};
 use gdal::vector::LayerAccess;
 use std::path::Path;
 
@@ -29,6 +29,147 @@ fn sources(qgs: &Path) -> Vec<String> {
         .filter_map(|n| n.text())
         .map(|s| s.split('|').next().unwrap_or(s).to_string())
         .collect()
+}
+
+/// `(type, provider, datasource)` of every `<maplayer>` of a project.
+fn map_layers(qgs: &Path) -> Vec<(String, String, String)> {
+    let xml = std::fs::read_to_string(qgs).unwrap();
+    let opts = roxmltree::ParsingOptions {
+        allow_dtd: true,
+        ..Default::default()
+    };
+    let doc = roxmltree::Document::parse_with_options(&xml, opts).unwrap();
+    let text = |n: roxmltree::Node<'_, '_>, tag: &str| {
+        n.children()
+            .find(|c| c.has_tag_name(tag))
+            .and_then(|c| c.text())
+            .unwrap_or("")
+            .to_string()
+    };
+    doc.descendants()
+        .filter(|n| n.has_tag_name("maplayer"))
+        .map(|n| {
+            (
+                n.attribute("type").unwrap_or("").to_string(),
+                text(n, "provider"),
+                text(n, "datasource"),
+            )
+        })
+        .collect()
+}
+
+/// Data rows of a CSV.
+fn csv_rows(path: &Path) -> usize {
+    std::fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .skip(1)
+        .filter(|l| !l.is_empty())
+        .count()
+}
+
+/// Features of a GeoPackage layer and how many have `status` = accepted.
+fn link_features(gpkg: &Path, layer: &str) -> (usize, usize) {
+    let ds = gdal::Dataset::open(gpkg).unwrap();
+    let mut l = ds.layer_by_name(layer).unwrap();
+    let k = l.defn().field_index("status").unwrap();
+    let status: Vec<String> = l
+        .features()
+        .map(|f| f.field_as_string(k).unwrap().unwrap_or_default())
+        .collect();
+    let accepted = status.iter().filter(|s| *s == "accepted").count();
+    (status.len(), accepted)
+}
+
+/// Σ band 3 (`count`) of a bathymetry GeoTIFF.
+fn counted(tif: &Path) -> f64 {
+    let (count, _) = band(tif, 3);
+    count
+        .iter()
+        .filter(|c| c.is_finite())
+        .map(|&c| f64::from(c))
+        .sum()
+}
+
+/// Every datasource of the project exists, by a relative path, also after moving the folder.
+fn project_moves_with_the_folder(root: &Path, out: &Path, min_sources: usize) {
+    qgis_load(&out.join("site.qgs"));
+    let srcs = sources(&out.join("site.qgs"));
+    assert!(srcs.len() >= min_sources, "{srcs:?}");
+    for src in &srcs {
+        assert!(src.starts_with("./"), "absolute path in the project: {src}");
+        assert!(out.join(src).is_file(), "{src} does not exist");
+    }
+    let moved = root.join("moved-elsewhere");
+    std::fs::rename(out, &moved).unwrap();
+    for src in sources(&moved.join("site.qgs")) {
+        assert!(
+            moved.join(&src).is_file(),
+            "{src} lost after moving the folder"
+        );
+    }
+    qgis_load(&moved.join("site.qgs"));
+}
+
+/// A headless PyQGIS load of the project: every raster and vector layer valid, and the point
+/// clouds too where this QGIS has the PDAL provider (skipped with a message without PyQGIS).
+fn qgis_load(qgs: &Path) {
+    const SCRIPT: &str = r#"
+import json, os, sys
+os.environ["QT_QPA_PLATFORM"] = "offscreen"
+from qgis.core import QgsApplication, QgsProject, QgsProviderRegistry
+app = QgsApplication([], False)
+app.initQgis()
+p = QgsProject.instance()
+ok = p.read(sys.argv[1])
+layers = [(l.providerType(), l.isValid(), l.source()) for l in p.mapLayers().values()]
+print(json.dumps({"read": ok, "pdal": "pdal" in QgsProviderRegistry.instance().providerList(), "layers": layers}))
+app.exitQgis()
+"#;
+    let Ok(out) = std::process::Command::new("/usr/bin/python3")
+        .args(["-c", SCRIPT])
+        .arg(qgs)
+        .output()
+    else {
+        eprintln!(
+            "no /usr/bin/python3: skipping the QGIS load of {}",
+            qgs.display()
+        );
+        return;
+    };
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let Some(line) = stdout.lines().rev().find(|l| l.starts_with('{')) else {
+        eprintln!(
+            "PyQGIS not installed: skipping the QGIS load of {} ({})",
+            qgs.display(),
+            String::from_utf8_lossy(&out.stderr)
+                .lines()
+                .last()
+                .unwrap_or("")
+        );
+        return;
+    };
+    let v: serde_json::Value = serde_json::from_str(line).unwrap();
+    assert_eq!(v["read"], true, "{v}");
+    let has_pdal = v["pdal"] == true;
+    let layers = v["layers"].as_array().unwrap();
+    assert!(!layers.is_empty());
+    for l in layers {
+        let (provider, valid) = (l[0].as_str().unwrap(), l[1] == true);
+        if provider != "pdal" || has_pdal {
+            assert!(valid, "QGIS finds this layer invalid: {l}");
+        }
+    }
+    eprintln!(
+        "QGIS loaded {} layers of {}{}",
+        layers.len(),
+        qgs.display(),
+        if has_pdal {
+            ""
+        } else {
+            " (no PDAL provider: point clouds not checked)"
+        }
+    );
 }
 
 /// `pdal info --summary` agrees on the point count, when PDAL is installed (skipped with a
@@ -173,19 +314,91 @@ fn products_reopen_in_their_readers_and_the_project_moves_with_the_folder() {
     assert_eq!(summary["export"]["bag_files"], 3);
     assert_eq!(summary["export"]["trajectories"], 3);
 
-    // The project: only existing files, relative paths; still true after moving the folder.
-    let srcs = sources(&out.join("site.qgs"));
-    assert!(srcs.len() >= 15, "{srcs:?}");
-    for src in &srcs {
-        assert!(src.starts_with("./"), "absolute path in the project: {src}");
-        assert!(out.join(src).is_file(), "{src} does not exist");
-    }
-    let moved = d.path().join("moved-elsewhere");
-    std::fs::rename(&out, &moved).unwrap();
-    for src in sources(&moved.join("site.qgs")) {
+    // Links: one feature per row of slam's links.csv, accepted ones as counted by slam.
+    let (n, accepted) = link_features(&s.join("links_slam.gpkg"), "links");
+    assert_eq!(n, csv_rows(&s.join("links.csv")));
+    assert_eq!(
+        accepted as u64,
+        summary["sessions"]["pre"]["links_accepted"]
+            .as_u64()
+            .unwrap()
+    );
+    assert!(accepted > 5, "{accepted} accepted links");
+    assert_eq!(summary["export"]["link_files"], 1);
+    assert_eq!(summary["export"]["point_clouds"], 3);
+
+    // The project: point clouds through PDAL, links and every other layer; only existing
+    // files, relative paths; still true after moving the folder.
+    let layers = map_layers(&out.join("site.qgs"));
+    for m in ["dr", "aided", "slam"] {
+        let laz = format!("./sessions/pre/soundings_{m}.laz");
         assert!(
-            moved.join(&src).is_file(),
-            "{src} lost after moving the folder"
+            layers
+                .iter()
+                .any(|l| l.0 == "point-cloud" && l.1 == "pdal" && l.2 == laz),
+            "{laz} not a point-cloud layer: {layers:?}"
         );
     }
+    assert!(
+        layers
+            .iter()
+            .any(|l| l.2 == "./sessions/pre/links_slam.gpkg|layername=links"),
+        "{layers:?}"
+    );
+    project_moves_with_the_folder(d.path(), &out, 19);
+}
+
+/// Two sessions in one epoch: the epoch's point cloud holds both sessions' soundings (as many
+/// as the epoch grid counted, each tagged with its session), the merge's links are exported,
+/// and the project references them.
+#[test]
+fn epoch_point_clouds_and_merge_links_reach_the_project() {
+    let d = tempfile::tempdir().unwrap();
+    let (code, err) = run_cli(&one_epoch_config(d.path()), &[]);
+    assert_eq!(code, Some(0), "{err}");
+    let out = d.path().join("out");
+    let e = out.join("epochs/both");
+    let mut methods = 0;
+    for m in ["dr", "aided", "slam", "merged"] {
+        let tif = e.join(format!("bathymetry_{m}.tif"));
+        if !tif.is_file() {
+            continue;
+        }
+        methods += 1;
+        let laz = e.join(format!("soundings_{m}.laz"));
+        let mut r = las::Reader::from_path(&laz).unwrap();
+        let h = r.header().clone();
+        let n = h.number_of_points();
+        assert_eq!(n as f64, counted(&tif), "{m}: epoch LAS points");
+        let pre = counted(&out.join(format!("sessions/pre/bathymetry_{m}.tif")));
+        assert!(n as f64 > pre, "{m}: {n} points, pre alone has {pre}");
+        assert_eq!(h.system_identifier(), format!("epoch both {m}"));
+        assert_eq!(h.file_source_id(), 0);
+        let mut ids = std::collections::BTreeSet::new();
+        for p in r.read_all().unwrap().points() {
+            ids.insert(p.unwrap().point_source_id);
+        }
+        assert_eq!(ids.into_iter().collect::<Vec<_>>(), vec![1, 2], "{m}");
+        pdal_count(&laz, n);
+    }
+    assert_eq!(methods, 4, "every method has an epoch surface");
+    // The merge's links: one feature per row of its CSVs.
+    let (n, _) = link_features(&out.join("merge/links.gpkg"), "links");
+    assert_eq!(n, csv_rows(&out.join("merge/links.csv")));
+    assert!(n >= 1);
+    let sub = out.join("merge/submap_links.csv");
+    if sub.is_file() {
+        let (n, accepted) = link_features(&out.join("merge/submap_links.gpkg"), "submap_links");
+        assert_eq!(n, csv_rows(&sub));
+        println!("merge submap links: {accepted} of {n} accepted");
+    }
+    let layers = map_layers(&out.join("site.qgs"));
+    for want in [
+        "./epochs/both/soundings_merged.laz",
+        "./merge/links.gpkg|layername=links",
+        "./sessions/post/links_slam.gpkg|layername=links",
+    ] {
+        assert!(layers.iter().any(|l| l.2 == want), "{want}: {layers:?}");
+    }
+    project_moves_with_the_folder(d.path(), &out, 40);
 }

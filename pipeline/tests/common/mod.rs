@@ -44,6 +44,18 @@ pub fn one_session_config(dir: &Path, out: &str) -> PathBuf {
     write_config(dir, &[("pre", 7)], out)
 }
 
+/// The tiny scenario's two sessions (pre, post) as one epoch `both` (so the epoch node grids
+/// two sessions together; no change pairs), output folder `dir/out`.
+pub fn one_epoch_config(dir: &Path) -> PathBuf {
+    let p = write_config(dir, &[("pre", 7), ("post", 8)], "out");
+    let text = std::fs::read_to_string(&p)
+        .unwrap()
+        .replace("epoch = \"pre\"", "epoch = \"both\"")
+        .replace("epoch = \"post\"", "epoch = \"both\"");
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
 /// Published files of an output folder (relative path → bytes), without the cache and
 /// provenance.json (timings).
 pub fn outputs(out: &Path) -> BTreeMap<String, Vec<u8>> {

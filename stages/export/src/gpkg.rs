@@ -1,5 +1,6 @@
 //! Lines to a GeoPackage (OGC GPKG through GDAL): one LineString layer in the site CRS with
-//! real or text attributes — the contours (`contours`, `elevation_m`) and the trajectories. GeoPackages record a "last change" time; it is
+//! real, integer or text attributes — the contours (`contours`, `elevation_m`), the
+//! trajectories and the registration links. GeoPackages record a "last change" time; it is
 //! pinned (GDAL's `OGR_CURRENT_DATE`) so the same contours give the same bytes.
 
 use crate::ExportError;
@@ -27,10 +28,23 @@ pub struct LineFeature {
 /// A field value.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Value {
-    /// A real number.
+    /// A real number; a non-finite one (a σ of `inf`: unconstrained) is written as null.
     Real(f64),
+    /// An integer.
+    Integer(i64),
     /// Text.
     Text(String),
+}
+
+/// The type of a field.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kind {
+    /// Real (double).
+    Real,
+    /// 64-bit integer.
+    Integer,
+    /// Text.
+    Text,
 }
 
 /// Write `lines` to `path` (a `.gpkg`) as the contour layer.
@@ -46,18 +60,18 @@ pub fn write_contours(path: &Path, crs_wkt: &str, lines: &[Contour]) -> Result<(
         path,
         crs_wkt,
         "contours",
-        &[("elevation_m", true)],
+        &[("elevation_m", Kind::Real)],
         &features,
     )
 }
 
-/// Write a GeoPackage with one LineString layer `layer` whose fields are `(name, is_real)`
-/// (text otherwise), one feature per entry of `features`.
+/// Write a GeoPackage with one LineString layer `layer` whose fields are `(name, kind)`, one
+/// feature per entry of `features`.
 pub fn write_lines(
     path: &Path,
     crs_wkt: &str,
     layer: &str,
-    fields: &[(&str, bool)],
+    fields: &[(&str, Kind)],
     features: &[LineFeature],
 ) -> Result<(), ExportError> {
     let shown = path.display().to_string();
@@ -78,11 +92,11 @@ pub fn write_lines(
                 options: None,
             })
             .map_err(err("layer"))?;
-        for (name, real) in fields {
-            let ty = if *real {
-                OGRFieldType::OFTReal
-            } else {
-                OGRFieldType::OFTString
+        for (name, kind) in fields {
+            let ty = match kind {
+                Kind::Real => OGRFieldType::OFTReal,
+                Kind::Integer => OGRFieldType::OFTInteger64,
+                Kind::Text => OGRFieldType::OFTString,
             };
             FieldDefn::new(name, ty)
                 .and_then(|f| f.add_to_layer(&lyr))
@@ -98,7 +112,9 @@ pub fn write_lines(
             f.set_geometry(g).map_err(err("geometry"))?;
             for (i, v) in feat.values.iter().enumerate() {
                 match v {
-                    Value::Real(x) => f.set_field_double(i, *x),
+                    Value::Real(x) if x.is_finite() => f.set_field_double(i, *x),
+                    Value::Real(_) => f.set_field_null(i),
+                    Value::Integer(n) => f.set_field_integer64(i, *n),
                     Value::Text(t) => f.set_field_string(i, t),
                 }
                 .map_err(err("field value"))?;

@@ -18,6 +18,8 @@ pub struct ExportParams {
     pub contour_interval_m: f64,
     /// Write `trajectory_<method>.gpkg` per session.
     pub trajectories: bool,
+    /// Write the registration links as GeoPackage lines (slam per session, merge).
+    pub links: bool,
     /// Write `site.qgs`.
     pub qgis_project: bool,
     /// Hillshade light azimuth, degrees clockwise from north.
@@ -36,6 +38,7 @@ impl Default for ExportParams {
             contours: true,
             contour_interval_m: 0.25,
             trajectories: true,
+            links: true,
             qgis_project: true,
             hillshade_azimuth_deg: 315.0,
             hillshade_altitude_deg: 45.0,
@@ -74,6 +77,12 @@ pub const PARAM_DOCS: &[ParamDoc] = &[
         key: "trajectories",
         unit: "",
         help: "Write sessions/<s>/trajectory_<method>.gpkg, the vehicle track of every navigation method in the site CRS.",
+        allowed: Allowed::Bool,
+    },
+    ParamDoc {
+        key: "links",
+        unit: "",
+        help: "Write the registration links as GeoPackage lines between submap origins (sessions/<s>/links_slam.gpkg from slam's links.csv; merge/links.gpkg and merge/submap_links.gpkg from the merge's) with their status and sigma.",
         allowed: Allowed::Bool,
     },
     ParamDoc {

@@ -25,6 +25,8 @@ pub struct GridJob {
     pub consistency: Option<String>,
     /// The gap-filled surface published beside it (`surface_<m>.tif`), if any.
     pub surface: Option<String>,
+    /// The grid's soundings published beside it (`soundings_<m>.laz` or `.las`), if any.
+    pub cloud: Option<String>,
     /// Survey date of the surface (first ping, UTC): `YYYY-MM-DD`, date-time.
     pub date: (String, String),
 }

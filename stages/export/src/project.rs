@@ -1,8 +1,12 @@
 //! The layer groups of `site.qgs` from what the run produced: one group per bathymetry
-//! surface's folder (a session, a merged session, an epoch) and one per change pair.
+//! surface's folder (a session, a merged session, an epoch) with its point clouds and links,
+//! one for the merge's links and one per change pair.
 
+use crate::link_layers::LinkLayer;
 use crate::products::GridProducts;
-use crate::qgis::{Group, Layer, LayerKind, RasterStyle, bathymetry, diverging, sequential};
+use crate::qgis::{
+    Group, Layer, LayerKind, LineClass, RasterStyle, bathymetry, diverging, sequential,
+};
 use seachange_core::methods::NAV_METHODS;
 
 /// A change map to show: its pair folder, method, published path and colour range.
@@ -67,6 +71,17 @@ fn surface_layers(g: &GridProducts, visible: bool) -> Vec<Layer> {
         });
     }
     let (lo, hi) = g.elevation_range_m;
+    if let Some(cloud) = &g.job.cloud {
+        // Hidden: QGIS indexes a LAS/LAZ file on first load, which takes a while.
+        out.push(Layer {
+            name: format!("soundings {m} (point cloud, Z ramp)"),
+            path: cloud.clone(),
+            kind: LayerKind::PointCloud {
+                stops: bathymetry(lo, hi),
+            },
+            visible: false,
+        });
+    }
     let opacity = if g.hillshade.is_some() { 0.6 } else { 1.0 };
     let ramp = || RasterStyle::Ramp {
         band: 1,
@@ -152,10 +167,64 @@ fn add_tracks(out: &mut Vec<Group>, tracks: &[TrackLayer]) {
     }
 }
 
-/// Groups for the surfaces (in the order given), the trajectories and the change maps.
+/// The link styles: accepted green and solid, every kind of rejection red/orange and dashed.
+pub fn link_classes() -> Vec<LineClass> {
+    let class = |value: &str, label: &str, colour: &str, width_mm: f64, dashed: bool| LineClass {
+        value: value.into(),
+        label: label.into(),
+        colour: colour.into(),
+        width_mm,
+        dashed,
+    };
+    vec![
+        class("accepted", "accepted", "26,152,80,255", 0.4, false),
+        class("rejected", "rejected", "215,48,39,255", 0.3, true),
+        class(
+            "rejected_gate",
+            "rejected by the solve's χ² gate",
+            "253,174,97,255",
+            0.3,
+            true,
+        ),
+        class(
+            "rejected_registration",
+            "registration rejected",
+            "215,48,39,255",
+            0.3,
+            true,
+        ),
+    ]
+}
+
+/// Link layers on top of their folder's group (a new group where there is none, e.g. `merge`).
+fn add_links(out: &mut Vec<Group>, links: &[LinkLayer]) {
+    for l in links {
+        let layer = Layer {
+            name: format!("{} ({} of {} accepted)", l.name, l.accepted, l.links),
+            path: l.published.clone(),
+            kind: LayerKind::CategorizedLines {
+                layer: l.layer.to_string(),
+                attribute: "status".into(),
+                classes: link_classes(),
+            },
+            visible: false,
+        };
+        match out.iter_mut().find(|g| g.name == l.folder) {
+            Some(g) => g.layers.insert(0, layer),
+            None => out.push(Group {
+                name: l.folder.clone(),
+                layers: vec![layer],
+            }),
+        }
+    }
+}
+
+/// Groups for the surfaces (in the order given), the trajectories, the links and the change
+/// maps.
 pub fn groups(
     grids: &[GridProducts],
     tracks: &[TrackLayer],
+    links: &[LinkLayer],
     changes: &[ChangeLayer],
 ) -> Vec<Group> {
     let mut out: Vec<Group> = Vec::new();
@@ -193,6 +262,7 @@ pub fn groups(
         }
     }
     add_tracks(&mut out, tracks);
+    add_links(&mut out, links);
     for c in changes {
         let name = format!("changes/{}", c.pair);
         let layers = vec![

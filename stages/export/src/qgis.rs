@@ -49,6 +49,35 @@ pub enum LayerKind {
         /// Layer name inside the file.
         layer: String,
     },
+    /// The `layer` of a GeoPackage, drawn as lines by the category of a text attribute.
+    CategorizedLines {
+        /// Layer name inside the file.
+        layer: String,
+        /// The attribute whose value picks the class.
+        attribute: String,
+        /// The classes.
+        classes: Vec<LineClass>,
+    },
+    /// A LAS/LAZ point cloud (QGIS ≥ 3.18, PDAL provider) coloured by a ramp on Z.
+    PointCloud {
+        /// Value → colour stops, ascending.
+        stops: Vec<(f64, String)>,
+    },
+}
+
+/// One class of a categorized line layer.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LineClass {
+    /// Attribute value.
+    pub value: String,
+    /// Legend label.
+    pub label: String,
+    /// `r,g,b,a`.
+    pub colour: String,
+    /// Width, mm.
+    pub width_mm: f64,
+    /// Dashed (else solid).
+    pub dashed: bool,
 }
 
 /// One layer of the project.
@@ -104,12 +133,24 @@ fn ramp_between(lo: f64, hi: f64, colours: &[&str]) -> Vec<(f64, String)> {
 }
 
 /// XML-escape text and attribute values.
-fn esc(s: &str) -> String {
+pub(crate) fn esc(s: &str) -> String {
     s.replace('&', "&amp;")
         .replace('<', "&lt;")
         .replace('>', "&gt;")
         .replace('"', "&quot;")
         .replace('\'', "&apos;")
+}
+
+/// The `<item>`s of a `colorrampshader` (rasters and point clouds alike).
+pub(crate) fn ramp_items(stops: &[(f64, String)]) -> String {
+    let mut items = String::new();
+    for (v, c) in stops {
+        let _ = write!(
+            items,
+            "<item alpha=\"255\" value=\"{v}\" label=\"{v:.3}\" color=\"{c}\"/>"
+        );
+    }
+    items
 }
 
 fn renderer(style: &RasterStyle) -> String {
@@ -123,13 +164,7 @@ fn renderer(style: &RasterStyle) -> String {
                 stops.first().map_or(0.0, |s| s.0),
                 stops.last().map_or(1.0, |s| s.0),
             );
-            let mut items = String::new();
-            for (v, c) in stops {
-                let _ = write!(
-                    items,
-                    "<item alpha=\"255\" value=\"{v}\" label=\"{v:.3}\" color=\"{c}\"/>"
-                );
-            }
+            let items = ramp_items(stops);
             format!(
                 "<rasterrenderer type=\"singlebandpseudocolor\" band=\"{band}\" opacity=\"{opacity}\" alphaBand=\"-1\" classificationMin=\"{lo}\" classificationMax=\"{hi}\"><rastershader><colorrampshader colorRampType=\"INTERPOLATED\" classificationMode=\"1\" clip=\"0\" minimumValue=\"{lo}\" maximumValue=\"{hi}\">{items}</colorrampshader></rastershader></rasterrenderer>"
             )
@@ -171,6 +206,23 @@ fn map_layer(id: &str, l: &Layer, srs: &str) -> String {
             esc(layer),
             esc(&l.name)
         ),
+        LayerKind::CategorizedLines {
+            layer,
+            attribute,
+            classes,
+        } => crate::qgis_layers::categorized_lines(id, l, srs, layer, attribute, classes),
+        LayerKind::PointCloud { stops } => crate::qgis_layers::point_cloud(id, l, srs, stops),
+    }
+}
+
+/// `(source, provider)` of a layer as the layer tree names it.
+fn tree_source(l: &Layer) -> (String, &'static str) {
+    match &l.kind {
+        LayerKind::Raster(_) => (format!("./{}", l.path), "gdal"),
+        LayerKind::Lines { layer } | LayerKind::CategorizedLines { layer, .. } => {
+            (format!("./{}|layername={layer}", l.path), "ogr")
+        }
+        LayerKind::PointCloud { .. } => (format!("./{}", l.path), "pdal"),
     }
 }
 
@@ -192,10 +244,7 @@ pub fn project_xml(title: &str, crs_wkt: &str, authid: &str, groups: &[Group]) -
         );
         for (li, l) in g.layers.iter().enumerate() {
             let id = layer_id(gi, li);
-            let (source, provider) = match &l.kind {
-                LayerKind::Raster(_) => (format!("./{}", l.path), "gdal"),
-                LayerKind::Lines { layer } => (format!("./{}|layername={layer}", l.path), "ogr"),
-            };
+            let (source, provider) = tree_source(l);
             let checked = if l.visible {
                 "Qt::Checked"
             } else {

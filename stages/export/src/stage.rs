@@ -3,6 +3,7 @@
 //! writes beside each (same output folder) its BAG, hillshade and contours, then `site.qgs` at the
 //! root of the output folder.
 
+use crate::link_layers::{LinkLayer, write_link_layers};
 use crate::params::{ExportParams, PARAM_DOCS};
 use crate::products::{GridJob, GridProducts, export_grid};
 use crate::project::{ChangeLayer, TrackLayer, groups};
@@ -61,13 +62,27 @@ fn sessions_of(site: &SiteConfig, scope: &str) -> Vec<String> {
 
 /// Published files of an artifact whose name is `<prefix><method>.tif`: (from, to, method).
 fn published_tifs(dir: &Path, prefix: &str) -> Result<Vec<(String, String, String)>, StageError> {
+    published_with(dir, prefix, &[".tif"])
+}
+
+/// Published files of an artifact whose name is `<prefix><method><suffix>` for one of
+/// `suffixes`: (from, to, method).
+fn published_with(
+    dir: &Path,
+    prefix: &str,
+    suffixes: &[&str],
+) -> Result<Vec<(String, String, String)>, StageError> {
     let m = Manifest::read(dir).map_err(StageError::failed)?;
     Ok(m.record
         .publish
         .into_iter()
         .filter_map(|p| {
             let name = p.from.rsplit('/').next().unwrap_or(&p.from).to_string();
-            let method = name.strip_prefix(prefix)?.strip_suffix(".tif")?.to_string();
+            let rest = name.strip_prefix(prefix)?;
+            let method = suffixes
+                .iter()
+                .find_map(|s| rest.strip_suffix(s))?
+                .to_string();
             Some((p.from, p.to, method))
         })
         .collect())
@@ -81,6 +96,7 @@ fn grid_jobs(
     for (scope, dir) in ctx.inputs_of("grid") {
         let consistency = published_tifs(dir, "consistency_")?;
         let surfaces = published_tifs(dir, "surface_")?;
+        let clouds = published_with(dir, "soundings_", &[".laz", ".las"])?;
         let t = sessions_of(ctx.site, scope)
             .iter()
             .filter_map(|s| firsts.get(s).copied())
@@ -93,6 +109,7 @@ fn grid_jobs(
                     .find(|c| c.2 == method)
                     .map(|c| c.1.clone()),
                 surface: surfaces.iter().find(|c| c.2 == method).map(|c| c.1.clone()),
+                cloud: clouds.iter().find(|c| c.2 == method).map(|c| c.1.clone()),
                 source: dir.join(from),
                 published: to,
                 method,
@@ -177,14 +194,15 @@ fn write_tracks(
 fn write_project(
     ctx: &mut StageContext<'_>,
     grids: &[GridProducts],
-    tracks: &[TrackLayer],
+    (tracks, links): (&[TrackLayer], &[LinkLayer]),
     changes: &[ChangeLayer],
 ) -> Result<usize, StageError> {
     let crs_wkt = grids.first().map_or(String::new(), |g| g.crs_wkt.clone());
-    let gs = groups(grids, tracks, changes);
+    let gs = groups(grids, tracks, links, changes);
     let xml = project_xml(&ctx.site.site.name, &crs_wkt, &ctx.site.site.crs, &gs);
     let path = ctx.artifact_dir.join("site.qgs");
-    seachange_core::atomic::write_atomic(&path, xml.as_bytes())?;
+    seachange_core::atomic::write_via_temp(&path, |tmp| std::fs::write(tmp, xml.as_bytes()), |e| e)
+        .map_err(|e| StageError::msg(format!("{}: {e}", path.display())))?;
     ctx.publish("site.qgs", "site.qgs");
     Ok(gs.iter().map(|g| g.layers.len()).sum())
 }
@@ -194,13 +212,13 @@ impl Stage for ExportStage {
         "export"
     }
     fn version(&self) -> u32 {
-        2
+        3
     }
     fn package(&self) -> &'static str {
         env!("CARGO_PKG_NAME")
     }
     fn about(&self) -> &'static str {
-        "Products for GIS and hydrographic tools beside every bathymetry GeoTIFF (BAG, hillshade, contours) and a styled QGIS project of the run"
+        "Products for GIS and hydrographic tools beside every bathymetry GeoTIFF (BAG, hillshade, contours), trajectories and registration links as GeoPackage lines, and a styled QGIS project of the run (point clouds included)"
     }
     fn section(&self) -> Option<&'static str> {
         Some("export")
@@ -272,9 +290,14 @@ impl Stage for ExportStage {
         for t in &tracks {
             ctx.publish(&t.published, &t.published);
         }
+        let links = if p.links {
+            write_link_layers(ctx)?
+        } else {
+            Vec::new()
+        };
         let changes = change_layers(ctx)?;
         let layers = if p.qgis_project {
-            write_project(ctx, &grids, &tracks, &changes)?
+            write_project(ctx, &grids, (&tracks, &links), &changes)?
         } else {
             0
         };
@@ -287,6 +310,10 @@ impl Stage for ExportStage {
                 "contour_files": count(|g| g.contours.is_some()),
                 "contour_lines": grids.iter().filter_map(|g| g.contours.as_ref().map(|c| c.1)).sum::<usize>(),
                 "trajectories": tracks.len(),
+                "point_clouds": count(|g| g.job.cloud.is_some()),
+                "link_files": links.len(),
+                "links": links.iter().map(|l| l.links).sum::<usize>(),
+                "links_accepted": links.iter().map(|l| l.accepted).sum::<usize>(),
                 "qgis_layers": layers,
             }),
         );

@@ -5,7 +5,7 @@
 
 use crate::ExportError;
 use crate::date::utc_date_time;
-use crate::gpkg::{LineFeature, Value, write_lines};
+use crate::gpkg::{Kind, LineFeature, Value, write_lines};
 use seachange_core::geodesy::LocalFrame;
 use seachange_core::navtable::NavTable;
 use seachange_grid::ProjectedFrame;
@@ -75,10 +75,10 @@ pub fn write_trajectory(
         &wkt,
         "trajectory",
         &[
-            ("session", false),
-            ("method", false),
-            ("start_utc", false),
-            ("end_utc", false),
+            ("session", Kind::Text),
+            ("method", Kind::Text),
+            ("start_utc", Kind::Text),
+            ("end_utc", Kind::Text),
         ],
         &[feature],
     )?;
