@@ -38,6 +38,7 @@ fn main() {
         count: vec![3.0; e.len()],
         consistency_m: vec![0.01; e.len()],
         elevation_m: e,
+        ..Cells::default()
     };
     let to: Vec<f32> = elevation
         .iter()

@@ -12,6 +12,7 @@
 
 use crate::align::Alignment;
 use crate::budget::{Budget, Member, budget, by_sign};
+use crate::interpolated::{InterpolatedUse, interpolated_use};
 use crate::local_shift::{FitInputs, fit_local_shift};
 use crate::multiscale::{Inputs, Multiscale, Settings, multiscale};
 use crate::params::ChangeParams;
@@ -73,6 +74,15 @@ pub struct MethodResult {
     pub variogram: Variogram,
     /// Elevation-change distribution.
     pub histogram: Vec<Bin>,
+    /// Compared cells resting on gap-filled elevations (`use_interpolated`; `None` when off).
+    pub interpolated: Option<InterpolatedUse>,
+}
+
+impl MethodResult {
+    /// Compared cells with an interpolated elevation on either side (0 when not allowed).
+    pub fn interpolated_cells(&self) -> u64 {
+        self.interpolated.map_or(0, |u| u.cells)
+    }
 }
 
 fn stable_mask(sig: &Significance, spec: &GridSpec, window: usize) -> Vec<bool> {
@@ -316,7 +326,11 @@ pub fn difference(
         p.histogram_bin_m,
         p.histogram_range_m,
     );
+    let interpolated = p
+        .use_interpolated
+        .then(|| interpolated_use(pair, &change_m, &ms.class));
     MethodResult {
+        interpolated,
         spec,
         alignment,
         relative,

@@ -7,6 +7,7 @@
 //! The user-facing description is docs/change.md; the maths is in each module:
 //!
 //! * [`surfaces`] — the grids read back and put on one lattice (bilinear resampling of `to`);
+//! * [`interpolated`] — gap-filled cells, when allowed (`use_interpolated`), and their count;
 //! * [`align`] — rigid 3-D alignment of dr/aided/slam maps on stable ground;
 //! * [`local_shift`] — a horizontal shift per block fitted on stable ground, so shifted edges
 //!   do not read as change;
@@ -29,6 +30,7 @@ pub mod align;
 pub mod budget;
 pub mod difference;
 pub mod error;
+pub mod interpolated;
 pub mod local_shift;
 pub mod method_run;
 pub mod multiscale;

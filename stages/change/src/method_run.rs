@@ -69,7 +69,7 @@ fn horizontal(s: &[f64; 3]) -> f64 {
 pub fn headline(r: &MethodResult) -> Value {
     let s = &r.statistics;
     let n = |v: f64| if v.is_finite() { json!(v) } else { Value::Null };
-    json!({
+    let mut h = json!({
         "alignment": r.alignment.status,
         "shift_ned_m": r.alignment.shift_ned_m.iter().map(|&v| n(v)).collect::<Vec<_>>(),
         "compared_cells": s.compared_cells,
@@ -79,7 +79,11 @@ pub fn headline(r: &MethodResult) -> Value {
         "beyond_1_96_sigma": n(s.beyond_1_96_sigma),
         "thresholded": budget_json(&r.budget_thresholded),
         "regions": budget_json(&r.budget_regions),
-    })
+    });
+    if let Some(u) = r.interpolated {
+        h["interpolated_cells"] = json!(u.cells);
+    }
+    h
 }
 
 /// Per-cell arrays of the change computation on the common grid (difference, σ terms,
@@ -169,7 +173,7 @@ pub fn process(
     dest: Destination<'_>,
 ) -> Result<Done, ChangeError> {
     let m = job.method.name;
-    let read = |d: &Path| read_session_grid(d, m);
+    let read = |d: &Path| read_session_grid(d, m, p.use_interpolated);
     let (from, to) = match (read(&job.grid_dirs[0]), read(&job.grid_dirs[1])) {
         (Ok(a), Ok(b)) => (a, b),
         (Err(e), _) | (_, Err(e)) => {

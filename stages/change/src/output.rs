@@ -165,7 +165,7 @@ pub fn method_json(r: &MethodResult) -> Value {
         .iter()
         .map(|(n, b)| (n.clone(), budget_json(b)))
         .collect();
-    json!({
+    let mut out = json!({
         "alignment": {
             "status": a.status,
             "shift_north_m": num(a.shift_ned_m[0]),
@@ -198,7 +198,15 @@ pub fn method_json(r: &MethodResult) -> Value {
         "multiscale": serde_json::to_value(&r.multiscale.tests).unwrap_or(Value::Null),
         "zones": zones,
         "statistics": serde_json::to_value(r.statistics).unwrap_or(Value::Null),
-    })
+    });
+    // Only when gap-filled cells were allowed: default outputs keep their bytes.
+    if let (Some(u), Some(obj)) = (r.interpolated, out.as_object_mut()) {
+        obj.insert(
+            "interpolated".into(),
+            serde_json::to_value(u).unwrap_or(Value::Null),
+        );
+    }
+    out
 }
 
 /// Write `budget_<method>.json`.
@@ -206,15 +214,24 @@ pub fn write_method_json(path: &Path, r: &MethodResult) -> Result<(), CoreError>
     write_json_atomic(path, &method_json(r))
 }
 
-/// Write `statistics.csv` (one row per method, in the order given).
+/// The column `statistics.csv` gains when gap-filled cells were allowed.
+pub const INTERPOLATED_COLUMN: &str = "interpolated_cells";
+
+/// Write `statistics.csv` (one row per method, in the order given); with an
+/// [`INTERPOLATED_COLUMN`] last when any method was allowed gap-filled cells.
 pub fn write_statistics(path: &Path, rows: &[(String, &MethodResult)]) -> Result<(), CoreError> {
+    let with_fill = rows.iter().any(|(_, r)| r.interpolated.is_some());
     write_atomic_with(path, |w| {
-        writeln!(w, "{STATISTICS_HEADER}")?;
+        if with_fill {
+            writeln!(w, "{STATISTICS_HEADER},{INTERPOLATED_COLUMN}")?;
+        } else {
+            writeln!(w, "{STATISTICS_HEADER}")?;
+        }
         for (m, r) in rows {
             let s = &r.statistics;
             let a = &r.alignment;
             let b = &r.budget_thresholded;
-            writeln!(
+            write!(
                 w,
                 "{m},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
                 a.shift_ned_m[0],
@@ -243,6 +260,10 @@ pub fn write_statistics(path: &Path, rows: &[(String, &MethodResult)]) -> Result
                 b.net_m3,
                 b.net_sigma_m3
             )?;
+            if with_fill {
+                write!(w, ",{}", r.interpolated_cells())?;
+            }
+            writeln!(w)?;
         }
         Ok(())
     })

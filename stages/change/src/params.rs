@@ -63,6 +63,9 @@ pub struct ChangeParams {
     /// Monitoring series: compare every consecutive epoch pair and the first with the last
     /// (the pairs are added to `[[changes]]` by the site config, see `change_pairs`).
     pub series: bool,
+    /// Also compare the gap-filled cells of each side's `surface_<method>.tif` (counted and
+    /// published as `interpolated_cells`); false compares observed cells only.
+    pub use_interpolated: bool,
 }
 
 impl Default for ChangeParams {
@@ -93,6 +96,7 @@ impl Default for ChangeParams {
             local_shift_block_m: 2.0,
             local_shift_sigma_m: 0.02,
             series: false,
+            use_interpolated: false,
         }
     }
 }
@@ -295,6 +299,12 @@ pub const PARAM_DOCS: &[ParamDoc] = &[
         key: "series",
         unit: "",
         help: "monitoring series: also compare every consecutive pair of epochs (in order of first appearance in [[sessions]], which must be the order of their first pings) and the first epoch with the last, and write changes/series.csv with cumulative volumes",
+        allowed: Allowed::Bool,
+    },
+    ParamDoc {
+        key: "use_interpolated",
+        unit: "",
+        help: "also compare the gap-filled cells of each side's surface_<method>.tif (band 3 interpolated = 1, where the bathymetry has no observed cell; their σ is at least the fill σ of band 2); the compared cells resting on an interpolated elevation are counted as interpolated_cells in budget_<method>.json, statistics.csv, summary.json and the report. false (default): observed cells only, outputs unchanged",
         allowed: Allowed::Bool,
     },
 ];

@@ -9,6 +9,8 @@
 //! σ_env² = σ_tide² + (0.01 m/hPa · σ_baro)²                   per session
 //! ```
 //!
+//! * a gap-filled cell (`use_interpolated`, crate::interpolated) has no soundings: its σ_s² is
+//!   the larger of the one-sounding value below (session medians of s and c) and its fill σ².
 //! * `s`, `n`: the cell's sounding standard deviation and count (the grid's bands 2 and 3);
 //!   `(π/2)s²/n` is the variance of a median of n samples; `L` (`independent_looks`) caps n
 //!   because the beams of one ping share its attitude and range-scale error. Cells with one
@@ -84,7 +86,14 @@ fn session_variance(cells: &Cells, looks: u32) -> Vec<f32> {
             let c = Some(cells.consistency_m[i])
                 .filter(|v| v.is_finite())
                 .unwrap_or(c_med);
-            std::f32::consts::FRAC_PI_2 * s * s / n + 0.25 * c * c
+            let v = std::f32::consts::FRAC_PI_2 * s * s / n + 0.25 * c * c;
+            if cells.interpolated.get(i).copied().unwrap_or(false) {
+                // A gap-filled cell: no soundings; at least its own fill σ² (crate::interpolated).
+                let u = cells.fill_sigma_m.get(i).copied().unwrap_or(f32::NAN);
+                if u.is_finite() { v.max(u * u) } else { v }
+            } else {
+                v
+            }
         })
         .collect()
 }
@@ -190,6 +199,7 @@ mod tests {
             std_m: vec![std; n * n],
             count: vec![count; n * n],
             consistency_m: vec![f32::NAN; n * n],
+            ..Cells::default()
         };
         PairGrid {
             spec,

@@ -7,7 +7,8 @@
 //! after its rigid shift `t` (north, east, down; `to` + `t` lands on `from`):
 //! `elevation_to(q) = e_to(q − t_ne) − t_down`, bilinear between the four surrounding cell
 //! centres when all four hold data, else the nearest cell's value; the other bands are taken
-//! from the nearest cell.
+//! from the nearest cell. With `[change] use_interpolated` a side's gap-filled cells come in too
+//! (crate::interpolated); `to`'s sample is interpolated when any cell it draws on is.
 
 use seachange_core::grid::GridSpec;
 use seachange_grid::read_geotiff;
@@ -24,6 +25,11 @@ pub struct Cells {
     pub count: Vec<f32>,
     /// Self-consistency (Roman & Singh), m; NaN where one submap covers the cell.
     pub consistency_m: Vec<f32>,
+    /// The elevation is gap-filled (`surface_<m>.tif`, `use_interpolated`); empty = none.
+    pub interpolated: Vec<bool>,
+    /// 1-σ of a gap-filled cell's elevation (band 2 of the surface), m; NaN elsewhere; empty
+    /// = none.
+    pub fill_sigma_m: Vec<f32>,
 }
 
 /// One session's grid of one method.
@@ -48,8 +54,21 @@ impl SessionGrid {
     }
 }
 
-/// Read `bathymetry_<method>.tif` and `consistency_<method>.tif` from a grid artifact folder.
-pub fn read_session_grid(dir: &Path, method: &str) -> Result<SessionGrid, String> {
+/// Read `bathymetry_<method>.tif` and `consistency_<method>.tif` from a grid artifact folder,
+/// and with `interpolated` the gap-filled cells of `surface_<method>.tif`.
+pub fn read_session_grid(
+    dir: &Path,
+    method: &str,
+    interpolated: bool,
+) -> Result<SessionGrid, String> {
+    let mut g = read_observed(dir, method)?;
+    if interpolated {
+        crate::interpolated::add_surface(&mut g, dir, method)?;
+    }
+    Ok(g)
+}
+
+fn read_observed(dir: &Path, method: &str) -> Result<SessionGrid, String> {
     let bathy =
         read_geotiff(&dir.join(format!("bathymetry_{method}.tif"))).map_err(|e| e.to_string())?;
     if bathy.bands.len() < 3 {
@@ -70,6 +89,7 @@ pub fn read_session_grid(dir: &Path, method: &str) -> Result<SessionGrid, String
             std_m: bathy.bands[1].clone(),
             count: bathy.bands[2].clone(),
             consistency_m,
+            ..Cells::default()
         },
         crs_wkt: bathy.crs_wkt,
     })
@@ -86,7 +106,10 @@ pub struct PairGrid {
     pub to: Cells,
 }
 
-fn crop(src: &[f32], spec: &GridSpec, r0: usize, c0: usize, out: &GridSpec) -> Vec<f32> {
+fn crop<T: Copy>(src: &[T], spec: &GridSpec, r0: usize, c0: usize, out: &GridSpec) -> Vec<T> {
+    if src.is_empty() {
+        return Vec::new();
+    }
     let mut v = Vec::with_capacity(out.len());
     for r in 0..out.rows {
         let start = (r0 + r) * spec.cols + c0;
@@ -95,16 +118,46 @@ fn crop(src: &[f32], spec: &GridSpec, r0: usize, c0: usize, out: &GridSpec) -> V
     v
 }
 
+/// Smallest bilinear weight that counts a cell as drawn on.
+const MIN_WEIGHT: f32 = 1e-3;
+
+/// The cells a sample drew on.
+#[derive(Debug, Clone, Copy)]
+enum Used {
+    /// Outside the grid.
+    None,
+    /// The nearest cell.
+    One(usize),
+    /// The four neighbours of a bilinear sample and their weights.
+    Four([usize; 4], [f32; 4]),
+}
+
+impl Used {
+    /// The cells that carry weight in the sample (more than [`MIN_WEIGHT`]: a cell centre
+    /// sampled at a neighbour's rounding error does not draw on that neighbour).
+    fn cells(&self) -> Vec<usize> {
+        match self {
+            Used::None => Vec::new(),
+            Used::One(k) => vec![*k],
+            Used::Four(k, w) => (0..4)
+                .filter(|&j| w[j] > MIN_WEIGHT)
+                .map(|j| k[j])
+                .collect(),
+        }
+    }
+}
+
 /// Value of `z` at fractional (row, col) of cell centres: bilinear when the four neighbours
-/// hold data, else the nearest cell (NaN outside).
-fn sample(z: &[f32], spec: &GridSpec, fr: f64, fc: f64) -> f32 {
+/// hold data, else the nearest cell (NaN outside); and the cells it drew on.
+fn sample(z: &[f32], spec: &GridSpec, fr: f64, fc: f64) -> (f32, Used) {
     let (rows, cols) = (spec.rows as f64, spec.cols as f64);
     let nearest = || {
         let (r, c) = (fr.round(), fc.round());
         if r >= 0.0 && c >= 0.0 && r < rows && c < cols {
-            z[r as usize * spec.cols + c as usize]
+            let k = r as usize * spec.cols + c as usize;
+            (z[k], Used::One(k))
         } else {
-            f32::NAN
+            (f32::NAN, Used::None)
         }
     };
     let (r0, c0) = (fr.floor(), fc.floor());
@@ -113,12 +166,27 @@ fn sample(z: &[f32], spec: &GridSpec, fr: f64, fc: f64) -> f32 {
     }
     let (r, c) = (r0 as usize, c0 as usize);
     let k = r * spec.cols + c;
-    let q = [z[k], z[k + 1], z[k + spec.cols], z[k + spec.cols + 1]];
+    let ks = [k, k + 1, k + spec.cols, k + spec.cols + 1];
+    let q = ks.map(|k| z[k]);
     if q.iter().any(|v| !v.is_finite()) {
         return nearest();
     }
     let (a, b) = ((fr - r0) as f32, (fc - c0) as f32);
-    (1.0 - a) * ((1.0 - b) * q[0] + b * q[1]) + a * ((1.0 - b) * q[2] + b * q[3])
+    let v = (1.0 - a) * ((1.0 - b) * q[0] + b * q[1]) + a * ((1.0 - b) * q[2] + b * q[3]);
+    let w = [(1.0 - a) * (1.0 - b), (1.0 - a) * b, a * (1.0 - b), a * b];
+    (v, Used::Four(ks, w))
+}
+
+/// Whether a sample drew on a gap-filled cell, and the largest fill σ of those it drew on.
+fn filled_of(t: &Cells, used: Used) -> (bool, f32) {
+    let mut out = (false, f32::NAN);
+    for k in used.cells() {
+        if t.interpolated.get(k).copied().unwrap_or(false) {
+            let s = t.fill_sigma_m.get(k).copied().unwrap_or(f32::NAN);
+            out = (true, if out.1.is_nan() { s } else { out.1.max(s) });
+        }
+    }
+    out
 }
 
 /// `from` and `to` on `from`'s lattice over their overlap, `to` shifted by
@@ -159,36 +227,50 @@ pub fn pair_grid(from: &SessionGrid, to: &SessionGrid, shift_ned_m: [f64; 3]) ->
         std_m: crop(&f.std_m, &fs, r0, c0, &spec),
         count: crop(&f.count, &fs, r0, c0, &spec),
         consistency_m: crop(&f.consistency_m, &fs, r0, c0, &spec),
+        interpolated: crop(&f.interpolated, &fs, r0, c0, &spec),
+        fill_sigma_m: crop(&f.fill_sigma_m, &fs, r0, c0, &spec),
     };
+    Some(PairGrid {
+        spec,
+        from: from_cells,
+        to: shifted_to(to, &spec, shift_ned_m),
+    })
+}
+
+/// `to`'s cells sampled at the centres of `spec` after the shift.
+fn shifted_to(to: &SessionGrid, spec: &GridSpec, shift_ned_m: [f64; 3]) -> Cells {
+    let (ts, h) = (to.spec, spec.cell_m);
+    let t = &to.cells;
+    let any_fill = !t.interpolated.is_empty();
     let mut to_cells = Cells {
         elevation_m: Vec::with_capacity(spec.len()),
         std_m: Vec::with_capacity(spec.len()),
         count: Vec::with_capacity(spec.len()),
         consistency_m: Vec::with_capacity(spec.len()),
+        ..Cells::default()
     };
-    let t = &to.cells;
     for r in 0..spec.rows {
         for c in 0..spec.cols {
             let (n, e) = spec.center(r, c);
             let fr = (n - shift_ned_m[0] - ts.north0_m) / h - 0.5;
             let fc = (e - shift_ned_m[1] - ts.east0_m) / h - 0.5;
-            to_cells
-                .elevation_m
-                .push(sample(&t.elevation_m, &ts, fr, fc) - shift_ned_m[2] as f32);
+            let (z, used) = sample(&t.elevation_m, &ts, fr, fc);
+            to_cells.elevation_m.push(z - shift_ned_m[2] as f32);
             let (nr, nc) = (fr.round(), fc.round());
             let k = (nr >= 0.0 && nc >= 0.0 && (nr as usize) < ts.rows && (nc as usize) < ts.cols)
                 .then(|| nr as usize * ts.cols + nc as usize);
-            let at = |v: &[f32]| k.map_or(f32::NAN, |k| v[k]);
+            let at = |v: &[f32]| k.and_then(|k| v.get(k).copied()).unwrap_or(f32::NAN);
             to_cells.std_m.push(at(&t.std_m));
             to_cells.count.push(at(&t.count));
             to_cells.consistency_m.push(at(&t.consistency_m));
+            if any_fill {
+                let (filled, sigma) = filled_of(t, used);
+                to_cells.interpolated.push(filled);
+                to_cells.fill_sigma_m.push(sigma);
+            }
         }
     }
-    Some(PairGrid {
-        spec,
-        from: from_cells,
-        to: to_cells,
-    })
+    to_cells
 }
 
 #[cfg(test)]
@@ -218,6 +300,7 @@ mod tests {
                 std_m: vec![0.01; n],
                 count: vec![5.0; n],
                 consistency_m: vec![f32::NAN; n],
+                ..Cells::default()
             },
             crs_wkt: String::new(),
         }

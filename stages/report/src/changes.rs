@@ -35,23 +35,29 @@ fn pct(v: Option<f64>) -> String {
     v.map_or_else(|| "–".into(), |x| format!("{:.2}", 100.0 * x))
 }
 
-/// Statistics and budget tables from statistics.csv.
+/// Statistics and budget tables from statistics.csv (with the `interpolated_cells` column
+/// when the change stage was allowed gap-filled cells).
 fn tables(page: &mut Page, stats: &CsvTable) {
+    let filled = stats.col("interpolated_cells");
+    let mut headers = vec![
+        "method",
+        "alignment shift N/E/D",
+        "compared cells",
+        "flagged %",
+        "|Δ| median",
+        "|Δ| p95",
+        "NMAD",
+        "σ_Δ median",
+        "beyond 1.96σ %",
+        "model only %",
+        "within IHO TVU %",
+    ];
+    if filled.is_some() {
+        headers.insert(3, "of which interpolated");
+    }
     let mut t = Table::new(
         "Stable ground (cells not flagged) and detection, per method (cm unless noted)",
-        &[
-            "method",
-            "alignment shift N/E/D",
-            "compared cells",
-            "flagged %",
-            "|Δ| median",
-            "|Δ| p95",
-            "NMAD",
-            "σ_Δ median",
-            "beyond 1.96σ %",
-            "model only %",
-            "within IHO TVU %",
-        ],
+        &headers,
     );
     let mut bt = Table::new(
         "Budget of significant change (patches grown by half a coherence window; ±1σ)",
@@ -64,7 +70,7 @@ fn tables(page: &mut Page, stats: &CsvTable) {
             .and_then(|c| stats.text(r, c))
             .unwrap_or("?")
             .to_string();
-        t.row(vec![
+        let mut row = vec![
             m.clone(),
             format!(
                 "{} / {} / {} ({})",
@@ -85,7 +91,12 @@ fn tables(page: &mut Page, stats: &CsvTable) {
             pct(f("beyond_1_96_sigma")),
             pct(f("beyond_1_96_sigma_model")),
             pct(f("within_tvu")),
-        ]);
+        ];
+        if let Some(c) = filled {
+            let n = stats.f64(r, c).map_or("–".into(), |v| format!("{v:.0}"));
+            row.insert(3, n);
+        }
+        t.row(row);
         let pm = |v: &str, s: &str| match (f(v), f(s)) {
             (Some(a), Some(b)) => format!("{} ± {}", fmt_num(a), fmt_num(b)),
             _ => "–".into(),

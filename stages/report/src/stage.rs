@@ -173,7 +173,7 @@ impl Stage for ReportStage {
         "report"
     }
     fn version(&self) -> u32 {
-        10
+        11
     }
     fn about(&self) -> &'static str {
         "HTML report with maps, consistency, trajectory, factor graph and tables"
