@@ -6,12 +6,12 @@
 
 use crate::charts::{Legend, Series, XyChart, palette};
 use crate::colormap::Colormap;
+use crate::figures::{Builder, site_map};
 use crate::gridview::{GridView, quantile};
 use crate::hillshade::Sun;
 use crate::html::{Page, Table};
 use crate::inputs::{CsvTable, fmt_num};
 use crate::map::Overlay;
-use crate::stage::{Builder, site_map};
 use seachange_core::change_pairs::{ChangePair, PairKind};
 use seachange_core::methods::NAV_METHODS;
 use seachange_core::methods::epoch_grid_scope;

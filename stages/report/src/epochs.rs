@@ -4,10 +4,10 @@
 
 use crate::charts::{Legend, Series, XyChart, palette};
 use crate::colormap::Colormap;
+use crate::figures::{Builder, site_map};
 use crate::gridview::GridView;
 use crate::html::{Page, Table};
 use crate::map::Overlay;
-use crate::stage::{Builder, site_map};
 use seachange_core::change_pairs::{SERIES_SCOPE, series_of};
 use seachange_core::methods::{MERGED, NAV_METHODS, epoch_grid_scope};
 use seachange_core::stage::{Manifest, StageContext};

@@ -21,11 +21,13 @@
 //! * **Print size** ([`font::pt`]): figures are sized for 16 cm width; text ≥ 10 pt there.
 //! * Navigation 1-σ: horizontal `sqrt(σ_N² + σ_E²)` (solid) and vertical σ_D (dashed), log y.
 
+mod build_report;
 pub mod changes;
 mod charts;
 pub mod colormap;
 pub(crate) mod dropouts;
 pub(crate) mod epochs;
+mod figures;
 pub mod font;
 mod gridview;
 pub mod hillshade;
@@ -34,15 +36,27 @@ mod inputs;
 mod map;
 pub(crate) mod matchability;
 mod merge_section;
+mod navigation_charts;
+mod notes;
+mod overview_section;
+mod params;
+mod provenance_section;
+mod session_data;
+mod session_section;
+mod slam_tables;
 mod stage;
 mod subtle;
+mod trajectory_section;
+mod truth_section;
+mod warnings_section;
 
 pub use charts::{Series, XyChart, histogram_outline, palette, render_chart};
 pub use colormap::Colormap;
 pub use gridview::{GridView, quantile};
 pub use inputs::{Corrections, CsvTable, display_cell, fmt_num};
 pub use map::{MapStyle, Overlay, render_map_png, render_map_png_with};
-pub use stage::{ReportParams, ReportStage};
+pub use params::ReportParams;
+pub use stage::ReportStage;
 
 use std::path::PathBuf;
 

@@ -8,11 +8,11 @@
 
 use crate::charts::{Legend, Series, XyChart, palette};
 use crate::colormap::Colormap;
+use crate::figures::{Builder, site_map};
 use crate::gridview::GridView;
 use crate::html::{Page, Table};
 use crate::inputs::CsvTable;
 use crate::map::Overlay;
-use crate::stage::{Builder, site_map};
 use crate::subtle::num;
 use seachange_core::stage::{Manifest, StageContext};
 use serde_json::Value;

@@ -7,9 +7,9 @@
 
 use crate::charts::{Legend, Series, XyChart, palette};
 use crate::colormap::Rgb;
+use crate::figures::Builder;
 use crate::html::{Page, Table};
 use crate::inputs::{CsvTable, fmt_num};
-use crate::stage::Builder;
 use seachange_core::methods::MERGED;
 use seachange_core::navtable::NavTable;
 use seachange_core::stage::{SITE_SCOPE, StageContext};

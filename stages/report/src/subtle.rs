@@ -4,10 +4,10 @@
 //! `budget_<method>.json`.
 
 use crate::colormap::Colormap;
+use crate::figures::{Builder, site_map};
 use crate::gridview::GridView;
 use crate::html::{Page, Table};
 use crate::map::Overlay;
-use crate::stage::{Builder, site_map};
 use std::path::Path;
 
 /// The MDC band shown: the block scale nearest 1 m (band 1 is the cell scale).
