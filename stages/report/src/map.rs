@@ -80,6 +80,78 @@ fn class_at(g: &GridView, xw: f64, yw: f64) -> i32 {
     g.at(xw, yw).map_or(0, |v| v.round() as i32)
 }
 
+/// Pixel sizes of a map figure (font sizes in px, areas and margins in whole px).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct MapLayout {
+    label_px: f64,
+    tick_px: f64,
+    cbar_w: u32,
+    y_area: u32,
+    x_area: u32,
+    margin: u32,
+    caption_h: u32,
+    /// Width of the raster, px.
+    plot_w: f64,
+}
+
+/// The layout of a map `w` px wide: fonts by print size, a colour bar on the right.
+fn map_layout(w: u32) -> MapLayout {
+    let label_px = pt(w, 11.0);
+    let tick_px = pt(w, 10.0);
+    let cbar_w = (label_px * 7.6) as u32;
+    let y_area = (tick_px * 4.2) as u32;
+    let margin = (tick_px * 0.8) as u32;
+    MapLayout {
+        label_px,
+        tick_px,
+        cbar_w,
+        y_area,
+        x_area: (tick_px * 2.6) as u32,
+        margin,
+        caption_h: (label_px * 1.8) as u32,
+        plot_w: w.saturating_sub(cbar_w + y_area + 2 * margin).max(100) as f64,
+    }
+}
+
+/// The axis extent of a map (coordinates relative to its axis origin) and the raster height.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct MapExtent {
+    x0: f64,
+    x1: f64,
+    y0: f64,
+    y1: f64,
+    plot_h: f64,
+}
+
+/// The grid's extent at equal metres per pixel on a raster `plot_w` px wide; a grid taller
+/// than 1.3 or flatter than 0.45 × the width gets its short axis widened about its centre.
+fn map_extent(view: &GridView, (ox, oy): (f64, f64), plot_w: f64) -> MapExtent {
+    let mut x0 = view.west_m - ox;
+    let mut x1 = view.east_m() - ox;
+    let mut y0 = view.south_m() - oy;
+    let mut y1 = view.north_m - oy;
+    let mut plot_h = plot_w * (y1 - y0) / (x1 - x0);
+    let (min_h, max_h) = (plot_w * 0.45, plot_w * 1.3);
+    if plot_h > max_h {
+        let extra = (y1 - y0) * plot_w / max_h - (x1 - x0);
+        x0 -= extra / 2.0;
+        x1 += extra / 2.0;
+        plot_h = max_h;
+    } else if plot_h < min_h {
+        let extra = (x1 - x0) * min_h / plot_w - (y1 - y0);
+        y0 -= extra / 2.0;
+        y1 += extra / 2.0;
+        plot_h = min_h;
+    }
+    MapExtent {
+        x0,
+        x1,
+        y0,
+        y1,
+        plot_h,
+    }
+}
+
 /// Render a map PNG with an [`Overlay`].
 pub fn render_map_png_with(
     path: &Path,
@@ -98,124 +170,150 @@ pub fn render_map_png_with(
         });
     }
     let w = style.width_px.max(400);
-    let label_px = pt(w, 11.0);
-    let tick_px = pt(w, 10.0);
-    let cbar_w = (label_px * 7.6) as u32;
-    let y_area = (tick_px * 4.2) as u32;
-    let x_area = (tick_px * 2.6) as u32;
-    let margin = (tick_px * 0.8) as u32;
-    let caption_h = (label_px * 1.8) as u32;
-    let plot_w = w.saturating_sub(cbar_w + y_area + 2 * margin).max(100) as f64;
-
-    // World extent (axis coordinates relative to axis_origin_m), equal metres per pixel.
-    let (ox, oy) = style.axis_origin_m;
-    let mut x0 = view.west_m - ox;
-    let mut x1 = view.east_m() - ox;
-    let mut y0 = view.south_m() - oy;
-    let mut y1 = view.north_m - oy;
-    let mut plot_h = plot_w * (y1 - y0) / (x1 - x0);
-    let (min_h, max_h) = (plot_w * 0.45, plot_w * 1.3);
-    if plot_h > max_h {
-        let extra = (y1 - y0) * plot_w / max_h - (x1 - x0);
-        x0 -= extra / 2.0;
-        x1 += extra / 2.0;
-        plot_h = max_h;
-    } else if plot_h < min_h {
-        let extra = (x1 - x0) * min_h / plot_w - (y1 - y0);
-        y0 -= extra / 2.0;
-        y1 += extra / 2.0;
-        plot_h = min_h;
-    }
-    let h = (plot_h as u32) + x_area + caption_h + 2 * margin;
+    let l = map_layout(w);
+    let e = map_extent(view, style.axis_origin_m, l.plot_w);
+    let h = (e.plot_h as u32) + l.x_area + l.caption_h + 2 * l.margin;
 
     let shade_view = overlay.shade_source.unwrap_or(view);
     let shade = style.hillshade.map(|s| (hillshade(shade_view, &s), s));
+    let raster = Raster {
+        view,
+        style,
+        shade: shade.as_ref().map(|(v, s)| (v.as_slice(), s)),
+        shade_view,
+        outline: overlay.outline,
+    };
     let root = BitMapBackend::new(path, (w, h)).into_drawing_area();
     let de = draw_err(path);
     root.fill(&WHITE).map_err(&de)?;
-    let (main, cbar) = root.split_horizontally(w - cbar_w);
+    let (main, cbar) = root.split_horizontally(w - l.cbar_w);
     let mut chart = ChartBuilder::on(&main)
-        .caption(&style.title, (FAMILY, label_px))
-        .margin(margin)
-        .x_label_area_size(x_area)
-        .y_label_area_size(y_area)
-        .build_cartesian_2d(x0..x1, y0..y1)
+        .caption(&style.title, (FAMILY, l.label_px))
+        .margin(l.margin)
+        .x_label_area_size(l.x_area)
+        .y_label_area_size(l.y_area)
+        .build_cartesian_2d(e.x0..e.x1, e.y0..e.y1)
         .map_err(&de)?;
     chart
         .configure_mesh()
         .disable_mesh()
         .x_desc(&style.x_label)
         .y_desc(&style.y_label)
-        .label_style((FAMILY, tick_px))
-        .axis_desc_style((FAMILY, tick_px))
+        .label_style((FAMILY, l.tick_px))
+        .axis_desc_style((FAMILY, l.tick_px))
         .x_labels(6)
         .y_labels(6)
         .draw()
         .map_err(&de)?;
+    let (xr, yr) = chart.plotting_area().get_pixel_range();
+    draw_raster(&root, (xr.clone(), yr.clone()), &e, &raster, path)?;
+    draw_scale_and_north(
+        &root,
+        (xr, yr),
+        e.x1 - e.x0,
+        l.tick_px,
+        ScaleLayout::Boxed,
+        path,
+    )?;
+    draw_colorbar(
+        &cbar,
+        style,
+        l.margin,
+        l.caption_h,
+        l.x_area,
+        l.tick_px,
+        path,
+    )?;
+    root.present().map_err(&de)?;
+    Ok(())
+}
 
-    // Raster, one sample per output pixel (nearest cell).
-    let plot = chart.plotting_area();
-    let (xr, yr) = plot.get_pixel_range();
+/// What a map's pixels are sampled from.
+struct Raster<'a> {
+    view: &'a GridView,
+    style: &'a MapStyle,
+    /// The hillshade of `shade_view` (row-major) and its sun.
+    shade: Option<(&'a [f32], &'a Sun)>,
+    shade_view: &'a GridView,
+    outline: Option<&'a GridView>,
+}
+
+impl Raster<'_> {
+    /// The colour at map coordinates (east, north): the nearest cell's colour, shaded when
+    /// a hillshade is given, [`NODATA`] outside the grid or without data.
+    fn colour_at(&self, xw: f64, yw: f64) -> Rgb {
+        let view = self.view;
+        let c = (xw - view.west_m) / view.cell_m;
+        let r = (view.north_m - yw) / view.cell_m;
+        if !(c >= 0.0 && r >= 0.0) {
+            return NODATA;
+        }
+        let (ri, ci) = (r as usize, c as usize);
+        let Some(v) = view.get(ri, ci) else {
+            return NODATA;
+        };
+        let base = self
+            .style
+            .colormap
+            .map(v as f64, self.style.range.0, self.style.range.1);
+        match self.shade {
+            Some((s, sun)) => {
+                let sh = self.shade_view;
+                let sc = (xw - sh.west_m) / sh.cell_m;
+                let sr = (sh.north_m - yw) / sh.cell_m;
+                let sv = if sc >= 0.0 && sr >= 0.0 && (sc as usize) < sh.cols {
+                    s.get(sr as usize * sh.cols + sc as usize)
+                        .copied()
+                        .unwrap_or(f32::NAN)
+                } else {
+                    f32::NAN
+                };
+                shade_colour(base, sv, sun)
+            }
+            None => base,
+        }
+    }
+
+    /// Whether (east, north) is on the outline of a non-zero class: its class differs from
+    /// a neighbour one pixel (`dx`, `dy` m) away.
+    fn on_outline(&self, xw: f64, yw: f64, dx: f64, dy: f64) -> bool {
+        let Some(o) = self.outline else {
+            return false;
+        };
+        let here = class_at(o, xw, yw);
+        let edge = [(dx, 0.0), (-dx, 0.0), (0.0, dy), (0.0, -dy)]
+            .iter()
+            .any(|(a, b)| class_at(o, xw + a, yw + b) != here);
+        here != 0 && edge
+    }
+}
+
+/// The raster, one sample per output pixel of the plot area `xr` × `yr`.
+fn draw_raster<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    (xr, yr): (std::ops::Range<i32>, std::ops::Range<i32>),
+    e: &MapExtent,
+    raster: &Raster<'_>,
+    path: &Path,
+) -> Result<(), ReportError> {
+    let de = draw_err(path);
+    let (ox, oy) = raster.style.axis_origin_m;
     let pw = (xr.end - xr.start).max(1) as f64;
     let ph = (yr.end - yr.start).max(1) as f64;
     for py in yr.clone() {
-        let yw = y1 - ((py - yr.start) as f64 + 0.5) / ph * (y1 - y0) + oy;
+        let yw = e.y1 - ((py - yr.start) as f64 + 0.5) / ph * (e.y1 - e.y0) + oy;
         for px in xr.clone() {
-            let xw = x0 + ((px - xr.start) as f64 + 0.5) / pw * (x1 - x0) + ox;
-            let c = (xw - view.west_m) / view.cell_m;
-            let r = (view.north_m - yw) / view.cell_m;
-            let mut colour = if c >= 0.0 && r >= 0.0 {
-                let (ri, ci) = (r as usize, c as usize);
-                match view.get(ri, ci) {
-                    Some(v) => {
-                        let base = style.colormap.map(v as f64, style.range.0, style.range.1);
-                        match &shade {
-                            Some((s, sun)) => {
-                                let sc = (xw - shade_view.west_m) / shade_view.cell_m;
-                                let sr = (shade_view.north_m - yw) / shade_view.cell_m;
-                                let sv =
-                                    if sc >= 0.0 && sr >= 0.0 && (sc as usize) < shade_view.cols {
-                                        s.get(sr as usize * shade_view.cols + sc as usize)
-                                            .copied()
-                                            .unwrap_or(f32::NAN)
-                                    } else {
-                                        f32::NAN
-                                    };
-                                shade_colour(base, sv, sun)
-                            }
-                            None => base,
-                        }
-                    }
-                    None => NODATA,
-                }
-            } else {
-                NODATA
-            };
-            if let Some(o) = overlay.outline {
-                let here = class_at(o, xw, yw);
-                let dx = (x1 - x0) / pw;
-                let dy = (y1 - y0) / ph;
-                let edge = [(dx, 0.0), (-dx, 0.0), (0.0, dy), (0.0, -dy)]
-                    .iter()
-                    .any(|(a, b)| class_at(o, xw + a, yw + b) != here);
-                if here != 0 && edge {
-                    colour = [0, 0, 0];
-                }
+            let xw = e.x0 + ((px - xr.start) as f64 + 0.5) / pw * (e.x1 - e.x0) + ox;
+            let mut colour = raster.colour_at(xw, yw);
+            let dx = (e.x1 - e.x0) / pw;
+            let dy = (e.y1 - e.y0) / ph;
+            if raster.on_outline(xw, yw, dx, dy) {
+                colour = [0, 0, 0];
             }
             root.draw_pixel((px, py), &RGBColor(colour[0], colour[1], colour[2]))
                 .map_err(&de)?;
         }
     }
-    draw_scale_and_north(
-        &root,
-        (xr.clone(), yr.clone()),
-        x1 - x0,
-        tick_px,
-        ScaleLayout::Boxed,
-        path,
-    )?;
-    draw_colorbar(&cbar, style, margin, caption_h, x_area, tick_px, path)?;
-    root.present().map_err(&de)?;
     Ok(())
 }
 
@@ -230,6 +328,52 @@ pub(crate) enum ScaleLayout {
     Boxed,
 }
 
+/// Where the scale bar goes, px: the bar of `len_m` metres is `len_px` long and `bar_h`
+/// high with its top-left corner at (`bx`, `by`); `pad` is the padding and `text_h` the
+/// text height.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct ScaleBar {
+    len_m: f64,
+    len_px: i32,
+    pad: i32,
+    bar_h: i32,
+    bx: i32,
+    by: i32,
+    text_h: i32,
+}
+
+/// The scale bar of a plot spanning `xr` × `yr` px and `width_m` metres: the largest 1-2-5
+/// length not above a quarter of the width, at the bottom left.
+fn scale_bar(
+    xr: &std::ops::Range<i32>,
+    yr: &std::ops::Range<i32>,
+    width_m: f64,
+    font_px: f64,
+) -> ScaleBar {
+    let pw = (xr.end - xr.start).max(1) as f64;
+    let len_m = nice_floor(width_m / 4.0);
+    let pad = (font_px * 0.6) as i32;
+    let bar_h = (font_px * 0.35).max(4.0) as i32;
+    ScaleBar {
+        len_m,
+        len_px: (len_m / width_m * pw).round() as i32,
+        pad,
+        bar_h,
+        bx: xr.start + pad,
+        by: yr.end - pad - bar_h,
+        text_h: font_px as i32,
+    }
+}
+
+/// The scale bar's label: metres, or centimetres below 1 m.
+fn scale_label(len_m: f64) -> String {
+    if len_m >= 1.0 {
+        format!("{len_m} m")
+    } else {
+        format!("{} cm", (len_m * 100.0).round())
+    }
+}
+
 /// Scale bar and north arrow (the plot's y axis is north) for a plot spanning the pixel
 /// ranges `xr` × `yr` and `width_m` metres across. The bar is the largest 1-2-5 length not
 /// above a quarter of the width, labelled in m (cm below 1 m).
@@ -241,24 +385,34 @@ pub(crate) fn draw_scale_and_north<DB: DrawingBackend>(
     layout: ScaleLayout,
     path: &Path,
 ) -> Result<(), ReportError> {
+    let bar = scale_bar(&xr, &yr, width_m, font_px);
+    draw_scale_bar(root, &bar, font_px, layout, path)?;
+    draw_north_arrow(root, &bar, (&xr, &yr), font_px, layout, path)
+}
+
+/// A translucent white box behind a map's scale bar or arrow.
+fn backing() -> ShapeStyle {
+    RGBColor(255, 255, 255).mix(0.8).filled()
+}
+
+/// The scale bar: half black, half white (boxed) or clear, outlined, label above.
+fn draw_scale_bar<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    b: &ScaleBar,
+    font_px: f64,
+    layout: ScaleLayout,
+    path: &Path,
+) -> Result<(), ReportError> {
     let de = draw_err(path);
     let boxed = layout == ScaleLayout::Boxed;
-    let backing = RGBColor(255, 255, 255).mix(0.8).filled();
-    let pw = (xr.end - xr.start).max(1) as f64;
-    let len_m = nice_floor(width_m / 4.0);
-    let len_px = (len_m / width_m * pw).round() as i32;
-    let pad = (font_px * 0.6) as i32;
-    let bar_h = (font_px * 0.35).max(4.0) as i32;
-    let bx = xr.start + pad;
-    let by = yr.end - pad - bar_h;
-    let text_h = font_px as i32;
+    let (bx, by, pad, len_px, bar_h) = (b.bx, b.by, b.pad, b.len_px, b.bar_h);
     if boxed {
         root.draw(&Rectangle::new(
             [
-                (bx - pad / 2, by - text_h - pad / 2),
+                (bx - pad / 2, by - b.text_h - pad / 2),
                 (bx + len_px + pad / 2, by + bar_h + pad / 2),
             ],
-            backing,
+            backing(),
         ))
         .map_err(&de)?;
     }
@@ -280,28 +434,39 @@ pub(crate) fn draw_scale_and_north<DB: DrawingBackend>(
         BLACK.stroke_width(1),
     ))
     .map_err(&de)?;
-    let label = if len_m >= 1.0 {
-        format!("{len_m} m")
-    } else {
-        format!("{} cm", (len_m * 100.0).round())
-    };
-    root.draw(&Text::new(label, (bx, by - text_h), (FAMILY, font_px)))
-        .map_err(&de)?;
+    root.draw(&Text::new(
+        scale_label(b.len_m),
+        (bx, by - b.text_h),
+        (FAMILY, font_px),
+    ))
+    .map_err(&de)?;
+    Ok(())
+}
 
-    // North arrow
+/// The north arrow with its "N": right of the bar (inline) or top right on a box (boxed).
+fn draw_north_arrow<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    b: &ScaleBar,
+    (xr, yr): (&std::ops::Range<i32>, &std::ops::Range<i32>),
+    font_px: f64,
+    layout: ScaleLayout,
+    path: &Path,
+) -> Result<(), ReportError> {
+    let de = draw_err(path);
+    let pad = b.pad;
     let ah = (font_px * 1.6) as i32;
     let aw = (font_px * 0.5) as i32;
     let (ax, ay) = match layout {
-        ScaleLayout::Inline => (bx + len_px.max(4 * aw) + 3 * pad, by - ah + bar_h),
-        ScaleLayout::Boxed => (xr.end - pad - aw, yr.start + pad + text_h),
+        ScaleLayout::Inline => (b.bx + b.len_px.max(4 * aw) + 3 * pad, b.by - ah + b.bar_h),
+        ScaleLayout::Boxed => (xr.end - pad - aw, yr.start + pad + b.text_h),
     };
-    if boxed {
+    if layout == ScaleLayout::Boxed {
         root.draw(&Rectangle::new(
             [
                 (ax - aw - pad / 2, yr.start + pad / 2),
                 (ax + aw + pad / 2, ay + ah + pad / 2),
             ],
-            backing,
+            backing(),
         ))
         .map_err(&de)?;
     }
@@ -416,5 +581,102 @@ mod tests {
         assert_eq!(nice_floor(0.17), 0.1);
         assert_eq!(nice_floor(25.0), 20.0);
         assert_eq!(nice_floor(-1.0), 1.0);
+    }
+
+    fn view(cols: usize, rows: usize, values: Vec<f32>) -> GridView {
+        GridView {
+            cols,
+            rows,
+            west_m: 100.0,
+            north_m: 50.0,
+            cell_m: 1.0,
+            values,
+        }
+    }
+
+    fn style() -> MapStyle {
+        MapStyle {
+            title: "t".into(),
+            colormap: Colormap::Viridis,
+            range: (0.0, 1.0),
+            colorbar_label: "m".into(),
+            hillshade: None,
+            width_px: 1600,
+            axis_origin_m: (100.0, 40.0),
+            x_label: "x".into(),
+            y_label: "y".into(),
+        }
+    }
+
+    #[test]
+    fn layout_leaves_the_raster_what_axes_and_colour_bar_do_not_take() {
+        let l = map_layout(1600);
+        assert_eq!(l.plot_w, (1600 - l.cbar_w - l.y_area - 2 * l.margin) as f64);
+        assert!(l.label_px > l.tick_px);
+        // Narrow figures keep at least 100 px of raster.
+        assert!(map_layout(400).plot_w >= 100.0);
+    }
+
+    #[test]
+    fn extent_keeps_equal_metres_per_pixel_within_the_aspect_limits() {
+        // 20 m × 10 m: height 0.5 × width, inside [0.45, 1.3].
+        let e = map_extent(&view(20, 10, vec![0.0; 200]), (100.0, 40.0), 1000.0);
+        assert_eq!(
+            (e.x0, e.x1, e.y0, e.y1, e.plot_h),
+            (0.0, 20.0, 0.0, 10.0, 500.0)
+        );
+        // 40 m × 4 m: too flat, north–south widened about the centre to 0.45 × 40 m.
+        let e = map_extent(&view(40, 4, vec![0.0; 160]), (100.0, 40.0), 1000.0);
+        assert_eq!(e.plot_h, 450.0);
+        assert!(((e.y1 - e.y0) - 18.0).abs() < 1e-9 && ((e.y0 + e.y1) / 2.0 - 8.0).abs() < 1e-9);
+        // 2 m × 10 m: too tall, east–west widened to 10 / 1.3 m.
+        let e = map_extent(&view(2, 10, vec![0.0; 20]), (100.0, 40.0), 1000.0);
+        assert_eq!(e.plot_h, 1300.0);
+        assert!(
+            ((e.x1 - e.x0) - 10.0 / 1.3).abs() < 1e-9 && ((e.x0 + e.x1) / 2.0 - 1.0).abs() < 1e-9
+        );
+    }
+
+    #[test]
+    fn raster_colours_cells_and_marks_no_data_and_outlines() {
+        let v = view(2, 1, vec![0.0, f32::NAN]);
+        let classes = view(2, 1, vec![1.0, 0.0]);
+        let st = style();
+        let r = Raster {
+            view: &v,
+            style: &st,
+            shade: None,
+            shade_view: &v,
+            outline: None,
+        };
+        assert_eq!(
+            r.colour_at(100.5, 49.5),
+            Colormap::Viridis.map(0.0, 0.0, 1.0)
+        );
+        assert_eq!(r.colour_at(101.5, 49.5), NODATA);
+        assert_eq!(r.colour_at(99.5, 49.5), NODATA);
+        assert_eq!(r.colour_at(100.5, 50.5), NODATA);
+        assert!(!r.on_outline(100.9, 49.5, 0.2, 0.2));
+        let r = Raster {
+            outline: Some(&classes),
+            ..r
+        };
+        // Class 1 next to class 0 (and to the outside north and south): outlined.
+        assert!(r.on_outline(100.9, 49.5, 0.2, 0.2));
+        assert!(
+            !r.on_outline(101.5, 49.5, 0.2, 0.2),
+            "class 0 is never outlined"
+        );
+    }
+
+    #[test]
+    fn scale_bar_is_a_nice_quarter_of_the_width() {
+        let b = scale_bar(&(100..900), &(0..600), 37.0, 20.0);
+        assert_eq!(b.len_m, 5.0);
+        assert_eq!(b.len_px, (5.0f64 / 37.0 * 800.0).round() as i32);
+        assert_eq!((b.pad, b.bar_h, b.text_h), (12, 7, 20));
+        assert_eq!((b.bx, b.by), (112, 600 - 12 - 7));
+        assert_eq!(scale_label(5.0), "5 m");
+        assert_eq!(scale_label(0.2), "20 cm");
     }
 }
