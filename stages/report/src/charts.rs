@@ -6,6 +6,7 @@ use crate::colormap::Rgb;
 use crate::font::{FAMILY, ensure_font, pt};
 use crate::map::{ScaleLayout, draw_err, draw_scale_and_north};
 use plotters::coord::Shift;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use std::path::Path;
 
@@ -246,6 +247,9 @@ fn fmt_tick(v: f64) -> String {
     }
 }
 
+/// The chart's axes in its coordinates.
+type Axes<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
 fn draw<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     chart: &XyChart,
@@ -264,6 +268,37 @@ fn draw<DB: DrawingBackend>(
         .y_label_area_size(l.y_area)
         .build_cartesian_2d(e.x0..e.x1, e.y0..e.y1)
         .map_err(&de)?;
+    draw_mesh(&mut c, chart, &e, &l, path)?;
+    let mut any_label = false;
+    for s in &chart.series {
+        any_label |= draw_one_series(&mut c, chart, s, scale, &l, path)?;
+    }
+    if any_label {
+        draw_legend(&mut c, chart.legend, &l, path)?;
+    }
+    if chart.equal_aspect {
+        let plot = c.plotting_area();
+        let (xr, yr) = plot.get_pixel_range();
+        draw_scale_and_north(
+            root,
+            (xr, yr),
+            e.x1 - e.x0,
+            l.tick_px,
+            ScaleLayout::Inline,
+            path,
+        )?;
+    }
+    Ok(())
+}
+
+/// Grid lines, axis labels and tick labels (y in decades on a log axis).
+fn draw_mesh<DB: DrawingBackend>(
+    c: &mut Axes<'_, DB>,
+    chart: &XyChart,
+    e: &Extent,
+    l: &Layout,
+    path: &Path,
+) -> Result<(), ReportError> {
     let log = chart.log_y;
     // Values within 1e-9 of the span from zero are zero (tick rounding noise).
     let (xs, ys) = ((e.x1 - e.x0).abs() * 1e-9, (e.y1 - e.y0).abs() * 1e-9);
@@ -284,88 +319,107 @@ fn draw<DB: DrawingBackend>(
         .label_style((FAMILY, l.tick_px))
         .axis_desc_style((FAMILY, l.tick_px))
         .x_labels(7)
-        .y_labels(if log {
-            // Decades: plotters then picks integer exponents (1, 10, 100 …).
-            ((e.y1 - e.y0).ceil() as usize + 1).clamp(3, 10)
-        } else {
-            7
-        })
+        .y_labels(y_label_count(log, e))
         .x_label_formatter(&xfmt)
         .y_label_formatter(&yfmt)
         .draw()
-        .map_err(&de)?;
-    let mut any_label = false;
-    for s in &chart.series {
-        let pts: Vec<(f64, f64)> = s
-            .points
-            .iter()
-            .filter_map(|&(x, y)| Some((x, ty(chart, y)?)).filter(|p| p.0.is_finite()))
-            .collect();
-        if pts.is_empty() {
-            continue;
-        }
-        let colour = RGBColor(s.colour[0], s.colour[1], s.colour[2]);
-        let sw = ((s.width * scale).round() as u32).max(1);
-        let style = colour.stroke_width(sw);
-        let anno = if s.dots {
-            let r = ((s.width * 1.5 * scale).round() as i32).max(2);
-            c.draw_series(pts.iter().map(|&p| Circle::new(p, r, colour.filled())))
-                .map_err(&de)?
-        } else if s.dashed {
-            let d = (12.0 * scale).max(3.0) as i32;
-            c.draw_series(DashedLineSeries::new(pts, d, d * 2 / 3, style))
-                .map_err(&de)?
+        .map_err(draw_err(path))
+}
+
+/// How many y labels to ask plotters for: 7, or on a log axis one per decade (within 3–10,
+/// so that plotters picks integer exponents: 1, 10, 100 …).
+fn y_label_count(log: bool, e: &Extent) -> usize {
+    if log {
+        ((e.y1 - e.y0).ceil() as usize + 1).clamp(3, 10)
+    } else {
+        7
+    }
+}
+
+/// The points of `s` as plotted: y transformed for the axis, non-finite points left out.
+fn plotted_points(chart: &XyChart, s: &Series) -> Vec<(f64, f64)> {
+    s.points
+        .iter()
+        .filter_map(|&(x, y)| Some((x, ty(chart, y)?)).filter(|p| p.0.is_finite()))
+        .collect()
+}
+
+/// A line width given at 1600 px, at the figure's `scale`, whole px, at least 1.
+fn stroke_px(width: f64, scale: f64) -> u32 {
+    ((width * scale).round() as u32).max(1)
+}
+
+/// Draw one series as dots, a dashed or a solid line; registers its legend entry and says
+/// whether it has one.
+fn draw_one_series<'a, DB: DrawingBackend + 'a>(
+    c: &mut Axes<'a, DB>,
+    chart: &XyChart,
+    s: &Series,
+    scale: f64,
+    l: &Layout,
+    path: &Path,
+) -> Result<bool, ReportError> {
+    let de = draw_err(path);
+    let pts = plotted_points(chart, s);
+    if pts.is_empty() {
+        return Ok(false);
+    }
+    let colour = RGBColor(s.colour[0], s.colour[1], s.colour[2]);
+    let sw = stroke_px(s.width, scale);
+    let style = colour.stroke_width(sw);
+    let anno = if s.dots {
+        let r = ((s.width * 1.5 * scale).round() as i32).max(2);
+        c.draw_series(pts.iter().map(|&p| Circle::new(p, r, colour.filled())))
+            .map_err(&de)?
+    } else if s.dashed {
+        let d = (12.0 * scale).max(3.0) as i32;
+        c.draw_series(DashedLineSeries::new(pts, d, d * 2 / 3, style))
+            .map_err(&de)?
+    } else {
+        c.draw_series(LineSeries::new(pts, style)).map_err(&de)?
+    };
+    let Some(label) = &s.label else {
+        return Ok(false);
+    };
+    let (dots, dashed) = (s.dots, s.dashed);
+    let lw = (l.tick_px * 1.2) as i32;
+    anno.label(label.as_str()).legend(move |(x, y)| {
+        if dots {
+            Circle::new((x + lw / 2, y), 5, colour.filled()).into_dyn()
+        } else if dashed {
+            plotters::element::DashedPathElement::new(
+                vec![(x, y), (x + lw, y)],
+                lw / 3,
+                lw / 3,
+                colour.stroke_width(sw),
+            )
+            .into_dyn()
         } else {
-            c.draw_series(LineSeries::new(pts, style)).map_err(&de)?
-        };
-        if let Some(label) = &s.label {
-            any_label = true;
-            let (dots, dashed) = (s.dots, s.dashed);
-            let lw = (l.tick_px * 1.2) as i32;
-            anno.label(label.as_str()).legend(move |(x, y)| {
-                if dots {
-                    Circle::new((x + lw / 2, y), 5, colour.filled()).into_dyn()
-                } else if dashed {
-                    plotters::element::DashedPathElement::new(
-                        vec![(x, y), (x + lw, y)],
-                        lw / 3,
-                        lw / 3,
-                        colour.stroke_width(sw),
-                    )
-                    .into_dyn()
-                } else {
-                    PathElement::new(vec![(x, y), (x + lw, y)], colour.stroke_width(sw)).into_dyn()
-                }
-            });
+            PathElement::new(vec![(x, y), (x + lw, y)], colour.stroke_width(sw)).into_dyn()
         }
-    }
-    if any_label {
-        c.configure_series_labels()
-            .position(match chart.legend {
-                Legend::UpperLeft => SeriesLabelPosition::UpperLeft,
-                Legend::UpperRight => SeriesLabelPosition::UpperRight,
-                Legend::LowerRight => SeriesLabelPosition::LowerRight,
-            })
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font((FAMILY, l.tick_px))
-            .legend_area_size((l.tick_px * 1.6) as i32)
-            .draw()
-            .map_err(&de)?;
-    }
-    if chart.equal_aspect {
-        let plot = c.plotting_area();
-        let (xr, yr) = plot.get_pixel_range();
-        draw_scale_and_north(
-            root,
-            (xr, yr),
-            e.x1 - e.x0,
-            l.tick_px,
-            ScaleLayout::Inline,
-            path,
-        )?;
-    }
-    Ok(())
+    });
+    Ok(true)
+}
+
+/// The legend box in its corner.
+fn draw_legend<'a, DB: DrawingBackend + 'a>(
+    c: &mut Axes<'a, DB>,
+    legend: Legend,
+    l: &Layout,
+    path: &Path,
+) -> Result<(), ReportError> {
+    c.configure_series_labels()
+        .position(match legend {
+            Legend::UpperLeft => SeriesLabelPosition::UpperLeft,
+            Legend::UpperRight => SeriesLabelPosition::UpperRight,
+            Legend::LowerRight => SeriesLabelPosition::LowerRight,
+        })
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font((FAMILY, l.tick_px))
+        .legend_area_size((l.tick_px * 1.6) as i32)
+        .draw()
+        .map_err(draw_err(path))
 }
 
 /// Step-shaped (x, y) outline of a histogram normalised to fractions: `bins` equal bins on
@@ -415,6 +469,46 @@ mod tests {
         assert!((sum - 1.0).abs() < 1e-12, "{sum}");
         assert_eq!(p[3].1, 0.5); // bin 1 holds 2 of 4
         assert_eq!(p[1].1, 0.25);
+    }
+
+    #[test]
+    fn plotted_points_drop_what_the_axis_cannot_show() {
+        let mut chart = XyChart::plan_view("t".into(), Vec::new());
+        let s = Series::line(
+            None,
+            palette::BLACK,
+            vec![
+                (0.0, 1.0),
+                (f64::NAN, 1.0),
+                (1.0, f64::INFINITY),
+                (2.0, -1.0),
+                (3.0, 100.0),
+            ],
+        );
+        assert_eq!(
+            plotted_points(&chart, &s),
+            vec![(0.0, 1.0), (2.0, -1.0), (3.0, 100.0)]
+        );
+        chart.log_y = true;
+        assert_eq!(plotted_points(&chart, &s), vec![(0.0, 0.0), (3.0, 2.0)]);
+    }
+
+    #[test]
+    fn widths_and_log_labels() {
+        assert_eq!(stroke_px(3.0, 1.0), 3);
+        assert_eq!(stroke_px(3.0, 0.5), 2);
+        assert_eq!(stroke_px(1.5, 0.25), 1);
+        let e = |y0: f64, y1: f64| Extent {
+            x0: 0.0,
+            x1: 1.0,
+            y0,
+            y1,
+        };
+        assert_eq!(y_label_count(false, &e(-3.0, 2.0)), 7);
+        // Decades −2.1 … 1.2: 4 → 5 labels; a narrow span still gets 3, a wide one 10.
+        assert_eq!(y_label_count(true, &e(-2.1, 1.2)), 5);
+        assert_eq!(y_label_count(true, &e(0.0, 0.3)), 3);
+        assert_eq!(y_label_count(true, &e(-20.0, 20.0)), 10);
     }
 
     #[test]
