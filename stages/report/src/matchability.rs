@@ -152,8 +152,39 @@ fn rho(v: f64) -> String {
 
 /// The "Matchability" section: one subsection per session with a matchability artifact.
 pub(crate) fn matchability_section(ctx: &StageContext<'_>, page: &mut Page, b: &mut Builder<'_>) {
-    let sessions: Vec<(String, &Path)> = ctx
-        .site
+    let sessions = matchability_inputs(ctx);
+    if sessions.is_empty() {
+        return;
+    }
+    page.section("matchability", "Matchability");
+    page.paragraph("How well the seafloor registers (docs/matchability.md): for a window of a typical submap footprint centred on each cell, the 1-σ that SLAM's registration of two surveys of it would achieve along its weakest horizontal direction (σ_weak; the cap, 10 m by default, where the terrain gives no horizontal constraint), with the dissertation's comparison metrics. The information view puts the links' predicted information into the session's dead-reckoning chain of submaps and compares the predicted SLAM σ with dead reckoning, with the registrations' own σ and, on simulated data, with the true error (all offset removed: what a rigid shift of the whole session cannot explain; USBL/LBL are not in the predicted graph).");
+    let mut t = session_table();
+    let mut readings = Vec::new();
+    let mut figures = Vec::new();
+    for (name, dir) in &sessions {
+        let Some((sm, info)) = read_session_maps(name, dir) else {
+            page.not_available(
+                &format!("Matchability of {name}"),
+                "matchability.tif unreadable",
+            );
+            continue;
+        };
+        t.row(session_row(name, &sm.windows, &info));
+        readings.push(reading(name, &sm.windows, &info));
+        figures.push(sm);
+    }
+    page.table(&t);
+    for r in &readings {
+        page.paragraph(r);
+    }
+    for f in figures {
+        session_figures(b, page, f);
+    }
+}
+
+/// The sessions (config order) whose matchability artifact has a `matchability.tif`.
+fn matchability_inputs<'a>(ctx: &StageContext<'a>) -> Vec<(String, &'a Path)> {
+    ctx.site
         .sessions
         .iter()
         .filter_map(|s| {
@@ -162,13 +193,12 @@ pub(crate) fn matchability_section(ctx: &StageContext<'_>, page: &mut Page, b: &
                 .is_file()
                 .then(|| (s.name().to_string(), d))
         })
-        .collect();
-    if sessions.is_empty() {
-        return;
-    }
-    page.section("matchability", "Matchability");
-    page.paragraph("How well the seafloor registers (docs/matchability.md): for a window of a typical submap footprint centred on each cell, the 1-σ that SLAM's registration of two surveys of it would achieve along its weakest horizontal direction (σ_weak; the cap, 10 m by default, where the terrain gives no horizontal constraint), with the dissertation's comparison metrics. The information view puts the links' predicted information into the session's dead-reckoning chain of submaps and compares the predicted SLAM σ with dead reckoning, with the registrations' own σ and, on simulated data, with the true error (all offset removed: what a rigid shift of the whole session cannot explain; USBL/LBL are not in the predicted graph).");
-    let mut t = Table::new(
+        .collect()
+}
+
+/// The per-session table, without rows.
+fn session_table() -> Table {
+    Table::new(
         "Matchability per session: windows of the map scored; fraction constrained with σ_weak < 5 cm; ambiguous (a second minimum of the registration cost, e.g. ripples) and unconstrained windows; Spearman rank correlations over the scored windows of σ_weak with z-variance and with the weak normal-projection eigenvalue, and of those two; the information view's medians over the submaps (offset removed) and, with truth, the mean NEES (2 dof, 2 when calibrated) of SLAM's offset-removed error against the predicted and the registered graph and of DR's against the DR chain",
         &[
             "session",
@@ -183,97 +213,96 @@ pub(crate) fn matchability_section(ctx: &StageContext<'_>, page: &mut Page, b: &
             "SLAM error RMS (cm)",
             "NEES predicted / registered / DR",
         ],
+    )
+}
+
+/// One session's bands of `matchability.tif`, its scored windows and the summary's
+/// `matchability.information` entry; `None` when a band cannot be read.
+fn read_session_maps(name: &str, dir: &Path) -> Option<(SessionMaps, Value)> {
+    let summary = Manifest::read(dir)
+        .map(|m| Value::Object(m.record.summary.into_iter().collect()))
+        .unwrap_or(Value::Null);
+    let entry = &summary["matchability"];
+    let method = entry["method"].as_str().unwrap_or("slam").to_string();
+    let tif = dir.join("matchability.tif");
+    let band = |k: usize| GridView::read_geotiff(&tif, k).ok();
+    let (Some(sigma), Some(strong), Some(zvar), Some(rug), Some(amb), Some(normal)) =
+        (band(1), band(2), band(4), band(5), band(6), band(7))
+    else {
+        return None;
+    };
+    let windows = windows(&sigma, &strong, &zvar, &normal, &amb);
+    let maps = SessionMaps {
+        name: name.to_string(),
+        method,
+        dir: dir.to_path_buf(),
+        bands: [sigma, zvar, rug, amb],
+        windows,
+    };
+    Some((maps, entry["information"].clone()))
+}
+
+/// The table row of one session: window fractions and areas, rank correlations and the
+/// information view's figures.
+fn session_row(name: &str, w: &Windows, info: &Value) -> Vec<String> {
+    let n = w.sigma_weak_m.len();
+    let r_z = spearman(&w.sigma_weak_m, &w.z_variance_m2);
+    let r_n = spearman(&w.sigma_weak_m, &w.normal_weak);
+    let r_zn = spearman(&w.z_variance_m2, &w.normal_weak);
+    let cm3 = format!(
+        "{} / {} / {}",
+        num(&info["median_dr_relative_sigma_m"], 100.0, 1),
+        num(&info["median_predicted_relative_sigma_m"], 100.0, 1),
+        num(&info["median_registered_relative_sigma_m"], 100.0, 1)
     );
-    let mut readings = Vec::new();
-    let mut figures = Vec::new();
-    for (name, dir) in &sessions {
-        let summary = Manifest::read(dir)
-            .map(|m| Value::Object(m.record.summary.into_iter().collect()))
-            .unwrap_or(Value::Null);
-        let entry = &summary["matchability"];
-        let method = entry["method"].as_str().unwrap_or("slam").to_string();
-        let tif = dir.join("matchability.tif");
-        let band = |k: usize| GridView::read_geotiff(&tif, k).ok();
-        let (Some(sigma), Some(strong), Some(zvar), Some(rug), Some(amb), Some(normal)) =
-            (band(1), band(2), band(4), band(5), band(6), band(7))
-        else {
-            page.not_available(
-                &format!("Matchability of {name}"),
-                "matchability.tif unreadable",
-            );
-            continue;
-        };
-        let w = windows(&sigma, &strong, &zvar, &normal, &amb);
-        let n = w.sigma_weak_m.len();
-        let r_z = spearman(&w.sigma_weak_m, &w.z_variance_m2);
-        let r_n = spearman(&w.sigma_weak_m, &w.normal_weak);
-        let r_zn = spearman(&w.z_variance_m2, &w.normal_weak);
-        let info = &entry["information"];
-        let cm3 = format!(
+    vec![
+        name.to_string(),
+        n.to_string(),
+        percent(w.good, n),
+        format!("{:.0}", w.ambiguous as f64 * w.cell_area_m2),
+        format!(
+            "{} / {}",
+            percent(w.unconstrained, n),
+            percent(w.one_direction, n)
+        ),
+        rho(r_z),
+        rho(r_n),
+        rho(r_zn),
+        cm3,
+        num(&info["slam_rms_error_m"], 100.0, 1),
+        format!(
             "{} / {} / {}",
-            num(&info["median_dr_relative_sigma_m"], 100.0, 1),
-            num(&info["median_predicted_relative_sigma_m"], 100.0, 1),
-            num(&info["median_registered_relative_sigma_m"], 100.0, 1)
-        );
-        t.row(vec![
-            name.clone(),
-            n.to_string(),
-            percent(w.good, n),
-            format!("{:.0}", w.ambiguous as f64 * w.cell_area_m2),
-            format!(
-                "{} / {}",
-                percent(w.unconstrained, n),
-                percent(w.one_direction, n)
-            ),
-            rho(r_z),
-            rho(r_n),
-            rho(r_zn),
-            cm3,
-            num(&info["slam_rms_error_m"], 100.0, 1),
-            format!(
-                "{} / {} / {}",
-                num(&info["nees_mean"], 1.0, 2),
-                num(&info["registered_nees_mean"], 1.0, 2),
-                num(&info["dr_nees_mean"], 1.0, 2)
-            ),
-        ]);
-        readings.push(reading(name, &w, info));
-        figures.push(SessionMaps {
-            name: name.clone(),
-            method,
-            dir: dir.to_path_buf(),
-            bands: [sigma, zvar, rug, amb],
-            windows: w,
-        });
-    }
-    page.table(&t);
-    for r in &readings {
-        page.paragraph(r);
-    }
-    for f in figures {
-        let SessionMaps {
-            name,
-            method,
-            dir,
-            bands,
-            windows: w,
-        } = f;
-        let slug: String = name
-            .chars()
-            .map(|c| if c.is_ascii_alphanumeric() { c } else { '_' })
-            .collect();
-        page.subsection(&format!("{name} — matchability"));
-        let [sigma, zvar, rug, amb] = &bands;
-        maps(b, page, &slug, &name, [sigma, zvar, rug, amb]);
-        comparison(b, page, &slug, &name, &w);
-        predicted_vs_achieved(
-            b,
-            page,
-            &slug,
-            &name,
-            &dir.join(format!("information_{method}.csv")),
-        );
-    }
+            num(&info["nees_mean"], 1.0, 2),
+            num(&info["registered_nees_mean"], 1.0, 2),
+            num(&info["dr_nees_mean"], 1.0, 2)
+        ),
+    ]
+}
+
+/// One session's subsection: metric maps, the comparison scatter and predicted vs achieved.
+fn session_figures(b: &mut Builder<'_>, page: &mut Page, f: SessionMaps) {
+    let SessionMaps {
+        name,
+        method,
+        dir,
+        bands,
+        windows: w,
+    } = f;
+    let slug: String = name
+        .chars()
+        .map(|c| if c.is_ascii_alphanumeric() { c } else { '_' })
+        .collect();
+    page.subsection(&format!("{name} — matchability"));
+    let [sigma, zvar, rug, amb] = &bands;
+    maps(b, page, &slug, &name, [sigma, zvar, rug, amb]);
+    comparison(b, page, &slug, &name, &w);
+    predicted_vs_achieved(
+        b,
+        page,
+        &slug,
+        &name,
+        &dir.join(format!("information_{method}.csv")),
+    );
 }
 
 /// The generated reading of one session's map.
@@ -536,5 +565,42 @@ mod tests {
         assert_eq!(ranks(&[3.0, 1.0, 3.0, 2.0]), vec![3.5, 1.0, 3.5, 2.0]);
         assert!(spearman(&x, &[1.0; 5]).is_nan());
         assert!(spearman(&x[..2], &x[..2]).is_nan());
+    }
+
+    #[test]
+    fn session_row_reports_fractions_areas_correlations_and_information() {
+        let w = Windows {
+            sigma_weak_m: vec![0.01, 0.02, 0.2, 10.0],
+            z_variance_m2: vec![4.0, 3.0, 2.0, 1.0],
+            normal_weak: vec![1.0, 2.0, 3.0, 4.0],
+            ambiguous: 1,
+            one_direction: 0,
+            good: 2,
+            unconstrained: 1,
+            cell_area_m2: 0.25,
+        };
+        let info = serde_json::json!({
+            "median_dr_relative_sigma_m": 0.123,
+            "median_predicted_relative_sigma_m": 0.05,
+            "nees_mean": 2.5,
+            "dr_nees_mean": null,
+        });
+        let row = session_row("pre", &w, &info);
+        assert_eq!(
+            row,
+            [
+                "pre",
+                "4",
+                "50 %",
+                "0",
+                "25 % / 0 %",
+                "-1.00",
+                "+1.00",
+                "-1.00",
+                "12.3 / 5.0 / –",
+                "–",
+                "2.50 / – / –"
+            ]
+        );
     }
 }
