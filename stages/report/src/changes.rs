@@ -13,6 +13,7 @@ use crate::html::{Page, Table};
 use crate::inputs::{CsvTable, fmt_num};
 use crate::map::Overlay;
 use seachange_core::change_pairs::{ChangePair, PairKind};
+use seachange_core::config::Session;
 use seachange_core::methods::NAV_METHODS;
 use seachange_core::methods::epoch_grid_scope;
 use seachange_core::stage::{Manifest, SITE_SCOPE, StageContext};
@@ -291,106 +292,205 @@ pub(crate) fn changes_section(ctx: &StageContext<'_>, page: &mut Page, b: &mut B
     page.section("changes", "Changes");
     page.paragraph("Δ = elevation(to) − elevation(from); blue = lowering (excavation, scour), red = raising (spoil, deposit). dr, aided and slam maps are first aligned rigidly (3-D translation) on stable ground, so they show each navigation's internal artifacts; merged is used as merged. σ_Δ is the relative uncertainty of the two maps (docs/change.md); significant change (posterior ≥ confidence after the spatial-coherence filter and the minimum area) is outlined in black.");
     for pair in &ctx.site.changes {
-        let scope = pair.scope();
-        match pair.kind {
-            PairKind::Sessions => page.subsection(&format!("{} → {}", pair.from(), pair.to())),
-            PairKind::Epochs => {
-                let [f, t] = pair
-                    .sides(&ctx.site.sessions)
-                    .map(|v| v.iter().map(|s| s.name()).collect::<Vec<_>>().join(", "));
-                page.subsection(&format!(
-                    "epoch {} → epoch {} ({f} → {t})",
-                    pair.from(),
-                    pair.to()
-                ))
-            }
+        pair_subsection(ctx, page, b, pair);
+    }
+}
+
+/// The subsection of one change pair.
+fn pair_subsection(
+    ctx: &StageContext<'_>,
+    page: &mut Page,
+    b: &mut Builder<'_>,
+    pair: &ChangePair,
+) {
+    let scope = pair.scope();
+    page.subsection(&pair_title(&ctx.site.sessions, pair));
+    let Ok(dir) = ctx.input_of("change", &scope) else {
+        page.not_available(&scope, "the change stage did not run for this pair");
+        return;
+    };
+    let methods = difference_methods(dir);
+    let views = difference_views(dir, &methods);
+    let slug = crate::session_data::slug(&scope);
+    page.begin_row();
+    change_maps(ctx, page, b, pair, &views, &slug);
+    page.end_row();
+    page.begin_row();
+    if let Some(m) = methods.last() {
+        probability_map(b, page, dir, m, &slug);
+    }
+    if let Some(m) = methods.last() {
+        occupancy_map(b, page, dir, m, &slug);
+        crate::subtle::mdc_map(b, page, dir, m, &slug);
+    }
+    page.end_row();
+    histogram_chart(b, page, dir, &methods, &format!("histogram_{slug}"), &scope);
+    match CsvTable::read(&dir.join("statistics.csv")) {
+        Ok(stats) => tables(page, &stats),
+        Err(e) => {
+            page.not_available("statistics", &e.to_string());
+        }
+    }
+    crate::subtle::multiscale_tables(page, dir, &methods);
+    depth_bias_table(page, ctx);
+    environment_table(page, dir, &scope);
+}
+
+/// "from → to" for a session pair; "epoch a → epoch b (sessions → sessions)" for epochs.
+fn pair_title(sessions: &[Session], pair: &ChangePair) -> String {
+    match pair.kind {
+        PairKind::Sessions => format!("{} → {}", pair.from(), pair.to()),
+        PairKind::Epochs => {
+            let [f, t] = pair
+                .sides(sessions)
+                .map(|v| v.iter().map(|s| s.name()).collect::<Vec<_>>().join(", "));
+            format!("epoch {} → epoch {} ({f} → {t})", pair.from(), pair.to())
+        }
+    }
+}
+
+/// The methods (in NAV_METHODS order) with a `difference_<m>.tif` in the change folder.
+fn difference_methods(dir: &Path) -> Vec<&'static str> {
+    NAV_METHODS
+        .iter()
+        .map(|m| m.name)
+        .filter(|m| dir.join(format!("difference_{m}.tif")).is_file())
+        .collect()
+}
+
+/// Per method: the change (band 1) and, when readable, the significance class (band 3);
+/// methods whose band 1 cannot be read are left out.
+fn difference_views(
+    dir: &Path,
+    methods: &[&'static str],
+) -> Vec<(&'static str, GridView, Option<GridView>)> {
+    methods
+        .iter()
+        .filter_map(|m| {
+            let p = dir.join(format!("difference_{m}.tif"));
+            Some((
+                *m,
+                GridView::read_geotiff(&p, 1).ok()?,
+                GridView::read_geotiff(&p, 3).ok(),
+            ))
+        })
+        .collect()
+}
+
+/// One change map per method on the pair's shared ± range, over a hillshade of `from`.
+fn change_maps(
+    ctx: &StageContext<'_>,
+    page: &mut Page,
+    b: &mut Builder<'_>,
+    pair: &ChangePair,
+    views: &[(&str, GridView, Option<GridView>)],
+    slug: &str,
+) {
+    let r = shared_change_range_m(views.iter().map(|(_, g, _)| g));
+    for (m, g, class) in views {
+        let shade = from_surface(ctx, pair, m);
+        let style = site_map(
+            b.p.figure_width_px,
+            (g.west_m, g.south_m()),
+            format!("Change {} → {} ({m})", pair.from(), pair.to()),
+            Colormap::RdBu,
+            (-r, r),
+            "elevation change (m)",
+            Some(Sun::default()),
+        );
+        let overlay = Overlay {
+            shade_source: shade.as_ref(),
+            outline: class.as_ref(),
         };
-        let Ok(dir) = ctx.input_of("change", &scope) else {
-            page.not_available(&scope, "the change stage did not run for this pair");
-            continue;
-        };
-        let methods: Vec<&str> = NAV_METHODS
-            .iter()
-            .map(|m| m.name)
-            .filter(|m| dir.join(format!("difference_{m}.tif")).is_file())
-            .collect();
-        let views: Vec<(&str, GridView, Option<GridView>)> = methods
-            .iter()
-            .filter_map(|m| {
-                let p = dir.join(format!("difference_{m}.tif"));
-                Some((
-                    *m,
-                    GridView::read_geotiff(&p, 1).ok()?,
-                    GridView::read_geotiff(&p, 3).ok(),
-                ))
-            })
-            .collect();
-        let r = shared_change_range_m(views.iter().map(|(_, g, _)| g));
-        let slug: String = scope
-            .chars()
-            .map(|c| {
-                if c.is_ascii_alphanumeric() || c == '-' {
-                    c
-                } else {
-                    '_'
-                }
-            })
-            .collect();
-        page.begin_row();
-        for (m, g, class) in &views {
-            let shade = from_surface(ctx, pair, m);
-            let style = site_map(
-                b.p.figure_width_px,
-                (g.west_m, g.south_m()),
-                format!("Change {} → {} ({m})", pair.from(), pair.to()),
-                Colormap::RdBu,
-                (-r, r),
-                "elevation change (m)",
-                Some(Sun::default()),
-            );
-            let overlay = Overlay {
-                shade_source: shade.as_ref(),
-                outline: class.as_ref(),
-            };
-            b.map_with(page, &format!("change_{slug}_{m}"), g, &style, &overlay, &format!("Δ under {m} navigation, ±{r:.2} m colour scale shared by all methods of this pair, over a hillshade of `{}`; black outlines: significant change.", pair.from()));
+        b.map_with(page, &format!("change_{slug}_{m}"), g, &style, &overlay, &format!("Δ under {m} navigation, ±{r:.2} m colour scale shared by all methods of this pair, over a hillshade of `{}`; black outlines: significant change.", pair.from()));
+    }
+}
+
+/// The posterior probability of real change of method `m` (band 4), when readable.
+fn probability_map(b: &mut Builder<'_>, page: &mut Page, dir: &Path, m: &str, slug: &str) {
+    let Ok(prob) = GridView::read_geotiff(&dir.join(format!("difference_{m}.tif")), 4) else {
+        return;
+    };
+    let style = site_map(
+        b.p.figure_width_px,
+        (prob.west_m, prob.south_m()),
+        format!("Probability of real change ({m})"),
+        Colormap::Cividis,
+        (0.0, 1.0),
+        "posterior probability",
+        None,
+    );
+    b.map_with(
+        page,
+        &format!("probability_{slug}_{m}"),
+        &prob,
+        &style,
+        &Overlay::default(),
+        "Posterior probability of real change after the Bayesian spatial-coherence update.",
+    );
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use seachange_core::config::{ConfigDoc, SiteConfig};
+
+    const CONFIG: &str = r#"
+[site]
+name = "s"
+origin_lat_deg = 27.5
+origin_lon_deg = -93.4
+crs = "EPSG:32615"
+
+[[sessions]]
+name = "a"
+path = "b/a"
+epoch = "e1"
+
+[[sessions]]
+name = "b"
+path = "b/b"
+epoch = "e1"
+
+[[sessions]]
+name = "c"
+path = "b/c"
+epoch = "e2"
+
+[[changes]]
+from = "a"
+to = "c"
+
+[[changes]]
+from_epoch = "e1"
+to_epoch = "e2"
+
+[output]
+dir = "out"
+"#;
+
+    #[test]
+    fn pairs_are_titled_by_sessions_or_by_epochs_with_their_sessions() {
+        let d = tempfile::tempdir().unwrap();
+        let doc = ConfigDoc::from_text(&d.path().join("c.toml"), CONFIG);
+        let site = SiteConfig::from_doc(&doc).unwrap();
+        assert_eq!(pair_title(&site.sessions, &site.changes[0]), "a → c");
+        assert_eq!(
+            pair_title(&site.sessions, &site.changes[1]),
+            "epoch e1 → epoch e2 (a, b → c)"
+        );
+    }
+
+    #[test]
+    fn difference_files_by_method_in_method_order() {
+        let d = tempfile::tempdir().unwrap();
+        for m in ["slam", "dr"] {
+            std::fs::write(d.path().join(format!("difference_{m}.tif")), b"not a tiff").unwrap();
         }
-        page.end_row();
-        page.begin_row();
-        if let Some(m) = methods.last()
-            && let Ok(prob) = GridView::read_geotiff(&dir.join(format!("difference_{m}.tif")), 4)
-        {
-            let style = site_map(
-                b.p.figure_width_px,
-                (prob.west_m, prob.south_m()),
-                format!("Probability of real change ({m})"),
-                Colormap::Cividis,
-                (0.0, 1.0),
-                "posterior probability",
-                None,
-            );
-            b.map_with(
-                page,
-                &format!("probability_{slug}_{m}"),
-                &prob,
-                &style,
-                &Overlay::default(),
-                "Posterior probability of real change after the Bayesian spatial-coherence update.",
-            );
-        }
-        if let Some(m) = methods.last() {
-            occupancy_map(b, page, dir, m, &slug);
-            crate::subtle::mdc_map(b, page, dir, m, &slug);
-        }
-        page.end_row();
-        histogram_chart(b, page, dir, &methods, &format!("histogram_{slug}"), &scope);
-        match CsvTable::read(&dir.join("statistics.csv")) {
-            Ok(stats) => tables(page, &stats),
-            Err(e) => {
-                page.not_available("statistics", &e.to_string());
-            }
-        }
-        crate::subtle::multiscale_tables(page, dir, &methods);
-        depth_bias_table(page, ctx);
-        environment_table(page, dir, &scope);
+        std::fs::write(d.path().join("difference_other.tif"), b"").unwrap();
+        let methods = difference_methods(d.path());
+        assert_eq!(methods, ["dr", "slam"]);
+        // Unreadable rasters give no view (and no error).
+        assert!(difference_views(d.path(), &methods).is_empty());
     }
 }
