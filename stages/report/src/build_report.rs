@@ -69,7 +69,7 @@ fn site_sections(
     crate::merge_section::merge_section(ctx, page, b);
     crate::changes::changes_section(ctx, page, b);
     crate::epochs::epochs_section(ctx, page, b);
-    crate::truth_section::truth_section(ctx, page, sessions);
+    crate::truth_section::truth_section(ctx, page, sessions, &mut b.notes);
     crate::matchability::matchability_section(ctx, page, b);
 }
 

@@ -36,6 +36,7 @@ mod inputs;
 mod map;
 pub(crate) mod matchability;
 mod merge_section;
+pub mod navigation_accuracy;
 mod navigation_charts;
 mod notes;
 mod overview_section;
@@ -55,6 +56,9 @@ pub use colormap::Colormap;
 pub use gridview::{GridView, quantile};
 pub use inputs::{Corrections, CsvTable, display_cell, fmt_num};
 pub use map::{MapStyle, Overlay, render_map_png, render_map_png_with};
+pub use navigation_accuracy::{
+    MethodAccuracy, NAVIGATION_ACCURACY_FILE, NavigationAccuracy, SessionAccuracy,
+};
 pub use params::ReportParams;
 pub use stage::ReportStage;
 

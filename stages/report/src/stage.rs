@@ -2,6 +2,7 @@
 //! draws the figures and writes `report.html` (the page is assembled in `build_report.rs`).
 
 use crate::build_report::build_report;
+use crate::navigation_accuracy::NAVIGATION_ACCURACY_FILE;
 use crate::params::{DOCS, ReportParams};
 use crate::session_data::UPSTREAM;
 use seachange_core::change_pairs::SERIES_SCOPE;
@@ -23,7 +24,7 @@ impl Stage for ReportStage {
         "report"
     }
     fn version(&self) -> u32 {
-        11
+        12
     }
     fn about(&self) -> &'static str {
         "HTML report with maps, consistency, trajectory, factor graph and tables"
@@ -65,7 +66,14 @@ impl Stage for ReportStage {
             optional.push(NodeId::new("grid", &epoch_grid_scope(&e)));
         }
         optional.push(NodeId::new("change", SERIES_SCOPE));
-        Ok(vec![Instance::site(inputs).with_optional(optional)])
+        let mut instance = Instance::site(inputs).with_optional(optional);
+        // `seachange evaluate`'s navigation accuracy, when written: a keyed input file, so
+        // the next run rebuilds the report (and only the report) to show it.
+        let accuracy = site.output_dir.join(NAVIGATION_ACCURACY_FILE);
+        if accuracy.is_file() {
+            instance.input_files.push(accuracy);
+        }
+        Ok(vec![instance])
     }
     fn run(&self, ctx: &mut StageContext<'_>) -> Result<(), StageError> {
         let p: ReportParams = ctx.params()?;

@@ -2,16 +2,26 @@
 mod common;
 
 use seachange_core::stage::{Stage, StageContext};
-use seachange_report::ReportStage;
+use seachange_report::{
+    MethodAccuracy, NAVIGATION_ACCURACY_FILE, NavigationAccuracy, ReportStage, SessionAccuracy,
+};
 
 fn run(root: &std::path::Path, art: &std::path::Path) -> seachange_core::stage::StageRecord {
+    run_with(root, art, &[])
+}
+
+fn run_with(
+    root: &std::path::Path,
+    art: &std::path::Path,
+    files: &[std::path::PathBuf],
+) -> seachange_core::stage::StageRecord {
     let site = common::site(root);
     let inputs = common::fixture(&root.join("up"));
     let st = ReportStage;
     let params = st.default_params();
     std::fs::create_dir_all(art).unwrap();
     let progress = |_: u64, _: u64| {};
-    let mut ctx = StageContext::new(&site, "site", None, &params, &inputs, &[], art, &progress);
+    let mut ctx = StageContext::new(&site, "site", None, &params, &inputs, files, art, &progress);
     st.run(&mut ctx).unwrap();
     ctx.into_record()
 }
@@ -165,4 +175,77 @@ fn instances_and_params() {
     );
     let e = st.resolve_params(&doc).unwrap_err().to_string();
     assert!(e.contains("viridis"), "{e}");
+}
+
+fn accuracy(method: &str, navigation_key: String, rms: f64) -> MethodAccuracy {
+    MethodAccuracy {
+        method: method.into(),
+        navigation_key,
+        horizontal_rms_m: rms,
+        horizontal_rms_offset_removed_m: 0.0771,
+        depth_rms_bias_removed_m: 0.00612,
+        heading_rms_deg: 0.168,
+        horizontal_nees_mean: 1.02,
+    }
+}
+
+/// The truth comparison comes from `seachange evaluate`'s file, as a keyed input file when
+/// present; rows evaluated on another artifact than the report's input are not shown.
+#[test]
+fn truth_section_from_the_evaluation_file() {
+    let d = tempfile::tempdir().unwrap();
+    let site = common::site(d.path());
+    let file = site.output_dir.join(NAVIGATION_ACCURACY_FILE);
+    assert!(
+        ReportStage.instances(&site).unwrap()[0]
+            .input_files
+            .is_empty()
+    );
+
+    // The fixture's navigation[pre] manifest key.
+    let nav_key = format!("{:0>64}", "navigationpreabcdef".len());
+    let acc = NavigationAccuracy {
+        sessions: vec![
+            SessionAccuracy {
+                session: "pre".into(),
+                skipped: None,
+                methods: vec![
+                    accuracy("dr", nav_key.clone(), 0.8264),
+                    accuracy("aided", "an earlier artifact".into(), 0.348),
+                ],
+            },
+            SessionAccuracy {
+                session: "post".into(),
+                skipped: Some("the bundle has no truth/ folder (not simulated)".into()),
+                methods: Vec::new(),
+            },
+        ],
+    };
+    std::fs::create_dir_all(&site.output_dir).unwrap();
+    std::fs::write(&file, serde_json::to_vec(&acc).unwrap()).unwrap();
+    assert_eq!(
+        ReportStage.instances(&site).unwrap()[0].input_files,
+        vec![file.clone()]
+    );
+
+    let art = d.path().join("art");
+    run_with(d.path(), &art, std::slice::from_ref(&file));
+    let html = std::fs::read_to_string(art.join("report.html")).unwrap();
+    assert!(html.contains("Accuracy against simulated truth"), "section");
+    assert!(
+        html.contains("<td>pre</td><td>dr</td><td class=\"n\">0.826</td><td class=\"n\">0.077</td><td class=\"n\">0.0061</td><td class=\"n\">0.168</td><td class=\"n\">1.02</td>"),
+        "dr row"
+    );
+    assert!(
+        !html.contains("0.348"),
+        "aided was evaluated on another artifact"
+    );
+    assert!(html.contains("No truth for: post."));
+    assert!(html.contains("earlier run") && html.contains("pre (aided)"));
+
+    // Without the file (and no simulated session) there is no section.
+    let art = d.path().join("art-none");
+    run(d.path(), &art);
+    let html = std::fs::read_to_string(art.join("report.html")).unwrap();
+    assert!(!html.contains("Accuracy against simulated truth"));
 }
