@@ -9,9 +9,12 @@
 use crate::PipelineError;
 use crate::cache::StatCache;
 use crate::engine;
+use crate::explain::Why;
 use crate::plan::Plan;
 use seachange_core::geodesy::LocalFrame;
-use seachange_core::methods::{AIDED, DR, MERGED, SLAM};
+use seachange_core::methods::{AIDED, DR, MERGED, NAV_METHODS, SLAM};
+use seachange_core::stage::NodeId;
+use seachange_report::{MethodAccuracy, NavigationAccuracy, SessionAccuracy};
 use seachange_sim::Truth;
 use seachange_sim::evaluate::{BathyMetrics, NavMetrics, bathy_metrics_points, nav_metrics_file};
 use serde::Serialize;
@@ -37,6 +40,11 @@ pub struct SessionEvaluation {
     pub bathymetry_raw: BTreeMap<String, BathyMetrics>,
     /// Methods whose files were missing or unreadable, with the reason.
     pub missing: BTreeMap<String, String>,
+    /// Per method: the cache key of the current config's artifact that holds its navigation
+    /// table, where that artifact exists (the published table is then its copy). Not in
+    /// `evaluation.json`; `evaluation_report.json` carries it for the report.
+    #[serde(skip)]
+    pub navigation_keys: BTreeMap<String, String>,
 }
 
 fn bathy_for(
@@ -111,6 +119,19 @@ pub fn truth_frame(
         .map_err(|e| e.to_string())
 }
 
+/// Per method, the key of the node holding session `name`'s navigation table, for the nodes
+/// whose artifact is in the cache.
+fn navigation_keys(statuses: &[engine::NodeStatus], name: &str) -> BTreeMap<String, String> {
+    NAV_METHODS
+        .iter()
+        .filter_map(|m| {
+            let id = NodeId::new(m.stage, &m.nav_scope(name));
+            let st = statuses.iter().find(|st| st.id == id)?;
+            (st.why == Why::Cached).then(|| (m.name.to_string(), st.key.clone()))
+        })
+        .collect()
+}
+
 /// Evaluate every session of a planned config against its truth.
 pub fn evaluate(plan: &Plan) -> Result<Vec<SessionEvaluation>, PipelineError> {
     let stat = StatCache::load(&plan.site.output_dir);
@@ -125,6 +146,7 @@ pub fn evaluate(plan: &Plan) -> Result<Vec<SessionEvaluation>, PipelineError> {
             bathymetry: BTreeMap::new(),
             bathymetry_raw: BTreeMap::new(),
             missing: BTreeMap::new(),
+            navigation_keys: navigation_keys(&statuses, &name),
         };
         let truth = match session_truth(plan, &statuses, &name) {
             Ok(t) => t,
@@ -169,6 +191,34 @@ pub fn evaluate(plan: &Plan) -> Result<Vec<SessionEvaluation>, PipelineError> {
         out.push(ev);
     }
     Ok(out)
+}
+
+/// What the report shows (`evaluation_report.json`): per session its navigation metrics
+/// for the methods whose table is the current config's artifact, with that artifact's key.
+pub fn navigation_accuracy(evals: &[SessionEvaluation]) -> NavigationAccuracy {
+    let sessions = evals
+        .iter()
+        .map(|ev| SessionAccuracy {
+            session: ev.session.clone(),
+            skipped: ev.skipped.clone(),
+            methods: METHODS
+                .iter()
+                .filter_map(|m| {
+                    let (n, key) = (ev.navigation.get(*m)?, ev.navigation_keys.get(*m)?);
+                    Some(MethodAccuracy {
+                        method: m.to_string(),
+                        navigation_key: key.clone(),
+                        horizontal_rms_m: n.horizontal_rms_m,
+                        horizontal_rms_offset_removed_m: n.horizontal_rms_offset_removed_m,
+                        depth_rms_bias_removed_m: n.depth_rms_bias_removed_m,
+                        heading_rms_deg: n.heading_rms_deg,
+                        horizontal_nees_mean: n.horizontal_nees_mean,
+                    })
+                })
+                .collect(),
+        })
+        .collect();
+    NavigationAccuracy { sessions }
 }
 
 /// A plain-text table of the results. Columns: horizontal RMS raw and with the best constant
@@ -295,4 +345,76 @@ pub fn format_relative(rel: &[RelativeOffset]) -> String {
         ));
     }
     t
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn nav(rms: f64) -> NavMetrics {
+        NavMetrics {
+            samples: 10,
+            skipped: 0,
+            horizontal_rms_m: rms,
+            horizontal_max_m: 2.0 * rms,
+            offset_north_m: 0.5,
+            offset_east_m: -0.5,
+            horizontal_rms_offset_removed_m: 0.07,
+            horizontal_max_offset_removed_m: 0.2,
+            depth_rms_m: 0.02,
+            depth_bias_m: 0.01,
+            depth_rms_bias_removed_m: 0.005,
+            heading_rms_deg: 0.16,
+            horizontal_nees_mean: f64::NAN,
+            nees_samples: 0,
+        }
+    }
+
+    fn session(name: &str) -> SessionEvaluation {
+        SessionEvaluation {
+            session: name.into(),
+            skipped: None,
+            navigation: BTreeMap::new(),
+            bathymetry: BTreeMap::new(),
+            bathymetry_raw: BTreeMap::new(),
+            missing: BTreeMap::new(),
+            navigation_keys: BTreeMap::new(),
+        }
+    }
+
+    #[test]
+    fn report_file_holds_methods_with_metrics_and_a_current_artifact_in_method_order() {
+        let mut pre = session("pre");
+        for (m, rms) in [("slam", 0.4), ("dr", 0.8), ("aided", 0.3)] {
+            pre.navigation.insert(m.into(), nav(rms));
+        }
+        // aided's artifact is not in the cache; merged has a key but no metrics.
+        pre.navigation_keys.insert("dr".into(), "kdr".into());
+        pre.navigation_keys.insert("slam".into(), "kslam".into());
+        pre.navigation_keys
+            .insert("merged".into(), "kmerged".into());
+        let mut real = session("real");
+        real.skipped = Some("not simulated".into());
+        let acc = navigation_accuracy(&[pre, real]);
+        let s = &acc.sessions[0];
+        let methods: Vec<(&str, &str, f64)> = s
+            .methods
+            .iter()
+            .map(|m| {
+                (
+                    m.method.as_str(),
+                    m.navigation_key.as_str(),
+                    m.horizontal_rms_m,
+                )
+            })
+            .collect();
+        assert_eq!(methods, [("dr", "kdr", 0.8), ("slam", "kslam", 0.4)]);
+        assert_eq!(s.methods[0].depth_rms_bias_removed_m, 0.005);
+        assert!(s.methods[0].horizontal_nees_mean.is_nan());
+        assert_eq!(acc.sessions[1].skipped.as_deref(), Some("not simulated"));
+        assert!(acc.sessions[1].methods.is_empty());
+        // The keys stay out of evaluation.json.
+        let json = serde_json::to_string(&session("x")).unwrap();
+        assert!(!json.contains("navigation_keys"), "{json}");
+    }
 }

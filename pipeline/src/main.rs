@@ -322,6 +322,17 @@ fn cmd_evaluate(config: &Path) -> anyhow::Result<ExitCode> {
     let path = plan.site.output_dir.join("evaluation.json");
     seachange_core::atomic::write_json_atomic(&path, &evals)?;
     println!("wrote {}", path.display());
+    let path = plan
+        .site
+        .output_dir
+        .join(seachange_report::NAVIGATION_ACCURACY_FILE);
+    let accuracy = seachange_pipeline::evaluate::navigation_accuracy(&evals);
+    seachange_core::atomic::write_json_atomic(&path, &accuracy)?;
+    println!(
+        "wrote {} (`seachange run {}` shows it in report.html)",
+        path.display(),
+        config.display()
+    );
     let mut rel = seachange_pipeline::evaluate::relative_offsets(&evals);
     seachange_pipeline::evaluate_relative::attach_relative_sigma(&mut rel, &plan.site.output_dir);
     if !rel.is_empty() {

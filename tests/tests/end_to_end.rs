@@ -323,4 +323,33 @@ fn tiny_survey_end_to_end_against_truth() {
         "outputs differ between runs: {differing:?}"
     );
     assert_eq!(before.len(), other.len());
+
+    // The truth comparison is evaluate's: before it, the report only says how to add it; the
+    // file `seachange evaluate` writes is a report input, so the next run reruns the report
+    // alone, which then shows evaluate's numbers.
+    assert!(html.contains("id=\"truth\"") && html.contains("are simulated"));
+    let accuracy = evaluate::navigation_accuracy(&evals);
+    assert!(accuracy.sessions.iter().all(|s| s.methods.len() == 4));
+    std::fs::write(
+        out.join(seachange_report::NAVIGATION_ACCURACY_FILE),
+        serde_json::to_vec_pretty(&accuracy).unwrap(),
+    )
+    .unwrap();
+    let third = run(&config);
+    let ran: Vec<String> = third
+        .with_outcome(Outcome::Ran)
+        .iter()
+        .map(|n| n.to_string())
+        .collect();
+    assert_eq!(ran, ["report[site]"]);
+    let html = std::fs::read_to_string(out.join("report.html")).unwrap();
+    assert!(!html.contains("are simulated"));
+    for ev in &evals {
+        let slam = &ev.navigation["slam"];
+        let row = format!(
+            "<td>{}</td><td>slam</td><td class=\"n\">{:.3}</td><td class=\"n\">{:.3}</td>",
+            ev.session, slam.horizontal_rms_m, slam.horizontal_rms_offset_removed_m
+        );
+        assert!(html.contains(&row), "report lacks {row}");
+    }
 }
