@@ -76,7 +76,7 @@ def print_relative(cal):
         return
     h = [c[0] for c in cal]
     z = sorted(c[1] for c in cal if c[1] is not None)
-    lo, hi = chi2_band(len(h))
+    lo, hi = (x / 2 for x in chi2_band(len(h)))  # NEES / 2: mean 1 when calibrated
     print()
     print(f"merged session pairs vs merge/relative.csv: {len(h)} pairs, mean relative NEES "
           f"{sum(h) / len(h):.2f} (99 % band [{lo:.2f}, {hi:.2f}]), beyond 9.21: "

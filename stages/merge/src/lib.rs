@@ -48,6 +48,7 @@
 pub mod anchors;
 pub mod apply;
 pub mod beacons;
+pub mod dense_llt;
 pub mod global_search;
 pub mod mask_raster;
 pub mod merge;

@@ -508,8 +508,8 @@ pub fn solve(
                 pb.add(t, Vector2::new(l.m[0], l.m[1]), &l.info);
             }
         }
-        let chol = pb.h.clone().cholesky()?;
-        let x = chol.solve(&pb.g);
+        let chol = crate::dense_llt::DenseLlt::new(&pb.h)?;
+        let x = chol.solve_vector(&pb.g);
         let mut worst: Option<(f64, usize)> = None;
         let mut beyond = Vec::new();
         for (i, (l, t)) in links.iter_mut().zip(&rows).enumerate() {
@@ -545,7 +545,14 @@ pub fn solve(
             }
             continue;
         }
-        let cov = chol.inverse();
+        // Only the anchors' rows and columns of H⁻¹ are published.
+        let idx: Vec<usize> = (0..sessions.len())
+            .flat_map(|s| {
+                let i = lay.anchor(s);
+                (0..3).map(move |k| i + k)
+            })
+            .collect();
+        let cov = inverse_block(&chol, &idx);
         let delta_m = (0..owner.len())
             .map(|g| {
                 let (s, k) = owner[g];
@@ -560,12 +567,9 @@ pub fn solve(
             })
             .collect();
         let anchor_cov = (0..sessions.len())
-            .map(|s| {
-                let i = lay.anchor(s);
-                cov.fixed_view::<3, 3>(i, i).into_owned()
-            })
+            .map(|s| cov.fixed_view::<3, 3>(3 * s, 3 * s).into_owned())
             .collect();
-        let starts: Vec<usize> = (0..sessions.len()).map(|s| lay.anchor(s)).collect();
+        let starts: Vec<usize> = (0..sessions.len()).map(|s| 3 * s).collect();
         let relative = crate::relative::pair_blocks(&cov, &starts, 3)
             .into_iter()
             .map(|(a, b, m)| (a, b, m.fixed_view::<3, 3>(0, 0).into_owned()))
@@ -579,6 +583,25 @@ pub fn solve(
             rounds,
         });
     }
+}
+
+/// Rows and columns `idx` of `H⁻¹` from the Cholesky factor of `H`: solved for those unit
+/// columns only, O(n²·|idx|) instead of the O(n³) full inverse.
+fn inverse_block(chol: &crate::dense_llt::DenseLlt, idx: &[usize]) -> DMatrix<f64> {
+    let n = chol.dim();
+    let mut e = DMatrix::<f64>::zeros(n, idx.len());
+    for (c, &i) in idx.iter().enumerate() {
+        if i < n {
+            e[(i, c)] = 1.0;
+        }
+    }
+    let cols = chol.solve(&e);
+    DMatrix::from_fn(idx.len(), idx.len(), |r, c| {
+        idx.get(r)
+            .and_then(|&i| cols.get((i, c)))
+            .copied()
+            .unwrap_or(f64::NAN)
+    })
 }
 
 /// A session's submap clouds from its map's points and their ping indices, given each
@@ -617,6 +640,21 @@ mod tests {
 
     /// Two sessions over one terrain: session 1's second half is bent 5 cm east of where its
     /// rigid placement puts it. The joint solve moves those submaps, not the first half.
+    #[test]
+    fn inverse_block_matches_the_full_inverse() {
+        let n = 9;
+        let a = DMatrix::<f64>::from_fn(n, n, |i, j| ((i * 7 + j * 3) % 5) as f64 - 2.0);
+        let h = &a * a.transpose() + DMatrix::<f64>::identity(n, n);
+        let full = h.clone().try_inverse().unwrap();
+        let idx = [1usize, 4, 5, 8];
+        let b = inverse_block(&crate::dense_llt::DenseLlt::new(&h).unwrap(), &idx);
+        for (r, &i) in idx.iter().enumerate() {
+            for (c, &j) in idx.iter().enumerate() {
+                assert!((b[(r, c)] - full[(i, j)]).abs() < 1e-10 * full[(i, i)].abs());
+            }
+        }
+    }
+
     #[test]
     fn rank_one_information_is_kept_along_its_direction_whatever_the_rounding() {
         // Information only along u = (cos 30°, sin 30°), plus ± rounding noise across it.
