@@ -26,7 +26,8 @@ pub struct Job {
     pub method: NavMethod,
     /// Grid artifact folders of `from` and `to`.
     pub grid_dirs: [PathBuf; 2],
-    /// For merged: the relative σ and its source (`merge_link` or `merge_anchors`).
+    /// For merged: the relative σ and its source (`merge_link`, `merge_relative` or
+    /// `merge_anchors`).
     pub merged_sigma: Option<([f64; 3], &'static str)>,
     /// For dr, aided and slam: the merge's placement of `to` relative to `from` (the shift
     /// to add to `to`), the alignment's starting point; `None`: a global search.
@@ -108,9 +109,10 @@ pub fn check_change_memory(
     )
 }
 
-/// Difference two grids: the alignment (merged maps are trusted only with a direct merge
-/// link; without one their relative placement rests on the anchors' priors, possibly metres,
-/// so they are aligned rigidly like the single-session methods), the common lattice, the
+/// Difference two grids: the alignment (merged maps are trusted with a direct merge link or a
+/// relative σ of the joint solve within a few centimetres; otherwise their relative placement
+/// rests on the anchors' priors, possibly metres, so they are aligned rigidly like the
+/// single-session methods), the common lattice, the
 /// error model and everything downstream, and the occupancy maps.
 fn compute(
     job: &Job,
@@ -121,7 +123,9 @@ fn compute(
 ) -> Result<(MethodResult, Option<Occupancy>), ChangeError> {
     let (from, to) = grids;
     let alignment = match job.merged_sigma {
-        Some((s, source)) if source == "merge_link" => Alignment::identity(s, source),
+        Some((s, source)) if crate::stage::merged_frame_trusted(source) => {
+            Alignment::identity(s, source)
+        }
         _ => align(from, to, p.search_radius_m, job.guess_ned_m),
     };
     let grid = pair_grid(from, to, alignment.shift_ned_m).ok_or_else(|| ChangeError::Input {

@@ -90,8 +90,17 @@ fn sigmas(row: &[String]) -> [f64; 3] {
     [0, 1, 2].map(|k| row.get(k).and_then(|v| v.parse().ok()).unwrap_or(f64::NAN))
 }
 
-/// The relative σ of two sessions from the merge's links (a direct accepted link), else from
-/// their anchors' σ combined (conservative: it ignores their correlation).
+/// Largest horizontal relative σ (per axis) of two sessions tied only indirectly (through
+/// other sessions' links) for which the merged frame is used as it is, m: a rigid search on
+/// the change grids' cells cannot do better, and on a partial overlap it may lock onto a
+/// wrong minimum.
+pub const MAX_TRUSTED_RELATIVE_SIGMA_M: f64 = 0.05;
+
+/// The relative σ of two sessions: from a direct accepted merge link (`merge_link`); else
+/// from the joint solve's relative covariance (`merge/relative.csv`) when it ties them to
+/// within [`MAX_TRUSTED_RELATIVE_SIGMA_M`] through other sessions (`merge_relative`); else
+/// from their anchors' σ combined (`merge_anchors`, conservative: it ignores their
+/// correlation).
 fn merged_relative(
     merge_dir: &Path,
     from: &str,
@@ -103,6 +112,18 @@ fn merged_relative(
         let pair = (row[0].as_str(), row[1].as_str());
         if (pair == (from, to) || pair == (to, from)) && row[2] == "accepted" {
             return Ok((sigmas(&row[3..]), "merge_link"));
+        }
+    }
+    let mut wanted = vec!["session_a", "session_b"];
+    wanted.extend(SIGMA_COLUMNS);
+    // Absent in merges before relative.csv existed: fall through to the anchors.
+    for row in merge_columns(merge_dir, "relative.csv", &wanted).unwrap_or_default() {
+        let pair = (row[0].as_str(), row[1].as_str());
+        let s = sigmas(&row[2..]);
+        if (pair == (from, to) || pair == (to, from))
+            && s[0].max(s[1]) <= MAX_TRUSTED_RELATIVE_SIGMA_M
+        {
+            return Ok((s, "merge_relative"));
         }
     }
     let mut wanted = vec!["session"];
@@ -122,14 +143,15 @@ fn merged_relative(
 }
 
 /// The relative σ of two sides (sets of sessions) of a pair under `merged`: the largest of
-/// their session pairs' ([`merged_relative`]), from direct links only when every session pair
-/// has one.
+/// their session pairs' ([`merged_relative`]); `merge_link` when every session pair has a
+/// direct link, `merge_relative` when every one is a link or a trusted relative covariance,
+/// else `merge_anchors`.
 fn merged_relative_sides(
     merge_dir: &Path,
     sides: &[Vec<String>; 2],
 ) -> Result<([f64; 3], &'static str), String> {
     let mut worst = [0.0f64; 3];
-    let mut all_links = true;
+    let (mut all_links, mut all_tied) = (true, true);
     for a in &sides[0] {
         for b in &sides[1] {
             let (s, source) = merged_relative(merge_dir, a, b)?;
@@ -137,16 +159,22 @@ fn merged_relative_sides(
                 worst[k] = worst[k].max(s[k]);
             }
             all_links &= source == "merge_link";
+            all_tied &= source != "merge_anchors";
         }
     }
-    Ok((
-        worst,
-        if all_links {
-            "merge_link"
-        } else {
-            "merge_anchors"
-        },
-    ))
+    let source = if all_links {
+        "merge_link"
+    } else if all_tied {
+        "merge_relative"
+    } else {
+        "merge_anchors"
+    };
+    Ok((worst, source))
+}
+
+/// True when the merged frame places the two sides well enough to difference them as they are.
+pub fn merged_frame_trusted(source: &str) -> bool {
+    source == "merge_link" || source == "merge_relative"
 }
 
 /// The environmental corrections' ranges over a session's dive, from its navigation summary.
@@ -191,7 +219,7 @@ fn merge_guess(
 ) -> Option<[f64; 3]> {
     let merge_dir = ctx.input_of(MERGED.stage, SITE_SCOPE).ok()?;
     let (_, source) = merged_relative_sides(merge_dir, sides).ok()?;
-    if source != "merge_link" {
+    if !merged_frame_trusted(source) {
         return None;
     }
     let side = |names: &[String]| -> Option<[f64; 3]> {
@@ -260,8 +288,8 @@ fn jobs_of(
         let merged_sigma = if method.site_wide {
             let merge_dir = ctx.input_of(method.stage, SITE_SCOPE)?;
             let (s, source) = merged_relative_sides(merge_dir, sides).map_err(StageError::msg)?;
-            if source != "merge_link" {
-                ctx.warn(Warning::new("change_no_direct_link", format!("{scope}: the merge has no accepted link between every session of `{from}` and of `{to}`; their merged maps are aligned rigidly on stable ground like dr/aided/slam")));
+            if !merged_frame_trusted(source) {
+                ctx.warn(Warning::new("change_no_direct_link", format!("{scope}: the merge ties some session of `{from}` to some session of `{to}` neither by an accepted link nor, through other sessions, to within {MAX_TRUSTED_RELATIVE_SIGMA_M} m (merge/relative.csv); their merged maps are aligned rigidly on stable ground like dr/aided/slam")));
             }
             Some((s, source))
         } else {
@@ -301,7 +329,7 @@ impl Stage for ChangeStage {
         "change"
     }
     fn version(&self) -> u32 {
-        15
+        16
     }
     fn about(&self) -> &'static str {
         "Change between two sessions or two epochs per navigation method: difference GeoTIFFs with σ, significance and probability, budgets, statistics, histograms; and the monitoring series over epochs."
@@ -447,5 +475,60 @@ impl Stage for ChangeStage {
         ctx.progress(jobs.len() as u64, jobs.len() as u64);
         ctx.summary("changes", json!({ scope: Value::Object(summary) }));
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod merged_relative_tests {
+    use super::*;
+
+    fn merge_dir(relative_sigma_m: f64) -> tempfile::TempDir {
+        let d = tempfile::tempdir().unwrap();
+        let w = |name: &str, text: &str| std::fs::write(d.path().join(name), text).unwrap();
+        w(
+            "links.csv",
+            "session_a,session_b,status,sigma_north_m,sigma_east_m,sigma_down_m\na,b,accepted,0.005,0.005,0.005\nb,c,rejected_registration,inf,inf,inf\n",
+        );
+        w(
+            "anchors.csv",
+            "session,sigma_north_m,sigma_east_m,sigma_down_m\na,1.2,1.2,0.03\nb,1.2,1.2,0.03\nc,1.2,1.2,0.03\n",
+        );
+        w(
+            "relative.csv",
+            &format!(
+                "session_a,session_b,sigma_north_m,sigma_east_m,cov_north_east_m2,sigma_down_m,sigma_heading_deg\na,b,0.01,0.01,0,0.004,0.1\na,c,0.009,0.01,0,0.004,0.1\nb,c,{relative_sigma_m},0.012,0,0.004,0.1\n"
+            ),
+        );
+        d
+    }
+
+    /// Regression (monitoring site, merge v6): b and c had no direct link but were tied to
+    /// 1 cm through a; the rigid search on their epoch surfaces then locked 1.2 m off.
+    #[test]
+    fn sessions_tied_through_others_keep_the_merged_frame() {
+        let d = merge_dir(0.011);
+        let (s, source) = merged_relative(d.path(), "c", "b").unwrap();
+        assert_eq!(source, "merge_relative");
+        assert_eq!(s, [0.011, 0.012, 0.004]);
+        let sides = [
+            vec!["a".to_string(), "b".to_string()],
+            vec!["c".to_string()],
+        ];
+        assert_eq!(
+            merged_relative_sides(d.path(), &sides).unwrap().1,
+            "merge_relative"
+        );
+        assert!(merged_frame_trusted("merge_relative"));
+        // A direct link still wins.
+        assert_eq!(merged_relative(d.path(), "a", "b").unwrap().1, "merge_link");
+    }
+
+    #[test]
+    fn loosely_tied_sessions_fall_back_to_the_anchors() {
+        let d = merge_dir(0.4);
+        let (s, source) = merged_relative(d.path(), "b", "c").unwrap();
+        assert_eq!(source, "merge_anchors");
+        assert!((s[0] - 1.2 * 2f64.sqrt()).abs() < 1e-12);
+        assert!(!merged_frame_trusted(source));
     }
 }

@@ -165,10 +165,14 @@ fn score_of(s: &PairSums, min_cells: usize) -> (f64, usize, f64) {
     }
 }
 
-/// Search `b`'s offset onto `a` over `±radius_m` on `a`'s lattice. Both maps must have the
-/// same cell size (`None` otherwise): an offset of whole cells then pairs every cell of `a`
-/// with one cell of `b` at a fixed lattice shift, so each offset's score is a sum over the
-/// overlapping rectangle of the two dense lattices ([`pair_sums`]).
+/// Search `b`'s offset onto `a` over `±radius_m`. Both maps must have the same cell size
+/// (`None` otherwise). The candidate offsets are those that put b's cell centres exactly on
+/// a's: `o = (x0_a − x0_b) − s·h` for whole lattice shifts `s`, i.e. a lattice of step h
+/// through the two maps' sub-cell misalignment. Each then pairs every cell of `a` with exactly
+/// one cell of `b`, with no nearest-cell decision to make (on a lattice of whole-cell offsets,
+/// two maps misaligned by half a cell put every shifted centre on a cell edge of the other, and
+/// rounding chose the cells), and its score is a sum over the overlapping rectangle of the two
+/// dense lattices ([`pair_sums`]).
 pub fn global_offset(
     a: &HeightField,
     b: &HeightField,
@@ -183,9 +187,12 @@ pub fn global_offset(
     let pb = plane(b)?;
     let (da, occupied_a) = dense(a, pa);
     let (db, _) = dense(b, pb);
-    // a's cell centre x = x0a + (r + ½)h, moved by −i·h, falls in b's row r − i + k0.
-    let k0 = |d0: f64| ((d0 / cell) + 0.5).floor() as i64;
+    // Offset index i pairs a's row r with b's row r + k0 − i, at the offset
+    // o = frac + i·h (frac = x0_a − x0_b − k0·h, within half a cell).
+    let k0 = |d0: f64| (d0 / cell).round() as i64;
     let (k0r, k0c) = (k0(a.x0_m - b.x0_m), k0(a.y0_m - b.y0_m));
+    let frac_x = a.x0_m - b.x0_m - k0r as f64 * cell;
+    let frac_y = a.y0_m - b.y0_m - k0c as f64 * cell;
     let rad = (radius_m / cell).round().max(0.0) as i64;
     let w = (2 * rad + 1) as usize;
     // Offsets are independent, so rows run in parallel (the result does not depend on the
@@ -208,19 +215,15 @@ pub fn global_offset(
         .min_by(|x, y| x.1.0.total_cmp(&y.1.0))?;
     let (bi, bj) = ((kbest / w) as i64 - rad, (kbest % w) as i64 - rad);
     let second = second_minimum(&grid, w, rad, (bi, bj), &ok);
-    let (on, oe) = (bi as f64 * cell, bj as f64 * cell);
-    // b's heights were detrended at its own cell centres, which sit `ε` (less than a cell)
-    // from a's shifted centres; the plane's change over ε restores the plane at the shifted
-    // centres. Then the plane offset at the centre of a's cells: the raw maps' vertical offset.
-    let eps_x = b.x0_m + k0r as f64 * cell - a.x0_m;
-    let eps_y = b.y0_m + k0c as f64 * cell - a.y0_m;
+    let (on, oe) = (frac_x + bi as f64 * cell, frac_y + bj as f64 * cell);
+    // The plane offset at the centre of a's cells: the raw maps' vertical offset.
     let (cx, cy) = occupied_centre(a, occupied_a);
     let plane_gap =
         (pa[0] + pa[1] * cx + pa[2] * cy) - (pb[0] + pb[1] * (cx - on) + pb[2] * (cy - oe));
     Some(GlobalOffset {
         north_m: on,
         east_m: oe,
-        down_m: best.2 - (pb[1] * eps_x + pb[2] * eps_y) + plane_gap,
+        down_m: best.2 + plane_gap,
         score: best.0,
         second_score: second,
         overlap_cells: best.1,
@@ -298,15 +301,18 @@ mod tests {
             .coarsen(4)
     }
 
-    /// The search as first written: every offset scored by looking up b's cell under each of
-    /// a's shifted cell centres (b's plane evaluated there).
+    /// The search by lookup: every offset `o = frac + i·h` scored by finding b's cell under
+    /// each of a's shifted cell centres (b's plane evaluated there).
     fn brute_force(a: &HeightField, b: &HeightField, radius_m: f64) -> Vec<(f64, usize, f64)> {
         let (pa, pb) = (plane(a).unwrap(), plane(b).unwrap());
-        let rad = (radius_m / a.cell_m).round() as i64;
+        let h = a.cell_m;
+        let rad = (radius_m / h).round() as i64;
+        let fx = a.x0_m - b.x0_m - ((a.x0_m - b.x0_m) / h).round() * h;
+        let fy = a.y0_m - b.y0_m - ((a.y0_m - b.y0_m) / h).round() * h;
         let mut out = Vec::new();
         for i in -rad..=rad {
             for j in -rad..=rad {
-                let (on, oe) = (i as f64 * a.cell_m, j as f64 * a.cell_m);
+                let (on, oe) = (fx + i as f64 * h, fy + j as f64 * h);
                 let mut s = PairSums::default();
                 for r in 0..a.rows {
                     for c in 0..a.cols {
@@ -352,8 +358,8 @@ mod tests {
         let (pa, pb) = (plane(&a).unwrap(), plane(&b).unwrap());
         let ((da, _), (db, _)) = (dense(&a, pa), dense(&b, pb));
         let h = a.cell_m;
-        let k0r = ((a.x0_m - b.x0_m) / h + 0.5).floor() as i64;
-        let k0c = ((a.y0_m - b.y0_m) / h + 0.5).floor() as i64;
+        let k0r = ((a.x0_m - b.x0_m) / h).round() as i64;
+        let k0c = ((a.y0_m - b.y0_m) / h).round() as i64;
         let rad = (radius / h).round() as i64;
         let mut k = 0;
         let mut compared = 0;
@@ -364,9 +370,11 @@ mod tests {
                 k += 1;
                 assert_eq!(fast.1, slow.1, "overlap at ({i}, {j})");
                 if slow.0.is_finite() {
-                    // Same cells; b's plane evaluated a fixed sub-cell distance apart only
-                    // shifts the mean difference, never the score.
                     assert!((fast.0 - slow.0).abs() < 1e-9, "score at ({i}, {j})");
+                    assert!(
+                        (fast.2 - slow.2).abs() < 1e-9,
+                        "mean difference at ({i}, {j})"
+                    );
                     compared += 1;
                 } else {
                     assert!(fast.0.is_nan());
@@ -377,10 +385,14 @@ mod tests {
         // The reported vertical offset matches the oracle's at the best offset.
         let g = global_offset(&a, &b, radius, 20).unwrap();
         let w = (2 * rad + 1) as usize;
+        let fx = a.x0_m - b.x0_m - k0r as f64 * h;
+        let fy = a.y0_m - b.y0_m - k0c as f64 * h;
         let (bi, bj) = (
-            (g.north_m / h).round() as i64 + rad,
-            (g.east_m / h).round() as i64 + rad,
+            ((g.north_m - fx) / h).round() as i64 + rad,
+            ((g.east_m - fy) / h).round() as i64 + rad,
         );
+        // The reported offset puts b's cell centres exactly on a's.
+        assert!(((g.north_m - fx) / h - ((g.north_m - fx) / h).round()).abs() < 1e-9);
         let slow = oracle[bi as usize * w + bj as usize];
         let (cx, cy) = occupied_centre(&a, a.z_m.iter().filter(|z| z.is_finite()).count());
         let gap = (pa[0] + pa[1] * cx + pa[2] * cy)
