@@ -27,13 +27,26 @@
 //!    edge, residual RMS too high, no informative horizontal direction (featureless), an
 //!    ambiguous minimum, and a Mahalanobis gate (χ², 99.9 %, in the informative subspace)
 //!    against the prior's covariance when one is given.
+//!
+//! [`register`] runs these as named steps, each in the file named for its idea:
+//! `search.rs` (the exhaustive offset search), `gauss_newton.rs` (residuals, normal
+//! equations, coarse-to-fine refinement, subspace re-convergence), `information.rs` (Λ, its
+//! truncation [`Spectrum`], per-axis σ), `ambiguity.rs` (second minima, distinctiveness) and
+//! `gate.rs` (the Mahalanobis gate and the decision).
+
+mod ambiguity;
+mod gate;
+mod gauss_newton;
+mod information;
+mod search;
+
+pub use ambiguity::{distinctiveness_of, second_minimum};
+pub use information::{Spectrum, effective_sample_factor, horizontal_information};
+pub use search::{SearchMap, best_offset, check_search_memory, search};
 
 use crate::heightfield::HeightField;
 use crate::pose4::Pose4;
-use nalgebra::{Matrix2, Matrix4, SymmetricEigen, Vector2, Vector4};
-use rayon::prelude::*;
-use seachange_core::chi2::chi2_quantile;
-use seachange_core::memory::{MemoryBudget, MemoryError, array_bytes};
+use nalgebra::Matrix4;
 use serde::{Deserialize, Serialize};
 
 /// Registration parameters (`[slam.registration]`).
@@ -256,475 +269,22 @@ impl Registration {
     }
 }
 
-/// Horizontal information with z and yaw marginalised (Schur complement of the `[z, yaw]`
-/// block, pseudo-inverted): a sloping plane constrains a mix of x, y and z, and yaw about
-/// the submap's centroid mixes with translation, but neither constrains a horizontal
-/// direction on its own.
-pub fn horizontal_information(information: &Matrix4<f64>) -> Matrix2<f64> {
-    let ixx = information.fixed_view::<2, 2>(0, 0).into_owned();
-    let ixo = information.fixed_view::<2, 2>(0, 2).into_owned();
-    let ioo = information.fixed_view::<2, 2>(2, 2).into_owned();
-    let e = SymmetricEigen::new(ioo);
-    let lmax = e.eigenvalues.iter().cloned().fold(0.0, f64::max);
-    let inv = e.eigenvalues.map(|l| {
-        if l > 1e-12 * lmax && l > 0.0 {
-            1.0 / l
-        } else {
-            0.0
-        }
-    });
-    let pinv = e.eigenvectors * Matrix2::from_diagonal(&inv) * e.eigenvectors.transpose();
-    let h = ixx - ixo * pinv * ixo.transpose();
-    (h + h.transpose()) * 0.5
-}
-
-/// Check the memory of the exhaustive offset searches against `budget`: per registration
-/// (one per worker thread) a score map of (2r + 1)² offsets and the second surface resampled
-/// on a lattice at least as large, r = radius / cell, for the coarse search
-/// (`search_radius_m` at the coarsest of `levels` levels of `cell_m`) and the fine ambiguity
-/// search (`fine_ambiguity_radius_m` at `cell_m`).
-pub fn check_search_memory(
-    p: &RegistrationParams,
-    cell_m: f64,
-    levels: usize,
-    threads: usize,
-    budget: &MemoryBudget,
-) -> Result<(), MemoryError> {
-    let coarse_m = cell_m * f64::from(1u32 << levels.saturating_sub(1).min(31));
-    for (key, radius_m, cell, level) in [
-        ("search_radius_m", p.search_radius_m, coarse_m, "coarsest"),
-        (
-            "fine_ambiguity_radius_m",
-            p.fine_ambiguity_radius_m,
-            cell_m,
-            "finest",
-        ),
-    ] {
-        let side = 2.0 * (radius_m / cell).round() + 1.0;
-        let bytes = array_bytes(2.0 * side * side * threads.max(1) as f64, 8);
-        budget.check(
-            &format!(
-                "slam registration search: {side:.0} × {side:.0} offsets ({key} = {radius_m} m at the {level} cell {cell} m) × 2 arrays × {threads} threads"
-            ),
-            bytes,
-            &format!("use a smaller [slam.registration] {key} or a larger [slam.submaps] cell_m"),
-        )?;
-    }
-    Ok(())
-}
-
-/// The exhaustive search: score map over integer-cell offsets.
-#[derive(Debug, Clone, PartialEq)]
-pub struct SearchMap {
-    /// Half-width of the map, cells.
-    pub radius_cells: i64,
-    /// Cell size of the searched level, m.
-    pub cell_m: f64,
-    /// Scores `(2r + 1)²`, row-major over `(i, j) ∈ [−r, r]²` (NaN: too little overlap), m².
-    pub score: Vec<f64>,
-}
-
-impl SearchMap {
-    /// Score at offset `(i, j)` cells, NaN outside the map.
-    pub fn at(&self, i: i64, j: i64) -> f64 {
-        let w = 2 * self.radius_cells + 1;
-        if i.abs() > self.radius_cells || j.abs() > self.radius_cells {
-            return f64::NAN;
-        }
-        self.score[((i + self.radius_cells) * w + (j + self.radius_cells)) as usize]
-    }
-}
-
-impl SearchMap {
-    /// The lowest score within one cell of the centre (the refined offset), if any.
-    pub fn best_near_centre(&self) -> Option<(i64, i64, f64)> {
-        let mut best: Option<(i64, i64, f64)> = None;
-        for i in -1..=1 {
-            for j in -1..=1 {
-                let s = self.at(i, j);
-                if s.is_finite() && best.is_none_or(|(_, _, b)| s < b) {
-                    best = Some((i, j, s));
-                }
-            }
-        }
-        best
-    }
-}
-
-/// The lowest local minimum of `map` (lower than its 8 neighbours) separated from `best` by
-/// more than 1.5 cells along an observable direction (`informative`, unit vectors).
-pub fn second_minimum(map: &SearchMap, best: (i64, i64), informative: &[Vector2<f64>]) -> f64 {
-    let rad = map.radius_cells;
-    let mut second = f64::INFINITY;
-    for i in -rad..=rad {
-        for j in -rad..=rad {
-            let s = map.at(i, j);
-            if !s.is_finite() || (i, j) == best {
-                continue;
-            }
-            let is_min = (-1..=1).all(|di| {
-                (-1..=1).all(|dj| {
-                    let t = map.at(i + di, j + dj);
-                    (di == 0 && dj == 0) || !(t.is_finite() && t < s)
-                })
-            });
-            if !is_min {
-                continue;
-            }
-            let dv = Vector2::new((i - best.0) as f64, (j - best.1) as f64) * map.cell_m;
-            let along: f64 = informative
-                .iter()
-                .map(|u| u.dot(&dv).powi(2))
-                .sum::<f64>()
-                .sqrt();
-            if along > 1.5 * map.cell_m {
-                second = second.min(s);
-            }
-        }
-    }
-    second
-}
-
-/// `(s₂ − s₁)/s₂`, 1 when there is no second minimum.
-pub fn distinctiveness_of(best: f64, second: f64) -> f64 {
-    if second.is_finite() && second > 0.0 {
-        ((second - best) / second).max(0.0)
+/// Overlap (cells, fraction of the smaller submap's cells) and robust residual RMS of the
+/// finest level's normal equations `nm`.
+fn overlap_and_rms(
+    a0: &HeightField,
+    b0: &HeightField,
+    nm: &gauss_newton::Normal,
+) -> (usize, f64, f64) {
+    let overlap_cells = nm.n;
+    let smaller = a0.valid_cells().min(b0.valid_cells()).max(1);
+    let overlap_fraction = overlap_cells as f64 / smaller as f64;
+    let residual_rms_m = if nm.wsum > 0.0 {
+        (nm.wrr / nm.wsum).sqrt()
     } else {
-        1.0
-    }
-}
-
-/// Score map of `b` (under `prior`) shifted against `a` by every integer-cell offset within
-/// `radius_m`: the variance of the height difference over the overlap (at least `min_n`
-/// cells; every `stride`-th row and column of `a`), blind to a vertical offset.
-pub fn search(
-    a: &HeightField,
-    b: &HeightField,
-    prior: &Pose4,
-    radius_m: f64,
-    min_n: usize,
-    stride: usize,
-) -> SearchMap {
-    let rad = (radius_m / a.cell_m).round().max(0.0) as i64;
-    let (ra, ca) = (a.rows as i64, a.cols as i64);
-    let (er, ec) = (ra + 2 * rad, ca + 2 * rad);
-    // b resampled at the centres of a's lattice extended by `rad` cells, in a's z.
-    let inv = prior.inverse();
-    let mut bres = vec![f64::NAN; (er * ec) as usize];
-    for r in 0..er {
-        for c in 0..ec {
-            let x = a.x0_m + ((r - rad) as f64 + 0.5) * a.cell_m;
-            let y = a.y0_m + ((c - rad) as f64 + 0.5) * a.cell_m;
-            let pb = inv.apply(&[x, y, 0.0]);
-            if let Some(s) = b.sample(pb[0], pb[1]) {
-                bres[(r * ec + c) as usize] = s.z_m + prior.z_m;
-            }
-        }
-    }
-    let st = stride.max(1);
-    let cells: Vec<(i64, i64, f64)> = (0..ra)
-        .step_by(st)
-        .flat_map(|r| (0..ca).step_by(st).map(move |c| (r, c)))
-        .filter_map(|(r, c)| {
-            let z = a.z_m[(r * ca + c) as usize];
-            z.is_finite().then_some((r, c, z))
-        })
-        .collect();
-    // Offsets are independent: rows of the score map run in parallel (thread-count free).
-    let score_at = |i: i64, j: i64| {
-        // b shifted by (i, j) cells: b's lattice cell (r − i, c − j) lands on a's (r, c).
-        let (mut n, mut s1, mut s2) = (0usize, 0.0, 0.0);
-        for &(r, c, za) in &cells {
-            let zb = bres[((r - i + rad) * ec + c - j + rad) as usize];
-            if zb.is_finite() {
-                let d = za - zb;
-                n += 1;
-                s1 += d;
-                s2 += d * d;
-            }
-        }
-        if n >= min_n.max(3) {
-            let nf = n as f64;
-            ((s2 - s1 * s1 / nf) / nf).max(0.0)
-        } else {
-            f64::NAN
-        }
+        f64::NAN
     };
-    let score: Vec<f64> = (-rad..=rad)
-        .into_par_iter()
-        .flat_map_iter(|i| {
-            (-rad..=rad)
-                .map(move |j| score_at(i, j))
-                .collect::<Vec<_>>()
-        })
-        .collect();
-    SearchMap {
-        radius_cells: rad,
-        cell_m: a.cell_m,
-        score,
-    }
-}
-
-/// Residuals with Jacobians, `None` off the target surface.
-type Residuals = Vec<Option<(f64, Vector4<f64>)>>;
-/// The finest level's normal equations, robust σ, residuals and their cell indices.
-type FinalLevel = (Normal, f64, Residuals, Vec<usize>);
-
-/// Per-iteration normal equations of the height-field residuals.
-struct Normal {
-    h: Matrix4<f64>,
-    g: Vector4<f64>,
-    wrr: f64,
-    wsum: f64,
-    n: usize,
-}
-
-/// Cross-gradient normal matrix `Σ w ½(J_a J_bᵀ + J_b J_aᵀ)`: `J_a` uses a's gradient at the
-/// transformed point, `J_b` b's own gradient at the point (rotated into a). Their noises are
-/// independent, so the expectation is the noise-free `E[J Jᵀ]`. `spread` is the standard
-/// deviation `√n · v_g` of a horizontal entry when the terrain is flat (`v_g` the per-axis
-/// gradient-noise variance, from `E|g_a − g_b|² = 4 v_g`).
-struct Cross {
-    h: Matrix4<f64>,
-    spread: f64,
-}
-
-fn cross_normal(
-    a: &HeightField,
-    b: &HeightField,
-    pts: &[[f64; 3]],
-    th: &Pose4,
-    sigma: f64,
-    k: f64,
-    yaw: bool,
-) -> Cross {
-    let (s, c) = th.yaw_rad.sin_cos();
-    let thr = k * sigma;
-    let mut h = Matrix4::zeros();
-    let (mut dg2, mut n) = (0.0, 0usize);
-    for p in pts {
-        let Some(sb) = b.sample(p[0], p[1]) else {
-            continue;
-        };
-        let xr = c * p[0] - s * p[1];
-        let yr = s * p[0] + c * p[1];
-        let Some(sa) = a.sample(xr + th.x_m, yr + th.y_m) else {
-            continue;
-        };
-        let r = p[2] + th.z_m - sa.z_m;
-        let w = if thr.is_nan() || thr <= 0.0 || r.abs() <= thr {
-            1.0
-        } else {
-            thr / r.abs()
-        };
-        let gbx = c * sb.dz_dx - s * sb.dz_dy;
-        let gby = s * sb.dz_dx + c * sb.dz_dy;
-        let yf = if yaw { 1.0 } else { 0.0 };
-        let ja = Vector4::new(
-            -sa.dz_dx,
-            -sa.dz_dy,
-            1.0,
-            -yf * (sa.dz_dx * (-yr) + sa.dz_dy * xr),
-        );
-        let jb = Vector4::new(-gbx, -gby, 1.0, -yf * (gbx * (-yr) + gby * xr));
-        h += (ja * jb.transpose() + jb * ja.transpose()) * (0.5 * w);
-        dg2 += (sa.dz_dx - gbx).powi(2) + (sa.dz_dy - gby).powi(2);
-        n += 1;
-    }
-    let vg = if n > 0 { dg2 / (4.0 * n as f64) } else { 0.0 };
-    Cross {
-        h,
-        spread: (n as f64).sqrt() * vg,
-    }
-}
-
-/// Residuals of b's cells against a under θ; `None` entries for cells off a.
-fn residuals(
-    a: &HeightField,
-    pts: &[[f64; 3]],
-    th: &Pose4,
-    yaw: bool,
-) -> Vec<Option<(f64, Vector4<f64>)>> {
-    let (s, c) = th.yaw_rad.sin_cos();
-    pts.iter()
-        .map(|p| {
-            let xr = c * p[0] - s * p[1];
-            let yr = s * p[0] + c * p[1];
-            let smp = a.sample(xr + th.x_m, yr + th.y_m)?;
-            let r = p[2] + th.z_m - smp.z_m;
-            let jy = if yaw {
-                -(smp.dz_dx * (-yr) + smp.dz_dy * xr)
-            } else {
-                0.0
-            };
-            let j = Vector4::new(-smp.dz_dx, -smp.dz_dy, 1.0, jy);
-            Some((r, j))
-        })
-        .collect()
-}
-
-fn robust_sigma(res: &[Option<(f64, Vector4<f64>)>]) -> f64 {
-    let mut a: Vec<f64> = res.iter().flatten().map(|(r, _)| r.abs()).collect();
-    if a.is_empty() {
-        return f64::NAN;
-    }
-    let mid = a.len() / 2;
-    let (_, m, _) = a.select_nth_unstable_by(mid, f64::total_cmp);
-    (1.4826 * *m).max(1e-6)
-}
-
-fn normal(res: &[Option<(f64, Vector4<f64>)>], sigma: f64, k: f64) -> Normal {
-    let mut nm = Normal {
-        h: Matrix4::zeros(),
-        g: Vector4::zeros(),
-        wrr: 0.0,
-        wsum: 0.0,
-        n: 0,
-    };
-    let thr = k * sigma;
-    for (r, j) in res.iter().flatten() {
-        let w = if r.abs() <= thr { 1.0 } else { thr / r.abs() };
-        nm.h += j * j.transpose() * w;
-        nm.g += j * (w * r);
-        nm.wrr += w * r * r;
-        nm.wsum += w;
-        nm.n += 1;
-    }
-    nm
-}
-
-/// The truncated eigen-decomposition of an information matrix in scaled units: what the
-/// registration reports as observed.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Spectrum {
-    /// Scale: θ_scaled = S θ, S = diag(1, 1, 1, rho).
-    rho: f64,
-    vectors: Matrix4<f64>,
-    values: Vector4<f64>,
-}
-
-impl Spectrum {
-    /// Truncate `h` (`[x, y, z, yaw]`, yaw scaled by `rho` m): eigenvalues with `1/√λ` above
-    /// `max_sigma_m` or below `rel_floor·λ_max` become zero, the others are capped at `cap`.
-    /// `noise = (F, κ)` (scaled units, same scale as `h`): `F` the standard deviation of each
-    /// direction's information estimate; eigenvalues below `κ·uᵀ F u` are unobserved.
-    pub fn new(
-        h: &Matrix4<f64>,
-        rho: f64,
-        max_sigma_m: f64,
-        rel_floor: f64,
-        cap: f64,
-        noise: Option<(&Matrix4<f64>, f64)>,
-    ) -> Spectrum {
-        let sinv = Matrix4::from_diagonal(&Vector4::new(1.0, 1.0, 1.0, 1.0 / rho));
-        let hs = sinv * h * sinv;
-        let hs = (hs + hs.transpose()) * 0.5;
-        let eig = SymmetricEigen::new(hs);
-        let lmax = eig.eigenvalues.iter().cloned().fold(0.0, f64::max);
-        let floor = (1.0 / (max_sigma_m * max_sigma_m)).max(rel_floor * lmax);
-        let mut values = eig.eigenvalues.map(|l| {
-            if l.is_finite() && l > floor && l > 0.0 {
-                l.min(cap)
-            } else {
-                0.0
-            }
-        });
-        if let Some((f, kappa)) = noise {
-            for k in 0..4 {
-                let u = eig.eigenvectors.column(k);
-                let fl = (u.transpose() * f * u)[(0, 0)];
-                if eig.eigenvalues[k] <= kappa * fl {
-                    values[k] = 0.0;
-                }
-            }
-        }
-        Spectrum {
-            rho,
-            vectors: eig.eigenvectors,
-            values,
-        }
-    }
-
-    fn scale(&self) -> Matrix4<f64> {
-        Matrix4::from_diagonal(&Vector4::new(1.0, 1.0, 1.0, self.rho))
-    }
-
-    /// The clamped matrix in unscaled units.
-    pub fn information(&self) -> Matrix4<f64> {
-        let s = self.scale();
-        let hs = self.vectors * Matrix4::from_diagonal(&self.values) * self.vectors.transpose();
-        s * hs * s
-    }
-
-    /// Pseudo-inverse in unscaled units.
-    fn pinv(&self) -> Matrix4<f64> {
-        let sinv = Matrix4::from_diagonal(&Vector4::new(1.0, 1.0, 1.0, 1.0 / self.rho));
-        let inv = self.values.map(|l| if l > 0.0 { 1.0 / l } else { 0.0 });
-        let ps = self.vectors * Matrix4::from_diagonal(&inv) * self.vectors.transpose();
-        sinv * ps * sinv
-    }
-
-    /// Projector onto the informative subspace, unscaled units (S⁻¹ P S).
-    fn projector(&self) -> Matrix4<f64> {
-        let mask = self.values.map(|l| if l > 0.0 { 1.0 } else { 0.0 });
-        let p = self.vectors * Matrix4::from_diagonal(&mask) * self.vectors.transpose();
-        let sinv = Matrix4::from_diagonal(&Vector4::new(1.0, 1.0, 1.0, 1.0 / self.rho));
-        sinv * p * self.scale()
-    }
-
-    /// Number of observed directions.
-    pub fn rank(&self) -> usize {
-        self.values.iter().filter(|&&l| l > 0.0).count()
-    }
-}
-
-/// Lag-one correlations of the residual field of b's cells along rows and columns.
-fn lag_one(
-    b: &HeightField,
-    cell_of_pt: &[usize],
-    res: &[Option<(f64, Vector4<f64>)>],
-) -> (f64, f64) {
-    let mut grid = vec![f64::NAN; b.rows * b.cols];
-    for (k, r) in res.iter().enumerate() {
-        if let (Some((v, _)), Some(&i)) = (r, cell_of_pt.get(k)) {
-            grid[i] = *v;
-        }
-    }
-    let vals: Vec<f64> = grid.iter().copied().filter(|v| v.is_finite()).collect();
-    if vals.len() < 10 {
-        return (0.0, 0.0);
-    }
-    let mean = vals.iter().sum::<f64>() / vals.len() as f64;
-    let var = vals.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / vals.len() as f64;
-    if var.is_nan() || var <= 0.0 {
-        return (0.0, 0.0);
-    }
-    let corr = |dr: usize, dc: usize| {
-        let (mut s, mut n) = (0.0, 0usize);
-        for r in 0..b.rows.saturating_sub(dr) {
-            for c in 0..b.cols.saturating_sub(dc) {
-                let u = grid[r * b.cols + c];
-                let v = grid[(r + dr) * b.cols + c + dc];
-                if u.is_finite() && v.is_finite() {
-                    s += (u - mean) * (v - mean);
-                    n += 1;
-                }
-            }
-        }
-        if n == 0 { 0.0 } else { s / n as f64 / var }
-    };
-    (corr(1, 0), corr(0, 1))
-}
-
-/// The effective-sample factor `η = ((1−ρ_x)/(1+ρ_x))·((1−ρ_y)/(1+ρ_y))` of an AR(1) residual
-/// field with lag-one correlations `ρ` along rows and columns (each clamped to [0, 0.99]),
-/// kept within [10⁻³, 1].
-pub fn effective_sample_factor(rho_x: f64, rho_y: f64) -> f64 {
-    let eta = |r: f64| {
-        let r = r.clamp(0.0, 0.99);
-        (1.0 - r) / (1.0 + r)
-    };
-    (eta(rho_x) * eta(rho_y)).clamp(1e-3, 1.0)
+    (overlap_cells, overlap_fraction, residual_rms_m)
 }
 
 /// Register surface `b` to surface `a`, starting from `prior` (a_from_b in level frames).
@@ -736,262 +296,55 @@ pub fn register(a: &Surface, b: &Surface, prior: &Prior, p: &RegistrationParams)
     let (Some(a0), Some(b0)) = (a.levels.first(), b.levels.first()) else {
         return Registration::failed(prior, LinkReason::NoOverlap);
     };
+    // 1. Global search at the coarsest level.
     let top = levels - 1;
-    let (ac, bc) = (&a.levels[top], &b.levels[top]);
-    let scale_cells = (1usize << top).pow(2);
-    let min_coarse = (p.min_overlap_cells / scale_cells).max(10);
-    let map = search(ac, bc, &prior.a_from_b, p.search_radius_m, min_coarse, 1);
-    // Best offset, ties broken toward the prior by a tiny penalty.
-    let mut best: Option<(i64, i64, f64)> = None;
-    let rad = map.radius_cells;
-    for i in -rad..=rad {
-        for j in -rad..=rad {
-            let s = map.at(i, j);
-            if !s.is_finite() {
-                continue;
-            }
-            let pen = s * (1.0 + 1e-9 * (i * i + j * j) as f64) + 1e-15 * (i * i + j * j) as f64;
-            if best.is_none_or(|(_, _, bs)| pen < bs) {
-                best = Some((i, j, pen));
-            }
-        }
-    }
-    let Some((bi, bj, _)) = best else {
+    let (map, best) =
+        search::coarse_search(&a.levels[top], &b.levels[top], top, &prior.a_from_b, p);
+    let Some((bi, bj)) = best else {
         return Registration::failed(prior, LinkReason::NoOverlap);
     };
-    let mut best_score = map.at(bi, bj);
-    let mut th = Pose4 {
+    let best_score = map.at(bi, bj);
+    let start = Pose4 {
         x_m: prior.a_from_b.x_m + bi as f64 * map.cell_m,
         y_m: prior.a_from_b.y_m + bj as f64 * map.cell_m,
         ..prior.a_from_b
     };
 
-    // Coarse-to-fine robust Gauss–Newton.
-    let rho = {
-        let pts = b0.cell_points();
-        let s: f64 = pts.iter().map(|(q, _)| q[0] * q[0] + q[1] * q[1]).sum();
-        (s / pts.len().max(1) as f64).sqrt().max(1.0)
-    };
-    let mut iterations = 0;
-    let mut last: Option<FinalLevel> = None;
-    for lvl in (0..levels).rev() {
-        let (al, bl) = (&a.levels[lvl], &b.levels[lvl]);
-        let idx: Vec<usize> = (0..bl.count.len()).filter(|&i| bl.count[i] > 0).collect();
-        let pts: Vec<[f64; 3]> = idx
-            .iter()
-            .map(|&i| [bl.mx_m[i], bl.my_m[i], bl.zmean_m[i]])
-            .collect();
-        let mut sigma = f64::NAN;
-        for it in 0..p.max_iterations.max(1) {
-            let res = residuals(al, &pts, &th, p.estimate_yaw);
-            if it == 0 || !sigma.is_finite() {
-                sigma = robust_sigma(&res);
-            }
-            if !sigma.is_finite() {
-                break;
-            }
-            let nm = normal(&res, sigma, p.huber_k);
-            iterations += 1;
-            if nm.n < 10 {
-                break;
-            }
-            let spec = Spectrum::new(&nm.h, rho, 1e6, 1e-9, f64::INFINITY, None);
-            let step = -(spec.pinv() * nm.g);
-            th = Pose4::from_vector(&(th.to_vector() + step));
-            sigma = robust_sigma(&residuals(al, &pts, &th, p.estimate_yaw));
-            let small = step[0].hypot(step[1]).hypot(step[2]) < 1e-5 && step[3].abs() < 1e-7;
-            if small {
-                break;
-            }
-        }
-        if lvl == 0 {
-            let res = residuals(al, &pts, &th, p.estimate_yaw);
-            let sg = robust_sigma(&res);
-            let nm = normal(&res, sg, p.huber_k);
-            last = Some((nm, sg, res, idx));
-        }
-    }
-    let Some((nm, sg_final, res, idx)) = last else {
+    // 2. Coarse-to-fine robust Gauss–Newton.
+    let rho = gauss_newton::rms_radius(b0);
+    let (th, mut iterations, last) = gauss_newton::refine(a, b, levels, start, rho, p);
+    let Some(fin) = last else {
         return Registration::failed(prior, LinkReason::NoOverlap);
     };
-    let overlap_cells = nm.n;
-    let smaller = a0.valid_cells().min(b0.valid_cells()).max(1);
-    let overlap_fraction = overlap_cells as f64 / smaller as f64;
-    let dof = (nm.wsum - 4.0).max(1.0);
-    let var = nm.wrr / dof;
-    let residual_rms_m = if nm.wsum > 0.0 {
-        (nm.wrr / nm.wsum).sqrt()
-    } else {
-        f64::NAN
-    };
-    let (rx, ry) = lag_one(b0, &idx, &res);
-    let inflation = effective_sample_factor(rx, ry);
-    // Signal information from independent gradient estimates of a and b (noise-free in
-    // expectation), and the spread of that estimate on a featureless floor.
-    let b_pts: Vec<[f64; 3]> = idx
-        .iter()
-        .map(|&i| [b0.mx_m[i], b0.my_m[i], b0.zmean_m[i]])
-        .collect();
-    let cross = cross_normal(a0, b0, &b_pts, &th, sg_final, p.huber_k, p.estimate_yaw);
-    let scale = if var > 0.0 { inflation / var } else { 0.0 };
-    let info_raw = cross.h * scale;
-    let fl = cross.spread * scale;
-    let noise_floor = Matrix4::from_diagonal(&Vector4::new(fl, fl, 0.0, fl));
-    let spec = Spectrum::new(
-        &info_raw,
-        rho,
-        p.max_sigma_m,
-        p.relative_eigen_floor,
-        1.0 / (p.min_sigma_m * p.min_sigma_m).max(1e-12),
-        Some((&noise_floor, p.min_signal_to_noise)),
-    );
+    let (overlap_cells, overlap_fraction, residual_rms_m) = overlap_and_rms(a0, b0, &fin.normal);
+
+    // 3. Information; unobserved directions stay at the prior, observed ones re-converge.
+    let b_pts = gauss_newton::cell_points(b0, &fin.cells);
+    let spec = information::link_information(a0, b0, &fin, &b_pts, &th, rho, p);
     let information = spec.information();
     let covariance = spec.pinv();
     let proj = spec.projector();
-    // Unobserved directions stay at the prior: project, then re-converge with steps confined
-    // to the observed subspace (the projection alone would leak the search's arbitrary
-    // offset along unobserved directions into observed ones that mix with them).
-    let d = th.difference(&prior.a_from_b);
-    th = Pose4::from_vector(&(prior.a_from_b.to_vector() + proj * d));
-    if spec.rank() < 4 && spec.rank() > 0 {
-        let sc = spec.scale();
-        let sinv = Matrix4::from_diagonal(&Vector4::new(1.0, 1.0, 1.0, 1.0 / rho));
-        let cols: Vec<Vector4<f64>> = (0..4)
-            .filter(|&k| spec.values[k] > 0.0)
-            .map(|k| spec.vectors.column(k).into_owned())
-            .collect();
-        let r = cols.len();
-        for _ in 0..p.max_iterations.max(1) {
-            let res = residuals(a0, &b_pts, &th, p.estimate_yaw);
-            let nm = normal(&res, sg_final, p.huber_k);
-            iterations += 1;
-            if nm.n < 10 {
-                break;
-            }
-            let hs = sinv * nm.h * sinv;
-            let gs = sinv * nm.g;
-            let mut m = nalgebra::DMatrix::<f64>::zeros(r, r);
-            let mut v = nalgebra::DVector::<f64>::zeros(r);
-            for (x, u) in cols.iter().enumerate() {
-                v[x] = u.dot(&gs);
-                for (y, w) in cols.iter().enumerate() {
-                    m[(x, y)] = (u.transpose() * hs * w)[(0, 0)];
-                }
-            }
-            let Some(ch) = m.cholesky() else {
-                break;
-            };
-            let c = ch.solve(&v);
-            let mut step_s = Vector4::zeros();
-            for (x, u) in cols.iter().enumerate() {
-                step_s -= u * c[x];
-            }
-            let step = sinv * step_s;
-            th = Pose4::from_vector(&(th.to_vector() + step));
-            let _ = sc;
-            if step[0].hypot(step[1]).hypot(step[2]) < 1e-5 && step[3].abs() < 1e-7 {
-                break;
-            }
-        }
-    }
-    let mut sigma = [f64::INFINITY; 4];
-    for (k, s) in sigma.iter_mut().enumerate() {
-        let mut e = Vector4::zeros();
-        e[k] = 1.0;
-        let leak = (e - proj * e).norm();
-        if leak < 0.1 && covariance[(k, k)] > 0.0 {
-            *s = covariance[(k, k)].sqrt();
-        }
-    }
+    let th = gauss_newton::hold_unobserved_at_prior(&th, &prior.a_from_b, &proj);
+    let (th, n) = gauss_newton::reconverge_in_subspace(a0, &b_pts, th, &spec, rho, fin.sigma, p);
+    iterations += n;
+    let sigma = information::sigma_per_axis(&covariance, &proj);
 
-    // Ambiguity: best qualifying local minimum separated along an observable direction.
-    let hxy = horizontal_information(&information);
-    let exy = SymmetricEigen::new(hxy);
-    let floor = 1.0 / (p.max_sigma_m * p.max_sigma_m);
-    let informative: Vec<Vector2<f64>> = (0..2)
-        .filter(|&k| exy.eigenvalues[k] > floor)
-        .map(|k| exy.eigenvectors.column(k).into_owned())
-        .collect();
-    let second = second_minimum(&map, (bi, bj), &informative);
-    let mut distinctiveness = distinctiveness_of(best_score, second);
-    let mut second = second;
-    // The same test at the finest level around the refined offset (aliased short texture).
-    if p.fine_ambiguity_radius_m > 0.0 && !informative.is_empty() {
-        // Every other row and column: the score is a mean over the overlap, and ripples of
-        // the wavelengths that alias at the coarse level are still resolved.
-        let fine = search(
-            a0,
-            b0,
-            &th,
-            p.fine_ambiguity_radius_m,
-            p.min_overlap_cells / 8,
-            2,
-        );
-        if let Some((fi, fj, fs)) = fine.best_near_centre() {
-            let f2 = second_minimum(&fine, (fi, fj), &informative);
-            let d = distinctiveness_of(fs, f2);
-            if d < distinctiveness {
-                // report the pair of scores that decided, both from the finest level
-                distinctiveness = d;
-                best_score = fs;
-                second = f2;
-            }
-        }
-    }
+    // 4. Ambiguity: best qualifying local minimum separated along an observable direction.
+    let informative = ambiguity::informative_directions(&information, p.max_sigma_m);
+    let amb = ambiguity::assess(&map, (bi, bj), best_score, &informative, (a0, b0), &th, p);
 
-    // Mahalanobis gate in the informative subspace.
-    let mut mahalanobis2 = f64::NAN;
-    let mut gate_fail = false;
-    if let Some((gate_mean, pc)) = prior.gate {
-        let r = spec.rank();
-        if r > 0 {
-            let sc = spec.scale();
-            // Informative eigenvectors u (scaled units): components of an unscaled vector
-            // e along them are uᵀ S e.
-            let cols: Vec<Vector4<f64>> = (0..4)
-                .filter(|&k| spec.values[k] > 0.0)
-                .map(|k| spec.vectors.column(k).into_owned())
-                .collect();
-            let e = th.difference(&gate_mean);
-            let s_tot = sc * (pc + covariance) * sc;
-            let mut m = nalgebra::DMatrix::<f64>::zeros(r, r);
-            let mut v = nalgebra::DVector::<f64>::zeros(r);
-            for (x, u) in cols.iter().enumerate() {
-                v[x] = u.dot(&(sc * e));
-                for (y, w) in cols.iter().enumerate() {
-                    m[(x, y)] = (u.transpose() * s_tot * w)[(0, 0)];
-                }
-            }
-            if let Some(ch) = m.cholesky() {
-                let d2 = v.dot(&ch.solve(&v));
-                mahalanobis2 = d2;
-                gate_fail = d2 > chi2_quantile(r, p.gate_probability);
-            }
-        }
-    }
-
-    // On the window edge along an observable direction: the true minimum may lie outside.
-    let best_off = Vector2::new(bi as f64, bj as f64) * map.cell_m;
-    let on_edge = (bi.abs() == rad || bj.abs() == rad)
-        && informative
-            .iter()
-            .any(|u| u.dot(&best_off).abs() >= (rad as f64 - 1.0) * map.cell_m);
-    let horizontal_rank = informative.len();
-    let reason = if overlap_cells < p.min_overlap_cells || overlap_fraction < p.min_overlap_fraction
-    {
-        LinkReason::LowOverlap
-    } else if horizontal_rank == 0 {
-        LinkReason::Featureless
-    } else if rad > 0 && on_edge {
-        LinkReason::SearchBoundary
-    } else if residual_rms_m.is_nan() || residual_rms_m > p.max_residual_rms_m {
-        LinkReason::HighResidual
-    } else if distinctiveness < p.min_distinctiveness {
-        LinkReason::Ambiguous
-    } else if gate_fail {
-        LinkReason::InconsistentWithPrior
-    } else {
-        LinkReason::Accepted
+    // 5. Validation.
+    let (mahalanobis2, gate_fail) =
+        gate::mahalanobis_gate(&spec, &th, prior.gate, &covariance, p.gate_probability);
+    let checks = gate::Checks {
+        overlap_cells,
+        overlap_fraction,
+        horizontal_rank: informative.len(),
+        search_radius_cells: map.radius_cells,
+        on_edge: gate::on_search_edge(&map, (bi, bj), &informative),
+        residual_rms_m,
+        distinctiveness: amb.distinctiveness,
+        gate_fail,
     };
     Registration {
         a_from_b: th,
@@ -1002,20 +355,23 @@ pub fn register(a: &Surface, b: &Surface, prior: &Prior, p: &RegistrationParams)
         residual_rms_m,
         overlap_fraction,
         overlap_cells,
-        best_score_m2: best_score,
-        second_score_m2: second,
-        distinctiveness,
+        best_score_m2: amb.best_score_m2,
+        second_score_m2: amb.second_score_m2,
+        distinctiveness: amb.distinctiveness,
         mahalanobis2,
         iterations,
-        reason,
+        reason: gate::decide(&checks, p),
     }
 }
 
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
+    use nalgebra::{SymmetricEigen, Vector4};
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
+    use seachange_core::chi2::chi2_quantile;
+    use seachange_core::memory::MemoryBudget;
 
     /// Non-periodic textured terrain: incommensurate waves in several directions + bumps.
     pub(crate) fn textured(x: f64, y: f64) -> f64 {
