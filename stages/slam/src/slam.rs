@@ -16,13 +16,12 @@
 
 use crate::georef::BodyPose;
 use crate::misalignment;
-use crate::pairs::{self, Candidate, PairParams};
+use crate::pairs::PairParams;
 use crate::pose4::Pose4;
-use crate::registration::{self, LinkReason, Prior, Registration, RegistrationParams};
+use crate::registration::{self, Registration, RegistrationParams};
 use crate::submaps::{self, Submap, SubmapParams};
-use nalgebra::{Matrix2, Matrix3, Matrix4, Matrix6, SMatrix, Vector3, Vector4};
-use rayon::prelude::*;
-use seachange_core::frames::{rotation_from_rpy, rpy_from_rotation, slerp_rpy, wrap_pi};
+use nalgebra::{Matrix3, Matrix4, Matrix6, SMatrix, Vector3, Vector4};
+use seachange_core::frames::{rotation_from_rpy, slerp_rpy, wrap_pi};
 use seachange_core::geodesy::LocalFrame;
 use seachange_core::navtable::NavTable;
 use seachange_core::series::bracket;
@@ -30,7 +29,7 @@ use seachange_core::state;
 use seachange_nav::{Mode, NavParams, NavSolution};
 use seachange_survey::Bundle;
 use serde::{Deserialize, Serialize};
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::BTreeMap;
 
 /// Robust kernel of registration links.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -212,106 +211,6 @@ pub struct SlamResult {
     pub dropouts: Vec<crate::dropouts::Dropout>,
 }
 
-/// The navigation of a dropout submap's pings, bridged between the corrected origins of the
-/// dropout submap and of the next one: from the first corrected origin along a track with the
-/// body-frame velocity held (`held_track`), plus the track's miss of the next corrected origin
-/// spread linearly in time (the graph placed the next origin with the links after the
-/// dropout, so what the held track gets wrong is distributed over the dropout instead of
-/// appearing as a jump at lock regain). Attitude stays the DR attitude (absolute
-/// measurements). σ² per axis: the two origins' marginal variances interpolated,
-/// plus the Brownian-bridge variance `a·b/(a + b)` of the DR growth `a` since the first origin
-/// and `b` until the dropout's last ping.
-struct Bridge<'a> {
-    dr: &'a NavSolution,
-    /// The dropout submap, its corrected origin state and marginal covariance.
-    from: (&'a Submap, &'a [f64; 12], &'a SMatrix<f64, 12, 12>),
-    /// The next submap, its corrected origin state and marginal covariance.
-    to: (&'a Submap, &'a [f64; 12], &'a SMatrix<f64, 12, 12>),
-}
-
-impl Bridge<'_> {
-    /// The dropout track relative to the first origin at each ping and at the next origin's
-    /// time: the horizontal body-frame velocity at the dropout's start held and turned with the
-    /// measured heading (an ROV keeps its surge and sway through a bottom-lock loss far better
-    /// than its north and east velocity when it turns), depth from the DR (pressure).
-    fn held_track(
-        &self,
-        pings: std::ops::Range<usize>,
-        tb: f64,
-    ) -> (Vec<Vector3<f64>>, Vector3<f64>) {
-        let (ma, ..) = self.from;
-        let x0 = &ma.origin;
-        let (s0, c0) = x0[state::HEADING].sin_cos();
-        let (vn, ve) = (x0[state::VN], x0[state::VE]);
-        let body = [c0 * vn + s0 * ve, -s0 * vn + c0 * ve];
-        let ned = |psi: f64| {
-            let (s, c) = psi.sin_cos();
-            [c * body[0] - s * body[1], s * body[0] + c * body[1]]
-        };
-        let mut q = Vector3::zeros();
-        let mut prev: Option<(f64, f64)> = None;
-        let mut out = Vec::new();
-        for i in pings {
-            let (t, psi) = (self.dr.time_s[i], self.dr.state[i][state::HEADING]);
-            if let Some((tp, pp)) = prev {
-                let mid = pp + 0.5 * wrap_pi(psi - pp);
-                let v = ned(mid);
-                q.x += v[0] * (t - tp);
-                q.y += v[1] * (t - tp);
-            }
-            q.z = self.dr.state[i][state::D] - x0[state::D];
-            out.push(q);
-            prev = Some((t, psi));
-        }
-        let mut end = q;
-        if let Some((tp, pp)) = prev {
-            let v = ned(pp);
-            end.x += v[0] * (tb - tp);
-            end.y += v[1] * (tb - tp);
-        }
-        (out, end)
-    }
-
-    fn push(&self, nav: &mut NavTable, pings: std::ops::Range<usize>, from_new: Vector3<f64>) {
-        let (ma, _, pa) = self.from;
-        let (mb, xb, pb) = self.to;
-        let pos = |x: &[f64; 12]| Vector3::new(x[state::N], x[state::E], x[state::D]);
-        let (ta, tb) = (ma.first_time_s, mb.first_time_s);
-        let last = ma.end_ping.saturating_sub(1).max(ma.first_ping);
-        let (track, end) = self.held_track(pings.clone(), tb);
-        // The held track misses the next (corrected) origin by `miss`; spread it over the
-        // dropout linearly in time.
-        let mut miss = pos(xb) - (from_new + end);
-        // Depth is absolute (pressure): only the origins' depth corrections are interpolated.
-        miss.z = (xb[state::D] - mb.origin[state::D]) - (from_new.z - ma.origin[state::D]);
-        let (ca, cb) = (
-            &self.dr.covariance[ma.first_ping],
-            &self.dr.covariance[last],
-        );
-        for (i, q) in pings.zip(track) {
-            let xi = &self.dr.state[i];
-            let t = self.dr.time_s[i];
-            let w = if tb > ta {
-                ((t - ta) / (tb - ta)).clamp(0.0, 1.0)
-            } else {
-                0.0
-            };
-            let p = from_new + q + miss * w;
-            let pi = &self.dr.covariance[i];
-            let sigma = [0, 1, 2].map(|j| {
-                let a = (pi[(j, j)] - ca[(j, j)]).max(0.0);
-                let b = (cb[(j, j)] - pi[(j, j)]).max(0.0);
-                let bridge = if a + b > 0.0 { a * b / (a + b) } else { 0.0 };
-                ((1.0 - w) * pa[(j, j)] + w * pb[(j, j)] + bridge)
-                    .max(0.0)
-                    .sqrt()
-            });
-            let rpy = [xi[state::ROLL], xi[state::PITCH], xi[state::HEADING]];
-            nav.push(t, [p.x, p.y, p.z], rpy, sigma);
-        }
-    }
-}
-
 /// The dead reckoning at every ping as a navigation table (the submaps partition the pings, so
 /// this is the same row order as the corrected navigation).
 fn dr_table(dr: &NavSolution) -> NavTable {
@@ -411,8 +310,12 @@ fn info6_from_info4(info4: &Matrix4<f64>, m4: &Pose4, r_b: &Matrix3<f64>) -> Mat
     (o + o.transpose()) * 0.5
 }
 
+mod navigation;
 mod problem;
-use problem::{Problem, Solved};
+mod rounds;
+use navigation::corrected_navigation;
+use problem::Problem;
+use rounds::Registrar;
 
 /// Run submap SLAM on one session.
 ///
@@ -462,13 +365,81 @@ fn estimate_misalignment(r: &SlamResult) -> Option<misalignment::Estimate> {
     misalignment::estimate(&obs)
 }
 
-/// One SLAM pass.
+/// One SLAM pass: dead reckoning, submaps, rounds of registration and solve until the
+/// accepted link set settles, then the corrected navigation.
 fn run_slam_pass(
     bundle: &Bundle,
     frame: &LocalFrame,
     nav_params: &NavParams,
     params: &SlamParams,
 ) -> Result<SlamResult, SlamError> {
+    let session = bundle.meta.name.clone();
+    let dr = dead_reckoning(bundle, frame, nav_params, params)?;
+    let (maps, dropouts) = build_submaps(bundle, &dr, params);
+    let times: Vec<f64> = maps.iter().map(|m| m.first_time_s).collect();
+    let chain =
+        seachange_nav::conditional_chain(bundle, frame, nav_params, &times).map_err(|source| {
+            SlamError::Nav {
+                session: session.clone(),
+                source,
+            }
+        })?;
+    let prob = Problem {
+        bundle,
+        frame,
+        dr: &dr,
+        maps: &maps,
+        chain: &chain,
+        params,
+    };
+    let with_yaw = params.registration.estimate_yaw;
+    let registrar = Registrar {
+        params,
+        dr: &dr,
+        maps: &maps,
+        dr_origins: maps.iter().map(|m| m.origin).collect(),
+        registration: link_registration_params(params, bundle),
+        alignment_sigma_rad: bundle.meta.noise.heading_deg.to_radians(),
+        with_yaw,
+    };
+    let (cache, solved, rounds) = registrar.rounds(&prob)?;
+    let Some(s) = solved else {
+        return Err(SlamError::Data {
+            session,
+            message: "the graph was never solved".into(),
+        });
+    };
+    let links = final_links(cache, &s.link_weights);
+    let nav = corrected_navigation(&maps, &dr, &s, with_yaw);
+    let drt = dr_table(&dr);
+    let dr_covariance_at_origin = maps.iter().map(|m| dr.covariance[m.first_ping]).collect();
+    Ok(SlamResult {
+        dr_covariance_at_origin,
+        dvl_misalignment_deg: f64::NAN,
+        dvl_misalignment_sigma_deg: f64::NAN,
+        dropouts,
+        origins_after: s.states.clone(),
+        submaps: maps,
+        links,
+        beacons: s.beacons,
+        navigation: nav,
+        dead_reckoning: drt,
+        rounds,
+        usbl_used: s.usbl_used,
+        usbl_rejected: s.usbl_rejected,
+        lbl_used: s.lbl_used,
+        solve: Some(s.report),
+    })
+}
+
+/// Check the parameters and the search memory, then dead-reckon the session; the solution
+/// must cover every ping.
+fn dead_reckoning(
+    bundle: &Bundle,
+    frame: &LocalFrame,
+    nav_params: &NavParams,
+    params: &SlamParams,
+) -> Result<NavSolution, SlamError> {
     let session = bundle.meta.name.clone();
     params.check().map_err(SlamError::Params)?;
     crate::registration::check_search_memory(
@@ -495,6 +466,16 @@ fn run_slam_pass(
             ),
         });
     }
+    Ok(dr)
+}
+
+/// The session's submaps along the DR track (split at DVL dropouts when asked), and the
+/// dropouts.
+fn build_submaps(
+    bundle: &Bundle,
+    dr: &NavSolution,
+    params: &SlamParams,
+) -> (Vec<Submap>, Vec<crate::dropouts::Dropout>) {
     let sigma_h2: Vec<f64> = dr
         .covariance
         .iter()
@@ -514,240 +495,64 @@ fn run_slam_pass(
         &in_dropout,
         &params.submaps,
     );
-    let times: Vec<f64> = maps.iter().map(|m| m.first_time_s).collect();
-    let chain =
-        seachange_nav::conditional_chain(bundle, frame, nav_params, &times).map_err(nav_err)?;
-    let prob = Problem {
-        bundle,
-        frame,
-        dr: &dr,
-        maps: &maps,
-        chain: &chain,
-        params,
-    };
-    let prints = pairs::footprints(&maps);
-    let dr_origins: Vec<[f64; 12]> = maps.iter().map(|m| m.origin).collect();
-    let cov_at = |k: usize| dr.covariance.get(maps[k].first_ping).copied();
-    let rel_sigma = |a: usize, b: usize| match (cov_at(a), cov_at(b)) {
-        (Some(pa), Some(pb)) => {
-            let c = dr_relative_cov(&pa, &pb);
-            (c[(0, 0)] + c[(1, 1)]).sqrt()
-        }
-        _ => f64::INFINITY,
-    };
-    let with_yaw = params.registration.estimate_yaw;
-    let alignment_sigma_rad = bundle.meta.noise.heading_deg.to_radians();
-    // No link direction more certain than the sonar's own range noise: below it the rigid
-    // submap model's errors (DR distortion inside a submap, beam-footprint effects) dominate
-    // the registration's Hessian-based σ (Monte Carlo in docs/slam.md).
+    (maps, dropouts)
+}
+
+/// The registration parameters of the session's links. No link direction more certain than
+/// the sonar's own range noise: below it the rigid submap model's errors (DR distortion
+/// inside a submap, beam-footprint effects) dominate the registration's Hessian-based σ
+/// (Monte Carlo in docs/slam.md).
+fn link_registration_params(params: &SlamParams, bundle: &Bundle) -> RegistrationParams {
     let mut registration_params = params.registration.clone();
     let range_m = bundle.meta.noise.range_m;
     if range_m.is_finite() && range_m > registration_params.min_sigma_m {
         registration_params.min_sigma_m = range_m;
     }
-    let mut est = dr_origins.clone();
-    let mut cache: BTreeMap<(usize, usize), (Pose4, Link)> = BTreeMap::new();
-    let mut accepted_prev: Option<BTreeSet<(usize, usize)>> = None;
-    let mut solved: Option<Solved> = None;
-    let mut rounds = 0;
-    for round in 0..params.max_rounds.max(1) {
-        rounds = round + 1;
-        let w: Vec<Pose4> = est
-            .iter()
-            .zip(&dr_origins)
-            .map(|(e, d)| world_from_level(e, d, with_yaw))
-            .collect();
-        let cands: Vec<Candidate> = pairs::candidates(&prints, &w, &rel_sigma, &params.pairs);
-        let todo: Vec<(Candidate, Pose4)> = cands
-            .iter()
-            .filter_map(|c| {
-                let init = w[c.a].inverse().compose(&w[c.b]);
-                match cache.get(&(c.a, c.b)) {
-                    None => Some((*c, init)),
-                    Some((old, l)) => {
-                        let moved = init.difference(old);
-                        let retry = matches!(
-                            l.registration.reason,
-                            LinkReason::SearchBoundary
-                                | LinkReason::LowOverlap
-                                | LinkReason::NoOverlap
-                        );
-                        (retry && moved[0].hypot(moved[1]) > 0.5).then_some((*c, init))
-                    }
-                }
-            })
-            .collect();
-        let new: Vec<((usize, usize), (Pose4, Link))> = todo
-            .par_iter()
-            .filter_map(|(c, init)| {
-                let sa = maps[c.a].surface.as_ref()?;
-                let sb = maps[c.b].surface.as_ref()?;
-                let (pa, pb) = (cov_at(c.a)?, cov_at(c.b)?);
-                let gate_mean = world_from_level(&dr_origins[c.a], &dr_origins[c.a], with_yaw)
-                    .inverse()
-                    .compose(&world_from_level(
-                        &dr_origins[c.b],
-                        &dr_origins[c.b],
-                        with_yaw,
-                    ));
-                let prior = Prior {
-                    a_from_b: *init,
-                    gate: Some((gate_mean, dr_relative_cov(&pa, &pb))),
-                };
-                let mut r = registration::register(sa, sb, &prior, &registration_params);
-                // Submap internal distortion from an unmodelled yaw misalignment of the DVL
-                // relative to the heading sensor, 1-σ taken as the heading sensor's σ.
-                if r.accepted() && !with_yaw && params.alignment_uncertainty {
-                    let t = [r.a_from_b.x_m, r.a_from_b.y_m];
-                    if let Some(j) = misalignment::link_jacobian(&maps[c.a], &maps[c.b], t) {
-                        misalignment::inflate(&mut r, j, alignment_sigma_rad);
-                    }
-                }
-                // The submaps' internal DR drift: their clouds are rigid only up to the DR
-                // growth from each origin to its last ping.
-                if r.accepted() {
-                    let g = |m: &Submap| internal_growth_m2(&dr, m);
-                    let (ga, gb) = (g(&maps[c.a]), g(&maps[c.b]));
-                    r.add_horizontal_covariance(&Matrix2::new(
-                        (ga[0] + gb[0]) / 3.0,
-                        0.0,
-                        0.0,
-                        (ga[1] + gb[1]) / 3.0,
-                    ));
-                }
-                Some((
-                    (c.a, c.b),
-                    (
-                        *init,
-                        Link {
-                            a: c.a,
-                            b: c.b,
-                            round,
-                            candidate_overlap: c.overlap_fraction,
-                            registration: r,
-                            solver_weight: f64::NAN,
-                        },
-                    ),
-                ))
-            })
-            .collect();
-        cache.extend(new);
-        let accepted: BTreeSet<(usize, usize)> = cache
-            .iter()
-            .filter(|(_, (_, l))| l.registration.accepted())
-            .map(|(k, _)| *k)
-            .collect();
-        // Converged: the accepted link set did not change (new registrations that were all
-        // rejected do not change the graph).
-        if solved.is_some() && accepted_prev.as_ref() == Some(&accepted) {
-            break;
-        }
-        let links: Vec<&Link> = cache
-            .values()
-            .filter(|(_, l)| l.registration.accepted())
-            .map(|(_, l)| l)
-            .collect();
-        let s = prob.solve(&est, &links)?;
-        est = s.states.clone();
-        solved = Some(s);
-        accepted_prev = Some(accepted);
-    }
-    let Some(s) = solved else {
-        return Err(SlamError::Data {
-            session,
-            message: "the graph was never solved".into(),
-        });
-    };
+    registration_params
+}
+
+/// The links in submap-pair order, accepted ones with their weight from the last solve.
+fn final_links(
+    cache: BTreeMap<(usize, usize), (Pose4, Link)>,
+    link_weights: &BTreeMap<(usize, usize), f64>,
+) -> Vec<Link> {
     let mut links: Vec<Link> = cache
         .into_values()
         .map(|(_, mut l)| {
             if l.registration.accepted() {
-                l.solver_weight = s.link_weights.get(&(l.a, l.b)).copied().unwrap_or(f64::NAN);
+                l.solver_weight = link_weights.get(&(l.a, l.b)).copied().unwrap_or(f64::NAN);
             }
             l
         })
         .collect();
     links.sort_by_key(|l| (l.a, l.b));
-
-    // Corrected navigation at every ping.
-    let mut nav = NavTable::default();
-    for (k, m) in maps.iter().enumerate() {
-        let o_dr = BodyPose::from_state(&m.origin);
-        let o_new = BodyPose::from_state(s.states.get(k).unwrap_or(&m.origin));
-        let nan = SMatrix::<f64, 12, 12>::from_element(f64::NAN);
-        let pk = s.marg.get(k).unwrap_or(&nan);
-        let p_o = &dr.covariance[m.first_ping];
-        if let Some(next) = maps.get(k + 1).filter(|_| m.dropout) {
-            let next_new = s.states.get(k + 1).unwrap_or(&next.origin);
-            let bridge = Bridge {
-                dr: &dr,
-                from: (m, &m.origin, s.marg.get(k).unwrap_or(&nan)),
-                to: (next, next_new, s.marg.get(k + 1).unwrap_or(&nan)),
-            };
-            bridge.push(&mut nav, m.first_ping..m.end_ping, o_new.position);
-            continue;
-        }
-        for i in m.first_ping..m.end_ping {
-            let xi = &dr.state[i];
-            let pi = BodyPose::from_state(xi);
-            let rel_r = o_dr.rotation.transpose() * pi.rotation;
-            let rel_t = o_dr.rotation.transpose() * (pi.position - o_dr.position);
-            // 4-DoF: the rigid submap moves with its origin; 3-DoF: it is translated.
-            let (pos, d) = if with_yaw {
-                let p = o_new.position + o_new.rotation * rel_t;
-                (p, p - o_new.position)
-            } else {
-                (
-                    o_new.position + (pi.position - o_dr.position),
-                    Vector3::zeros(),
-                )
-            };
-            // 3-DoF links do not inform attitude: keep the DR attitude at the ping (absolute
-            // measurements), instead of adding the origin's smoothed-minus-filtered noise.
-            let rpy = if with_yaw {
-                rpy_from_rotation(&(o_new.rotation * rel_r))
-            } else {
-                [xi[state::ROLL], xi[state::PITCH], xi[state::HEADING]]
-            };
-            let pdr = &dr.covariance[i];
-            let g = |j: usize| (pdr[(j, j)] - p_o[(j, j)]).max(0.0);
-            let h = state::HEADING;
-            let vn = pk[(0, 0)] - 2.0 * pk[(0, h)] * d.y + pk[(h, h)] * d.y * d.y + g(0);
-            let ve = pk[(1, 1)] + 2.0 * pk[(1, h)] * d.x + pk[(h, h)] * d.x * d.x + g(1);
-            let vd = pk[(2, 2)] + g(2);
-            nav.push(
-                dr.time_s[i],
-                [pos.x, pos.y, pos.z],
-                rpy,
-                [vn.max(0.0).sqrt(), ve.max(0.0).sqrt(), vd.max(0.0).sqrt()],
-            );
-        }
-    }
-    let drt = dr_table(&dr);
-    let dr_covariance_at_origin = maps.iter().map(|m| dr.covariance[m.first_ping]).collect();
-    Ok(SlamResult {
-        dr_covariance_at_origin,
-        dvl_misalignment_deg: f64::NAN,
-        dvl_misalignment_sigma_deg: f64::NAN,
-        dropouts,
-        origins_after: s.states.clone(),
-        submaps: maps,
-        links,
-        beacons: s.beacons,
-        navigation: nav,
-        dead_reckoning: drt,
-        rounds,
-        usbl_used: s.usbl_used,
-        usbl_rejected: s.usbl_rejected,
-        lbl_used: s.lbl_used,
-        solve: Some(s.report),
-    })
+    links
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::registration::LinkReason;
+    use seachange_core::frames::rpy_from_rotation;
     use seachange_graph::Pose3;
+
+    #[test]
+    fn final_links_are_sorted_with_the_accepted_ones_weighted() {
+        use rounds::tests::link;
+        let p = Pose4::translation(0.0, 0.0, 0.0);
+        let mut cache = BTreeMap::new();
+        cache.insert((2, 5), (p, link(2, 5, LinkReason::Accepted)));
+        cache.insert((0, 3), (p, link(0, 3, LinkReason::Ambiguous)));
+        cache.insert((0, 2), (p, link(0, 2, LinkReason::Accepted)));
+        let weights = BTreeMap::from([((0, 2), 0.25), ((0, 3), 0.5)]);
+        let links = final_links(cache, &weights);
+        let order: Vec<(usize, usize)> = links.iter().map(|l| (l.a, l.b)).collect();
+        assert_eq!(order, vec![(0, 2), (0, 3), (2, 5)]);
+        assert_eq!(links[0].solver_weight, 0.25);
+        // Rejected links are not in the graph; accepted ones missing a weight are NaN.
+        assert!(links[1].solver_weight.is_nan());
+        assert!(links[2].solver_weight.is_nan());
+    }
 
     #[test]
     fn info6_maps_level_translation_to_body_translation() {
