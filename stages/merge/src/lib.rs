@@ -50,6 +50,7 @@ pub mod apply;
 pub mod beacons;
 pub mod dense_llt;
 pub mod global_search;
+pub mod link_information;
 pub mod mask_raster;
 pub mod merge;
 pub mod nonrigid;
