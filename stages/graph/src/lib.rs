@@ -54,6 +54,7 @@ pub mod kernel;
 mod linear;
 pub mod marginals;
 pub mod noise;
+mod pattern;
 pub mod se3;
 pub mod solve;
 

@@ -3,6 +3,9 @@
 
 use crate::error::GraphError;
 use crate::graph::{Factor, Graph, Values};
+use crate::pattern::{
+    apply_order, block_prefix, block_rows, factor_variables, free_layout, scalar_csc,
+};
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::linalg::cholesky::llt::factor::LltRegularization;
 use faer::sparse::linalg::SupernodalThreshold;
@@ -113,199 +116,33 @@ impl System {
     /// Analyse the structure of `graph`: ordering, block pattern, symbolic Cholesky.
     pub(crate) fn new(graph: &Graph, parallel: bool) -> Result<System, GraphError> {
         let par = if parallel { Par::rayon(0) } else { Par::Seq };
-        let values = &graph.values;
-        let nv = values.len();
-        let mut offsets = vec![None; nv];
-        let mut dims = vec![0usize; nv];
-        let mut n = 0usize;
-        for v in 0..nv {
-            let d = values.vals[v].kind().dim();
-            dims[v] = d;
-            if !graph.fixed[v] {
-                offsets[v] = Some(n);
-                n += d;
-            }
-        }
+        let (mut offsets, dims, n) = free_layout(&graph.values, &graph.fixed);
         if n == 0 || graph.factors.is_empty() {
             return Err(GraphError::Empty);
         }
-        // block pattern: for each free variable (block column) the block rows below it
-        let mut rows_of: Vec<Vec<usize>> = vec![Vec::new(); nv];
-        let mut factor_vars: Vec<Vec<usize>> = Vec::with_capacity(graph.factors.len());
-        for f in &graph.factors {
-            let mut vs: Vec<usize> = f
-                .keys()
-                .iter()
-                .map(|k| k.0)
-                .filter(|&v| offsets[v].is_some())
-                .collect();
-            vs.sort_unstable();
-            vs.dedup();
-            for (i, &a) in vs.iter().enumerate() {
-                for &b in &vs[..i] {
-                    rows_of[b].push(a);
-                }
-            }
-            factor_vars.push(vs);
-        }
-        for r in rows_of.iter_mut() {
-            r.sort_unstable();
-            r.dedup();
-        }
+        let factor_vars = factor_variables(graph, &offsets);
         // Fill-reducing order of the variables (AMD on the block graph); the reduced system is
         // laid out in that order so faer factorises it without permuting every iteration.
-        let order = block_amd(&offsets, &rows_of)?;
-        let mut rank = vec![usize::MAX; nv];
-        n = 0;
-        for (k, &v) in order.iter().enumerate() {
-            rank[v] = k;
-            offsets[v] = Some(n);
-            n += dims[v];
-        }
-        let mut rows_of: Vec<Vec<usize>> = vec![Vec::new(); nv];
-        for vs in &factor_vars {
-            for (i, &a) in vs.iter().enumerate() {
-                for &b in &vs[..i] {
-                    let (lo, hi) = if rank[a] < rank[b] { (a, b) } else { (b, a) };
-                    rows_of[lo].push(hi);
-                }
-            }
-        }
-        for r in rows_of.iter_mut() {
-            r.sort_unstable_by_key(|&v| rank[v]);
-            r.dedup();
-        }
-        // scalar CSC (lower triangle)
-        let mut col_ptr = Vec::with_capacity(n + 1);
-        let mut row_idx = Vec::new();
-        let mut diag_pos = Vec::with_capacity(n);
-        col_ptr.push(0);
-        for &v in &order {
-            let Some(off) = offsets[v] else { continue };
-            let d = dims[v];
-            for k in 0..d {
-                diag_pos.push(row_idx.len());
-                row_idx.extend(off + k..off + d);
-                for &a in &rows_of[v] {
-                    if let Some(oa) = offsets[a] {
-                        row_idx.extend(oa..oa + dims[a]);
-                    }
-                }
-                col_ptr.push(row_idx.len());
-            }
-        }
-        // Within column `gb + cb` of block column `b`: the diagonal block's rows `cb..db`, then
-        // each block row of `rows_of[b]` in turn; `prefix[b][k]` = rows before block row k.
-        let prefix: Vec<Vec<usize>> = rows_of
+        let order = block_amd(&offsets, &block_rows(&factor_vars, dims.len(), |v| v))?;
+        let (rank, n) = apply_order(&order, &dims, &mut offsets);
+        let rows_of = block_rows(&factor_vars, dims.len(), |v| rank[v]);
+        let (col_ptr, row_idx, diag_pos) = scalar_csc(&order, &offsets, &dims, &rows_of, n);
+        let prefix = block_prefix(&rows_of, &dims);
+        let refs = PatternRefs {
+            offsets: &offsets,
+            dims: &dims,
+            col_ptr: &col_ptr,
+            row_idx: &row_idx,
+            rows_of: &rows_of,
+            rank: &rank,
+            prefix: &prefix,
+        };
+        let maps = graph
+            .factors
             .iter()
-            .map(|r| {
-                let mut acc = 0;
-                r.iter()
-                    .map(|&a| {
-                        let p = acc;
-                        acc += dims[a];
-                        p
-                    })
-                    .collect()
-            })
-            .collect();
-        // per-factor maps
-        let mut maps = Vec::with_capacity(graph.factors.len());
-        for (f, vs) in graph.factors.iter().zip(&factor_vars) {
-            let keys = f.keys();
-            // local offsets of the distinct free variables
-            let mut local_off = Vec::with_capacity(vs.len());
-            let mut local = 0;
-            for &v in vs {
-                local_off.push(local);
-                local += dims[v];
-            }
-            let mut slots = Vec::with_capacity(keys.len());
-            let mut col = 0;
-            for k in &keys {
-                let d = dims[k.0];
-                let lo = vs.iter().position(|&v| v == k.0).map(|p| local_off[p]);
-                slots.push((col, d, lo));
-                col += d;
-            }
-            let pair = pair_map(
-                &keys,
-                vs,
-                &offsets,
-                &dims,
-                &col_ptr,
-                &rows_of,
-                &rank,
-                &prefix,
-                f.sqrt_information().shape(),
-                f.error_dim(),
-            )?;
-            if let Some(pair) = pair {
-                maps.push(FactorMap {
-                    slots,
-                    raw_cols: col,
-                    local,
-                    hloc: Vec::new(),
-                    hpos: Vec::new(),
-                    gmap: Vec::new(),
-                    pair: Some(pair),
-                });
-                continue;
-            }
-            let mut hloc = Vec::new();
-            let mut hpos = Vec::new();
-            let mut gmap = Vec::new();
-            for (ia, &a) in vs.iter().enumerate() {
-                let (Some(ga), la, da) = (offsets[a], local_off[ia], dims[a]) else {
-                    continue;
-                };
-                for ra in 0..da {
-                    gmap.push(((la + ra) as u32, (ga + ra) as u32));
-                }
-                for (ib, &b) in vs.iter().enumerate() {
-                    let (Some(gb), lb, db) = (offsets[b], local_off[ib], dims[b]) else {
-                        continue;
-                    };
-                    if ga < gb {
-                        continue; // upper triangle
-                    }
-                    // Offset of the block's first row from `col_ptr[gb + cb] - cb`; a block-level
-                    // search, then plain arithmetic per entry (no per-scalar search).
-                    let skip = if a == b {
-                        0
-                    } else {
-                        let k = rows_of[b]
-                            .binary_search_by_key(&rank[a], |&v| rank[v])
-                            .map_err(|_| {
-                                GraphError::Linear(format!(
-                                    "internal pattern miss at block ({a},{b})"
-                                ))
-                            })?;
-                        db + prefix[b][k]
-                    };
-                    for cb in 0..db {
-                        let base = col_ptr[gb + cb] + skip - cb;
-                        let first = if a == b { cb } else { 0 };
-                        for ra in first..da {
-                            let pos = base + ra;
-                            debug_assert_eq!(row_idx.get(pos), Some(&(ga + ra)));
-                            debug_assert!(pos < col_ptr[gb + cb + 1]);
-                            hloc.push(((la + ra) as u32, (lb + cb) as u32));
-                            hpos.push(pos as u32);
-                        }
-                    }
-                }
-            }
-            maps.push(FactorMap {
-                slots,
-                raw_cols: col,
-                local,
-                hloc,
-                hpos,
-                gmap,
-                pair: None,
-            });
-        }
+            .zip(&factor_vars)
+            .map(|(f, vs)| factor_map(f.as_ref(), vs, &refs))
+            .collect::<Result<Vec<_>, _>>()?;
         let pattern = SymbolicSparseColMat::new_checked(n, n, col_ptr, None, row_idx);
         let sym = pattern.as_ref();
         // Supernodal always: faer's automatic choice picks simplicial for pose graphs, which
@@ -722,6 +559,143 @@ fn finish(
 
 /// Values per two-pose factor: two lower-triangular 6 × 6 blocks and one full block.
 const PAIR_H: usize = 21 + 21 + 36;
+
+/// The reduced system's pattern, as the per-factor maps read it.
+struct PatternRefs<'a> {
+    offsets: &'a [Option<usize>],
+    dims: &'a [usize],
+    col_ptr: &'a [usize],
+    row_idx: &'a [usize],
+    rows_of: &'a [Vec<usize>],
+    rank: &'a [usize],
+    prefix: &'a [Vec<usize>],
+}
+
+/// Hessian and gradient scatter slots of a factor with free variables `vs` (local offsets
+/// `local_off`): `(local row, local column)` → position in the CSC values (lower triangle), and
+/// local → global gradient rows.
+#[allow(clippy::type_complexity)]
+fn scatter_slots(
+    vs: &[usize],
+    local_off: &[usize],
+    p: &PatternRefs<'_>,
+) -> Result<(Vec<(u32, u32)>, Vec<u32>, Vec<(u32, u32)>), GraphError> {
+    let PatternRefs {
+        offsets,
+        dims,
+        col_ptr,
+        row_idx,
+        rows_of,
+        rank,
+        prefix,
+    } = *p;
+    let mut hloc = Vec::new();
+    let mut hpos = Vec::new();
+    let mut gmap = Vec::new();
+    for (ia, &a) in vs.iter().enumerate() {
+        let (Some(ga), la, da) = (offsets[a], local_off[ia], dims[a]) else {
+            continue;
+        };
+        for ra in 0..da {
+            gmap.push(((la + ra) as u32, (ga + ra) as u32));
+        }
+        for (ib, &b) in vs.iter().enumerate() {
+            let (Some(gb), lb, db) = (offsets[b], local_off[ib], dims[b]) else {
+                continue;
+            };
+            if ga < gb {
+                continue; // upper triangle
+            }
+            // Offset of the block's first row from `col_ptr[gb + cb] - cb`; a block-level
+            // search, then plain arithmetic per entry (no per-scalar search).
+            let skip = if a == b {
+                0
+            } else {
+                let k = rows_of[b]
+                    .binary_search_by_key(&rank[a], |&v| rank[v])
+                    .map_err(|_| {
+                        GraphError::Linear(format!("internal pattern miss at block ({a},{b})"))
+                    })?;
+                db + prefix[b][k]
+            };
+            for cb in 0..db {
+                let base = col_ptr[gb + cb] + skip - cb;
+                let first = if a == b { cb } else { 0 };
+                for ra in first..da {
+                    let pos = base + ra;
+                    debug_assert_eq!(row_idx.get(pos), Some(&(ga + ra)));
+                    debug_assert!(pos < col_ptr[gb + cb + 1]);
+                    hloc.push(((la + ra) as u32, (lb + cb) as u32));
+                    hpos.push(pos as u32);
+                }
+            }
+        }
+    }
+    Ok((hloc, hpos, gmap))
+}
+
+/// Where factor `f` (free variables `vs`) scatters its Jacobian columns, its Hessian block
+/// entries and its gradient rows in the reduced system.
+fn factor_map(f: &dyn Factor, vs: &[usize], p: &PatternRefs<'_>) -> Result<FactorMap, GraphError> {
+    let PatternRefs {
+        offsets,
+        dims,
+        col_ptr,
+        rows_of,
+        rank,
+        prefix,
+        ..
+    } = *p;
+    let keys = f.keys();
+    // local offsets of the distinct free variables
+    let mut local_off = Vec::with_capacity(vs.len());
+    let mut local = 0;
+    for &v in vs {
+        local_off.push(local);
+        local += dims[v];
+    }
+    let mut slots = Vec::with_capacity(keys.len());
+    let mut col = 0;
+    for k in &keys {
+        let d = dims[k.0];
+        let lo = vs.iter().position(|&v| v == k.0).map(|p| local_off[p]);
+        slots.push((col, d, lo));
+        col += d;
+    }
+    let pair = pair_map(
+        &keys,
+        vs,
+        offsets,
+        dims,
+        col_ptr,
+        rows_of,
+        rank,
+        prefix,
+        f.sqrt_information().shape(),
+        f.error_dim(),
+    )?;
+    if let Some(pair) = pair {
+        return Ok(FactorMap {
+            slots,
+            raw_cols: col,
+            local,
+            hloc: Vec::new(),
+            hpos: Vec::new(),
+            gmap: Vec::new(),
+            pair: Some(pair),
+        });
+    }
+    let (hloc, hpos, gmap) = scatter_slots(vs, &local_off, p)?;
+    Ok(FactorMap {
+        slots,
+        raw_cols: col,
+        local,
+        hloc,
+        hpos,
+        gmap,
+        pair: None,
+    })
+}
 
 /// The pair layout of a factor, when it has exactly two distinct free 6-D variables in raw
 /// slots 0 and 1 and a 6 × 6 square-root information.
