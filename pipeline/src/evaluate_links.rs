@@ -15,6 +15,7 @@ use crate::evaluate::session_truth;
 use crate::plan::Plan;
 use seachange_core::csv_columns::{number, read_csv_columns};
 use seachange_core::navtable::NavTable;
+use seachange_merge::link_information::information_rank;
 use seachange_sim::Truth;
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -24,21 +25,6 @@ pub const CHI2_2_3SIGMA: f64 = 11.829;
 
 /// χ²(1) at 99.73 % (the one-dimensional 3σ, for a link constraining one direction).
 pub const CHI2_1_3SIGMA: f64 = 9.0;
-
-/// Directions a link's horizontal information `[[a, b], [b, c]]` constrains: its eigenvalues
-/// above 10⁻⁹ of the largest (0, 1 or 2; the merge writes rank-1 links along ridges exactly
-/// singular).
-pub fn information_rank(a: f64, b: f64, c: f64) -> usize {
-    let (mean, half) = (0.5 * (a + c), (0.25 * (a - c) * (a - c) + b * b).sqrt());
-    let (hi, lo) = (mean + half, mean - half);
-    if hi.is_nan() || hi <= 0.0 {
-        0
-    } else if lo > 1e-9 * hi {
-        2
-    } else {
-        1
-    }
-}
 
 /// The links' scores.
 #[derive(Debug, Clone, Default, Serialize)]
@@ -158,19 +144,4 @@ pub fn format_links(m: &LinkMetrics) -> String {
         m.accepted_error_median_m,
         m.accepted_nees_mean
     )
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn rank_counts_the_constrained_directions() {
-        assert_eq!(information_rank(4.0, 1.0, 9.0), 2);
-        // (cos θ, sin θ)(cos θ, sin θ)ᵀ · 10⁴: one direction.
-        let (c, s) = (0.3f64.cos(), 0.3f64.sin());
-        assert_eq!(information_rank(1e4 * c * c, 1e4 * c * s, 1e4 * s * s), 1);
-        assert_eq!(information_rank(0.0, 0.0, 0.0), 0);
-        assert_eq!(information_rank(-1.0, 0.0, -1.0), 0);
-    }
 }

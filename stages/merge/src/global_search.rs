@@ -58,11 +58,12 @@ struct Dense {
     z: Vec<f64>,
     z2: Vec<f64>,
     m: Vec<f64>,
+    /// Mean centre of the occupied cells.
+    centre: (f64, f64),
 }
 
-/// `f`'s heights minus the plane `pl` at each cell centre, as a [`Dense`] lattice, and the
-/// number of occupied cells.
-fn dense(f: &HeightField, pl: [f64; 3]) -> (Dense, usize) {
+/// `f`'s heights minus the plane `pl` at each cell centre, as a [`Dense`] lattice.
+fn dense(f: &HeightField, pl: [f64; 3]) -> Dense {
     let n = f.rows * f.cols;
     let mut d = Dense {
         rows: f.rows,
@@ -70,8 +71,9 @@ fn dense(f: &HeightField, pl: [f64; 3]) -> (Dense, usize) {
         z: vec![0.0; n],
         z2: vec![0.0; n],
         m: vec![0.0; n],
+        centre: (0.0, 0.0),
     };
-    let mut occupied = 0;
+    let (mut occupied, mut sx, mut sy) = (0usize, 0.0, 0.0);
     for r in 0..f.rows {
         for c in 0..f.cols {
             let z = f.at(r, c);
@@ -83,10 +85,13 @@ fn dense(f: &HeightField, pl: [f64; 3]) -> (Dense, usize) {
                 d.z2[k] = v * v;
                 d.m[k] = 1.0;
                 occupied += 1;
+                (sx, sy) = (sx + x, sy + y);
             }
         }
     }
-    (d, occupied)
+    let nf = occupied.max(1) as f64;
+    d.centre = (sx / nf, sy / nf);
+    d
 }
 
 /// Sums over the cells both maps cover when a's cell (r, c) meets b's cell (r + sr, c + sc):
@@ -185,8 +190,8 @@ pub fn global_offset(
     }
     let pa = plane(a)?;
     let pb = plane(b)?;
-    let (da, occupied_a) = dense(a, pa);
-    let (db, _) = dense(b, pb);
+    let da = dense(a, pa);
+    let db = dense(b, pb);
     // Offset index i pairs a's row r with b's row r + k0 − i, at the offset
     // o = frac + i·h (frac = x0_a − x0_b − k0·h, within half a cell).
     let k0 = |d0: f64| (d0 / cell).round() as i64;
@@ -217,7 +222,7 @@ pub fn global_offset(
     let second = second_minimum(&grid, w, rad, (bi, bj), &ok);
     let (on, oe) = (frac_x + bi as f64 * cell, frac_y + bj as f64 * cell);
     // The plane offset at the centre of a's cells: the raw maps' vertical offset.
-    let (cx, cy) = occupied_centre(a, occupied_a);
+    let (cx, cy) = da.centre;
     let plane_gap =
         (pa[0] + pa[1] * cx + pa[2] * cy) - (pb[0] + pb[1] * (cx - on) + pb[2] * (cy - oe));
     Some(GlobalOffset {
@@ -228,21 +233,6 @@ pub fn global_offset(
         second_score: second,
         overlap_cells: best.1,
     })
-}
-
-/// Mean centre of `f`'s occupied cells.
-fn occupied_centre(f: &HeightField, occupied: usize) -> (f64, f64) {
-    let mut s = (0.0, 0.0);
-    for r in 0..f.rows {
-        for c in 0..f.cols {
-            if f.at(r, c).is_finite() {
-                let (x, y) = f.center(r, c);
-                s = (s.0 + x, s.1 + y);
-            }
-        }
-    }
-    let nf = occupied.max(1) as f64;
-    (s.0 / nf, s.1 / nf)
 }
 
 /// Best score of another *local minimum* (no better valid neighbour) more than 2 cells from
@@ -356,7 +346,7 @@ mod tests {
         let radius = 4.0;
         let oracle = brute_force(&a, &b, radius);
         let (pa, pb) = (plane(&a).unwrap(), plane(&b).unwrap());
-        let ((da, _), (db, _)) = (dense(&a, pa), dense(&b, pb));
+        let (da, db) = (dense(&a, pa), dense(&b, pb));
         let h = a.cell_m;
         let k0r = ((a.x0_m - b.x0_m) / h).round() as i64;
         let k0c = ((a.y0_m - b.y0_m) / h).round() as i64;
@@ -394,7 +384,14 @@ mod tests {
         // The reported offset puts b's cell centres exactly on a's.
         assert!(((g.north_m - fx) / h - ((g.north_m - fx) / h).round()).abs() < 1e-9);
         let slow = oracle[bi as usize * w + bj as usize];
-        let (cx, cy) = occupied_centre(&a, a.z_m.iter().filter(|z| z.is_finite()).count());
+        let occupied: Vec<(f64, f64)> = (0..a.rows)
+            .flat_map(|r| (0..a.cols).map(move |c| (r, c)))
+            .filter(|&(r, c)| a.at(r, c).is_finite())
+            .map(|(r, c)| a.center(r, c))
+            .collect();
+        let nf = occupied.len() as f64;
+        let cx = occupied.iter().map(|p| p.0).sum::<f64>() / nf;
+        let cy = occupied.iter().map(|p| p.1).sum::<f64>() / nf;
         let gap = (pa[0] + pa[1] * cx + pa[2] * cy)
             - (pb[0] + pb[1] * (cx - g.north_m) + pb[2] * (cy - g.east_m));
         assert!(

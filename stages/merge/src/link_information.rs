@@ -40,10 +40,27 @@ pub fn horizontal_information(info: &nalgebra::Matrix4<f64>) -> Option<Matrix2<f
     Some(e.eigenvectors * Matrix2::from_diagonal(&lam) * e.eigenvectors.transpose())
 }
 
+/// Directions a horizontal information `[[nn, ne], [ne, ee]]` constrains: its eigenvalues
+/// above [`RANK_TOLERANCE`] of the largest (0, 1 or 2). Also what `seachange evaluate` scores
+/// `merge/submap_links.csv` by.
+pub fn information_rank(nn: f64, ne: f64, ee: f64) -> usize {
+    let (mean, half) = (
+        0.5 * (nn + ee),
+        (0.25 * (nn - ee) * (nn - ee) + ne * ne).sqrt(),
+    );
+    let (hi, lo) = (mean + half, mean - half);
+    if hi.is_nan() || hi <= 0.0 {
+        0
+    } else if lo > RANK_TOLERANCE * hi {
+        2
+    } else {
+        1
+    }
+}
+
 /// The χ² gate of a link with (projected) horizontal information `info`, by its rank.
 pub fn gate_for(info: &Matrix2<f64>) -> f64 {
-    let e = info.symmetric_eigenvalues();
-    if e.min() > RANK_TOLERANCE * e.max() {
+    if information_rank(info[(0, 0)], info[(0, 1)], info[(1, 1)]) == 2 {
         LINK_GATE_CHI2
     } else {
         LINK_GATE_CHI2_RANK1
@@ -72,6 +89,16 @@ pub fn inverse_block(chol: &crate::dense_llt::DenseLlt, idx: &[usize]) -> DMatri
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn rank_counts_the_constrained_directions() {
+        assert_eq!(information_rank(4.0, 1.0, 9.0), 2);
+        // (cos θ, sin θ)(cos θ, sin θ)ᵀ · 10⁴: one direction.
+        let (c, s) = (0.3f64.cos(), 0.3f64.sin());
+        assert_eq!(information_rank(1e4 * c * c, 1e4 * c * s, 1e4 * s * s), 1);
+        assert_eq!(information_rank(0.0, 0.0, 0.0), 0);
+        assert_eq!(information_rank(-1.0, 0.0, -1.0), 0);
+    }
 
     #[test]
     fn rank_one_information_is_kept_along_its_direction_whatever_the_rounding() {

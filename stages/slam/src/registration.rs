@@ -221,7 +221,9 @@ impl Registration {
         self.reason == LinkReason::Accepted
     }
 
-    fn failed(prior: &Prior, reason: LinkReason) -> Registration {
+    /// A registration that ended with `reason` before producing an estimate: the prior's
+    /// pose, no information.
+    pub(crate) fn failed(prior: &Prior, reason: LinkReason) -> Registration {
         Registration {
             a_from_b: prior.a_from_b,
             information: Matrix4::zeros(),
@@ -431,6 +433,22 @@ pub(crate) mod tests {
 
     pub(crate) fn surface(pts: &[[f32; 3]]) -> Surface {
         Surface::from_finest(HeightField::from_points(pts.iter(), 0.1).unwrap(), 3)
+    }
+
+    /// `a` around the origin, `b` the same textured terrain seen from a frame at
+    /// (4, 3, 0.5), and that frame as the true `a_from_b`.
+    pub(crate) fn shifted_pair() -> (Surface, Surface, Pose4) {
+        let a = surface(&patch(&textured, [0.0, 0.0], 8.0, [0.0; 3], 0.0, 0.003, 1));
+        let b = surface(&patch(
+            &textured,
+            [3.0, 2.0],
+            8.0,
+            [4.0, 3.0, 0.5],
+            0.0,
+            0.003,
+            2,
+        ));
+        (a, b, Pose4::translation(4.0, 3.0, 0.5))
     }
 
     struct Case {

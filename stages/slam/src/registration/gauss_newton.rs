@@ -251,23 +251,7 @@ pub(super) fn reconverge_in_subspace(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::registration::tests::{patch, surface, textured};
-
-    /// `a` around the origin, `b` the same textured terrain seen from a frame at
-    /// (4, 3, 0.5), and that frame as the true `a_from_b`.
-    fn shifted_pair() -> (Surface, Surface, Pose4) {
-        let a = surface(&patch(&textured, [0.0, 0.0], 8.0, [0.0; 3], 0.0, 0.003, 1));
-        let b = surface(&patch(
-            &textured,
-            [3.0, 2.0],
-            8.0,
-            [4.0, 3.0, 0.5],
-            0.0,
-            0.003,
-            2,
-        ));
-        (a, b, Pose4::translation(4.0, 3.0, 0.5))
-    }
+    use crate::registration::tests::shifted_pair;
 
     #[test]
     fn refine_recovers_the_shift_of_a_shifted_surface() {

@@ -286,21 +286,11 @@ pub(super) fn sigma_per_axis(covariance: &Matrix4<f64>, proj: &Matrix4<f64>) -> 
 mod tests {
     use super::*;
     use crate::registration::gauss_newton::{cell_points, refine, rms_radius};
-    use crate::registration::tests::{patch, surface, textured};
+    use crate::registration::tests::shifted_pair;
 
     #[test]
     fn textured_terrain_observes_every_estimated_direction() {
-        let a = surface(&patch(&textured, [0.0, 0.0], 8.0, [0.0; 3], 0.0, 0.003, 1));
-        let b = surface(&patch(
-            &textured,
-            [3.0, 2.0],
-            8.0,
-            [4.0, 3.0, 0.5],
-            0.0,
-            0.003,
-            2,
-        ));
-        let truth = Pose4::translation(4.0, 3.0, 0.5);
+        let (a, b, truth) = shifted_pair();
         for (estimate_yaw, rank) in [(false, 3), (true, 4)] {
             let p = RegistrationParams {
                 estimate_yaw,

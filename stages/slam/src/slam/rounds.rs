@@ -191,8 +191,7 @@ pub(super) fn accepted_pairs(cache: &LinkCache) -> BTreeSet<(usize, usize)> {
 #[cfg(test)]
 pub(super) mod tests {
     use super::*;
-    use crate::registration::Registration;
-    use nalgebra::Matrix4;
+    use crate::registration::{Prior, Registration};
 
     /// A link `a`–`b` whose registration ended with `reason`.
     pub(in crate::slam) fn link(a: usize, b: usize, reason: LinkReason) -> Link {
@@ -201,22 +200,13 @@ pub(super) mod tests {
             b,
             round: 0,
             candidate_overlap: 0.5,
-            registration: Registration {
-                a_from_b: Pose4::translation(0.0, 0.0, 0.0),
-                information: Matrix4::zeros(),
-                covariance: Matrix4::zeros(),
-                sigma: [f64::INFINITY; 4],
-                rank: 0,
-                residual_rms_m: f64::NAN,
-                overlap_fraction: 0.0,
-                overlap_cells: 0,
-                best_score_m2: f64::NAN,
-                second_score_m2: f64::NAN,
-                distinctiveness: f64::NAN,
-                mahalanobis2: f64::NAN,
-                iterations: 0,
+            registration: Registration::failed(
+                &Prior {
+                    a_from_b: Pose4::translation(0.0, 0.0, 0.0),
+                    gate: None,
+                },
                 reason,
-            },
+            ),
             solver_weight: f64::NAN,
         }
     }
