@@ -117,6 +117,28 @@ pub(crate) fn side_offset(
 /// Evaluate every change pair against truth; pairs or methods without truth or files are
 /// skipped.
 pub fn evaluate_changes(plan: &Plan, evals: &[SessionEvaluation]) -> Vec<ChangeMetrics> {
+    evaluate_changes_with_truth(plan, evals)
+        .into_iter()
+        .map(|(m, _)| m)
+        .collect()
+}
+
+/// The true change on the cells of one method's difference map.
+#[derive(Debug, Clone)]
+pub struct TruthMap {
+    /// The difference map's lattice (site CRS).
+    pub spec: seachange_core::grid::GridSpec,
+    /// Its projection.
+    pub frame: seachange_grid::ProjectedFrame,
+    /// True change per cell (elevation to − from), NaN where not compared, m.
+    pub change_m: Vec<f32>,
+}
+
+/// [`evaluate_changes`] with each method's [`TruthMap`].
+pub fn evaluate_changes_with_truth(
+    plan: &Plan,
+    evals: &[SessionEvaluation],
+) -> Vec<(ChangeMetrics, TruthMap)> {
     let stat = StatCache::load(&plan.site.output_dir);
     let Ok(statuses) = engine::decide(plan, &stat, &[]) else {
         return Vec::new();
@@ -155,19 +177,45 @@ pub fn evaluate_changes(plan: &Plan, evals: &[SessionEvaluation]) -> Vec<ChangeM
                     .and_then(|t| serde_json::from_str(&t).ok())
                     .unwrap_or_default();
             let off = side_offset(evals, &sf, method);
-            out.push(score(
-                pair.scope(),
-                method,
-                &r,
-                &budget,
-                &frame,
-                off,
-                d_from,
-                d_to,
-            ));
+            let (m, truth_m) = score(pair.scope(), method, &r, &budget, &frame, off, d_from, d_to);
+            let truth = TruthMap {
+                spec: r.spec,
+                frame: frame.clone(),
+                change_m: truth_m,
+            };
+            out.push((m, truth));
         }
     }
     out
+}
+
+/// Writes `evaluation/changes/<pair>/truth_<method>.tif` under the site's output (the true
+/// change on the difference map's cells), so false and missed change can be looked at beside
+/// `difference_<method>.tif`; returns the path.
+///
+/// # Errors
+/// When the folder or the GeoTIFF cannot be written.
+pub fn write_truth_map(
+    plan: &Plan,
+    m: &ChangeMetrics,
+    truth: &TruthMap,
+) -> Result<std::path::PathBuf, String> {
+    let dir = plan
+        .site
+        .output_dir
+        .join("evaluation")
+        .join("changes")
+        .join(&m.pair);
+    let path = dir.join(format!("truth_{}.tif", m.method));
+    let band = seachange_grid::Band {
+        description: "true_change_m (elevation to - from, simulated truth at the cell centre)",
+        unit: "m",
+        data: &truth.change_m,
+    };
+    std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    seachange_grid::write_geotiff(&path, &truth.spec, &truth.frame, &[band])
+        .map_err(|e| e.to_string())?;
+    Ok(path)
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -180,7 +228,7 @@ fn score(
     off: [f64; 2],
     d_from: &seachange_core::grid::Grid<f64>,
     d_to: &seachange_core::grid::Grid<f64>,
-) -> ChangeMetrics {
+) -> (ChangeMetrics, Vec<f32>) {
     let s = r.spec;
     let a = s.cell_m * s.cell_m;
     let (change, sigma, class) = (&r.bands[0], &r.bands[1], &r.bands[2]);
@@ -200,6 +248,7 @@ fn score(
     let mut false_by: std::collections::BTreeMap<String, u64> = Default::default();
     let mut subtle_by: std::collections::BTreeMap<String, u64> = Default::default();
     let (mut removed, mut added, mut false_m3) = (0.0, 0.0, 0.0);
+    let mut truth_m = vec![f32::NAN; s.len()];
     for row in 0..s.rows {
         for col in 0..s.cols {
             let i = row * s.cols + col;
@@ -216,6 +265,7 @@ fn score(
             if !t.is_finite() {
                 continue;
             }
+            truth_m[i] = t as f32;
             compared += 1;
             removed += a * (-t).max(0.0);
             added += a * t.max(0.0);
@@ -251,7 +301,7 @@ fn score(
     let (added_m3, added_sigma_m3) = band_budget(budget, "thresholded", "raising");
     let (removed_region_m3, removed_region_sigma_m3) = band_budget(budget, "regions", "lowering");
     let (added_region_m3, added_region_sigma_m3) = band_budget(budget, "regions", "raising");
-    ChangeMetrics {
+    let metrics = ChangeMetrics {
         pair,
         method: method.to_string(),
         compared_cells: compared,
@@ -284,7 +334,8 @@ fn score(
             .map(|(k, v)| (k, frac(v, subtle)))
             .collect(),
         false_change_m3: false_m3,
-    }
+    };
+    (metrics, truth_m)
 }
 
 /// A plain-text table.

@@ -357,7 +357,18 @@ fn cmd_evaluate(config: &Path) -> anyhow::Result<ExitCode> {
         seachange_core::atomic::write_json_atomic(&path, &mask)?;
         println!("wrote {}", path.display());
     }
-    let changes = seachange_pipeline::evaluate_change::evaluate_changes(&plan, &evals);
+    let with_truth =
+        seachange_pipeline::evaluate_change::evaluate_changes_with_truth(&plan, &evals);
+    for (m, truth) in &with_truth {
+        match seachange_pipeline::evaluate_change::write_truth_map(&plan, m, truth) {
+            Ok(path) => println!("wrote {}", path.display()),
+            Err(e) => eprintln!(
+                "warning: truth map of {} {} not written: {e}",
+                m.pair, m.method
+            ),
+        }
+    }
+    let changes: Vec<_> = with_truth.into_iter().map(|(m, _)| m).collect();
     if !changes.is_empty() {
         print!(
             "{}",

@@ -1,7 +1,7 @@
 //! Judging registration links against a known true trajectory (simulation and validation).
 //!
-//! A submap is a rigid cloud built from dead-reckoned poses, so its "true pose" is its DR
-//! origin moved by the mean DR error over its pings (translation only: links are 3-DoF by
+//! A submap is a rigid cloud built from dead-reckoned poses (`SlamResult::submap_navigation`),
+//! so its "true pose" is its DR origin moved by the mean DR error over its pings (translation only: links are 3-DoF by
 //! default). A link's error is `a_from_b ⊖ (true_a⁻¹ ∘ true_b)`, judged in its own
 //! information: `d² = eᵀ Λ e`, beyond "3σ" when above the χ² 99.73 % point for its rank.
 
@@ -27,7 +27,7 @@ pub fn true_submap_pose(
     truth_ned: &dyn Fn(f64) -> Option<[f64; 3]>,
 ) -> Option<Pose4> {
     let m = r.submaps.get(k)?;
-    let d = &r.dead_reckoning;
+    let d = &r.submap_navigation;
     let (mut en, mut ee, mut ed, mut n) = (0.0, 0.0, 0.0, 0.0);
     for i in m.first_ping..m.end_ping {
         let t = truth_ned(*d.time_s.get(i)?)?;

@@ -188,8 +188,12 @@ pub struct SlamResult {
     pub beacons: Vec<Beacon>,
     /// Corrected navigation at every ping.
     pub navigation: NavTable,
-    /// Dead reckoning at every ping (for comparison).
+    /// Dead reckoning (the forward filter) at every ping, for comparison.
     pub dead_reckoning: NavTable,
+    /// The dead reckoning the submaps were built from (the smoothed states,
+    /// `with_smoothed_states`): a submap's true pose is judged against it
+    /// (crate::link_truth).
+    pub submap_navigation: NavTable,
     /// Rounds run.
     pub rounds: usize,
     /// USBL fixes used.
@@ -374,7 +378,7 @@ fn run_slam_pass(
     params: &SlamParams,
 ) -> Result<SlamResult, SlamError> {
     let session = bundle.meta.name.clone();
-    let dr = dead_reckoning(bundle, frame, nav_params, params)?;
+    let (forward, dr) = dead_reckoning(bundle, frame, nav_params, params)?;
     let (maps, dropouts) = build_submaps(bundle, &dr, params);
     let times: Vec<f64> = maps.iter().map(|m| m.first_time_s).collect();
     let chain =
@@ -411,7 +415,7 @@ fn run_slam_pass(
     };
     let links = final_links(cache, &s.link_weights);
     let nav = corrected_navigation(&maps, &dr, &s, with_yaw);
-    let drt = dr_table(&dr);
+    let drt = dr_table(&forward);
     let dr_covariance_at_origin = maps.iter().map(|m| dr.covariance[m.first_ping]).collect();
     Ok(SlamResult {
         dr_covariance_at_origin,
@@ -424,6 +428,7 @@ fn run_slam_pass(
         beacons: s.beacons,
         navigation: nav,
         dead_reckoning: drt,
+        submap_navigation: dr_table(&dr),
         rounds,
         usbl_used: s.usbl_used,
         usbl_rejected: s.usbl_rejected,
@@ -432,14 +437,15 @@ fn run_slam_pass(
     })
 }
 
-/// Check the parameters and the search memory, then dead-reckon the session; the solution
-/// must cover every ping.
+/// Check the parameters and the search memory, then dead-reckon the session: the forward
+/// filter (the `dead_reckoning` reported beside SLAM) and the same with the smoothed states
+/// that SLAM builds on ([`with_smoothed_states`]); the solution must cover every ping.
 fn dead_reckoning(
     bundle: &Bundle,
     frame: &LocalFrame,
     nav_params: &NavParams,
     params: &SlamParams,
-) -> Result<NavSolution, SlamError> {
+) -> Result<(NavSolution, NavSolution), SlamError> {
     let session = bundle.meta.name.clone();
     params.check().map_err(SlamError::Params)?;
     crate::registration::check_search_memory(
@@ -466,7 +472,27 @@ fn dead_reckoning(
             ),
         });
     }
-    Ok(dr)
+    let smoothed = seachange_nav::filter::run_filter(bundle, frame, nav_params, Mode::Dr, true)
+        .map_err(nav_err)?;
+    let mut shaped = dr.clone();
+    with_smoothed_states(&mut shaped, smoothed);
+    Ok((dr, shaped))
+}
+
+/// The states of `smoothed` (dead reckoning with the RTS smoother) in `dr` (the forward
+/// filter), where both cover the same pings; the covariances stay the forward filter's.
+///
+/// The geometry of a submap — each ping's pose relative to the submap origin — and the
+/// graph's initial origins come from the smoothed states: the forward filter's depth lags and
+/// follows the pressure noise (≈ 0.4 cm RMS about its submap's mean on the demo), the
+/// smoother's half of that, and a submap is rigid, so what its shape gets wrong stays in the
+/// map. The forward covariance is kept because the submap rules (split at DR growth, link σ
+/// from internal DR growth) need the growth of the dead-reckoning uncertainty since the
+/// origin, which only the forward pass has (a smoothed σ bulges between absolute fixes).
+fn with_smoothed_states(dr: &mut NavSolution, smoothed: NavSolution) {
+    if smoothed.state.len() == dr.state.len() && smoothed.time_s == dr.time_s {
+        dr.state = smoothed.state;
+    }
 }
 
 /// The session's submaps along the DR track (split at DVL dropouts when asked), and the

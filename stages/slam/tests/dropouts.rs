@@ -2,7 +2,7 @@
 //! SLAM through DVL bottom-lock dropouts (CI-sized; the 20-seed version is the
 //! `dropouts_monte_carlo` example): on a session with four dropouts of 8–25 s the worst
 //! offset-removed error stays near the RMS, where the submap rules without dropout handling
-//! fail locally by metres; a session without dropouts is unchanged bit for bit.
+//! fail locally; a session without dropouts is unchanged bit for bit.
 
 use seachange_core::geodesy::LocalFrame;
 use seachange_core::navtable::NavTable;
@@ -45,6 +45,11 @@ fn slam(scenario: &Scenario, seed: u64, split: bool) -> (NavTable, Truth, usize)
     (r.navigation, truth, r.dropouts.len())
 }
 
+/// No local failure: the worst error within 25 cm and within 4.5× the session's RMS.
+fn bounded(rms: f64, max: f64) -> bool {
+    max <= 0.25 && max <= 4.5 * rms
+}
+
 #[test]
 fn no_local_failure_after_dvl_dropouts() {
     let s = scenario();
@@ -52,16 +57,14 @@ fn no_local_failure_after_dvl_dropouts() {
     assert_eq!(dropouts, 4);
     let (rms, max) = rms_max(&truth, &nav);
     println!("with dropout handling: rms {rms:.3} m, max {max:.3} m");
-    assert!(max <= 0.4 && max <= 6.0 * rms, "rms {rms:.3} max {max:.3}");
-    // Without the dropout handling the same session fails locally by metres (the test above
-    // fails on that behaviour).
+    assert!(bounded(rms, max), "rms {rms:.3} max {max:.3}");
+    // Without the dropout handling the same session fails locally (0.28 m at 5 cm RMS since
+    // submaps are built on the smoothed DR; 2.2 m on the forward filter's), so the check
+    // above fails on that behaviour.
     let (nav, truth, _) = slam(&s, 2, false);
     let (rms0, max0) = rms_max(&truth, &nav);
     println!("without: rms {rms0:.3} m, max {max0:.3} m");
-    assert!(
-        max0 > 1.0 && max0 > 10.0 * rms0,
-        "rms {rms0:.3} max {max0:.3}"
-    );
+    assert!(!bounded(rms0, max0), "rms {rms0:.3} max {max0:.3}");
 }
 
 #[test]
