@@ -26,7 +26,7 @@ use crate::NavError;
 use seachange_core::frames::{rotation_from_rpy, slerp_rpy};
 use seachange_core::series::{bracket, interp_clamped};
 use seachange_core::stage::Warning;
-use seachange_survey::{Attitude, Bundle, Ctd};
+use seachange_survey::{Attitude, Barometer, Bundle, Ctd, Tide};
 
 /// Largest absolute pressure accepted (TEOS-10 is valid to 12 000 dbar), dbar.
 pub const MAX_PRESSURE_DBAR: f64 = 12_500.0;
@@ -259,6 +259,53 @@ pub fn depth_series(bundle: &Bundle, origin_lat_deg: f64) -> Result<DepthSolutio
     let session = bundle.meta.name.as_str();
     let dep = &bundle.depth;
     let n = dep.time_s.len().min(dep.pressure_dbar.len());
+    check_inputs(session, n, origin_lat_deg)?;
+    let mut out = DepthSolution::default();
+    let std_atm_dbar = STANDARD_ATMOSPHERE_HPA * 0.01;
+    let baro = bundle
+        .barometer
+        .as_ref()
+        .filter(|b| !b.time_s.is_empty() && !b.pressure_hpa.is_empty());
+    let tide = bundle
+        .tide
+        .as_ref()
+        .filter(|t| !t.time_s.is_empty() && !t.height_m.is_empty());
+    out.warnings
+        .extend(fallback_warnings(baro.is_some(), tide.is_some()));
+    let max_p = dep.pressure_dbar[..n]
+        .iter()
+        .fold(0.0_f64, |a, &b| if b.is_finite() { a.max(b) } else { a })
+        .min(MAX_PRESSURE_DBAR);
+    let profile = ctd_profile(
+        bundle.ctd.as_ref(),
+        max_p,
+        std_atm_dbar,
+        session,
+        &mut out.warnings,
+    )?;
+    let env = Environment {
+        baro,
+        tide,
+        profile: profile.as_ref(),
+        std_atm_dbar,
+        lat_deg: origin_lat_deg,
+        r_depth: nalgebra::Vector3::from(bundle.meta.sensors.depth.lever_arm_m),
+    };
+    for i in 0..n {
+        let t = dep.time_s[i];
+        let p_abs = dep.pressure_dbar[i];
+        check_sample(session, i, t, p_abs)?;
+        out.push(t, env.sample(t, p_abs, &bundle.attitude));
+    }
+    out.barometric_range = CorrectionRange::of(&out.barometric_m);
+    out.tide_range = CorrectionRange::of(&out.tide_m);
+    out.density_range = CorrectionRange::of(&out.density_m);
+    out.lever_arm_range = CorrectionRange::of(&out.lever_arm_m);
+    Ok(out)
+}
+
+/// A depth series needs at least one pressure sample and a site latitude in [-90, 90].
+fn check_inputs(session: &str, n: usize, origin_lat_deg: f64) -> Result<(), NavError> {
     if n == 0 {
         return Err(NavError::MissingSeries {
             session: session.into(),
@@ -273,14 +320,15 @@ pub fn depth_series(bundle: &Bundle, origin_lat_deg: f64) -> Result<DepthSolutio
             message: "latitude must be within [-90, 90]".into(),
         });
     }
-    let mut out = DepthSolution::default();
-    let std_atm_dbar = STANDARD_ATMOSPHERE_HPA * 0.01;
-    let baro = bundle
-        .barometer
-        .as_ref()
-        .filter(|b| !b.time_s.is_empty() && !b.pressure_hpa.is_empty());
-    if baro.is_none() {
-        out.warnings.push(
+    Ok(())
+}
+
+/// The warnings for a missing barometer (standard atmosphere used) and a missing tide (depths
+/// below the instantaneous sea surface).
+fn fallback_warnings(have_barometer: bool, have_tide: bool) -> Vec<Warning> {
+    let mut w = Vec::new();
+    if !have_barometer {
+        w.push(
             Warning::new(
                 "no_barometer",
                 "no barometric pressure (env/barometer.csv): the standard atmosphere 1013.25 hPa \
@@ -289,12 +337,8 @@ pub fn depth_series(bundle: &Bundle, origin_lat_deg: f64) -> Result<DepthSolutio
             .in_file("env/barometer.csv"),
         );
     }
-    let tide = bundle
-        .tide
-        .as_ref()
-        .filter(|t| !t.time_s.is_empty() && !t.height_m.is_empty());
-    if tide.is_none() {
-        out.warnings.push(
+    if !have_tide {
+        w.push(
             Warning::new(
                 "no_tide",
                 "no tide (env/tide.csv): depths are below the instantaneous sea surface, not the \
@@ -303,89 +347,133 @@ pub fn depth_series(bundle: &Bundle, origin_lat_deg: f64) -> Result<DepthSolutio
             .in_file("env/tide.csv"),
         );
     }
-    let max_p = dep.pressure_dbar[..n]
-        .iter()
-        .fold(0.0_f64, |a, &b| if b.is_finite() { a.max(b) } else { a })
-        .min(MAX_PRESSURE_DBAR);
-    let profile = match bundle.ctd.as_ref() {
-        Some(ctd) if !ctd.pressure_dbar.is_empty() => {
-            let prof = DensityProfile::from_ctd(ctd, max_p, session)?;
-            if max_p - std_atm_dbar > prof.max_measured_dbar + 10.0 {
-                out.warnings.push(
-                    Warning::new(
-                        "ctd_too_shallow",
-                        format!(
-                            "the CTD profile ends at {:.1} dbar but the vehicle reached {:.1} dbar; \
-                             the deepest measured water mass was used below the profile",
-                            prof.max_measured_dbar,
-                            max_p - std_atm_dbar
-                        ),
-                    )
-                    .in_file("env/ctd.csv"),
-                );
-            }
-            Some(prof)
-        }
-        _ => None,
+    w
+}
+
+/// The measured density profile when a CTD cast is given, to `max_p` (dbar, absolute); warns
+/// when the vehicle went deeper than the cast.
+fn ctd_profile(
+    ctd: Option<&Ctd>,
+    max_p: f64,
+    std_atm_dbar: f64,
+    session: &str,
+    warnings: &mut Vec<Warning>,
+) -> Result<Option<DensityProfile>, NavError> {
+    let Some(ctd) = ctd.filter(|c| !c.pressure_dbar.is_empty()) else {
+        return Ok(None);
     };
-    let r_depth = nalgebra::Vector3::from(bundle.meta.sensors.depth.lever_arm_m);
-    for i in 0..n {
-        let t = dep.time_s[i];
-        let p_abs = dep.pressure_dbar[i];
-        if !(p_abs.is_finite() && t.is_finite()) {
-            return Err(NavError::BadSample {
-                session: session.into(),
-                series: "nav/depth.csv",
-                index: i,
-                time_s: t,
-                message: "pressure or time is not a finite number".into(),
-            });
-        }
-        if !(-20.0..=MAX_PRESSURE_DBAR).contains(&p_abs) {
-            return Err(NavError::BadSample {
-                session: session.into(),
-                series: "nav/depth.csv",
-                index: i,
-                time_s: t,
-                message: format!(
-                    "absolute pressure {p_abs} dbar is outside [-20, {MAX_PRESSURE_DBAR}] \
-                     (TEOS-10 range); check the unit (dbar) of pressure_dbar"
+    let prof = DensityProfile::from_ctd(ctd, max_p, session)?;
+    if max_p - std_atm_dbar > prof.max_measured_dbar + 10.0 {
+        warnings.push(
+            Warning::new(
+                "ctd_too_shallow",
+                format!(
+                    "the CTD profile ends at {:.1} dbar but the vehicle reached {:.1} dbar; \
+                     the deepest measured water mass was used below the profile",
+                    prof.max_measured_dbar,
+                    max_p - std_atm_dbar
                 ),
-            });
-        }
-        let p_atm = baro
+            )
+            .in_file("env/ctd.csv"),
+        );
+    }
+    Ok(Some(prof))
+}
+
+/// A pressure sample must have a finite time and an absolute pressure within the TEOS-10 range.
+fn check_sample(session: &str, index: usize, t: f64, p_abs: f64) -> Result<(), NavError> {
+    if !(p_abs.is_finite() && t.is_finite()) {
+        return Err(NavError::BadSample {
+            session: session.into(),
+            series: "nav/depth.csv",
+            index,
+            time_s: t,
+            message: "pressure or time is not a finite number".into(),
+        });
+    }
+    if !(-20.0..=MAX_PRESSURE_DBAR).contains(&p_abs) {
+        return Err(NavError::BadSample {
+            session: session.into(),
+            series: "nav/depth.csv",
+            index,
+            time_s: t,
+            message: format!(
+                "absolute pressure {p_abs} dbar is outside [-20, {MAX_PRESSURE_DBAR}] \
+                 (TEOS-10 range); check the unit (dbar) of pressure_dbar"
+            ),
+        });
+    }
+    Ok(())
+}
+
+/// Everything a pressure sample is corrected with: atmosphere, tide, water density, the
+/// sensor's lever arm.
+struct Environment<'a> {
+    baro: Option<&'a Barometer>,
+    tide: Option<&'a Tide>,
+    profile: Option<&'a DensityProfile>,
+    std_atm_dbar: f64,
+    lat_deg: f64,
+    r_depth: nalgebra::Vector3<f64>,
+}
+
+/// One corrected pressure sample (fields as in [`DepthSolution`]), m.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct DepthSample {
+    depth_m: f64,
+    sensor_depth_m: f64,
+    barometric_m: f64,
+    tide_m: f64,
+    density_m: f64,
+    lever_arm_m: f64,
+}
+
+impl Environment<'_> {
+    /// Steps 1–4 of the module documentation for absolute pressure `p_abs` (dbar) at `t`.
+    fn sample(&self, t: f64, p_abs: f64, attitude: &Attitude) -> DepthSample {
+        let origin_lat_deg = self.lat_deg;
+        let p_atm = self
+            .baro
             .and_then(|b| interp_clamped(&b.time_s, &b.pressure_hpa, t))
             .map(|h| h * 0.01)
-            .unwrap_or(std_atm_dbar);
+            .unwrap_or(self.std_atm_dbar);
         let p_sea = p_abs - p_atm;
-        let p_sea_std = p_abs - std_atm_dbar;
+        let p_sea_std = p_abs - self.std_atm_dbar;
         let s_std = depth_standard_ocean(p_sea, origin_lat_deg);
-        let s = match &profile {
+        let s = match self.profile {
             Some(pr) => -gsw::conversions::z_from_p(p_sea, origin_lat_deg, pr.psi(p_sea), 0.0),
             None => s_std,
         };
-        let eta = tide
+        let eta = self
+            .tide
             .and_then(|td| interp_clamped(&td.time_s, &td.height_m, t))
             .unwrap_or(0.0);
         let d_sensor = s - eta;
-        let lever = match attitude_at(&bundle.attitude, t) {
-            Some(a) => -(rotation_from_rpy(a[0], a[1], a[2]) * r_depth).z,
-            None => -r_depth.z,
+        let lever = match attitude_at(attitude, t) {
+            Some(a) => -(rotation_from_rpy(a[0], a[1], a[2]) * self.r_depth).z,
+            None => -self.r_depth.z,
         };
-        out.time_s.push(t);
-        out.sensor_depth_m.push(d_sensor);
-        out.depth_m.push(d_sensor + lever);
-        out.barometric_m
-            .push(s_std - depth_standard_ocean(p_sea_std, origin_lat_deg));
-        out.tide_m.push(-eta);
-        out.density_m.push(s - s_std);
-        out.lever_arm_m.push(lever);
+        DepthSample {
+            depth_m: d_sensor + lever,
+            sensor_depth_m: d_sensor,
+            barometric_m: s_std - depth_standard_ocean(p_sea_std, origin_lat_deg),
+            tide_m: -eta,
+            density_m: s - s_std,
+            lever_arm_m: lever,
+        }
     }
-    out.barometric_range = CorrectionRange::of(&out.barometric_m);
-    out.tide_range = CorrectionRange::of(&out.tide_m);
-    out.density_range = CorrectionRange::of(&out.density_m);
-    out.lever_arm_range = CorrectionRange::of(&out.lever_arm_m);
-    Ok(out)
+}
+
+impl DepthSolution {
+    fn push(&mut self, t: f64, s: DepthSample) {
+        self.time_s.push(t);
+        self.sensor_depth_m.push(s.sensor_depth_m);
+        self.depth_m.push(s.depth_m);
+        self.barometric_m.push(s.barometric_m);
+        self.tide_m.push(s.tide_m);
+        self.density_m.push(s.density_m);
+        self.lever_arm_m.push(s.lever_arm_m);
+    }
 }
 
 #[cfg(test)]
@@ -511,5 +599,110 @@ mod tests {
         assert!((d - z).abs() < 0.01, "{d} vs brute force {z}");
         // and it differs from the standard ocean by a measurable amount
         assert!((d - depth_standard_ocean(p_end, lat)).abs() > 0.5);
+    }
+
+    #[test]
+    fn inputs_need_a_sample_and_a_valid_latitude() {
+        let e = check_inputs("s", 0, 10.0).unwrap_err().to_string();
+        assert!(e.contains("nav/depth.csv"), "{e}");
+        let e = check_inputs("s", 3, 90.5).unwrap_err().to_string();
+        assert!(e.contains("site.origin_lat_deg"), "{e}");
+        assert!(check_inputs("s", 1, -90.0).is_ok());
+    }
+
+    #[test]
+    fn samples_need_finite_values_in_the_teos10_range() {
+        assert!(check_sample("s", 0, 1.0, 100.0).is_ok());
+        assert!(check_sample("s", 0, 1.0, -20.0).is_ok());
+        let e = check_sample("s", 4, f64::NAN, 100.0)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("sample 4") && e.contains("not a finite"), "{e}");
+        let e = check_sample("s", 2, 1.0, -21.0).unwrap_err().to_string();
+        assert!(e.contains("outside [-20"), "{e}");
+    }
+
+    #[test]
+    fn fallback_warnings_name_the_missing_files() {
+        assert!(fallback_warnings(true, true).is_empty());
+        let w = fallback_warnings(false, false);
+        let files: Vec<Option<&str>> = w.iter().map(|w| w.file.as_deref()).collect();
+        assert_eq!(files, [Some("env/barometer.csv"), Some("env/tide.csv")]);
+        assert_eq!(fallback_warnings(true, false)[0].code, "no_tide");
+    }
+
+    #[test]
+    fn a_shallow_cast_warns_and_no_cast_is_no_profile() {
+        let mut w = Vec::new();
+        assert!(
+            ctd_profile(None, 500.0, 10.0, "s", &mut w)
+                .unwrap()
+                .is_none()
+        );
+        assert!(
+            ctd_profile(Some(&Ctd::default()), 500.0, 10.0, "s", &mut w)
+                .unwrap()
+                .is_none()
+        );
+        let ctd = Ctd {
+            pressure_dbar: vec![0.0, 100.0],
+            temperature_c: vec![10.0, 8.0],
+            salinity_psu: vec![35.0, 35.0],
+        };
+        let p = ctd_profile(Some(&ctd), 105.0, 10.0, "s", &mut w).unwrap();
+        assert_eq!(p.map(|p| p.max_measured_dbar), Some(100.0));
+        assert!(w.is_empty(), "95 dbar of sea pressure is within the cast");
+        assert!(
+            ctd_profile(Some(&ctd), 500.0, 10.0, "s", &mut w)
+                .unwrap()
+                .is_some()
+        );
+        assert_eq!(w.len(), 1);
+        assert_eq!(w[0].code, "ctd_too_shallow");
+        assert!(w[0].message.contains("490.0 dbar"), "{}", w[0].message);
+    }
+
+    #[test]
+    fn a_sample_without_environment_has_only_the_lever_arm() {
+        let std_atm_dbar = STANDARD_ATMOSPHERE_HPA * 0.01;
+        let env = Environment {
+            baro: None,
+            tide: None,
+            profile: None,
+            std_atm_dbar,
+            lat_deg: 45.0,
+            r_depth: nalgebra::Vector3::new(0.0, 0.0, -0.5),
+        };
+        let p_abs = 1000.0 + std_atm_dbar;
+        let s = env.sample(0.0, p_abs, &Attitude::default());
+        let s_std = depth_standard_ocean(1000.0, 45.0);
+        assert_eq!(s.sensor_depth_m, s_std);
+        assert_eq!((s.barometric_m, s.tide_m, s.density_m), (0.0, 0.0, 0.0));
+        // no attitude: the lever arm is taken level
+        assert_eq!(s.lever_arm_m, 0.5);
+        assert_eq!(s.depth_m, s_std + 0.5);
+        // a tide of 1.2 m and a low of 1003.25 hPa (0.1 dbar more sea pressure)
+        let tide = Tide {
+            time_s: vec![0.0],
+            height_m: vec![1.2],
+        };
+        let baro = Barometer {
+            time_s: vec![0.0],
+            pressure_hpa: vec![1003.25],
+        };
+        let env = Environment {
+            baro: Some(&baro),
+            tide: Some(&tide),
+            ..env
+        };
+        let s = env.sample(0.0, p_abs, &Attitude::default());
+        assert_eq!(s.tide_m, -1.2);
+        let deeper = depth_standard_ocean(1000.1, 45.0) - s_std;
+        assert!(
+            (s.barometric_m - deeper).abs() < 1e-9 && deeper > 0.09,
+            "{}",
+            s.barometric_m
+        );
+        assert!((s.sensor_depth_m - (s_std + deeper - 1.2)).abs() < 1e-9);
     }
 }

@@ -2,8 +2,8 @@
 
 use crate::engine::{CondAcc, Engine, symmetrize};
 use crate::filter::{
-    Event, Obs, UsblInput, apply, build_events, forward, georef_offset, initial_engine, prepare,
-    shift_horizontal, sort_events,
+    Event, Obs, Prepared, UsblInput, apply, build_events, forward, georef_offset, initial_engine,
+    prepare, shift_horizontal, sort_events,
 };
 use crate::model::{Mat12, Vec12};
 use crate::{Mode, NavError, NavParams, NavStats};
@@ -187,25 +187,7 @@ pub fn conditional_chain(
     slam_times_s: &[f64],
 ) -> Result<ConditionalChain, NavError> {
     let session = bundle.meta.name.clone();
-    if slam_times_s.is_empty() {
-        return Err(NavError::SlamTimes {
-            session,
-            message: "no SLAM times given (need at least one)".into(),
-        });
-    }
-    if let Some(i) = slam_times_s
-        .windows(2)
-        .position(|w| w[1].partial_cmp(&w[0]) != Some(std::cmp::Ordering::Greater))
-        .or_else(|| slam_times_s.iter().position(|t| !t.is_finite()))
-    {
-        return Err(NavError::SlamTimes {
-            session,
-            message: format!(
-                "times must be finite and strictly increasing (problem at index {i}: {:?})",
-                &slam_times_s[i..(i + 2).min(slam_times_s.len())]
-            ),
-        });
-    }
+    check_slam_times(&session, slam_times_s)?;
     let prep = prepare(bundle, frame, params, false, [0.0; 2])?;
     if slam_times_s[0] < prep.t0 {
         return Err(NavError::SlamTimes {
@@ -220,32 +202,8 @@ pub fn conditional_chain(
         init_usbl_fixes: prep.init_fixes,
         ..NavStats::default()
     };
-    let mut ev = build_events(
-        bundle,
-        frame,
-        &prep.depth,
-        params,
-        Mode::Dr,
-        UsblInput::default(),
-        &mut stats,
-    );
-    for (k, t) in slam_times_s.iter().enumerate() {
-        ev.push(Event {
-            t: *t,
-            obs: Obs::Slam(k as u32),
-        });
-    }
-    // Drop measurements after the last SLAM time: they belong to no factor.
+    let ev = chain_events(bundle, frame, params, &prep, slam_times_s, &mut stats);
     let t_last = slam_times_s[slam_times_s.len() - 1];
-    let t_fix_end = prep.fixes.last().map_or(t_last, |f| f.0);
-    ev.retain(|e| e.t <= t_last.max(t_fix_end));
-    for (k, f) in prep.fixes.iter().enumerate() {
-        ev.push(Event {
-            t: f.0,
-            obs: Obs::Fix(k as u32),
-        });
-    }
-    sort_events(&mut ev);
     let mut eng = initial_engine(
         bundle,
         &prep.depth,
@@ -265,21 +223,22 @@ pub fn conditional_chain(
         let (c, s0) = georef_offset(&prep.fixes, &rel, bundle.meta.noise.usbl_m);
         // The georeferenced start carries the session's constant USBL bias as well.
         let s0 = s0.hypot(bundle.usbl_bias_sigma_m().unwrap_or(0.0));
-        let s_run = prep.sigma_ne0;
+        let shift = Georef {
+            offset: c,
+            s_run: prep.sigma_ne0,
+            s0,
+        };
         if let Some(p) = prior.as_mut() {
-            shift_horizontal(&mut p.mean, Some(&mut p.covariance), c, s_run, s0);
+            shift.prior(p);
         }
         if let Some(p) = unreferenced.as_mut() {
-            shift_horizontal(&mut p.mean, None, c, s_run, s0);
+            shift.mean_only(p);
         }
         for g in filter_at_slam.iter_mut() {
-            shift_horizontal(&mut g.mean, Some(&mut g.covariance), c, s_run, s0);
+            shift.prior(g);
         }
-        // Φ has unit north/east columns and Λ, η have no north/east part, so u, Σ, Λ, η are
-        // unchanged; only the linearisation points move.
         for f in factors.iter_mut() {
-            shift_horizontal(&mut f.lin_from, None, c, s_run, s0);
-            shift_horizontal(&mut f.lin_to, None, c, s_run, s0);
+            shift.factor(f);
         }
     }
     let initial_prior = prior.ok_or_else(|| NavError::SlamTimes {
@@ -294,6 +253,103 @@ pub fn conditional_chain(
         filter_at_slam,
         stats,
     })
+}
+
+/// SLAM times must be non-empty, finite and strictly increasing.
+fn check_slam_times(session: &str, slam_times_s: &[f64]) -> Result<(), NavError> {
+    if slam_times_s.is_empty() {
+        return Err(NavError::SlamTimes {
+            session: session.into(),
+            message: "no SLAM times given (need at least one)".into(),
+        });
+    }
+    if let Some(i) = slam_times_s
+        .windows(2)
+        .position(|w| w[1].partial_cmp(&w[0]) != Some(std::cmp::Ordering::Greater))
+        .or_else(|| slam_times_s.iter().position(|t| !t.is_finite()))
+    {
+        return Err(NavError::SlamTimes {
+            session: session.into(),
+            message: format!(
+                "times must be finite and strictly increasing (problem at index {i}: {:?})",
+                &slam_times_s[i..(i + 2).min(slam_times_s.len())]
+            ),
+        });
+    }
+    Ok(())
+}
+
+/// The sorted DR event stream with a mark per SLAM time and per georeferencing fix;
+/// measurements after the last SLAM time (and the last fix) are dropped: they belong to no
+/// factor.
+fn chain_events(
+    bundle: &Bundle,
+    frame: &LocalFrame,
+    params: &NavParams,
+    prep: &Prepared,
+    slam_times_s: &[f64],
+    stats: &mut NavStats,
+) -> Vec<Event> {
+    let mut ev = build_events(
+        bundle,
+        frame,
+        &prep.depth,
+        params,
+        Mode::Dr,
+        UsblInput::default(),
+        stats,
+    );
+    for (k, t) in slam_times_s.iter().enumerate() {
+        ev.push(Event {
+            t: *t,
+            obs: Obs::Slam(k as u32),
+        });
+    }
+    let t_last = slam_times_s.last().copied().unwrap_or(f64::NEG_INFINITY);
+    let t_fix_end = prep.fixes.last().map_or(t_last, |f| f.0);
+    ev.retain(|e| e.t <= t_last.max(t_fix_end));
+    for (k, f) in prep.fixes.iter().enumerate() {
+        ev.push(Event {
+            t: f.0,
+            obs: Obs::Fix(k as u32),
+        });
+    }
+    sort_events(&mut ev);
+    ev
+}
+
+/// The exact georeferencing shift of a DR run from `(0, 0)` ([`shift_horizontal`]) applied to
+/// the chain's parts.
+#[derive(Debug, Clone, Copy)]
+struct Georef {
+    offset: [f64; 2],
+    s_run: f64,
+    s0: f64,
+}
+
+impl Georef {
+    /// Shift a filter estimate: mean and horizontal variance.
+    fn prior(&self, p: &mut GaussianPrior) {
+        shift_horizontal(
+            &mut p.mean,
+            Some(&mut p.covariance),
+            self.offset,
+            self.s_run,
+            self.s0,
+        );
+    }
+
+    /// Shift the mean only (the horizontal variance stays uninformative).
+    fn mean_only(&self, p: &mut GaussianPrior) {
+        shift_horizontal(&mut p.mean, None, self.offset, self.s_run, self.s0);
+    }
+
+    /// Φ has unit north/east columns and Λ, η have no north/east part, so u, Σ, Λ, η are
+    /// unchanged; only the linearisation points move.
+    fn factor(&self, f: &mut ConditionalFactor) {
+        shift_horizontal(&mut f.lin_from, None, self.offset, self.s_run, self.s0);
+        shift_horizontal(&mut f.lin_to, None, self.offset, self.s_run, self.s0);
+    }
 }
 
 /// The conditional factors between consecutive SLAM times (see [`conditional_chain`] for
@@ -315,4 +371,73 @@ pub fn initial_prior(
     slam_times_s: &[f64],
 ) -> Result<GaussianPrior, NavError> {
     Ok(conditional_chain(bundle, frame, params, slam_times_s)?.initial_prior)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use seachange_core::state::{D, E, N};
+
+    #[test]
+    fn slam_times_must_be_finite_and_increasing() {
+        assert!(check_slam_times("s", &[1.0, 2.0, 3.0]).is_ok());
+        assert!(check_slam_times("s", &[5.0]).is_ok());
+        for bad in [
+            &[][..],
+            &[1.0, 1.0],
+            &[2.0, 1.0],
+            &[1.0, f64::NAN],
+            &[f64::NAN],
+        ] {
+            assert!(check_slam_times("s", bad).is_err(), "{bad:?}");
+        }
+        let e = check_slam_times("s", &[0.0, 1.0, 0.5])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("index 1"), "{e}");
+    }
+
+    #[test]
+    fn georef_moves_priors_and_linearisation_points_only() {
+        let g = Georef {
+            offset: [3.0, -4.0],
+            s_run: 10.0,
+            s0: 2.0,
+        };
+        let mut p = GaussianPrior {
+            time_s: 1.0,
+            mean: Vec12::zeros(),
+            covariance: Mat12::identity() * 100.0,
+        };
+        let mut q = p.clone();
+        g.prior(&mut p);
+        assert_eq!((p.mean[N], p.mean[E], p.mean[D]), (3.0, -4.0, 0.0));
+        assert_eq!((p.covariance[(N, N)], p.covariance[(D, D)]), (4.0, 100.0));
+        g.mean_only(&mut q);
+        assert_eq!((q.mean[N], q.covariance[(N, N)]), (3.0, 100.0));
+        let mut f = ConditionalFactor {
+            from_time_s: 0.0,
+            to_time_s: 1.0,
+            phi: Mat12::identity(),
+            u: Vec12::from_element(0.5),
+            sigma: Mat12::identity(),
+            info_from: Mat12::zeros(),
+            info_vec_from: Vec12::zeros(),
+            lin_from: Vec12::zeros(),
+            lin_to: Vec12::from_element(1.0),
+        };
+        let before = f.clone();
+        g.factor(&mut f);
+        assert_eq!((f.lin_from[N], f.lin_to[E]), (3.0, -3.0));
+        assert_eq!((f.u, f.sigma, f.phi), (before.u, before.sigma, before.phi));
+        // Φ's unit north/east columns keep the residual of shifted states unchanged
+        let (a, b) = ([0.2; DIM], [1.7; DIM]);
+        let mut a2 = a;
+        let mut b2 = b;
+        a2[N] += 3.0;
+        a2[E] -= 4.0;
+        b2[N] += 3.0;
+        b2[E] -= 4.0;
+        assert!((f.residual(&a2, &b2) - before.residual(&a, &b)).norm() < 1e-12);
+    }
 }
