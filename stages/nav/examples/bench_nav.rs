@@ -5,8 +5,8 @@
 
 use seachange_core::cputime::process_cpu_s as cpu_s;
 use seachange_core::geodesy::LocalFrame;
-use seachange_nav::synth::{SynthConfig, generate};
 use seachange_nav::{Mode, NavParams, conditional_chain, run_navigation};
+use seachange_nav_testkit::synth::{SynthConfig, generate};
 use std::time::Instant;
 
 /// Best wall time and mean CPU time of `n` runs.

@@ -482,10 +482,11 @@ mod tests {
 
     #[test]
     fn fallbacks_warn_and_lever_arm_uses_attitude() {
-        let (mut b, _) = crate::synth::generate(&crate::synth::SynthConfig {
-            duration_s: 60.0,
-            ..Default::default()
-        });
+        let (mut b, _) =
+            seachange_nav_testkit::synth::generate(&seachange_nav_testkit::synth::SynthConfig {
+                duration_s: 60.0,
+                ..Default::default()
+            });
         let with = depth_series(&b, 27.52).unwrap();
         assert!(with.warnings.is_empty());
         assert!(with.tide_range.min_m < 0.0 && with.barometric_range.max_m > 0.0);

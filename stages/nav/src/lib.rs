@@ -69,9 +69,7 @@ pub use factors::{
 };
 pub use filter::{NavSolution, NavStats, run_navigation};
 pub use params::{Mode, NavParams, PARAM_DOCS};
-pub mod oracle;
 pub mod phi_table;
-pub mod synth;
 
 pub use phi_table::{PhiTable, phi_table};
 
@@ -94,6 +92,4 @@ pub fn navtable(sol: &NavSolution) -> seachange_core::navtable::NavTable {
     t
 }
 
-#[cfg(test)]
-mod proofs;
 pub mod stage;

@@ -201,10 +201,11 @@ dir = "out"
                 .contains("gate_chi2_usb")
         );
 
-        let (bundle, _) = crate::synth::generate(&crate::synth::SynthConfig {
-            duration_s: 120.0,
-            ..Default::default()
-        });
+        let (bundle, _) =
+            seachange_nav_testkit::synth::generate(&seachange_nav_testkit::synth::SynthConfig {
+                duration_s: 120.0,
+                ..Default::default()
+            });
         let ing = d.path().join("ingest");
         std::fs::create_dir_all(&ing).unwrap();
         seachange_survey::artifact::write_ingested(&bundle, &ing, &d.path().join("bundle"))

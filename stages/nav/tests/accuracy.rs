@@ -104,7 +104,7 @@ fn run_both(
 
 #[test]
 fn synthetic_survey_accuracy() {
-    use seachange_nav::synth::{SynthConfig, T_START, generate, true_state};
+    use seachange_nav_testkit::synth::{SynthConfig, T_START, generate, true_state};
     let cfg = SynthConfig {
         duration_s: 1200.0,
         seed: 3,

@@ -261,7 +261,7 @@ fn count_warnings(stats: &NavStats) -> Vec<Warning> {
 mod tests {
     use super::*;
     use crate::params::NavParams;
-    use crate::synth::{SynthConfig, generate};
+    use seachange_nav_testkit::synth::{SynthConfig, generate};
 
     fn usbl_only() -> SynthConfig {
         SynthConfig {

@@ -1,18 +1,44 @@
-//! Proofs of the conditional-factor construction (issue 4, items 1–4).
+//! Proofs of the conditional-factor construction (issue 4, items 1–4): the chain of prior,
+//! conditionals and information factors, solved densely by the oracle
+//! (`seachange_nav_testkit::oracle`), reproduces the Kalman filter at every SLAM time and the
+//! RTS smoother over the whole chain.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-use crate::engine::{CondAcc, Engine};
-use crate::factors::{ConditionalFactor, GaussianPrior, chain_from_events, conditional_chain};
-use crate::filter::{Event, Obs, sort_events, update_both};
-use crate::model::{Mat12, ProcessNoise, Vec12, process_cov, transition};
-use crate::oracle::solve_chain;
-use crate::synth::{SynthConfig, generate};
-use crate::{Mode, NavParams};
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 use rand::Rng;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use seachange_core::frames::wrap_pi;
 use seachange_core::geodesy::LocalFrame;
+use seachange_nav::engine::{CondAcc, Engine};
+use seachange_nav::factors::{
+    ConditionalFactor, GaussianPrior, chain_from_events, conditional_chain,
+};
+use seachange_nav::filter::{Event, Obs, sort_events, update_both};
+use seachange_nav::model::{Mat12, ProcessNoise, Vec12, process_cov, transition};
+use seachange_nav::{Mode, NavParams};
+use seachange_nav_testkit::oracle::{ChainLink, ChainSolution};
+use seachange_nav_testkit::synth::{SynthConfig, generate};
+
+/// The oracle's solve of `prior` and `factors` (each factor as a [`ChainLink`]).
+fn solve_chain(
+    prior: &GaussianPrior,
+    factors: &[ConditionalFactor],
+    use_info: bool,
+) -> Option<ChainSolution> {
+    let links: Vec<ChainLink> = factors
+        .iter()
+        .map(|f| ChainLink {
+            phi: f.phi,
+            u: f.u,
+            sigma: f.sigma,
+            lin_from: f.lin_from,
+            lin_to: f.lin_to,
+            info_delta: f.info_in_delta(),
+        })
+        .collect();
+    seachange_nav_testkit::oracle::solve_chain(&prior.mean, &prior.covariance, &links, use_info)
+}
 
 fn rel(a: &DVector<f64>, b: &DVector<f64>) -> f64 {
     (a - b).norm() / b.norm().max(1e-300)
@@ -32,13 +58,10 @@ struct LinMeas {
     r: SMatrix<f64, 3, 3>,
 }
 
-/// Proof 1: linear-Gaussian model; prior + conditionals + information factors = KF at every
-/// SLAM time (truncated graph) and = RTS (whole graph), to 1e-9 relative.
-#[test]
-fn proof1_linear_gaussian_equivalence() {
-    let mut rng = ChaCha8Rng::seed_from_u64(7);
-    let noise = ProcessNoise::from_sigmas([0.05, 0.05, 0.02, 0.0005, 0.0005, 0.0005]);
-    // Measurements: "absolute" rows (depth, angles), "velocity" rows, and random dense rows.
+/// The linear-Gaussian test problem: 400 steps of a random walk of the constant-velocity
+/// model, each with a 3-row measurement — "absolute" rows (depth, angles), "velocity" rows, or
+/// random dense rows. Returns the measurement times and the measurements.
+fn linear_problem(rng: &mut ChaCha8Rng, noise: &ProcessNoise) -> (Vec<f64>, Vec<LinMeas>) {
     let mut truth = Vec12::zeros();
     truth[2] = 10.0;
     truth[6] = 0.2;
@@ -48,42 +71,49 @@ fn proof1_linear_gaussian_equivalence() {
     for j in 0..400 {
         let dt = rng.gen_range(0.05..0.6);
         t += dt;
-        let w = nalgebra::Cholesky::new(process_cov(&noise, dt) + Mat12::identity() * 1e-14)
+        let w = nalgebra::Cholesky::new(process_cov(noise, dt) + Mat12::identity() * 1e-14)
             .map(|c| c.l() * Vec12::from_fn(|_, _| rng.gen_range(-1.7..1.7)))
             .unwrap();
         truth = transition(dt) * truth + w;
-        let mut h = SMatrix::<f64, 3, 12>::zeros();
-        match j % 3 {
-            0 => {
-                h[(0, 2)] = 1.0;
-                h[(1, 3)] = 1.0;
-                h[(2, 5)] = 1.0;
-            }
-            1 => {
-                for r in 0..3 {
-                    for c in 6..12 {
-                        h[(r, c)] = rng.gen_range(-1.0..1.0);
-                    }
-                    h[(r, 4)] = rng.gen_range(-0.3..0.3);
-                }
-            }
-            _ => {
-                for r in 0..3 {
-                    for c in 2..12 {
-                        h[(r, c)] = rng.gen_range(-1.0..1.0);
-                    }
-                }
-            }
-        }
+        let h = measurement_rows(rng, j);
         let r = SMatrix::<f64, 3, 3>::from_diagonal(&SVector::<f64, 3>::new(0.01, 0.02, 0.015));
         let z = h * truth + SVector::<f64, 3>::from_fn(|_, _| rng.gen_range(-0.1..0.1));
         times.push(t);
         meas.push(LinMeas { h, z, r });
     }
-    let t_end = t;
-    let slam: Vec<f64> = (0..=12)
-        .map(|k| 0.4 + k as f64 * (t_end - 0.4) / 12.0)
-        .collect();
+    (times, meas)
+}
+
+/// Measurement rows of step `j`: absolute (depth, roll, heading), velocity-like, or dense.
+fn measurement_rows(rng: &mut ChaCha8Rng, j: usize) -> SMatrix<f64, 3, 12> {
+    let mut h = SMatrix::<f64, 3, 12>::zeros();
+    match j % 3 {
+        0 => {
+            h[(0, 2)] = 1.0;
+            h[(1, 3)] = 1.0;
+            h[(2, 5)] = 1.0;
+        }
+        1 => {
+            for r in 0..3 {
+                for c in 6..12 {
+                    h[(r, c)] = rng.gen_range(-1.0..1.0);
+                }
+                h[(r, 4)] = rng.gen_range(-0.3..0.3);
+            }
+        }
+        _ => {
+            for r in 0..3 {
+                for c in 2..12 {
+                    h[(r, c)] = rng.gen_range(-1.0..1.0);
+                }
+            }
+        }
+    }
+    h
+}
+
+/// One `Custom(j)` event per measurement and one `Slam(k)` mark per SLAM time, sorted.
+fn linear_events(times: &[f64], slam: &[f64]) -> Vec<Event> {
     let mut ev: Vec<Event> = times
         .iter()
         .enumerate()
@@ -99,35 +129,37 @@ fn proof1_linear_gaussian_equivalence() {
         });
     }
     sort_events(&mut ev);
-    let x0 = Vec12::from_fn(|i, _| if i == 2 { 9.5 } else { 0.0 });
-    let p0 = Mat12::from_diagonal(&Vec12::from_fn(|i, _| if i < 6 { 4.0 } else { 0.25 }));
-    let mut eng = Engine {
-        x: x0,
-        p: p0,
-        t: 0.0,
-        noise,
-    };
-    let upd = |e: &mut Engine, c: Option<&mut CondAcc>, o: &Obs| {
-        if let Obs::Custom(j) = o {
-            let m = &meas[*j as usize];
-            let nu = m.z - m.h * e.x;
-            update_both(e, c, nu, m.h, m.r, None);
-        }
-    };
-    let (prior, factors, _, _) = chain_from_events(&mut eng, &ev, f64::INFINITY, upd);
-    let prior = prior.unwrap();
+    ev
+}
 
-    // Independent dense KF and RTS (textbook), same data.
+type DenseNode = (f64, DVector<f64>, DMatrix<f64>);
+
+/// A dense filter run: the estimates at the SLAM marks, the node history (one per distinct
+/// time) and the node of each mark.
+struct DenseRun {
+    at_slam: Vec<(DVector<f64>, DMatrix<f64>)>,
+    hist: Vec<DenseNode>,
+    slam_node: Vec<usize>,
+}
+
+/// An independent textbook Kalman filter (dense matrices) over the same events.
+fn dense_kf(
+    ev: &[Event],
+    meas: &[LinMeas],
+    x0: &Vec12,
+    p0: &Mat12,
+    noise: &ProcessNoise,
+) -> DenseRun {
     let f_of = |dt: f64| DMatrix::from_column_slice(12, 12, transition(dt).as_slice());
-    let q_of = |dt: f64| DMatrix::from_column_slice(12, 12, process_cov(&noise, dt).as_slice());
-    let mut x = dv(&x0);
+    let q_of = |dt: f64| DMatrix::from_column_slice(12, 12, process_cov(noise, dt).as_slice());
+    let mut x = dv(x0);
     let mut p = DMatrix::from_column_slice(12, 12, p0.as_slice());
     let mut tc = 0.0;
     let mut kf_at_slam = Vec::new();
-    let mut hist: Vec<(f64, DVector<f64>, DMatrix<f64>)> = Vec::new();
+    let mut hist: Vec<DenseNode> = Vec::new();
     let mut slam_node = Vec::new();
     let mut have = false;
-    for e in &ev {
+    for e in ev {
         if e.t > tc {
             if have {
                 hist.push((tc, x.clone(), p.clone()));
@@ -158,8 +190,18 @@ fn proof1_linear_gaussian_equivalence() {
         }
     }
     hist.push((tc, x.clone(), p.clone()));
-    // RTS
-    let mut sm = hist.clone();
+    DenseRun {
+        at_slam: kf_at_slam,
+        hist,
+        slam_node,
+    }
+}
+
+/// The textbook RTS smoother (dense inverse) over the dense filter's history.
+fn dense_rts(hist: &[DenseNode], noise: &ProcessNoise) -> Vec<DenseNode> {
+    let f_of = |dt: f64| DMatrix::from_column_slice(12, 12, transition(dt).as_slice());
+    let q_of = |dt: f64| DMatrix::from_column_slice(12, 12, process_cov(noise, dt).as_slice());
+    let mut sm = hist.to_vec();
     for k in (0..sm.len() - 1).rev() {
         let dt = sm[k + 1].0 - sm[k].0;
         let f = f_of(dt);
@@ -171,6 +213,44 @@ fn proof1_linear_gaussian_equivalence() {
         sm[k].1 = xs;
         sm[k].2 = ps;
     }
+    sm
+}
+
+/// Proof 1: linear-Gaussian model; prior + conditionals + information factors = KF at every
+/// SLAM time (truncated graph) and = RTS (whole graph), to 1e-9 relative.
+#[test]
+fn proof1_linear_gaussian_equivalence() {
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let noise = ProcessNoise::from_sigmas([0.05, 0.05, 0.02, 0.0005, 0.0005, 0.0005]);
+    let (times, meas) = linear_problem(&mut rng, &noise);
+    let t_end = times[times.len() - 1];
+    let slam: Vec<f64> = (0..=12)
+        .map(|k| 0.4 + k as f64 * (t_end - 0.4) / 12.0)
+        .collect();
+    let ev = linear_events(&times, &slam);
+    let x0 = Vec12::from_fn(|i, _| if i == 2 { 9.5 } else { 0.0 });
+    let p0 = Mat12::from_diagonal(&Vec12::from_fn(|i, _| if i < 6 { 4.0 } else { 0.25 }));
+    let mut eng = Engine {
+        x: x0,
+        p: p0,
+        t: 0.0,
+        noise,
+    };
+    let upd = |e: &mut Engine, c: Option<&mut CondAcc>, o: &Obs| {
+        if let Obs::Custom(j) = o {
+            let m = &meas[*j as usize];
+            let nu = m.z - m.h * e.x;
+            update_both(e, c, nu, m.h, m.r, None);
+        }
+    };
+    let (prior, factors, _, _) = chain_from_events(&mut eng, &ev, f64::INFINITY, upd);
+    let prior = prior.unwrap();
+    let DenseRun {
+        at_slam: kf_at_slam,
+        hist,
+        slam_node,
+    } = dense_kf(&ev, &meas, &x0, &p0, &noise);
+    let sm = dense_rts(&hist, &noise);
 
     // Proof 3: one variable per SLAM time, every Σ_k SPD.
     assert_eq!(factors.len() + 1, slam.len());
@@ -211,7 +291,7 @@ fn proof1_linear_gaussian_equivalence() {
 
 fn small_survey() -> (
     seachange_survey::Bundle,
-    crate::synth::SynthTruth,
+    seachange_nav_testkit::synth::SynthTruth,
     LocalFrame,
 ) {
     let cfg = SynthConfig {
@@ -235,6 +315,110 @@ fn data_end(b: &seachange_survey::Bundle) -> f64 {
     .fold(f64::NEG_INFINITY, |a, b| a.max(*b))
 }
 
+/// Relative difference of an estimate from a reference state, angles wrapped.
+fn state_diff(a: &Vec12, b: &[f64; 12]) -> f64 {
+    let mut d = a - Vec12::from_column_slice(b);
+    for i in 3..6 {
+        d[i] = wrap_pi(d[i]);
+    }
+    d.norm() / Vec12::from_column_slice(b).norm()
+}
+
+/// The worst relative difference of the truncated chains from the DR EKF at every SLAM time,
+/// and of the whole chain from the EKF's RTS smoother (independent runs of the navigation
+/// filter sampled at the SLAM times).
+fn chain_vs_filter(
+    bundle: &seachange_survey::Bundle,
+    frame: &LocalFrame,
+    params: &NavParams,
+    slam: &[f64],
+    prior: &GaussianPrior,
+    factors: &[ConditionalFactor],
+) -> (f64, f64) {
+    let mut b2 = bundle.clone();
+    b2.pings.ping_time_s = slam.to_vec();
+    b2.pings.ping_start = vec![0; slam.len() + 1];
+    let filt = seachange_nav::filter::run_filter(&b2, frame, params, Mode::Dr, false).unwrap();
+    let smooth = seachange_nav::filter::run_filter(&b2, frame, params, Mode::Dr, true).unwrap();
+    let mut worst_kf: f64 = 0.0;
+    for k in 0..slam.len() {
+        let sol = solve_chain(prior, &factors[..k], true).unwrap();
+        worst_kf = worst_kf
+            .max(state_diff(&sol.mean[k], &filt.state[k]))
+            .max(relm(&sol.covariance[k], &filt.covariance[k]));
+    }
+    let sol = solve_chain(prior, factors, true).unwrap();
+    let mut worst_rts: f64 = 0.0;
+    for k in 0..slam.len() {
+        worst_rts = worst_rts
+            .max(state_diff(&sol.mean[k], &smooth.state[k]))
+            .max(relm(&sol.covariance[k], &smooth.covariance[k]));
+    }
+    (worst_kf, worst_rts)
+}
+
+/// Linearisation error of factor `f`: start the nonlinear filter (Σ = 0) from `x̄_k + δ`
+/// (δ = (0.5 m, 0.05 m, 0.3°, 2°, 0.05 m/s) times each scale) and compare its end state with
+/// `Φ(x̄_k + δ) + u`.
+fn linearisation_errors(
+    bundle: &seachange_survey::Bundle,
+    frame: &LocalFrame,
+    params: &NavParams,
+    f: &ConditionalFactor,
+    scales: &[f64],
+) -> Vec<Vec12> {
+    let setup = seachange_nav::filter::sensor_setup(bundle, frame, params);
+    let prep = seachange_nav::filter::prepare(bundle, frame, params, false, [0.0; 2]).unwrap();
+    let mut st = seachange_nav::NavStats::default();
+    let mut all = seachange_nav::filter::build_events(
+        bundle,
+        frame,
+        &prep.depth,
+        params,
+        Mode::Dr,
+        seachange_nav::filter::UsblInput::default(),
+        &mut st,
+    );
+    sort_events(&mut all);
+    let mut errs = Vec::new();
+    for &scale in scales {
+        let mut d = Vec12::zeros();
+        d[0] = 0.5 * scale;
+        d[2] = 0.05 * scale;
+        d[3] = 0.3f64.to_radians() * scale;
+        d[5] = 2f64.to_radians() * scale;
+        d[6] = 0.05 * scale;
+        let mut eng = Engine {
+            x: f.lin_from + d,
+            p: Mat12::zeros(),
+            t: f.from_time_s,
+            noise: seachange_nav::filter::process_noise(params),
+        };
+        let ev: Vec<Event> = all
+            .iter()
+            .filter(|e| e.t > f.from_time_s && e.t <= f.to_time_s)
+            .copied()
+            .collect();
+        let mut st2 = seachange_nav::NavStats::default();
+        seachange_nav::filter::forward(
+            &mut eng,
+            &ev,
+            false,
+            None,
+            |e, c, o| seachange_nav::filter::apply(e, c, o, &setup, &mut st2),
+            |_, _, _, _| {},
+        );
+        eng.predict_to(f.to_time_s);
+        let lin = f.phi * (f.lin_from + d) + f.u;
+        let mut e = eng.x - lin;
+        for i in 3..6 {
+            e[i] = wrap_pi(e[i]);
+        }
+        errs.push(e);
+    }
+    errs
+}
+
 /// Proof 2 (nonlinear model, small simulated survey): the chain reproduces the DR EKF at every
 /// SLAM time and the EKF's RTS smoother (all with the same linearisation) to 1e-9, and the
 /// linear factor matches the nonlinear conditional filter to second order in the deviation
@@ -252,90 +436,19 @@ fn proof2_nonlinear_survey() {
     for f in &chain.factors {
         assert!(f.sigma.cholesky().is_some(), "Σ not SPD");
     }
-    // Independent runs of the navigation filter sampled at the SLAM times.
-    let mut b2 = bundle.clone();
-    b2.pings.ping_time_s = slam.clone();
-    b2.pings.ping_start = vec![0; slam.len() + 1];
-    let filt = crate::filter::run_filter(&b2, &frame, &params, Mode::Dr, false).unwrap();
-    let smooth = crate::filter::run_filter(&b2, &frame, &params, Mode::Dr, true).unwrap();
-    let diff = |a: &Vec12, b: &[f64; 12]| {
-        let mut d = a - Vec12::from_column_slice(b);
-        for i in 3..6 {
-            d[i] = wrap_pi(d[i]);
-        }
-        d.norm() / Vec12::from_column_slice(b).norm()
-    };
-    let mut worst_kf: f64 = 0.0;
-    for k in 0..slam.len() {
-        let sol = solve_chain(&chain.initial_prior, &chain.factors[..k], true).unwrap();
-        worst_kf = worst_kf
-            .max(diff(&sol.mean[k], &filt.state[k]))
-            .max(relm(&sol.covariance[k], &filt.covariance[k]));
-    }
-    let sol = solve_chain(&chain.initial_prior, &chain.factors, true).unwrap();
-    let mut worst_rts: f64 = 0.0;
-    for k in 0..slam.len() {
-        worst_rts = worst_rts
-            .max(diff(&sol.mean[k], &smooth.state[k]))
-            .max(relm(&sol.covariance[k], &smooth.covariance[k]));
-    }
+    let (worst_kf, worst_rts) = chain_vs_filter(
+        &bundle,
+        &frame,
+        &params,
+        &slam,
+        &chain.initial_prior,
+        &chain.factors,
+    );
     println!("proof 2: graph–EKF {worst_kf:.2e}, graph–EKF-RTS {worst_rts:.2e}");
     assert!(worst_kf < 1e-9, "{worst_kf:e}");
     assert!(worst_rts < 1e-9, "{worst_rts:e}");
 
-    // Linearisation tolerance: start the nonlinear filter (Σ = 0) from x̄_k + δ and compare its
-    // end state with Φ(x̄_k + δ) + u.
-    let setup = crate::filter::sensor_setup(&bundle, &frame, &params);
-    let prep = crate::filter::prepare(&bundle, &frame, &params, false, [0.0; 2]).unwrap();
-    let mut st = crate::NavStats::default();
-    let mut all = crate::filter::build_events(
-        &bundle,
-        &frame,
-        &prep.depth,
-        &params,
-        Mode::Dr,
-        crate::filter::UsblInput::default(),
-        &mut st,
-    );
-    sort_events(&mut all);
-    let k = 4;
-    let f: &ConditionalFactor = &chain.factors[k];
-    let mut errs = Vec::new();
-    for scale in [1.0, 0.5] {
-        let mut d = Vec12::zeros();
-        d[0] = 0.5 * scale;
-        d[2] = 0.05 * scale;
-        d[3] = 0.3f64.to_radians() * scale;
-        d[5] = 2f64.to_radians() * scale;
-        d[6] = 0.05 * scale;
-        let mut eng = Engine {
-            x: f.lin_from + d,
-            p: Mat12::zeros(),
-            t: f.from_time_s,
-            noise: crate::filter::process_noise(&params),
-        };
-        let ev: Vec<Event> = all
-            .iter()
-            .filter(|e| e.t > f.from_time_s && e.t <= f.to_time_s)
-            .copied()
-            .collect();
-        let mut st2 = crate::NavStats::default();
-        crate::filter::forward(
-            &mut eng,
-            &ev,
-            false,
-            None,
-            |e, c, o| crate::filter::apply(e, c, o, &setup, &mut st2),
-            |_, _, _, _| {},
-        );
-        eng.predict_to(f.to_time_s);
-        let lin = f.phi * (f.lin_from + d) + f.u;
-        let mut e = eng.x - lin;
-        for i in 3..6 {
-            e[i] = wrap_pi(e[i]);
-        }
-        errs.push(e);
-    }
+    let errs = linearisation_errors(&bundle, &frame, &params, &chain.factors[4], &[1.0, 0.5]);
     let pos = |e: &Vec12| (e[0].powi(2) + e[1].powi(2) + e[2].powi(2)).sqrt();
     let ang = |e: &Vec12| (e[3].powi(2) + e[4].powi(2) + e[5].powi(2)).sqrt();
     println!(
@@ -356,8 +469,8 @@ fn proof2_nonlinear_survey() {
 fn proof4_phi_diagonal_table() {
     let (bundle, _, frame) = small_survey();
     let params = NavParams::default();
-    let t =
-        crate::phi_table::phi_table(&bundle, &frame, &params, &[1.0, 5.0, 20.0, 100.0]).unwrap();
+    let t = seachange_nav::phi_table::phi_table(&bundle, &frame, &params, &[1.0, 5.0, 20.0, 100.0])
+        .unwrap();
     assert_eq!(t.rows.len(), 4);
     for r in &t.rows {
         // north and east are never observed: purely relative.
@@ -404,7 +517,7 @@ fn gaps_grow_covariance_and_recover() {
     let (mut b, _) = generate(&cfg);
     let frame = LocalFrame::new(cfg.origin_deg.0, cfg.origin_deg.1);
     // a 40-s gap in every sensor
-    let t0 = crate::synth::T_START;
+    let t0 = seachange_nav_testkit::synth::T_START;
     let cut = |t: &f64| !(*t > t0 + 250.0 && *t < t0 + 290.0);
     let keep: Vec<bool> = b.attitude.time_s.iter().map(cut).collect();
     let filt = |v: &mut Vec<f64>, k: &[bool]| {
@@ -421,7 +534,7 @@ fn gaps_grow_covariance_and_recover() {
     let keep: Vec<bool> = b.depth.time_s.iter().map(cut).collect();
     filt(&mut b.depth.pressure_dbar, &keep);
     filt(&mut b.depth.time_s, &keep);
-    let sol = crate::run_navigation(&b, &frame, &NavParams::default(), Mode::Dr).unwrap();
+    let sol = seachange_nav::run_navigation(&b, &frame, &NavParams::default(), Mode::Dr).unwrap();
     let sig = |t: f64, i: usize| {
         let k = sol.time_s.iter().position(|x| *x >= t0 + t).unwrap();
         sol.covariance[k][(i, i)].sqrt()
