@@ -19,11 +19,14 @@
 //! otherwise a fresh factorisation follows. Near the optimum this saves the last numeric
 //! factorisation; far from it the test rejects the stale factor after one back-substitution.
 
+mod step;
+
 use crate::error::GraphError;
-use crate::graph::{FactorId, Graph, Values};
+use crate::graph::{FactorId, Graph};
 use crate::kernel::Kernel;
-use crate::linear::{System, Work, set_norms, total_cost_with_norms};
+use crate::linear::{System, Work, set_norms};
 use std::time::Instant;
+use step::{CHORD_MAX_REL_DECREASE, Damping, Step, StepState, chord_step, damped_step, timed};
 
 /// Optimisation method.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
@@ -71,7 +74,8 @@ pub struct SolverOptions {
     pub chord_steps: bool,
     /// Gain ratio of the last factorised step above which a chord step is tried.
     pub chord_min_gain: f64,
-    /// Print one line per iteration to stderr.
+    /// Log the per-iteration lines (through `tracing`) at `info` instead of `debug` level;
+    /// the step details (factorisation time, gain ratios, chord tests) are at `trace` level.
     pub verbose: bool,
 }
 
@@ -180,6 +184,17 @@ pub(crate) struct Inner {
     pub(crate) termination: Termination,
 }
 
+impl Inner {
+    /// The run ended after `iterations` linearisations at cost `cost`.
+    fn at(iterations: usize, cost: f64, termination: Termination) -> Inner {
+        Inner {
+            iterations,
+            cost,
+            termination,
+        }
+    }
+}
+
 /// Optimise the graph in place.
 pub fn solve(graph: &mut Graph, options: &SolverOptions) -> Result<SolveReport, GraphError> {
     let t0 = Instant::now();
@@ -259,19 +274,6 @@ fn downweighted(graph: &Graph, work: &[Work]) -> Vec<(FactorId, f64)> {
     out
 }
 
-fn retract_all(values: &Values, offsets: &[Option<usize>], delta: &[f64]) -> Values {
-    let vals = values
-        .vals
-        .iter()
-        .zip(offsets)
-        .map(|(v, o)| match o {
-            Some(o) => v.retract(&delta[*o..*o + v.kind().dim()]),
-            None => *v,
-        })
-        .collect();
-    Values { vals }
-}
-
 /// One LM / GN run at fixed GNC weights, warm-started from the graph values.
 pub(crate) fn run(
     graph: &mut Graph,
@@ -285,6 +287,11 @@ pub(crate) fn run(
 }
 
 /// [`run`], also returning the cost at the starting values in `start_cost`.
+///
+/// Each iteration: the stopping tests at the linearisation point ([`converged_at`]), then a
+/// chord step with the previous factor when the last step showed the model is good
+/// ([`chord_step`]), else the damped inner loop ([`damped_step`]); the accepted trial point
+/// becomes the new values and, unless [`stop_after_step`] ends the run, is relinearised.
 fn run_from(
     graph: &mut Graph,
     sys: &mut System,
@@ -293,33 +300,24 @@ fn run_from(
     timing: &mut Timing,
     start_cost: &mut f64,
 ) -> Result<Inner, GraphError> {
-    let n = sys.n;
-    let mut lambda = options.initial_lambda;
-    let mut nu = 2.0;
+    let mut st = StepState {
+        lm: Damping {
+            lambda: options.initial_lambda,
+            nu: 2.0,
+        },
+        delta: vec![0.0; sys.n],
+        damping: vec![0.0; sys.n],
+    };
     let mut cost = timed(&mut timing.linearize_s, || {
         sys.linearize(graph, &graph.values, work)
     })?;
     *start_cost = cost;
     let mut iterations = 1;
-    let mut delta = vec![0.0; n];
-    let mut damping = vec![0.0; n];
     let mut chord_ok = false;
     let mut last_rel = f64::INFINITY;
     loop {
-        if cost <= options.absolute_cost_tol {
-            return Ok(Inner {
-                iterations,
-                cost,
-                termination: Termination::AbsoluteCost,
-            });
-        }
-        let gmax = sys.g.iter().fold(0.0_f64, |m, x| m.max(x.abs()));
-        if gmax < options.gradient_tol {
-            return Ok(Inner {
-                iterations,
-                cost,
-                termination: Termination::SmallGradient,
-            });
+        if let Some(termination) = converged_at(cost, &sys.g, options) {
+            return Ok(Inner::at(iterations, cost, termination));
         }
         // A chord step with the previous factor, when the last step showed the model is good.
         let chord = if chord_ok
@@ -327,130 +325,33 @@ fn run_from(
             && options.method == Method::Lm
             && options.chord_steps
         {
-            chord_step(graph, sys, &mut delta, cost, timing, options.verbose)?
+            chord_step(graph, sys, &mut st.delta, cost, timing)?
         } else {
             None
         };
-        chord_ok = false;
-        let accepted = match chord {
+        let accepted;
+        (accepted, chord_ok) = match chord {
+            // keep the factor while it still delivers the Newton decrease (Shamanskii)
             Some(a) => {
-                // keep the factor while it still delivers the Newton decrease (Shamanskii)
-                chord_ok = a.3;
-                a
+                let keep = a.3;
+                (a, keep)
             }
-            None => {
-                // inner loop: find an acceptable step
-                let diag = sys.diagonal();
-                loop {
-                    match options.method {
-                        Method::Gn => damping.iter_mut().for_each(|d| *d = 0.0),
-                        Method::Lm => {
-                            for (d, h) in damping.iter_mut().zip(&diag) {
-                                *d = lambda * h.clamp(1e-6, 1e32);
-                            }
-                        }
-                    }
-                    let tf = Instant::now();
-                    let fres = timed(&mut timing.factorize_s, || sys.factorize(&damping));
-                    if options.verbose {
-                        eprintln!("  factorize {:.4}s", tf.elapsed().as_secs_f64());
-                    }
-                    let ok = match fres {
-                        Ok(()) => true,
-                        Err(e) => {
-                            if options.method == Method::Gn {
-                                return Err(e);
-                            }
-                            false
-                        }
-                    };
-                    if ok {
-                        for (d, g) in delta.iter_mut().zip(&sys.g) {
-                            *d = -g;
-                        }
-                        timed(&mut timing.backsolve_s, || {
-                            sys.solve_in_place(&mut delta, 1)
-                        })?;
-                        let step_max = delta.iter().fold(0.0_f64, |m, x| m.max(x.abs()));
-                        if step_max < options.step_tol || !step_max.is_finite() {
-                            return Ok(Inner {
-                                iterations,
-                                cost,
-                                termination: Termination::SmallStep,
-                            });
-                        }
-                        let trial = retract_all(&graph.values, &sys.offsets, &delta);
-                        let (new_cost, norms) =
-                            timed(&mut timing.cost_s, || total_cost_with_norms(graph, &trial))?;
-                        if options.method == Method::Gn {
-                            if new_cost > cost {
-                                return Ok(Inner {
-                                    iterations,
-                                    cost,
-                                    termination: Termination::CostIncreased,
-                                });
-                            }
-                            break (trial, new_cost, norms, true);
-                        }
-                        let gd: f64 = delta.iter().zip(&sys.g).map(|(d, g)| d * g).sum();
-                        let dd: f64 = delta.iter().zip(&damping).map(|(d, w)| d * d * w).sum();
-                        let predicted = -0.5 * gd + 0.5 * dd;
-                        let rho = if predicted > 0.0 {
-                            (cost - new_cost) / predicted
-                        } else {
-                            -1.0
-                        };
-                        if options.verbose {
-                            eprintln!("  step: gain ratio {rho:.4}");
-                        }
-                        if rho > 0.0 && new_cost <= cost {
-                            lambda *= options
-                                .lambda_min_factor
-                                .max(1.0 - (2.0 * rho - 1.0).powi(3));
-                            lambda = lambda.max(1e-15);
-                            nu = 2.0;
-                            chord_ok = rho > options.chord_min_gain;
-                            break (trial, new_cost, norms, true);
-                        }
-                    }
-                    lambda *= nu;
-                    nu *= 2.0;
-                    if lambda > options.max_lambda {
-                        return Ok(Inner {
-                            iterations,
-                            cost,
-                            termination: Termination::LambdaTooLarge,
-                        });
-                    }
-                }
-            }
+            None => match damped_step(graph, sys, options, timing, &mut st, cost)? {
+                Step::Accepted(a, keep) => (a, keep),
+                Step::Stop(termination) => return Ok(Inner::at(iterations, cost, termination)),
+            },
         };
         let (trial, new_cost, norms, may_stop) = accepted;
-        if options.verbose {
-            eprintln!(
-                "iter {iterations:3}  cost {cost:.12e} -> {new_cost:.12e}  lambda {lambda:.2e}"
-            );
-        }
+        log_iteration(options.verbose, iterations, cost, new_cost, st.lm.lambda);
         graph.values = trial;
         let decrease = cost - new_cost;
         let rel = decrease / cost.max(1e-300);
         last_rel = rel;
         // Stopping here needs no new linearisation: the trial evaluation already gave the
         // cost and every factor's residual norm (for kernel weights and GNC).
-        let stop = if rel < options.relative_cost_tol && may_stop {
-            Some(Termination::RelativeCostDecrease)
-        } else if iterations >= options.max_iterations {
-            Some(Termination::MaxIterations)
-        } else {
-            None
-        };
-        if let Some(termination) = stop {
+        if let Some(termination) = stop_after_step(rel, may_stop, iterations, options) {
             set_norms(work, &norms);
-            return Ok(Inner {
-                iterations,
-                cost: new_cost,
-                termination,
-            });
+            return Ok(Inner::at(iterations, new_cost, termination));
         }
         cost = timed(&mut timing.linearize_s, || {
             sys.linearize(graph, &graph.values, work)
@@ -459,65 +360,78 @@ fn run_from(
     }
 }
 
-/// An accepted step: trial values, their cost, per-factor squared norms, and whether the
-/// relative-decrease stopping test may use it.
-type Accepted = (Values, f64, Vec<f64>, bool);
-
-/// Chord steps are tried only in the final phase: after a step that lowered the cost by less
-/// than this fraction (far from the optimum the Hessian changes too much between points).
-const CHORD_MAX_REL_DECREASE: f64 = 0.1;
-
-/// Fraction of the Newton-decrement estimate a chord step must reach (model and actual).
-const CHORD_MODEL_RATIO: f64 = 0.9;
-
-/// The chord step `δ = −(H₀ + λD₀)⁻¹ g` with the factor still held by `sys` (from the previous
-/// point), judged by its gain ratio under the current model `g`, `H`; `None` when rejected.
-fn chord_step(
-    graph: &Graph,
-    sys: &mut System,
-    delta: &mut [f64],
-    cost: f64,
-    timing: &mut Timing,
-    verbose: bool,
-) -> Result<Option<Accepted>, GraphError> {
-    for (d, g) in delta.iter_mut().zip(&sys.g) {
-        *d = -g;
-    }
-    timed(&mut timing.backsolve_s, || sys.solve_in_place(delta, 1))?;
-    if !delta.iter().all(|x| x.is_finite()) {
-        return Ok(None);
-    }
-    let hd = sys.h_mul(delta);
-    let gd: f64 = delta.iter().zip(&sys.g).map(|(d, g)| d * g).sum();
-    let dhd: f64 = delta.iter().zip(&hd).map(|(d, h)| d * h).sum();
-    let predicted = -gd - 0.5 * dhd;
-    // With the exact factor of H the model decrease equals ½ gᵀH⁻¹g = −½ gᵀδ; a stale factor
-    // that no longer represents H shows as a shortfall (checked before any cost evaluation).
-    let newton = -0.5 * gd;
+/// One line per iteration: at `info` level when [`SolverOptions::verbose`], else `debug`.
+fn log_iteration(verbose: bool, iterations: usize, cost: f64, new_cost: f64, lambda: f64) {
     if verbose {
-        eprintln!("  chord step: model {predicted:.3e}, Newton estimate {newton:.3e}");
-    }
-    if !(predicted > 0.0 && predicted >= CHORD_MODEL_RATIO * newton) {
-        return Ok(None);
-    }
-    let trial = retract_all(&graph.values, &sys.offsets, delta);
-    let (new_cost, norms) = timed(&mut timing.cost_s, || total_cost_with_norms(graph, &trial))?;
-    let rho = (cost - new_cost) / predicted;
-    // The stopping test may use a chord step only when it achieved nearly the decrease the
-    // exact Newton step would (`½ gᵀ(H₀ + λD₀)⁻¹g`, the Newton decrement with the old factor).
-    let may_stop = cost - new_cost >= CHORD_MODEL_RATIO * newton;
-    if verbose {
-        eprintln!(
-            "  chord step: gain ratio {rho:.4}, decrease {:.3e}",
-            cost - new_cost
+        tracing::info!(
+            "iter {iterations:3}  cost {cost:.12e} -> {new_cost:.12e}  lambda {lambda:.2e}"
+        );
+    } else {
+        tracing::debug!(
+            "iter {iterations:3}  cost {cost:.12e} -> {new_cost:.12e}  lambda {lambda:.2e}"
         );
     }
-    Ok((rho > 0.25 && new_cost <= cost).then_some((trial, new_cost, norms, may_stop)))
 }
 
-fn timed<T>(acc: &mut f64, f: impl FnOnce() -> T) -> T {
-    let t = Instant::now();
-    let r = f();
-    *acc += t.elapsed().as_secs_f64();
-    r
+/// Stopping tests at a linearisation point: cost `F ≤ absolute_cost_tol`, then
+/// `|g|∞ < gradient_tol`.
+fn converged_at(cost: f64, g: &[f64], options: &SolverOptions) -> Option<Termination> {
+    if cost <= options.absolute_cost_tol {
+        return Some(Termination::AbsoluteCost);
+    }
+    let gmax = g.iter().fold(0.0_f64, |m, x| m.max(x.abs()));
+    (gmax < options.gradient_tol).then_some(Termination::SmallGradient)
+}
+
+/// Stopping tests after an accepted step with relative decrease `rel = (F − F′)/F`: the
+/// relative-decrease test (only when the step allows it, `may_stop`), then the iteration limit.
+fn stop_after_step(
+    rel: f64,
+    may_stop: bool,
+    iterations: usize,
+    options: &SolverOptions,
+) -> Option<Termination> {
+    if rel < options.relative_cost_tol && may_stop {
+        Some(Termination::RelativeCostDecrease)
+    } else if iterations >= options.max_iterations {
+        Some(Termination::MaxIterations)
+    } else {
+        None
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn stopping_tests() {
+        let o = SolverOptions {
+            absolute_cost_tol: 1e-3,
+            gradient_tol: 1e-6,
+            relative_cost_tol: 1e-8,
+            max_iterations: 5,
+            ..SolverOptions::default()
+        };
+        assert_eq!(
+            converged_at(1e-3, &[1.0], &o),
+            Some(Termination::AbsoluteCost)
+        );
+        assert_eq!(
+            converged_at(1.0, &[1e-7, -9e-7], &o),
+            Some(Termination::SmallGradient)
+        );
+        assert_eq!(converged_at(1.0, &[1e-7, -2e-6], &o), None);
+        assert_eq!(
+            stop_after_step(1e-9, true, 1, &o),
+            Some(Termination::RelativeCostDecrease)
+        );
+        // a chord step that fell short of the Newton decrease may not stop the run
+        assert_eq!(stop_after_step(1e-9, false, 1, &o), None);
+        assert_eq!(
+            stop_after_step(1e-9, false, 5, &o),
+            Some(Termination::MaxIterations)
+        );
+        assert_eq!(stop_after_step(0.5, true, 4, &o), None);
+    }
 }
