@@ -78,85 +78,48 @@ fn parse_pose(tok: &[&str], path: &Path, line: usize) -> Result<Pose3, GraphErro
 }
 
 /// Parse g2o text (`path` only labels errors).
+///
+/// Records are read line by line ([`parse_vertex`], [`parse_edge`], `FIX id…`; blank lines
+/// and `#` comments skipped), vertices sorted by id, then every edge's vertices checked
+/// ([`check_edge_vertices`]).
+///
+/// # Errors
+///
+/// [`GraphError::G2oParse`] (with the file and line) for a short or malformed record, a
+/// vertex defined twice, an unsupported record type, or an edge on a vertex without a
+/// `VERTEX_SE3:QUAT` record (line 0).
 pub fn parse_g2o(text: &str, path: &Path) -> Result<G2oGraph, GraphError> {
     let mut vertices: BTreeMap<i64, Pose3> = BTreeMap::new();
     let mut edges = Vec::new();
     let mut fixed = Vec::new();
     for (ln, raw) in text.lines().enumerate() {
         let line = ln + 1;
-        let err = |message: String| GraphError::G2oParse {
-            path: path.to_path_buf(),
-            line,
-            message,
-        };
         let t: Vec<&str> = raw.split_whitespace().collect();
         let Some(tag) = t.first() else { continue };
         if tag.starts_with('#') {
             continue;
         }
-        let id = |s: &str| {
-            s.parse::<i64>()
-                .map_err(|_| err(format!("`{s}` is not an integer vertex id")))
-        };
         match *tag {
             "VERTEX_SE3:QUAT" => {
-                if t.len() < 9 {
-                    return Err(err(format!(
-                        "VERTEX_SE3:QUAT needs 8 fields (id x y z qx qy qz qw), found {}",
-                        t.len() - 1
-                    )));
-                }
-                let i = id(t[1])?;
-                let p = parse_pose(&t[2..9], path, line)?;
+                let (i, p) = parse_vertex(&t, path, line)?;
                 if vertices.insert(i, p).is_some() {
-                    return Err(err(format!("vertex {i} defined twice")));
+                    return Err(parse_error(path, line, format!("vertex {i} defined twice")));
                 }
             }
-            "EDGE_SE3:QUAT" => {
-                if t.len() < 31 {
-                    return Err(err(format!(
-                        "EDGE_SE3:QUAT needs 30 fields (i j x y z qx qy qz qw and 21 information entries), found {}",
-                        t.len() - 1
-                    )));
-                }
-                let (a, b) = (id(t[1])?, id(t[2])?);
-                let measured = parse_pose(&t[3..10], path, line)?;
-                let mut g = SMatrix::<f64, 6, 6>::zeros();
-                let mut k = 10;
-                for r in 0..6 {
-                    for c in r..6 {
-                        let v: f64 = t[k].parse().map_err(|_| {
-                            err(format!("information entry `{}` is not a number", t[k]))
-                        })?;
-                        g[(r, c)] = v;
-                        g[(c, r)] = v;
-                        k += 1;
-                    }
-                }
-                // g2o order [x y z qx qy qz] → [ω; v]
-                let mut info = SMatrix::<f64, 6, 6>::zeros();
-                for r in 0..6 {
-                    for c in 0..6 {
-                        info[(r, c)] = g[((r + 3) % 6, (c + 3) % 6)];
-                    }
-                }
-                edges.push(G2oEdge {
-                    from: a,
-                    to: b,
-                    measured,
-                    information: info,
-                    line_text: raw.trim_end().to_string(),
-                });
-            }
+            "EDGE_SE3:QUAT" => edges.push(parse_edge(&t, raw, path, line)?),
             "FIX" => {
                 for s in &t[1..] {
-                    fixed.push(id(s)?);
+                    fixed.push(parse_id(s, path, line)?);
                 }
             }
             other => {
-                return Err(err(format!(
-                    "unsupported record `{other}`; only VERTEX_SE3:QUAT, EDGE_SE3:QUAT and FIX (3-D pose graphs) are read"
-                )));
+                return Err(parse_error(
+                    path,
+                    line,
+                    format!(
+                        "unsupported record `{other}`; only VERTEX_SE3:QUAT, EDGE_SE3:QUAT and FIX (3-D pose graphs) are read"
+                    ),
+                ));
             }
         }
     }
@@ -168,21 +131,121 @@ pub fn parse_g2o(text: &str, path: &Path) -> Result<G2oGraph, GraphError> {
         edges,
         fixed,
     };
+    check_edge_vertices(&graph, path)?;
+    Ok(graph)
+}
+
+/// A [`GraphError::G2oParse`] at `path:line`.
+fn parse_error(path: &Path, line: usize, message: String) -> GraphError {
+    GraphError::G2oParse {
+        path: path.to_path_buf(),
+        line,
+        message,
+    }
+}
+
+/// A vertex id.
+fn parse_id(s: &str, path: &Path, line: usize) -> Result<i64, GraphError> {
+    s.parse::<i64>()
+        .map_err(|_| parse_error(path, line, format!("`{s}` is not an integer vertex id")))
+}
+
+/// `VERTEX_SE3:QUAT id x y z qx qy qz qw` (tokens `t`, tag included): the id and the pose.
+fn parse_vertex(t: &[&str], path: &Path, line: usize) -> Result<(i64, Pose3), GraphError> {
+    if t.len() < 9 {
+        return Err(parse_error(
+            path,
+            line,
+            format!(
+                "VERTEX_SE3:QUAT needs 8 fields (id x y z qx qy qz qw), found {}",
+                t.len() - 1
+            ),
+        ));
+    }
+    let i = parse_id(t[1], path, line)?;
+    let p = parse_pose(&t[2..9], path, line)?;
+    Ok((i, p))
+}
+
+/// `EDGE_SE3:QUAT i j x y z qx qy qz qw I₁₁ … I₆₆` (tokens `t` of the line `raw`, tag
+/// included); the information reordered to `[ω; v]` ([`information_to_tangent_order`]).
+fn parse_edge(t: &[&str], raw: &str, path: &Path, line: usize) -> Result<G2oEdge, GraphError> {
+    if t.len() < 31 {
+        return Err(parse_error(
+            path,
+            line,
+            format!(
+                "EDGE_SE3:QUAT needs 30 fields (i j x y z qx qy qz qw and 21 information entries), found {}",
+                t.len() - 1
+            ),
+        ));
+    }
+    let (a, b) = (parse_id(t[1], path, line)?, parse_id(t[2], path, line)?);
+    let measured = parse_pose(&t[3..10], path, line)?;
+    let g = parse_upper_information(&t[10..31], path, line)?;
+    Ok(G2oEdge {
+        from: a,
+        to: b,
+        measured,
+        information: information_to_tangent_order(&g),
+        line_text: raw.trim_end().to_string(),
+    })
+}
+
+/// The symmetric 6 × 6 matrix from its 21 upper-triangle entries, row-major.
+fn parse_upper_information(
+    t: &[&str],
+    path: &Path,
+    line: usize,
+) -> Result<SMatrix<f64, 6, 6>, GraphError> {
+    let mut g = SMatrix::<f64, 6, 6>::zeros();
+    let mut k = 0;
+    for r in 0..6 {
+        for c in r..6 {
+            let v: f64 = t[k].parse().map_err(|_| {
+                parse_error(
+                    path,
+                    line,
+                    format!("information entry `{}` is not a number", t[k]),
+                )
+            })?;
+            g[(r, c)] = v;
+            g[(c, r)] = v;
+            k += 1;
+        }
+    }
+    Ok(g)
+}
+
+/// g2o's `[x y z qx qy qz]` order → this crate's `[ω; v]`: `info[r][c] = g[(r+3)%6][(c+3)%6]`.
+fn information_to_tangent_order(g: &SMatrix<f64, 6, 6>) -> SMatrix<f64, 6, 6> {
+    let mut info = SMatrix::<f64, 6, 6>::zeros();
+    for r in 0..6 {
+        for c in 0..6 {
+            info[(r, c)] = g[((r + 3) % 6, (c + 3) % 6)];
+        }
+    }
+    info
+}
+
+/// Every edge's vertices have a `VERTEX_SE3:QUAT` record (else an error at line 0 naming the
+/// edge's position in file order).
+fn check_edge_vertices(graph: &G2oGraph, path: &Path) -> Result<(), GraphError> {
     for (k, e) in graph.edges.iter().enumerate() {
         for v in [e.from, e.to] {
             if graph.index_of(v).is_none() {
-                return Err(GraphError::G2oParse {
-                    path: path.to_path_buf(),
-                    line: 0,
-                    message: format!(
+                return Err(parse_error(
+                    path,
+                    0,
+                    format!(
                         "edge #{k} ({} -> {}) refers to vertex {v}, which has no VERTEX_SE3:QUAT record",
                         e.from, e.to
                     ),
-                });
+                ));
             }
         }
     }
-    Ok(graph)
+    Ok(())
 }
 
 /// Read a g2o file.
@@ -267,6 +330,80 @@ EDGE_SE3:QUAT 0 1 1 0 0 0 0 0.0998334 0.9950042 1 0 0 0 0 0 2 0 0 0 0 3 0 0 0 4 
                 .unwrap_err()
                 .to_string()
                 .contains("unsupported")
+        );
+    }
+
+    #[test]
+    fn information_entries_fill_both_triangles_row_major() {
+        let t: Vec<String> = (1..=21).map(|k| k.to_string()).collect();
+        let t: Vec<&str> = t.iter().map(String::as_str).collect();
+        let g = parse_upper_information(&t, Path::new("i.g2o"), 1).unwrap();
+        // row 0: 1..6, row 1 starts at 7 on the diagonal, the last entry is (5, 5)
+        assert_eq!(g[(0, 0)], 1.0);
+        assert_eq!(g[(0, 5)], 6.0);
+        assert_eq!(g[(5, 0)], 6.0);
+        assert_eq!(g[(1, 1)], 7.0);
+        assert_eq!(g[(2, 1)], 8.0);
+        assert_eq!(g[(5, 5)], 21.0);
+        assert_eq!(g, g.transpose());
+        let bad = ["x"; 21];
+        let e = parse_upper_information(&bad, Path::new("i.g2o"), 3).unwrap_err();
+        assert!(e.to_string().starts_with("i.g2o:3:"), "{e}");
+    }
+
+    #[test]
+    fn tangent_order_swaps_translation_and_rotation_blocks() {
+        let g = SMatrix::<f64, 6, 6>::from_fn(|r, c| (10 * r + c) as f64);
+        let info = information_to_tangent_order(&g);
+        // rotation (g2o rows 3..6) first, then translation
+        assert_eq!(info[(0, 0)], g[(3, 3)]);
+        assert_eq!(info[(0, 3)], g[(3, 0)]);
+        assert_eq!(info[(3, 0)], g[(0, 3)]);
+        assert_eq!(info[(5, 5)], g[(2, 2)]);
+        assert_eq!(
+            information_to_tangent_order(&information_to_tangent_order(&g)),
+            g
+        );
+    }
+
+    #[test]
+    fn vertex_and_edge_records() {
+        let v: Vec<&str> = "VERTEX_SE3:QUAT 7 1 2 3 0 0 0 1".split(' ').collect();
+        let (id, p) = parse_vertex(&v, Path::new("v.g2o"), 1).unwrap();
+        assert_eq!(id, 7);
+        assert!((p.translation - Vector3::new(1.0, 2.0, 3.0)).norm() < 1e-15);
+        assert!(parse_vertex(&v[..8], Path::new("v.g2o"), 1).is_err());
+        let bad_id: Vec<&str> = "VERTEX_SE3:QUAT a 1 2 3 0 0 0 1".split(' ').collect();
+        assert!(
+            parse_vertex(&bad_id, Path::new("v.g2o"), 4)
+                .unwrap_err()
+                .to_string()
+                .contains("`a` is not an integer vertex id")
+        );
+        let raw = TXT.lines().nth(2).unwrap();
+        let t: Vec<&str> = raw.split_whitespace().collect();
+        let e = parse_edge(&t, raw, Path::new("e.g2o"), 3).unwrap();
+        assert_eq!((e.from, e.to), (0, 1));
+        assert_eq!(e.line_text, raw);
+        assert!(parse_edge(&t[..30], raw, Path::new("e.g2o"), 3).is_err());
+    }
+
+    #[test]
+    fn edges_on_missing_vertices_are_rejected() {
+        let g = parse_g2o(TXT, Path::new("t.g2o")).unwrap();
+        assert!(check_edge_vertices(&g, Path::new("t.g2o")).is_ok());
+        let missing = "VERTEX_SE3:QUAT 0 0 0 0 0 0 0 1\n\
+EDGE_SE3:QUAT 0 5 1 0 0 0 0 0 1 1 0 0 0 0 0 1 0 0 0 0 1 0 0 0 1 0 0 1 0 1\n";
+        let e = parse_g2o(missing, Path::new("m.g2o"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("edge #0 (0 -> 5) refers to vertex 5"), "{e}");
+        let twice = "VERTEX_SE3:QUAT 0 0 0 0 0 0 0 1\nVERTEX_SE3:QUAT 0 0 0 0 0 0 0 1\n";
+        assert!(
+            parse_g2o(twice, Path::new("d.g2o"))
+                .unwrap_err()
+                .to_string()
+                .contains("vertex 0 defined twice")
         );
     }
 }
