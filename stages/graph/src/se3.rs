@@ -236,59 +236,131 @@ mod tests {
         Pose3::exp(&Vector6::new(0.3, -0.7, 1.1, 2.0, -1.0, 0.5))
     }
 
-    #[test]
-    fn exp_log_round_trip() {
-        for xi in [
-            Vector6::new(0.3, -0.7, 1.1, 2.0, -1.0, 0.5),
-            Vector6::new(1e-7, 2e-7, -1e-7, 1.0, 2.0, 3.0),
-            Vector6::new(0.0, 3.0, 0.0, -1.0, 0.2, 0.1),
-        ] {
-            let back = Pose3::exp(&xi).log();
-            assert!((back - xi).norm() < 1e-9, "{xi} -> {back}");
+    use crate::lie_laws::{LieGroup, lie_group_laws};
+    use nalgebra::{DMatrix, DVector};
+
+    fn v6(xi: &DVector<f64>) -> Vector6<f64> {
+        Vector6::from_column_slice(xi.as_slice())
+    }
+
+    fn v3(w: &DVector<f64>) -> Vector3<f64> {
+        Vector3::from_column_slice(w.as_slice())
+    }
+
+    fn dm<const N: usize>(m: &nalgebra::SMatrix<f64, N, N>) -> DMatrix<f64> {
+        DMatrix::from_column_slice(N, N, m.as_slice())
+    }
+
+    impl LieGroup for Pose3 {
+        const DIM: usize = 6;
+        fn identity() -> Self {
+            Pose3::identity()
+        }
+        fn exp(xi: &DVector<f64>) -> Self {
+            Pose3::exp(&v6(xi))
+        }
+        fn log(&self) -> DVector<f64> {
+            DVector::from_column_slice(Pose3::log(self).as_slice())
+        }
+        fn compose(&self, other: &Self) -> Self {
+            Pose3::compose(self, other)
+        }
+        fn inverse(&self) -> Self {
+            Pose3::inverse(self)
         }
     }
 
+    /// SO(3) as rotation matrices with core's `exp_so3` / `log_so3`.
+    #[derive(Debug, Clone, Copy)]
+    struct So3(Matrix3<f64>);
+
+    impl LieGroup for So3 {
+        const DIM: usize = 3;
+        fn identity() -> Self {
+            So3(Matrix3::identity())
+        }
+        fn exp(w: &DVector<f64>) -> Self {
+            So3(exp_so3(&v3(w)))
+        }
+        fn log(&self) -> DVector<f64> {
+            DVector::from_column_slice(log_so3(&self.0).as_slice())
+        }
+        fn compose(&self, other: &Self) -> Self {
+            So3(self.0 * other.0)
+        }
+        fn inverse(&self) -> Self {
+            So3(self.0.transpose())
+        }
+    }
+
+    /// Generic, small-angle (series branches) and large-angle tangent vectors.
+    fn pose3_samples() -> Vec<DVector<f64>> {
+        [
+            [0.3, -0.7, 1.1, 2.0, -1.0, 0.5],
+            [1e-7, 2e-7, -1e-7, 1.0, 2.0, 3.0],
+            [0.0, 3.0, 0.0, -1.0, 0.2, 0.1],
+            [0.4, -0.3, 0.9, 1.0, -2.0, 0.7],
+            [5e-4, -2e-4, 8e-4, -0.3, 0.4, 1.5],
+            [0.0, 0.0, 0.0, 1.0, -1.0, 2.0],
+        ]
+        .iter()
+        .map(|x| DVector::from_column_slice(x))
+        .collect()
+    }
+
+    fn so3_samples() -> Vec<DVector<f64>> {
+        [
+            [0.3, -0.7, 1.1],
+            [1e-7, 2e-7, -1e-7],
+            [0.0, 3.0, 0.0],
+            [5e-5, -2e-5, 8e-5],
+            [-2.0, 1.0, 0.5],
+        ]
+        .iter()
+        .map(|x| DVector::from_column_slice(x))
+        .collect()
+    }
+
+    // SE(3): every law; its analytic Jacobians are the right Jacobian and its inverse (there
+    // is no SE(3) left Jacobian in this crate).
+    lie_group_laws! {
+        pose3_laws: Pose3,
+        samples: pose3_samples(),
+        adjoint: |x: &Pose3| dm(&x.adjoint()),
+        jacobians: {
+            right: |xi: &DVector<f64>| dm(&se3_right_jacobian(&v6(xi))),
+            right_inv: |xi: &DVector<f64>| dm(&se3_right_jacobian_inv(&v6(xi))),
+        },
+    }
+
+    // SO(3): every law; `Ad(R) = R`; all four Jacobians.
+    lie_group_laws! {
+        so3_laws: So3,
+        samples: so3_samples(),
+        adjoint: |r: &So3| dm(&r.0),
+        jacobians: {
+            right: |w: &DVector<f64>| dm(&so3_right_jacobian(&v3(w))),
+            right_inv: |w: &DVector<f64>| dm(&so3_right_jacobian_inv(&v3(w))),
+            left: |w: &DVector<f64>| dm(&so3_left_jacobian(&v3(w))),
+            left_inv: |w: &DVector<f64>| dm(&so3_left_jacobian_inv(&v3(w))),
+        },
+    }
+
     #[test]
-    fn compose_inverse_is_identity() {
+    fn between_is_inverse_compose_and_retract_is_right_perturbation() {
         let p = sample();
-        let e = p.compose(&p.inverse());
-        assert!(e.log().norm() < 1e-12);
         let q = Pose3::exp(&Vector6::new(-0.2, 0.1, 0.4, 0.0, 1.0, -2.0));
         let b = p.between(&q);
         assert!((p.compose(&b).log() - q.log()).norm() < 1e-12);
+        let d = [0.01, -0.02, 0.03, 0.1, 0.2, -0.1];
+        let r = p.retract(&d);
+        let e = p.compose(&Pose3::exp(&Vector6::from_column_slice(&d)));
+        assert!((r.log() - e.log()).norm() < 1e-15);
     }
 
     #[test]
-    fn adjoint_conjugates_exp() {
-        let t = sample();
-        let xi = Vector6::new(0.01, -0.02, 0.03, 0.1, 0.2, -0.1);
-        let lhs = t.compose(&Pose3::exp(&xi)).compose(&t.inverse());
-        let rhs = Pose3::exp(&(t.adjoint() * xi));
-        assert!((lhs.log() - rhs.log()).norm() < 1e-12);
-    }
-
-    #[test]
-    fn right_jacobians_match_numeric() {
+    fn right_jacobian_times_its_inverse_is_identity() {
         let xi = Vector6::new(0.4, -0.3, 0.9, 1.0, -2.0, 0.7);
-        let base = Pose3::exp(&xi);
-        let h = 1e-6;
-        let mut num_inv = Matrix6::zeros();
-        let mut num = Matrix6::zeros();
-        for k in 0..6 {
-            let mut d = Vector6::zeros();
-            d[k] = h;
-            let plus = base.compose(&Pose3::exp(&d)).log();
-            let minus = base.compose(&Pose3::exp(&(-d))).log();
-            num_inv.set_column(k, &((plus - minus) / (2.0 * h)));
-            let ep = Pose3::exp(&(xi + d));
-            let em = Pose3::exp(&(xi - d));
-            num.set_column(
-                k,
-                &((base.between(&ep).log() - base.between(&em).log()) / (2.0 * h)),
-            );
-        }
-        assert!((num_inv - se3_right_jacobian_inv(&xi)).norm() < 1e-7);
-        assert!((num - se3_right_jacobian(&xi)).norm() < 1e-7);
         assert!(
             (se3_right_jacobian(&xi) * se3_right_jacobian_inv(&xi) - Matrix6::identity()).norm()
                 < 1e-10

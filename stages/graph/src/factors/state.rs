@@ -516,4 +516,52 @@ mod tests {
         };
         assert!(neg.rank().is_err());
     }
+
+    /// The 12-D state as the solver treats it: the retraction is plain addition
+    /// ([`crate::graph::Value::retract`]), differences wrap the angle components
+    /// ([`state::difference`]). As a group it is the abelian `ℝ⁹ × (S¹)³`: `X·Y = X ⊕ Y`,
+    /// `X⁻¹ = −X`, `Exp(ξ) = 0 ⊕ ξ`, `Log X = X ⊟ 0`.
+    #[derive(Debug, Clone, Copy)]
+    struct State12([f64; 12]);
+
+    impl crate::lie_laws::LieGroup for State12 {
+        const DIM: usize = 12;
+        fn identity() -> Self {
+            State12([0.0; 12])
+        }
+        fn exp(xi: &nalgebra::DVector<f64>) -> Self {
+            State12([0.0; 12]).compose(&State12(std::array::from_fn(|i| xi[i])))
+        }
+        fn log(&self) -> nalgebra::DVector<f64> {
+            nalgebra::DVector::from_column_slice(&state::difference(&self.0, &[0.0; 12]))
+        }
+        fn compose(&self, other: &Self) -> Self {
+            match crate::graph::Value::State12(self.0).retract(&other.0) {
+                crate::graph::Value::State12(x) => State12(x),
+                v => panic!("retract changed the kind: {v:?}"),
+            }
+        }
+        fn inverse(&self) -> Self {
+            State12(self.0.map(|x| -x))
+        }
+    }
+
+    /// Angles in (−π, π) (`state` keeps roll and pitch in [−2, 2]), one heading near the wrap.
+    fn state12_samples() -> Vec<nalgebra::DVector<f64>> {
+        (0..4)
+            .map(|k| {
+                let mut x = state(k as f64 + 0.5);
+                x[state::HEADING] = [3.0, -2.9, 0.4, -0.1][k];
+                nalgebra::DVector::from_column_slice(&x)
+            })
+            .collect()
+    }
+
+    // The state is abelian, so `Ad = I`; it has no analytic Jacobians of its own (`Exp` and
+    // `Log` have identity Jacobians; the factors' Jacobians are tested above).
+    crate::lie_laws::lie_group_laws! {
+        state12_laws: State12,
+        samples: state12_samples(),
+        adjoint: |_: &State12| nalgebra::DMatrix::identity(12, 12),
+    }
 }
