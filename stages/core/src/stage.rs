@@ -210,6 +210,10 @@ pub struct ArtifactFile {
 
 impl Manifest {
     /// Read the manifest of an artifact folder.
+    ///
+    /// # Errors
+    ///
+    /// [`CoreError`] when `manifest.json` cannot be read or parsed.
     pub fn read(artifact_dir: &Path) -> Result<Manifest, CoreError> {
         crate::atomic::read_json(&artifact_dir.join(MANIFEST_FILE))
     }
@@ -224,12 +228,20 @@ pub enum StageError {
     /// Parameters do not fit the stage.
     #[error("invalid parameters: {0}")]
     Params(String),
+    /// The resolved parameters do not deserialise into the stage's parameter type.
+    #[error("invalid parameters: {0}")]
+    ParamsJson(#[source] serde_json::Error),
     /// A core helper failed.
     #[error(transparent)]
     Core(#[from] CoreError),
-    /// Any stage-specific error.
-    #[error("{0}")]
+    /// A stage-specific error: the stage crate's own typed error, boxed because core cannot
+    /// name the stage crates' types. Display and `source()` are the inner error's; recover the
+    /// type with [`StageError::stage_error`].
+    #[error(transparent)]
     Failed(Box<dyn std::error::Error + Send + Sync>),
+    /// A plain message from a stage, with no underlying error.
+    #[error("{0}")]
+    Message(String),
 }
 
 impl StageError {
@@ -240,7 +252,15 @@ impl StageError {
 
     /// A plain message.
     pub fn msg(m: impl Into<String>) -> Self {
-        StageError::Failed(m.into().into())
+        StageError::Message(m.into())
+    }
+
+    /// The stage-specific error of a [`StageError::Failed`], when it is an `E`.
+    pub fn stage_error<E: std::error::Error + 'static>(&self) -> Option<&E> {
+        match self {
+            StageError::Failed(e) => e.downcast_ref::<E>(),
+            _ => None,
+        }
     }
 }
 
@@ -303,17 +323,30 @@ impl<'a> StageContext<'a> {
     }
 
     /// Deserialize the resolved parameters into the stage's typed params.
+    ///
+    /// # Errors
+    ///
+    /// [`StageError::ParamsJson`] when the resolved parameters do not deserialise into `P`.
     pub fn params<P: DeserializeOwned>(&self) -> Result<P, StageError> {
-        serde_json::from_value(self.params.clone()).map_err(|e| StageError::Params(e.to_string()))
+        serde_json::from_value(self.params.clone()).map_err(StageError::ParamsJson)
     }
 
     /// The session of a per-session instance, or a wiring error.
+    ///
+    /// # Errors
+    ///
+    /// [`StageError::Wiring`] when the instance is not per-session.
     pub fn session(&self) -> Result<&'a Session, StageError> {
         self.session
             .ok_or_else(|| StageError::Wiring(format!("`{}` is not a session scope", self.scope)))
     }
 
     /// The artifact folder of the one input from `stage` (same scope preferred).
+    ///
+    /// # Errors
+    ///
+    /// [`StageError::Wiring`] when there is no input from `stage`, or several and none of this
+    /// scope.
     pub fn input(&self, stage: &str) -> Result<&'a Path, StageError> {
         let all: Vec<&(NodeId, PathBuf)> = self
             .inputs
@@ -337,6 +370,10 @@ impl<'a> StageContext<'a> {
 
     /// The artifact folder of the input from `stage` for `scope` (for nodes that read several
     /// sessions and must keep the config's order, not the scopes' sort order).
+    ///
+    /// # Errors
+    ///
+    /// [`StageError::Wiring`] when there is no input from `stage` for `scope`.
     pub fn input_of(&self, stage: &str, scope: &str) -> Result<&'a Path, StageError> {
         self.inputs
             .iter()
@@ -444,6 +481,11 @@ pub trait Stage: Send + Sync {
 
 /// Resolve typed parameters from `section` (defaults when absent) into JSON, checking every
 /// documented key against its declared range ([`check_section`]).
+///
+/// # Errors
+///
+/// [`ConfigError`] when the section does not parse into `P` or a key is outside its documented
+/// range.
 pub fn resolve_typed<P>(
     doc: &ConfigDoc,
     section: &str,
@@ -458,6 +500,11 @@ where
 /// The typed parameters of `section` (defaults filled) after the range check of every key in
 /// `docs` and then the stage's own (cross-field) checks; a failed check becomes a config error
 /// naming the section. For stages that need their parameters when declaring instances.
+///
+/// # Errors
+///
+/// [`ConfigError::File`] (naming the section) when the section does not parse into `P`, a key
+/// is outside its documented range, or `check` fails.
 pub fn typed_checked<P, E>(
     doc: &ConfigDoc,
     section: &str,
@@ -483,6 +530,10 @@ where
 
 /// Resolve typed parameters (defaults filled), check their ranges and run the stage's own
 /// checks ([`typed_checked`]), as JSON.
+///
+/// # Errors
+///
+/// As [`typed_checked`].
 pub fn resolve_checked<P, E>(
     doc: &ConfigDoc,
     section: &str,
@@ -581,5 +632,27 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert_eq!(e, "c.toml: [grid] cross");
+    }
+
+    #[derive(Debug, thiserror::Error)]
+    #[error("stage-specific: {0}")]
+    struct Specific(&'static str, #[source] std::io::Error);
+
+    #[test]
+    fn stage_errors_keep_their_messages_and_types() {
+        use std::error::Error as _;
+        assert_eq!(StageError::msg("no pings").to_string(), "no pings");
+        let e = StageError::failed(Specific("x", std::io::Error::other("disk")));
+        assert_eq!(e.to_string(), "stage-specific: x");
+        // transparent: the inner error's source chain is kept
+        assert_eq!(e.source().map(|s| s.to_string()).as_deref(), Some("disk"));
+        assert_eq!(e.stage_error::<Specific>().map(|s| s.0), Some("x"));
+        assert!(StageError::msg("m").stage_error::<Specific>().is_none());
+        let json = serde_json::from_str::<u32>("\"a\"").map_err(StageError::ParamsJson);
+        let text = json.map_err(|e| e.to_string()).unwrap_err();
+        assert!(
+            text.starts_with("invalid parameters: invalid type"),
+            "{text}"
+        );
     }
 }
