@@ -100,8 +100,9 @@ impl StatCache {
 
     /// Content hash of `path`.
     pub fn hash(&self, path: &Path) -> Result<String, PipelineError> {
-        let (size, mtime_ns, inode) = stat_of(path).map_err(|e| {
-            PipelineError::Other(format!("{}: cannot read input file: {e}", path.display()))
+        let (size, mtime_ns, inode) = stat_of(path).map_err(|source| PipelineError::InputFile {
+            path: path.to_path_buf(),
+            source,
         })?;
         let key = path.to_string_lossy().into_owned();
         if let Ok(entries) = self.entries.lock()

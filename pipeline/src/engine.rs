@@ -225,11 +225,11 @@ fn cached_or_corrupt(artifact: &Path, stat: &StatCache) -> Why {
 
 fn lock_output(out_dir: &Path) -> Result<std::fs::File, PipelineError> {
     let dir = cache::cache_dir(out_dir);
-    std::fs::create_dir_all(&dir).map_err(|e| not_writable(out_dir, &dir, &e))?;
+    std::fs::create_dir_all(&dir).map_err(|e| not_writable(out_dir, &dir, e))?;
     let probe = dir.join(format!("write-test-{}", std::process::id()));
     std::fs::write(&probe, b"seachange")
         .and_then(|()| std::fs::remove_file(&probe))
-        .map_err(|e| not_writable(out_dir, &probe, &e))?;
+        .map_err(|e| not_writable(out_dir, &probe, e))?;
     let path = dir.join("lock");
     let f = std::fs::OpenOptions::new()
         .create(true)
@@ -239,14 +239,15 @@ fn lock_output(out_dir: &Path) -> Result<std::fs::File, PipelineError> {
         .map_err(|e| seachange_core::CoreError::io(&path, "opening the lock file", e))?;
     match f.try_lock() {
         Ok(()) => Ok(f),
-        Err(_) => Err(PipelineError::Locked(out_dir.display().to_string())),
+        Err(_) => Err(PipelineError::Locked(out_dir.to_path_buf())),
     }
 }
 
-fn not_writable(out_dir: &Path, what: &Path, e: &std::io::Error) -> PipelineError {
+fn not_writable(out_dir: &Path, what: &Path, source: std::io::Error) -> PipelineError {
     PipelineError::NotWritable {
-        dir: out_dir.display().to_string(),
-        detail: format!("{}: {e}", what.display()),
+        dir: out_dir.to_path_buf(),
+        path: what.to_path_buf(),
+        source,
     }
 }
 
@@ -348,7 +349,7 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> Result<RunReport, PipelineError> {
         .num_threads(jobs)
         .thread_name(|i| format!("seachange-{i}"))
         .build()
-        .map_err(|e| PipelineError::Other(format!("cannot start worker threads: {e}")))?;
+        .map_err(PipelineError::WorkerThreads)?;
     let progress = Progress::new(
         opts.progress,
         statuses.iter().filter(|s| s.why.runs()).count(),
@@ -382,23 +383,19 @@ pub fn run(plan: &Plan, opts: &RunOptions) -> Result<RunReport, PipelineError> {
 
     let report = RunReport { nodes, wall_s: 0.0 };
     let report = publish_and_record(plan, report, &stat, jobs, t0)?;
-    let failures: Vec<String> = report
+    let failures: Vec<(NodeId, String)> = report
         .nodes
         .iter()
         .filter(|n| n.outcome == Outcome::Failed)
         .map(|n| {
-            format!(
-                "  {}: {}",
-                n.status.id,
-                n.error.as_deref().unwrap_or("failed")
+            (
+                n.status.id.clone(),
+                n.error.as_deref().unwrap_or("failed").to_string(),
             )
         })
         .collect();
     if !failures.is_empty() {
-        return Err(PipelineError::StagesFailed {
-            failed: failures.len(),
-            details: failures.join("\n"),
-        });
+        return Err(PipelineError::StagesFailed { failures });
     }
     Ok(report)
 }

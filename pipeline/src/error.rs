@@ -2,7 +2,7 @@
 
 use seachange_core::CoreError;
 use seachange_core::config::ConfigError;
-use seachange_core::stage::StageError;
+use seachange_core::stage::{NodeId, StageError};
 use std::path::PathBuf;
 
 /// Why one node failed. The run goes on with the nodes that do not depend on it; the message is
@@ -40,32 +40,54 @@ pub enum PipelineError {
     #[error("{0}")]
     Config(#[from] ConfigError),
     /// One or more stages failed: exit code 1.
-    #[error("{failed} stage run(s) failed:\n{details}")]
+    #[error("{} stage run(s) failed:\n{}", failures.len(), failure_lines(failures))]
     StagesFailed {
-        /// Number of failed nodes.
-        failed: usize,
-        /// One line per failure.
-        details: String,
+        /// Each failed node with its error message, in run-report order.
+        failures: Vec<(NodeId, String)>,
     },
     /// Engine I/O (cache, publishing, provenance): exit code 1.
     #[error(transparent)]
     Core(#[from] CoreError),
     /// Another seachange process holds the output folder.
-    #[error("{0}: another seachange run is using this output folder; wait for it to finish")]
-    Locked(String),
+    #[error(
+        "{}: another seachange run is using this output folder; wait for it to finish",
+        .0.display()
+    )]
+    Locked(PathBuf),
     /// The output folder cannot be written (checked before any work).
     #[error(
-        "output folder {dir} is not writable ({detail}); choose another [output] dir or fix its permissions"
+        "output folder {} is not writable ({}: {source}); choose another [output] dir or fix its permissions",
+        dir.display(),
+        path.display()
     )]
     NotWritable {
         /// The output folder.
-        dir: String,
-        /// The failing operation.
-        detail: String,
+        dir: PathBuf,
+        /// The file or folder that could not be created or written.
+        path: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
     },
-    /// Anything else.
-    #[error("{0}")]
-    Other(String),
+    /// An input file of a node cannot be stat'ed for its content hash.
+    #[error("{}: cannot read input file: {source}", path.display())]
+    InputFile {
+        /// The file.
+        path: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// The worker thread pool cannot be started.
+    #[error("cannot start worker threads: {0}")]
+    WorkerThreads(#[source] rayon::ThreadPoolBuildError),
+}
+
+/// `  node: message`, one line per failure.
+fn failure_lines(failures: &[(NodeId, String)]) -> String {
+    failures
+        .iter()
+        .map(|(id, e)| format!("  {id}: {e}"))
+        .collect::<Vec<_>>()
+        .join("\n")
 }
 
 impl PipelineError {
