@@ -153,6 +153,12 @@ impl BlockSystem {
 
 /// Chordal initial poses. `poses` gives the current values (anchors keep theirs); `anchored`
 /// marks the fixed poses (at least one per connected component).
+///
+/// # Errors
+///
+/// [`GraphError::Linear`] when `anchored` does not match `poses` or anchors nothing, or the
+/// chordal least-squares systems cannot be solved; [`GraphError::UnknownVariable`] for an edge
+/// on a pose index out of range.
 pub fn chordal_initialize(
     poses: &[Pose3],
     anchored: &[bool],

@@ -71,6 +71,12 @@ impl std::fmt::Display for CliReport {
 
 /// A graph with one pose per vertex (in `g2o.vertices` order) and a [`BetweenPose`] per edge.
 /// Vertices named in `FIX` records are held fixed; if there are none, the first vertex is.
+///
+/// # Errors
+///
+/// [`GraphError::UnknownVariable`] for an edge on a vertex id without a vertex;
+/// [`GraphError::BadNoise`] for an edge whose information is not symmetric positive semi-
+/// definite.
 pub fn build_pose_graph(g2o: &G2oGraph) -> Result<(Graph, Vec<VarId>), GraphError> {
     let mut g = Graph::new();
     let ids: Vec<VarId> = g2o.vertices.iter().map(|v| g.add_pose(v.pose)).collect();
@@ -103,6 +109,10 @@ pub fn build_pose_graph(g2o: &G2oGraph) -> Result<(Graph, Vec<VarId>), GraphErro
 }
 
 /// Chordal initial values for a pose graph built by [`build_pose_graph`].
+///
+/// # Errors
+///
+/// As [`chordal_initialize`].
 pub fn chordal_values(
     g2o: &G2oGraph,
     graph: &Graph,
@@ -128,6 +138,10 @@ pub fn chordal_values(
 }
 
 /// Read `input`, initialise, optimise, write `output` (optimised vertices, original edges).
+///
+/// # Errors
+///
+/// As [`solve_g2o_with`].
 pub fn solve_g2o_cli(
     input: &Path,
     output: &Path,
@@ -144,6 +158,12 @@ pub fn solve_g2o_cli(
 
 /// [`solve_g2o_cli`] with explicit solver settings (e.g. GTSAM's stopping rule,
 /// `relative_cost_tol = 1e-5`, for a like-for-like benchmark).
+///
+/// # Errors
+///
+/// [`GraphError::Io`] or [`GraphError::G2oParse`] reading `input`, the graph-building and
+/// initialisation errors ([`build_pose_graph`], [`chordal_values`]), the solver's ([`solve()`])
+/// and [`GraphError::Io`] writing `output`.
 pub fn solve_g2o_with(
     input: &Path,
     output: &Path,

@@ -249,6 +249,10 @@ fn check_edge_vertices(graph: &G2oGraph, path: &Path) -> Result<(), GraphError> 
 }
 
 /// Read a g2o file.
+///
+/// # Errors
+///
+/// [`GraphError::Io`] when the file cannot be read, else as [`parse_g2o`].
 pub fn read_g2o(path: &Path) -> Result<G2oGraph, GraphError> {
     let text = std::fs::read_to_string(path).map_err(|source| GraphError::Io {
         path: path.to_path_buf(),
@@ -283,6 +287,10 @@ pub fn format_g2o(graph: &G2oGraph, poses: &[Pose3]) -> String {
 }
 
 /// Write a g2o file atomically.
+///
+/// # Errors
+///
+/// [`GraphError::Io`] when the file cannot be written.
 pub fn write_g2o(path: &Path, graph: &G2oGraph, poses: &[Pose3]) -> Result<(), GraphError> {
     seachange_core::atomic::write_atomic(path, format_g2o(graph, poses).as_bytes()).map_err(|e| {
         GraphError::Io {

@@ -123,6 +123,11 @@ impl Values {
     }
 
     /// 12-D state value.
+    ///
+    /// # Errors
+    ///
+    /// [`GraphError::UnknownVariable`] or [`GraphError::WrongKind`] (naming `factor`) when `v`
+    /// is not a 12-D state.
     pub fn state12(&self, v: VarId, factor: &'static str) -> Result<&[f64; 12], GraphError> {
         match self.vals.get(v.0) {
             Some(Value::State12(x)) => Ok(x),
@@ -131,6 +136,11 @@ impl Values {
     }
 
     /// Pose value.
+    ///
+    /// # Errors
+    ///
+    /// [`GraphError::UnknownVariable`] or [`GraphError::WrongKind`] (naming `factor`) when `v`
+    /// is not a pose.
     pub fn pose(&self, v: VarId, factor: &'static str) -> Result<&Pose3, GraphError> {
         match self.vals.get(v.0) {
             Some(Value::Pose(x)) => Ok(x),
@@ -139,6 +149,11 @@ impl Values {
     }
 
     /// Point value.
+    ///
+    /// # Errors
+    ///
+    /// [`GraphError::UnknownVariable`] or [`GraphError::WrongKind`] (naming `factor`) when `v`
+    /// is not a 3-D point.
     pub fn point3(&self, v: VarId, factor: &'static str) -> Result<&Vector3<f64>, GraphError> {
         match self.vals.get(v.0) {
             Some(Value::Point3(x)) => Ok(x),
@@ -149,6 +164,11 @@ impl Values {
     /// The SE(3) pose of a pose-like variable (a pose, or the pose of a 12-D state:
     /// `(rotation_from_rpy(roll, pitch, heading), [n, e, d])`) together with the Jacobian
     /// `∂δpose/∂δvar` mapping a variable increment to the pose's right perturbation `[ω; v]`.
+    ///
+    /// # Errors
+    ///
+    /// [`GraphError::UnknownVariable`] or [`GraphError::WrongKind`] (naming `factor`) when `v`
+    /// is neither a pose nor a 12-D state.
     pub fn pose_like(
         &self,
         v: VarId,
@@ -344,6 +364,12 @@ impl Graph {
     }
 
     /// Add a factor after checking that its variables exist and have the right kinds.
+    ///
+    /// # Errors
+    ///
+    /// The factor's own construction error (e.g. [`GraphError::BadNoise`]), or
+    /// [`GraphError::UnknownVariable`] / [`GraphError::WrongKind`] when a key is not in the
+    /// graph or has a kind its slot does not accept.
     pub fn add_factor(&mut self, f: impl IntoFactor) -> Result<FactorId, GraphError> {
         let f: Box<dyn Factor> = f.into_factor()?;
         let keys = f.keys();

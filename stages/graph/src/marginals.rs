@@ -10,6 +10,12 @@ use crate::linear::System;
 use nalgebra::DMatrix;
 
 /// Tangent-space covariance of each requested variable, in request order.
+///
+/// # Errors
+///
+/// [`GraphError::MarginalVariable`] for a variable not in the graph (a fixed one gets a zero
+/// covariance); otherwise the errors of the linearisation and factorisation ([`GraphError::NonFinite`], [`GraphError::Singular`],
+/// [`GraphError::Empty`], [`GraphError::Linear`]).
 pub fn marginals(graph: &Graph, vars: &[VarId]) -> Result<Vec<DMatrix<f64>>, GraphError> {
     for v in vars {
         if v.0 >= graph.num_variables() {

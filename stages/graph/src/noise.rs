@@ -32,6 +32,11 @@ fn check_symmetric(m: &DMatrix<f64>, factor: &'static str, what: &str) -> Result
 }
 
 /// `W` from a symmetric positive-definite covariance.
+///
+/// # Errors
+///
+/// [`GraphError::BadNoise`] (naming `factor`) when `cov` is not square, finite, symmetric and
+/// positive definite.
 pub fn sqrt_info_from_covariance(
     cov: &DMatrix<f64>,
     factor: &'static str,
@@ -56,6 +61,11 @@ pub fn sqrt_info_from_covariance(
 /// The eigenpairs `(λ, v)` of a symmetric positive semi-definite information matrix that carry
 /// information (`λ > 10⁻¹² λ_max`), largest first; empty when no eigenvalue is positive.
 /// Errors on non-finite or asymmetric input and on a clearly negative eigenvalue.
+///
+/// # Errors
+///
+/// [`GraphError::BadNoise`] (naming `factor`) for non-square, non-finite or asymmetric input,
+/// or a clearly negative eigenvalue.
 pub fn information_eigenpairs(
     info: &DMatrix<f64>,
     factor: &'static str,
@@ -102,6 +112,10 @@ pub fn sqrt_info_from_eigenpairs(pairs: &[(f64, DVector<f64>)], n: usize) -> DMa
 }
 
 /// `W` from a symmetric positive semi-definite information matrix (null directions dropped).
+///
+/// # Errors
+///
+/// As [`information_eigenpairs`].
 pub fn sqrt_info_from_information(
     info: &DMatrix<f64>,
     factor: &'static str,
@@ -111,6 +125,10 @@ pub fn sqrt_info_from_information(
 }
 
 /// `W = diag(1/σ)`.
+///
+/// # Errors
+///
+/// [`GraphError::BadNoise`] (naming `factor`) for a sigma that is not finite and positive.
 pub fn sqrt_info_from_sigmas(
     sigmas: &[f64],
     factor: &'static str,

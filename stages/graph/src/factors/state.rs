@@ -198,6 +198,10 @@ impl LinearInformation {
     }
 
     /// Number of informative directions of Λ (0: the factor would cost nothing).
+    ///
+    /// # Errors
+    ///
+    /// As [`information_eigenpairs`] on Λ.
     pub fn rank(&self) -> Result<usize, GraphError> {
         let lam = DMatrix::from_column_slice(12, 12, self.information.as_slice());
         Ok(information_eigenpairs(&lam, Self::NAME)?.len())
