@@ -151,7 +151,7 @@ fn an_edited_library_reruns_exactly_the_stages_built_on_it() {
     let (base, _) = CodeTable::from_workspace(scratch.path()).unwrap();
 
     // seachange-graph (the factor-graph solver) is used by the slam stage only.
-    edit_a_function(&scratch.path().join("stages/graph/src/solve.rs"));
+    edit_a_function(&scratch.path().join("stages/graph/src/solve/mod.rs"));
     let (graph_edited, _) = CodeTable::from_workspace(scratch.path()).unwrap();
     assert_eq!(
         changed_crates(&base, &graph_edited),
