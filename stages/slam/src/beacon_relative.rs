@@ -14,8 +14,8 @@
 //! robust kernel set aside). A direction the ranges do not observe (all ranges from one
 //! side, in one plane) makes the information singular: the covariance is then `None`.
 
-use crate::georef::BodyPose;
 use nalgebra::{Matrix3, Vector3};
+use seachange_survey::georef::BodyPose;
 
 /// Ranges whose residual at the solution exceeds this many σ are left out, σ.
 pub const RANGE_GATE_SIGMA: f64 = 3.0;

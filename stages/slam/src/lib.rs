@@ -8,7 +8,7 @@
 //! ## Frames
 //! World = site NED. A submap's points are stored in the body frame of its *origin* (the DR
 //! state at its first ping): `p_o = R_oᵀ (p_w − p_o)` with `p_w = p_i + R_i (l + R_m s)` the
-//! georeferenced sounding ([`georef`]). Registration works in the origin's *level frame*
+//! georeferenced sounding ([`seachange_survey::georef`]). Registration works in the origin's *level frame*
 //! `p_L = R_o p_o` (NED axes, origin at the submap origin) where the seafloor is a height
 //! field `z(x, y)` ([`heightfield`]). Under an estimate `x'_o` of the origin the level frame
 //! sits at `W = (p'_o, yaw = ψ'_o − ψ_o,DR)` ([`pose4::Pose4`]).
@@ -65,7 +65,6 @@
 pub mod beacon_relative;
 pub mod dropouts;
 pub mod factors;
-pub mod georef;
 pub mod heightfield;
 pub mod link_truth;
 pub mod misalignment;

@@ -14,7 +14,6 @@
 //! registered (in parallel), and the loop stops when the accepted link set is unchanged.
 //! Corrected navigation at ping `i` of submap `k`: `T_i = T'_k ∘ (T_k,DR⁻¹ ∘ T_i,DR)`.
 
-use crate::georef::BodyPose;
 use crate::misalignment;
 use crate::pairs::PairParams;
 use crate::pose4::Pose4;
@@ -28,6 +27,7 @@ use seachange_core::series::bracket;
 use seachange_core::state;
 use seachange_nav::{Mode, NavParams, NavSolution};
 use seachange_survey::Bundle;
+use seachange_survey::georef::BodyPose;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 

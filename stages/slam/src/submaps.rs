@@ -12,12 +12,12 @@
 //! in the *level frame* of the origin, `p_L = R_o p_o` (axes parallel to the site NED frame,
 //! origin at the submap origin), where the seafloor is a height field `z(x, y)`.
 
-use crate::georef::{BodyPose, SonarGeometry};
 use crate::heightfield::HeightField;
 use crate::registration::Surface;
 use rayon::prelude::*;
 use seachange_core::frames::wrap_pi;
 use seachange_core::state;
+use seachange_survey::georef::{BodyPose, SonarGeometry};
 use seachange_survey::{Pings, SensorMount};
 use serde::{Deserialize, Serialize};
 
@@ -390,11 +390,17 @@ mod tests {
         // Reconstruct world points from origin frame and compare with direct georeferencing.
         let m = &maps[1];
         let o = BodyPose::from_state(&m.origin);
-        let direct = crate::georef::georeference(
-            &pings,
-            &SensorMount::default(),
-            &s.iter().map(BodyPose::from_state).collect::<Vec<_>>(),
-        );
+        let geo = SonarGeometry::new(&SensorMount::default());
+        let direct: Vec<[f64; 3]> = s
+            .iter()
+            .enumerate()
+            .flat_map(|(k, st)| {
+                let pose = BodyPose::from_state(st);
+                geo.ping_body_points(&pings, k)
+                    .into_iter()
+                    .map(move |b| pose.apply(&b).into())
+            })
+            .collect();
         let first = m.first_ping * beams as usize;
         for (k, po) in m.points_origin.iter().enumerate().take(50) {
             let w = o.apply(&nalgebra::Vector3::new(

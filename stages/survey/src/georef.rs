@@ -9,12 +9,87 @@
 //! ```text
 //! x_world = p + world_from_body · (body_from_sonar · s + l)
 //! ```
+//!
+//! This is the one implementation of that chain: [`SonarGeometry`] is the sonar → body step
+//! (`l + body_from_sonar · s`), [`BodyPose`] the body → world step (`p + world_from_body · b`),
+//! and [`georeference`] applies both to every sounding of a session. The SLAM stage builds its
+//! submaps from the same two steps.
 
 use crate::error::SurveyError;
 use crate::types::{Pings, SensorMount};
 use nalgebra::{Matrix3, Vector3};
 use rayon::prelude::*;
 use seachange_core::frames::{rotation_from_rpy, rotation_from_rpy_deg};
+use seachange_core::state;
+
+/// The rigid transform `world_from_body` of a vehicle pose.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BodyPose {
+    /// Body origin in the world, m.
+    pub position: Vector3<f64>,
+    /// `world_from_body`.
+    pub rotation: Matrix3<f64>,
+}
+
+impl BodyPose {
+    /// From a 12-D navigation state (see [`seachange_core::state`]).
+    pub fn from_state(x: &[f64; 12]) -> BodyPose {
+        BodyPose {
+            position: Vector3::new(x[state::N], x[state::E], x[state::D]),
+            rotation: rotation_from_rpy(x[state::ROLL], x[state::PITCH], x[state::HEADING]),
+        }
+    }
+
+    /// `world ← body`.
+    #[inline]
+    pub fn apply(&self, b: &Vector3<f64>) -> Vector3<f64> {
+        self.position + self.rotation * b
+    }
+}
+
+/// Sonar-to-body geometry of a sonar mount: lever arm and mount rotation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SonarGeometry {
+    lever: Vector3<f64>,
+    body_from_sonar: Matrix3<f64>,
+}
+
+impl SonarGeometry {
+    /// From the sonar mount of session.toml.
+    pub fn new(mount: &SensorMount) -> SonarGeometry {
+        SonarGeometry {
+            lever: Vector3::from(mount.lever_arm_m),
+            body_from_sonar: rotation_from_rpy_deg(mount.mount_rpy_deg),
+        }
+    }
+
+    /// A sounding (beam angle, slant range) in the body frame: `body_from_sonar · s + l`.
+    #[inline]
+    pub fn body_point(&self, angle_deg: f32, range_m: f32) -> Vector3<f64> {
+        let (sa, ca) = f64::from(angle_deg).to_radians().sin_cos();
+        let r = f64::from(range_m);
+        self.body_from_sonar * Vector3::new(0.0, r * sa, r * ca) + self.lever
+    }
+
+    /// The soundings of ping `p` in the body frame; soundings with a non-finite angle or a
+    /// non-finite or non-positive range are skipped (an out-of-range ping gives none).
+    pub fn ping_body_points(&self, pings: &Pings, p: usize) -> Vec<Vector3<f64>> {
+        let Some(range) = pings
+            .ping_start
+            .get(p)
+            .zip(pings.ping_start.get(p + 1))
+            .map(|(&a, &b)| a as usize..b as usize)
+        else {
+            return Vec::new();
+        };
+        range
+            .filter_map(|i| {
+                let (a, r) = (*pings.angle_deg.get(i)?, *pings.range_m.get(i)?);
+                (a.is_finite() && r.is_finite() && r > 0.0).then(|| self.body_point(a, r))
+            })
+            .collect()
+    }
+}
 
 /// The vehicle pose (body origin) at one ping time.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -43,6 +118,17 @@ impl PoseAtPing {
         pitch_rad: 0.0,
         heading_rad: 0.0,
     };
+}
+
+impl PoseAtPing {
+    /// The pose as a rigid transform: position `(north, east, down)` and
+    /// `world_from_body = R(roll, pitch, heading)`.
+    pub fn body_pose(&self) -> BodyPose {
+        BodyPose {
+            position: Vector3::new(self.north_m, self.east_m, self.down_m),
+            rotation: rotation_from_rpy(self.roll_rad, self.pitch_rad, self.heading_rad),
+        }
+    }
 }
 
 impl From<seachange_core::navtable::NavPose> for PoseAtPing {
@@ -101,12 +187,8 @@ pub fn georeference(
             pings.len()
         )));
     }
-    let body_from_sonar = rotation_from_rpy_deg(sonar.mount_rpy_deg);
-    let lever = Vector3::from(sonar.lever_arm_m);
-    let world_from_body: Vec<Matrix3<f64>> = poses
-        .par_iter()
-        .map(|q| rotation_from_rpy(q.roll_rad, q.pitch_rad, q.heading_rad))
-        .collect();
+    let geometry = SonarGeometry::new(sonar);
+    let world_from_body: Vec<BodyPose> = poses.par_iter().map(PoseAtPing::body_pose).collect();
     let mut ping = Vec::with_capacity(pings.soundings());
     for p in 0..pings.len() {
         ping.extend(std::iter::repeat_n(p as u32, pings.range_of(p).len()));
@@ -115,13 +197,8 @@ pub fn georeference(
         .par_iter()
         .zip(pings.angle_deg.par_iter().zip(pings.range_m.par_iter()))
         .map(|(&p, (&a, &r))| {
-            let p = p as usize;
-            let (sa, ca) = f64::from(a).to_radians().sin_cos();
-            let r = f64::from(r);
-            let s = Vector3::new(0.0, r * sa, r * ca);
-            let w = world_from_body[p] * (body_from_sonar * s + lever);
-            let q = &poses[p];
-            [q.north_m + w.x, q.east_m + w.y, q.down_m + w.z]
+            let w = world_from_body[p as usize].apply(&geometry.body_point(a, r));
+            [w.x, w.y, w.z]
         })
         .collect();
     Ok(Soundings {
@@ -195,6 +272,85 @@ mod tests {
         // Beam 2: sonar (0, 2, 0) → Rx(30°) → (0, 2 cos30°, 2 sin30°) → + lever.
         assert!((s.east_m[1] - (2.0 + 2.0 * 30f64.to_radians().cos())).abs() < 1e-6);
         assert!((s.down_m[1] - 4.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn nadir_beam_of_a_level_vehicle_is_below_the_sonar() {
+        // (Moved from the SLAM stage's former copy of georeferencing.)
+        let mount = SensorMount {
+            lever_arm_m: [1.0, 0.0, 0.5],
+            mount_rpy_deg: [0.0, 0.0, 0.0],
+        };
+        let pings = one_ping(&[0.0, 30.0], &[4.0, 4.0]);
+        let mut x = [0.0; 12];
+        x[state::N] = 10.0;
+        x[state::D] = 100.0;
+        x[state::HEADING] = std::f64::consts::FRAC_PI_2; // facing east
+        let pose = BodyPose::from_state(&x);
+        let g = SonarGeometry::new(&mount);
+        let w: Vec<_> = g
+            .ping_body_points(&pings, 0)
+            .iter()
+            .map(|b| pose.apply(b))
+            .collect();
+        // Lever arm 1 m forward = 1 m east; nadir 4 m below the sonar.
+        assert!((w[0].x - 10.0).abs() < 1e-12 && (w[0].y - 1.0).abs() < 1e-12);
+        assert!((w[0].z - 104.5).abs() < 1e-12);
+        // 30° to starboard of an east-facing vehicle is toward the south (−north).
+        assert!((w[1].x - (10.0 - 2.0)).abs() < 1e-9, "{:?}", w[1]);
+        assert!((w[1].z - (100.5 + 4.0 * 30f64.to_radians().cos())).abs() < 1e-9);
+    }
+
+    #[test]
+    fn ping_body_points_skips_invalid_soundings_and_missing_pings() {
+        let pings = one_ping(
+            &[0.0, f32::NAN, 10.0, 20.0],
+            &[1.0, 2.0, 0.0, f32::INFINITY],
+        );
+        let g = SonarGeometry::new(&SensorMount::default());
+        let b = g.ping_body_points(&pings, 0);
+        assert_eq!(b, vec![nalgebra::Vector3::new(0.0, 0.0, 1.0)]);
+        assert!(g.ping_body_points(&pings, 1).is_empty());
+    }
+
+    #[test]
+    fn georeference_is_the_body_pose_of_the_body_point_bit_for_bit() {
+        let p = one_ping(
+            &[-60.0, -1.5, 0.0, 33.3, 71.0],
+            &[12.5, 9.0, 8.25, 10.0, 30.0],
+        );
+        let mount = SensorMount {
+            lever_arm_m: [0.3, -0.2, 1.1],
+            mount_rpy_deg: [1.5, -0.7, 2.0],
+        };
+        let pose = PoseAtPing {
+            north_m: 1234.5,
+            east_m: -98.25,
+            down_m: 1500.125,
+            roll_rad: 0.03,
+            pitch_rad: -0.02,
+            heading_rad: 2.9,
+        };
+        let s = georeference(&p, &mount, &[pose]).unwrap();
+        // The pre-unification arithmetic: x_world = p + R · (R_mount · s + l), per axis.
+        let r_mount = rotation_from_rpy_deg(mount.mount_rpy_deg);
+        let r_body = rotation_from_rpy(pose.roll_rad, pose.pitch_rad, pose.heading_rad);
+        for i in 0..p.soundings() {
+            let (sa, ca) = f64::from(p.angle_deg[i]).to_radians().sin_cos();
+            let r = f64::from(p.range_m[i]);
+            let w = r_body
+                * (r_mount * Vector3::new(0.0, r * sa, r * ca) + Vector3::from(mount.lever_arm_m));
+            assert_eq!(s.north_m[i].to_bits(), (pose.north_m + w.x).to_bits());
+            assert_eq!(s.east_m[i].to_bits(), (pose.east_m + w.y).to_bits());
+            assert_eq!(s.down_m[i].to_bits(), (pose.down_m + w.z).to_bits());
+        }
+    }
+
+    #[test]
+    fn unknown_pose_georeferences_to_nan() {
+        let p = one_ping(&[0.0], &[5.0]);
+        let s = georeference(&p, &SensorMount::default(), &[PoseAtPing::UNKNOWN]).unwrap();
+        assert!(s.north_m[0].is_nan() && s.east_m[0].is_nan() && s.down_m[0].is_nan());
     }
 
     #[test]

@@ -2,13 +2,13 @@
 //! origin, dropout submaps bridged between their origin and the next one.
 
 use super::problem::Solved;
-use crate::georef::BodyPose;
 use crate::submaps::Submap;
 use nalgebra::{SMatrix, Vector3};
 use seachange_core::frames::{rpy_from_rotation, wrap_pi};
 use seachange_core::navtable::NavTable;
 use seachange_core::state;
 use seachange_nav::NavSolution;
+use seachange_survey::georef::BodyPose;
 
 /// The navigation of a dropout submap's pings, bridged between the corrected origins of the
 /// dropout submap and of the next one: from the first corrected origin along a track with the

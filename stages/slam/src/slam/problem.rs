@@ -4,7 +4,6 @@
 
 use super::{Beacon, Link, LinkKernel, SlamError, SlamParams, dr_at, info6_from_info4};
 use crate::factors::{LinkTranslation, dr_conditional, dr_information};
-use crate::georef::BodyPose;
 use crate::submaps::Submap;
 use nalgebra::{DMatrix, Matrix3, SMatrix, Vector3};
 use seachange_core::geodesy::LocalFrame;
@@ -14,6 +13,7 @@ use seachange_graph::{
 };
 use seachange_nav::NavSolution;
 use seachange_survey::Bundle;
+use seachange_survey::georef::BodyPose;
 use std::collections::BTreeMap;
 
 pub(super) struct Problem<'a> {
