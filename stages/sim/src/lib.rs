@@ -40,6 +40,7 @@ pub mod texture;
 pub use error::SimError;
 pub use scenario::Scenario;
 pub mod multibeam;
+mod sensor_records;
 pub mod sensors;
 pub mod simulate;
 pub mod stage;

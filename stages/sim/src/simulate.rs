@@ -2,19 +2,18 @@
 
 use crate::error::SimError;
 use crate::multibeam;
-use crate::scenario::Scenario;
-use crate::sensors::{self, Biases, DvlErrors};
+use crate::scenario::{Scenario, SessionSpec};
+use crate::sensor_records::{BeaconPositions, simulate_sensors};
 use crate::terrain::TerrainModel;
 use crate::texture::mix64;
-use crate::trajectory::{pattern_path, simulate_trajectory};
+use crate::trajectory::{TruthTrajectory, pattern_path, simulate_trajectory};
 use crate::truth::{BeaconTruth, TRUTH_FORMAT, Truth, TruthMeta};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, StandardNormal};
 use seachange_core::geodesy::LocalFrame;
 use seachange_core::grid::{Grid, GridSpec};
 use seachange_core::navtable::NavTable;
-use seachange_survey::{BeaconSpec, Bundle, LblSection, PingFormat, SessionMeta, SonarInfo};
+use seachange_survey::{BeaconSpec, Bundle, LblSection, PingFormat, Pings, SessionMeta, SonarInfo};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -52,7 +51,9 @@ fn session_seed(seed: u64, session: &str) -> u64 {
     mix64(seed ^ h)
 }
 
-fn stream(seed: u64, session: &str, k: u64) -> ChaCha8Rng {
+/// RNG stream `k` of a session's seed (stream 1: trajectory; the sensors' in
+/// [`crate::sensor_records`]).
+pub(crate) fn stream(seed: u64, session: &str, k: u64) -> ChaCha8Rng {
     let mut rng = ChaCha8Rng::seed_from_u64(session_seed(seed, session));
     rng.set_stream(k);
     rng
@@ -100,13 +101,7 @@ pub fn simulate_session(
         .epoch_index(&spec.epoch)
         .ok_or_else(|| SimError::sim(session, format!("unknown epoch `{}`", spec.epoch)))?;
     let grid = session_grid_spec(scenario, session)?;
-    // Rasters of every epoch on the session's grid (f32-rounded: identical to the truth files).
-    let mut terrains: Vec<(String, Grid<f64>)> = Vec::with_capacity(scenario.epochs.len());
-    for (k, e) in scenario.epochs.iter().enumerate() {
-        let mut t = TerrainModel::new(scenario, k).rasterize(grid).grid;
-        t.data.iter_mut().for_each(|v| *v = f64::from(*v as f32));
-        terrains.push((e.name.clone(), t));
-    }
+    let terrains = epoch_rasters(scenario, grid);
     let terrain = crate::terrain::Terrain {
         grid: terrains
             .get(epoch_index)
@@ -117,106 +112,19 @@ pub fn simulate_session(
 
     let mut rng_traj = stream(seed, session, 1);
     let tr = simulate_trajectory(scenario, session, &terrain, &mut rng_traj)?;
-    let (t0, t1) = (tr.start_time_s, tr.end_time_s());
-    let sensors_spec = &scenario.sensors;
-    let noise = sensors_spec.noise;
-    let errs = sensors_spec.errors;
-    let rates = sensors_spec.rates;
-    let mounts = &sensors_spec.mounts;
     let frame = LocalFrame::new(scenario.site.origin_lat_deg, scenario.site.origin_lon_deg);
+    let mut records = simulate_sensors(scenario, &spec, seed, &tr, &model, &frame)?;
 
-    let mut rng_bias = stream(seed, session, 2);
-    let z: f64 = StandardNormal.sample(&mut rng_bias);
-    let depth_bias_m = errs.depth_bias_sigma_m * z;
-
-    let attitude = sensors::attitude(
-        &tr,
-        rates.attitude_hz,
-        &noise,
-        errs.heading_bias_deg,
-        &mut stream(seed, session, 3),
-    );
-    let (dvl, dropouts, unlocked) = sensors::dvl(
-        &tr,
-        rates.dvl_hz,
-        &mounts.dvl,
-        &noise,
-        &DvlErrors {
-            scale: errs.dvl_scale_error,
-            misalignment_deg: errs.dvl_misalignment_deg,
-            dropouts_per_hour: errs.dvl_dropouts_per_hour,
-            dropout_s: errs.dvl_dropout_s,
-        },
-        &mut stream(seed, session, 4),
-    );
-    let env = &scenario.environment;
-    let (depth, pressure_bias_dbar) = sensors::depth(
-        &tr,
-        rates.depth_hz,
-        &mounts.depth,
-        &noise,
-        env,
-        scenario.site.origin_lat_deg,
-        depth_bias_m,
-        &mut stream(seed, session, 5),
-    )
-    .map_err(|e| SimError::sim(session, e.to_string()))?;
-    // The USBL bias: its own stream, so the fixes' noise draws are those without it.
-    let mut rng_usbl_bias = stream(seed, session, 8);
-    let s_b = errs.usbl_bias_fraction * scenario.site.depth_m;
-    let usbl_bias_ned_m: [f64; 3] = std::array::from_fn(|_| {
-        let z: f64 = StandardNormal.sample(&mut rng_usbl_bias);
-        s_b * z
-    });
-    let (usbl, usbl_outliers) = if spec.usbl {
-        let (u, o) = sensors::usbl(
-            &tr,
-            rates.usbl_hz,
-            &mounts.usbl,
-            &noise,
-            &frame,
-            &sensors::UsblErrors {
-                bias_ned_m: usbl_bias_ned_m,
-                outlier_fraction: errs.usbl_outlier_fraction,
-                outlier_m: errs.usbl_outlier_m,
-            },
-            &mut stream(seed, session, 6),
-        );
-        (Some(u), o)
-    } else {
-        (None, 0)
-    };
-    let beacons = sensors::beacons(scenario, &|n, e| model.depth_at(n, e));
-    let (lbl, lbl_outliers) = if spec.lbl && !beacons.is_empty() {
-        let truth_pos: Vec<(String, [f64; 3])> =
-            beacons.iter().map(|(id, t, _)| (id.clone(), *t)).collect();
-        let (l, o) = sensors::lbl(
-            &tr,
-            rates.lbl_hz,
-            &mounts.lbl,
-            &noise,
-            &truth_pos,
-            errs.lbl_outlier_fraction,
-            &mut stream(seed, session, 7),
-        );
-        (Some(l), o)
-    } else {
-        (None, 0)
-    };
-    let (tide, barometer) = sensors::environment(env, t0, t1, rates.env_hz);
-
-    let n_pings = ((t1 - t0 - 1.0) * spec.ping_rate_hz).floor().max(0.0) as usize;
-    let ping_times: Vec<f64> = (0..n_pings)
-        .map(|k| t0 + 0.5 + k as f64 / spec.ping_rate_hz)
-        .collect();
+    let sensors_spec = &scenario.sensors;
+    let ping_times = ping_times(tr.start_time_s, tr.end_time_s(), spec.ping_rate_hz);
     let (pings, spikes) = multibeam::pings(
         &tr,
         &terrain,
         &ping_times,
         &sensors_spec.sonar,
-        &mounts.sonar,
-        noise.range_m,
-        &errs,
+        &sensors_spec.mounts.sonar,
+        sensors_spec.noise.range_m,
+        &sensors_spec.errors,
         mix64(session_seed(seed, session) ^ 0x50_4E47),
     );
     if pings.is_empty() {
@@ -225,98 +133,36 @@ pub fn simulate_session(
             "the multibeam saw no seafloor (altitude above max_range_m?)",
         ));
     }
-
-    let mut trajectory = NavTable::default();
-    for &t in &pings.ping_time_s {
-        let s = tr.state(t);
-        trajectory.push(t, s.pos_m, s.rpy_rad, [0.0; 3]);
-    }
-
-    let lbl_meta = if lbl.is_some() {
-        beacons
-            .iter()
-            .map(|(id, _, g)| {
-                let geo = frame.to_geodetic(*g);
-                BeaconSpec {
-                    id: id.clone(),
-                    lat_deg: geo[0],
-                    lon_deg: geo[1],
-                    depth_m: geo[2],
-                    sigma_m: errs.beacon_sigma_m,
-                    // the generator's depth error is a third of the horizontal one
-                    depth_sigma_m: Some(errs.beacon_sigma_m / 3.0),
-                }
-            })
-            .collect()
+    records.biases.range_spikes = spikes;
+    let trajectory = true_trajectory(&tr, &pings.ping_time_s);
+    let lbl_meta = if records.lbl.is_some() {
+        beacon_meta(&records.beacons, &frame, sensors_spec.errors.beacon_sigma_m)
     } else {
         Vec::new()
     };
-    let meta = SessionMeta {
-        name: session.to_string(),
-        vehicle: Some("rov (simulated)".into()),
-        sensors: mounts.clone(),
-        sonar: SonarInfo {
-            beams: sensors_spec.sonar.beams,
-            fov_deg: sensors_spec.sonar.fov_deg,
-        },
-        noise,
-        lbl: LblSection { beacons: lbl_meta },
-    };
-    let soundings = pings.soundings() as u64;
-    let n_pings_out = pings.len() as u64;
+    let truth_meta = truth_meta(scenario, &spec, seed, &tr, &pings, grid.cell_m);
+    let changes = epoch_changes(&terrains, grid);
     let bundle = Bundle {
-        meta,
-        attitude,
-        dvl,
-        depth,
-        usbl,
-        lbl,
+        meta: session_meta(scenario, session, lbl_meta),
+        attitude: records.attitude,
+        dvl: records.dvl,
+        depth: records.depth,
+        usbl: records.usbl,
+        lbl: records.lbl,
         pings,
-        tide: Some(tide),
-        barometer: Some(barometer),
+        tide: Some(records.tide),
+        barometer: Some(records.barometer),
         ctd: None,
         warnings: Vec::new(),
     };
-    let mut changes = Vec::new();
-    for w in terrains.windows(2) {
-        let (a, b) = (&w[0], &w[1]);
-        let data = a.1.data.iter().zip(&b.1.data).map(|(x, y)| x - y).collect();
-        changes.push((a.0.clone(), b.0.clone(), Grid { spec: grid, data }));
-    }
     let truth = Truth {
-        meta: TruthMeta {
-            format: TRUTH_FORMAT.into(),
-            scenario: scenario.name.clone(),
-            session: session.to_string(),
-            epoch: spec.epoch.clone(),
-            epochs: scenario.epochs.iter().map(|e| e.name.clone()).collect(),
-            seed,
-            origin_lat_deg: scenario.site.origin_lat_deg,
-            origin_lon_deg: scenario.site.origin_lon_deg,
-            start_time_s: t0,
-            end_time_s: t1,
-            pings: n_pings_out,
-            soundings,
-            noise,
-            cell_m: grid.cell_m,
-        },
-        biases: Biases {
-            heading_bias_deg: errs.heading_bias_deg,
-            dvl_scale_error: errs.dvl_scale_error,
-            dvl_misalignment_deg: errs.dvl_misalignment_deg,
-            depth_bias_m,
-            pressure_bias_dbar,
-            usbl_bias_ned_m,
-            dvl_dropouts: dropouts,
-            dvl_samples_unlocked: unlocked,
-            usbl_outliers,
-            lbl_outliers,
-            range_spikes: spikes,
-        },
+        meta: truth_meta,
+        biases: records.biases,
         trajectory,
         terrains,
         changes,
-        beacons: beacons
+        beacons: records
+            .beacons
             .into_iter()
             .map(|(id, t, g)| BeaconTruth {
                 id,
@@ -327,6 +173,115 @@ pub fn simulate_session(
         dense: Some(tr),
     };
     Ok((bundle, truth))
+}
+
+/// Rasters of every epoch on the session's grid, f32-rounded (identical to the truth files),
+/// each named by its epoch.
+fn epoch_rasters(scenario: &Scenario, grid: GridSpec) -> Vec<(String, Grid<f64>)> {
+    let mut terrains: Vec<(String, Grid<f64>)> = Vec::with_capacity(scenario.epochs.len());
+    for (k, e) in scenario.epochs.iter().enumerate() {
+        let mut t = TerrainModel::new(scenario, k).rasterize(grid).grid;
+        t.data.iter_mut().for_each(|v| *v = f64::from(*v as f32));
+        terrains.push((e.name.clone(), t));
+    }
+    terrains
+}
+
+/// Ping times of a session from `t0` to `t1`: from `t0 + 0.5` s at `rate_hz`, as many as fit
+/// in `t1 − t0 − 1` s.
+fn ping_times(t0: f64, t1: f64, rate_hz: f64) -> Vec<f64> {
+    let n_pings = ((t1 - t0 - 1.0) * rate_hz).floor().max(0.0) as usize;
+    (0..n_pings)
+        .map(|k| t0 + 0.5 + k as f64 / rate_hz)
+        .collect()
+}
+
+/// The true pose at each ping time (velocity columns zero).
+fn true_trajectory(tr: &TruthTrajectory, ping_time_s: &[f64]) -> NavTable {
+    let mut trajectory = NavTable::default();
+    for &t in ping_time_s {
+        let s = tr.state(t);
+        trajectory.push(t, s.pos_m, s.rpy_rad, [0.0; 3]);
+    }
+    trajectory
+}
+
+/// The beacons as session.toml gives them: their perturbed (given) positions in geodetic
+/// coordinates, horizontal σ `sigma_m` and depth σ a third of it.
+fn beacon_meta(beacons: &BeaconPositions, frame: &LocalFrame, sigma_m: f64) -> Vec<BeaconSpec> {
+    beacons
+        .iter()
+        .map(|(id, _, g)| {
+            let geo = frame.to_geodetic(*g);
+            BeaconSpec {
+                id: id.clone(),
+                lat_deg: geo[0],
+                lon_deg: geo[1],
+                depth_m: geo[2],
+                sigma_m,
+                // the generator's depth error is a third of the horizontal one
+                depth_sigma_m: Some(sigma_m / 3.0),
+            }
+        })
+        .collect()
+}
+
+/// The session.toml of a simulated session.
+fn session_meta(scenario: &Scenario, session: &str, beacons: Vec<BeaconSpec>) -> SessionMeta {
+    let s = &scenario.sensors;
+    SessionMeta {
+        name: session.to_string(),
+        vehicle: Some("rov (simulated)".into()),
+        sensors: s.mounts.clone(),
+        sonar: SonarInfo {
+            beams: s.sonar.beams,
+            fov_deg: s.sonar.fov_deg,
+        },
+        noise: s.noise,
+        lbl: LblSection { beacons },
+    }
+}
+
+/// The truth's `meta.json` of a session.
+fn truth_meta(
+    scenario: &Scenario,
+    spec: &SessionSpec,
+    seed: u64,
+    tr: &TruthTrajectory,
+    pings: &Pings,
+    cell_m: f64,
+) -> TruthMeta {
+    TruthMeta {
+        format: TRUTH_FORMAT.into(),
+        scenario: scenario.name.clone(),
+        session: spec.name.clone(),
+        epoch: spec.epoch.clone(),
+        epochs: scenario.epochs.iter().map(|e| e.name.clone()).collect(),
+        seed,
+        origin_lat_deg: scenario.site.origin_lat_deg,
+        origin_lon_deg: scenario.site.origin_lon_deg,
+        start_time_s: tr.start_time_s,
+        end_time_s: tr.end_time_s(),
+        pings: pings.len() as u64,
+        soundings: pings.soundings() as u64,
+        noise: scenario.sensors.noise,
+        cell_m,
+    }
+}
+
+/// Change grids between consecutive epochs: `(from, to, from − to)` (positive = the seafloor
+/// rose, as depths shrank).
+fn epoch_changes(
+    terrains: &[(String, Grid<f64>)],
+    grid: GridSpec,
+) -> Vec<(String, String, Grid<f64>)> {
+    let mut changes = Vec::new();
+    for w in terrains.windows(2) {
+        let (a, b) = (&w[0], &w[1]);
+        let data = a.1.data.iter().zip(&b.1.data).map(|(x, y)| x - y).collect();
+        changes.push((a.0.clone(), b.0.clone(), Grid { spec: grid, data }));
+    }
+    changes
 }
 
 /// Simulate one session and write it as a bundle folder at `dir` (with `dir/truth/`).
@@ -371,6 +326,87 @@ pub(crate) mod tests {
         p.cross_lines = 1;
         s.sessions[1].lbl = true;
         s
+    }
+
+    #[test]
+    fn ping_times_start_half_a_second_in_and_stop_a_second_early() {
+        let t = ping_times(100.0, 103.0, 2.0);
+        assert_eq!(t, vec![100.5, 101.0, 101.5, 102.0]);
+        assert!(ping_times(100.0, 100.5, 10.0).is_empty());
+        assert_eq!(ping_times(0.0, 1.25, 4.0), vec![0.5]);
+    }
+
+    #[test]
+    fn epoch_changes_are_consecutive_differences() {
+        let spec = GridSpec::covering(0.0, 0.0, 1.0, 2.0, 1.0);
+        let g = |v: &[f64]| Grid {
+            spec,
+            data: v.to_vec(),
+        };
+        let terrains = vec![
+            ("a".to_string(), g(&[10.0, 11.0])),
+            ("b".to_string(), g(&[9.5, 11.0])),
+            ("c".to_string(), g(&[9.0, 12.0])),
+        ];
+        let c = epoch_changes(&terrains, spec);
+        assert_eq!(c.len(), 2);
+        assert_eq!((c[0].0.as_str(), c[0].1.as_str()), ("a", "b"));
+        assert_eq!(c[0].2.data, vec![0.5, 0.0]);
+        assert_eq!((c[1].0.as_str(), c[1].1.as_str()), ("b", "c"));
+        assert_eq!(c[1].2.data, vec![0.5, -1.0]);
+        assert!(epoch_changes(&terrains[..1], spec).is_empty());
+    }
+
+    #[test]
+    fn beacon_meta_gives_the_perturbed_position_and_a_third_depth_sigma() {
+        let frame = LocalFrame::new(36.6, -121.9);
+        let beacons = vec![("B1".to_string(), [1.0, 2.0, 50.0], [3.0, -4.0, 49.0])];
+        let m = beacon_meta(&beacons, &frame, 1.5);
+        let geo = frame.to_geodetic([3.0, -4.0, 49.0]);
+        assert_eq!(m.len(), 1);
+        assert_eq!(m[0].id, "B1");
+        assert_eq!([m[0].lat_deg, m[0].lon_deg, m[0].depth_m], geo);
+        assert_eq!(m[0].sigma_m, 1.5);
+        assert_eq!(m[0].depth_sigma_m, Some(0.5));
+    }
+
+    #[test]
+    fn epoch_rasters_are_f32_rounded_and_named_by_epoch() {
+        let s = small();
+        let grid = session_grid_spec(&s, "pre-small").unwrap();
+        let r = epoch_rasters(&s, grid);
+        let names: Vec<&str> = r.iter().map(|(n, _)| n.as_str()).collect();
+        let epochs: Vec<&str> = s.epochs.iter().map(|e| e.name.as_str()).collect();
+        assert_eq!(names, epochs);
+        for (_, g) in &r {
+            assert_eq!(g.spec, grid);
+            assert!(g.data.iter().all(|&v| f64::from(v as f32) == v));
+        }
+    }
+
+    #[test]
+    fn true_trajectory_is_the_dense_truth_at_the_ping_times() {
+        let s = small();
+        let (b, t) = simulate_session(&s, "pre-small", 3).unwrap();
+        let Some(tr) = t.dense.as_ref() else {
+            panic!("no dense trajectory")
+        };
+        let nav = true_trajectory(tr, &b.pings.ping_time_s[..5]);
+        assert_eq!(nav.len(), 5);
+        for k in 0..5 {
+            let st = tr.state(b.pings.ping_time_s[k]);
+            assert_eq!(nav.time_s[k], b.pings.ping_time_s[k]);
+            let Some(q) = nav.pose(k) else {
+                panic!("no pose {k}")
+            };
+            assert_eq!(q.north_m, st.pos_m[0]);
+            assert_eq!(q.heading_rad, st.rpy_rad[2]);
+        }
+        assert_eq!(t.trajectory.time_s, b.pings.ping_time_s);
+        // The truth meta counts what the bundle holds.
+        assert_eq!(t.meta.pings, b.pings.len() as u64);
+        assert_eq!(t.meta.soundings, b.pings.soundings() as u64);
+        assert_eq!(b.meta.lbl.beacons.len(), t.beacons.len());
     }
 
     #[test]

@@ -157,9 +157,40 @@ impl TerrainModel {
 
     /// Raster of [`TerrainModel::depth_at`] at the cell centres of `spec` (row 0 south).
     pub fn rasterize(&self, spec: GridSpec) -> Terrain {
-        let cols = spec.cols;
+        let mut data = self.base_raster(spec);
+        // Features touch small boxes: visit only their cells.
+        if let Some(m) = &self.mound {
+            for_cells_in(spec, m.bbox(), |i, n, e| data[i] -= m.height(n, e));
+        }
+        let mut top = vec![0.0f64; spec.len()];
+        for o in &self.objects {
+            for s in &o.shapes {
+                for_cells_in(spec, s.bbox(), |i, n, e| {
+                    let t = &mut top[i];
+                    *t = t.max(s.height(n, e));
+                });
+            }
+        }
+        for (d, t) in data.iter_mut().zip(&top) {
+            *d -= t;
+        }
+        for p in &self.pits {
+            for_cells_in(spec, p.bbox(), |i, n, e| data[i] += p.deepening(n, e));
+        }
+        let raised = self.spoil.iter().map(|s| (s.bbox(), s.height_fn()));
+        let sheets = self.sheets.iter().map(|s| (s.bbox(), s.height_fn()));
+        for (bbox, height) in raised.chain(sheets) {
+            for_cells_in(spec, bbox, |i, n, e| data[i] -= height(n, e));
+        }
+        Terrain {
+            grid: Grid { spec, data },
+        }
+    }
+
+    /// The base depth (plane, texture, patches, ripples) at every cell centre, rows in parallel.
+    fn base_raster(&self, spec: GridSpec) -> Vec<f64> {
         let mut data = vec![0.0f64; spec.len()];
-        data.par_chunks_mut(cols.max(1))
+        data.par_chunks_mut(spec.cols.max(1))
             .enumerate()
             .for_each(|(r, row)| {
                 for (c, v) in row.iter_mut().enumerate() {
@@ -167,74 +198,37 @@ impl TerrainModel {
                     *v = self.base_depth(n, e);
                 }
             });
-        // Features touch small boxes: visit only their cells.
-        let cells = |b: [f64; 4]| -> Option<(usize, usize, usize, usize)> {
-            let r0 = ((b[0] - spec.north0_m) / spec.cell_m - 0.5).ceil().max(0.0);
-            let r1 = ((b[2] - spec.north0_m) / spec.cell_m - 0.5).floor();
-            let c0 = ((b[1] - spec.east0_m) / spec.cell_m - 0.5).ceil().max(0.0);
-            let c1 = ((b[3] - spec.east0_m) / spec.cell_m - 0.5).floor();
-            if r1 < r0 || c1 < c0 || spec.rows == 0 || spec.cols == 0 {
-                return None;
+        data
+    }
+}
+
+/// Rows `r0..=r1` and columns `c0..=c1` of the cells of `spec` whose centres lie in the box
+/// `b = [north_min, east_min, north_max, east_max]`; `None` when there are none.
+fn cell_range(spec: GridSpec, b: [f64; 4]) -> Option<(usize, usize, usize, usize)> {
+    let r0 = ((b[0] - spec.north0_m) / spec.cell_m - 0.5).ceil().max(0.0);
+    let r1 = ((b[2] - spec.north0_m) / spec.cell_m - 0.5).floor();
+    let c0 = ((b[1] - spec.east0_m) / spec.cell_m - 0.5).ceil().max(0.0);
+    let c1 = ((b[3] - spec.east0_m) / spec.cell_m - 0.5).floor();
+    if r1 < r0 || c1 < c0 || spec.rows == 0 || spec.cols == 0 {
+        return None;
+    }
+    let r1 = (r1 as usize).min(spec.rows - 1);
+    let c1 = (c1 as usize).min(spec.cols - 1);
+    let (r0, c0) = (r0 as usize, c0 as usize);
+    if r0 > r1 || c0 > c1 {
+        return None;
+    }
+    Some((r0, r1, c0, c1))
+}
+
+/// Call `f(index, north, east)` for every cell of [`cell_range`] (row by row, south first).
+fn for_cells_in(spec: GridSpec, b: [f64; 4], mut f: impl FnMut(usize, f64, f64)) {
+    if let Some((r0, r1, c0, c1)) = cell_range(spec, b) {
+        for r in r0..=r1 {
+            for c in c0..=c1 {
+                let (n, e) = spec.center(r, c);
+                f(r * spec.cols + c, n, e);
             }
-            let r1 = (r1 as usize).min(spec.rows - 1);
-            let c1 = (c1 as usize).min(spec.cols - 1);
-            let (r0, c0) = (r0 as usize, c0 as usize);
-            if r0 > r1 || c0 > c1 {
-                return None;
-            }
-            Some((r0, r1, c0, c1))
-        };
-        if let Some(m) = &self.mound
-            && let Some((r0, r1, c0, c1)) = cells(m.bbox())
-        {
-            for r in r0..=r1 {
-                for c in c0..=c1 {
-                    let (n, e) = spec.center(r, c);
-                    data[r * cols + c] -= m.height(n, e);
-                }
-            }
-        }
-        let mut top = vec![0.0f64; spec.len()];
-        for o in &self.objects {
-            for s in &o.shapes {
-                if let Some((r0, r1, c0, c1)) = cells(s.bbox()) {
-                    for r in r0..=r1 {
-                        for c in c0..=c1 {
-                            let (n, e) = spec.center(r, c);
-                            let t = &mut top[r * cols + c];
-                            *t = t.max(s.height(n, e));
-                        }
-                    }
-                }
-            }
-        }
-        for (d, t) in data.iter_mut().zip(&top) {
-            *d -= t;
-        }
-        for p in &self.pits {
-            if let Some((r0, r1, c0, c1)) = cells(p.bbox()) {
-                for r in r0..=r1 {
-                    for c in c0..=c1 {
-                        let (n, e) = spec.center(r, c);
-                        data[r * cols + c] += p.deepening(n, e);
-                    }
-                }
-            }
-        }
-        let raised = self.spoil.iter().map(|s| (s.bbox(), s.height_fn()));
-        let sheets = self.sheets.iter().map(|s| (s.bbox(), s.height_fn()));
-        for (bbox, height) in raised.chain(sheets) {
-            if let Some((r0, r1, c0, c1)) = cells(bbox) {
-                for r in r0..=r1 {
-                    for c in c0..=c1 {
-                        let (n, e) = spec.center(r, c);
-                        data[r * cols + c] -= height(n, e);
-                    }
-                }
-            }
-        }
-        Terrain {
-            grid: Grid { spec, data },
         }
     }
 }
@@ -366,6 +360,35 @@ fn refine(g: &impl Fn(f64) -> f64, mut a: f64, mut ga: f64, mut b: f64, mut gb: 
 mod tests {
     use super::*;
     use crate::scenario::Scenario;
+
+    #[test]
+    fn cell_range_holds_the_cells_whose_centres_are_in_the_box() {
+        // 10 × 10 cells of 1 m from (0, 0): centres at 0.5, 1.5, ...
+        let spec = GridSpec {
+            north0_m: 0.0,
+            east0_m: 0.0,
+            cell_m: 1.0,
+            rows: 10,
+            cols: 10,
+        };
+        assert_eq!(cell_range(spec, [1.5, 2.0, 3.5, 2.9]), Some((1, 3, 2, 2)));
+        // Clipped to the raster.
+        assert_eq!(cell_range(spec, [-5.0, 8.2, 3.0, 50.0]), Some((0, 2, 8, 9)));
+        // Between two centres, or off the raster: none.
+        assert_eq!(cell_range(spec, [1.6, 1.6, 2.4, 2.4]), None);
+        assert_eq!(cell_range(spec, [20.0, 20.0, 30.0, 30.0]), None);
+        let mut seen = Vec::new();
+        for_cells_in(spec, [1.5, 2.0, 2.5, 3.5], |i, n, e| seen.push((i, n, e)));
+        assert_eq!(
+            seen,
+            vec![
+                (12, 1.5, 2.5),
+                (13, 1.5, 3.5),
+                (22, 2.5, 2.5),
+                (23, 2.5, 3.5)
+            ]
+        );
+    }
 
     fn plane(spec: GridSpec, d0: f64, sn: f64, se: f64) -> Terrain {
         let mut data = vec![0.0; spec.len()];

@@ -20,9 +20,12 @@
 //! samples; between samples position is cubic Hermite (with those velocities) and the rest is
 //! linear, so the DVL (which sees the velocity) and the position truth are consistent.
 
+mod path;
+
+pub use path::{Path2, PathPoint, pattern_path, pattern_waypoints};
+
 use crate::error::SimError;
-use crate::features::Local;
-use crate::scenario::{PatternSpec, Scenario};
+use crate::scenario::{EnvironmentSpec, PatternSpec, Scenario};
 use crate::terrain::Terrain;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
@@ -31,246 +34,6 @@ use seachange_core::frames::wrap_pi;
 
 /// Truth sample interval, s.
 pub const TRUTH_DT_S: f64 = 0.02;
-
-#[derive(Debug, Clone, Copy)]
-enum Seg {
-    Line {
-        a: [f64; 2],
-        dir: [f64; 2],
-    },
-    Arc {
-        center: [f64; 2],
-        radius: f64,
-        alpha0: f64,
-        sgn: f64,
-    },
-}
-
-/// A continuous 2-D path parameterised by arc length.
-#[derive(Debug, Clone)]
-pub struct Path2 {
-    segs: Vec<(f64, f64, Seg)>,
-    total: f64,
-}
-
-/// A point of the path.
-#[derive(Debug, Clone, Copy)]
-pub struct PathPoint {
-    /// North, m.
-    pub north_m: f64,
-    /// East, m.
-    pub east_m: f64,
-    /// Track direction, rad clockwise from north.
-    pub track_rad: f64,
-    /// True inside a turn.
-    pub turning: bool,
-}
-
-impl Path2 {
-    /// Fillet the polyline `wp` with arcs of radius up to `radius`.
-    pub fn filleted(wp: &[[f64; 2]], radius: f64) -> Path2 {
-        let mut segs = Vec::new();
-        let mut s = 0.0;
-        let mut cur = match wp.first() {
-            Some(&p) => p,
-            None => return Path2 { segs, total: 0.0 },
-        };
-        let norm = |v: [f64; 2]| {
-            let l = (v[0] * v[0] + v[1] * v[1]).sqrt();
-            if l > 0.0 {
-                [v[0] / l, v[1] / l]
-            } else {
-                [1.0, 0.0]
-            }
-        };
-        let dist =
-            |a: [f64; 2], b: [f64; 2]| ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt();
-        let push_line = |segs: &mut Vec<(f64, f64, Seg)>, s: &mut f64, a: [f64; 2], b: [f64; 2]| {
-            let len = dist(a, b);
-            if len > 1e-9 {
-                segs.push((
-                    *s,
-                    len,
-                    Seg::Line {
-                        a,
-                        dir: norm([b[0] - a[0], b[1] - a[1]]),
-                    },
-                ));
-                *s += len;
-            }
-        };
-        for i in 1..wp.len() {
-            let w = wp[i];
-            if i + 1 == wp.len() {
-                push_line(&mut segs, &mut s, cur, w);
-                break;
-            }
-            let (prev, next) = (wp[i - 1], wp[i + 1]);
-            let din = norm([w[0] - prev[0], w[1] - prev[1]]);
-            let dout = norm([next[0] - w[0], next[1] - w[1]]);
-            let cos = (din[0] * dout[0] + din[1] * dout[1]).clamp(-1.0, 1.0);
-            let theta = cos.acos();
-            let cross = din[0] * dout[1] - din[1] * dout[0];
-            if !(1e-6..=std::f64::consts::PI - 1e-6).contains(&theta) {
-                push_line(&mut segs, &mut s, cur, w);
-                cur = w;
-                continue;
-            }
-            let tan = (0.5 * theta).tan();
-            let r = radius
-                .min(0.5 * dist(prev, w) / tan)
-                .min(0.5 * dist(w, next) / tan)
-                .min(dist(cur, w) / tan);
-            let t = r * tan;
-            let p1 = [w[0] - din[0] * t, w[1] - din[1] * t];
-            let p2 = [w[0] + dout[0] * t, w[1] + dout[1] * t];
-            push_line(&mut segs, &mut s, cur, p1);
-            let sgn = if cross > 0.0 { 1.0 } else { -1.0 };
-            let center = [p1[0] - sgn * r * din[1], p1[1] + sgn * r * din[0]];
-            let alpha0 = (p1[1] - center[1]).atan2(p1[0] - center[0]);
-            let len = r * theta;
-            if len > 1e-9 {
-                segs.push((
-                    s,
-                    len,
-                    Seg::Arc {
-                        center,
-                        radius: r,
-                        alpha0,
-                        sgn,
-                    },
-                ));
-                s += len;
-            }
-            cur = p2;
-        }
-        Path2 { segs, total: s }
-    }
-
-    /// Total length, m.
-    pub fn length(&self) -> f64 {
-        self.total
-    }
-
-    /// The point at arc length `s` (clamped to the path).
-    pub fn at(&self, s: f64) -> PathPoint {
-        let i = self
-            .segs
-            .partition_point(|(s0, _, _)| *s0 <= s)
-            .saturating_sub(1);
-        let Some(&(s0, len, seg)) = self.segs.get(i) else {
-            return PathPoint {
-                north_m: 0.0,
-                east_m: 0.0,
-                track_rad: 0.0,
-                turning: false,
-            };
-        };
-        let u = (s - s0).clamp(0.0, len);
-        match seg {
-            Seg::Line { a, dir } => PathPoint {
-                north_m: a[0] + u * dir[0],
-                east_m: a[1] + u * dir[1],
-                track_rad: dir[1].atan2(dir[0]),
-                turning: false,
-            },
-            Seg::Arc {
-                center,
-                radius,
-                alpha0,
-                sgn,
-            } => {
-                let al = alpha0 + sgn * u / radius;
-                PathPoint {
-                    north_m: center[0] + radius * al.cos(),
-                    east_m: center[1] + radius * al.sin(),
-                    track_rad: wrap_pi(al + sgn * std::f64::consts::FRAC_PI_2),
-                    turning: true,
-                }
-            }
-        }
-    }
-
-    /// NE bounding box [n0, e0, n1, e1] of the path.
-    pub fn bbox(&self) -> [f64; 4] {
-        let mut b = [
-            f64::INFINITY,
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-            f64::NEG_INFINITY,
-        ];
-        let n = (self.total / 0.25).ceil() as usize + 1;
-        for k in 0..=n {
-            let p = self.at(self.total * k as f64 / n as f64);
-            b[0] = b[0].min(p.north_m);
-            b[1] = b[1].min(p.east_m);
-            b[2] = b[2].max(p.north_m);
-            b[3] = b[3].max(p.east_m);
-        }
-        b
-    }
-}
-
-/// Waypoints of the lawnmower + cross-line pattern in the site frame.
-pub fn pattern_waypoints(p: &PatternSpec) -> Vec<[f64; 2]> {
-    let l = Local::new(p.center_north_m, p.center_east_m, p.line_heading_deg);
-    let half = 0.5 * p.line_length_m;
-    let ys: Vec<f64> = (0..p.lines)
-        .map(|i| (i as f64 - 0.5 * (p.lines as f64 - 1.0)) * p.line_spacing_m)
-        .collect();
-    let mut local: Vec<[f64; 2]> = Vec::new();
-    let mut x_end = half;
-    for (i, &y) in ys.iter().enumerate() {
-        let (x0, x1) = if i % 2 == 0 {
-            (-half, half)
-        } else {
-            (half, -half)
-        };
-        local.push([x0, y]);
-        local.push([x1, y]);
-        x_end = x1;
-    }
-    if p.cross_lines > 0 {
-        let y_last = ys.last().copied().unwrap_or(0.0);
-        let y_first = ys.first().copied().unwrap_or(0.0);
-        let out = if y_last >= y_first { 1.0 } else { -1.0 };
-        let s = p.line_spacing_m;
-        let y_near = y_last + out * s;
-        let y_far = y_first - out * s;
-        // Step outward, come back along x to the first cross line, then run the cross lines.
-        local.push([x_end, y_near]);
-        let m = p.cross_lines;
-        let mut xs: Vec<f64> = (0..m)
-            .map(|j| -half + (j as f64 + 1.0) * p.line_length_m / (m as f64 + 1.0))
-            .collect();
-        if x_end < 0.0 {
-            xs.reverse();
-        } else {
-            xs.sort_by(|a, b| b.total_cmp(a));
-        }
-        for (j, &x) in xs.iter().enumerate() {
-            let (ya, yb) = if j % 2 == 0 {
-                (y_near, y_far)
-            } else {
-                (y_far, y_near)
-            };
-            local.push([x, ya]);
-            local.push([x, yb]);
-        }
-    }
-    local
-        .iter()
-        .map(|&[u, v]| {
-            let (n, e) = l.to_ne(u, v);
-            [n, e]
-        })
-        .collect()
-}
-
-/// The path of a pattern.
-pub fn pattern_path(p: &PatternSpec) -> Path2 {
-    Path2::filleted(&pattern_waypoints(p), 0.5 * p.line_spacing_m)
-}
 
 /// True states at [`TRUTH_DT_S`] from the session start (relative time).
 #[derive(Debug, Clone, Default)]
@@ -384,6 +147,9 @@ impl Ou {
 }
 
 /// Simulate the true trajectory of `session` over `terrain` (for altitude following).
+///
+/// Draws from `rng` in a fixed order: the roll and pitch sinusoids, then per step the speed,
+/// cross-track and heave processes, then per sample the yaw wobble.
 pub fn simulate_trajectory(
     scenario: &Scenario,
     session: &str,
@@ -391,58 +157,135 @@ pub fn simulate_trajectory(
     rng: &mut ChaCha8Rng,
 ) -> Result<TruthTrajectory, SimError> {
     let spec = scenario.session(session)?;
-    let p = &spec.pattern;
-    let path = pattern_path(p);
+    let path = pattern_path(&spec.pattern);
     if path.length() <= 0.0 {
         return Err(SimError::sim(session, "the survey pattern has zero length"));
     }
     let dt = TRUTH_DT_S;
-    let env = &scenario.environment;
-    let cur_dir = env.current_toward_deg.to_radians();
-    let current = [
-        env.current_mps * cur_dir.cos(),
-        env.current_mps * cur_dir.sin(),
-    ];
-
-    let seafloor = |n: f64, e: f64| -> Option<f64> {
-        let mut sum = 0.0;
-        let mut k = 0;
-        for (dn, de) in [(0.0, 0.0), (1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0)] {
-            let d = terrain.depth(n + dn, e + de);
-            if d.is_finite() {
-                sum += d;
-                k += 1;
-            }
-        }
-        (k > 0).then(|| sum / k as f64)
-    };
-
-    let mut ou_speed = Ou { x: 0.0, tau: 20.0 };
-    let mut ou_lat = Ou { x: 0.0, tau: 25.0 };
-    let mut ou_heave = Ou { x: 0.0, tau: 6.0 };
-    let mut ou_yaw = Ou { x: 0.0, tau: 4.0 };
-    let mut sines = |amps: [f64; 3], periods: [[f64; 2]; 3]| -> Vec<(f64, f64, f64)> {
-        (0..3)
-            .map(|k| {
-                let t = rng.gen_range(periods[k][0]..periods[k][1]);
-                let ph = rng.gen_range(0.0..std::f64::consts::TAU);
-                (amps[k].to_radians(), std::f64::consts::TAU / t, ph)
-            })
-            .collect()
-    };
-    let roll_s = sines([1.2, 0.6, 0.4], [[7.0, 12.0], [15.0, 30.0], [3.0, 5.0]]);
-    let pitch_s = sines([0.8, 0.5, 0.3], [[9.0, 14.0], [20.0, 40.0], [4.0, 6.0]]);
-    let roll_trim = 0.3f64.to_radians();
-    let pitch_trim = 1.5f64.to_radians();
-
+    let current = water_current(&scenario.environment);
+    let sway = Sway::draw(rng);
     let mut tr = TruthTrajectory {
         start_time_s: spec.start_time_s,
         dt_s: dt,
         ..Default::default()
     };
+    fly_path(&mut tr, &path, &spec.pattern, terrain, &sway, rng)
+        .map_err(|m| SimError::sim(session, m))?;
+    let m = tr.north_m.len();
+    if m < 3 {
+        return Err(SimError::sim(session, "the survey is too short"));
+    }
+    tr.vel_mps = (0..m)
+        .map(|i| {
+            [
+                finite_difference(&tr.north_m, i, dt),
+                finite_difference(&tr.east_m, i, dt),
+                finite_difference(&tr.down_m, i, dt),
+            ]
+        })
+        .collect();
+    tr.heading_rad = headings(&tr.vel_mps, current, dt, rng);
+    tr.rates_rps = (0..m)
+        .map(|i| {
+            [
+                finite_difference(&tr.roll_rad, i, dt),
+                finite_difference(&tr.pitch_rad, i, dt),
+                finite_difference(&tr.heading_rad, i, dt),
+            ]
+        })
+        .collect();
+    Ok(tr)
+}
+
+/// The water current as a (north, east) velocity, m/s.
+fn water_current(env: &EnvironmentSpec) -> [f64; 2] {
+    let cur_dir = env.current_toward_deg.to_radians();
+    [
+        env.current_mps * cur_dir.cos(),
+        env.current_mps * cur_dir.sin(),
+    ]
+}
+
+/// Mean seafloor depth over a 1 m cross centred at `(n, e)` (the finite samples of the
+/// centre and its four neighbours 1 m north, south, east and west); `None` off the raster.
+fn seafloor_below(terrain: &Terrain, n: f64, e: f64) -> Option<f64> {
+    let mut sum = 0.0;
+    let mut k = 0;
+    for (dn, de) in [(0.0, 0.0), (1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0)] {
+        let d = terrain.depth(n + dn, e + de);
+        if d.is_finite() {
+            sum += d;
+            k += 1;
+        }
+    }
+    (k > 0).then(|| sum / k as f64)
+}
+
+/// A sum of sinusoids, each `(amplitude rad, angular frequency rad/s, phase rad)`.
+type Sines = Vec<(f64, f64, f64)>;
+
+/// Roll and pitch oscillations about their trims.
+struct Sway {
+    roll: Sines,
+    pitch: Sines,
+}
+
+impl Sway {
+    /// Roll trim, degrees.
+    const ROLL_TRIM_DEG: f64 = 0.3;
+    /// Pitch trim, degrees.
+    const PITCH_TRIM_DEG: f64 = 1.5;
+
+    /// Periods and phases of three roll then three pitch sinusoids (period then phase each).
+    fn draw(rng: &mut ChaCha8Rng) -> Sway {
+        let mut sines = |amps: [f64; 3], periods: [[f64; 2]; 3]| -> Sines {
+            (0..3)
+                .map(|k| {
+                    let t = rng.gen_range(periods[k][0]..periods[k][1]);
+                    let ph = rng.gen_range(0.0..std::f64::consts::TAU);
+                    (amps[k].to_radians(), std::f64::consts::TAU / t, ph)
+                })
+                .collect()
+        };
+        let roll = sines([1.2, 0.6, 0.4], [[7.0, 12.0], [15.0, 30.0], [3.0, 5.0]]);
+        let pitch = sines([0.8, 0.5, 0.3], [[9.0, 14.0], [20.0, 40.0], [4.0, 6.0]]);
+        Sway { roll, pitch }
+    }
+
+    /// Roll and pitch at relative time `t`, rad.
+    fn at(&self, t: f64) -> (f64, f64) {
+        (
+            Self::ROLL_TRIM_DEG.to_radians() + sum_of_sines(&self.roll, t),
+            Self::PITCH_TRIM_DEG.to_radians() + sum_of_sines(&self.pitch, t),
+        )
+    }
+}
+
+/// `Σ a sin(w t + φ)`.
+fn sum_of_sines(v: &[(f64, f64, f64)], t: f64) -> f64 {
+    v.iter()
+        .map(|(a, w, ph)| a * (w * t + ph).sin())
+        .sum::<f64>()
+}
+
+/// Fly `path` at the pattern's speed and altitude over `terrain`: push north, east, down,
+/// roll and pitch of every [`TRUTH_DT_S`] step into `tr`. The message of an error names what
+/// went wrong (off the raster, or no progress).
+fn fly_path(
+    tr: &mut TruthTrajectory,
+    path: &Path2,
+    p: &PatternSpec,
+    terrain: &Terrain,
+    sway: &Sway,
+    rng: &mut ChaCha8Rng,
+) -> Result<(), String> {
+    let dt = TRUTH_DT_S;
+    let mut ou_speed = Ou { x: 0.0, tau: 20.0 };
+    let mut ou_lat = Ou { x: 0.0, tau: 25.0 };
+    let mut ou_heave = Ou { x: 0.0, tau: 6.0 };
     let p0 = path.at(0.0);
-    let mut depth = seafloor(p0.north_m, p0.east_m)
-        .ok_or_else(|| SimError::sim(session, "the survey start is outside the terrain raster"))?
+    let mut depth = seafloor_below(terrain, p0.north_m, p0.east_m)
+        .ok_or("the survey start is outside the terrain raster")?
         - p.altitude_m;
     let mut s = 0.0;
     let mut k_turn = 1.0;
@@ -451,10 +294,7 @@ pub fn simulate_trajectory(
     let mut step = 0usize;
     while s < path.length() {
         if step > max_steps {
-            return Err(SimError::sim(
-                session,
-                "trajectory integration did not finish",
-            ));
+            return Err("trajectory integration did not finish".into());
         }
         let t = step as f64 * dt;
         let pt = path.at(s);
@@ -462,12 +302,9 @@ pub fn simulate_trajectory(
         let (sn, cn) = pt.track_rad.sin_cos();
         let n = pt.north_m - lat * sn;
         let e = pt.east_m + lat * cn;
-        let target = seafloor(n, e).ok_or_else(|| {
-            SimError::sim(
-                session,
-                format!("the track leaves the terrain raster at ({n:.1}, {e:.1})"),
-            )
-        })? - p.altitude_m
+        let target = seafloor_below(terrain, n, e)
+            .ok_or_else(|| format!("the track leaves the terrain raster at ({n:.1}, {e:.1})"))?
+            - p.altitude_m
             + 0.03 * ou_heave.x;
         if step == 0 {
             depth = target;
@@ -476,13 +313,9 @@ pub fn simulate_trajectory(
         tr.north_m.push(n);
         tr.east_m.push(e);
         tr.down_m.push(depth);
-        let sum = |v: &[(f64, f64, f64)]| {
-            v.iter()
-                .map(|(a, w, ph)| a * (w * t + ph).sin())
-                .sum::<f64>()
-        };
-        tr.roll_rad.push(roll_trim + sum(&roll_s));
-        tr.pitch_rad.push(pitch_trim + sum(&pitch_s));
+        let (roll, pitch) = sway.at(t);
+        tr.roll_rad.push(roll);
+        tr.pitch_rad.push(pitch);
         // Advance.
         let k_target = if pt.turning { 0.7 } else { 1.0 };
         k_turn += (k_target - k_turn) * dt / 3.0;
@@ -493,28 +326,29 @@ pub fn simulate_trajectory(
         ou_heave.step(rng, dt);
         step += 1;
     }
-    let m = tr.north_m.len();
-    if m < 3 {
-        return Err(SimError::sim(session, "the survey is too short"));
+    Ok(())
+}
+
+/// Derivative of samples `x` (interval `dt`) at `i`: central difference inside, one-sided at
+/// the ends. Needs at least two samples.
+fn finite_difference(x: &[f64], i: usize, dt: f64) -> f64 {
+    if i == 0 {
+        (x[1] - x[0]) / dt
+    } else if i + 1 == x.len() {
+        (x[i] - x[i - 1]) / dt
+    } else {
+        (x[i + 1] - x[i - 1]) / (2.0 * dt)
     }
-    let fd = |x: &[f64], i: usize| -> f64 {
-        if i == 0 {
-            (x[1] - x[0]) / dt
-        } else if i + 1 == x.len() {
-            (x[i] - x[i - 1]) / dt
-        } else {
-            (x[i + 1] - x[i - 1]) / (2.0 * dt)
-        }
-    };
-    tr.vel_mps = (0..m)
-        .map(|i| [fd(&tr.north_m, i), fd(&tr.east_m, i), fd(&tr.down_m, i)])
-        .collect();
-    // Heading: through-water velocity direction, low-passed, plus wobble.
-    let mut heading = Vec::with_capacity(m);
+}
+
+/// Heading of each sample: the direction of the velocity through the water (velocity less
+/// `current`), low-passed (τ = 1.5 s) from the first sample's, plus a low-passed 0.3° wobble.
+fn headings(vel_mps: &[[f64; 3]], current: [f64; 2], dt: f64, rng: &mut ChaCha8Rng) -> Vec<f64> {
+    let mut ou_yaw = Ou { x: 0.0, tau: 4.0 };
+    let mut heading = Vec::with_capacity(vel_mps.len());
     let mut psi = 0.0;
     let mut wobble = 0.0;
-    for i in 0..m {
-        let v = tr.vel_mps[i];
+    for (i, v) in vel_mps.iter().enumerate() {
         let target = (v[1] - current[1]).atan2(v[0] - current[0]);
         if i == 0 {
             psi = target;
@@ -524,17 +358,7 @@ pub fn simulate_trajectory(
         wobble += (0.3f64.to_radians() * ou_yaw.step(rng, dt) - wobble) * dt / 2.0;
         heading.push(psi + wobble);
     }
-    tr.heading_rad = heading;
-    tr.rates_rps = (0..m)
-        .map(|i| {
-            [
-                fd(&tr.roll_rad, i),
-                fd(&tr.pitch_rad, i),
-                fd(&tr.heading_rad, i),
-            ]
-        })
-        .collect();
-    Ok(tr)
+    heading
 }
 
 #[cfg(test)]
@@ -545,38 +369,76 @@ mod tests {
     use seachange_core::grid::GridSpec;
 
     #[test]
-    fn fillet_makes_semicircles_and_continuous_track() {
-        let p = PatternSpec {
-            center_north_m: 0.0,
-            center_east_m: 0.0,
-            line_heading_deg: 0.0,
-            line_length_m: 10.0,
-            line_spacing_m: 2.0,
-            lines: 3,
-            cross_lines: 1,
-            altitude_m: 4.0,
-            speed_mps: 0.15,
+    fn finite_differences_are_one_sided_at_the_ends() {
+        let x = [0.0, 1.0, 4.0, 9.0];
+        assert_eq!(finite_difference(&x, 0, 0.5), 2.0);
+        assert_eq!(finite_difference(&x, 1, 0.5), 4.0);
+        assert_eq!(finite_difference(&x, 2, 0.5), 8.0);
+        assert_eq!(finite_difference(&x, 3, 0.5), 10.0);
+    }
+
+    #[test]
+    fn sines_and_sway_are_trim_plus_the_sum() {
+        let v = vec![(2.0, 1.0, 0.0), (1.0, 0.0, std::f64::consts::FRAC_PI_2)];
+        assert!((sum_of_sines(&v, std::f64::consts::FRAC_PI_2) - 3.0).abs() < 1e-15);
+        let sway = Sway {
+            roll: v.clone(),
+            pitch: Vec::new(),
         };
-        let path = pattern_path(&p);
-        // 3 lines of 10 m, 2 semicircles of r = 1 (the 2 m legs vanish), then the run-out.
-        assert!(path.length() > 30.0 + 2.0 * std::f64::consts::PI - 4.0);
-        let mut prev = path.at(0.0);
-        let ds = 0.01;
-        let mut s = ds;
-        while s < path.length() {
-            let q = path.at(s);
-            let step =
-                ((q.north_m - prev.north_m).powi(2) + (q.east_m - prev.east_m).powi(2)).sqrt();
-            assert!((step - ds).abs() < 1e-6, "position jump {step} at s={s}");
+        let (r, p) = sway.at(0.0);
+        assert!((r - (0.3f64.to_radians() + 1.0)).abs() < 1e-15);
+        assert_eq!(p, 1.5f64.to_radians());
+        // Drawn periods lie in their ranges; the draws are deterministic in the seed.
+        let a = Sway::draw(&mut ChaCha8Rng::seed_from_u64(5));
+        let b = Sway::draw(&mut ChaCha8Rng::seed_from_u64(5));
+        assert_eq!((a.roll.clone(), a.pitch.clone()), (b.roll, b.pitch));
+        let period = |w: f64| std::f64::consts::TAU / w;
+        assert!((7.0..12.0).contains(&period(a.roll[0].1)));
+        assert!((20.0..40.0).contains(&period(a.pitch[1].1)));
+        assert_eq!(a.pitch[2].0, 0.3f64.to_radians());
+    }
+
+    #[test]
+    fn water_current_points_toward_its_direction() {
+        let mut env = Scenario::builtin("demo").unwrap().environment;
+        env.current_mps = 0.2;
+        env.current_toward_deg = 90.0;
+        let c = water_current(&env);
+        assert!(c[0].abs() < 1e-15 && (c[1] - 0.2).abs() < 1e-15);
+    }
+
+    #[test]
+    fn seafloor_below_averages_the_finite_samples_of_a_cross() {
+        let spec = GridSpec::covering(0.0, 0.0, 10.0, 10.0, 0.5);
+        let data = (0..spec.len())
+            .map(|i| 40.0 + (i / spec.cols) as f64 * 0.5) // depth grows 1 m per metre north
+            .collect();
+        let terrain = Terrain {
+            grid: seachange_core::grid::Grid { spec, data },
+        };
+        let d = seafloor_below(&terrain, 5.0, 5.0).unwrap();
+        assert!((d - terrain.depth(5.0, 5.0)).abs() < 1e-12, "{d}");
+        // At the south edge the southern neighbour is off the raster: four samples remain.
+        let edge = seafloor_below(&terrain, 0.5, 5.0).unwrap();
+        let four = (terrain.depth(0.5, 5.0) * 3.0 + terrain.depth(1.5, 5.0)) / 4.0;
+        assert!((edge - four).abs() < 1e-9, "{edge} vs {four}");
+        assert_eq!(seafloor_below(&terrain, -5.0, -5.0), None);
+    }
+
+    #[test]
+    fn headings_follow_the_velocity_through_the_water() {
+        // Moving north at 0.5 m/s in a 0.5 m/s westward current: through the water it moves
+        // north-east, so it points 45° (the crab), within the 0.3° wobble.
+        let vel = vec![[0.5, 0.0, 0.0]; 200];
+        let h = headings(&vel, [0.0, -0.5], 0.02, &mut ChaCha8Rng::seed_from_u64(2));
+        assert_eq!(h.len(), 200);
+        for v in &h {
             assert!(
-                wrap_pi(q.track_rad - prev.track_rad).abs() < 0.02,
-                "track jump at {s}"
+                (v - std::f64::consts::FRAC_PI_4).abs() < 1f64.to_radians(),
+                "{v}"
             );
-            prev = q;
-            s += ds;
         }
-        let b = path.bbox();
-        assert!(b[0] < -4.9 && b[2] > 4.9 && b[1] < -1.9 && b[3] > 1.9);
+        assert!(h.windows(2).any(|w| w[0] != w[1]), "the wobble moves");
     }
 
     #[test]
