@@ -30,135 +30,317 @@ pub struct Source {
     pub bundle_dir: PathBuf,
 }
 
+/// A record type stored as one column file `<FILE>.col` of the artifact. The column names
+/// of each file are one constant array, destructured by both [`ColumnFile::to_table`] and
+/// [`ColumnFile::from_table`], so the writer and the reader cannot disagree.
+trait ColumnFile: Sized {
+    /// The file stem (`attitude` → `attitude.col`).
+    const FILE: &'static str;
+    /// The record as a table, columns in file order.
+    fn to_table(&self) -> Table;
+    /// The record from the table read from `path`, every column checked.
+    fn from_table(t: Table, path: &Path) -> Result<Self, SurveyError>;
+}
+
+/// Columns of `attitude.col`.
+const ATTITUDE_COLS: [&str; 4] = ["time_s", "roll_deg", "pitch_deg", "heading_deg"];
+/// Columns of `dvl.col`.
+const DVL_COLS: [&str; 5] = ["time_s", "vx_mps", "vy_mps", "vz_mps", "bottom_lock"];
+/// Columns of `depth.col`.
+const DEPTH_COLS: [&str; 2] = ["time_s", "pressure_dbar"];
+/// Columns of `usbl.col`.
+const USBL_COLS: [&str; 4] = ["time_s", "lat_deg", "lon_deg", "depth_m"];
+/// Columns of `lbl.col`.
+const LBL_COLS: [&str; 3] = ["time_s", "beacon", "range_m"];
+/// Table metadata key of `lbl.col` holding the beacon ids.
+const LBL_BEACON_IDS: &str = "beacon_ids";
+/// Columns of `pings.col`.
+const PINGS_COLS: [&str; 5] = ["ping_time_s", "ping_start", "beam", "angle_deg", "range_m"];
+/// Columns of `tide.col`.
+const TIDE_COLS: [&str; 2] = ["time_s", "height_m"];
+/// Columns of `barometer.col`.
+const BAROMETER_COLS: [&str; 2] = ["time_s", "pressure_hpa"];
+/// Columns of `ctd.col`.
+const CTD_COLS: [&str; 3] = ["pressure_dbar", "temperature_c", "salinity_psu"];
+/// The session metadata file.
+const SESSION_FILE: &str = "session.toml";
+/// The ingest warnings file.
+const WARNINGS_FILE: &str = "warnings.json";
+/// The provenance file.
+const SOURCE_FILE: &str = "source.json";
+
 fn f64c(v: &[f64]) -> Column {
     Column::F64(v.to_vec())
 }
 
-fn write_table(dir: &Path, name: &str, t: Table) -> Result<(), SurveyError> {
-    t.write(&dir.join(format!("{name}.col")))?;
-    Ok(())
+impl ColumnFile for Attitude {
+    const FILE: &'static str = "attitude";
+    fn to_table(&self) -> Table {
+        let [time, roll, pitch, heading] = ATTITUDE_COLS;
+        Table::new()
+            .with(time, f64c(&self.time_s))
+            .with(roll, f64c(&self.roll_deg))
+            .with(pitch, f64c(&self.pitch_deg))
+            .with(heading, f64c(&self.heading_deg))
+    }
+    fn from_table(mut t: Table, p: &Path) -> Result<Self, SurveyError> {
+        let [time, roll, pitch, heading] = ATTITUDE_COLS;
+        let a = Attitude {
+            time_s: t.take_f64(time, p)?,
+            roll_deg: t.take_f64(roll, p)?,
+            pitch_deg: t.take_f64(pitch, p)?,
+            heading_deg: t.take_f64(heading, p)?,
+        };
+        same_len(
+            p,
+            &[
+                a.time_s.len(),
+                a.roll_deg.len(),
+                a.pitch_deg.len(),
+                a.heading_deg.len(),
+            ],
+        )?;
+        Ok(a)
+    }
 }
 
-/// Write `bundle` into the artifact folder `dir`, recording that it came from `bundle_dir`.
-pub fn write_ingested(bundle: &Bundle, dir: &Path, bundle_dir: &Path) -> Result<(), SurveyError> {
-    let a = &bundle.attitude;
-    write_table(
-        dir,
-        "attitude",
+impl ColumnFile for Dvl {
+    const FILE: &'static str = "dvl";
+    fn to_table(&self) -> Table {
+        let [time, vx, vy, vz, lock] = DVL_COLS;
         Table::new()
-            .with("time_s", f64c(&a.time_s))
-            .with("roll_deg", f64c(&a.roll_deg))
-            .with("pitch_deg", f64c(&a.pitch_deg))
-            .with("heading_deg", f64c(&a.heading_deg)),
-    )?;
-    let d = &bundle.dvl;
-    write_table(
-        dir,
-        "dvl",
-        Table::new()
-            .with("time_s", f64c(&d.time_s))
-            .with("vx_mps", f64c(&d.vx_mps))
-            .with("vy_mps", f64c(&d.vy_mps))
-            .with("vz_mps", f64c(&d.vz_mps))
+            .with(time, f64c(&self.time_s))
+            .with(vx, f64c(&self.vx_mps))
+            .with(vy, f64c(&self.vy_mps))
+            .with(vz, f64c(&self.vz_mps))
             .with(
-                "bottom_lock",
-                Column::U8(d.bottom_lock.iter().map(|&b| u8::from(b)).collect()),
-            ),
-    )?;
-    write_table(
-        dir,
-        "depth",
-        Table::new()
-            .with("time_s", f64c(&bundle.depth.time_s))
-            .with("pressure_dbar", f64c(&bundle.depth.pressure_dbar)),
-    )?;
-    if let Some(u) = &bundle.usbl {
-        write_table(
-            dir,
-            "usbl",
-            Table::new()
-                .with("time_s", f64c(&u.time_s))
-                .with("lat_deg", f64c(&u.lat_deg))
-                .with("lon_deg", f64c(&u.lon_deg))
-                .with("depth_m", f64c(&u.depth_m)),
-        )?;
+                lock,
+                Column::U8(self.bottom_lock.iter().map(|&b| u8::from(b)).collect()),
+            )
     }
-    if let Some(l) = &bundle.lbl {
+    fn from_table(mut t: Table, p: &Path) -> Result<Self, SurveyError> {
+        let [time, vx, vy, vz, lock] = DVL_COLS;
+        let dvl = Dvl {
+            time_s: t.take_f64(time, p)?,
+            vx_mps: t.take_f64(vx, p)?,
+            vy_mps: t.take_f64(vy, p)?,
+            vz_mps: t.take_f64(vz, p)?,
+            bottom_lock: t.take_u8(lock, p)?.into_iter().map(|b| b != 0).collect(),
+        };
+        same_len(
+            p,
+            &[
+                dvl.time_s.len(),
+                dvl.vx_mps.len(),
+                dvl.vy_mps.len(),
+                dvl.vz_mps.len(),
+                dvl.bottom_lock.len(),
+            ],
+        )?;
+        Ok(dvl)
+    }
+}
+
+impl ColumnFile for Depth {
+    const FILE: &'static str = "depth";
+    fn to_table(&self) -> Table {
+        let [time, pressure] = DEPTH_COLS;
+        Table::new()
+            .with(time, f64c(&self.time_s))
+            .with(pressure, f64c(&self.pressure_dbar))
+    }
+    fn from_table(mut t: Table, p: &Path) -> Result<Self, SurveyError> {
+        let [time, pressure] = DEPTH_COLS;
+        let depth = Depth {
+            time_s: t.take_f64(time, p)?,
+            pressure_dbar: t.take_f64(pressure, p)?,
+        };
+        same_len(p, &[depth.time_s.len(), depth.pressure_dbar.len()])?;
+        Ok(depth)
+    }
+}
+
+impl ColumnFile for Usbl {
+    const FILE: &'static str = "usbl";
+    fn to_table(&self) -> Table {
+        let [time, lat, lon, depth] = USBL_COLS;
+        Table::new()
+            .with(time, f64c(&self.time_s))
+            .with(lat, f64c(&self.lat_deg))
+            .with(lon, f64c(&self.lon_deg))
+            .with(depth, f64c(&self.depth_m))
+    }
+    fn from_table(mut t: Table, p: &Path) -> Result<Self, SurveyError> {
+        let [time, lat, lon, depth] = USBL_COLS;
+        let u = Usbl {
+            time_s: t.take_f64(time, p)?,
+            lat_deg: t.take_f64(lat, p)?,
+            lon_deg: t.take_f64(lon, p)?,
+            depth_m: t.take_f64(depth, p)?,
+        };
+        same_len(
+            p,
+            &[
+                u.time_s.len(),
+                u.lat_deg.len(),
+                u.lon_deg.len(),
+                u.depth_m.len(),
+            ],
+        )?;
+        Ok(u)
+    }
+}
+
+impl ColumnFile for Lbl {
+    const FILE: &'static str = "lbl";
+    fn to_table(&self) -> Table {
+        let [time, beacon, range] = LBL_COLS;
         let mut t = Table::new()
-            .with("time_s", f64c(&l.time_s))
-            .with("beacon", Column::U32(l.beacon.clone()))
-            .with("range_m", f64c(&l.range_m));
+            .with(time, f64c(&self.time_s))
+            .with(beacon, Column::U32(self.beacon.clone()))
+            .with(range, f64c(&self.range_m));
         t.meta
-            .insert("beacon_ids".into(), serde_json::json!(l.beacon_ids));
-        write_table(dir, "lbl", t)?;
+            .insert(LBL_BEACON_IDS.into(), serde_json::json!(self.beacon_ids));
+        t
     }
-    let p = &bundle.pings;
-    write_table(
-        dir,
-        "pings",
+    fn from_table(mut t: Table, p: &Path) -> Result<Self, SurveyError> {
+        let [time, beacon, range] = LBL_COLS;
+        let beacon_ids: Vec<String> = t
+            .meta
+            .get(LBL_BEACON_IDS)
+            .cloned()
+            .map(serde_json::from_value)
+            .transpose()
+            .map_err(|e| SurveyError::file(p, format!("meta beacon_ids: {e}")))?
+            .unwrap_or_default();
+        let l = Lbl {
+            time_s: t.take_f64(time, p)?,
+            beacon: t.take_u32(beacon, p)?,
+            range_m: t.take_f64(range, p)?,
+            beacon_ids,
+        };
+        same_len(p, &[l.time_s.len(), l.beacon.len(), l.range_m.len()])?;
+        if l.beacon.iter().any(|&b| b as usize >= l.beacon_ids.len()) {
+            return Err(SurveyError::file(p, "a beacon index is out of range"));
+        }
+        Ok(l)
+    }
+}
+
+impl ColumnFile for Pings {
+    const FILE: &'static str = "pings";
+    fn to_table(&self) -> Table {
+        let [time, start, beam, angle, range] = PINGS_COLS;
         Table::new()
-            .with("ping_time_s", f64c(&p.ping_time_s))
-            .with("ping_start", Column::U32(p.ping_start.clone()))
-            .with("beam", Column::U32(p.beam.clone()))
-            .with("angle_deg", Column::F32(p.angle_deg.clone()))
-            .with("range_m", Column::F32(p.range_m.clone())),
-    )?;
-    if let Some(t) = &bundle.tide {
-        write_table(
-            dir,
-            "tide",
-            Table::new()
-                .with("time_s", f64c(&t.time_s))
-                .with("height_m", f64c(&t.height_m)),
-        )?;
+            .with(time, f64c(&self.ping_time_s))
+            .with(start, Column::U32(self.ping_start.clone()))
+            .with(beam, Column::U32(self.beam.clone()))
+            .with(angle, Column::F32(self.angle_deg.clone()))
+            .with(range, Column::F32(self.range_m.clone()))
     }
-    if let Some(b) = &bundle.barometer {
-        write_table(
-            dir,
-            "barometer",
-            Table::new()
-                .with("time_s", f64c(&b.time_s))
-                .with("pressure_hpa", f64c(&b.pressure_hpa)),
-        )?;
+    fn from_table(mut t: Table, p: &Path) -> Result<Self, SurveyError> {
+        let [time, start, beam, angle, range] = PINGS_COLS;
+        let pings = Pings {
+            ping_time_s: t.take_f64(time, p)?,
+            ping_start: t.take_u32(start, p)?,
+            beam: t.take_u32(beam, p)?,
+            angle_deg: t.take_f32(angle, p)?,
+            range_m: t.take_f32(range, p)?,
+        };
+        pings
+            .check_layout()
+            .map_err(|m| SurveyError::file(p, format!("inconsistent pings: {m}")))?;
+        Ok(pings)
     }
-    if let Some(c) = &bundle.ctd {
-        write_table(
-            dir,
-            "ctd",
-            Table::new()
-                .with("pressure_dbar", f64c(&c.pressure_dbar))
-                .with("temperature_c", f64c(&c.temperature_c))
-                .with("salinity_psu", f64c(&c.salinity_psu)),
-        )?;
+}
+
+impl ColumnFile for Tide {
+    const FILE: &'static str = "tide";
+    fn to_table(&self) -> Table {
+        let [time, height] = TIDE_COLS;
+        Table::new()
+            .with(time, f64c(&self.time_s))
+            .with(height, f64c(&self.height_m))
     }
-    let toml_text = toml::to_string(&bundle.meta).map_err(|e| {
-        SurveyError::file(dir.join("session.toml"), format!("cannot serialise: {e}"))
-    })?;
-    seachange_core::atomic::write_atomic(&dir.join("session.toml"), toml_text.as_bytes())?;
-    write_json_atomic(&dir.join("warnings.json"), &bundle.warnings)?;
-    write_json_atomic(
-        &dir.join("source.json"),
-        &Source {
-            bundle_dir: bundle_dir.to_path_buf(),
-        },
-    )?;
+    fn from_table(mut t: Table, p: &Path) -> Result<Self, SurveyError> {
+        let [time, height] = TIDE_COLS;
+        let x = Tide {
+            time_s: t.take_f64(time, p)?,
+            height_m: t.take_f64(height, p)?,
+        };
+        same_len(p, &[x.time_s.len(), x.height_m.len()])?;
+        Ok(x)
+    }
+}
+
+impl ColumnFile for Barometer {
+    const FILE: &'static str = "barometer";
+    fn to_table(&self) -> Table {
+        let [time, pressure] = BAROMETER_COLS;
+        Table::new()
+            .with(time, f64c(&self.time_s))
+            .with(pressure, f64c(&self.pressure_hpa))
+    }
+    fn from_table(mut t: Table, p: &Path) -> Result<Self, SurveyError> {
+        let [time, pressure] = BAROMETER_COLS;
+        let x = Barometer {
+            time_s: t.take_f64(time, p)?,
+            pressure_hpa: t.take_f64(pressure, p)?,
+        };
+        same_len(p, &[x.time_s.len(), x.pressure_hpa.len()])?;
+        Ok(x)
+    }
+}
+
+impl ColumnFile for Ctd {
+    const FILE: &'static str = "ctd";
+    fn to_table(&self) -> Table {
+        let [pressure, temperature, salinity] = CTD_COLS;
+        Table::new()
+            .with(pressure, f64c(&self.pressure_dbar))
+            .with(temperature, f64c(&self.temperature_c))
+            .with(salinity, f64c(&self.salinity_psu))
+    }
+    fn from_table(mut t: Table, p: &Path) -> Result<Self, SurveyError> {
+        let [pressure, temperature, salinity] = CTD_COLS;
+        let x = Ctd {
+            pressure_dbar: t.take_f64(pressure, p)?,
+            temperature_c: t.take_f64(temperature, p)?,
+            salinity_psu: t.take_f64(salinity, p)?,
+        };
+        same_len(
+            p,
+            &[
+                x.pressure_dbar.len(),
+                x.temperature_c.len(),
+                x.salinity_psu.len(),
+            ],
+        )?;
+        Ok(x)
+    }
+}
+
+/// The path of record type `R`'s column file in `dir`.
+fn col_path<R: ColumnFile>(dir: &Path) -> PathBuf {
+    dir.join(format!("{}.col", R::FILE))
+}
+
+/// Write `record` as its column file in `dir`.
+fn write_record<R: ColumnFile>(dir: &Path, record: &R) -> Result<(), SurveyError> {
+    record.to_table().write(&col_path::<R>(dir))?;
     Ok(())
 }
 
-/// The bundle folder an ingest artifact was read from (`source.json`).
-pub fn ingested_bundle_dir(dir: &Path) -> Result<PathBuf, SurveyError> {
-    let s: Source = read_json(&dir.join("source.json"))?;
-    Ok(s.bundle_dir)
+/// Read record type `R` from its column file in `dir`.
+fn read_record<R: ColumnFile>(dir: &Path) -> Result<R, SurveyError> {
+    let path = col_path::<R>(dir);
+    R::from_table(Table::read(&path)?, &path)
 }
 
-fn read_table(dir: &Path, name: &str) -> Result<(Table, PathBuf), SurveyError> {
-    let path = dir.join(format!("{name}.col"));
-    Ok((Table::read(&path)?, path))
-}
-
-fn read_opt(dir: &Path, name: &str) -> Result<Option<(Table, PathBuf)>, SurveyError> {
-    if dir.join(format!("{name}.col")).exists() {
-        read_table(dir, name).map(Some)
+/// Read record type `R` when its column file exists in `dir`.
+fn read_optional<R: ColumnFile>(dir: &Path) -> Result<Option<R>, SurveyError> {
+    if col_path::<R>(dir).exists() {
+        read_record(dir).map(Some)
     } else {
         Ok(None)
     }
@@ -171,168 +353,66 @@ fn same_len(path: &Path, lens: &[usize]) -> Result<(), SurveyError> {
     Ok(())
 }
 
+/// Write `bundle` into the artifact folder `dir`, recording that it came from `bundle_dir`.
+pub fn write_ingested(bundle: &Bundle, dir: &Path, bundle_dir: &Path) -> Result<(), SurveyError> {
+    write_record(dir, &bundle.attitude)?;
+    write_record(dir, &bundle.dvl)?;
+    write_record(dir, &bundle.depth)?;
+    if let Some(u) = &bundle.usbl {
+        write_record(dir, u)?;
+    }
+    if let Some(l) = &bundle.lbl {
+        write_record(dir, l)?;
+    }
+    write_record(dir, &bundle.pings)?;
+    if let Some(t) = &bundle.tide {
+        write_record(dir, t)?;
+    }
+    if let Some(b) = &bundle.barometer {
+        write_record(dir, b)?;
+    }
+    if let Some(c) = &bundle.ctd {
+        write_record(dir, c)?;
+    }
+    let session = dir.join(SESSION_FILE);
+    let toml_text = toml::to_string(&bundle.meta)
+        .map_err(|e| SurveyError::file(&session, format!("cannot serialise: {e}")))?;
+    seachange_core::atomic::write_atomic(&session, toml_text.as_bytes())?;
+    write_json_atomic(&dir.join(WARNINGS_FILE), &bundle.warnings)?;
+    write_json_atomic(
+        &dir.join(SOURCE_FILE),
+        &Source {
+            bundle_dir: bundle_dir.to_path_buf(),
+        },
+    )?;
+    Ok(())
+}
+
+/// The bundle folder an ingest artifact was read from (`source.json`).
+pub fn ingested_bundle_dir(dir: &Path) -> Result<PathBuf, SurveyError> {
+    let s: Source = read_json(&dir.join(SOURCE_FILE))?;
+    Ok(s.bundle_dir)
+}
+
 /// Read an ingest artifact folder back into the [`Bundle`] that was written.
 pub fn read_ingested(dir: &Path) -> Result<Bundle, SurveyError> {
+    let session = dir.join(SESSION_FILE);
     let meta = crate::session::parse_session(
-        &std::fs::read_to_string(dir.join("session.toml"))
-            .map_err(|e| SurveyError::io(dir.join("session.toml"), "reading", e))?,
-        &dir.join("session.toml"),
+        &std::fs::read_to_string(&session).map_err(|e| SurveyError::io(&session, "reading", e))?,
+        &session,
     )?;
-    let warnings: Vec<Warning> = read_json(&dir.join("warnings.json"))?;
-
-    let (mut t, p) = read_table(dir, "attitude")?;
-    let attitude = Attitude {
-        time_s: t.take_f64("time_s", &p)?,
-        roll_deg: t.take_f64("roll_deg", &p)?,
-        pitch_deg: t.take_f64("pitch_deg", &p)?,
-        heading_deg: t.take_f64("heading_deg", &p)?,
-    };
-    let a = &attitude;
-    same_len(
-        &p,
-        &[
-            a.time_s.len(),
-            a.roll_deg.len(),
-            a.pitch_deg.len(),
-            a.heading_deg.len(),
-        ],
-    )?;
-    let (mut t, p) = read_table(dir, "dvl")?;
-    let dvl = Dvl {
-        time_s: t.take_f64("time_s", &p)?,
-        vx_mps: t.take_f64("vx_mps", &p)?,
-        vy_mps: t.take_f64("vy_mps", &p)?,
-        vz_mps: t.take_f64("vz_mps", &p)?,
-        bottom_lock: t
-            .take_u8("bottom_lock", &p)?
-            .into_iter()
-            .map(|b| b != 0)
-            .collect(),
-    };
-    same_len(
-        &p,
-        &[
-            dvl.time_s.len(),
-            dvl.vx_mps.len(),
-            dvl.vy_mps.len(),
-            dvl.vz_mps.len(),
-            dvl.bottom_lock.len(),
-        ],
-    )?;
-    let (mut t, p) = read_table(dir, "depth")?;
-    let depth = Depth {
-        time_s: t.take_f64("time_s", &p)?,
-        pressure_dbar: t.take_f64("pressure_dbar", &p)?,
-    };
-    same_len(&p, &[depth.time_s.len(), depth.pressure_dbar.len()])?;
-    let usbl = match read_opt(dir, "usbl")? {
-        None => None,
-        Some((mut t, p)) => {
-            let u = Usbl {
-                time_s: t.take_f64("time_s", &p)?,
-                lat_deg: t.take_f64("lat_deg", &p)?,
-                lon_deg: t.take_f64("lon_deg", &p)?,
-                depth_m: t.take_f64("depth_m", &p)?,
-            };
-            same_len(
-                &p,
-                &[
-                    u.time_s.len(),
-                    u.lat_deg.len(),
-                    u.lon_deg.len(),
-                    u.depth_m.len(),
-                ],
-            )?;
-            Some(u)
-        }
-    };
-    let lbl = match read_opt(dir, "lbl")? {
-        None => None,
-        Some((mut t, p)) => {
-            let beacon_ids: Vec<String> = t
-                .meta
-                .get("beacon_ids")
-                .cloned()
-                .map(serde_json::from_value)
-                .transpose()
-                .map_err(|e| SurveyError::file(&p, format!("meta beacon_ids: {e}")))?
-                .unwrap_or_default();
-            let l = Lbl {
-                time_s: t.take_f64("time_s", &p)?,
-                beacon: t.take_u32("beacon", &p)?,
-                range_m: t.take_f64("range_m", &p)?,
-                beacon_ids,
-            };
-            same_len(&p, &[l.time_s.len(), l.beacon.len(), l.range_m.len()])?;
-            if l.beacon.iter().any(|&b| b as usize >= l.beacon_ids.len()) {
-                return Err(SurveyError::file(&p, "a beacon index is out of range"));
-            }
-            Some(l)
-        }
-    };
-    let (mut t, p) = read_table(dir, "pings")?;
-    let pings = Pings {
-        ping_time_s: t.take_f64("ping_time_s", &p)?,
-        ping_start: t.take_u32("ping_start", &p)?,
-        beam: t.take_u32("beam", &p)?,
-        angle_deg: t.take_f32("angle_deg", &p)?,
-        range_m: t.take_f32("range_m", &p)?,
-    };
-    pings
-        .check_layout()
-        .map_err(|m| SurveyError::file(&p, format!("inconsistent pings: {m}")))?;
-    let tide = match read_opt(dir, "tide")? {
-        None => None,
-        Some((mut t, p)) => {
-            let x = Tide {
-                time_s: t.take_f64("time_s", &p)?,
-                height_m: t.take_f64("height_m", &p)?,
-            };
-            same_len(&p, &[x.time_s.len(), x.height_m.len()])?;
-            Some(x)
-        }
-    };
-    let barometer = match read_opt(dir, "barometer")? {
-        None => None,
-        Some((mut t, p)) => {
-            let x = Barometer {
-                time_s: t.take_f64("time_s", &p)?,
-                pressure_hpa: t.take_f64("pressure_hpa", &p)?,
-            };
-            same_len(&p, &[x.time_s.len(), x.pressure_hpa.len()])?;
-            Some(x)
-        }
-    };
-    let ctd = match read_opt(dir, "ctd")? {
-        None => None,
-        Some((mut t, p)) => {
-            let x = Ctd {
-                pressure_dbar: t.take_f64("pressure_dbar", &p)?,
-                temperature_c: t.take_f64("temperature_c", &p)?,
-                salinity_psu: t.take_f64("salinity_psu", &p)?,
-            };
-            same_len(
-                &p,
-                &[
-                    x.pressure_dbar.len(),
-                    x.temperature_c.len(),
-                    x.salinity_psu.len(),
-                ],
-            )?;
-            Some(x)
-        }
-    };
+    let warnings: Vec<Warning> = read_json(&dir.join(WARNINGS_FILE))?;
     Ok(Bundle {
         meta,
-        attitude,
-        dvl,
-        depth,
-        usbl,
-        lbl,
-        pings,
-        tide,
-        barometer,
-        ctd,
+        attitude: read_record(dir)?,
+        dvl: read_record(dir)?,
+        depth: read_record(dir)?,
+        usbl: read_optional(dir)?,
+        lbl: read_optional(dir)?,
+        pings: read_record(dir)?,
+        tide: read_optional(dir)?,
+        barometer: read_optional(dir)?,
+        ctd: read_optional(dir)?,
         warnings,
     })
 }
@@ -358,6 +438,55 @@ mod tests {
         assert_eq!(
             ingested_bundle_dir(d.path()).unwrap(),
             PathBuf::from("/data/bundle")
+        );
+    }
+
+    #[test]
+    fn each_column_file_reads_back_what_it_wrote_under_the_shared_names() {
+        let b = crate::sample::small_bundle();
+        let p = Path::new("x.col");
+        let t = b.attitude.to_table();
+        let names: Vec<&str> = t.columns.iter().map(|(n, _)| n.as_str()).collect();
+        assert_eq!(names, ATTITUDE_COLS);
+        assert_eq!(Attitude::from_table(t, p).unwrap(), b.attitude);
+        let t = b.pings.to_table();
+        let names: Vec<&str> = t.columns.iter().map(|(n, _)| n.as_str()).collect();
+        assert_eq!(names, PINGS_COLS);
+        assert_eq!(Pings::from_table(t, p).unwrap(), b.pings);
+        let depth = Depth::from_table(b.depth.to_table(), p).unwrap();
+        assert_eq!(depth.pressure_dbar, b.depth.pressure_dbar);
+        if let Some(l) = &b.lbl {
+            let t = l.to_table();
+            assert!(t.meta.contains_key(LBL_BEACON_IDS));
+            assert_eq!(Lbl::from_table(t, p).unwrap().beacon_ids, l.beacon_ids);
+        }
+    }
+
+    #[test]
+    fn column_file_errors_name_the_problem() {
+        let p = Path::new("dir/depth.col");
+        let t = Table::new()
+            .with("time_s", Column::F64(vec![0.0, 1.0]))
+            .with("pressure_dbar", Column::F64(vec![5.0]));
+        let e = Depth::from_table(t, p).unwrap_err().to_string();
+        assert!(
+            e.contains("depth.col") && e.contains("different lengths"),
+            "{e}"
+        );
+        let mut t = Table::new()
+            .with("time_s", Column::F64(vec![0.0]))
+            .with("beacon", Column::U32(vec![1]))
+            .with("range_m", Column::F64(vec![10.0]));
+        t.meta
+            .insert(LBL_BEACON_IDS.into(), serde_json::json!(["B1"]));
+        let e = Lbl::from_table(t, p).unwrap_err().to_string();
+        assert!(e.contains("beacon index is out of range"), "{e}");
+        let t = Table::new().with("time_s", Column::F64(vec![0.0]));
+        assert!(
+            Tide::from_table(t, p)
+                .unwrap_err()
+                .to_string()
+                .contains("height_m")
         );
     }
 
