@@ -133,6 +133,45 @@ fn read_inner(file: std::fs::File, path: &Path, rel: &str) -> Result<RawTable, S
     let reader = SerializedFileReader::new(file).map_err(pq(path))?;
     let meta = reader.metadata();
     let schema = meta.file_metadata().schema_descr();
+    let cols_idx = locate_columns(schema, path)?;
+    let mut t = RawTable::new(path.to_path_buf(), rel, Origin::Parquet, &PINGS_COLS);
+    t.has_header = true;
+    let hint = usize::try_from(meta.file_metadata().num_rows())
+        .unwrap_or(0)
+        .min(1 << 22);
+    for c in &mut t.cols {
+        c.reserve(hint);
+    }
+    // Decode every (row group, column) chunk in parallel, then concatenate in order.
+    let tasks: Vec<(usize, usize)> = (0..reader.num_row_groups())
+        .flat_map(|rg| (0..PINGS_COLS.len()).map(move |j| (rg, j)))
+        .collect();
+    let chunks: Vec<Result<Chunk, SurveyError>> = tasks
+        .par_iter()
+        .map(|&(rg, j)| {
+            let i = cols_idx[j];
+            decode_chunk(path, rg, i, schema.column(i).max_def_level(), PINGS_COLS[j])
+        })
+        .collect();
+    let nulls = concatenate(&mut t, &tasks, chunks, path)?;
+    let n = t.cols[0].len();
+    if u32::try_from(n).is_err() {
+        return Err(SurveyError::file(
+            path,
+            format!("{n} soundings is more than one file may hold (2^32 - 1); split the session"),
+        ));
+    }
+    t.lines = (1..=n as u32).collect();
+    t.missing = missing_masks(nulls);
+    Ok(t)
+}
+
+/// The schema index of each of [`PINGS_COLS`] (top-level columns only, extra columns
+/// ignored); each must be a plain (not repeated) INT32, INT64, FLOAT or DOUBLE column.
+fn locate_columns(
+    schema: &parquet::schema::types::SchemaDescriptor,
+    path: &Path,
+) -> Result<[usize; 4], SurveyError> {
     let mut idx = [None; 4];
     let mut found = Vec::new();
     for i in 0..schema.num_columns() {
@@ -178,57 +217,59 @@ fn read_inner(file: std::fs::File, path: &Path, rel: &str) -> Result<RawTable, S
         }
         cols_idx[j] = i;
     }
-    let mut t = RawTable::new(path.to_path_buf(), rel, Origin::Parquet, &PINGS_COLS);
-    t.has_header = true;
-    let hint = usize::try_from(meta.file_metadata().num_rows())
+    Ok(cols_idx)
+}
+
+/// Decode column `i` (named `name`, max definition level `max_def`) of row group `rg` as
+/// f64. Opens its own handle: cloned `File`s share one cursor.
+fn decode_chunk(
+    path: &Path,
+    rg: usize,
+    i: usize,
+    max_def: i16,
+    name: &str,
+) -> Result<Chunk, SurveyError> {
+    let own = std::fs::File::open(path).map_err(|e| SurveyError::io(path, "opening", e))?;
+    let reader = SerializedFileReader::new(own).map_err(pq(path))?;
+    let rgr = reader.get_row_group(rg).map_err(pq(path))?;
+    let cr = rgr.get_column_reader(i).map_err(pq(path))?;
+    let hint = usize::try_from(rgr.metadata().num_rows())
         .unwrap_or(0)
         .min(1 << 22);
-    for c in &mut t.cols {
-        c.reserve(hint);
-    }
-    // Decode every (row group, column) chunk in parallel, then concatenate in order.
-    let tasks: Vec<(usize, usize)> = (0..reader.num_row_groups())
-        .flat_map(|rg| (0..PINGS_COLS.len()).map(move |j| (rg, j)))
-        .collect();
-    let chunks: Vec<Result<Chunk, SurveyError>> = tasks
-        .par_iter()
-        .map(|&(rg, j)| {
-            let i = cols_idx[j];
-            let max_def = schema.column(i).max_def_level();
-            // Each task opens its own handle: cloned `File`s share one cursor.
-            let own = std::fs::File::open(path).map_err(|e| SurveyError::io(path, "opening", e))?;
-            let reader = SerializedFileReader::new(own).map_err(pq(path))?;
-            let rgr = reader.get_row_group(rg).map_err(pq(path))?;
-            let cr = rgr.get_column_reader(i).map_err(pq(path))?;
-            let hint = usize::try_from(rgr.metadata().num_rows())
-                .unwrap_or(0)
-                .min(1 << 22);
-            let mut out = Vec::with_capacity(hint);
-            let mut nulls = Vec::new();
-            let r = match cr {
-                ColumnReader::Int32ColumnReader(mut r) => {
-                    drain(&mut r, max_def, &mut out, &mut nulls, |v| f64::from(*v))
-                }
-                ColumnReader::Int64ColumnReader(mut r) => {
-                    drain(&mut r, max_def, &mut out, &mut nulls, |v| *v as f64)
-                }
-                ColumnReader::FloatColumnReader(mut r) => {
-                    drain(&mut r, max_def, &mut out, &mut nulls, |v| f64::from(*v))
-                }
-                ColumnReader::DoubleColumnReader(mut r) => {
-                    drain(&mut r, max_def, &mut out, &mut nulls, |v| *v)
-                }
-                _ => {
-                    return Err(SurveyError::file(
-                        path,
-                        format!("column `{}` is not numeric", PINGS_COLS[j]),
-                    ));
-                }
-            };
-            r.map_err(pq(path))?;
-            Ok((out, nulls))
-        })
-        .collect();
+    let mut out = Vec::with_capacity(hint);
+    let mut nulls = Vec::new();
+    let r = match cr {
+        ColumnReader::Int32ColumnReader(mut r) => {
+            drain(&mut r, max_def, &mut out, &mut nulls, |v| f64::from(*v))
+        }
+        ColumnReader::Int64ColumnReader(mut r) => {
+            drain(&mut r, max_def, &mut out, &mut nulls, |v| *v as f64)
+        }
+        ColumnReader::FloatColumnReader(mut r) => {
+            drain(&mut r, max_def, &mut out, &mut nulls, |v| f64::from(*v))
+        }
+        ColumnReader::DoubleColumnReader(mut r) => {
+            drain(&mut r, max_def, &mut out, &mut nulls, |v| *v)
+        }
+        _ => {
+            return Err(SurveyError::file(
+                path,
+                format!("column `{name}` is not numeric"),
+            ));
+        }
+    };
+    r.map_err(pq(path))?;
+    Ok((out, nulls))
+}
+
+/// Append the decoded chunks (of `tasks`, in order) to `t`'s columns, checking that every
+/// row group's columns have one length; returns the nulls as (row, column bit).
+fn concatenate(
+    t: &mut RawTable,
+    tasks: &[(usize, usize)],
+    chunks: Vec<Result<Chunk, SurveyError>>,
+    path: &Path,
+) -> Result<Vec<(usize, u64)>, SurveyError> {
     let mut nulls: Vec<(usize, u64)> = Vec::new();
     for (k, chunk) in chunks.into_iter().enumerate() {
         let (values, col_nulls) = chunk?;
@@ -252,22 +293,20 @@ fn read_inner(file: std::fs::File, path: &Path, rel: &str) -> Result<RawTable, S
             "the columns have different lengths",
         ));
     }
-    let n = t.cols[0].len();
-    if u32::try_from(n).is_err() {
-        return Err(SurveyError::file(
-            path,
-            format!("{n} soundings is more than one file may hold (2^32 - 1); split the session"),
-        ));
-    }
-    t.lines = (1..=n as u32).collect();
+    Ok(nulls)
+}
+
+/// The nulls as the table's missing-value list: sorted by row, one bit mask per row.
+fn missing_masks(mut nulls: Vec<(usize, u64)>) -> Vec<(usize, u64)> {
     nulls.sort_unstable();
+    let mut missing: Vec<(usize, u64)> = Vec::new();
     for (row, m) in nulls {
-        match t.missing.last_mut() {
+        match missing.last_mut() {
             Some((r, mask)) if *r == row => *mask |= m,
-            _ => t.missing.push((row, m)),
+            _ => missing.push((row, m)),
         }
     }
-    Ok(t)
+    missing
 }
 
 fn drain<T: DataType>(
@@ -312,6 +351,39 @@ fn drain<T: DataType>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn schema(text: &str) -> parquet::schema::types::SchemaDescriptor {
+        parquet::schema::types::SchemaDescriptor::new(Arc::new(parse_message_type(text).unwrap()))
+    }
+
+    #[test]
+    fn missing_masks_merge_the_nulls_of_one_row() {
+        let m = missing_masks(vec![(5, 1 << 2), (1, 1), (5, 1), (3, 1 << 3)]);
+        assert_eq!(m, vec![(1, 1), (3, 8), (5, 5)]);
+        assert!(missing_masks(Vec::new()).is_empty());
+    }
+
+    #[test]
+    fn locate_columns_maps_names_in_any_order_and_ignores_extras() {
+        let s = schema(
+            "message m { REQUIRED FLOAT range_m; REQUIRED INT64 extra; OPTIONAL INT64 beam;
+             REQUIRED FLOAT angle_deg; REQUIRED DOUBLE time; }",
+        );
+        assert_eq!(locate_columns(&s, Path::new("p")).unwrap(), [4, 2, 3, 0]);
+        let s = schema(
+            "message m { REQUIRED DOUBLE time; REQUIRED INT32 beam; REQUIRED FLOAT angle_deg; }",
+        );
+        let e = locate_columns(&s, Path::new("p")).unwrap_err().to_string();
+        assert!(
+            e.contains("range_m") && e.contains("time, beam, angle_deg"),
+            "{e}"
+        );
+        let s = schema(
+            "message m { REQUIRED DOUBLE time; REQUIRED BYTE_ARRAY beam; REQUIRED FLOAT angle_deg; REQUIRED FLOAT range_m; }",
+        );
+        let e = locate_columns(&s, Path::new("p")).unwrap_err().to_string();
+        assert!(e.contains("`beam` has physical type BYTE_ARRAY"), "{e}");
+    }
     use parquet::data_type::Int64Type;
 
     /// A third-party file: other physical types, OPTIONAL columns with a null, an extra column,
