@@ -63,16 +63,53 @@ pub(crate) fn parse_csv(
         pos: 0,
         no: 0,
     };
-
-    // Header.
-    let (header_no, header) = loop {
-        match lines.next() {
-            None => return Ok(t),
-            Some((_, l)) if is_blank(l) || l.first() == Some(&b'#') => continue,
-            Some(h) => break h,
-        }
+    let Some((header_no, header)) = lines.by_ref().find(|(_, l)| !is_skipped(l)) else {
+        return Ok(t);
     };
     t.has_header = true;
+    let mut rows = RowParser {
+        slot: header_slots(header, header_no, names, path)?,
+        names,
+        text_col,
+        interned: BTreeMap::new(),
+        vals: [0.0f64; MAX_COLS],
+    };
+    let ncols = names.len();
+    for (no, line) in lines {
+        if is_skipped(line) {
+            continue;
+        }
+        let (fields, mask) = rows.parse(line, no, path)?;
+        let no32 = u32::try_from(no).unwrap_or(u32::MAX);
+        if fields != rows.slot.len() {
+            t.ragged.push(no32);
+            continue;
+        }
+        if mask != 0 {
+            t.missing.push((t.lines.len(), mask));
+        }
+        for (c, v) in t.cols.iter_mut().zip(&rows.vals[..ncols]) {
+            c.push(*v);
+        }
+        t.lines.push(no32);
+    }
+    t.texts = rows.texts(path)?;
+    Ok(t)
+}
+
+/// A comment (first byte `#`) or blank line.
+fn is_skipped(line: &[u8]) -> bool {
+    line.first() == Some(&b'#') || is_blank(line)
+}
+
+/// For each header field, the index into `names` of the column it holds (`None` for an
+/// unknown column). Every name must appear exactly once.
+fn header_slots(
+    header: &[u8],
+    header_no: u64,
+    names: &[&str],
+    path: &Path,
+) -> Result<Vec<Option<usize>>, SurveyError> {
     let mut slot: Vec<Option<usize>> = Vec::new();
     let mut seen = [false; MAX_COLS];
     let mut found: Vec<String> = Vec::new();
@@ -103,36 +140,47 @@ pub(crate) fn parse_csv(
             });
         }
     }
-    let nfields = slot.len();
-    let ncols = names.len();
-    let mut interned: BTreeMap<Vec<u8>, u32> = BTreeMap::new();
-    let mut vals = [0.0f64; MAX_COLS];
+    Ok(slot)
+}
 
-    for (no, line) in lines {
-        if line.first() == Some(&b'#') || is_blank(line) {
-            continue;
-        }
+/// Parses data lines into `vals`, interning the text column.
+struct RowParser {
+    /// Header field → required column (see [`header_slots`]).
+    slot: Vec<Option<usize>>,
+    names: &'static [&'static str],
+    text_col: Option<usize>,
+    /// Text value → id, in order of first appearance.
+    interned: BTreeMap<Vec<u8>, u32>,
+    /// The last parsed line's values by required column (NaN = empty).
+    vals: [f64; MAX_COLS],
+}
+
+impl RowParser {
+    /// Parse line `no` into `vals`: the number of fields and the bit mask of empty required
+    /// fields. An unparsable number is an error naming the line and column.
+    #[inline]
+    fn parse(&mut self, line: &[u8], no: u64, path: &Path) -> Result<(usize, u64), SurveyError> {
         let mut mask = 0u64;
         let mut k = 0usize;
         for field in line.split(|&b| b == b',') {
-            if let Some(Some(j)) = slot.get(k) {
+            if let Some(Some(j)) = self.slot.get(k) {
                 let j = *j;
                 let f = trim(field);
                 if f.is_empty() {
                     mask |= 1 << j;
-                    vals[j] = f64::NAN;
-                } else if Some(j) == text_col {
-                    let next = interned.len() as u32;
-                    let id = *interned.entry(f.to_vec()).or_insert(next);
-                    vals[j] = f64::from(id);
+                    self.vals[j] = f64::NAN;
+                } else if Some(j) == self.text_col {
+                    let next = self.interned.len() as u32;
+                    let id = *self.interned.entry(f.to_vec()).or_insert(next);
+                    self.vals[j] = f64::from(id);
                 } else {
-                    vals[j] = match fast_float2::parse::<f64, _>(f) {
+                    self.vals[j] = match fast_float2::parse::<f64, _>(f) {
                         Ok(v) => v,
                         Err(_) => {
                             return Err(SurveyError::Value {
                                 file: path.to_path_buf(),
                                 line: no,
-                                column: names[j].to_string(),
+                                column: self.names[j].to_string(),
                                 message: format!(
                                     "cannot parse `{}` as a number (expected e.g. `12.5` or `1.25e3`)",
                                     shown(f)
@@ -144,37 +192,30 @@ pub(crate) fn parse_csv(
             }
             k += 1;
         }
-        let no32 = u32::try_from(no).unwrap_or(u32::MAX);
-        if k != nfields {
-            t.ragged.push(no32);
-            continue;
-        }
-        if mask != 0 {
-            t.missing.push((t.lines.len(), mask));
-        }
-        for (c, v) in t.cols.iter_mut().zip(&vals[..ncols]) {
-            c.push(*v);
-        }
-        t.lines.push(no32);
+        Ok((k, mask))
     }
-    let mut texts = vec![String::new(); interned.len()];
-    for (k, id) in interned {
-        let s = String::from_utf8(k).map_err(|e| SurveyError::Value {
-            file: path.to_path_buf(),
-            line: 0,
-            column: text_col
-                .and_then(|j| names.get(j))
-                .copied()
-                .unwrap_or("?")
-                .to_string(),
-            message: format!("a value is not valid UTF-8: {e}"),
-        })?;
-        if let Some(slot) = texts.get_mut(id as usize) {
-            *slot = s;
+
+    /// The interned texts by id (each must be UTF-8).
+    fn texts(self, path: &Path) -> Result<Vec<String>, SurveyError> {
+        let mut texts = vec![String::new(); self.interned.len()];
+        for (k, id) in self.interned {
+            let s = String::from_utf8(k).map_err(|e| SurveyError::Value {
+                file: path.to_path_buf(),
+                line: 0,
+                column: self
+                    .text_col
+                    .and_then(|j| self.names.get(j))
+                    .copied()
+                    .unwrap_or("?")
+                    .to_string(),
+                message: format!("a value is not valid UTF-8: {e}"),
+            })?;
+            if let Some(slot) = texts.get_mut(id as usize) {
+                *slot = s;
+            }
         }
+        Ok(texts)
     }
-    t.texts = texts;
-    Ok(t)
 }
 
 /// Physical lines (1-based numbers), `\r` stripped.
@@ -222,6 +263,57 @@ pub(crate) fn read_csv_file(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    const LBL_NAMES: &[&str] = &["time", "beacon", "range_m"];
+
+    #[test]
+    fn header_slots_map_fields_to_columns_and_reject_duplicates_and_gaps() {
+        let p = Path::new("nav/lbl.csv");
+        let s = header_slots(b"range_m, extra ,\"time\",beacon", 1, LBL_NAMES, p).unwrap();
+        assert_eq!(s, vec![Some(2), None, Some(0), Some(1)]);
+        let e = header_slots(b"time,beacon,time,range_m", 3, LBL_NAMES, p)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("appears twice") && e.contains("time"), "{e}");
+        let e = header_slots(b"time,range_m", 1, LBL_NAMES, p)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("beacon") && e.contains("time, range_m"), "{e}");
+    }
+
+    #[test]
+    fn row_parser_fills_values_masks_empties_and_interns_text() {
+        let p = Path::new("nav/lbl.csv");
+        let mut r = RowParser {
+            slot: vec![Some(2), None, Some(0), Some(1)],
+            names: LBL_NAMES,
+            text_col: Some(1),
+            interned: BTreeMap::new(),
+            vals: [0.0; MAX_COLS],
+        };
+        assert_eq!(r.parse(b"12.5,zzz,3,B2", 2, p).unwrap(), (4, 0));
+        assert_eq!(&r.vals[..3], &[3.0, 0.0, 12.5]);
+        assert_eq!(r.parse(b" ,x,4,B1", 3, p).unwrap(), (4, 1 << 2));
+        assert!(r.vals[2].is_nan());
+        assert_eq!(r.vals[1], 1.0, "second distinct beacon id");
+        assert_eq!(
+            r.parse(b"1,2", 4, p).unwrap().0,
+            2,
+            "ragged lines report their count"
+        );
+        let e = r.parse(b"1,x,abc,B1", 5, p).unwrap_err().to_string();
+        assert!(e.contains("`abc`") && e.contains("time"), "{e}");
+        assert_eq!(
+            r.texts(p).unwrap(),
+            vec!["B2".to_string(), "B1".to_string()]
+        );
+    }
+
+    #[test]
+    fn comments_and_blank_lines_are_skipped() {
+        assert!(is_skipped(b"# note") && is_skipped(b" \t") && is_skipped(b""));
+        assert!(!is_skipped(b" # not a comment") && !is_skipped(b"1,2"));
+    }
 
     const NAMES: &[&str] = &["time", "x"];
 
