@@ -199,21 +199,8 @@ pub(crate) fn sort_dedupe(
     if n == 0 || key_cols == 0 || key_cols > t.cols.len() {
         return;
     }
-    let key_cmp = |cols: &[Vec<f64>], a: usize, b: usize| -> Ordering {
-        for c in &cols[..key_cols] {
-            match c[a].total_cmp(&c[b]) {
-                Ordering::Equal => continue,
-                o => return o,
-            }
-        }
-        Ordering::Equal
-    };
-    let t0 = &t.cols[0];
-    let late: Vec<u32> = (1..n)
-        .filter(|&i| t0[i] < t0[i - 1])
-        .map(|i| t.lines[i])
-        .collect();
-    let needs_sort = (1..n).any(|i| key_cmp(&t.cols, i - 1, i) != Ordering::Less);
+    let late = rows_out_of_time_order(t);
+    let needs_sort = (1..n).any(|i| key_order(&t.cols, key_cols, i - 1, i) != Ordering::Less);
     if !needs_sort {
         return;
     }
@@ -229,37 +216,92 @@ pub(crate) fn sort_dedupe(
             &late,
         ));
     }
-    let sorted = (1..n).all(|i| key_cmp(&t.cols, i - 1, i) != Ordering::Greater);
-    if !sorted {
-        let mut perm: Vec<u32> = (0..n as u32).collect();
-        perm.sort_by(|&a, &b| key_cmp(&t.cols, a as usize, b as usize));
-        for c in &mut t.cols {
-            let old = std::mem::take(c);
-            *c = perm.iter().map(|&i| old[i as usize]).collect();
-        }
-        let old = std::mem::take(&mut t.lines);
-        t.lines = perm.iter().map(|&i| old[i as usize]).collect();
+    sort_by_key(t, key_cols);
+    let repeats = repeated_keys(t, key_cols);
+    warn_repeats(t, key_desc, &repeats, warnings);
+    if !repeats.duplicates.is_empty() || !repeats.conflicts.is_empty() {
+        retain(t, &repeats.keep);
     }
-    let mut keep = vec![true; n];
-    let mut dups = Vec::new();
-    let mut conflicts = Vec::new();
+}
+
+/// Order of rows `a` and `b` by their first `key_cols` columns (`total_cmp`, column by column).
+fn key_order(cols: &[Vec<f64>], key_cols: usize, a: usize, b: usize) -> Ordering {
+    for c in &cols[..key_cols] {
+        match c[a].total_cmp(&c[b]) {
+            Ordering::Equal => continue,
+            o => return o,
+        }
+    }
+    Ordering::Equal
+}
+
+/// Line numbers of the rows whose column-0 time is before the previous row's.
+fn rows_out_of_time_order(t: &RawTable) -> Vec<u32> {
+    let t0 = &t.cols[0];
+    (1..t.rows())
+        .filter(|&i| t0[i] < t0[i - 1])
+        .map(|i| t.lines[i])
+        .collect()
+}
+
+/// Stable sort of the rows (and their line numbers) by the key, when not already sorted.
+fn sort_by_key(t: &mut RawTable, key_cols: usize) {
+    let n = t.rows();
+    let sorted = (1..n).all(|i| key_order(&t.cols, key_cols, i - 1, i) != Ordering::Greater);
+    if sorted {
+        return;
+    }
+    let mut perm: Vec<u32> = (0..n as u32).collect();
+    perm.sort_by(|&a, &b| key_order(&t.cols, key_cols, a as usize, b as usize));
+    for c in &mut t.cols {
+        let old = std::mem::take(c);
+        *c = perm.iter().map(|&i| old[i as usize]).collect();
+    }
+    let old = std::mem::take(&mut t.lines);
+    t.lines = perm.iter().map(|&i| old[i as usize]).collect();
+}
+
+/// Rows of a key-sorted table whose key repeats the first row of its run.
+#[derive(Debug, Default, PartialEq)]
+struct Repeats {
+    /// Per row: false for a repeat.
+    keep: Vec<bool>,
+    /// Line numbers of repeats identical to the first row (NaN equals NaN).
+    duplicates: Vec<u32>,
+    /// Line numbers of repeats with different values.
+    conflicts: Vec<u32>,
+}
+
+/// The repeats of a key-sorted table.
+fn repeated_keys(t: &RawTable, key_cols: usize) -> Repeats {
+    let n = t.rows();
+    let mut r = Repeats {
+        keep: vec![true; n],
+        ..Repeats::default()
+    };
     let mut head = 0usize;
     for i in 1..n {
-        if key_cmp(&t.cols, head, i) != Ordering::Equal {
+        if key_order(&t.cols, key_cols, head, i) != Ordering::Equal {
             head = i;
             continue;
         }
-        keep[i] = false;
+        r.keep[i] = false;
         let same = t
             .cols
             .iter()
             .all(|c| c[head].to_bits() == c[i].to_bits() || (c[head].is_nan() && c[i].is_nan()));
         if same {
-            dups.push(t.lines[i]);
+            r.duplicates.push(t.lines[i]);
         } else {
-            conflicts.push(t.lines[i]);
+            r.conflicts.push(t.lines[i]);
         }
     }
+    r
+}
+
+/// The `duplicate_rows` and `conflicting_rows` warnings of `repeats`.
+fn warn_repeats(t: &RawTable, key_desc: &str, repeats: &Repeats, warnings: &mut Vec<Warning>) {
+    let (dups, conflicts) = (&repeats.duplicates, &repeats.conflicts);
     if !dups.is_empty() {
         warnings.push(table_warning(
             t,
@@ -269,7 +311,7 @@ pub(crate) fn sort_dedupe(
                 t.rel,
                 plural(dups.len(), "exact duplicate row", "exact duplicate rows")
             ),
-            &dups,
+            dups,
         ));
     }
     if !conflicts.is_empty() {
@@ -283,12 +325,9 @@ pub(crate) fn sort_dedupe(
                     plural(conflicts.len(), "row repeats", "rows repeat"),
                     if conflicts.len() == 1 { "was" } else { "were" }
                 ),
-                &conflicts,
+                conflicts,
             )
         );
-    }
-    if !dups.is_empty() || !conflicts.is_empty() {
-        retain(t, &keep);
     }
 }
 
@@ -330,4 +369,80 @@ pub(crate) fn gaps(t: &RawTable, threshold_s: f64, warnings: &mut Vec<Warning>) 
             &at,
         )
     );
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::table::Origin;
+
+    /// A two-column table (`time`, `v`) with lines 1..=n.
+    fn table(time: &[f64], v: &[f64]) -> RawTable {
+        let mut t = RawTable::new("x.csv".into(), "nav/x.csv", Origin::Csv, &["time", "v"]);
+        t.cols = vec![time.to_vec(), v.to_vec()];
+        t.lines = (1..=time.len() as u32).collect();
+        t
+    }
+
+    #[test]
+    fn key_order_compares_column_by_column_with_total_order() {
+        let cols = vec![vec![1.0, 1.0, f64::NAN], vec![2.0, 3.0, 0.0]];
+        assert_eq!(key_order(&cols, 1, 0, 1), Ordering::Equal);
+        assert_eq!(key_order(&cols, 2, 0, 1), Ordering::Less);
+        assert_eq!(
+            key_order(&cols, 1, 2, 0),
+            Ordering::Greater,
+            "NaN sorts last"
+        );
+    }
+
+    #[test]
+    fn sort_by_key_is_stable_and_moves_the_line_numbers() {
+        let mut t = table(&[3.0, 1.0, 3.0, 2.0], &[10.0, 11.0, 12.0, 13.0]);
+        assert_eq!(rows_out_of_time_order(&t), vec![2, 4]);
+        sort_by_key(&mut t, 1);
+        assert_eq!(t.cols[0], vec![1.0, 2.0, 3.0, 3.0]);
+        assert_eq!(t.cols[1], vec![11.0, 13.0, 10.0, 12.0]);
+        assert_eq!(t.lines, vec![2, 4, 1, 3]);
+    }
+
+    #[test]
+    fn repeats_split_into_duplicates_and_conflicts() {
+        let t = table(
+            &[1.0, 1.0, 1.0, 2.0, 2.0],
+            &[5.0, 5.0, 6.0, f64::NAN, f64::NAN],
+        );
+        let r = repeated_keys(&t, 1);
+        assert_eq!(r.keep, vec![true, false, false, true, false]);
+        assert_eq!(r.duplicates, vec![2, 5]);
+        assert_eq!(r.conflicts, vec![3]);
+        let mut w = Vec::new();
+        warn_repeats(&t, "time", &r, &mut w);
+        assert_eq!(w.len(), 2);
+        assert_eq!(w[0].code, "duplicate_rows");
+        assert_eq!(w[0].message, "nav/x.csv: 2 exact duplicate rows dropped");
+        assert_eq!(w[1].code, "conflicting_rows");
+        assert!(
+            w[1].message
+                .contains("1 row repeats the time of an earlier row"),
+            "{}",
+            w[1].message
+        );
+    }
+
+    #[test]
+    fn sort_dedupe_sorts_warns_and_drops() {
+        let mut t = table(&[2.0, 1.0, 2.0], &[7.0, 8.0, 7.0]);
+        let mut w = Vec::new();
+        sort_dedupe(&mut t, 1, "time", true, &mut w);
+        assert_eq!(t.cols[0], vec![1.0, 2.0]);
+        assert_eq!(t.lines, vec![2, 1]);
+        let codes: Vec<&str> = w.iter().map(|w| w.code.as_str()).collect();
+        assert_eq!(codes, ["rows_out_of_order", "duplicate_rows"]);
+        // Already strictly increasing: untouched, no warnings.
+        let mut t = table(&[1.0, 2.0], &[0.0, 0.0]);
+        let mut w = Vec::new();
+        sort_dedupe(&mut t, 1, "time", true, &mut w);
+        assert!(w.is_empty() && t.lines == vec![1, 2]);
+    }
 }
