@@ -10,6 +10,34 @@ pub const T0: f64 = 1_700_000_000.123_456_7;
 /// lock), depth (2 Hz), USBL, LBL (beacons `A`, `B`), 20 pings of up to 16 beams, tide,
 /// barometer and a CTD profile.
 pub fn small_bundle() -> Bundle {
+    let (usbl, lbl) = sample_acoustic();
+    Bundle {
+        meta: sample_meta(),
+        attitude: sample_attitude(),
+        dvl: sample_dvl(),
+        depth: sample_depth(),
+        usbl: Some(usbl),
+        lbl: Some(lbl),
+        pings: sample_pings(),
+        tide: Some(Tide {
+            time_s: vec![T0 - 600.0, T0 + 600.0],
+            height_m: vec![0.231, 0.244],
+        }),
+        barometer: Some(Barometer {
+            time_s: vec![T0 - 600.0, T0 + 600.0],
+            pressure_hpa: vec![1013.25, 1012.8],
+        }),
+        ctd: Some(Ctd {
+            pressure_dbar: vec![0.0, 500.0, 1000.0, 1400.0],
+            temperature_c: vec![26.5, 9.1, 5.2, 4.4],
+            salinity_psu: vec![36.2, 35.0, 34.95, 34.97],
+        }),
+        warnings: Vec::new(),
+    }
+}
+
+/// The session metadata: the example ROV, 16 beams over 90°, LBL beacons `A` and `B`.
+fn sample_meta() -> SessionMeta {
     let meta = SessionMeta {
         name: "sample".into(),
         vehicle: Some("rov".into()),
@@ -40,6 +68,11 @@ pub fn small_bundle() -> Bundle {
             ],
         },
     };
+    meta
+}
+
+/// 5 s of attitude at 10 Hz.
+fn sample_attitude() -> Attitude {
     let f = |i: usize| i as f64;
     let mut attitude = Attitude::default();
     for i in 0..50 {
@@ -50,6 +83,12 @@ pub fn small_bundle() -> Bundle {
             .heading_deg
             .push(90.0 + 3.0 * (0.05 * f(i)).sin() / 7.0);
     }
+    attitude
+}
+
+/// 5 s of DVL at 5 Hz; samples 3 and 4 without bottom lock (NaN velocities).
+fn sample_dvl() -> Dvl {
+    let f = |i: usize| i as f64;
     let mut dvl = Dvl::default();
     for i in 0..25 {
         let lock = !(i == 3 || i == 4);
@@ -60,11 +99,23 @@ pub fn small_bundle() -> Bundle {
         dvl.vz_mps.push(v(0.001 * (f(i) / 3.0).cos()));
         dvl.bottom_lock.push(lock);
     }
+    dvl
+}
+
+/// 5 s of depth at 2 Hz.
+fn sample_depth() -> Depth {
+    let f = |i: usize| i as f64;
     let mut depth = Depth::default();
     for i in 0..10 {
         depth.time_s.push(T0 + 0.5 * f(i) + 0.031);
         depth.pressure_dbar.push(1340.123 + 0.01 * f(i) / 3.0);
     }
+    depth
+}
+
+/// Two USBL fixes and six LBL ranges alternating between beacons `A` and `B`.
+fn sample_acoustic() -> (Usbl, Lbl) {
+    let f = |i: usize| i as f64;
     let usbl = Usbl {
         time_s: vec![T0 + 0.7, T0 + 2.7],
         lat_deg: vec![27.520_712_3, 27.520_714_9],
@@ -80,6 +131,12 @@ pub fn small_bundle() -> Bundle {
         lbl.beacon.push((i % 2) as u32);
         lbl.range_m.push(85.0 + 0.37 * f(i) + 12.5 * f(i % 2));
     }
+    (usbl, lbl)
+}
+
+/// 20 pings at 4 Hz of 16 beams over ±45°; the outermost beam is missing on every third ping.
+fn sample_pings() -> Pings {
+    let f = |i: usize| i as f64;
     let mut pings = Pings::default();
     pings.ping_start.push(0);
     for p in 0..20 {
@@ -97,30 +154,30 @@ pub fn small_bundle() -> Bundle {
         }
         pings.ping_start.push(pings.beam.len() as u32);
     }
-    let tide = Tide {
-        time_s: vec![T0 - 600.0, T0 + 600.0],
-        height_m: vec![0.231, 0.244],
-    };
-    let barometer = Barometer {
-        time_s: vec![T0 - 600.0, T0 + 600.0],
-        pressure_hpa: vec![1013.25, 1012.8],
-    };
-    let ctd = Ctd {
-        pressure_dbar: vec![0.0, 500.0, 1000.0, 1400.0],
-        temperature_c: vec![26.5, 9.1, 5.2, 4.4],
-        salinity_psu: vec![36.2, 35.0, 34.95, 34.97],
-    };
-    Bundle {
-        meta,
-        attitude,
-        dvl,
-        depth,
-        usbl: Some(usbl),
-        lbl: Some(lbl),
-        pings,
-        tide: Some(tide),
-        barometer: Some(barometer),
-        ctd: Some(ctd),
-        warnings: Vec::new(),
+    pings
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_sample_holds_what_its_doc_says() {
+        let b = small_bundle();
+        assert_eq!(b.attitude.time_s.len(), 50);
+        assert_eq!(b.dvl.time_s.len(), 25);
+        let unlocked: Vec<usize> = (0..25).filter(|&i| !b.dvl.bottom_lock[i]).collect();
+        assert_eq!(unlocked, vec![3, 4]);
+        assert!(b.dvl.vx_mps[3].is_nan() && b.dvl.vz_mps[4].is_nan() && !b.dvl.vy_mps[5].is_nan());
+        assert_eq!(b.depth.time_s.len(), 10);
+        b.pings.check_layout().unwrap();
+        assert_eq!(b.pings.len(), 20);
+        // 7 of the 20 pings (0, 3, ..., 18) lack beam 15.
+        assert_eq!(b.pings.soundings(), 20 * 16 - 7);
+        assert_eq!(b.pings.range_of(0).len(), 15);
+        let lbl = b.lbl.as_ref().unwrap();
+        assert_eq!(lbl.beacon, vec![0, 1, 0, 1, 0, 1]);
+        assert_eq!(b.meta.lbl.beacons.len(), lbl.beacon_ids.len());
+        assert_eq!(b.attitude.time_s[0], T0);
     }
 }
