@@ -100,24 +100,7 @@ pub(crate) fn simulate_sensors(
     )
     .map_err(|e| SimError::sim(session, e.to_string()))?;
     let usbl_bias_ned_m = usbl_bias(scenario, seed, session);
-    let (usbl, usbl_outliers) = if spec.usbl {
-        let (u, o) = sensors::usbl(
-            tr,
-            rates.usbl_hz,
-            &mounts.usbl,
-            &noise,
-            frame,
-            &sensors::UsblErrors {
-                bias_ned_m: usbl_bias_ned_m,
-                outlier_fraction: errs.usbl_outlier_fraction,
-                outlier_m: errs.usbl_outlier_m,
-            },
-            &mut stream(seed, session, STREAM_USBL),
-        );
-        (Some(u), o)
-    } else {
-        (None, 0)
-    };
+    let (usbl, usbl_outliers) = usbl_fixes(scenario, spec, seed, tr, frame, usbl_bias_ned_m);
     let beacons = sensors::beacons(scenario, &|n, e| model.depth_at(n, e));
     let (lbl, lbl_outliers) = lbl_ranges(scenario, spec, seed, tr, &beacons);
     let (tide, barometer) = sensors::environment(env, t0, t1, rates.env_hz);
@@ -155,6 +138,36 @@ fn usbl_bias(scenario: &Scenario, seed: u64, session: &str) -> [f64; 3] {
         let z: f64 = StandardNormal.sample(&mut rng_usbl_bias);
         s_b * z
     })
+}
+
+/// USBL fixes (with the session's constant bias `bias_ned_m`) and the outlier count, when the
+/// session has USBL; `(None, 0)` otherwise.
+fn usbl_fixes(
+    scenario: &Scenario,
+    spec: &SessionSpec,
+    seed: u64,
+    tr: &TruthTrajectory,
+    frame: &LocalFrame,
+    bias_ned_m: [f64; 3],
+) -> (Option<Usbl>, u64) {
+    if !spec.usbl {
+        return (None, 0);
+    }
+    let s = &scenario.sensors;
+    let (u, o) = sensors::usbl(
+        tr,
+        s.rates.usbl_hz,
+        &s.mounts.usbl,
+        &s.noise,
+        frame,
+        &sensors::UsblErrors {
+            bias_ned_m,
+            outlier_fraction: s.errors.usbl_outlier_fraction,
+            outlier_m: s.errors.usbl_outlier_m,
+        },
+        &mut stream(seed, &spec.name, STREAM_USBL),
+    );
+    (Some(u), o)
 }
 
 /// LBL ranges to the beacons' true positions and the outlier count, when the session has LBL

@@ -115,28 +115,16 @@ pub fn simulate_session(
     let frame = LocalFrame::new(scenario.site.origin_lat_deg, scenario.site.origin_lon_deg);
     let mut records = simulate_sensors(scenario, &spec, seed, &tr, &model, &frame)?;
 
-    let sensors_spec = &scenario.sensors;
-    let ping_times = ping_times(tr.start_time_s, tr.end_time_s(), spec.ping_rate_hz);
-    let (pings, spikes) = multibeam::pings(
-        &tr,
-        &terrain,
-        &ping_times,
-        &sensors_spec.sonar,
-        &sensors_spec.mounts.sonar,
-        sensors_spec.noise.range_m,
-        &sensors_spec.errors,
-        mix64(session_seed(seed, session) ^ 0x50_4E47),
-    );
-    if pings.is_empty() {
-        return Err(SimError::sim(
-            session,
-            "the multibeam saw no seafloor (altitude above max_range_m?)",
-        ));
-    }
+    let times = ping_times(tr.start_time_s, tr.end_time_s(), spec.ping_rate_hz);
+    let (pings, spikes) = simulate_pings(scenario, session, seed, &tr, &terrain, &times)?;
     records.biases.range_spikes = spikes;
     let trajectory = true_trajectory(&tr, &pings.ping_time_s);
     let lbl_meta = if records.lbl.is_some() {
-        beacon_meta(&records.beacons, &frame, sensors_spec.errors.beacon_sigma_m)
+        beacon_meta(
+            &records.beacons,
+            &frame,
+            scenario.sensors.errors.beacon_sigma_m,
+        )
     } else {
         Vec::new()
     };
@@ -173,6 +161,36 @@ pub fn simulate_session(
         dense: Some(tr),
     };
     Ok((bundle, truth))
+}
+
+/// The multibeam pings at `times` over the session's epoch `terrain` and their spike count
+/// (the pings' RNG is seeded from the session seed); an error when no ping saw the seafloor.
+fn simulate_pings(
+    scenario: &Scenario,
+    session: &str,
+    seed: u64,
+    tr: &TruthTrajectory,
+    terrain: &crate::terrain::Terrain,
+    times: &[f64],
+) -> Result<(Pings, u64), SimError> {
+    let s = &scenario.sensors;
+    let (pings, spikes) = multibeam::pings(
+        tr,
+        terrain,
+        times,
+        &s.sonar,
+        &s.mounts.sonar,
+        s.noise.range_m,
+        &s.errors,
+        mix64(session_seed(seed, session) ^ 0x50_4E47),
+    );
+    if pings.is_empty() {
+        return Err(SimError::sim(
+            session,
+            "the multibeam saw no seafloor (altitude above max_range_m?)",
+        ));
+    }
+    Ok((pings, spikes))
 }
 
 /// Rasters of every epoch on the session's grid, f32-rounded (identical to the truth files),
