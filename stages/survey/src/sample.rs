@@ -38,7 +38,7 @@ pub fn small_bundle() -> Bundle {
 
 /// The session metadata: the example ROV, 16 beams over 90°, LBL beacons `A` and `B`.
 fn sample_meta() -> SessionMeta {
-    let meta = SessionMeta {
+    SessionMeta {
         name: "sample".into(),
         vehicle: Some("rov".into()),
         sensors: Sensors::example_rov(),
@@ -67,8 +67,7 @@ fn sample_meta() -> SessionMeta {
                 },
             ],
         },
-    };
-    meta
+    }
 }
 
 /// 5 s of attitude at 10 Hz.
