@@ -158,7 +158,8 @@ fn an_edited_library_reruns_exactly_the_stages_built_on_it() {
         vec!["seachange-graph"]
     );
 
-    // A locked dependency (the TEOS-10 seawater library) of seachange-nav and seachange-sim.
+    // A locked dependency (the TEOS-10 seawater library) of seachange-nav, its test kit and
+    // seachange-sim.
     let scratch2 = scratch_workspace();
     let lock_path = scratch2.path().join("Cargo.lock");
     let lock = std::fs::read_to_string(&lock_path).unwrap();
@@ -175,6 +176,7 @@ fn an_edited_library_reruns_exactly_the_stages_built_on_it() {
         changed_crates(&base, &lock_edited),
         vec![
             "seachange-nav (dependencies)",
+            "seachange-nav-testkit (dependencies)",
             "seachange-sim (dependencies)"
         ]
     );
