@@ -193,20 +193,24 @@ pub fn window_information(m: &WindowMetrics) -> Matrix2<f64> {
     u * u.transpose() * inv(i.sigma_weak_m) + v * v.transpose() * inv(i.sigma_strong_m)
 }
 
-/// The information view's rows and summary. `windows` are the per-submap rows of
-/// [`crate::submaps::score_submaps`] (submaps.csv order), `window_cells` the cells of a full
-/// window, `truth` the true trajectory when the bundle has one.
-pub fn information_view(
-    windows: &[SubmapRow],
-    links: &[AcceptedLink],
-    dr: &NavTable,
-    slam: &NavTable,
-    truth: Option<&NavTable>,
-    window_cells: f64,
-) -> Result<(Vec<InformationRow>, InformationSummary), MatchabilityError> {
-    let mut summary = InformationSummary {
+/// A submap of the graphs: its index in `windows`, middle time (s) and DR variance there
+/// (north, east), m².
+type Node = (usize, f64, [f64; 2]);
+
+/// Inverse variance of a 1-σ `s`, m⁻²; 0 (no information) unless `s` is finite and positive.
+fn inverse_variance(s: f64) -> f64 {
+    if s.is_finite() && s > 0.0 {
+        1.0 / (s * s)
+    } else {
+        0.0
+    }
+}
+
+/// The summary before anything is solved: only the count of accepted links is known.
+fn empty_summary(links: usize) -> InformationSummary {
+    InformationSummary {
         submaps: 0,
-        links: links.len(),
+        links,
         links_predicted: 0,
         median_dr_relative_sigma_m: None,
         median_predicted_relative_sigma_m: None,
@@ -217,9 +221,12 @@ pub fn information_view(
         nees_mean: None,
         registered_nees_mean: None,
         dr_nees_mean: None,
-    };
-    // Submaps with a DR variance at their middle time, in time order.
-    let mut nodes: Vec<(usize, f64, [f64; 2])> = windows
+    }
+}
+
+/// Submaps with a DR variance at their middle time, in time order (ties by window index).
+fn graph_nodes(windows: &[SubmapRow], dr: &NavTable) -> Vec<Node> {
+    let mut nodes: Vec<Node> = windows
         .iter()
         .enumerate()
         .filter_map(|(k, w)| {
@@ -228,36 +235,64 @@ pub fn information_view(
         })
         .collect();
     nodes.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
-    if nodes.is_empty() {
-        return Ok((Vec::new(), summary));
-    }
-    let index_of = |id: u32| nodes.iter().position(|&(k, _, _)| windows[k].span.id == id);
+    nodes
+}
+
+/// The DR chain over non-empty `nodes`: prior = the first node's variance, `Qₖ` = growth of
+/// the variance between consecutive nodes (at least [`MIN_CHAIN_VAR_M2`]), no links.
+fn dr_chain(nodes: &[Node]) -> ChainGraph {
     let chain: Vec<[f64; 2]> = nodes
         .windows(2)
         .map(|w| std::array::from_fn(|a| (w[1].2[a] - w[0].2[a]).max(MIN_CHAIN_VAR_M2)))
         .collect();
-    let dr_graph = ChainGraph {
+    ChainGraph {
         first_var_m2: nodes[0].2,
         chain_var_m2: chain,
         links: Vec::new(),
+    }
+}
+
+/// The predicted and registered graphs: `dr_graph` plus the accepted `links` between submaps
+/// in `nodes`, and the number of predicted links per node.
+struct LinkedGraphs {
+    /// Links with the information predicted from the two windows.
+    predicted: ChainGraph,
+    /// Links with the registrations' own σ.
+    registered: ChainGraph,
+    /// Predicted links per node (`nodes` order).
+    per_submap: Vec<usize>,
+    /// Links with a predicted information.
+    links_predicted: usize,
+}
+
+/// Add every accepted link whose submaps are both in `nodes` to copies of `dr_graph`.
+fn link_graphs(
+    windows: &[SubmapRow],
+    links: &[AcceptedLink],
+    nodes: &[Node],
+    dr_graph: &ChainGraph,
+    window_cells: f64,
+) -> LinkedGraphs {
+    let index_of = |id: u32| nodes.iter().position(|&(k, _, _)| windows[k].span.id == id);
+    let mut g = LinkedGraphs {
+        predicted: dr_graph.clone(),
+        registered: dr_graph.clone(),
+        per_submap: vec![0usize; nodes.len()],
+        links_predicted: 0,
     };
-    let (mut predicted, mut registered) = (dr_graph.clone(), dr_graph.clone());
-    let mut per_submap = vec![0usize; nodes.len()];
     for l in links {
         let (Some(a), Some(b)) = (index_of(l.a), index_of(l.b)) else {
             continue;
         };
-        let reg = |s: f64| {
-            if s.is_finite() && s > 0.0 {
-                1.0 / (s * s)
-            } else {
-                0.0
-            }
-        };
-        registered.links.push((
+        g.registered.links.push((
             a,
             b,
-            Matrix2::new(reg(l.sigma_m[0]), 0.0, 0.0, reg(l.sigma_m[1])),
+            Matrix2::new(
+                inverse_variance(l.sigma_m[0]),
+                0.0,
+                0.0,
+                inverse_variance(l.sigma_m[1]),
+            ),
         ));
         let (wa, wb) = (&windows[nodes[a].0].metrics, &windows[nodes[b].0].metrics);
         let (Some(wa), Some(wb)) = (wa, wb) else {
@@ -270,12 +305,34 @@ pub fn information_view(
             1.0
         };
         let info = (window_information(wa) + window_information(wb)) * (0.5 * s);
-        predicted.links.push((a, b, info));
-        per_submap[a] += 1;
-        per_submap[b] += 1;
-        summary.links_predicted += 1;
+        g.predicted.links.push((a, b, info));
+        g.per_submap[a] += 1;
+        g.per_submap[b] += 1;
+        g.links_predicted += 1;
     }
-    // Errors against truth at the middle times, offset removed over the submaps with both.
+    g
+}
+
+/// Errors against truth at the nodes' middle times, offset removed over the nodes with both.
+struct TruthErrors {
+    /// SLAM error per node (north, east), m; `None` where not compared.
+    slam: Vec<Option<[f64; 2]>>,
+    /// DR error per node, m.
+    dr: Vec<Option<[f64; 2]>>,
+    /// Which nodes are compared (empty when none is).
+    over: Vec<bool>,
+    /// Nodes compared.
+    compared: usize,
+}
+
+/// The SLAM and DR errors of every node against `truth`, each with its mean over the nodes
+/// compared (those with both errors finite) removed.
+fn truth_errors(
+    nodes: &[Node],
+    dr: &NavTable,
+    slam: &NavTable,
+    truth: Option<&NavTable>,
+) -> TruthErrors {
     let err = |nav: &NavTable, t: f64| -> Option<[f64; 2]> {
         let (e, p) = (nav.pose_at(t)?, truth?.pose_at(t)?);
         let v = [e.north_m - p.north_m, e.east_m - p.east_m];
@@ -303,20 +360,57 @@ pub fn information_view(
     } else {
         (vec![None; nodes.len()], vec![None; nodes.len()])
     };
-    let over = if m > 0 { compared.clone() } else { Vec::new() };
-    let solve = |g: &ChainGraph| -> Result<Marginals, MatchabilityError> { g.marginals(&over) };
-    let (d, p, r) = (solve(&dr_graph)?, solve(&predicted)?, solve(&registered)?);
+    TruthErrors {
+        slam: slam_err,
+        dr: dr_err,
+        over: if m > 0 { compared } else { Vec::new() },
+        compared: m,
+    }
+}
+
+/// The NEES of the compared nodes against the predicted, registered and DR graphs.
+#[derive(Debug, Default)]
+struct NeesSamples {
+    /// SLAM error against the predicted covariance.
+    predicted: Vec<f64>,
+    /// SLAM error against the registered covariance.
+    registered: Vec<f64>,
+    /// DR error against the DR chain's covariance.
+    dr: Vec<f64>,
+}
+
+/// The marginals of the three graphs.
+struct Solved {
+    /// DR chain.
+    dr: Marginals,
+    /// Predicted graph.
+    predicted: Marginals,
+    /// Registered graph.
+    registered: Marginals,
+}
+
+/// One row per node, and the NEES samples of the compared nodes.
+fn information_rows(
+    windows: &[SubmapRow],
+    nodes: &[Node],
+    navs: [&NavTable; 2],
+    errors: &TruthErrors,
+    solved: &Solved,
+    per_submap: &[usize],
+) -> (Vec<InformationRow>, NeesSamples) {
+    let [dr, slam] = navs;
+    let (d, p, r) = (&solved.dr, &solved.predicted, &solved.registered);
     let sigma =
         |nav: &NavTable, t: f64| var_at(nav, t).map_or(f64::NAN, |v| (0.5 * (v[0] + v[1])).sqrt());
     let mut rows = Vec::with_capacity(nodes.len());
-    let (mut nees_p, mut nees_r, mut nees_d) = (Vec::new(), Vec::new(), Vec::new());
+    let mut samples = NeesSamples::default();
     for (i, &(k, t, _)) in nodes.iter().enumerate() {
-        let (se, de) = (slam_err[i], dr_err[i]);
+        let (se, de) = (errors.slam[i], errors.dr[i]);
         let n = se.map_or(f64::NAN, |e| nees(e, &p.relative[i]));
         if let (Some(se), Some(de)) = (se, de) {
-            nees_p.push(n);
-            nees_r.push(nees(se, &r.relative[i]));
-            nees_d.push(nees(de, &d.relative[i]));
+            samples.predicted.push(n);
+            samples.registered.push(nees(se, &r.relative[i]));
+            samples.dr.push(nees(de, &d.relative[i]));
         }
         rows.push(InformationRow {
             id: windows[k].span.id,
@@ -333,30 +427,80 @@ pub fn information_view(
             nees: n,
         });
     }
+    (rows, samples)
+}
+
+/// Mean of the finite values of `v`; `None` when there are none.
+fn finite_mean(v: &[f64]) -> Option<f64> {
+    let ok: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
+    (!ok.is_empty()).then(|| ok.iter().sum::<f64>() / ok.len() as f64)
+}
+
+/// RMS per axis of the errors present in `e`; `None` when there are none.
+fn rms_error_m(e: &[Option<[f64; 2]>]) -> Option<f64> {
+    let v: Vec<f64> = e
+        .iter()
+        .flatten()
+        .map(|e| 0.5 * (e[0] * e[0] + e[1] * e[1]))
+        .collect();
+    finite_mean(&v).map(f64::sqrt)
+}
+
+/// Fill `summary`'s medians, error RMS and NEES means from the rows and samples.
+fn summarise_rows(
+    summary: &mut InformationSummary,
+    rows: &[InformationRow],
+    errors: &TruthErrors,
+    samples: &NeesSamples,
+) {
     let finite = |v: f64| v.is_finite().then_some(v);
     let med = |f: fn(&InformationRow) -> f64| finite(median(rows.iter().map(f)));
-    let mean = |v: &[f64]| {
-        let ok: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
-        (!ok.is_empty()).then(|| ok.iter().sum::<f64>() / ok.len() as f64)
-    };
-    let rms = |e: &[Option<[f64; 2]>]| {
-        let v: Vec<f64> = e
-            .iter()
-            .flatten()
-            .map(|e| 0.5 * (e[0] * e[0] + e[1] * e[1]))
-            .collect();
-        mean(&v).map(f64::sqrt)
-    };
     summary.submaps = rows.len();
     summary.median_dr_relative_sigma_m = med(|r| r.dr_relative_sigma_m);
     summary.median_predicted_relative_sigma_m = med(|r| r.predicted_relative_sigma_m);
     summary.median_registered_relative_sigma_m = med(|r| r.registered_relative_sigma_m);
-    summary.truth_submaps = m;
-    summary.slam_rms_error_m = rms(&slam_err);
-    summary.dr_rms_error_m = rms(&dr_err);
-    summary.nees_mean = mean(&nees_p);
-    summary.registered_nees_mean = mean(&nees_r);
-    summary.dr_nees_mean = mean(&nees_d);
+    summary.truth_submaps = errors.compared;
+    summary.slam_rms_error_m = rms_error_m(&errors.slam);
+    summary.dr_rms_error_m = rms_error_m(&errors.dr);
+    summary.nees_mean = finite_mean(&samples.predicted);
+    summary.registered_nees_mean = finite_mean(&samples.registered);
+    summary.dr_nees_mean = finite_mean(&samples.dr);
+}
+
+/// The information view's rows and summary. `windows` are the per-submap rows of
+/// [`crate::submaps::score_submaps`] (submaps.csv order), `window_cells` the cells of a full
+/// window, `truth` the true trajectory when the bundle has one.
+pub fn information_view(
+    windows: &[SubmapRow],
+    links: &[AcceptedLink],
+    dr: &NavTable,
+    slam: &NavTable,
+    truth: Option<&NavTable>,
+    window_cells: f64,
+) -> Result<(Vec<InformationRow>, InformationSummary), MatchabilityError> {
+    let mut summary = empty_summary(links.len());
+    let nodes = graph_nodes(windows, dr);
+    if nodes.is_empty() {
+        return Ok((Vec::new(), summary));
+    }
+    let dr_graph = dr_chain(&nodes);
+    let linked = link_graphs(windows, links, &nodes, &dr_graph, window_cells);
+    summary.links_predicted = linked.links_predicted;
+    let errors = truth_errors(&nodes, dr, slam, truth);
+    let solved = Solved {
+        dr: dr_graph.marginals(&errors.over)?,
+        predicted: linked.predicted.marginals(&errors.over)?,
+        registered: linked.registered.marginals(&errors.over)?,
+    };
+    let (rows, samples) = information_rows(
+        windows,
+        &nodes,
+        [dr, slam],
+        &errors,
+        &solved,
+        &linked.per_submap,
+    );
+    summarise_rows(&mut summary, &rows, &errors, &samples);
     Ok((rows, summary))
 }
 
@@ -393,143 +537,4 @@ pub fn write_information_csv(
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::metrics::evaluate_window;
-    use crate::metrics::tests::{model, sums_of};
-    use seachange_grid::submaps::SubmapSpan;
-
-    /// A straight track over 0–30 s whose DR variance grows by 0.01 m² per second.
-    fn nav(offset_m: [f64; 2], wobble: f64) -> NavTable {
-        let mut t = NavTable::default();
-        for i in 0..=30 {
-            let s = f64::from(i);
-            let e = wobble * (s / 5.0).sin();
-            let sd = (1.0 + 0.01 * s).sqrt();
-            t.push(
-                s,
-                [s + offset_m[0] + e, offset_m[1] - e, 20.0],
-                [0.0; 3],
-                [sd, sd, 0.01],
-            );
-        }
-        t
-    }
-
-    fn row(id: u32, t0: f64, metrics: Option<WindowMetrics>) -> SubmapRow {
-        SubmapRow {
-            span: SubmapSpan {
-                id,
-                first_ping_time_s: t0,
-                last_ping_time_s: t0 + 10.0,
-            },
-            ned_m: [t0, 0.0],
-            projected_m: [t0, 0.0],
-            metrics,
-        }
-    }
-
-    #[test]
-    fn the_view_is_the_dr_chain_plus_the_predicted_links() {
-        let m = model();
-        let bump = |x: f64, y: f64| 20.0 - 0.3 * (-(x * x + y * y) / (2.0 * 0.6 * 0.6)).exp();
-        let w = evaluate_window(sums_of(&bump, 4.0, 0.1), &m).unwrap();
-        let info = window_information(&w);
-        let sw = w.information.sigma_weak_m;
-        assert!((info.symmetric_eigenvalues().min() - 1.0 / (sw * sw)).abs() < 1e-6 / (sw * sw));
-        let windows = [
-            row(0, 0.0, Some(w)),
-            row(1, 10.0, None),
-            row(2, 20.0, Some(w)),
-        ];
-        let cells = 1600.0;
-        let links = [
-            AcceptedLink {
-                a: 0,
-                b: 2,
-                sigma_m: [f64::INFINITY; 2],
-                overlap_cells: w.coverage * cells,
-            },
-            // Touches a submap without a scored window: registered only.
-            AcceptedLink {
-                a: 1,
-                b: 2,
-                sigma_m: [0.05, f64::INFINITY],
-                overlap_cells: 100.0,
-            },
-        ];
-        let (dr, slam) = (nav([0.0; 2], 0.2), nav([0.3, -0.1], 0.0));
-        let truth = nav([1.0, 2.0], 0.0);
-        let (rows, s) =
-            information_view(&windows, &links, &dr, &slam, Some(&truth), cells).unwrap();
-        assert_eq!(rows.len(), 3);
-        assert_eq!((s.links, s.links_predicted, s.truth_submaps), (2, 1, 3));
-        // DR σ at the middle times 5, 15, 25 s; the predicted absolute σ of the first is DR's.
-        for (r, t) in rows.iter().zip([5.0f64, 15.0, 25.0]) {
-            assert!(
-                (r.dr_sigma_m - (1.0 + 0.01 * t).sqrt()).abs() < 1e-9,
-                "{r:?}"
-            );
-            // (the middle one keeps 2q/9 offset removed: the link moves only the ends)
-            assert!(r.predicted_relative_sigma_m <= r.dr_relative_sigma_m + 1e-9);
-        }
-        assert!((rows[0].predicted_sigma_m - rows[0].dr_sigma_m).abs() < 1e-3);
-        // Chain steps of 0.1 m²: offset-removed DR variance (5/9, 2/9, 5/9)·0.1.
-        for (r, f) in rows.iter().zip([5.0 / 9.0, 2.0 / 9.0, 5.0 / 9.0]) {
-            assert!(
-                (r.dr_relative_sigma_m - f64::sqrt(f * 0.1)).abs() < 1e-6,
-                "{r:?}"
-            );
-        }
-        // The link ties submaps 0 and 2 (to ~1 cm): x₁ − x₀ ~ N(0, q/2), so offset removed
-        // var(x₀) = var(x₂) = q/18 and var(x₁) = 2q/9 (q = 0.1 m²).
-        for (r, v) in rows.iter().zip([0.1 / 18.0, 0.2 / 9.0, 0.1 / 18.0]) {
-            let d = r.predicted_relative_sigma_m - f64::sqrt(v);
-            assert!(d.abs() < 0.003, "{r:?}");
-        }
-        assert_eq!(
-            rows.iter().map(|r| r.predicted_links).collect::<Vec<_>>(),
-            [1, 0, 1]
-        );
-        // The registered graph has only the second link (north, 5 cm).
-        assert!(rows[1].registered_relative_sigma_m < rows[1].dr_relative_sigma_m);
-        // SLAM is truth shifted: no error once the offset is removed; DR wobbles.
-        for r in &rows {
-            assert!(r.slam_error_m[0].abs() < 1e-9 && r.nees < 1e-9, "{r:?}");
-        }
-        assert!(s.dr_rms_error_m.unwrap() > 0.05 && s.nees_mean.unwrap() < 1e-9);
-        // Without truth the errors are NaN, the σ the same.
-        let (none, s2) = information_view(&windows, &links, &dr, &slam, None, cells).unwrap();
-        assert!(none[1].nees.is_nan() && s2.nees_mean.is_none() && s2.truth_submaps == 0);
-        assert_eq!(
-            none[2].predicted_relative_sigma_m,
-            rows[2].predicted_relative_sigma_m
-        );
-    }
-
-    #[test]
-    fn accepted_links_are_read_and_bad_ids_refused() {
-        let dir = tempfile::tempdir().unwrap();
-        let p = dir.path().join("links.csv");
-        std::fs::write(
-            &p,
-            "a,b,accepted,sigma_x_m,sigma_y_m,overlap_cells\n0,1,1,0.02,inf,500\n1,2,0,inf,inf,0\n",
-        )
-        .unwrap();
-        let l = read_accepted_links(&p).unwrap();
-        assert_eq!(l.len(), 1);
-        assert_eq!((l[0].a, l[0].b, l[0].overlap_cells), (0, 1, 500.0));
-        assert!(l[0].sigma_m[1].is_infinite());
-        std::fs::write(
-            &p,
-            "a,b,accepted,sigma_x_m,sigma_y_m,overlap_cells\nx,1,1,0,0,0\n",
-        )
-        .unwrap();
-        assert!(
-            read_accepted_links(&p)
-                .unwrap_err()
-                .to_string()
-                .contains("links.csv:2")
-        );
-    }
-}
+mod tests;

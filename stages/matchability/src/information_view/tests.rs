@@ -1,0 +1,257 @@
+//! Unit tests of the information view and its steps.
+
+use super::*;
+use crate::metrics::evaluate_window;
+use crate::metrics::tests::{model, sums_of};
+use seachange_grid::submaps::SubmapSpan;
+
+/// A straight track over 0–30 s whose DR variance grows by 0.01 m² per second.
+fn nav(offset_m: [f64; 2], wobble: f64) -> NavTable {
+    let mut t = NavTable::default();
+    for i in 0..=30 {
+        let s = f64::from(i);
+        let e = wobble * (s / 5.0).sin();
+        let sd = (1.0 + 0.01 * s).sqrt();
+        t.push(
+            s,
+            [s + offset_m[0] + e, offset_m[1] - e, 20.0],
+            [0.0; 3],
+            [sd, sd, 0.01],
+        );
+    }
+    t
+}
+
+fn row(id: u32, t0: f64, metrics: Option<WindowMetrics>) -> SubmapRow {
+    SubmapRow {
+        span: SubmapSpan {
+            id,
+            first_ping_time_s: t0,
+            last_ping_time_s: t0 + 10.0,
+        },
+        ned_m: [t0, 0.0],
+        projected_m: [t0, 0.0],
+        metrics,
+    }
+}
+
+#[test]
+fn the_view_is_the_dr_chain_plus_the_predicted_links() {
+    let m = model();
+    let bump = |x: f64, y: f64| 20.0 - 0.3 * (-(x * x + y * y) / (2.0 * 0.6 * 0.6)).exp();
+    let w = evaluate_window(sums_of(&bump, 4.0, 0.1), &m).unwrap();
+    let info = window_information(&w);
+    let sw = w.information.sigma_weak_m;
+    assert!((info.symmetric_eigenvalues().min() - 1.0 / (sw * sw)).abs() < 1e-6 / (sw * sw));
+    let windows = [
+        row(0, 0.0, Some(w)),
+        row(1, 10.0, None),
+        row(2, 20.0, Some(w)),
+    ];
+    let cells = 1600.0;
+    let links = [
+        AcceptedLink {
+            a: 0,
+            b: 2,
+            sigma_m: [f64::INFINITY; 2],
+            overlap_cells: w.coverage * cells,
+        },
+        // Touches a submap without a scored window: registered only.
+        AcceptedLink {
+            a: 1,
+            b: 2,
+            sigma_m: [0.05, f64::INFINITY],
+            overlap_cells: 100.0,
+        },
+    ];
+    let (dr, slam) = (nav([0.0; 2], 0.2), nav([0.3, -0.1], 0.0));
+    let truth = nav([1.0, 2.0], 0.0);
+    let (rows, s) = information_view(&windows, &links, &dr, &slam, Some(&truth), cells).unwrap();
+    assert_eq!(rows.len(), 3);
+    assert_eq!((s.links, s.links_predicted, s.truth_submaps), (2, 1, 3));
+    // DR σ at the middle times 5, 15, 25 s; the predicted absolute σ of the first is DR's.
+    for (r, t) in rows.iter().zip([5.0f64, 15.0, 25.0]) {
+        assert!(
+            (r.dr_sigma_m - (1.0 + 0.01 * t).sqrt()).abs() < 1e-9,
+            "{r:?}"
+        );
+        // (the middle one keeps 2q/9 offset removed: the link moves only the ends)
+        assert!(r.predicted_relative_sigma_m <= r.dr_relative_sigma_m + 1e-9);
+    }
+    assert!((rows[0].predicted_sigma_m - rows[0].dr_sigma_m).abs() < 1e-3);
+    // Chain steps of 0.1 m²: offset-removed DR variance (5/9, 2/9, 5/9)·0.1.
+    for (r, f) in rows.iter().zip([5.0 / 9.0, 2.0 / 9.0, 5.0 / 9.0]) {
+        assert!(
+            (r.dr_relative_sigma_m - f64::sqrt(f * 0.1)).abs() < 1e-6,
+            "{r:?}"
+        );
+    }
+    // The link ties submaps 0 and 2 (to ~1 cm): x₁ − x₀ ~ N(0, q/2), so offset removed
+    // var(x₀) = var(x₂) = q/18 and var(x₁) = 2q/9 (q = 0.1 m²).
+    for (r, v) in rows.iter().zip([0.1 / 18.0, 0.2 / 9.0, 0.1 / 18.0]) {
+        let d = r.predicted_relative_sigma_m - f64::sqrt(v);
+        assert!(d.abs() < 0.003, "{r:?}");
+    }
+    assert_eq!(
+        rows.iter().map(|r| r.predicted_links).collect::<Vec<_>>(),
+        [1, 0, 1]
+    );
+    // The registered graph has only the second link (north, 5 cm).
+    assert!(rows[1].registered_relative_sigma_m < rows[1].dr_relative_sigma_m);
+    // SLAM is truth shifted: no error once the offset is removed; DR wobbles.
+    for r in &rows {
+        assert!(r.slam_error_m[0].abs() < 1e-9 && r.nees < 1e-9, "{r:?}");
+    }
+    assert!(s.dr_rms_error_m.unwrap() > 0.05 && s.nees_mean.unwrap() < 1e-9);
+    // Without truth the errors are NaN, the σ the same.
+    let (none, s2) = information_view(&windows, &links, &dr, &slam, None, cells).unwrap();
+    assert!(none[1].nees.is_nan() && s2.nees_mean.is_none() && s2.truth_submaps == 0);
+    assert_eq!(
+        none[2].predicted_relative_sigma_m,
+        rows[2].predicted_relative_sigma_m
+    );
+}
+
+#[test]
+fn accepted_links_are_read_and_bad_ids_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("links.csv");
+    std::fs::write(
+        &p,
+        "a,b,accepted,sigma_x_m,sigma_y_m,overlap_cells\n0,1,1,0.02,inf,500\n1,2,0,inf,inf,0\n",
+    )
+    .unwrap();
+    let l = read_accepted_links(&p).unwrap();
+    assert_eq!(l.len(), 1);
+    assert_eq!((l[0].a, l[0].b, l[0].overlap_cells), (0, 1, 500.0));
+    assert!(l[0].sigma_m[1].is_infinite());
+    std::fs::write(
+        &p,
+        "a,b,accepted,sigma_x_m,sigma_y_m,overlap_cells\nx,1,1,0,0,0\n",
+    )
+    .unwrap();
+    assert!(
+        read_accepted_links(&p)
+            .unwrap_err()
+            .to_string()
+            .contains("links.csv:2")
+    );
+}
+
+#[test]
+fn inverse_variance_is_zero_without_a_finite_positive_sigma() {
+    assert_eq!(inverse_variance(0.5), 4.0);
+    for s in [0.0, -1.0, f64::INFINITY, f64::NAN] {
+        assert_eq!(inverse_variance(s), 0.0, "{s}");
+    }
+}
+
+#[test]
+fn nodes_are_the_submaps_with_a_dr_variance_in_time_order() {
+    let dr = nav([0.0; 2], 0.0);
+    // Middle times 25, 5 and 45 s (outside the 0–30 s DR): the last is dropped.
+    let windows = [row(7, 20.0, None), row(8, 0.0, None), row(9, 40.0, None)];
+    let nodes = graph_nodes(&windows, &dr);
+    assert_eq!(nodes.len(), 2);
+    assert_eq!((nodes[0].0, nodes[0].1), (1, 5.0));
+    assert_eq!((nodes[1].0, nodes[1].1), (0, 25.0));
+    assert!((nodes[0].2[0] - 1.05).abs() < 1e-12);
+    let g = dr_chain(&nodes);
+    assert_eq!(g.first_var_m2, nodes[0].2);
+    assert_eq!(g.chain_var_m2.len(), 1);
+    assert!((g.chain_var_m2[0][1] - 0.2).abs() < 1e-12);
+    // A shrinking variance is floored.
+    let flat = dr_chain(&[(0, 0.0, [2.0; 2]), (1, 1.0, [1.0; 2])]);
+    assert_eq!(flat.chain_var_m2, vec![[MIN_CHAIN_VAR_M2; 2]]);
+}
+
+#[test]
+fn links_are_registered_always_and_predicted_with_both_windows() {
+    let m = model();
+    let bump = |x: f64, y: f64| 20.0 - 0.3 * (-(x * x + y * y) / (2.0 * 0.6 * 0.6)).exp();
+    let w = evaluate_window(sums_of(&bump, 4.0, 0.1), &m).unwrap();
+    let windows = [
+        row(0, 0.0, Some(w)),
+        row(1, 10.0, None),
+        row(2, 20.0, Some(w)),
+    ];
+    let nodes: Vec<Node> = (0..3).map(|k| (k, k as f64, [1.0; 2])).collect();
+    let links = [
+        AcceptedLink {
+            a: 0,
+            b: 2,
+            sigma_m: [0.5, f64::INFINITY],
+            overlap_cells: f64::NAN,
+        },
+        AcceptedLink {
+            a: 1,
+            b: 2,
+            sigma_m: [0.1; 2],
+            overlap_cells: 10.0,
+        },
+        // Unknown submap: skipped.
+        AcceptedLink {
+            a: 5,
+            b: 2,
+            sigma_m: [0.1; 2],
+            overlap_cells: 10.0,
+        },
+    ];
+    let g = link_graphs(&windows, &links, &nodes, &dr_chain(&nodes), 100.0);
+    assert_eq!(g.links_predicted, 1);
+    assert_eq!(g.per_submap, vec![1, 0, 1]);
+    assert_eq!(g.registered.links.len(), 2);
+    assert_eq!(g.registered.links[0].2, Matrix2::new(4.0, 0.0, 0.0, 0.0));
+    assert_eq!(g.predicted.links.len(), 1);
+    // No overlap count: the scale is 1, so the information is the windows' mean.
+    assert_eq!(g.predicted.links[0].2, window_information(&w));
+}
+
+#[test]
+fn truth_errors_remove_the_mean_over_the_compared_nodes() {
+    let (dr, slam) = (nav([0.0; 2], 0.0), nav([0.3, -0.1], 0.0));
+    let truth = nav([1.0, 2.0], 0.0);
+    let nodes: Vec<Node> = vec![(0, 5.0, [1.0; 2]), (1, 50.0, [1.0; 2]), (2, 10.0, [1.0; 2])];
+    let e = truth_errors(&nodes, &dr, &slam, Some(&truth));
+    assert_eq!(e.compared, 2);
+    assert_eq!(e.over, vec![true, false, true]);
+    assert!(e.slam[1].is_none() && e.dr[1].is_none());
+    for x in [e.slam[0], e.slam[2], e.dr[0], e.dr[2]] {
+        let x = x.unwrap();
+        assert!(x[0].abs() < 1e-12 && x[1].abs() < 1e-12, "{x:?}");
+    }
+    let none = truth_errors(&nodes, &dr, &slam, None);
+    assert_eq!((none.compared, none.over.len()), (0, 0));
+    assert_eq!(none.slam, vec![None; 3]);
+}
+
+#[test]
+fn means_and_rms_skip_missing_values() {
+    assert_eq!(finite_mean(&[1.0, f64::NAN, 3.0]), Some(2.0));
+    assert_eq!(finite_mean(&[f64::NAN]), None);
+    assert_eq!(
+        rms_error_m(&[Some([3.0, 4.0]), None, Some([0.0, 0.0])]),
+        Some(2.5)
+    );
+    assert_eq!(rms_error_m(&[None]), None);
+    let mut s = empty_summary(4);
+    assert_eq!((s.links, s.submaps, s.nees_mean), (4, 0, None));
+    let errors = TruthErrors {
+        slam: vec![Some([1.0, 1.0])],
+        dr: vec![None],
+        over: vec![true],
+        compared: 1,
+    };
+    let samples = NeesSamples {
+        predicted: vec![2.0],
+        registered: vec![f64::NAN],
+        dr: vec![],
+    };
+    summarise_rows(&mut s, &[], &errors, &samples);
+    assert_eq!(s.truth_submaps, 1);
+    assert_eq!(s.slam_rms_error_m, Some(1.0));
+    assert_eq!(
+        (s.dr_rms_error_m, s.nees_mean, s.registered_nees_mean),
+        (None, Some(2.0), None)
+    );
+}
