@@ -434,6 +434,26 @@ pub struct Inputs<'a> {
     pub variogram: &'a Variogram,
 }
 
+/// Block widths in cells of the scales `scales_m` on a lattice of `cell_m` cells, keeping
+/// those of at least 2 cells and at most `max_cells` (the lattice's longer side).
+fn block_widths(scales_m: &[f64], cell_m: f64, max_cells: usize) -> Vec<usize> {
+    scales_m
+        .iter()
+        .map(|s| (s / cell_m).round() as usize)
+        .filter(|&w| w >= 2 && w <= max_cells)
+        .collect()
+}
+
+/// Two-sided z threshold per scale: `alpha` Bonferroni-split over the scales and over each
+/// scale's `blocks` (at least one of each).
+fn thresholds(alpha: f64, blocks: &[usize]) -> Vec<f64> {
+    let active = blocks.len().max(1) as f64;
+    blocks
+        .iter()
+        .map(|&b| two_sided_z(alpha / (active * b.max(1) as f64)))
+        .collect()
+}
+
 /// Run the multi-scale test.
 pub fn multiscale(inputs: &Inputs<'_>, settings: &Settings) -> Multiscale {
     let Inputs {
@@ -446,19 +466,13 @@ pub fn multiscale(inputs: &Inputs<'_>, settings: &Settings) -> Multiscale {
         variogram: vg,
     } = *inputs;
     let t = Tables::new(change, model, k, spec, vg);
-    let widths: Vec<usize> = settings
-        .scales_m
-        .iter()
-        .map(|s| (s / spec.cell_m).round() as usize)
-        .filter(|&w| w >= 2 && w <= spec.rows.max(spec.cols))
-        .collect();
+    let widths = block_widths(&settings.scales_m, spec.cell_m, spec.rows.max(spec.cols));
     let scales: Vec<Tested> = widths.iter().map(|&w| tested(&t, w)).collect();
     let power_z = normal_quantile(settings.power);
-    let active = scales.len().max(1) as f64;
-    let z: Vec<f64> = scales
-        .iter()
-        .map(|s| two_sided_z(settings.alpha / (active * s.blocks.len().max(1) as f64)))
-        .collect();
+    let z = thresholds(
+        settings.alpha,
+        &scales.iter().map(|s| s.blocks.len()).collect::<Vec<_>>(),
+    );
     let flagged_of = |class: &[f32]| {
         SummedArea::new(spec.rows, spec.cols, |i| {
             f64::from(u8::from(class[i].is_finite() && class[i] != 0.0))
@@ -717,5 +731,24 @@ mod tests {
         }
         // Pure noise: nothing flagged at any scale (family-wise α = 5 %).
         assert!(r.class.iter().all(|c| *c == 0.0));
+    }
+
+    #[test]
+    fn block_widths_round_and_drop_scales_off_the_lattice() {
+        // 0.5 m cells: 0.4 m → 1 cell (too small), 1.2 m → 2, 5.1 m → 10, 60 m → 120 (> 100).
+        assert_eq!(block_widths(&[0.4, 1.2, 5.1, 60.0], 0.5, 100), vec![2, 10]);
+        assert!(block_widths(&[], 0.5, 100).is_empty());
+    }
+
+    #[test]
+    fn thresholds_split_alpha_over_scales_and_blocks() {
+        let z = thresholds(0.05, &[1, 4, 0]);
+        assert_eq!(z.len(), 3);
+        assert_eq!(z[0], two_sided_z(0.05 / 3.0));
+        assert_eq!(z[1], two_sided_z(0.05 / 12.0));
+        // No blocks counts as one.
+        assert_eq!(z[2], z[0]);
+        assert!(z[1] > z[0]);
+        assert!((thresholds(0.05, &[1])[0] - 1.959_964).abs() < 1e-5);
     }
 }

@@ -321,6 +321,75 @@ fn jobs_of(
     Ok(jobs)
 }
 
+/// The `[[changes]]` entry of the instance's scope.
+fn change_pair(ctx: &StageContext<'_>) -> Result<ChangePair, StageError> {
+    Ok(ctx
+        .site
+        .changes
+        .iter()
+        .find(|c| c.scope() == ctx.scope)
+        .ok_or_else(|| StageError::Wiring(format!("no [[changes]] entry for `{}`", ctx.scope)))?
+        .clone())
+}
+
+/// Each method's result (method name, result) and the headlines keyed by method.
+type Collected = (Vec<(String, MethodResult)>, serde_json::Map<String, Value>);
+
+/// The methods' results in job order with their headlines keyed by method; a missing or
+/// failed method is warned about and skipped, any other error ends the stage.
+fn collect_results(
+    ctx: &mut StageContext<'_>,
+    jobs: &[Job],
+    results: Vec<Result<Done, ChangeError>>,
+    scope: &str,
+) -> Result<Collected, StageError> {
+    let mut rows = Vec::new();
+    let mut summary = serde_json::Map::new();
+    for (job, r) in jobs.iter().zip(results) {
+        let m = job.method.name;
+        let done = match r {
+            Ok(d) => d,
+            Err(e @ ChangeError::Missing { .. }) => {
+                ctx.warn(Warning::new("change_method_missing", e.to_string()));
+                continue;
+            }
+            Err(e @ ChangeError::Input { .. }) => {
+                ctx.warn(Warning::new("change_method_failed", e.to_string()));
+                continue;
+            }
+            Err(e) => return Err(StageError::failed(e)),
+        };
+        let aligned_here = done.result.alignment.status != "merge_link";
+        if done.result.alignment.status != "accepted" && aligned_here {
+            ctx.warn(Warning::new("change_alignment_refused", format!("{scope}, {m}: the rigid alignment was refused ({}); the map uses the best shift found", done.result.alignment.status)));
+        }
+        for name in &done.files {
+            ctx.publish(name, &format!("changes/{scope}/{name}"));
+        }
+        summary.insert(m.to_string(), done.headline);
+        rows.push((m.to_string(), done.result));
+    }
+    Ok((rows, summary))
+}
+
+/// The environment of every session of both sides (`null` without navigation artifact).
+fn environments(
+    ctx: &StageContext<'_>,
+    sides: &[Vec<String>; 2],
+) -> serde_json::Map<String, Value> {
+    sides
+        .iter()
+        .flatten()
+        .map(|s| {
+            let e = ctx
+                .input_of("navigation", s)
+                .map(environment_of)
+                .unwrap_or(Value::Null);
+            (s.clone(), e)
+        })
+        .collect()
+}
+
 impl Stage for ChangeStage {
     fn package(&self) -> &'static str {
         env!("CARGO_PKG_NAME")
@@ -393,13 +462,7 @@ impl Stage for ChangeStage {
         if ctx.scope == SERIES_SCOPE {
             return crate::series::run_series(ctx, &p);
         }
-        let pair = ctx
-            .site
-            .changes
-            .iter()
-            .find(|c| c.scope() == ctx.scope)
-            .ok_or_else(|| StageError::Wiring(format!("no [[changes]] entry for `{}`", ctx.scope)))?
-            .clone();
+        let pair = change_pair(ctx)?;
         let (from, to) = (pair.from().to_string(), pair.to().to_string());
         let scope = ctx.scope.to_string();
         let zones = match zones_path(ctx.site, &p) {
@@ -420,32 +483,7 @@ impl Stage for ChangeStage {
             .par_iter()
             .map(|job| process(job, &p, &zones, dest))
             .collect();
-        let mut rows = Vec::new();
-        let mut summary = serde_json::Map::new();
-        for (job, r) in jobs.iter().zip(results) {
-            let m = job.method.name;
-            let done = match r {
-                Ok(d) => d,
-                Err(e @ ChangeError::Missing { .. }) => {
-                    ctx.warn(Warning::new("change_method_missing", e.to_string()));
-                    continue;
-                }
-                Err(e @ ChangeError::Input { .. }) => {
-                    ctx.warn(Warning::new("change_method_failed", e.to_string()));
-                    continue;
-                }
-                Err(e) => return Err(StageError::failed(e)),
-            };
-            let aligned_here = done.result.alignment.status != "merge_link";
-            if done.result.alignment.status != "accepted" && aligned_here {
-                ctx.warn(Warning::new("change_alignment_refused", format!("{scope}, {m}: the rigid alignment was refused ({}); the map uses the best shift found", done.result.alignment.status)));
-            }
-            for name in &done.files {
-                ctx.publish(name, &format!("changes/{scope}/{name}"));
-            }
-            summary.insert(m.to_string(), done.headline);
-            rows.push((m.to_string(), done.result));
-        }
+        let (rows, mut summary) = collect_results(ctx, &jobs, results, &scope)?;
         let refs: Vec<(String, &MethodResult)> = rows.iter().map(|(m, r)| (m.clone(), r)).collect();
         write_statistics(&ctx.artifact_dir.join("statistics.csv"), &refs)?;
         ctx.publish("statistics.csv", &format!("changes/{scope}/statistics.csv"));
@@ -453,17 +491,7 @@ impl Stage for ChangeStage {
         summary.insert("to".into(), json!(to));
         summary.insert("kind".into(), json!(pair.kind));
         summary.insert("sessions".into(), json!(sides));
-        let env: serde_json::Map<String, Value> = sides
-            .iter()
-            .flatten()
-            .map(|s| {
-                let e = ctx
-                    .input_of("navigation", s)
-                    .map(environment_of)
-                    .unwrap_or(Value::Null);
-                (s.clone(), e)
-            })
-            .collect();
+        let env = environments(ctx, &sides);
         summary.insert(
             "environment".into(),
             json!({
