@@ -10,6 +10,9 @@ use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
+mod cli_evaluate;
+use cli_evaluate::cmd_evaluate;
+
 #[derive(Parser)]
 #[command(
     name = "seachange",
@@ -307,90 +310,6 @@ fn install_signal_handler() {
     }
 }
 
-/// `seachange evaluate`: every metric against simulated truth, printed and written as JSON.
-fn cmd_evaluate(config: &Path) -> anyhow::Result<ExitCode> {
-    let stages = registry::default_stages();
-    let plan = match plan::load(config, &stages) {
-        Ok(p) => p,
-        Err(e) => return Ok(exit_for(&e)),
-    };
-    let evals = match seachange_pipeline::evaluate::evaluate(&plan) {
-        Ok(v) => v,
-        Err(e) => return Ok(exit_for(&e)),
-    };
-    print!("{}", seachange_pipeline::evaluate::format_table(&evals));
-    let path = plan.site.output_dir.join("evaluation.json");
-    seachange_core::atomic::write_json_atomic(&path, &evals)?;
-    println!("wrote {}", path.display());
-    let path = plan
-        .site
-        .output_dir
-        .join(seachange_report::NAVIGATION_ACCURACY_FILE);
-    let accuracy = seachange_pipeline::evaluate::navigation_accuracy(&evals);
-    seachange_core::atomic::write_json_atomic(&path, &accuracy)?;
-    println!(
-        "wrote {} (`seachange run {}` shows it in report.html)",
-        path.display(),
-        config.display()
-    );
-    let mut rel = seachange_pipeline::evaluate::relative_offsets(&evals);
-    seachange_pipeline::evaluate_relative::attach_relative_sigma(&mut rel, &plan.site.output_dir);
-    if !rel.is_empty() {
-        print!("{}", seachange_pipeline::evaluate::format_relative(&rel));
-        let path = plan.site.output_dir.join("evaluation_relative.json");
-        seachange_core::atomic::write_json_atomic(&path, &rel)?;
-        println!("wrote {}", path.display());
-    }
-    if let Some(links) = seachange_pipeline::evaluate_links::evaluate_links(&plan) {
-        print!(
-            "{}",
-            seachange_pipeline::evaluate_links::format_links(&links)
-        );
-        let path = plan.site.output_dir.join("evaluation_links.json");
-        seachange_core::atomic::write_json_atomic(&path, &links)?;
-        println!("wrote {}", path.display());
-    }
-    let mask = seachange_pipeline::evaluate_mask::evaluate_mask(&plan, &evals);
-    if !mask.is_empty() {
-        print!("{}", seachange_pipeline::evaluate_mask::format_mask(&mask));
-        let path = plan.site.output_dir.join("evaluation_mask.json");
-        seachange_core::atomic::write_json_atomic(&path, &mask)?;
-        println!("wrote {}", path.display());
-    }
-    let with_truth =
-        seachange_pipeline::evaluate_change::evaluate_changes_with_truth(&plan, &evals);
-    for (m, truth) in &with_truth {
-        match seachange_pipeline::evaluate_change::write_truth_map(&plan, m, truth) {
-            Ok(path) => println!("wrote {}", path.display()),
-            Err(e) => eprintln!(
-                "warning: truth map of {} {} not written: {e}",
-                m.pair, m.method
-            ),
-        }
-    }
-    let changes: Vec<_> = with_truth.into_iter().map(|(m, _)| m).collect();
-    if !changes.is_empty() {
-        print!(
-            "{}",
-            seachange_pipeline::evaluate_change::format_changes(&changes)
-        );
-        let path = plan.site.output_dir.join("evaluation_change.json");
-        seachange_core::atomic::write_json_atomic(&path, &changes)?;
-        println!("wrote {}", path.display());
-        let series = seachange_pipeline::evaluate_change::evaluate_series(&plan, &changes);
-        if !series.is_empty() {
-            print!(
-                "{}",
-                seachange_pipeline::evaluate_change::format_series(&series)
-            );
-            let path = plan.site.output_dir.join("evaluation_series.json");
-            seachange_core::atomic::write_json_atomic(&path, &series)?;
-            println!("wrote {}", path.display());
-        }
-    }
-    Ok(ExitCode::SUCCESS)
-}
-
 /// `seachange init DIR`.
 fn cmd_init(dir: &Path) -> anyhow::Result<ExitCode> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
@@ -494,7 +413,7 @@ fn init_logging(quiet: bool, verbose: u8) {
         .try_init();
 }
 
-fn exit_for(e: &PipelineError) -> ExitCode {
+pub(crate) fn exit_for(e: &PipelineError) -> ExitCode {
     eprintln!("error: {e}");
     ExitCode::from(e.exit_code() as u8)
 }
