@@ -378,7 +378,7 @@ fn run_slam_pass(
     params: &SlamParams,
 ) -> Result<SlamResult, SlamError> {
     let session = bundle.meta.name.clone();
-    let (forward, dr) = dead_reckoning(bundle, frame, nav_params, params)?;
+    let (drt, dr) = dead_reckoning(bundle, frame, nav_params, params)?;
     let (maps, dropouts) = build_submaps(bundle, &dr, params);
     let times: Vec<f64> = maps.iter().map(|m| m.first_time_s).collect();
     let chain =
@@ -415,7 +415,6 @@ fn run_slam_pass(
     };
     let links = final_links(cache, &s.link_weights);
     let nav = corrected_navigation(&maps, &dr, &s, with_yaw);
-    let drt = dr_table(&forward);
     let dr_covariance_at_origin = maps.iter().map(|m| dr.covariance[m.first_ping]).collect();
     Ok(SlamResult {
         dr_covariance_at_origin,
@@ -438,14 +437,15 @@ fn run_slam_pass(
 }
 
 /// Check the parameters and the search memory, then dead-reckon the session: the forward
-/// filter (the `dead_reckoning` reported beside SLAM) and the same with the smoothed states
-/// that SLAM builds on ([`with_smoothed_states`]); the solution must cover every ping.
+/// filter's table (the `dead_reckoning` reported beside SLAM) and the forward solution with
+/// the smoothed states that SLAM builds on ([`with_smoothed_states`]); the solution must
+/// cover every ping.
 fn dead_reckoning(
     bundle: &Bundle,
     frame: &LocalFrame,
     nav_params: &NavParams,
     params: &SlamParams,
-) -> Result<(NavSolution, NavSolution), SlamError> {
+) -> Result<(NavTable, NavSolution), SlamError> {
     let session = bundle.meta.name.clone();
     params.check().map_err(SlamError::Params)?;
     crate::registration::check_search_memory(
@@ -474,9 +474,10 @@ fn dead_reckoning(
     }
     let smoothed = seachange_nav::filter::run_filter(bundle, frame, nav_params, Mode::Dr, true)
         .map_err(nav_err)?;
-    let mut shaped = dr.clone();
+    let forward = dr_table(&dr);
+    let mut shaped = dr;
     with_smoothed_states(&mut shaped, smoothed);
-    Ok((dr, shaped))
+    Ok((forward, shaped))
 }
 
 /// The states of `smoothed` (dead reckoning with the RTS smoother) in `dr` (the forward
