@@ -47,6 +47,10 @@ pub struct ConfigDoc {
 
 impl ConfigDoc {
     /// Read a config file.
+    ///
+    /// # Errors
+    ///
+    /// [`ConfigError::File`] when the file cannot be read (the message carries the I/O error).
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let text = std::fs::read_to_string(path).map_err(|e| ConfigError::File {
             file: path.to_path_buf(),
@@ -113,6 +117,11 @@ impl ConfigDoc {
     }
 
     /// Top-level keys with the byte offset of each key.
+    ///
+    /// # Errors
+    ///
+    /// [`ConfigError::At`] (or [`ConfigError::File`] without a position) when the text is not
+    /// valid TOML.
     pub fn top_level_keys(&self) -> Result<Vec<(String, usize)>, ConfigError> {
         let table = toml::de::DeTable::parse(&self.text).map_err(|e| self.toml_error(e))?;
         Ok(table
@@ -124,6 +133,12 @@ impl ConfigDoc {
 
     /// Deserialize one top-level section (`[name]` or `[[name]]`) into `P`; `None` when absent.
     /// Errors carry the line and column of the offending value or key.
+    ///
+    /// # Errors
+    ///
+    /// [`ConfigError::At`] (or [`ConfigError::File`] without a position) when the text is not
+    /// valid TOML or the section does not deserialise into `P` (unknown key, wrong type, missing
+    /// required key).
     pub fn section<P: DeserializeOwned>(&self, name: &str) -> Result<Option<P>, ConfigError> {
         let de = toml::de::Deserializer::parse(&self.text).map_err(|e| self.toml_error(e))?;
         serde::Deserializer::deserialize_map(
@@ -137,6 +152,11 @@ impl ConfigDoc {
     }
 
     /// Check that every top-level key is one of `allowed`; suggest the closest otherwise.
+    ///
+    /// # Errors
+    ///
+    /// [`ConfigError::At`] at the first top-level key not in `allowed` (with the closest valid
+    /// section); the errors of [`ConfigDoc::top_level_keys`] for invalid TOML.
     pub fn check_top_level(&self, allowed: &[&str]) -> Result<(), ConfigError> {
         for (key, offset) in self.top_level_keys()? {
             if !allowed.contains(&key.as_str()) {
@@ -295,83 +315,23 @@ pub struct SiteConfig {
 
 impl SiteConfig {
     /// Parse and validate the common sections of `doc`.
+    ///
+    /// # Errors
+    /// [`ConfigError::File`] when `[site]`, `[[sessions]]` or `[output]` is missing or the
+    /// site origin is out of range; [`ConfigError::At`] (at the session's name) when a session
+    /// name or epoch label is invalid or repeated, or a session gives both or neither of
+    /// `path` and `simulate`; any error of [`ConfigDoc::section`] for a malformed section, and
+    /// of the `[[changes]]` / `[change]` checks.
     pub fn from_doc(doc: &ConfigDoc) -> Result<Self, ConfigError> {
-        let missing = |what: &str| ConfigError::File {
-            file: doc.path.clone(),
-            message: format!("missing required section `{what}`; see docs/config.md"),
-        };
-        let site: Site = doc.section("site")?.ok_or_else(|| missing("[site]"))?;
-        if !(-90.0..=90.0).contains(&site.origin_lat_deg)
-            || !(-180.0..=360.0).contains(&site.origin_lon_deg)
-        {
-            return Err(ConfigError::File {
-                file: doc.path.clone(),
-                message:
-                    "[site] origin_lat_deg must be in [-90, 90] and origin_lon_deg in [-180, 360]"
-                        .into(),
-            });
-        }
-        let mut sessions: Vec<Session> = doc
-            .section("sessions")?
-            .ok_or_else(|| missing("[[sessions]]"))?;
-        if sessions.is_empty() {
-            return Err(missing("[[sessions]]"));
-        }
-        let base = doc.base_dir();
-        let mut seen = std::collections::BTreeSet::new();
-        for s in &mut sessions {
-            let name = s.name.get_ref().clone();
-            let at = s.name.span().start;
-            if name.is_empty()
-                || !name
-                    .chars()
-                    .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'))
-                || name.starts_with('.')
-            {
-                return Err(doc.error_at(
-                    at,
-                    format!(
-                        "session name `{name}` must be non-empty and use only letters, digits, '-', '_' and '.'"
-                    ),
-                ));
-            }
-            if !seen.insert(name.clone()) {
-                return Err(doc.error_at(at, format!("session name `{name}` is used twice")));
-            }
-            if !crate::change_pairs::is_path_safe(&s.epoch) {
-                return Err(doc.error_at(
-                    at,
-                    format!(
-                        "session `{name}`: epoch label `{}` must be non-empty, use only letters, digits, '-', '_' and '.', and not contain `__` (it names the folder epochs/<epoch>/)",
-                        s.epoch
-                    ),
-                ));
-            }
-            match (&s.path, &s.simulate) {
-                (Some(_), Some(_)) => {
-                    return Err(doc.error_at(
-                        at,
-                        format!("session `{name}` gives both `path` and `simulate`; keep one"),
-                    ));
-                }
-                (None, None) => {
-                    return Err(doc.error_at(
-                        at,
-                        format!(
-                            "session `{name}` needs `path` (a bundle folder) or `simulate = {{ scenario, session, seed }}`"
-                        ),
-                    ));
-                }
-                _ => {}
-            }
-            if let Some(p) = &mut s.path {
-                let span = p.span();
-                let resolved = base.join(p.get_ref());
-                *p = Spanned::new(span, resolved);
-            }
-        }
-        let output: Output = doc.section("output")?.ok_or_else(|| missing("[output]"))?;
-        let output_dir = base.join(output.dir.get_ref());
+        let site: Site = doc
+            .section("site")?
+            .ok_or_else(|| missing_section(doc, "[site]"))?;
+        check_origin(doc, &site)?;
+        let sessions = read_sessions(doc)?;
+        let output: Output = doc
+            .section("output")?
+            .ok_or_else(|| missing_section(doc, "[output]"))?;
+        let output_dir = doc.base_dir().join(output.dir.get_ref());
         let changes = crate::change_pairs::change_pairs(doc, &sessions)?;
         Ok(SiteConfig {
             site,
@@ -401,6 +361,99 @@ impl SiteConfig {
 
 /// The names of the common sections (stages add theirs).
 pub const COMMON_SECTIONS: [&str; 4] = ["site", "sessions", "changes", "output"];
+
+/// The error of a required section `what` (e.g. `[site]`) that `doc` lacks.
+fn missing_section(doc: &ConfigDoc, what: &str) -> ConfigError {
+    ConfigError::File {
+        file: doc.path.clone(),
+        message: format!("missing required section `{what}`; see docs/config.md"),
+    }
+}
+
+/// `[site]`'s origin must be a latitude in [-90, 90]° and a longitude in [-180, 360]°.
+fn check_origin(doc: &ConfigDoc, site: &Site) -> Result<(), ConfigError> {
+    if !(-90.0..=90.0).contains(&site.origin_lat_deg)
+        || !(-180.0..=360.0).contains(&site.origin_lon_deg)
+    {
+        return Err(ConfigError::File {
+            file: doc.path.clone(),
+            message: "[site] origin_lat_deg must be in [-90, 90] and origin_lon_deg in [-180, 360]"
+                .into(),
+        });
+    }
+    Ok(())
+}
+
+/// `[[sessions]]`, each checked by [`check_session`], with `path` resolved against the config
+/// folder; at least one session.
+fn read_sessions(doc: &ConfigDoc) -> Result<Vec<Session>, ConfigError> {
+    let mut sessions: Vec<Session> = doc
+        .section("sessions")?
+        .ok_or_else(|| missing_section(doc, "[[sessions]]"))?;
+    if sessions.is_empty() {
+        return Err(missing_section(doc, "[[sessions]]"));
+    }
+    let base = doc.base_dir();
+    let mut seen = std::collections::BTreeSet::new();
+    for s in &mut sessions {
+        check_session(doc, s, &mut seen)?;
+        if let Some(p) = &mut s.path {
+            let span = p.span();
+            let resolved = base.join(p.get_ref());
+            *p = Spanned::new(span, resolved);
+        }
+    }
+    Ok(sessions)
+}
+
+/// One session's name (valid characters, not in `seen`, which it joins), epoch label and
+/// source (exactly one of `path` and `simulate`); errors point at the session's name.
+fn check_session(
+    doc: &ConfigDoc,
+    s: &Session,
+    seen: &mut std::collections::BTreeSet<String>,
+) -> Result<(), ConfigError> {
+    let name = s.name.get_ref().clone();
+    let at = s.name.span().start;
+    if name.is_empty()
+        || !name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'))
+        || name.starts_with('.')
+    {
+        return Err(doc.error_at(
+            at,
+            format!(
+                "session name `{name}` must be non-empty and use only letters, digits, '-', '_' and '.'"
+            ),
+        ));
+    }
+    if !seen.insert(name.clone()) {
+        return Err(doc.error_at(at, format!("session name `{name}` is used twice")));
+    }
+    if !crate::change_pairs::is_path_safe(&s.epoch) {
+        return Err(doc.error_at(
+            at,
+            format!(
+                "session `{name}`: epoch label `{}` must be non-empty, use only letters, digits, '-', '_' and '.', and not contain `__` (it names the folder epochs/<epoch>/)",
+                s.epoch
+            ),
+        ));
+    }
+    match (&s.path, &s.simulate) {
+        (Some(_), Some(_)) => Err(doc.error_at(
+            at,
+            format!("session `{name}` gives both `path` and `simulate`; keep one"),
+        )),
+        (None, None) => Err(doc.error_at(
+            at,
+            format!(
+                "session `{name}` needs `path` (a bundle folder) or `simulate = {{ scenario, session, seed }}`"
+            ),
+        )),
+        _ => Ok(()),
+    }
+}
 
 #[cfg(test)]
 mod tests {
@@ -499,5 +552,111 @@ dir = "out"
         let t = format!("{GOOD}\n[[sessions]]\nname = \"pre\"\npath = \"x\"\nepoch = \"p\"\n");
         let e = SiteConfig::from_doc(&doc(&t)).unwrap_err().to_string();
         assert!(e.contains("used twice"), "{e}");
+    }
+
+    #[test]
+    fn missing_section_names_the_file_and_the_section() {
+        let e = missing_section(&doc(GOOD), "[output]").to_string();
+        assert_eq!(
+            e,
+            "/cfg/site.toml: missing required section `[output]`; see docs/config.md"
+        );
+    }
+
+    #[test]
+    fn check_origin_bounds_latitude_and_longitude() {
+        let d = doc(GOOD);
+        let site: Site = d.section("site").unwrap().unwrap();
+        assert!(check_origin(&d, &site).is_ok());
+        for (lat, lon) in [
+            (90.5, 0.0),
+            (-90.5, 0.0),
+            (0.0, -180.5),
+            (0.0, 360.5),
+            (f64::NAN, 0.0),
+        ] {
+            let bad = Site {
+                origin_lat_deg: lat,
+                origin_lon_deg: lon,
+                ..site.clone()
+            };
+            let e = check_origin(&d, &bad).unwrap_err().to_string();
+            assert!(
+                e.contains("origin_lat_deg must be in [-90, 90]"),
+                "{lat} {lon}: {e}"
+            );
+        }
+        let edge = Site {
+            origin_lat_deg: -90.0,
+            origin_lon_deg: 360.0,
+            ..site
+        };
+        assert!(check_origin(&d, &edge).is_ok());
+    }
+
+    #[test]
+    fn check_session_rejects_bad_names_repeats_epochs_and_sources() {
+        let sessions = |t: &str| -> (ConfigDoc, Vec<Session>) {
+            let d = doc(t);
+            let s = d.section("sessions").unwrap().unwrap();
+            (d, s)
+        };
+        let (d, s) = sessions(GOOD);
+        let mut seen = std::collections::BTreeSet::new();
+        assert!(check_session(&d, &s[0], &mut seen).is_ok());
+        assert!(seen.contains("pre"));
+        let e = check_session(&d, &s[0], &mut seen).unwrap_err().to_string();
+        assert!(
+            e.contains("used twice") && e.starts_with("/cfg/site.toml:9:"),
+            "{e}"
+        );
+        let cases = [
+            (
+                GOOD.replace("name = \"pre\"", "name = \".pre\""),
+                "must be non-empty",
+            ),
+            (
+                GOOD.replace("name = \"pre\"", "name = \"a b\""),
+                "must be non-empty",
+            ),
+            (
+                GOOD.replace("epoch = \"pre\"", "epoch = \"a__b\""),
+                "epoch label",
+            ),
+            (
+                GOOD.replace(
+                    "path = \"b/pre\"",
+                    "path = \"p\"\nsimulate = { scenario = \"s\", session = \"x\" }",
+                ),
+                "both `path` and `simulate`",
+            ),
+            (GOOD.replace("path = \"b/pre\"", ""), "needs `path`"),
+        ];
+        for (t, want) in cases {
+            let (d, s) = sessions(&t);
+            let e = check_session(&d, &s[0], &mut Default::default())
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(want), "{want}: {e}");
+        }
+    }
+
+    #[test]
+    fn read_sessions_resolves_paths_and_needs_one_session() {
+        let s = read_sessions(&doc(GOOD)).unwrap();
+        assert_eq!(s.len(), 1);
+        assert_eq!(
+            s[0].path.as_ref().unwrap().get_ref(),
+            &PathBuf::from("/cfg/b/pre")
+        );
+        let none = GOOD.replace(
+            "[[sessions]]\nname = \"pre\"\npath = \"b/pre\"\nepoch = \"pre\"\n",
+            "",
+        );
+        let e = read_sessions(&doc(&none)).unwrap_err().to_string();
+        assert!(e.contains("missing required section `[[sessions]]`"), "{e}");
+        let empty = format!("sessions = []\n{none}");
+        let e = read_sessions(&doc(&empty)).unwrap_err().to_string();
+        assert!(e.contains("missing required section `[[sessions]]`"), "{e}");
     }
 }
