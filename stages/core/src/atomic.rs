@@ -20,6 +20,11 @@ pub fn temp_sibling(path: &Path) -> PathBuf {
 /// Run `write` on a [`temp_sibling`] of `path`, then rename it into place; when `write` fails
 /// the temporary is removed and nothing appears under `path`. `rename_err` maps a failed
 /// rename into the caller's error type. For writers that need a path (GDAL, LAS).
+///
+/// # Errors
+///
+/// `write`'s error when it fails (the temporary is removed), or `rename_err` of the I/O
+/// error when the temporary cannot be renamed onto `path`.
 pub fn write_via_temp<T, E>(
     path: &Path,
     write: impl FnOnce(&Path) -> Result<T, E>,
@@ -42,11 +47,22 @@ pub fn write_via_temp<T, E>(
 }
 
 /// Write `bytes` to `path` atomically, creating parent folders.
+///
+/// # Errors
+///
+/// [`CoreError::Io`] when a parent folder cannot be created or the file cannot be written,
+/// synced or renamed into place.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), CoreError> {
     write_atomic_with(path, |w| w.write_all(bytes))
 }
 
 /// Write to `path` atomically through a buffered writer produced by `fill`.
+///
+/// # Errors
+///
+/// [`CoreError::Io`] naming `path` (or the parent folder) when the folder cannot be
+/// created, when creating, filling (`fill`'s error), flushing or syncing the temporary fails, or
+/// when it cannot be renamed into place.
 pub fn write_atomic_with(
     path: &Path,
     fill: impl FnOnce(&mut std::io::BufWriter<std::fs::File>) -> std::io::Result<()>,
@@ -76,6 +92,11 @@ pub fn write_atomic_with(
 }
 
 /// Serialise `value` as pretty JSON (stable key order as produced by serde) and write atomically.
+///
+/// # Errors
+///
+/// [`CoreError::Json`] when `value` cannot be serialised; [`CoreError::Io`] as
+/// [`write_atomic`].
 pub fn write_json_atomic<T: serde::Serialize>(path: &Path, value: &T) -> Result<(), CoreError> {
     let mut bytes = serde_json::to_vec_pretty(value).map_err(|source| CoreError::Json {
         path: path.to_path_buf(),
@@ -86,6 +107,11 @@ pub fn write_json_atomic<T: serde::Serialize>(path: &Path, value: &T) -> Result<
 }
 
 /// Read and parse a JSON file.
+///
+/// # Errors
+///
+/// [`CoreError::Io`] when `path` cannot be read; [`CoreError::Json`] when its content is not
+/// JSON of type `T`.
 pub fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, CoreError> {
     let bytes = std::fs::read(path).map_err(|e| CoreError::io(path, "reading", e))?;
     serde_json::from_slice(&bytes).map_err(|source| CoreError::Json {

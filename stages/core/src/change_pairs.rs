@@ -236,6 +236,10 @@ fn entry_offsets(doc: &ConfigDoc) -> Vec<usize> {
 }
 
 /// `[change] series` as written (false when absent; a wrong type is the change stage's error).
+///
+/// # Errors
+///
+/// The errors of [`ConfigDoc::section`] when the document is not valid TOML.
 pub fn series_requested(doc: &ConfigDoc) -> Result<bool, ConfigError> {
     let change: Option<toml::Value> = doc.section("change")?;
     Ok(change
@@ -256,6 +260,14 @@ fn series_pairs(epochs: &[String]) -> Vec<(String, String)> {
 }
 
 /// Parse, validate and expand `[[changes]]` (and the series) against the sessions.
+///
+/// # Errors
+///
+/// [`ConfigError::At`] when a `[[changes]]` entry is malformed (unknown key, missing `from`
+/// or `to`, unknown session or epoch, a pair with itself), when a pair is listed twice, or when a
+/// listed session pair shares its folder with a series epoch pair; [`ConfigError::File`] when
+/// `[change] series = true` but the sessions span fewer than two epochs; the errors of
+/// [`ConfigDoc::section`] for invalid TOML.
 pub fn change_pairs(doc: &ConfigDoc, sessions: &[Session]) -> Result<Vec<ChangePair>, ConfigError> {
     let entries: Vec<ChangeEntry> = doc.section("changes")?.unwrap_or_default();
     let offsets = entry_offsets(doc);

@@ -114,6 +114,10 @@ impl Table {
     }
 
     /// Take an f64 column or fail naming the file and column.
+    ///
+    /// # Errors
+    ///
+    /// [`CoreError::Columns`] naming `path` when the column is missing or not of type f64.
     pub fn take_f64(&mut self, name: &str, path: &Path) -> Result<Vec<f64>, CoreError> {
         match self.take(name) {
             Some(Column::F64(v)) => Ok(v),
@@ -126,6 +130,10 @@ impl Table {
     }
 
     /// Take a u32 column or fail naming the file and column.
+    ///
+    /// # Errors
+    ///
+    /// [`CoreError::Columns`] naming `path` when the column is missing or not of type u32.
     pub fn take_u32(&mut self, name: &str, path: &Path) -> Result<Vec<u32>, CoreError> {
         match self.take(name) {
             Some(Column::U32(v)) => Ok(v),
@@ -138,6 +146,10 @@ impl Table {
     }
 
     /// Take an f32 column or fail naming the file and column.
+    ///
+    /// # Errors
+    ///
+    /// [`CoreError::Columns`] naming `path` when the column is missing or not of type f32.
     pub fn take_f32(&mut self, name: &str, path: &Path) -> Result<Vec<f32>, CoreError> {
         match self.take(name) {
             Some(Column::F32(v)) => Ok(v),
@@ -150,6 +162,10 @@ impl Table {
     }
 
     /// Take a u8 column or fail naming the file and column.
+    ///
+    /// # Errors
+    ///
+    /// [`CoreError::Columns`] naming `path` when the column is missing or not of type u8.
     pub fn take_u8(&mut self, name: &str, path: &Path) -> Result<Vec<u8>, CoreError> {
         match self.take(name) {
             Some(Column::U8(v)) => Ok(v),
@@ -212,6 +228,12 @@ impl Table {
     }
 
     /// Parse from bytes; `path` is only used in error messages.
+    ///
+    /// # Errors
+    ///
+    /// [`CoreError::Columns`] naming `path` when the magic is wrong, the header is truncated or
+    /// not valid JSON, a column has an unknown dtype, is too long or truncated, or bytes follow the
+    /// last column.
     pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<Table, CoreError> {
         if bytes.len() < 15 || &bytes[..7] != MAGIC {
             return Err(bad(path, "bad magic".into()));
@@ -277,11 +299,20 @@ impl Table {
     }
 
     /// Write atomically to `path`.
+    ///
+    /// # Errors
+    ///
+    /// [`CoreError::Io`] as [`crate::atomic::write_atomic`].
     pub fn write(&self, path: &Path) -> Result<(), CoreError> {
         crate::atomic::write_atomic(path, &self.to_bytes())
     }
 
     /// Read from `path`.
+    ///
+    /// # Errors
+    ///
+    /// [`CoreError::Io`] when `path` cannot be read; [`CoreError::Columns`] as
+    /// [`Table::from_bytes`].
     pub fn read(path: &Path) -> Result<Table, CoreError> {
         let bytes = std::fs::read(path).map_err(|e| CoreError::io(path, "reading", e))?;
         Table::from_bytes(&bytes, path)

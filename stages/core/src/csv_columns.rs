@@ -10,6 +10,11 @@ pub fn number(cell: &str) -> f64 {
 
 /// The `wanted` columns of every data row of the CSV at `path`, in that order; an error names
 /// the file and the missing column.
+///
+/// # Errors
+///
+/// A message naming the file when it cannot be read, or when its header lacks one of the
+/// `wanted` columns.
 pub fn read_csv_columns(path: &Path, wanted: &[&str]) -> Result<Vec<Vec<String>>, String> {
     let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
     let mut lines = text.lines();

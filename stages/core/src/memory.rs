@@ -92,6 +92,11 @@ fn gib(bytes: u64) -> String {
 }
 
 /// Parse a budget in GiB (the environment variable's value).
+///
+/// # Errors
+///
+/// [`MemoryError::BadBudget`] when `value` is not a finite positive number of GiB that fits
+/// in a `u64` of bytes.
 pub fn parse_budget_gib(value: &str) -> Result<u64, MemoryError> {
     match value.trim().parse::<f64>() {
         Ok(g) if g.is_finite() && g > 0.0 && g * GIB < u64::MAX as f64 => Ok((g * GIB) as u64),
@@ -122,6 +127,11 @@ impl MemoryBudget {
     }
 
     /// The process's budget: the environment variable, else 80 % of MemTotal, else none.
+    ///
+    /// # Errors
+    ///
+    /// [`MemoryError::BadBudget`] when the environment variable is set but not a valid budget
+    /// ([`parse_budget_gib`]).
     pub fn from_env() -> Result<MemoryBudget, MemoryError> {
         if let Some(v) = std::env::var_os(BUDGET_ENV) {
             let v = v.to_string_lossy();
@@ -140,6 +150,10 @@ impl MemoryBudget {
     }
 
     /// Refuse `bytes` for `what` when above the budget; `fix` says which parameter to change.
+    ///
+    /// # Errors
+    ///
+    /// [`MemoryError::OverBudget`] when `bytes` exceeds the budget's limit.
     pub fn check(&self, what: &str, bytes: u64, fix: &str) -> Result<(), MemoryError> {
         match self.limit_bytes {
             Some(limit) if bytes > limit => Err(MemoryError::OverBudget {
@@ -166,6 +180,11 @@ pub fn array_bytes(count: f64, item_bytes: usize) -> u64 {
 
 /// Check an allocation of `bytes` for `what` against the process's budget
 /// ([`MemoryBudget::from_env`]).
+///
+/// # Errors
+///
+/// [`MemoryError::BadBudget`] as [`MemoryBudget::from_env`]; [`MemoryError::OverBudget`]
+/// when `bytes` exceeds the budget.
 pub fn check_allocation(what: &str, bytes: u64, fix: &str) -> Result<(), MemoryError> {
     MemoryBudget::from_env()?.check(what, bytes, fix)
 }

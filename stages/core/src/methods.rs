@@ -83,6 +83,10 @@ impl NavMethod {
 
     /// Check a `methods = [...]` list: non-empty, known names, none twice (a message naming
     /// the key on failure).
+    ///
+    /// # Errors
+    ///
+    /// A message when the list is empty, names an unknown method, or names one twice.
     pub fn check_list(methods: &[String]) -> Result<(), String> {
         if methods.is_empty() {
             return Err(format!(

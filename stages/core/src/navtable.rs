@@ -192,6 +192,10 @@ impl NavTable {
     }
 
     /// Write the CSV atomically.
+    ///
+    /// # Errors
+    ///
+    /// [`crate::CoreError::Io`] as [`crate::atomic::write_atomic_with`].
     pub fn write_csv(&self, path: &Path) -> Result<(), crate::CoreError> {
         crate::atomic::write_atomic_with(path, |w| {
             writeln!(w, "{HEADER}")?;
@@ -216,6 +220,12 @@ impl NavTable {
     }
 
     /// Read a navigation CSV (columns by header name, any order, extra columns ignored).
+    ///
+    /// # Errors
+    ///
+    /// [`NavTableError::Io`] when the file cannot be read; [`NavTableError::Parse`] at the
+    /// offending line when the file is empty, a required column is missing or a value is not a
+    /// number.
     pub fn read_csv(path: &Path) -> Result<NavTable, NavTableError> {
         let text = std::fs::read_to_string(path).map_err(|source| NavTableError::Io {
             path: path.to_path_buf(),

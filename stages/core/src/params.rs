@@ -234,6 +234,11 @@ fn first_violation(
 
 /// Check resolved values against their docs without a config file (library entry points that
 /// take parameters from code); the message names the key, the value and the range.
+///
+/// # Errors
+///
+/// The first [`RangeViolation`]: a value of `resolved` outside the range its [`ParamDoc`]
+/// allows.
 pub fn check_values(docs: &[ParamDoc], resolved: &Value) -> Result<(), RangeViolation> {
     match first_violation(docs, resolved, &|_| true) {
         Some(v) => Err(v),
@@ -243,6 +248,11 @@ pub fn check_values(docs: &[ParamDoc], resolved: &Value) -> Result<(), RangeViol
 
 /// [`check_values`] on typed parameters, for a stage's own `check()` (the message names the
 /// key, the value and the range).
+///
+/// # Errors
+///
+/// A message when `p` cannot be serialised to JSON, or naming the first value outside its
+/// range ([`check_values`]).
 pub fn check_typed<P: serde::Serialize>(docs: &[ParamDoc], p: &P) -> Result<(), String> {
     let v = serde_json::to_value(p).map_err(|e| e.to_string())?;
     check_values(docs, &v).map_err(|e| e.to_string())
@@ -290,6 +300,12 @@ pub fn locate(doc: &ConfigDoc, section: &str, dotted: &str) -> Option<KeyLocatio
 /// range is an error at the key's (or array element's) `file:line:column`, e.g.
 /// `seachange.toml:14:1: [slam.registration] search_radius_m = 5000: must be a number in
 /// (0, 50] m`.
+///
+/// # Errors
+///
+/// [`ConfigError::At`] at the key (or array element) of the first value outside its
+/// documented range; [`ConfigError::File`] when that value is a default the user did not write
+/// (a bug to report).
 pub fn check_section(
     doc: &ConfigDoc,
     section: &str,

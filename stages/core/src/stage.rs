@@ -461,12 +461,26 @@ pub trait Stage: Send + Sync {
         &[]
     }
     /// Parse and validate the parameters from the config, filling defaults.
+    ///
+    /// # Errors
+    ///
+    /// [`ConfigError`] at the offending key when the stage's section has an unknown key, a
+    /// value of the wrong type or a value outside its documented range.
     fn resolve_params(&self, _doc: &ConfigDoc) -> Result<serde_json::Value, ConfigError> {
         Ok(serde_json::Value::Null)
     }
     /// The instances (DAG nodes) this stage contributes for a site config.
+    ///
+    /// # Errors
+    ///
+    /// [`ConfigError`] when the parameters or the sessions the stage needs are invalid (e.g. an
+    /// unknown reference session or input file).
     fn instances(&self, site: &SiteConfig) -> Result<Vec<Instance>, ConfigError>;
     /// Extra checks for `seachange validate` (e.g. that input files parse); returns warnings.
+    ///
+    /// # Errors
+    ///
+    /// [`StageError`] when a check fails outright (an input that cannot be read or parsed).
     fn validate(
         &self,
         _site: &SiteConfig,
@@ -476,6 +490,12 @@ pub trait Stage: Send + Sync {
         Ok(Vec::new())
     }
     /// Do the work, writing into `ctx.artifact_dir`.
+    ///
+    /// # Errors
+    ///
+    /// [`StageError::Params`] / [`StageError::ParamsJson`] for unusable parameters,
+    /// [`StageError::Wiring`] for a missing input, and the stage's own failures (unreadable
+    /// inputs, unwritable outputs, a computation that cannot proceed).
     fn run(&self, ctx: &mut StageContext<'_>) -> Result<(), StageError>;
 }
 

@@ -97,6 +97,11 @@ pub struct Zones {
 impl Zones {
     /// The zones in the site CRS; `lonlat_to_site` maps (longitude, latitude) to (easting,
     /// northing) for WGS84 files.
+    ///
+    /// # Errors
+    ///
+    /// [`ZonesError`] naming the zone and the point when `lonlat_to_site` cannot convert a
+    /// point of a WGS84 file.
     pub fn into_site(
         self,
         path: &str,
@@ -228,6 +233,13 @@ fn feature_zone(
 }
 
 /// Parse a GeoJSON text (`site_crs` as configured, e.g. `EPSG:32615`).
+///
+/// # Errors
+///
+/// [`ZonesError`] naming `path` when the text is not JSON or not a FeatureCollection or
+/// Feature; when a feature has no geometry, a geometry other than Polygon or MultiPolygon,
+/// malformed coordinates or a ring of fewer than 3 points; when two zones share a name; or when
+/// the zones' CRS is neither EPSG:4326 nor the site CRS.
 pub fn parse_zones(text: &str, path: &str, site_crs: &str) -> Result<Zones, ZonesError> {
     let err = |m: String| ZonesError {
         path: path.to_string(),
@@ -261,6 +273,10 @@ pub fn parse_zones(text: &str, path: &str, site_crs: &str) -> Result<Zones, Zone
 }
 
 /// Read a zones file.
+///
+/// # Errors
+///
+/// [`ZonesError`] when the file cannot be read, and those of [`parse_zones`].
 pub fn read_zones(path: &Path, site_crs: &str) -> Result<Zones, ZonesError> {
     let shown = path.display().to_string();
     let text = std::fs::read_to_string(path).map_err(|e| ZonesError {
