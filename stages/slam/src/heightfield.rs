@@ -116,7 +116,17 @@ impl HeightField {
             sz[i] += z;
             count[i] += 1;
         }
-        Some(Self::finish(x0, y0, cell_m, rows, cols, sx, sy, sz, count))
+        Some(Self::finish(CellSums {
+            x0_m: x0,
+            y0_m: y0,
+            cell_m,
+            rows,
+            cols,
+            sum_x_m: sx,
+            sum_y_m: sy,
+            sum_z_m: sz,
+            count,
+        }))
     }
 
     /// A field from per-cell sums of point coordinates (e.g. accumulated ping by ping, or
@@ -131,116 +141,104 @@ impl HeightField {
         if !(sums.cell_m > 0.0 && sums.cell_m.is_finite() && lengths_ok) {
             return None;
         }
-        Some(Self::finish(
-            sums.x0_m,
-            sums.y0_m,
-            sums.cell_m,
-            sums.rows,
-            sums.cols,
-            sums.sum_x_m,
-            sums.sum_y_m,
-            sums.sum_z_m,
-            sums.count,
-        ))
+        Some(Self::finish(sums))
     }
 
-    #[allow(clippy::too_many_arguments)]
-    fn finish(
-        x0_m: f64,
-        y0_m: f64,
-        cell_m: f64,
-        rows: usize,
-        cols: usize,
-        mut sx: Vec<f64>,
-        mut sy: Vec<f64>,
-        mut sz: Vec<f64>,
-        count: Vec<u32>,
-    ) -> HeightField {
-        for i in 0..count.len() {
-            if count[i] > 0 {
-                let k = count[i] as f64;
-                sx[i] /= k;
-                sy[i] /= k;
-                sz[i] /= k;
-            } else {
-                sx[i] = f64::NAN;
-                sy[i] = f64::NAN;
-                sz[i] = f64::NAN;
-            }
-        }
-        let mut zc = sz.clone();
-        let idx = |r: usize, c: usize| r * cols + c;
-        // Gradient along one axis from the neighbours' means over their centroids.
-        let slope = |i0: usize, i1: usize, coord: &[f64]| -> Option<f64> {
-            let (za, zb) = (sz[i0], sz[i1]);
-            let d = coord[i1] - coord[i0];
-            (za.is_finite() && zb.is_finite() && d.abs() > 1e-9 * cell_m).then(|| (zb - za) / d)
-        };
-        for r in 0..rows {
-            for c in 0..cols {
-                let i = idx(r, c);
-                if count[i] == 0 {
-                    continue;
-                }
-                let (cx, cy) = (
-                    x0_m + (r as f64 + 0.5) * cell_m,
-                    y0_m + (c as f64 + 0.5) * cell_m,
-                );
-                let gx = match (r > 0, r + 1 < rows) {
-                    (true, true) => slope(idx(r - 1, c), idx(r + 1, c), &sx)
-                        .or_else(|| slope(i, idx(r + 1, c), &sx))
-                        .or_else(|| slope(idx(r - 1, c), i, &sx)),
-                    (false, true) => slope(i, idx(r + 1, c), &sx),
-                    (true, false) => slope(idx(r - 1, c), i, &sx),
-                    _ => None,
-                };
-                let gy = match (c > 0, c + 1 < cols) {
-                    (true, true) => slope(idx(r, c - 1), idx(r, c + 1), &sy)
-                        .or_else(|| slope(i, idx(r, c + 1), &sy))
-                        .or_else(|| slope(idx(r, c - 1), i, &sy)),
-                    (false, true) => slope(i, idx(r, c + 1), &sy),
-                    (true, false) => slope(idx(r, c - 1), i, &sy),
-                    _ => None,
-                };
-                zc[i] = sz[i] + gx.unwrap_or(0.0) * (cx - sx[i]) + gy.unwrap_or(0.0) * (cy - sy[i]);
-            }
-        }
-        // One-cell holes (pings about one cell apart along track leave them): the centre
-        // height is interpolated linearly between the two opposite neighbours (both axes
-        // averaged when both are available), so bilinear sampling works across the hole. The
-        // cell stays empty as data (count 0: no residual point, not a valid cell).
-        let centre = zc.clone();
-        for r in 1..rows.saturating_sub(1) {
-            for c in 1..cols.saturating_sub(1) {
-                let i = idx(r, c);
-                if count[i] > 0 {
-                    continue;
-                }
-                let pair = |a: usize, b: usize| {
-                    let (za, zb) = (centre[a], centre[b]);
-                    (za.is_finite() && zb.is_finite()).then_some(0.5 * (za + zb))
-                };
-                let along_x = pair(idx(r - 1, c), idx(r + 1, c));
-                let along_y = pair(idx(r, c - 1), idx(r, c + 1));
-                zc[i] = match (along_x, along_y) {
-                    (Some(a), Some(b)) => 0.5 * (a + b),
-                    (Some(a), None) | (None, Some(a)) => a,
-                    (None, None) => f64::NAN,
-                };
-            }
-        }
-        HeightField {
+    /// The field of `sums`: cell means ([`cell_means`]), heights moved to the cell centres
+    /// ([`HeightField::centre_heights`]) and one-cell holes filled for sampling
+    /// ([`fill_one_cell_holes`]).
+    fn finish(sums: CellSums) -> HeightField {
+        let CellSums {
             x0_m,
             y0_m,
             cell_m,
             rows,
             cols,
-            z_m: zc,
+            sum_x_m: mut sx,
+            sum_y_m: mut sy,
+            sum_z_m: mut sz,
+            count,
+        } = sums;
+        cell_means(&mut sx, &mut sy, &mut sz, &count);
+        let mut field = HeightField {
+            x0_m,
+            y0_m,
+            cell_m,
+            rows,
+            cols,
+            z_m: Vec::new(),
             zmean_m: sz,
             mx_m: sx,
             my_m: sy,
             count,
+        };
+        let centre = field.centre_heights();
+        field.z_m = fill_one_cell_holes(centre, &field.count, rows, cols);
+        field
+    }
+
+    /// Gradient of the cell means between cells `i0` and `i1` over their centroids' `coord`
+    /// (`mx_m` or `my_m`): `None` when either is empty or the centroids (nearly) coincide.
+    fn mean_slope(&self, i0: usize, i1: usize, coord: &[f64]) -> Option<f64> {
+        let (za, zb) = (self.zmean_m[i0], self.zmean_m[i1]);
+        let d = coord[i1] - coord[i0];
+        (za.is_finite() && zb.is_finite() && d.abs() > 1e-9 * self.cell_m).then(|| (zb - za) / d)
+    }
+
+    /// Gradient at cell `i` along one axis from its neighbours `prev` and `next` on it (when
+    /// inside the lattice): central when both give one, else one-sided.
+    fn axis_slope(
+        &self,
+        prev: Option<usize>,
+        i: usize,
+        next: Option<usize>,
+        coord: &[f64],
+    ) -> Option<f64> {
+        match (prev, next) {
+            (Some(p), Some(n)) => self
+                .mean_slope(p, n, coord)
+                .or_else(|| self.mean_slope(i, n, coord))
+                .or_else(|| self.mean_slope(p, i, coord)),
+            (None, Some(n)) => self.mean_slope(i, n, coord),
+            (Some(p), None) => self.mean_slope(p, i, coord),
+            (None, None) => None,
         }
+    }
+
+    /// Every cell's height at its centre: the cell mean moved from the points' centroid with
+    /// the local gradient ([`HeightField::axis_slope`]; none along an axis without one); NaN
+    /// for empty cells.
+    fn centre_heights(&self) -> Vec<f64> {
+        let (rows, cols, cell_m) = (self.rows, self.cols, self.cell_m);
+        let (sx, sy, sz) = (&self.mx_m, &self.my_m, &self.zmean_m);
+        let mut zc = sz.clone();
+        let idx = |r: usize, c: usize| r * cols + c;
+        for r in 0..rows {
+            for c in 0..cols {
+                let i = idx(r, c);
+                if self.count[i] == 0 {
+                    continue;
+                }
+                let (cx, cy) = (
+                    self.x0_m + (r as f64 + 0.5) * cell_m,
+                    self.y0_m + (c as f64 + 0.5) * cell_m,
+                );
+                let gx = self.axis_slope(
+                    (r > 0).then(|| idx(r - 1, c)),
+                    i,
+                    (r + 1 < rows).then(|| idx(r + 1, c)),
+                    sx,
+                );
+                let gy = self.axis_slope(
+                    (c > 0).then(|| idx(r, c - 1)),
+                    i,
+                    (c + 1 < cols).then(|| idx(r, c + 1)),
+                    sy,
+                );
+                zc[i] = sz[i] + gx.unwrap_or(0.0) * (cx - sx[i]) + gy.unwrap_or(0.0) * (cy - sy[i]);
+            }
+        }
+        zc
     }
 
     /// A coarser field with cells `factor × factor` times larger (count-weighted means).
@@ -266,17 +264,17 @@ impl HeightField {
                 count[j] += k;
             }
         }
-        Self::finish(
-            self.x0_m,
-            self.y0_m,
-            self.cell_m * f as f64,
+        Self::finish(CellSums {
+            x0_m: self.x0_m,
+            y0_m: self.y0_m,
+            cell_m: self.cell_m * f as f64,
             rows,
             cols,
-            sx,
-            sy,
-            sz,
+            sum_x_m: sx,
+            sum_y_m: sy,
+            sum_z_m: sz,
             count,
-        )
+        })
     }
 
     /// Number of non-empty cells.
@@ -373,6 +371,51 @@ impl HeightField {
             self.y0_m + self.cols as f64 * self.cell_m,
         )
     }
+}
+
+/// Sums to means in place (`Σ/count`); NaN in every vector for an empty cell.
+fn cell_means(sx: &mut [f64], sy: &mut [f64], sz: &mut [f64], count: &[u32]) {
+    for i in 0..count.len() {
+        if count[i] > 0 {
+            let k = count[i] as f64;
+            sx[i] /= k;
+            sy[i] /= k;
+            sz[i] /= k;
+        } else {
+            sx[i] = f64::NAN;
+            sy[i] = f64::NAN;
+            sz[i] = f64::NAN;
+        }
+    }
+}
+
+/// One-cell holes (pings about one cell apart along track leave them): the centre height
+/// `centre` of an empty interior cell is interpolated linearly between the two opposite
+/// neighbours (both axes averaged when both are available), so bilinear sampling works across
+/// the hole. The cell stays empty as data (count 0: no residual point, not a valid cell).
+fn fill_one_cell_holes(centre: Vec<f64>, count: &[u32], rows: usize, cols: usize) -> Vec<f64> {
+    let mut zc = centre.clone();
+    let idx = |r: usize, c: usize| r * cols + c;
+    for r in 1..rows.saturating_sub(1) {
+        for c in 1..cols.saturating_sub(1) {
+            let i = idx(r, c);
+            if count[i] > 0 {
+                continue;
+            }
+            let pair = |a: usize, b: usize| {
+                let (za, zb) = (centre[a], centre[b]);
+                (za.is_finite() && zb.is_finite()).then_some(0.5 * (za + zb))
+            };
+            let along_x = pair(idx(r - 1, c), idx(r + 1, c));
+            let along_y = pair(idx(r, c - 1), idx(r, c + 1));
+            zc[i] = match (along_x, along_y) {
+                (Some(a), Some(b)) => 0.5 * (a + b),
+                (Some(a), None) | (None, Some(a)) => a,
+                (None, None) => f64::NAN,
+            };
+        }
+    }
+    zc
 }
 
 #[cfg(test)]
@@ -475,5 +518,78 @@ mod tests {
         let h = HeightField::from_points(one.iter(), 0.1).unwrap();
         assert_eq!(h.valid_cells(), 1);
         assert!(h.covers(0.05, 0.05) && !h.covers(0.15, 0.05));
+    }
+
+    #[test]
+    fn cell_means_divide_by_count_and_mark_empty_cells() {
+        let (mut sx, mut sy, mut sz) = (vec![3.0, 5.0], vec![6.0, 1.0], vec![9.0, 2.0]);
+        cell_means(&mut sx, &mut sy, &mut sz, &[3, 0]);
+        assert_eq!((sx[0], sy[0], sz[0]), (1.0, 2.0, 3.0));
+        assert!(sx[1].is_nan() && sy[1].is_nan() && sz[1].is_nan());
+    }
+
+    /// A 1×3 row along y of cell means (no x neighbours).
+    fn row_field(zmean: [f64; 3], my: [f64; 3]) -> HeightField {
+        HeightField {
+            x0_m: 0.0,
+            y0_m: 0.0,
+            cell_m: 1.0,
+            rows: 1,
+            cols: 3,
+            z_m: vec![f64::NAN; 3],
+            zmean_m: zmean.to_vec(),
+            mx_m: vec![0.5; 3],
+            my_m: my.to_vec(),
+            count: zmean.iter().map(|z| u32::from(z.is_finite())).collect(),
+        }
+    }
+
+    #[test]
+    fn axis_slope_is_central_then_one_sided() {
+        let h = row_field([1.0, 2.0, 5.0], [0.5, 1.5, 2.5]);
+        let my = h.my_m.clone();
+        assert_eq!(h.mean_slope(0, 2, &my), Some(2.0));
+        assert_eq!(h.axis_slope(Some(0), 1, Some(2), &my), Some(2.0));
+        assert_eq!(h.axis_slope(None, 1, Some(2), &my), Some(3.0));
+        assert_eq!(h.axis_slope(Some(0), 1, None, &my), Some(1.0));
+        assert_eq!(h.axis_slope(None, 1, None, &my), None);
+        let gap = row_field([1.0, 2.0, f64::NAN], [0.5, 1.5, f64::NAN]);
+        let my = gap.my_m.clone();
+        assert_eq!(gap.axis_slope(Some(0), 1, Some(2), &my), Some(1.0));
+        let same = row_field([1.0, 2.0, 5.0], [0.5, 0.5, 0.5]);
+        let my = same.my_m.clone();
+        assert_eq!(same.mean_slope(0, 1, &my), None);
+    }
+
+    #[test]
+    fn centre_heights_move_means_to_the_centre_along_the_slope() {
+        // z = 2·y sampled at centroids off the cell centres (0.5, 1.5, 2.5).
+        let my = [0.2, 1.9, 2.6];
+        let h = row_field(my.map(|y| 2.0 * y), my);
+        let zc = h.centre_heights();
+        for (c, want) in [1.0, 3.0, 5.0].iter().enumerate() {
+            assert!((zc[c] - want).abs() < 1e-12, "{c}: {}", zc[c]);
+        }
+        let empty = row_field([1.0, f64::NAN, 5.0], [0.5, f64::NAN, 2.5]);
+        let zc = empty.centre_heights();
+        assert!(zc[1].is_nan());
+        assert_eq!((zc[0], zc[2]), (1.0, 5.0));
+    }
+
+    #[test]
+    fn fill_one_cell_holes_averages_opposite_neighbours() {
+        let n = f64::NAN;
+        // 3×3, centre empty: both axes, one axis, none.
+        let both = [n, 1.0, n, 2.0, n, 4.0, n, 3.0, n];
+        let count = [0, 1, 0, 1, 0, 1, 0, 1, 0];
+        let z = fill_one_cell_holes(both.to_vec(), &count, 3, 3);
+        assert_eq!(z[4], 0.5 * (0.5 * (1.0 + 3.0) + 0.5 * (2.0 + 4.0)));
+        assert!(z[0].is_nan(), "edge cells stay empty");
+        let x_only = [n, 1.0, n, n, n, 4.0, n, 3.0, n];
+        assert_eq!(fill_one_cell_holes(x_only.to_vec(), &count, 3, 3)[4], 2.0);
+        let none = [n, 1.0, n, n, n, 4.0, n, n, n];
+        assert!(fill_one_cell_holes(none.to_vec(), &count, 3, 3)[4].is_nan());
+        let full = [0.0, 1.0, 0.0, 2.0, 7.0, 4.0, 0.0, 3.0, 0.0];
+        assert_eq!(fill_one_cell_holes(full.to_vec(), &[1; 9], 3, 3)[4], 7.0);
     }
 }
