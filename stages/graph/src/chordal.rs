@@ -8,7 +8,7 @@
 //!    translation block of the edge information rotated into the world,
 //!    `A = R_i Ω_tt R_iᵀ` — again one sparse SPD solve.
 
-use crate::error::GraphError;
+use crate::error::{GraphError, LinearError};
 use crate::se3::{Pose3, project_to_so3};
 use faer::linalg::solvers::SolveCore;
 use faer::sparse::{SparseColMat, Triplet};
@@ -126,7 +126,7 @@ impl BlockSystem {
             .map(|(&(c, r), &v)| Triplet::new(r, c, v))
             .collect();
         let a = SparseColMat::<usize, f64>::try_new_from_triplets(n, n, &trip)
-            .map_err(|e| GraphError::Linear(format!("chordal system: {e:?}")))?;
+            .map_err(|source| LinearError::ChordalSystem { dim: n, source })?;
         let llt = a
             .sp_cholesky(Side::Lower)
             .map_err(|e| GraphError::Singular {
@@ -151,25 +151,34 @@ impl BlockSystem {
     }
 }
 
+/// One anchor flag per pose (`poses`) and at least one set.
+fn check_anchors(poses: usize, anchored: &[bool]) -> Result<(), LinearError> {
+    if anchored.len() != poses || !anchored.iter().any(|&a| a) {
+        return Err(LinearError::NoAnchor {
+            poses,
+            flags: anchored.len(),
+            anchored: anchored.iter().filter(|&&a| a).count(),
+        });
+    }
+    Ok(())
+}
+
 /// Chordal initial poses. `poses` gives the current values (anchors keep theirs); `anchored`
 /// marks the fixed poses (at least one per connected component).
 ///
 /// # Errors
 ///
-/// [`GraphError::Linear`] when `anchored` does not match `poses` or anchors nothing, or the
-/// chordal least-squares systems cannot be solved; [`GraphError::UnknownVariable`] for an edge
-/// on a pose index out of range.
+/// [`GraphError::Linear`] ([`LinearError::NoAnchor`]) when `anchored` does not match `poses`
+/// or anchors nothing, ([`LinearError::ChordalSystem`]) when a chordal least-squares system
+/// cannot be assembled; [`GraphError::Singular`] when one cannot be factorised (a component
+/// without an anchor); [`GraphError::UnknownVariable`] for an edge on a pose index out of range.
 pub fn chordal_initialize(
     poses: &[Pose3],
     anchored: &[bool],
     edges: &[ChordalEdge],
 ) -> Result<Vec<Pose3>, GraphError> {
     let n = poses.len();
-    if anchored.len() != n || !anchored.iter().any(|&a| a) {
-        return Err(GraphError::Linear(
-            "chordal initialisation needs at least one anchored pose".into(),
-        ));
-    }
+    check_anchors(n, anchored)?;
     for e in edges {
         if e.from >= n || e.to >= n {
             return Err(GraphError::UnknownVariable {
@@ -276,5 +285,26 @@ mod tests {
         for (o, t) in out.iter().zip(&truth) {
             assert!(o.between(t).log().norm() < 1e-9, "{:?}", o.between(t).log());
         }
+    }
+
+    #[test]
+    fn check_anchors_needs_one_flag_per_pose_and_one_set() {
+        assert!(check_anchors(2, &[false, true]).is_ok());
+        let e = check_anchors(2, &[false, false]).unwrap_err();
+        assert!(matches!(
+            e,
+            LinearError::NoAnchor {
+                poses: 2,
+                flags: 2,
+                anchored: 0
+            }
+        ));
+        let e = check_anchors(3, &[true]).unwrap_err().to_string();
+        assert!(e.contains("got 1 anchor flags (1 set) for 3 poses"), "{e}");
+        let e = GraphError::from(check_anchors(0, &[]).unwrap_err()).to_string();
+        assert!(
+            e.starts_with("chordal initialisation needs at least one anchored pose"),
+            "{e}"
+        );
     }
 }

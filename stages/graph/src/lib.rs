@@ -61,7 +61,7 @@ pub mod se3;
 pub mod solve;
 
 pub use cli::{CliReport, Init, solve_g2o_cli, solve_g2o_with};
-pub use error::GraphError;
+pub use error::{GraphError, LinearError};
 pub use factors::{
     AbsolutePosition, BetweenPose, BetweenWithAnchors, IntoFactor, LinearConditional,
     LinearInformation, PriorPoint3, PriorPose, PriorState12, Range, RelativePose,

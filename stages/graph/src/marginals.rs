@@ -4,7 +4,7 @@
 //! factor, never a dense inverse. `H` is the Gauss–Newton Hessian `JᵀWJ` at the current
 //! values (robust and GNC weights included). Fixed variables have zero covariance.
 
-use crate::error::GraphError;
+use crate::error::{GraphError, LinearError};
 use crate::graph::{Graph, VarId};
 use crate::linear::System;
 use nalgebra::DMatrix;
@@ -72,8 +72,8 @@ pub fn marginals(graph: &Graph, vars: &[VarId]) -> Result<Vec<DMatrix<f64>>, Gra
         }
         start = end;
     }
-    for r in results {
-        out.push(r.ok_or_else(|| GraphError::Linear("internal: marginal not computed".into()))?);
+    for (r, v) in results.into_iter().zip(vars) {
+        out.push(r.ok_or(LinearError::MarginalMissing { var: v.0 })?);
     }
     Ok(out)
 }

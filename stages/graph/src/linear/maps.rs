@@ -14,7 +14,7 @@
 //! Factors on exactly two free 6-D variables with a 6 × 6 square-root information (g2o edges,
 //! registrations) keep only the column starts of their three 6 × 6 blocks ([`PairMap`]).
 
-use crate::error::GraphError;
+use crate::error::{GraphError, LinearError};
 use crate::graph::Factor;
 
 /// Where one factor's local normal-equation entries go.
@@ -106,8 +106,9 @@ fn scatter_slots(
             } else {
                 let k = rows_of[b]
                     .binary_search_by_key(&rank[a], |&v| rank[v])
-                    .map_err(|_| {
-                        GraphError::Linear(format!("internal pattern miss at block ({a},{b})"))
+                    .map_err(|_| LinearError::PatternMiss {
+                        row_var: a,
+                        col_var: b,
                     })?;
                 db + prefix[b][k]
             };
@@ -225,8 +226,9 @@ fn pair_map(
     let (row_v, col_v, gc) = if ga < gb { (b, a, ga) } else { (a, b, gb) };
     let k = rows_of[col_v]
         .binary_search_by_key(&rank[row_v], |&v| rank[v])
-        .map_err(|_| {
-            GraphError::Linear(format!("internal pattern miss at block ({row_v},{col_v})"))
+        .map_err(|_| LinearError::PatternMiss {
+            row_var: row_v,
+            col_var: col_v,
         })?;
     let skip = 6 + prefix[col_v][k];
     let off: [u32; 6] = std::array::from_fn(|c| (col_ptr[gc + c] + skip - c) as u32);

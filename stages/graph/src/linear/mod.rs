@@ -19,7 +19,7 @@ mod ordering;
 
 pub(crate) use cost::{set_norms, total_cost, total_cost_with_norms};
 
-use crate::error::GraphError;
+use crate::error::{GraphError, LinearError};
 use crate::graph::{Graph, Values};
 use crate::pattern::{
     apply_order, block_prefix, block_rows, factor_variables, free_layout, scalar_csc,
@@ -150,7 +150,7 @@ impl System {
             SymmetricOrdering::Identity,
             params,
         )
-        .map_err(|e| GraphError::Linear(format!("symbolic Cholesky: {e:?}")))?;
+        .map_err(|source| LinearError::Symbolic { dim: n, source })?;
         let l_values = vec![0.0; symbolic.len_val()];
         let nnz = pattern.row_idx().len();
         let buffer_rhs = 1;
@@ -332,11 +332,12 @@ impl System {
     /// Solve with the last factorisation, in place; `rhs` is column-major n × k.
     pub(crate) fn solve_in_place(&mut self, rhs: &mut [f64], k: usize) -> Result<(), GraphError> {
         if rhs.len() != self.n * k {
-            return Err(GraphError::Linear(format!(
-                "rhs length {} != {}·{k}",
-                rhs.len(),
-                self.n
-            )));
+            return Err(LinearError::RhsLength {
+                len: rhs.len(),
+                n: self.n,
+                k,
+            }
+            .into());
         }
         if k > self.buffer_rhs {
             self.buffer = Scratch(MemBuffer::new(Self::scratch(&self.symbolic, self.par, k)));

@@ -6,7 +6,7 @@
 //! that order; faer then analyses `Lᵀ` (the lower pattern transposed to an upper one) with no
 //! ordering of its own.
 
-use crate::error::GraphError;
+use crate::error::{GraphError, LinearError};
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::sparse::SymbolicSparseColMat;
 
@@ -77,6 +77,6 @@ pub(super) fn block_amd(
         Default::default(),
         MemStack::new(&mut mem),
     )
-    .map_err(|e| GraphError::Linear(format!("AMD ordering: {e:?}")))?;
+    .map_err(|source| LinearError::Ordering { blocks: nb, source })?;
     Ok(bperm.iter().map(|&b| free[b]).collect())
 }

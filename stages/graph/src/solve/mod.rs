@@ -201,8 +201,9 @@ impl Inner {
 ///
 /// [`GraphError::Empty`] for a graph with no free variables or no factors; a factor's
 /// evaluation error or [`GraphError::NonFinite`]; [`GraphError::Singular`] when Gauss–Newton
-/// meets a singular system (LM raises λ instead); [`GraphError::Linear`] when the ordering or
-/// symbolic factorisation fails.
+/// meets a singular system (LM raises λ instead); [`GraphError::Linear`] when the ordering
+/// ([`crate::LinearError::Ordering`]) or symbolic factorisation
+/// ([`crate::LinearError::Symbolic`]) fails.
 pub fn solve(graph: &mut Graph, options: &SolverOptions) -> Result<SolveReport, GraphError> {
     let t0 = Instant::now();
     let mut timing = Timing::default();
