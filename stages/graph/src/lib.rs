@@ -51,8 +51,8 @@ pub mod g2o;
 pub mod gnc;
 pub mod graph;
 pub mod kernel;
-#[cfg(test)]
-mod lie_laws;
+#[cfg(any(test, feature = "test-support"))]
+pub mod lie_laws;
 mod linear;
 pub mod marginals;
 pub mod noise;

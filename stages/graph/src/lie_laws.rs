@@ -1,5 +1,9 @@
 //! Lie-group law tests (test code only), after factrs' and GTSAM's group-law test suites.
 //!
+//! Built for this crate's tests and, with the `test-support` feature, for other crates' tests
+//! (a dev-dependency `seachange-graph = { features = ["test-support"] }`, then
+//! `seachange_graph::lie_group_laws! { … }` with [`LieGroup`] implemented for the type).
+//!
 //! A group type implements [`LieGroup`] (identity, `Exp`, `Log`, composition, inverse, with
 //! tangent vectors as `DVector`s of length [`LieGroup::DIM`]); [`lie_group_laws!`] then
 //! generates, in a module of its own, `#[test]`s of
@@ -36,7 +40,7 @@
 use nalgebra::{DMatrix, DVector};
 
 /// What the law tests need of a group type.
-pub(crate) trait LieGroup: Copy + std::fmt::Debug {
+pub trait LieGroup: Copy + std::fmt::Debug {
     /// Tangent dimension.
     const DIM: usize;
     /// The identity element `e`.
@@ -52,9 +56,9 @@ pub(crate) trait LieGroup: Copy + std::fmt::Debug {
 }
 
 /// Tolerance of the exact laws (round trip, identity, associativity, adjoint).
-pub(crate) const EXACT_TOL: f64 = 1e-9;
+pub const EXACT_TOL: f64 = 1e-9;
 /// Tolerance of an analytic Jacobian against central differences with `h = 10⁻⁶`.
-pub(crate) const NUMERIC_TOL: f64 = 1e-6;
+pub const NUMERIC_TOL: f64 = 1e-6;
 
 fn close(a: &DVector<f64>, b: &DVector<f64>, tol: f64, what: &str) {
     let err = (a - b).amax();
@@ -65,7 +69,7 @@ fn close(a: &DVector<f64>, b: &DVector<f64>, tol: f64, what: &str) {
 }
 
 /// `Log(Exp(ξ)) = ξ` and `Exp(Log X) = X`.
-pub(crate) fn exp_log_round_trip<G: LieGroup>(samples: &[DVector<f64>]) {
+pub fn exp_log_round_trip<G: LieGroup>(samples: &[DVector<f64>]) {
     for xi in samples {
         assert_eq!(xi.len(), G::DIM, "sample dimension");
         let x = G::exp(xi);
@@ -86,7 +90,7 @@ pub(crate) fn exp_log_round_trip<G: LieGroup>(samples: &[DVector<f64>]) {
 }
 
 /// Inverse, identity and associativity laws.
-pub(crate) fn compose_inverse_identity<G: LieGroup>(samples: &[DVector<f64>]) {
+pub fn compose_inverse_identity<G: LieGroup>(samples: &[DVector<f64>]) {
     let zero = DVector::zeros(G::DIM);
     let e = G::identity();
     for (k, xi) in samples.iter().enumerate() {
@@ -124,7 +128,7 @@ pub(crate) fn compose_inverse_identity<G: LieGroup>(samples: &[DVector<f64>]) {
 }
 
 /// `Ad(X)·ξ = Log(X·Exp(ξ)·X⁻¹)`, for `X` the sample exponentials and small `ξ`.
-pub(crate) fn adjoint_consistency<G: LieGroup>(
+pub fn adjoint_consistency<G: LieGroup>(
     samples: &[DVector<f64>],
     adjoint: impl Fn(&G) -> DMatrix<f64>,
 ) {
@@ -139,7 +143,7 @@ pub(crate) fn adjoint_consistency<G: LieGroup>(
 
 /// Which defining identity a Jacobian has (module docs).
 #[derive(Debug, Clone, Copy)]
-pub(crate) enum JacobianKind {
+pub enum JacobianKind {
     /// `J_r(ξ) = ∂/∂δ Log(Exp(ξ)⁻¹·Exp(ξ + δ))`.
     Right,
     /// `J_r⁻¹(ξ) = ∂/∂δ Log(Exp(ξ)·Exp(δ))`.
@@ -166,7 +170,7 @@ fn defining_map<G: LieGroup>(
 }
 
 /// An analytic Jacobian against central differences of its defining identity.
-pub(crate) fn jacobian_matches_numeric<G: LieGroup>(
+pub fn jacobian_matches_numeric<G: LieGroup>(
     samples: &[DVector<f64>],
     kind: JacobianKind,
     analytic: impl Fn(&DVector<f64>) -> DMatrix<f64>,
@@ -195,6 +199,7 @@ pub(crate) fn jacobian_matches_numeric<G: LieGroup>(
 /// `adjoint: |x: &G| -> DMatrix` and `jacobians: { right | right_inv | left | left_inv:
 /// |ξ: &DVector| -> DMatrix, … }` are optional: give what the type has; a type without an
 /// adjoint gets no adjoint test (note it at the invocation).
+#[macro_export]
 macro_rules! lie_group_laws {
     (
         $name:ident: $ty:ty,
@@ -229,7 +234,7 @@ macro_rules! lie_group_laws {
                 fn $kind() {
                     $crate::lie_laws::jacobian_matches_numeric::<$ty>(
                         &$samples,
-                        lie_group_laws!(@kind $kind),
+                        $crate::lie_group_laws!(@kind $kind),
                         $jac,
                     );
                 }
@@ -242,4 +247,4 @@ macro_rules! lie_group_laws {
     (@kind left_inv) => { $crate::lie_laws::JacobianKind::LeftInv };
 }
 
-pub(crate) use lie_group_laws;
+pub use crate::lie_group_laws;
