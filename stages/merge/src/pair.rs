@@ -213,49 +213,148 @@ pub fn register_pair_masked(
     user_mask: Vec<bool>,
 ) -> PairLink {
     let (ma, mb) = (&maps[a], &maps[b]);
-    let fb = mb.finest();
     // Refinement starts at the global search's level: the levels above it are too coarse to
     // hold a small site's shape and only let Gauss–Newton drift from the found offset.
     let refine_levels = (p.search_level + 1).min(ma.surface.levels.len());
     let surface_a = truncated(&ma.surface, refine_levels);
-    let user_mask = if user_mask.len() == fb.count.len() {
+    let user_mask = fitted_mask(user_mask, mb.finest().count.len());
+    let surface_b = initial_surface_b(mb, &user_mask, refine_levels);
+    let search_level = surface_a.levels.len().min(surface_b.levels.len()) - 1;
+    let start = global_start(
+        &surface_a.levels[search_level],
+        &surface_b.levels[search_level],
+        p.search_radius_m,
+    );
+    let pair = PairSurfaces {
+        a: ma,
+        b: mb,
+        surface_a,
+        refine_levels,
+        search_level,
+    };
+    let out = mask_loop(&pair, surface_b, start, user_mask.clone(), p);
+    PairLink {
+        a,
+        b,
+        rounds: out.rounds,
+        mask_stable: out.stable,
+        registration: out.registration,
+        mask: out.mask,
+        user_mask,
+        compared_cells: out.compared_cells,
+        residual_sigma_m: out.residual_sigma_m,
+    }
+}
+
+/// `user_mask` when it has one flag per finest cell of `b` (`cells`), else nothing masked.
+fn fitted_mask(user_mask: Vec<bool>, cells: usize) -> Vec<bool> {
+    if user_mask.len() == cells {
         user_mask
     } else {
-        vec![false; fb.count.len()]
-    };
+        vec![false; cells]
+    }
+}
+
+/// `b`'s pyramid (first `levels` levels) for the first round: without the cells of
+/// `user_mask` when it masks any (and something is left), else the whole map's.
+fn initial_surface_b(mb: &SessionMap, user_mask: &[bool], levels: usize) -> Surface {
     let masked_b = user_mask
         .iter()
         .any(|&m| m)
-        .then(|| mb.masked_surface(&user_mask, refine_levels))
+        .then(|| mb.masked_surface(user_mask, levels))
         .flatten();
-    let mut surface_b = masked_b.unwrap_or_else(|| truncated(&mb.surface, refine_levels));
-    let lvl = surface_a.levels.len().min(surface_b.levels.len()) - 1;
-    let (mut prior, mut radius, mut distinctiveness) = (Pose4::default(), p.search_radius_m, 1.0);
-    if let Some(g) = global_offset(&surface_a.levels[lvl], &surface_b.levels[lvl], radius, 20) {
-        prior = Pose4::translation(g.north_m, g.east_m, g.down_m);
-        // Gauss–Newton refines from here; the local lattice search of `register` would only
-        // re-sample the coarse lattice, so it is switched off (its finest-level ambiguity
-        // search still runs).
-        radius = 0.0;
-        distinctiveness = distinctiveness_of(&g);
+    masked_b.unwrap_or_else(|| truncated(&mb.surface, levels))
+}
+
+/// Where a round's registration starts from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Start {
+    /// The prior `a_from_b`.
+    prior: Pose4,
+    /// Radius of `register`'s local lattice search, m (0: off).
+    radius_m: f64,
+    /// The global search's distinctiveness (1 when not judged).
+    distinctiveness: f64,
+}
+
+/// The first round's start: the global search's offset of `b` onto `a` (pyramid levels of the
+/// search) over `±search_radius_m` with the local lattice search off (Gauss–Newton refines from
+/// there; the local search would only re-sample the coarse lattice — its finest-level
+/// ambiguity search still runs); without a global offset, identity with the local search over
+/// the whole radius.
+fn global_start(a: &HeightField, b: &HeightField, search_radius_m: f64) -> Start {
+    match global_offset(a, b, search_radius_m, 20) {
+        Some(g) => Start {
+            prior: Pose4::translation(g.north_m, g.east_m, g.down_m),
+            radius_m: 0.0,
+            distinctiveness: distinctiveness_of(&g),
+        },
+        None => Start {
+            prior: Pose4::default(),
+            radius_m: search_radius_m,
+            distinctiveness: 1.0,
+        },
     }
-    let mut mask = user_mask.clone();
+}
+
+/// One round's registration of `b` onto `a` from `start`: an accepted link whose global
+/// search was not distinctive enough (`min_distinctiveness`) is ambiguous, and the link's
+/// distinctiveness is the smaller of the two.
+fn register_round(a: &Surface, b: &Surface, start: &Start, p: &MergeParams) -> Registration {
+    let mut reg = register(
+        a,
+        b,
+        &Prior {
+            a_from_b: start.prior,
+            gate: None,
+        },
+        &registration_params(p, start.radius_m),
+    );
+    if reg.accepted() && start.distinctiveness < p.min_distinctiveness {
+        reg.reason = LinkReason::Ambiguous;
+    }
+    reg.distinctiveness = reg.distinctiveness.min(start.distinctiveness);
+    reg
+}
+
+/// What a pair's mask loop works on and does not change.
+struct PairSurfaces<'a> {
+    /// Session `a`'s map (registered against).
+    a: &'a SessionMap,
+    /// Session `b`'s map.
+    b: &'a SessionMap,
+    /// `a`'s pyramid down to the refinement level.
+    surface_a: Surface,
+    /// Pyramid levels registered.
+    refine_levels: usize,
+    /// The global search's level in both pyramids.
+    search_level: usize,
+}
+
+/// The mask loop's outcome.
+struct MaskLoop {
+    registration: Registration,
+    rounds: usize,
+    stable: bool,
+    mask: Vec<bool>,
+    compared_cells: usize,
+    residual_sigma_m: f64,
+}
+
+/// Register, grow the change mask from the residuals, register again without it, until the
+/// mask is stable, `max_rounds` is reached, nothing is left of `b` or the registration fails
+/// for a reason changed ground cannot explain.
+fn mask_loop(
+    pair: &PairSurfaces<'_>,
+    mut surface_b: Surface,
+    mut start: Start,
+    mut mask: Vec<bool>,
+    p: &MergeParams,
+) -> MaskLoop {
     let (mut rounds, mut stable, mut compared, mut sigma) = (0, false, 0, f64::NAN);
     let registration = loop {
         rounds += 1;
-        let mut reg = register(
-            &surface_a,
-            &surface_b,
-            &Prior {
-                a_from_b: prior,
-                gate: None,
-            },
-            &registration_params(p, radius),
-        );
-        if reg.accepted() && distinctiveness < p.min_distinctiveness {
-            reg.reason = LinkReason::Ambiguous;
-        }
-        reg.distinctiveness = reg.distinctiveness.min(distinctiveness);
+        let reg = register_round(&pair.surface_a, &surface_b, &start, p);
         // Changed ground can make an otherwise good alignment look ambiguous or noisy (a pit
         // adds the same variance at every offset): mask it and try again before deciding.
         let change_may_explain =
@@ -263,9 +362,9 @@ pub fn register_pair_masked(
         if !(reg.accepted() || change_may_explain) {
             break reg;
         }
-        let up = grow_mask(ma.finest(), fb, &reg.a_from_b, &mask, p);
+        let up = grow_mask(pair.a.finest(), pair.b.finest(), &reg.a_from_b, &mask, p);
         (sigma, compared) = (up.sigma_m, up.compared);
-        prior = reg.a_from_b;
+        start.prior = reg.a_from_b;
         if up.next == mask {
             stable = true;
             break reg;
@@ -275,26 +374,29 @@ pub fn register_pair_masked(
             break reg;
         }
         // Later rounds refine from the estimate: the global search was done.
-        radius = 0.0;
-        match mb.masked_surface(&mask, refine_levels) {
+        start.radius_m = 0.0;
+        match pair.b.masked_surface(&mask, pair.refine_levels) {
             Some(s) => surface_b = s,
             None => break reg,
         }
         // Changed ground adds disagreement at the right offset only, so it can make the
         // global search look ambiguous: judge its distinctiveness again without that ground,
         // and only if it still finds the current estimate.
-        if distinctiveness < p.min_distinctiveness {
-            distinctiveness = masked_distinctiveness(&surface_a, &surface_b, lvl, &prior, p);
+        if start.distinctiveness < p.min_distinctiveness {
+            start.distinctiveness = masked_distinctiveness(
+                &pair.surface_a,
+                &surface_b,
+                pair.search_level,
+                &start.prior,
+                p,
+            );
         }
     };
-    PairLink {
-        a,
-        b,
-        rounds,
-        mask_stable: stable,
+    MaskLoop {
         registration,
+        rounds,
+        stable,
         mask,
-        user_mask,
         compared_cells: compared,
         residual_sigma_m: sigma,
     }
@@ -499,5 +601,136 @@ mod tests {
         assert_eq!(d.iter().filter(|&&x| x).count(), 5);
         let d = dilate(&f, 5, 5, 2);
         assert_eq!(d.iter().filter(|&&x| x).count(), 13);
+    }
+
+    #[test]
+    fn fitted_mask_keeps_a_matching_mask_only() {
+        assert_eq!(fitted_mask(vec![true, false], 2), vec![true, false]);
+        assert_eq!(fitted_mask(vec![true], 3), vec![false; 3]);
+        assert_eq!(fitted_mask(Vec::new(), 2), vec![false; 2]);
+    }
+
+    #[test]
+    fn initial_surface_b_leaves_the_user_mask_out() {
+        let m = map("b", [0.0; 3], 3.0, false);
+        let cells = m.finest().count.len();
+        let whole = initial_surface_b(&m, &vec![false; cells], 2);
+        assert_eq!(whole.levels.len(), 2);
+        assert_eq!(whole.levels[0].count, m.surface.levels[0].count);
+        let mut mask = vec![false; cells];
+        mask[..cells / 2].fill(true);
+        let masked = initial_surface_b(&m, &mask, 2);
+        let want = m.masked_surface(&mask, 2).unwrap();
+        assert_eq!(masked.levels.len(), 2);
+        assert_eq!(masked.levels[0].count, want.levels[0].count);
+        assert!(masked.levels[0].valid_cells() < whole.levels[0].valid_cells());
+    }
+
+    /// Two pit-free maps 1.2 m north and 0.7 m west of each other, and `b`'s global start.
+    fn shifted_pair() -> (SessionMap, SessionMap, Start) {
+        let (a, b) = (
+            map("a", [0.0, 0.0, 0.0], 5.0, false),
+            map("b", [1.2, -0.7, 0.03], 5.0, false),
+        );
+        let lvl = MergeParams::default().search_level;
+        let start = global_start(&a.surface.levels[lvl], &b.surface.levels[lvl], 2.0);
+        (a, b, start)
+    }
+
+    #[test]
+    fn global_start_is_the_global_search_offset() {
+        let (a, b, start) = shifted_pair();
+        let lvl = MergeParams::default().search_level;
+        let (la, lb) = (&a.surface.levels[lvl], &b.surface.levels[lvl]);
+        let g = global_offset(la, lb, 2.0, 20).unwrap();
+        let want = Start {
+            prior: Pose4::translation(g.north_m, g.east_m, g.down_m),
+            radius_m: 0.0,
+            distinctiveness: distinctiveness_of(&g),
+        };
+        assert_eq!(start, want);
+        // p_a = p_b + t: t undoes the shift, to the search lattice's cell.
+        assert!((start.prior.x_m + 1.2).abs() <= la.cell_m, "{start:?}");
+        assert!((start.prior.y_m - 0.7).abs() <= la.cell_m, "{start:?}");
+        // Levels of different cell size: no global offset, the local search does it.
+        let none = global_start(la, &b.surface.levels[lvl + 1], 2.0);
+        let identity = Start {
+            prior: Pose4::default(),
+            radius_m: 2.0,
+            distinctiveness: 1.0,
+        };
+        assert_eq!(none, identity);
+    }
+
+    #[test]
+    fn register_round_marks_an_indistinct_search_ambiguous() {
+        let (a, b, start) = shifted_pair();
+        let p = MergeParams::default();
+        let levels = p.search_level + 1;
+        let (sa, sb) = (truncated(&a.surface, levels), truncated(&b.surface, levels));
+        let good = register_round(&sa, &sb, &start, &p);
+        assert!(good.accepted(), "{:?}", good.reason);
+        assert!(
+            (good.a_from_b.x_m + 1.2).abs() < 0.01,
+            "{:?}",
+            good.a_from_b
+        );
+        let weak = Start {
+            distinctiveness: 0.5 * p.min_distinctiveness,
+            ..start
+        };
+        let r = register_round(&sa, &sb, &weak, &p);
+        assert_eq!(r.reason, LinkReason::Ambiguous);
+        // An accepted registration's start was distinctive enough, so the weak start's is the
+        // smallest.
+        assert_eq!(
+            r.distinctiveness,
+            good.distinctiveness.min(weak.distinctiveness)
+        );
+        assert_eq!(r.a_from_b, good.a_from_b);
+    }
+
+    #[test]
+    fn mask_loop_grows_the_mask_until_it_is_stable() {
+        let maps = [
+            map("a", [0.0, 0.0, 0.0], 8.0, false),
+            map("b", [4.3, -6.1, 0.04], 8.0, true),
+        ];
+        let p = MergeParams::default();
+        let levels = p.search_level + 1;
+        let pair = PairSurfaces {
+            a: &maps[0],
+            b: &maps[1],
+            surface_a: truncated(&maps[0].surface, levels),
+            refine_levels: levels,
+            search_level: p.search_level,
+        };
+        let sb = truncated(&maps[1].surface, levels);
+        let lvl = p.search_level;
+        let start = global_start(
+            &pair.surface_a.levels[lvl],
+            &sb.levels[lvl],
+            p.search_radius_m,
+        );
+        let cells = maps[1].finest().count.len();
+        let one = MergeParams {
+            max_rounds: 1,
+            ..p.clone()
+        };
+        let first = mask_loop(&pair, sb.clone(), start, vec![false; cells], &one);
+        assert_eq!(first.rounds, 1);
+        assert!(!first.stable);
+        let masked_first = first.mask.iter().filter(|&&m| m).count();
+        assert!(masked_first >= 100, "masked {masked_first}");
+        assert!(first.compared_cells > 0 && first.residual_sigma_m > 0.0);
+        let done = mask_loop(&pair, sb, start, vec![false; cells], &p);
+        assert!(done.rounds >= 2 && done.rounds <= p.max_rounds);
+        assert!(
+            done.registration.accepted(),
+            "{:?}",
+            done.registration.reason
+        );
+        // The mask only grows.
+        assert!(first.mask.iter().zip(&done.mask).all(|(f, d)| !f || *d));
     }
 }
