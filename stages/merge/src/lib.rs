@@ -55,6 +55,7 @@ pub mod mask_raster;
 pub mod merge;
 pub mod nonrigid;
 pub mod nonrigid_inputs;
+mod nonrigid_links;
 pub mod output;
 pub mod pair;
 pub mod params;

@@ -35,14 +35,12 @@
 //! depth bias); the non-rigid part is horizontal.
 
 use crate::beacons::BeaconObs;
+use crate::link_information::inverse_block;
 pub use crate::link_information::{LINK_GATE_CHI2, LINK_GATE_CHI2_RANK1};
-use crate::link_information::{gate_for, horizontal_information, inverse_block};
+pub use crate::nonrigid_links::inter_links;
 use crate::session_map::SessionMap;
-use nalgebra::{DMatrix, DVector, Matrix2, Vector2};
-use rayon::prelude::*;
-use seachange_slam::heightfield::HeightField;
+use nalgebra::{DMatrix, DVector, Matrix2, Matrix3, Vector2};
 use seachange_slam::pose4::Pose4;
-use seachange_slam::registration::{Prior, RegistrationParams, Surface, register};
 
 /// Search radius of an inter-session submap registration about the rigid merge's placement, m.
 pub const LINK_SEARCH_RADIUS_M: f64 = 0.3;
@@ -103,6 +101,9 @@ pub struct InterLink {
     pub active: bool,
 }
 
+/// A session pair `(a, b)`, a < b, and the covariance of its relative `(t_north, t_east, ψ)`.
+pub type PairCov3 = (usize, usize, Matrix3<f64>);
+
 /// The joint solution.
 #[derive(Debug, Clone)]
 pub struct NonRigid {
@@ -111,126 +112,13 @@ pub struct NonRigid {
     /// Per session: anchor correction `(dt_north, dt_east, dψ)` (m, m, rad).
     pub anchor_delta: Vec<[f64; 3]>,
     /// Per session: covariance of `(t_north, t_east, ψ)` after the solve.
-    pub anchor_cov: Vec<nalgebra::Matrix3<f64>>,
+    pub anchor_cov: Vec<Matrix3<f64>>,
     /// Per session pair `(a, b)`, a < b: covariance of the relative `(t_north, t_east, ψ)`.
-    pub relative: Vec<(usize, usize, nalgebra::Matrix3<f64>)>,
+    pub relative: Vec<PairCov3>,
     /// The inter-session links considered.
     pub links: Vec<InterLink>,
     /// Gate rounds run.
     pub rounds: usize,
-}
-
-/// The common-frame points of a submap under `anchor` (about the centre).
-fn common_points(c: &SubmapCloud, anchor: &Pose4) -> Vec<[f32; 3]> {
-    let inv = anchor.inverse();
-    c.points
-        .iter()
-        .map(|p| {
-            let q = inv.apply(&[f64::from(p[0]), f64::from(p[1]), f64::from(p[2])]);
-            [q[0] as f32, q[1] as f32, q[2] as f32]
-        })
-        .collect()
-}
-
-fn centroid(points: &[[f32; 3]]) -> Option<[f64; 2]> {
-    if points.is_empty() {
-        return None;
-    }
-    let n = points.len() as f64;
-    let (sx, sy) = points.iter().fold((0.0, 0.0), |a, p| {
-        (a.0 + f64::from(p[0]), a.1 + f64::from(p[1]))
-    });
-    Some([sx / n, sy / n])
-}
-
-/// A registrable surface of common-frame points, changed ground (`masked`, about the centre)
-/// left out.
-fn surface(points: &[[f32; 3]], masked: &(dyn Fn(f64, f64) -> bool + Sync)) -> Option<Surface> {
-    let kept: Vec<[f32; 3]> = points
-        .iter()
-        .filter(|p| !masked(f64::from(p[0]), f64::from(p[1])))
-        .copied()
-        .collect();
-    let f = HeightField::from_points(kept.iter(), 0.1)?;
-    Some(Surface::from_finest(f, 3))
-}
-
-/// Candidate inter-session pairs: each submap of a later session with its nearest submaps of
-/// every earlier session within [`LINK_DISTANCE_M`].
-fn candidates(centroids: &[Option<[f64; 2]>], session_of: &[usize]) -> Vec<(usize, usize)> {
-    let mut out = Vec::new();
-    for b in 0..centroids.len() {
-        let Some(cb) = centroids[b] else { continue };
-        let mut near: Vec<(f64, usize)> = (0..centroids.len())
-            .filter(|&a| session_of[a] < session_of[b])
-            .filter_map(|a| {
-                let ca = centroids[a]?;
-                let d = (ca[0] - cb[0]).hypot(ca[1] - cb[1]);
-                (d <= LINK_DISTANCE_M).then_some((d, a))
-            })
-            .collect();
-        near.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
-        out.extend(near.iter().take(LINKS_PER_SUBMAP).map(|&(_, a)| (a, b)));
-    }
-    out
-}
-
-/// Register every candidate pair in the common frame under the rigid anchors; also returns
-/// every submap's common-frame centroid (global order; `[0, 0]` for an empty submap), which
-/// the joint solve linearises the anchors' yaw about.
-pub fn inter_links(
-    sessions: &[SessionSubmaps],
-    anchors: &[Pose4],
-    masked: &(dyn Fn(f64, f64) -> bool + Sync),
-) -> (Vec<InterLink>, Vec<[f64; 2]>) {
-    let flat: Vec<&SubmapCloud> = sessions.iter().flat_map(|s| s.submaps.iter()).collect();
-    let common: Vec<Vec<[f32; 3]>> = flat
-        .par_iter()
-        .map(|c| common_points(c, &anchors[c.session]))
-        .collect();
-    let centroids: Vec<Option<[f64; 2]>> = common.iter().map(|p| centroid(p)).collect();
-    let session_of: Vec<usize> = flat.iter().map(|c| c.session).collect();
-    let pairs = candidates(&centroids, &session_of);
-    // The finest-level ambiguity search needs to look no farther than the search window:
-    // a second minimum beyond it cannot be chosen.
-    let params = RegistrationParams {
-        search_radius_m: LINK_SEARCH_RADIUS_M,
-        fine_ambiguity_radius_m: LINK_SEARCH_RADIUS_M,
-        min_sigma_m: LINK_MIN_SIGMA_M,
-        estimate_yaw: false,
-        ..RegistrationParams::default()
-    };
-    let surfaces: Vec<Option<Surface>> = common.par_iter().map(|p| surface(p, masked)).collect();
-    let links = pairs
-        .par_iter()
-        .filter_map(|&(a, b)| {
-            let (sa, sb) = (surfaces[a].as_ref()?, surfaces[b].as_ref()?);
-            let prior = Prior {
-                a_from_b: Pose4::default(),
-                gate: None,
-            };
-            let r = register(sa, sb, &prior, &params);
-            if !r.accepted() {
-                return None;
-            }
-            let info = horizontal_information(&r.information)?;
-            Some(InterLink {
-                gate_chi2: gate_for(&info),
-                a,
-                b,
-                m: [r.a_from_b.x_m, r.a_from_b.y_m],
-                info,
-                residual_m: [f64::NAN; 2],
-                chi2: f64::NAN,
-                active: true,
-            })
-        })
-        .collect();
-    let centroids = centroids
-        .into_iter()
-        .map(|c| c.unwrap_or([0.0; 2]))
-        .collect();
-    (links, centroids)
 }
 
 /// The normal equations `H x = g` of the linear problem `Σ Jᵢ xᵢ − r ~ N(0, Λ⁻¹)`.
@@ -419,7 +307,10 @@ fn add_beacon_factors(pb: &mut Problem, lay: &Layout, anchors: &[Pose4], beacons
     }
 }
 
-/// Solve the joint problem with the gate loop.
+/// Solve the joint problem with the gate loop: solve ([`prior_problem`] plus the active
+/// links), score every link at the solution ([`score_links`]), reject the worst or all far
+/// beyond the gate ([`reject_links`]) and solve again, until every active link is within its
+/// gate or [`MAX_GATE_ROUNDS`] rounds ran; `None` when the normal equations are singular.
 pub fn solve(
     sessions: &[SessionSubmaps],
     anchors: &[Pose4],
@@ -429,116 +320,193 @@ pub fn solve(
     beacons: &Beacons<'_>,
 ) -> Option<NonRigid> {
     let lay = Layout::new(sessions, beacons.positions_m.len());
+    let owner = submap_owners(sessions);
+    let rows = link_rows(&links, &owner, &lay, anchors, centroids_common);
+    let mut rounds = 0;
+    loop {
+        rounds += 1;
+        let mut pb = prior_problem(&lay, sessions, anchors, prior_sigma, beacons);
+        add_link_factors(&mut pb, &links, &rows);
+        let chol = crate::dense_llt::DenseLlt::new(&pb.h)?;
+        let x = chol.solve_vector(&pb.g);
+        let gate = score_links(&mut links, &rows, &x);
+        if gate.worst.is_none() || rounds >= MAX_GATE_ROUNDS {
+            let (anchor_cov, relative) = anchor_covariances(&chol, &lay, sessions.len());
+            return Some(NonRigid {
+                delta_m: submap_deltas(&x, &lay, &owner),
+                anchor_delta: anchor_deltas(&x, &lay, sessions.len()),
+                anchor_cov,
+                relative,
+                links,
+                rounds,
+            });
+        }
+        reject_links(&mut links, &gate);
+    }
+}
+
+/// `(session, submap)` of every global submap index, sessions in order.
+fn submap_owners(sessions: &[SessionSubmaps]) -> Vec<(usize, usize)> {
     let mut owner = Vec::new();
     for (s, ss) in sessions.iter().enumerate() {
         for k in 0..ss.submaps.len() {
             owner.push((s, k));
         }
     }
-    let mut rounds = 0;
-    loop {
-        rounds += 1;
-        let mut pb = Problem::new(lay.n);
-        add_session_factors(&mut pb, &lay, sessions, anchors, prior_sigma);
-        add_beacon_factors(&mut pb, &lay, anchors, beacons);
-        for k in 0..beacons.positions_m.len() {
-            // A beacon without an active factor stays where the rigid merge put it.
-            pb.prior(lay.beacon(k), 0.0, 1e6);
-            pb.prior(lay.beacon(k) + 1, 0.0, 1e6);
-        }
-        let rows: Vec<Vec<(usize, DMatrix<f64>)>> = links
-            .iter()
-            .map(|l| {
-                let mut terms = Vec::new();
-                for (idx, sign) in [(l.b, 1.0), (l.a, -1.0)] {
-                    let (s, k) = owner[idx];
-                    let (jd, ja) = move_jacobian(&anchors[s], centroids_common[idx]);
-                    terms.push((lay.delta(s, k), jd * sign));
-                    terms.push((lay.anchor(s), ja * sign));
-                }
-                terms
-            })
-            .collect();
-        for (l, t) in links.iter().zip(&rows) {
-            if l.active {
-                pb.add(t, Vector2::new(l.m[0], l.m[1]), &l.info);
+    owner
+}
+
+/// One link's `Δ_b − Δ_a` as terms `(first unknown, 2×w block)`: the `δ` and anchor blocks of
+/// [`move_jacobian`] at each submap's common-frame centroid, `b`'s positive, `a`'s negative.
+type LinkRow = Vec<(usize, DMatrix<f64>)>;
+
+/// The [`LinkRow`] of every link.
+fn link_rows(
+    links: &[InterLink],
+    owner: &[(usize, usize)],
+    lay: &Layout,
+    anchors: &[Pose4],
+    centroids_common: &[[f64; 2]],
+) -> Vec<LinkRow> {
+    links
+        .iter()
+        .map(|l| {
+            let mut terms = Vec::new();
+            for (idx, sign) in [(l.b, 1.0), (l.a, -1.0)] {
+                let (s, k) = owner[idx];
+                let (jd, ja) = move_jacobian(&anchors[s], centroids_common[idx]);
+                terms.push((lay.delta(s, k), jd * sign));
+                terms.push((lay.anchor(s), ja * sign));
             }
-        }
-        let chol = crate::dense_llt::DenseLlt::new(&pb.h)?;
-        let x = chol.solve_vector(&pb.g);
-        let mut worst: Option<(f64, usize)> = None;
-        let mut beyond = Vec::new();
-        for (i, (l, t)) in links.iter_mut().zip(&rows).enumerate() {
-            let mut pred = Vector2::zeros();
-            for (start, j) in t {
-                let xi = x.rows(*start, j.ncols());
-                pred += j * xi;
-            }
-            let e = pred - Vector2::new(l.m[0], l.m[1]);
-            l.residual_m = [e[0], e[1]];
-            l.chi2 = (e.transpose() * l.info * e)[(0, 0)];
-            if l.active && l.chi2 > l.gate_chi2 {
-                beyond.push(i);
-                let excess = l.chi2 / l.gate_chi2;
-                if worst.is_none_or(|w| excess > w.0) {
-                    worst = Some((excess, i));
-                }
-            }
-        }
-        let far: Vec<usize> = beyond
-            .iter()
-            .copied()
-            .filter(|&i| links[i].chi2 > 4.0 * links[i].gate_chi2)
-            .collect();
-        let done = worst.is_none() || rounds >= MAX_GATE_ROUNDS;
-        if !done {
-            if far.is_empty() {
-                if let Some((_, i)) = worst {
-                    links[i].active = false;
-                }
-            } else {
-                far.iter().for_each(|&i| links[i].active = false);
-            }
-            continue;
-        }
-        // Only the anchors' rows and columns of H⁻¹ are published.
-        let idx: Vec<usize> = (0..sessions.len())
-            .flat_map(|s| {
-                let i = lay.anchor(s);
-                (0..3).map(move |k| i + k)
-            })
-            .collect();
-        let cov = inverse_block(&chol, &idx);
-        let delta_m = (0..owner.len())
-            .map(|g| {
-                let (s, k) = owner[g];
-                let i = lay.delta(s, k);
-                [x[i], x[i + 1]]
-            })
-            .collect();
-        let anchor_delta = (0..sessions.len())
-            .map(|s| {
-                let i = lay.anchor(s);
-                [x[i], x[i + 1], x[i + 2]]
-            })
-            .collect();
-        let anchor_cov = (0..sessions.len())
-            .map(|s| cov.fixed_view::<3, 3>(3 * s, 3 * s).into_owned())
-            .collect();
-        let starts: Vec<usize> = (0..sessions.len()).map(|s| 3 * s).collect();
-        let relative = crate::relative::pair_blocks(&cov, &starts, 3)
-            .into_iter()
-            .map(|(a, b, m)| (a, b, m.fixed_view::<3, 3>(0, 0).into_owned()))
-            .collect();
-        return Some(NonRigid {
-            delta_m,
-            anchor_delta,
-            anchor_cov,
-            relative,
-            links,
-            rounds,
-        });
+            terms
+        })
+        .collect()
+}
+
+/// Every factor but the inter-session links: the session-internal and anchor factors, the
+/// shared beacons' factors, and a weak prior (1000 m) holding a beacon without an active factor
+/// where the rigid merge put it.
+fn prior_problem(
+    lay: &Layout,
+    sessions: &[SessionSubmaps],
+    anchors: &[Pose4],
+    prior_sigma: &[[f64; 4]],
+    beacons: &Beacons<'_>,
+) -> Problem {
+    let mut pb = Problem::new(lay.n);
+    add_session_factors(&mut pb, lay, sessions, anchors, prior_sigma);
+    add_beacon_factors(&mut pb, lay, anchors, beacons);
+    for k in 0..beacons.positions_m.len() {
+        pb.prior(lay.beacon(k), 0.0, 1e6);
+        pb.prior(lay.beacon(k) + 1, 0.0, 1e6);
     }
+    pb
+}
+
+/// The active links' factors `Δ_b − Δ_a = m` with their information.
+fn add_link_factors(pb: &mut Problem, links: &[InterLink], rows: &[LinkRow]) {
+    for (l, t) in links.iter().zip(rows) {
+        if l.active {
+            pb.add(t, Vector2::new(l.m[0], l.m[1]), &l.info);
+        }
+    }
+}
+
+/// The active links beyond their gate after a solve.
+#[derive(Debug, Clone, PartialEq)]
+struct GateCheck {
+    /// The largest `χ²/gate` and its link.
+    worst: Option<(f64, usize)>,
+    /// Every active link with `χ² > gate`, in order.
+    beyond: Vec<usize>,
+}
+
+/// Every link's residual and `χ²` at the solution `x` (inactive ones too, for the report), and
+/// the active links beyond their gate.
+fn score_links(links: &mut [InterLink], rows: &[LinkRow], x: &DVector<f64>) -> GateCheck {
+    let mut worst: Option<(f64, usize)> = None;
+    let mut beyond = Vec::new();
+    for (i, (l, t)) in links.iter_mut().zip(rows).enumerate() {
+        let mut pred = Vector2::zeros();
+        for (start, j) in t {
+            let xi = x.rows(*start, j.ncols());
+            pred += j * xi;
+        }
+        let e = pred - Vector2::new(l.m[0], l.m[1]);
+        l.residual_m = [e[0], e[1]];
+        l.chi2 = (e.transpose() * l.info * e)[(0, 0)];
+        if l.active && l.chi2 > l.gate_chi2 {
+            beyond.push(i);
+            let excess = l.chi2 / l.gate_chi2;
+            if worst.is_none_or(|w| excess > w.0) {
+                worst = Some((excess, i));
+            }
+        }
+    }
+    GateCheck { worst, beyond }
+}
+
+/// Deactivate every link beyond four times its gate, or, when there is none, the worst.
+fn reject_links(links: &mut [InterLink], gate: &GateCheck) {
+    let far: Vec<usize> = gate
+        .beyond
+        .iter()
+        .copied()
+        .filter(|&i| links[i].chi2 > 4.0 * links[i].gate_chi2)
+        .collect();
+    if far.is_empty() {
+        if let Some((_, i)) = gate.worst {
+            links[i].active = false;
+        }
+    } else {
+        far.iter().for_each(|&i| links[i].active = false);
+    }
+}
+
+/// Every submap's `δ` (north, east) of the solution `x`, in global submap order.
+fn submap_deltas(x: &DVector<f64>, lay: &Layout, owner: &[(usize, usize)]) -> Vec<[f64; 2]> {
+    owner
+        .iter()
+        .map(|&(s, k)| {
+            let i = lay.delta(s, k);
+            [x[i], x[i + 1]]
+        })
+        .collect()
+}
+
+/// Every session's anchor correction `(dtₙ, dtₑ, dψ)` of the solution `x`.
+fn anchor_deltas(x: &DVector<f64>, lay: &Layout, sessions: usize) -> Vec<[f64; 3]> {
+    (0..sessions)
+        .map(|s| {
+            let i = lay.anchor(s);
+            [x[i], x[i + 1], x[i + 2]]
+        })
+        .collect()
+}
+
+/// Per-session 3×3 covariance blocks of the anchors, and per pair `a < b` the relative
+/// covariance, from the anchors' rows and columns of `H⁻¹` only (the ones published).
+fn anchor_covariances(
+    chol: &crate::dense_llt::DenseLlt,
+    lay: &Layout,
+    sessions: usize,
+) -> (Vec<Matrix3<f64>>, Vec<PairCov3>) {
+    let idx: Vec<usize> = (0..sessions)
+        .flat_map(|s| {
+            let i = lay.anchor(s);
+            (0..3).map(move |k| i + k)
+        })
+        .collect();
+    let cov = inverse_block(chol, &idx);
+    let anchor_cov = (0..sessions)
+        .map(|s| cov.fixed_view::<3, 3>(3 * s, 3 * s).into_owned())
+        .collect();
+    let starts: Vec<usize> = (0..sessions).map(|s| 3 * s).collect();
+    let relative = crate::relative::pair_blocks(&cov, &starts, 3)
+        .into_iter()
+        .map(|(a, b, m)| (a, b, m.fixed_view::<3, 3>(0, 0).into_owned()))
+        .collect();
+    (anchor_cov, relative)
 }
 
 /// A session's submap clouds from its map's points and their ping indices, given each
@@ -635,5 +603,234 @@ mod tests {
             ((last - first) + 0.05).abs() < 0.015,
             "bend removed: {first} {last}"
         );
+    }
+
+    /// Two sessions of 2 and 1 submaps (10 m apart), stiff chains, no intra-session links.
+    fn two_sessions() -> Vec<SessionSubmaps> {
+        let sub = |s: usize, x: f32| SubmapCloud {
+            session: s,
+            t_mid_s: 0.0,
+            pings: (0, 1),
+            points: vec![[x, 0.0, 1.0]],
+        };
+        vec![
+            SessionSubmaps {
+                submaps: vec![sub(0, 0.0), sub(0, 10.0)],
+                chain_var_m2: vec![[1e-4, 1e-4]],
+                links: Vec::new(),
+            },
+            SessionSubmaps {
+                submaps: vec![sub(1, 0.0)],
+                chain_var_m2: Vec::new(),
+                links: Vec::new(),
+            },
+        ]
+    }
+
+    fn link(a: usize, b: usize, m: [f64; 2]) -> InterLink {
+        InterLink {
+            a,
+            b,
+            m,
+            info: Matrix2::identity() * 1e4,
+            residual_m: [f64::NAN; 2],
+            chi2: f64::NAN,
+            gate_chi2: LINK_GATE_CHI2,
+            active: true,
+        }
+    }
+
+    #[test]
+    fn submap_owners_enumerates_sessions_in_order() {
+        assert_eq!(submap_owners(&two_sessions()), vec![(0, 0), (0, 1), (1, 0)]);
+        assert!(submap_owners(&[]).is_empty());
+    }
+
+    #[test]
+    fn link_rows_are_b_minus_a_move_jacobians() {
+        let sessions = two_sessions();
+        let lay = Layout::new(&sessions, 0);
+        let anchors = [
+            Pose4::default(),
+            Pose4 {
+                yaw_rad: 0.3,
+                ..Pose4::default()
+            },
+        ];
+        let centroids = [[0.0, 0.0], [10.0, 0.0], [1.0, 2.0]];
+        let owner = submap_owners(&sessions);
+        let rows = link_rows(&[link(1, 2, [0.0; 2])], &owner, &lay, &anchors, &centroids);
+        let (jd_b, ja_b) = move_jacobian(&anchors[1], centroids[2]);
+        let (jd_a, ja_a) = move_jacobian(&anchors[0], centroids[1]);
+        let want = vec![
+            (lay.delta(1, 0), jd_b),
+            (lay.anchor(1), ja_b),
+            (lay.delta(0, 1), -jd_a),
+            (lay.anchor(0), -ja_a),
+        ];
+        assert_eq!(rows, vec![want]);
+    }
+
+    #[test]
+    fn prior_problem_alone_keeps_the_rigid_solution() {
+        // Without inter-session links nothing moves a submap, the anchors' corrections undo
+        // their priors' means (θ + d ~ N(0, σ²)) and an unobserved beacon stays put.
+        let sessions = two_sessions();
+        let positions = [[1.0, 2.0, 3.0]];
+        let beacons = Beacons {
+            obs: &[],
+            positions_m: &positions,
+        };
+        let lay = Layout::new(&sessions, 1);
+        let anchors = [
+            Pose4 {
+                x_m: 0.5,
+                y_m: -0.2,
+                z_m: 0.0,
+                yaw_rad: 0.01,
+            },
+            Pose4::default(),
+        ];
+        let prior = [[1.0, 1.0, 1.0, 0.1]; 2];
+        let pb = prior_problem(&lay, &sessions, &anchors, &prior, &beacons);
+        assert_eq!(pb.h.nrows(), lay.n);
+        assert_eq!(pb.h[(lay.beacon(0), lay.beacon(0))], 1e-6);
+        let x = crate::dense_llt::DenseLlt::new(&pb.h)
+            .unwrap()
+            .solve_vector(&pb.g);
+        let a = anchor_deltas(&x, &lay, 2);
+        assert!((a[0][0] + 0.5).abs() < 1e-9 && (a[0][1] - 0.2).abs() < 1e-9);
+        assert!((a[0][2] + 0.01).abs() < 1e-9 && a[1].iter().all(|v| v.abs() < 1e-9));
+        let d = submap_deltas(&x, &lay, &submap_owners(&sessions));
+        assert!(d.iter().flatten().all(|v| v.abs() < 1e-9), "{d:?}");
+        assert!(x[lay.beacon(0)].abs() < 1e-9 && x[lay.beacon(0) + 1].abs() < 1e-9);
+    }
+
+    #[test]
+    fn add_link_factors_adds_active_links_only() {
+        let sessions = two_sessions();
+        let lay = Layout::new(&sessions, 0);
+        let anchors = [Pose4::default(); 2];
+        let centroids = [[0.0, 0.0], [10.0, 0.0], [1.0, 2.0]];
+        let owner = submap_owners(&sessions);
+        let mut links = vec![link(0, 2, [0.1, 0.0])];
+        let rows = link_rows(&links, &owner, &lay, &anchors, &centroids);
+        links[0].active = false;
+        let mut off = Problem::new(lay.n);
+        add_link_factors(&mut off, &links, &rows);
+        assert!(off.h.iter().chain(off.g.iter()).all(|&v| v == 0.0));
+        links[0].active = true;
+        let mut on = Problem::new(lay.n);
+        add_link_factors(&mut on, &links, &rows);
+        let mut want = Problem::new(lay.n);
+        want.add(&rows[0], Vector2::new(0.1, 0.0), &links[0].info);
+        assert_eq!((on.h, on.g), (want.h, want.g));
+    }
+
+    #[test]
+    fn score_links_and_reject_links_gate_worst_first() {
+        let sessions = two_sessions();
+        let lay = Layout::new(&sessions, 0);
+        let anchors = [Pose4::default(); 2];
+        let centroids = [[0.0, 0.0], [10.0, 0.0], [1.0, 2.0]];
+        let owner = submap_owners(&sessions);
+        // At x = 0 every residual is −m: χ² = 1e4·|m|² against a gate of LINK_GATE_CHI2.
+        let g = LINK_GATE_CHI2;
+        let m = |chi2: f64| [(chi2 / 1e4).sqrt(), 0.0];
+        let mut links = vec![
+            link(0, 2, m(0.5 * g)),
+            link(1, 2, m(2.0 * g)),
+            link(0, 2, m(3.0 * g)),
+        ];
+        links[2].active = false;
+        let rows = link_rows(&links, &owner, &lay, &anchors, &centroids);
+        let x = DVector::zeros(lay.n);
+        let gate = score_links(&mut links, &rows, &x);
+        assert!((links[1].chi2 - 2.0 * g).abs() < 1e-9 * g);
+        assert_eq!(links[1].residual_m, [-links[1].m[0], 0.0]);
+        assert!(links[2].chi2 > 0.0, "inactive links are scored too");
+        assert_eq!(gate.beyond, vec![1]);
+        assert!(
+            gate.worst
+                .is_some_and(|(e, i)| i == 1 && (e - 2.0).abs() < 1e-9)
+        );
+        reject_links(&mut links, &gate);
+        assert_eq!(
+            links.iter().map(|l| l.active).collect::<Vec<_>>(),
+            [true, false, false]
+        );
+        // Beyond four times the gate, all such links go at once, not only the worst.
+        let mut links = vec![
+            link(0, 2, m(5.0 * g)),
+            link(1, 2, m(6.0 * g)),
+            link(0, 2, m(2.0 * g)),
+        ];
+        let rows = rows_for(&links, &lay, &anchors, &centroids);
+        let gate = score_links(&mut links, &rows, &x);
+        assert_eq!(gate.beyond, vec![0, 1, 2]);
+        reject_links(&mut links, &gate);
+        assert_eq!(
+            links.iter().map(|l| l.active).collect::<Vec<_>>(),
+            [false, false, true]
+        );
+        let mut quiet = vec![link(0, 2, m(0.5 * g))];
+        let rows = rows_for(&quiet, &lay, &anchors, &centroids);
+        let gate = score_links(&mut quiet, &rows, &x);
+        assert_eq!(
+            gate,
+            GateCheck {
+                worst: None,
+                beyond: Vec::new()
+            }
+        );
+    }
+
+    fn rows_for(
+        links: &[InterLink],
+        lay: &Layout,
+        anchors: &[Pose4],
+        centroids: &[[f64; 2]],
+    ) -> Vec<LinkRow> {
+        link_rows(
+            links,
+            &submap_owners(&two_sessions()),
+            lay,
+            anchors,
+            centroids,
+        )
+    }
+
+    #[test]
+    fn solution_parts_read_their_unknowns() {
+        let sessions = two_sessions();
+        let lay = Layout::new(&sessions, 0);
+        let x = DVector::from_iterator(lay.n, (0..lay.n).map(|i| i as f64));
+        let d = submap_deltas(&x, &lay, &submap_owners(&sessions));
+        assert_eq!(d, vec![[0.0, 1.0], [2.0, 3.0], [4.0, 5.0]]);
+        assert_eq!(
+            anchor_deltas(&x, &lay, 2),
+            vec![[6.0, 7.0, 8.0], [9.0, 10.0, 11.0]]
+        );
+    }
+
+    #[test]
+    fn anchor_covariances_are_blocks_of_the_inverse() {
+        // A random SPD H over two sessions' unknowns.
+        let lay = Layout::new(&two_sessions(), 0);
+        let n = lay.n;
+        let a = DMatrix::from_fn(n, n, |r, c| ((r * 7 + c * 3) as f64 * 0.37).sin());
+        let h = &a * a.transpose() + DMatrix::identity(n, n);
+        let chol = crate::dense_llt::DenseLlt::new(&h).unwrap();
+        let (cov, relative) = anchor_covariances(&chol, &lay, 2);
+        let inv = h.try_inverse().unwrap();
+        let block = |i: usize, j: usize| inv.fixed_view::<3, 3>(i, j).into_owned();
+        let (a0, a1) = (lay.anchor(0), lay.anchor(1));
+        assert!((cov[0] - block(a0, a0)).abs().max() < 1e-10);
+        assert!((cov[1] - block(a1, a1)).abs().max() < 1e-10);
+        assert_eq!(relative.len(), 1);
+        let (ra, rb, rel) = &relative[0];
+        assert_eq!((*ra, *rb), (0, 1));
+        let want = block(a0, a0) + block(a1, a1) - block(a0, a1) - block(a1, a0);
+        assert!((rel - want).abs().max() < 1e-10);
     }
 }

@@ -1,0 +1,126 @@
+//! The non-rigid solve's inter-session links ([`crate::nonrigid`]): every submap in the
+//! common frame under its session's rigid anchor, candidate pairs between sessions by centroid
+//! distance, and their terrain registrations with the change mask left out.
+
+use crate::link_information::{gate_for, horizontal_information};
+use crate::nonrigid::{
+    InterLink, LINK_DISTANCE_M, LINK_MIN_SIGMA_M, LINK_SEARCH_RADIUS_M, LINKS_PER_SUBMAP,
+    SessionSubmaps, SubmapCloud,
+};
+use rayon::prelude::*;
+use seachange_slam::heightfield::HeightField;
+use seachange_slam::pose4::Pose4;
+use seachange_slam::registration::{Prior, RegistrationParams, Surface, register};
+
+/// The common-frame points of a submap under `anchor` (about the centre).
+fn common_points(c: &SubmapCloud, anchor: &Pose4) -> Vec<[f32; 3]> {
+    let inv = anchor.inverse();
+    c.points
+        .iter()
+        .map(|p| {
+            let q = inv.apply(&[f64::from(p[0]), f64::from(p[1]), f64::from(p[2])]);
+            [q[0] as f32, q[1] as f32, q[2] as f32]
+        })
+        .collect()
+}
+
+fn centroid(points: &[[f32; 3]]) -> Option<[f64; 2]> {
+    if points.is_empty() {
+        return None;
+    }
+    let n = points.len() as f64;
+    let (sx, sy) = points.iter().fold((0.0, 0.0), |a, p| {
+        (a.0 + f64::from(p[0]), a.1 + f64::from(p[1]))
+    });
+    Some([sx / n, sy / n])
+}
+
+/// A registrable surface of common-frame points, changed ground (`masked`, about the centre)
+/// left out.
+fn surface(points: &[[f32; 3]], masked: &(dyn Fn(f64, f64) -> bool + Sync)) -> Option<Surface> {
+    let kept: Vec<[f32; 3]> = points
+        .iter()
+        .filter(|p| !masked(f64::from(p[0]), f64::from(p[1])))
+        .copied()
+        .collect();
+    let f = HeightField::from_points(kept.iter(), 0.1)?;
+    Some(Surface::from_finest(f, 3))
+}
+
+/// Candidate inter-session pairs: each submap of a later session with its nearest submaps of
+/// every earlier session within [`LINK_DISTANCE_M`].
+fn candidates(centroids: &[Option<[f64; 2]>], session_of: &[usize]) -> Vec<(usize, usize)> {
+    let mut out = Vec::new();
+    for b in 0..centroids.len() {
+        let Some(cb) = centroids[b] else { continue };
+        let mut near: Vec<(f64, usize)> = (0..centroids.len())
+            .filter(|&a| session_of[a] < session_of[b])
+            .filter_map(|a| {
+                let ca = centroids[a]?;
+                let d = (ca[0] - cb[0]).hypot(ca[1] - cb[1]);
+                (d <= LINK_DISTANCE_M).then_some((d, a))
+            })
+            .collect();
+        near.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+        out.extend(near.iter().take(LINKS_PER_SUBMAP).map(|&(_, a)| (a, b)));
+    }
+    out
+}
+
+/// Register every candidate pair in the common frame under the rigid anchors; also returns
+/// every submap's common-frame centroid (global order; `[0, 0]` for an empty submap), which
+/// the joint solve linearises the anchors' yaw about.
+pub fn inter_links(
+    sessions: &[SessionSubmaps],
+    anchors: &[Pose4],
+    masked: &(dyn Fn(f64, f64) -> bool + Sync),
+) -> (Vec<InterLink>, Vec<[f64; 2]>) {
+    let flat: Vec<&SubmapCloud> = sessions.iter().flat_map(|s| s.submaps.iter()).collect();
+    let common: Vec<Vec<[f32; 3]>> = flat
+        .par_iter()
+        .map(|c| common_points(c, &anchors[c.session]))
+        .collect();
+    let centroids: Vec<Option<[f64; 2]>> = common.iter().map(|p| centroid(p)).collect();
+    let session_of: Vec<usize> = flat.iter().map(|c| c.session).collect();
+    let pairs = candidates(&centroids, &session_of);
+    // The finest-level ambiguity search needs to look no farther than the search window:
+    // a second minimum beyond it cannot be chosen.
+    let params = RegistrationParams {
+        search_radius_m: LINK_SEARCH_RADIUS_M,
+        fine_ambiguity_radius_m: LINK_SEARCH_RADIUS_M,
+        min_sigma_m: LINK_MIN_SIGMA_M,
+        estimate_yaw: false,
+        ..RegistrationParams::default()
+    };
+    let surfaces: Vec<Option<Surface>> = common.par_iter().map(|p| surface(p, masked)).collect();
+    let links = pairs
+        .par_iter()
+        .filter_map(|&(a, b)| {
+            let (sa, sb) = (surfaces[a].as_ref()?, surfaces[b].as_ref()?);
+            let prior = Prior {
+                a_from_b: Pose4::default(),
+                gate: None,
+            };
+            let r = register(sa, sb, &prior, &params);
+            if !r.accepted() {
+                return None;
+            }
+            let info = horizontal_information(&r.information)?;
+            Some(InterLink {
+                gate_chi2: gate_for(&info),
+                a,
+                b,
+                m: [r.a_from_b.x_m, r.a_from_b.y_m],
+                info,
+                residual_m: [f64::NAN; 2],
+                chi2: f64::NAN,
+                active: true,
+            })
+        })
+        .collect();
+    let centroids = centroids
+        .into_iter()
+        .map(|c| c.unwrap_or([0.0; 2]))
+        .collect();
+    (links, centroids)
+}
