@@ -62,6 +62,7 @@ pub mod params;
 pub mod relative;
 pub mod session_map;
 pub mod stage;
+mod summary;
 
 pub use params::MergeParams;
 pub use stage::MergeStage;

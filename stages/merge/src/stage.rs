@@ -4,6 +4,7 @@
 //! `sessions/<session>/navigation_merged.csv`.
 
 use crate::MergeError;
+use crate::anchors::AnchorSolution;
 use crate::apply::merged_navigation;
 use crate::beacons::BeaconObs;
 use crate::beacons::{read_session_beacons, shared};
@@ -12,11 +13,12 @@ use crate::merge::{Exclusion, MergeResult, SharedBeacons, merge_sessions};
 use crate::nonrigid::{Beacons, NonRigid, inter_links, solve};
 use crate::nonrigid_inputs::{corrected, session_submaps};
 use crate::output::write_submap_links;
-use crate::output::{AnchorMode, link_status, write_anchors, write_beacons, write_links};
+use crate::output::{AnchorMode, write_anchors, write_beacons, write_links};
 use crate::params::{MergeParams, PARAM_DOCS};
 use crate::session_map::{
     SessionMap, check_map_memory, session_map, session_points_by_ping, site_centre,
 };
+use crate::summary::{MaskAreas, RunView, record};
 use rayon::prelude::*;
 use seachange_core::config::{ConfigDoc, ConfigError, SiteConfig};
 use seachange_core::memory::MemoryBudget;
@@ -26,10 +28,9 @@ use seachange_core::stage::{
     Instance, NodeId, ParamDoc, Stage, StageContext, StageError, Warning, default_typed,
     resolve_checked, typed_checked,
 };
-use seachange_core::zones::in_any;
+use seachange_core::zones::{Zone, in_any};
 use seachange_grid::site_zones::read_site_zones;
 use seachange_grid::{Band, ProjectedFrame, write_geotiff};
-use serde_json::json;
 
 /// The merge stage.
 #[derive(Debug, Clone, Copy, Default)]
@@ -106,36 +107,16 @@ impl Stage for MergeStage {
         let p: MergeParams = ctx.params()?;
         p.check().map_err(StageError::Params)?;
         let reference = reference_index(ctx.site, &p).map_err(StageError::Params)?;
-        let names: Vec<String> = ctx
-            .site
-            .sessions
-            .iter()
-            .map(|s| s.name().to_string())
-            .collect();
-        let mut navs = Vec::with_capacity(names.len());
-        for n in &names {
-            let path = ctx
-                .input_of(SLAM.stage, n)?
-                .join(SLAM.nav_file_in_artifact(n));
-            navs.push(NavTable::read_csv(&path).map_err(StageError::failed)?);
-        }
-        let centre = site_centre(&navs[reference]).ok_or_else(|| {
-            StageError::failed(MergeError::Input(format!(
-                "reference session `{}` has no finite navigation row",
-                names[reference]
-            )))
-        })?;
+        let names = session_names(ctx.site);
+        let navs = read_navs(ctx, &names)?;
+        let centre = reference_centre(&navs, &names, reference)?;
         let ingest: Vec<&std::path::Path> = names
             .iter()
             .map(|n| ctx.input_of("ingest", n))
             .collect::<Result<_, _>>()?;
         let (maps, pings) = build_maps(&names, &ingest, &navs, centre, &p)?;
         let frame = site_frame(ctx.site, &navs, p.search_radius_m).map_err(StageError::failed)?;
-        let zones = match p.exclude.as_str() {
-            "" => Vec::new(),
-            f => read_site_zones(&ctx.site.doc.base_dir().join(f), &ctx.site.site.crs)
-                .map_err(StageError::failed)?,
-        };
+        let zones = exclusion_zones(ctx.site, &p.exclude)?;
         let in_zone = |n: f64, e: f64| {
             let (x, y) = frame.to_projected(n, e);
             in_any(&zones, x, y)
@@ -165,41 +146,103 @@ impl Stage for MergeStage {
         };
         drop(maps);
         write_outputs(ctx, &names, &r, &p)?;
-        if !beacons.ids.is_empty() {
-            write_beacons(
-                &ctx.artifact_dir.join("beacons.csv"),
-                &names,
-                &beacons,
-                &r.solution,
-                centre,
-            )?;
-            ctx.publish("beacons.csv", "merge/beacons.csv");
-        }
-        if let Some((nr, owner)) = &nonrigid {
-            write_submap_links(
-                &ctx.artifact_dir.join("submap_links.csv"),
-                &names,
-                owner,
-                &nr.links,
-            )?;
-            ctx.publish("submap_links.csv", "merge/submap_links.csv");
-        }
+        let shared = SharedTables {
+            beacons: &beacons,
+            solution: &r.solution,
+            centre,
+            nonrigid: nonrigid.as_ref(),
+        };
+        write_shared_tables(ctx, &names, &shared)?;
         let areas = write_mask(ctx, mask.as_ref(), &frame)?;
-        let nr_summary = nonrigid
-            .as_ref()
-            .map(|(nr, owner)| nonrigid_summary(&names, nr, owner));
-        let beacon_summary = beacons_summary(&names, &beacons, &r);
-        record(
-            ctx,
-            &names,
+        let view = RunView {
+            names: &names,
             reference,
             centre,
-            &r,
-            &p,
-            (areas, nr_summary, beacon_summary),
-        );
+            r: &r,
+            p: &p,
+        };
+        record(ctx, &view, areas, nonrigid.as_ref(), &beacons);
         Ok(())
     }
+}
+
+/// Every session's name, in config order.
+fn session_names(site: &SiteConfig) -> Vec<String> {
+    site.sessions.iter().map(|s| s.name().to_string()).collect()
+}
+
+/// Every session's slam navigation (its artifact's navigation file), in `names`' order.
+fn read_navs(ctx: &StageContext<'_>, names: &[String]) -> Result<Vec<NavTable>, StageError> {
+    let mut navs = Vec::with_capacity(names.len());
+    for n in names {
+        let path = ctx
+            .input_of(SLAM.stage, n)?
+            .join(SLAM.nav_file_in_artifact(n));
+        navs.push(NavTable::read_csv(&path).map_err(StageError::failed)?);
+    }
+    Ok(navs)
+}
+
+/// The site centre ([`site_centre`]) of the reference session's navigation; an error naming
+/// the session when it has no finite row.
+fn reference_centre(
+    navs: &[NavTable],
+    names: &[String],
+    reference: usize,
+) -> Result<[f64; 3], StageError> {
+    site_centre(&navs[reference]).ok_or_else(|| {
+        StageError::failed(MergeError::Input(format!(
+            "reference session `{}` has no finite navigation row",
+            names[reference]
+        )))
+    })
+}
+
+/// `[merge] exclude`'s zones in the site CRS (the file relative to the config folder); none
+/// when the key is empty.
+fn exclusion_zones(site: &SiteConfig, exclude: &str) -> Result<Vec<Zone>, StageError> {
+    match exclude {
+        "" => Ok(Vec::new()),
+        f => read_site_zones(&site.doc.base_dir().join(f), &site.site.crs)
+            .map_err(StageError::failed),
+    }
+}
+
+/// What [`write_shared_tables`] writes from.
+struct SharedTables<'a> {
+    beacons: &'a SharedBeacons,
+    solution: &'a AnchorSolution,
+    centre: [f64; 3],
+    nonrigid: Option<&'a (NonRigid, Vec<(usize, usize)>)>,
+}
+
+/// `beacons.csv` when LBL beacons are shared (published as `merge/beacons.csv`) and
+/// `submap_links.csv` after a non-rigid solve (`merge/submap_links.csv`).
+fn write_shared_tables(
+    ctx: &mut StageContext<'_>,
+    names: &[String],
+    t: &SharedTables<'_>,
+) -> Result<(), StageError> {
+    if !t.beacons.ids.is_empty() {
+        write_beacons(
+            &ctx.artifact_dir.join("beacons.csv"),
+            names,
+            t.beacons,
+            t.solution,
+            t.centre,
+        )?;
+        ctx.publish("beacons.csv", "merge/beacons.csv");
+    }
+    if let Some((nr, owner)) = t.nonrigid {
+        write_submap_links(
+            &ctx.artifact_dir.join("submap_links.csv"),
+            names,
+            owner,
+            &nr.links,
+        )?;
+        ctx.publish("submap_links.csv", "merge/submap_links.csv");
+    }
+    Ok(())
 }
 
 fn write_outputs(
@@ -382,33 +425,6 @@ fn nonrigid_step(
     Ok(Some((nr, owner)))
 }
 
-/// `summary.json` → `merge.nonrigid`.
-fn nonrigid_summary(
-    names: &[String],
-    nr: &NonRigid,
-    owner: &[(usize, usize)],
-) -> serde_json::Value {
-    let mut pairs = serde_json::Map::new();
-    for l in &nr.links {
-        let key = format!("{}__{}", names[owner[l.a].0], names[owner[l.b].0]);
-        let e = pairs
-            .entry(key)
-            .or_insert_with(|| json!({"accepted": 0, "rejected_gate": 0}));
-        let k = if l.active {
-            "accepted"
-        } else {
-            "rejected_gate"
-        };
-        e[k] = json!(e[k].as_u64().unwrap_or(0) + 1);
-    }
-    json!({
-        "submap_links": nr.links.len(),
-        "accepted": nr.links.iter().filter(|l| l.active).count(),
-        "gate_rounds": nr.rounds,
-        "per_pair": pairs,
-    })
-}
-
 /// The projected frame over every session's navigation, padded by the search radius (maps
 /// move by up to that much).
 fn site_frame(
@@ -420,13 +436,6 @@ fn site_frame(
     ProjectedFrame::over_tracks(&site.site, &tracks, pad_m)
         .map_err(|e| MergeError::Input(e.to_string()))?
         .ok_or_else(|| MergeError::Input("no session has a finite navigation row".into()))
-}
-
-/// Areas of the mask raster, m²: changed ground and user zones, over covered ground.
-#[derive(Debug, Clone, Copy, Default)]
-struct MaskAreas {
-    changed_m2: f64,
-    excluded_m2: f64,
 }
 
 /// Write `mask.tif` (published as `merge/mask.tif`).
@@ -466,118 +475,6 @@ fn write_mask(
     })
 }
 
-fn record(
-    ctx: &mut StageContext<'_>,
-    names: &[String],
-    reference: usize,
-    centre: [f64; 3],
-    r: &MergeResult,
-    p: &MergeParams,
-    (areas, nonrigid, beacons): (MaskAreas, Option<serde_json::Value>, serde_json::Value),
-) {
-    for (i, m) in r.modes.iter().enumerate() {
-        if *m == AnchorMode::Unaligned {
-            ctx.warn(Warning::new(
-                "session_unaligned",
-                format!(
-                    "session {}: no accepted link to the reference session {}; its merged navigation is its own absolute estimate",
-                    names[i], names[reference]
-                ),
-            ));
-        }
-    }
-    let mut links = Vec::new();
-    let mut excluded = 0.0;
-    for (k, l) in r.links.iter().enumerate() {
-        let active = r.link_index[k].is_some_and(|j| r.solution.link_active[j]);
-        let area = l.masked_cells() as f64 * p.cell_m * p.cell_m;
-        excluded += area;
-        if l.registration.accepted() && !l.mask_stable {
-            ctx.warn(Warning::new(
-                "change_mask_not_stable",
-                format!(
-                    "sessions {} and {}: the change mask still grew after {} rounds (raise [merge] max_rounds)",
-                    names[l.a], names[l.b], l.rounds
-                ),
-            ));
-        }
-        links.push(json!({
-            "a": names[l.a],
-            "b": names[l.b],
-            "status": link_status(l, active),
-            "reason": l.registration.reason.as_str(),
-            "rounds": l.rounds,
-            "masked_area_m2": area,
-            "user_masked_area_m2": l.user_masked_cells() as f64 * p.cell_m * p.cell_m,
-            "residual_sigma_m": finite(l.residual_sigma_m),
-        }));
-    }
-    let mut anchors = serde_json::Map::new();
-    for (i, n) in names.iter().enumerate() {
-        let a = &r.solution.anchors[i];
-        let c = &r.solution.covariance[i];
-        anchors.insert(
-            n.clone(),
-            json!({
-                "mode": r.modes[i].as_str(),
-                "north_m": a.x_m, "east_m": a.y_m, "down_m": a.z_m,
-                "heading_deg": a.yaw_rad.to_degrees(),
-                "sigma_north_m": c[(0, 0)].sqrt(), "sigma_east_m": c[(1, 1)].sqrt(),
-                "sigma_down_m": c[(2, 2)].sqrt(), "sigma_heading_deg": c[(3, 3)].sqrt().to_degrees(),
-            }),
-        );
-    }
-    ctx.summary(
-        "merge",
-        json!({
-            "reference": names[reference],
-            "centre_ned_m": centre,
-            "links": links,
-            "anchors": anchors,
-            "excluded_area_m2": excluded,
-            "mask": {
-                "changed_area_m2": areas.changed_m2,
-                "user_excluded_area_m2": areas.excluded_m2,
-                "user_zones": p.exclude,
-            },
-            "nonrigid": nonrigid.unwrap_or(serde_json::Value::Null),
-            "beacons": beacons,
-        }),
-    );
-}
-
-/// `summary.json` → `merge.beacons`: per shared beacon, the sessions whose factor was kept
-/// and rejected and the largest kept χ².
-fn beacons_summary(names: &[String], b: &SharedBeacons, r: &MergeResult) -> serde_json::Value {
-    let mut out = serde_json::Map::new();
-    for (k, id) in b.ids.iter().enumerate() {
-        let mut kept = Vec::new();
-        let mut rejected = Vec::new();
-        let mut max_chi2: f64 = 0.0;
-        for (i, o) in b.obs.iter().enumerate().filter(|(_, o)| o.beacon == k) {
-            if r.solution.beacon_active.get(i).copied().unwrap_or(false) {
-                kept.push(names[o.session].clone());
-                max_chi2 = max_chi2.max(r.solution.beacon_chi2[i]);
-            } else {
-                rejected.push(names[o.session].clone());
-            }
-        }
-        out.insert(
-            id.clone(),
-            json!({"sessions": kept, "rejected_sessions": rejected, "max_chi2": finite(max_chi2)}),
-        );
-    }
-    serde_json::Value::Object(out)
-}
-
-fn finite(v: f64) -> serde_json::Value {
-    if v.is_finite() {
-        json!(v)
-    } else {
-        serde_json::Value::Null
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -596,5 +493,200 @@ mod tests {
             );
         }
         assert_eq!(keys.len(), PARAM_DOCS.len());
+    }
+
+    const CFG: &str = r#"
+[site]
+name = "t"
+origin_lat_deg = 27.5
+origin_lon_deg = -93.4
+crs = "EPSG:32615"
+
+[[sessions]]
+name = "pre"
+path = "b/pre"
+epoch = "pre"
+
+[[sessions]]
+name = "post"
+path = "b/post"
+epoch = "post"
+
+[output]
+dir = "out"
+"#;
+
+    fn site(dir: &std::path::Path) -> SiteConfig {
+        let doc = ConfigDoc::from_text(&dir.join("site.toml"), CFG);
+        SiteConfig::from_doc(&doc).unwrap()
+    }
+
+    /// A navigation table of `n` rows at (north, east, down) + row index.
+    fn nav(n: usize, at: [f64; 3]) -> NavTable {
+        let col = |k: usize| (0..n).map(|i| at[k] + i as f64).collect::<Vec<_>>();
+        let zero = vec![0.0; n];
+        NavTable {
+            time_s: col(0),
+            north_m: col(0),
+            east_m: col(1),
+            down_m: col(2),
+            roll_deg: zero.clone(),
+            pitch_deg: zero.clone(),
+            heading_deg: zero,
+            sigma_north_m: vec![0.1; n],
+            sigma_east_m: vec![0.1; n],
+            sigma_down_m: vec![0.1; n],
+        }
+    }
+
+    #[test]
+    fn session_names_keep_config_order() {
+        let dir = tempfile::tempdir().unwrap();
+        assert_eq!(session_names(&site(dir.path())), ["pre", "post"]);
+    }
+
+    #[test]
+    fn read_navs_reads_each_sessions_slam_navigation() {
+        let dir = tempfile::tempdir().unwrap();
+        let site = site(dir.path());
+        let names = session_names(&site);
+        let mut inputs = Vec::new();
+        let mut want = Vec::new();
+        for (k, n) in names.iter().enumerate() {
+            let art = dir.path().join(format!("slam-{n}"));
+            let path = art.join(SLAM.nav_file_in_artifact(n));
+            std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+            let t = nav(3, [k as f64, 10.0, 20.0]);
+            t.write_csv(&path).unwrap();
+            want.push(NavTable::read_csv(&path).unwrap());
+            inputs.push((NodeId::new(SLAM.stage, n), art));
+        }
+        let params = serde_json::Value::Null;
+        let progress = |_: u64, _: u64| {};
+        let ctx = StageContext::new(
+            &site,
+            "site",
+            None,
+            &params,
+            &inputs,
+            &[],
+            dir.path(),
+            &progress,
+        );
+        let navs = read_navs(&ctx, &names).unwrap();
+        assert_eq!(navs, want);
+        assert_eq!(navs[1].north_m[0], 1.0);
+        let missing = StageContext::new(
+            &site,
+            "site",
+            None,
+            &params,
+            &inputs[..1],
+            &[],
+            dir.path(),
+            &progress,
+        );
+        let e = read_navs(&missing, &names).unwrap_err().to_string();
+        assert!(e.contains("post"), "{e}");
+    }
+
+    #[test]
+    fn reference_centre_is_the_reference_mean_or_an_error() {
+        let names = ["pre".to_string(), "post".to_string()];
+        let navs = [nav(3, [0.0, 10.0, 20.0]), nav(0, [0.0; 3])];
+        assert_eq!(
+            reference_centre(&navs, &names, 0).unwrap(),
+            [1.0, 11.0, 21.0]
+        );
+        let e = reference_centre(&navs, &names, 1).unwrap_err().to_string();
+        assert!(
+            e.contains("reference session `post` has no finite navigation row"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn exclusion_zones_are_read_only_when_configured() {
+        let dir = tempfile::tempdir().unwrap();
+        let site = site(dir.path());
+        assert!(exclusion_zones(&site, "").unwrap().is_empty());
+        let e = exclusion_zones(&site, "no-such-zones.geojson")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("no-such-zones.geojson"), "{e}");
+    }
+
+    #[test]
+    fn write_shared_tables_writes_and_publishes_what_exists() {
+        let dir = tempfile::tempdir().unwrap();
+        let site = site(dir.path());
+        let names = session_names(&site);
+        let params = serde_json::Value::Null;
+        let progress = |_: u64, _: u64| {};
+        let solution = AnchorSolution {
+            anchors: Vec::new(),
+            covariance: Vec::new(),
+            relative: Vec::new(),
+            link_chi2: Vec::new(),
+            link_active: Vec::new(),
+            beacons_m: vec![[1.0, 2.0, 3.0]],
+            beacon_chi2: Vec::new(),
+            beacon_residual_m: Vec::new(),
+            beacon_active: Vec::new(),
+            iterations: 0,
+        };
+        let none = SharedBeacons::default();
+        let mut ctx = StageContext::new(
+            &site,
+            "site",
+            None,
+            &params,
+            &[],
+            &[],
+            dir.path(),
+            &progress,
+        );
+        let empty = SharedTables {
+            beacons: &none,
+            solution: &solution,
+            centre: [0.0; 3],
+            nonrigid: None,
+        };
+        write_shared_tables(&mut ctx, &names, &empty).unwrap();
+        assert!(ctx.record().publish.is_empty());
+        assert!(!dir.path().join("beacons.csv").exists());
+        let beacons = SharedBeacons {
+            obs: vec![BeaconObs {
+                session: 1,
+                beacon: 0,
+                position_m: [1.0, 2.0, 3.0],
+                information: nalgebra::Matrix3::identity(),
+            }],
+            ids: vec!["B1".into()],
+        };
+        let nr = NonRigid {
+            delta_m: Vec::new(),
+            anchor_delta: Vec::new(),
+            anchor_cov: Vec::new(),
+            relative: Vec::new(),
+            links: Vec::new(),
+            rounds: 1,
+        };
+        let both = (nr, Vec::new());
+        let tables = SharedTables {
+            beacons: &beacons,
+            solution: &solution,
+            centre: [5.0, 6.0, 7.0],
+            nonrigid: Some(&both),
+        };
+        write_shared_tables(&mut ctx, &names, &tables).unwrap();
+        let published: Vec<&str> = ctx.record().publish.iter().map(|p| p.to.as_str()).collect();
+        assert_eq!(published, ["merge/beacons.csv", "merge/submap_links.csv"]);
+        let want = dir.path().join("want.csv");
+        write_beacons(&want, &names, &beacons, &solution, [5.0, 6.0, 7.0]).unwrap();
+        let read = |p: std::path::PathBuf| std::fs::read_to_string(p).unwrap();
+        assert_eq!(read(dir.path().join("beacons.csv")), read(want));
+        let links = read(dir.path().join("submap_links.csv"));
+        assert_eq!(links.lines().count(), 1, "header only: {links}");
     }
 }
