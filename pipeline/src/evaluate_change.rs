@@ -229,25 +229,115 @@ fn score(
     d_from: &seachange_core::grid::Grid<f64>,
     d_to: &seachange_core::grid::Grid<f64>,
 ) -> (ChangeMetrics, Vec<f32>) {
+    let (tally, truth_m) = tally_cells(r, frame, off, d_from, d_to);
+    (change_metrics(pair, method, tally, budget), truth_m)
+}
+
+/// The true elevation change at cell `(row, col)` of `s` (projected): its centre mapped to
+/// NED by `frame`, shifted by `−off` (north, east), `d_from − d_to` there (bilinear); `None`
+/// when the frame is singular or a truth terrain does not cover it.
+fn true_change_at(
+    s: &seachange_core::grid::GridSpec,
+    (row, col): (usize, usize),
+    frame: &seachange_grid::ProjectedFrame,
+    off: [f64; 2],
+    d_from: &seachange_core::grid::Grid<f64>,
+    d_to: &seachange_core::grid::Grid<f64>,
+) -> Option<f64> {
+    let (northing, easting) = s.center(row, col);
+    let (n, e) = frame.to_ned(easting, northing)?;
+    let (n, e) = (n - off[0], e - off[1]);
+    let t = d_from.sample_bilinear(n, e) - d_to.sample_bilinear(n, e);
+    t.is_finite().then_some(t)
+}
+
+/// Counts and sums of a difference map's cells by their true change.
+#[derive(Debug, Default, PartialEq)]
+struct CellTally {
+    /// Cells compared.
+    compared: u64,
+    /// Cells with |Δ_true| ≥ 10 cm, and of those flagged with the right sign.
+    changed: u64,
+    detected: u64,
+    /// Cells with 1.5 cm ≤ |Δ_true| < 10 cm, and of those flagged with the right sign.
+    subtle: u64,
+    subtle_detected: u64,
+    /// Cells with |Δ_true| < 5 mm, of those flagged, and of those with |Δ| > 1.96 σ.
+    stable: u64,
+    false_change: u64,
+    beyond: u64,
+    /// |Δ| of the stable cells, m.
+    stable_abs_m: Vec<f64>,
+    /// |Δ − Δ_true| of the changed cells, m.
+    changed_err_m: Vec<f64>,
+    /// Flagged stable cells by detection scale.
+    false_by_scale: std::collections::BTreeMap<String, u64>,
+    /// Subtle cells flagged with the right sign by detection scale.
+    subtle_by_scale: std::collections::BTreeMap<String, u64>,
+    /// True removed and added volume, m³.
+    true_removed_m3: f64,
+    true_added_m3: f64,
+    /// |Δ|·area of cells flagged where the truth changed by < 1.5 cm, m³.
+    false_change_m3: f64,
+}
+
+impl CellTally {
+    /// One compared cell: the map's change `d_m`, class `class` (−1, 0, 1), σ `sigma_m`,
+    /// the true change `t_m`, the cell area and the detection scale band's value (if any).
+    fn add(
+        &mut self,
+        d_m: f64,
+        class: f32,
+        sigma_m: f32,
+        t_m: f64,
+        area_m2: f64,
+        scale: Option<f32>,
+    ) {
+        let (d, c, t, a) = (d_m, class, t_m, area_m2);
+        let key = || scale.map_or("?".to_string(), |v| format!("{v:.2}"));
+        self.compared += 1;
+        self.true_removed_m3 += a * (-t).max(0.0);
+        self.true_added_m3 += a * t.max(0.0);
+        if c != 0.0 && t.abs() < 0.015 {
+            self.false_change_m3 += a * d.abs();
+        }
+        let right_sign = f64::from(c) == t.signum() && c != 0.0;
+        if t.abs() >= 0.10 {
+            self.changed += 1;
+            self.detected += u64::from(right_sign);
+            self.changed_err_m.push((d - t).abs());
+        } else if t.abs() >= 0.015 {
+            self.subtle += 1;
+            self.subtle_detected += u64::from(right_sign);
+            if right_sign {
+                *self.subtle_by_scale.entry(key()).or_default() += 1;
+            }
+        } else if t.abs() < 0.005 {
+            self.stable += 1;
+            self.false_change += u64::from(c != 0.0);
+            if c != 0.0 {
+                *self.false_by_scale.entry(key()).or_default() += 1;
+            }
+            self.beyond += u64::from(d.abs() > 1.96 * f64::from(sigma_m));
+            self.stable_abs_m.push(d.abs());
+        }
+    }
+}
+
+/// Every cell of `r` with a finite change and class and a true change ([`true_change_at`])
+/// into a [`CellTally`], and the true change on `r`'s cells (NaN where not compared).
+fn tally_cells(
+    r: &seachange_grid::RasterBands,
+    frame: &seachange_grid::ProjectedFrame,
+    off: [f64; 2],
+    d_from: &seachange_core::grid::Grid<f64>,
+    d_to: &seachange_core::grid::Grid<f64>,
+) -> (CellTally, Vec<f32>) {
     let s = r.spec;
     let a = s.cell_m * s.cell_m;
     let (change, sigma, class) = (&r.bands[0], &r.bands[1], &r.bands[2]);
-    let (
-        mut compared,
-        mut changed,
-        mut det,
-        mut subtle,
-        mut sdet,
-        mut stable,
-        mut false_c,
-        mut beyond,
-    ) = (0u64, 0u64, 0u64, 0u64, 0u64, 0u64, 0u64, 0u64);
-    let (mut stable_abs, mut changed_err) = (Vec::new(), Vec::new());
     let scale_band = r.bands.get(4);
-    let key = |i: usize| scale_band.map_or("?".to_string(), |b| format!("{:.2}", b[i]));
-    let mut false_by: std::collections::BTreeMap<String, u64> = Default::default();
-    let mut subtle_by: std::collections::BTreeMap<String, u64> = Default::default();
-    let (mut removed, mut added, mut false_m3) = (0.0, 0.0, 0.0);
+    let mut tally = CellTally::default();
     let mut truth_m = vec![f32::NAN; s.len()];
     for row in 0..s.rows {
         for col in 0..s.cols {
@@ -256,67 +346,47 @@ fn score(
             if !d.is_finite() || !c.is_finite() {
                 continue;
             }
-            let (northing, easting) = s.center(row, col);
-            let Some((n, e)) = frame.to_ned(easting, northing) else {
+            let Some(t) = true_change_at(&s, (row, col), frame, off, d_from, d_to) else {
                 continue;
             };
-            let (n, e) = (n - off[0], e - off[1]);
-            let t = d_from.sample_bilinear(n, e) - d_to.sample_bilinear(n, e);
-            if !t.is_finite() {
-                continue;
-            }
             truth_m[i] = t as f32;
-            compared += 1;
-            removed += a * (-t).max(0.0);
-            added += a * t.max(0.0);
-            if c != 0.0 && t.abs() < 0.015 {
-                false_m3 += a * d.abs();
-            }
-            let right_sign = f64::from(c) == t.signum() && c != 0.0;
-            if t.abs() >= 0.10 {
-                changed += 1;
-                det += u64::from(right_sign);
-                changed_err.push((d - t).abs());
-            } else if t.abs() >= 0.015 {
-                subtle += 1;
-                sdet += u64::from(right_sign);
-                if right_sign {
-                    *subtle_by.entry(key(i)).or_default() += 1;
-                }
-            } else if t.abs() < 0.005 {
-                stable += 1;
-                false_c += u64::from(c != 0.0);
-                if c != 0.0 {
-                    *false_by.entry(key(i)).or_default() += 1;
-                }
-                beyond += u64::from(d.abs() > 1.96 * f64::from(sigma[i]));
-                stable_abs.push(d.abs());
-            }
+            tally.add(d, c, sigma[i], t, a, scale_band.map(|b| b[i]));
         }
     }
+    (tally, truth_m)
+}
+
+/// The metrics of a tally, with the reported volumes of the map's budget.
+fn change_metrics(
+    pair: String,
+    method: &str,
+    t: CellTally,
+    budget: &serde_json::Value,
+) -> ChangeMetrics {
     let frac = |k: u64, n: u64| if n > 0 { k as f64 / n as f64 } else { f64::NAN };
-    let stable_abs = sorted_finite(stable_abs);
-    let changed_err = sorted_finite(changed_err);
+    let stable_abs = sorted_finite(t.stable_abs_m);
+    let changed_err = sorted_finite(t.changed_err_m);
     let (removed_m3, removed_sigma_m3) = band_budget(budget, "thresholded", "lowering");
     let (added_m3, added_sigma_m3) = band_budget(budget, "thresholded", "raising");
     let (removed_region_m3, removed_region_sigma_m3) = band_budget(budget, "regions", "lowering");
     let (added_region_m3, added_region_sigma_m3) = band_budget(budget, "regions", "raising");
-    let metrics = ChangeMetrics {
+    let (stable, subtle) = (t.stable, t.subtle);
+    ChangeMetrics {
         pair,
         method: method.to_string(),
-        compared_cells: compared,
-        changed_cells: changed,
-        detected_fraction: frac(det, changed),
+        compared_cells: t.compared,
+        changed_cells: t.changed,
+        detected_fraction: frac(t.detected, t.changed),
         subtle_cells: subtle,
-        subtle_detected_fraction: frac(sdet, subtle),
+        subtle_detected_fraction: frac(t.subtle_detected, subtle),
         stable_cells: stable,
-        false_change_fraction: frac(false_c, stable),
-        stable_beyond_1_96_sigma: frac(beyond, stable),
+        false_change_fraction: frac(t.false_change, stable),
+        stable_beyond_1_96_sigma: frac(t.beyond, stable),
         stable_abs_median_m: quantile_sorted(&stable_abs, 0.5),
         stable_abs_p95_m: quantile_sorted(&stable_abs, 0.95),
         changed_abs_error_median_m: quantile_sorted(&changed_err, 0.5),
-        true_removed_m3: removed,
-        true_added_m3: added,
+        true_removed_m3: t.true_removed_m3,
+        true_added_m3: t.true_added_m3,
         removed_m3,
         removed_sigma_m3,
         added_m3,
@@ -325,17 +395,18 @@ fn score(
         removed_region_sigma_m3,
         added_region_m3,
         added_region_sigma_m3,
-        false_change_by_scale: false_by
+        false_change_by_scale: t
+            .false_by_scale
             .into_iter()
             .map(|(k, v)| (k, frac(v, stable)))
             .collect(),
-        subtle_detected_by_scale: subtle_by
+        subtle_detected_by_scale: t
+            .subtle_by_scale
             .into_iter()
             .map(|(k, v)| (k, frac(v, subtle)))
             .collect(),
-        false_change_m3: false_m3,
-    };
-    (metrics, truth_m)
+        false_change_m3: t.false_change_m3,
+    }
 }
 
 /// A plain-text table.
@@ -462,4 +533,161 @@ pub fn format_series(rows: &[SeriesMetrics]) -> String {
         ));
     }
     t
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use seachange_core::grid::{Grid, GridSpec};
+    use seachange_grid::{ProjectedFrame, RasterBands};
+
+    /// easting = east + 100 m, northing = north + 200 m.
+    fn frame() -> ProjectedFrame {
+        ProjectedFrame {
+            crs: String::new(),
+            crs_wkt: String::new(),
+            affine: [100.0, 0.0, 1.0, 200.0, 1.0, 0.0],
+            residual_m: 0.0,
+            extent_m: [0.0; 4],
+        }
+    }
+
+    /// A 1 m truth terrain over NED [0, 10)² of depth `f(north, east)` at the cell centres.
+    fn terrain(f: impl Fn(f64, f64) -> f64) -> Grid<f64> {
+        let spec = GridSpec::at_origin(10, 10, 1.0);
+        let data = (0..100)
+            .map(|i| {
+                let (n, e) = spec.center(i / 10, i % 10);
+                f(n, e)
+            })
+            .collect();
+        Grid { spec, data }
+    }
+
+    /// A projected 3×3 map of 1 m cells whose south-west corner is NED (2, 2).
+    fn map_spec() -> GridSpec {
+        GridSpec {
+            north0_m: 202.0,
+            east0_m: 102.0,
+            cell_m: 1.0,
+            rows: 3,
+            cols: 3,
+        }
+    }
+
+    #[test]
+    fn true_change_at_maps_the_cell_centre_to_ned_and_offsets_it() {
+        let (from, to) = (terrain(|n, e| 0.1 * n + 0.2 * e), terrain(|_, _| 0.0));
+        let t = true_change_at(&map_spec(), (0, 0), &frame(), [0.5, -0.5], &from, &to);
+        // Centre (202.5, 102.5) → NED (2.5, 2.5) → minus the offset (2.0, 3.0).
+        let want = 0.1 * 2.0 + 0.2 * 3.0;
+        assert!(t.is_some_and(|t| (t - want).abs() < 1e-12), "{t:?}");
+        let outside = true_change_at(&map_spec(), (2, 2), &frame(), [-9.0, 0.0], &from, &to);
+        assert_eq!(outside, None);
+        let singular = ProjectedFrame {
+            affine: [0.0; 6],
+            ..frame()
+        };
+        assert_eq!(
+            true_change_at(&map_spec(), (0, 0), &singular, [0.0; 2], &from, &to),
+            None
+        );
+    }
+
+    #[test]
+    fn cell_tally_classifies_by_true_change() {
+        let mut t = CellTally::default();
+        t.add(0.2, 1.0, 0.01, 0.15, 2.0, Some(0.5)); // changed, detected
+        t.add(-0.2, 1.0, 0.01, -0.15, 2.0, None); // changed, wrong sign
+        t.add(-0.02, -1.0, 0.01, -0.03, 2.0, Some(1.0)); // subtle, detected
+        t.add(0.05, 1.0, 0.01, 0.001, 2.0, None); // stable, false change beyond 1.96 σ
+        t.add(0.001, 0.0, 0.01, 0.0, 2.0, None); // stable, quiet
+        t.add(0.0, 0.0, 0.01, 0.01, 2.0, None); // between stable and subtle
+        assert_eq!(
+            (
+                t.compared,
+                t.changed,
+                t.detected,
+                t.subtle,
+                t.subtle_detected
+            ),
+            (6, 2, 1, 1, 1)
+        );
+        assert_eq!((t.stable, t.false_change, t.beyond), (2, 1, 1));
+        assert_eq!(t.stable_abs_m, vec![0.05, 0.001]);
+        assert_eq!(t.changed_err_m.len(), 2);
+        assert!((t.changed_err_m[0] - 0.05).abs() < 1e-12);
+        assert!((t.changed_err_m[1] - 0.05).abs() < 1e-12);
+        assert_eq!(t.false_by_scale.get("?"), Some(&1));
+        assert_eq!(t.subtle_by_scale.get("1.00"), Some(&1));
+        assert!((t.true_removed_m3 - 2.0 * (0.15 + 0.03)).abs() < 1e-12);
+        assert!((t.true_added_m3 - 2.0 * (0.15 + 0.001 + 0.01)).abs() < 1e-12);
+        assert!((t.false_change_m3 - 2.0 * 0.05).abs() < 1e-12);
+    }
+
+    #[test]
+    fn tally_cells_skips_empty_and_uncovered_cells() {
+        let (from, to) = (terrain(|n, _| 0.02 * n), terrain(|_, _| 0.0));
+        let s = map_spec();
+        let mut change = vec![0.03f32; 9];
+        change[4] = f32::NAN;
+        let mut class = vec![1.0f32; 9];
+        class[1] = f32::NAN;
+        let r = RasterBands {
+            spec: s,
+            crs_wkt: String::new(),
+            descriptions: Vec::new(),
+            bands: vec![
+                change.clone(),
+                vec![0.01; 9],
+                class.clone(),
+                vec![0.0; 9],
+                vec![0.5; 9],
+            ],
+        };
+        // Shifted 5.5 m north the top row's centres are beyond the truth's last centre.
+        let off = [-5.5, 0.0];
+        let (tally, truth) = tally_cells(&r, &frame(), off, &from, &to);
+        let mut want = CellTally::default();
+        for i in 0..9 {
+            let t = true_change_at(&s, (i / 3, i % 3), &frame(), off, &from, &to);
+            match t {
+                Some(t) if i != 1 && i != 4 => {
+                    assert_eq!(truth[i], t as f32);
+                    want.add(f64::from(change[i]), class[i], 0.01, t, 1.0, Some(0.5));
+                }
+                _ => assert!(truth[i].is_nan(), "{i}"),
+            }
+        }
+        assert_eq!(tally.compared, 4);
+        assert_eq!(tally, want);
+    }
+
+    #[test]
+    fn change_metrics_turns_counts_into_fractions() {
+        let mut t = CellTally::default();
+        t.add(0.2, 1.0, 0.01, 0.15, 2.0, None);
+        t.add(0.05, 1.0, 0.01, 0.001, 2.0, Some(0.5));
+        t.add(0.001, 0.0, 0.01, 0.0, 2.0, None);
+        let budget = serde_json::json!({
+            "thresholded": { "lowering": { "volume_m3": 1.5, "volume_sigma_m3": 0.2 } },
+            "regions": { "raising": { "volume_m3": 3.0, "volume_sigma_m3": 0.4 } },
+        });
+        let m = change_metrics("a__b".into(), "slam", t, &budget);
+        assert_eq!((m.pair.as_str(), m.method.as_str()), ("a__b", "slam"));
+        assert_eq!(
+            (m.compared_cells, m.changed_cells, m.stable_cells),
+            (3, 1, 2)
+        );
+        assert_eq!(m.detected_fraction, 1.0);
+        assert!(m.subtle_detected_fraction.is_nan(), "no subtle cells");
+        assert_eq!(m.false_change_fraction, 0.5);
+        assert_eq!(m.stable_beyond_1_96_sigma, 0.5);
+        assert_eq!(m.false_change_by_scale.get("0.50"), Some(&0.5));
+        assert_eq!((m.removed_m3, m.removed_sigma_m3), (1.5, 0.2));
+        assert_eq!((m.added_region_m3, m.added_region_sigma_m3), (3.0, 0.4));
+        assert!(m.added_m3.is_nan() && m.removed_region_m3.is_nan());
+        assert_eq!(m.stable_abs_p95_m, quantile_sorted(&[0.001, 0.05], 0.95));
+        assert!((m.false_change_m3 - 0.1).abs() < 1e-12);
+    }
 }
