@@ -256,15 +256,19 @@ fn true_change_at(
 struct CellTally {
     /// Cells compared.
     compared: u64,
-    /// Cells with |Δ_true| ≥ 10 cm, and of those flagged with the right sign.
+    /// Cells with |Δ_true| ≥ 10 cm.
     changed: u64,
+    /// Of those, flagged with the right sign.
     detected: u64,
-    /// Cells with 1.5 cm ≤ |Δ_true| < 10 cm, and of those flagged with the right sign.
+    /// Cells with 1.5 cm ≤ |Δ_true| < 10 cm.
     subtle: u64,
+    /// Of those, flagged with the right sign.
     subtle_detected: u64,
-    /// Cells with |Δ_true| < 5 mm, of those flagged, and of those with |Δ| > 1.96 σ.
+    /// Cells with |Δ_true| < 5 mm.
     stable: u64,
+    /// Of those, flagged (false change).
     false_change: u64,
+    /// Of those, with |Δ| > 1.96 σ_Δ.
     beyond: u64,
     /// |Δ| of the stable cells, m.
     stable_abs_m: Vec<f64>,
@@ -274,8 +278,9 @@ struct CellTally {
     false_by_scale: std::collections::BTreeMap<String, u64>,
     /// Subtle cells flagged with the right sign by detection scale.
     subtle_by_scale: std::collections::BTreeMap<String, u64>,
-    /// True removed and added volume, m³.
+    /// True removed volume, m³.
     true_removed_m3: f64,
+    /// True added volume, m³.
     true_added_m3: f64,
     /// |Δ|·area of cells flagged where the truth changed by < 1.5 cm, m³.
     false_change_m3: f64,
