@@ -195,8 +195,29 @@ impl NavTable {
     ///
     /// # Errors
     ///
-    /// [`crate::CoreError::Io`] as [`crate::atomic::write_atomic_with`].
+    /// [`crate::CoreError::Io`] as [`crate::atomic::write_atomic_with`], and (kind
+    /// `InvalidInput`, nothing written) when the columns do not all have the same length.
     pub fn write_csv(&self, path: &Path) -> Result<(), crate::CoreError> {
+        let n = self.len();
+        let lengths = [
+            self.north_m.len(),
+            self.east_m.len(),
+            self.down_m.len(),
+            self.roll_deg.len(),
+            self.pitch_deg.len(),
+            self.heading_deg.len(),
+            self.sigma_north_m.len(),
+            self.sigma_east_m.len(),
+            self.sigma_down_m.len(),
+        ];
+        if lengths.iter().any(|&l| l != n) {
+            let message = format!("columns differ in length ({n} times, others {lengths:?})");
+            return Err(crate::CoreError::io(
+                path,
+                "writing a navigation table",
+                std::io::Error::new(std::io::ErrorKind::InvalidInput, message),
+            ));
+        }
         crate::atomic::write_atomic_with(path, |w| {
             writeln!(w, "{HEADER}")?;
             for i in 0..self.len() {
@@ -285,6 +306,18 @@ impl NavTable {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn write_csv_refuses_ragged_columns_and_writes_nothing() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("navigation.csv");
+        let mut t = NavTable::default();
+        t.push(0.0, [1.0, 2.0, 3.0], [0.0; 3], [0.1; 3]);
+        t.sigma_down_m.pop();
+        let err = t.write_csv(&path).unwrap_err().to_string();
+        assert!(err.contains("columns differ in length"), "{err}");
+        assert!(!path.exists());
+    }
 
     #[test]
     fn offsets_between_navigations() {
