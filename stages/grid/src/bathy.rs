@@ -23,6 +23,14 @@ use seachange_core::grid::{Grid, GridSpec};
 use seachange_core::memory::{MemoryBudget, MemoryError, array_bytes};
 use serde::{Deserialize, Serialize};
 
+mod binner;
+mod cells;
+mod tiles;
+
+pub(crate) use binner::Binner;
+use binner::depth_ok;
+use tiles::accumulate_tiled;
+
 /// Parameters of the gridding.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct GridParams {
@@ -91,72 +99,6 @@ impl BathyGrid {
             spec: self.spec,
             data: values.to_vec(),
         }
-    }
-}
-
-/// Maps NED soundings to cells of a projected grid.
-#[derive(Debug, Clone, Copy)]
-pub(crate) struct Binner {
-    a: [f64; 6],
-    x0: f64,
-    y0: f64,
-    inv: f64,
-    cols: usize,
-    cols_f: f64,
-    rows_f: f64,
-}
-
-impl Binner {
-    pub(crate) fn new(frame: &ProjectedFrame, spec: &GridSpec) -> Self {
-        Binner {
-            a: frame.affine,
-            x0: spec.east0_m,
-            y0: spec.north0_m,
-            inv: 1.0 / spec.cell_m,
-            cols: spec.cols,
-            cols_f: spec.cols as f64,
-            rows_f: spec.rows as f64,
-        }
-    }
-
-    /// Fractional row of a sounding (may be out of range or NaN).
-    #[inline(always)]
-    pub(crate) fn frow(&self, n: f64, e: f64) -> f64 {
-        (self.a[3] + self.a[4] * n + self.a[5] * e - self.y0) * self.inv
-    }
-
-    /// Fractional column of a sounding.
-    #[inline(always)]
-    pub(crate) fn fcol(&self, n: f64, e: f64) -> f64 {
-        (self.a[0] + self.a[1] * n + self.a[2] * e - self.x0) * self.inv
-    }
-
-    /// Row of a sounding if it lies in rows `[r0, r1)`, and its column; `None` otherwise.
-    #[inline(always)]
-    pub(crate) fn cell_in(&self, n: f64, e: f64, r0: f64, r1: f64) -> Option<(usize, usize)> {
-        let fr = self.frow(n, e);
-        if !(fr >= r0 && fr < r1 && fr < self.rows_f) {
-            return None;
-        }
-        let fc = self.fcol(n, e);
-        if !(fc >= 0.0 && fc < self.cols_f) {
-            return None;
-        }
-        // Both are ≥ 0 and finite: truncation is floor.
-        Some((fr as usize, fc as usize))
-    }
-
-    /// True when [`grid_soundings_on`] counts the sounding: the acceptance test of `keys_of`
-    /// over all rows (inside the grid, depth accepted by `depth_ok`).
-    #[inline(always)]
-    pub(crate) fn gridded(&self, n: f64, e: f64, d: f64) -> bool {
-        let fr = self.frow(n, e);
-        let fc = self.fcol(n, e);
-        (fr >= 0.0) & (fr < self.rows_f) & (fc >= 0.0) & (fc < self.cols_f) & depth_ok(d)
-    }
-
-    pub(crate) fn cols(&self) -> usize {
-        self.cols
     }
 }
 
@@ -297,323 +239,6 @@ pub fn grid_soundings_on(
     Ok(out)
 }
 
-/// Soundings are processed in blocks: a branch-free loop computes the cell keys of a block
-/// (vectorisable), then a second loop puts them into their tile's bucket.
-const BLOCK: usize = 2048;
-
-/// Cell keys (relative to row `r0`) of soundings `lo..hi`, `u32::MAX` for those outside rows
-/// `[r0, r1)` or with a depth rejected by `depth_ok`.
-#[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn keys_of(
-    pts: &Soundings,
-    b: &Binner,
-    lo: usize,
-    hi: usize,
-    r0: usize,
-    r1: usize,
-    out: &mut [u32],
-) {
-    let (r0f, r1f) = (r0 as f64, r1 as f64);
-    let cols = b.cols() as u32;
-    let r0u = r0 as u32;
-    let (north, east, down) = (
-        &pts.north_m[lo..hi],
-        &pts.east_m[lo..hi],
-        &pts.down_m[lo..hi],
-    );
-    for (((o, &n), &e), &d) in out.iter_mut().zip(north).zip(east).zip(down) {
-        let fr = b.frow(n, e);
-        let fc = b.fcol(n, e);
-        let ok = (fr >= r0f) & (fr < r1f) & (fc >= 0.0) & (fc < b.cols_f) & depth_ok(d);
-        // Saturating casts: NaN → 0, harmless because `ok` is false then.
-        let k = (fr as u32)
-            .wrapping_sub(r0u)
-            .wrapping_mul(cols)
-            .wrapping_add(fc as u32);
-        *o = if ok { k } else { u32::MAX };
-    }
-}
-
-/// The six output arrays of a tile, used as its accumulators:
-///
-/// | array | during the scan | after [`finish`] |
-/// |---|---|---|
-/// | `count` | n | n |
-/// | `min_depth_m` | K = min z (the shift) | min z |
-/// | `max_depth_m` | max z | max z |
-/// | `mean_depth_m` | S = Σ(zᵢ − K) | K + S/n |
-/// | `std_m` | Q = Σ(zᵢ − K)² | √((Q − S²/n)/(n − 1)) |
-/// | `uncertainty_m` | Σσᵢ² | max(√(Σσᵢ²/n), s) |
-///
-/// Shifting by the cell's own running minimum K keeps |zᵢ − K| at the size of the spread within
-/// the cell, so single-precision sums lose nothing that matters (and Q − S²/n does not cancel),
-/// whatever the absolute depth. When a new sounding lowers K by δ = K_old − K_new the sums are
-/// re-shifted exactly: S += n·δ, Q += 2δ·S + n·δ² (branch-free; δ = 0 otherwise).
-struct Cells<'a> {
-    count: &'a mut [u32],
-    sum: &'a mut [f32],
-    sumsq: &'a mut [f32],
-    sig2: &'a mut [f32],
-    min: &'a mut [f32],
-    max: &'a mut [f32],
-}
-
-impl Cells<'_> {
-    /// Add one sounding (depth `d`, 1-σ `s`) to cell `k`; false (ignored) if `k` is out of the
-    /// tile.
-    #[inline(always)]
-    fn add(&mut self, k: usize, d: f64, s: f32) -> bool {
-        let (Some(c), Some(sum), Some(sq), Some(sig2), Some(mn), Some(mx)) = (
-            self.count.get_mut(k),
-            self.sum.get_mut(k),
-            self.sumsq.get_mut(k),
-            self.sig2.get_mut(k),
-            self.min.get_mut(k),
-            self.max.get_mut(k),
-        ) else {
-            return false;
-        };
-        let zf = d as f32;
-        let first = *c == 0;
-        let n = *c as f32;
-        let k_old = *mn;
-        let k_new = if first { zf } else { k_old.min(zf) };
-        // First sounding: S = Q = n = 0, so the re-shift terms vanish whatever δ is.
-        let delta = k_old - k_new;
-        let w = (d - f64::from(k_new)) as f32;
-        let s_old = *sum;
-        *sum = s_old + n * delta + w;
-        *sq += delta * (2.0 * s_old + n * delta) + w * w;
-        *sig2 += s * s;
-        *mn = k_new;
-        *mx = if first { zf } else { mx.max(zf) };
-        *c += 1;
-        true
-    }
-
-    /// Turn the sums into the statistics in place (NaN for empty cells), in f64 from the f32
-    /// sums. Branch-free: half the cells may be empty, unpredictably.
-    fn finish(&mut self) {
-        let it = self
-            .count
-            .iter()
-            .zip(self.sum.iter_mut())
-            .zip(self.sumsq.iter_mut())
-            .zip(self.sig2.iter_mut())
-            .zip(self.min.iter_mut())
-            .zip(self.max.iter_mut());
-        for (((((&c, mean), sd), unc), mn), mx) in it {
-            let n = f64::from(c.max(1));
-            let (s, q) = (f64::from(*mean), f64::from(*sd));
-            let var = ((q - s * s / n) / (n - 1.0).max(1.0)).max(0.0);
-            let std = if c >= 2 { var.sqrt() } else { 0.0 };
-            let m = (f64::from(*mn) + s / n) as f32;
-            let u = (f64::from(*unc) / n).sqrt().max(std) as f32;
-            let empty = c == 0;
-            *mean = if empty { f32::NAN } else { m };
-            *sd = if c >= 2 { std as f32 } else { f32::NAN };
-            *unc = if empty { f32::NAN } else { u };
-            *mn = if empty { f32::NAN } else { *mn };
-            *mx = if empty { f32::NAN } else { *mx };
-        }
-    }
-}
-
-/// Depths accepted for gridding: finite and within the f32 range (outputs are f32).
-#[inline(always)]
-fn depth_ok(d: f64) -> bool {
-    d.abs() <= f64::from(f32::MAX)
-}
-
-/// log₂ of the cells per tile: 2¹⁴ cells × 24 bytes of outputs = 384 KiB, cache resident.
-const TILE_SHIFT: u32 = 14;
-/// Cells per tile (a tile is a run of consecutive row-major cells).
-const TILE_CELLS: usize = 1 << TILE_SHIFT;
-
-/// One accepted sounding as the per-tile pass reads it (16 bytes, streamed).
-#[derive(Debug, Clone, Copy, Default)]
-struct Rec {
-    /// Depth, m.
-    d: f64,
-    /// 1-σ, m.
-    s: f32,
-    /// Cell within the tile.
-    k: u32,
-}
-
-/// The accepted soundings of soundings `lo..hi`, bucketed by tile, in input order within a
-/// tile (a stable bucket sort: cell keys per block of [`BLOCK`], then a push into the tile's
-/// bucket; no histogram pass and no zero-filled buffer).
-fn bucket_chunk(pts: &Soundings, b: &Binner, rows: usize, lo: usize, hi: usize) -> Vec<Vec<Rec>> {
-    let tiles = (rows * b.cols()).div_ceil(TILE_CELLS);
-    let mut buckets: Vec<Vec<Rec>> = (0..tiles).map(|_| Vec::new()).collect();
-    let mut keys = [u32::MAX; BLOCK];
-    let mut l = lo;
-    while l < hi {
-        let h = (l + BLOCK).min(hi);
-        let kk = &mut keys[..h - l];
-        keys_of(pts, b, l, h, 0, rows, kk);
-        let down = pts.down_m.get(l..h).unwrap_or(&[]);
-        let sigma = pts.sigma_m.get(l..h).unwrap_or(&[]);
-        for ((&k, &d), &s) in kk.iter().zip(down).zip(sigma) {
-            if k == u32::MAX {
-                continue;
-            }
-            if let Some(v) = buckets.get_mut((k >> TILE_SHIFT) as usize) {
-                v.push(Rec {
-                    d,
-                    s,
-                    k: k & (TILE_CELLS as u32 - 1),
-                });
-            }
-        }
-        l = h;
-    }
-    buckets
-}
-
-/// Accumulate all soundings into the (zero-filled) output arrays of `g` and finish them; returns
-/// the number of soundings used.
-///
-/// Scattering soundings straight into a grid of millions of cells misses the cache on nearly
-/// every update (a ping's beams spread over a whole swath, and a cell is revisited only by the
-/// next survey line). So: (1) per input chunk, in parallel, the cell keys and a stable bucket
-/// sort of the soundings (as 16-byte records, read back as a stream) by tile; (2) per tile, in parallel, its soundings from every chunk in
-/// input order (so the summation order, hence every bit, is independent of the thread count)
-/// into the tile's cache-resident slice of the outputs, which is then finished in place.
-///
-/// With `median_ref = Some(z_ref)` the tile's medians are computed in the same visit: a counting
-/// sort of its depths (as f32 offsets from `z_ref`) by cell, then `select_nth_unstable` per cell.
-fn accumulate_tiled(
-    pts: &Soundings,
-    b: &Binner,
-    g: &mut BathyGrid,
-    median_ref: Option<f64>,
-) -> u64 {
-    let n = pts.len();
-    let rows = g.spec.rows;
-    // A few chunks per thread.
-    let chunk_len = n
-        .div_ceil(4 * rayon::current_num_threads().max(1))
-        .max(BLOCK);
-    let chunks: Vec<Vec<Vec<Rec>>> = (0..n.div_ceil(chunk_len))
-        .into_par_iter()
-        .map(|c| bucket_chunk(pts, b, rows, c * chunk_len, ((c + 1) * chunk_len).min(n)))
-        .collect();
-    let tiles = g.count.len().div_ceil(TILE_CELLS);
-    let mut med = if median_ref.is_some() {
-        vec![0.0f32; g.count.len()]
-    } else {
-        Vec::new()
-    };
-    let med_tiles: Vec<Option<&mut [f32]>> = if median_ref.is_some() {
-        med.chunks_mut(TILE_CELLS).map(Some).collect()
-    } else {
-        (0..tiles).map(|_| None).collect()
-    };
-    let used = g
-        .count
-        .par_chunks_mut(TILE_CELLS)
-        .zip(g.mean_depth_m.par_chunks_mut(TILE_CELLS))
-        .zip(g.std_m.par_chunks_mut(TILE_CELLS))
-        .zip(g.uncertainty_m.par_chunks_mut(TILE_CELLS))
-        .zip(g.min_depth_m.par_chunks_mut(TILE_CELLS))
-        .zip(g.max_depth_m.par_chunks_mut(TILE_CELLS))
-        .zip(med_tiles.into_par_iter())
-        .enumerate()
-        .map(|(t, ((((((count, sum), sumsq), sig2), min), max), med))| {
-            let mut cells = Cells {
-                count,
-                sum,
-                sumsq,
-                sig2,
-                min,
-                max,
-            };
-            // Stream the tile into the cache (sequential, prefetched) before the scattered updates.
-            cells.count.fill(0);
-            for a in [
-                &mut *cells.sum,
-                &mut *cells.sumsq,
-                &mut *cells.sig2,
-                &mut *cells.min,
-                &mut *cells.max,
-            ] {
-                a.fill(0.0);
-            }
-            let mut used = 0u64;
-            for ch in &chunks {
-                let Some(recs) = ch.get(t) else {
-                    continue;
-                };
-                for r in recs {
-                    used += u64::from(cells.add(r.k as usize, r.d, r.s));
-                }
-            }
-            if let (Some(med), Some(z_ref)) = (med, median_ref) {
-                tile_medians(&chunks, t, cells.count, z_ref, med);
-            }
-            cells.finish();
-            used
-        })
-        .sum();
-    if median_ref.is_some() {
-        g.median_depth_m = Some(med);
-    }
-    used
-}
-
-/// Medians of tile `t` (NaN for empty cells) from its soundings and its cell counts.
-fn tile_medians(chunks: &[Vec<Vec<Rec>>], t: usize, count: &[u32], z_ref: f64, med: &mut [f32]) {
-    // Exclusive prefix sum of the counts: cell k's depths go to vals[off[k]..off[k + 1]].
-    let mut off = Vec::with_capacity(count.len() + 1);
-    let mut run = 0usize;
-    off.push(0);
-    for &c in count {
-        run += c as usize;
-        off.push(run);
-    }
-    let mut vals = vec![0.0f32; run];
-    let mut cursor = off.clone();
-    for ch in chunks {
-        for r in ch.get(t).map_or(&[][..], |v| v.as_slice()) {
-            if let Some(c) = cursor.get_mut(r.k as usize) {
-                if let Some(slot) = vals.get_mut(*c) {
-                    *slot = (r.d - z_ref) as f32;
-                }
-                *c += 1;
-            }
-        }
-    }
-    for (k, m) in med.iter_mut().enumerate() {
-        let (Some(&lo), Some(&hi)) = (off.get(k), off.get(k + 1)) else {
-            continue;
-        };
-        *m = vals
-            .get_mut(lo..hi)
-            .and_then(median_in_place)
-            .map_or(f32::NAN, |v| (z_ref + f64::from(v)) as f32);
-    }
-}
-
-/// Median of a slice (mean of the two middle values for even lengths), reordering it.
-pub(crate) fn median_in_place(v: &mut [f32]) -> Option<f32> {
-    let n = v.len();
-    if n == 0 {
-        return None;
-    }
-    let h = n / 2;
-    let (lower, mid, _) = v.select_nth_unstable_by(h, f32::total_cmp);
-    let mid = *mid;
-    if n % 2 == 1 {
-        Some(mid)
-    } else {
-        let below = lower.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-        Some(0.5 * (below + mid))
-    }
-}
-
 #[cfg(test)]
 mod tests {
     #[test]
@@ -683,7 +308,7 @@ mod tests {
         assert!((spec.east0_m / cell_m - (spec.east0_m / cell_m).round()).abs() < 1e-6);
         assert!((spec.north0_m / cell_m - (spec.north0_m / cell_m).round()).abs() < 1e-6);
         if cell_m < 0.1 {
-            assert!(spec.len() > 3 * TILE_CELLS, "{}", spec.len());
+            assert!(spec.len() > 3 * tiles::TILE_CELLS, "{}", spec.len());
         }
         let mut cells: Vec<Vec<(f64, f64)>> = vec![Vec::new(); spec.len()];
         for i in 0..pts.len() {
@@ -825,13 +450,6 @@ mod tests {
             checked += 1;
         }
         assert_eq!(checked, cells);
-    }
-
-    #[test]
-    fn median_in_place_even_and_odd() {
-        assert_eq!(median_in_place(&mut []), None);
-        assert_eq!(median_in_place(&mut [3.0, 1.0, 2.0]), Some(2.0));
-        assert_eq!(median_in_place(&mut [4.0, 1.0, 3.0, 2.0]), Some(2.5));
     }
 
     #[test]
