@@ -93,98 +93,15 @@ impl ProjectedFrame {
     /// Fit the map from `local` NED coordinates to `crs` over `extent_m` =
     /// `[min_n, min_e, max_n, max_e]` (padded to at least 1 m on each axis).
     pub fn fit(local: &LocalFrame, crs: &str, extent_m: [f64; 4]) -> Result<Self, GridError> {
-        let target = spatial_ref(crs)?;
-        if !target.is_projected() {
-            return Err(GridError::Crs {
-                crs: crs.to_string(),
-                message: "is not a projected CRS (grids need metric easting/northing)".into(),
-            });
-        }
-        let unit = target.linear_units();
-        if (unit - 1.0).abs() > 1e-12 {
-            return Err(GridError::Crs {
-                crs: crs.to_string(),
-                message: format!("linear unit is {unit} m, not metres"),
-            });
-        }
-        let crs_wkt = target.to_wkt().map_err(|e| GridError::Crs {
-            crs: crs.to_string(),
-            message: format!("cannot export WKT: {e}"),
-        })?;
+        let (target, crs_wkt) = metric_projected_target(crs)?;
         let wgs84 = spatial_ref("EPSG:4326")?;
         let transform = CoordTransform::new(&wgs84, &target).map_err(|e| GridError::Crs {
             crs: crs.to_string(),
             message: format!("no transform from WGS84: {e}"),
         })?;
-        if extent_m.iter().any(|v| !v.is_finite()) {
-            return Err(GridError::Input(format!(
-                "projection extent {extent_m:?} is not finite"
-            )));
-        }
-        let mut ext = extent_m;
-        for (lo, hi) in [(0, 2), (1, 3)] {
-            if ext[hi] - ext[lo] < 1.0 {
-                let mid = 0.5 * (ext[hi] + ext[lo]);
-                ext[lo] = mid - 0.5;
-                ext[hi] = mid + 0.5;
-            }
-        }
-        let exact = |k: usize| -> Result<Lattice, GridError> {
-            let mut ned = Vec::with_capacity(k * k);
-            for i in 0..k {
-                for j in 0..k {
-                    let s = i as f64 / (k - 1) as f64;
-                    let t = j as f64 / (k - 1) as f64;
-                    ned.push([
-                        ext[0] + s * (ext[2] - ext[0]),
-                        ext[1] + t * (ext[3] - ext[1]),
-                    ]);
-                }
-            }
-            let mut xs = Vec::with_capacity(ned.len());
-            let mut ys = Vec::with_capacity(ned.len());
-            for p in &ned {
-                let g = local.to_geodetic([p[0], p[1], 0.0]);
-                xs.push(g[1]);
-                ys.push(g[0]);
-            }
-            transform
-                .transform_coords(&mut xs, &mut ys, &mut [])
-                .map_err(|e| GridError::Crs {
-                    crs: crs.to_string(),
-                    message: format!("transform of the site extent failed: {e}"),
-                })?;
-            let xy = xs.iter().zip(&ys).map(|(&x, &y)| [x, y]).collect();
-            Ok((ned, xy))
-        };
-        let (ned, xy) = exact(5)?;
-        // Least squares in coordinates centred on the extent's middle for conditioning.
-        let (cn, ce) = (0.5 * (ext[0] + ext[2]), 0.5 * (ext[1] + ext[3]));
-        let mut ata = Matrix3::<f64>::zeros();
-        let mut atx = Vector3::<f64>::zeros();
-        let mut aty = Vector3::<f64>::zeros();
-        let (x0, y0) = (xy[0][0], xy[0][1]);
-        for (p, q) in ned.iter().zip(&xy) {
-            let row = Vector3::new(1.0, p[0] - cn, p[1] - ce);
-            ata += row * row.transpose();
-            atx += row * (q[0] - x0);
-            aty += row * (q[1] - y0);
-        }
-        let lu = ata.lu();
-        let (Some(sx), Some(sy)) = (lu.solve(&atx), lu.solve(&aty)) else {
-            return Err(GridError::Input(
-                "singular affine fit (degenerate extent)".into(),
-            ));
-        };
-        // Un-centre: x = x0 + sx0 + sx1 (n − cn) + sx2 (e − ce).
-        let affine = [
-            x0 + sx[0] - sx[1] * cn - sx[2] * ce,
-            sx[1],
-            sx[2],
-            y0 + sy[0] - sy[1] * cn - sy[2] * ce,
-            sy[1],
-            sy[2],
-        ];
+        let ext = padded_extent(extent_m)?;
+        let (ned, xy) = exact_lattice(local, &transform, crs, ext, 5)?;
+        let affine = fit_affine(&ned, &xy, ext)?;
         let mut frame = ProjectedFrame {
             crs: crs.to_string(),
             crs_wkt,
@@ -192,12 +109,8 @@ impl ProjectedFrame {
             residual_m: 0.0,
             extent_m: ext,
         };
-        let (ned9, xy9) = exact(9)?;
-        let mut worst = 0.0_f64;
-        for (p, q) in ned9.iter().zip(&xy9) {
-            let (x, y) = frame.to_projected(p[0], p[1]);
-            worst = worst.max(((x - q[0]).powi(2) + (y - q[1]).powi(2)).sqrt());
-        }
+        let (ned9, xy9) = exact_lattice(local, &transform, crs, ext, 9)?;
+        let worst = frame.worst_misfit_m(&ned9, &xy9);
         frame.residual_m = worst;
         if worst.is_nan() || worst >= MAX_RESIDUAL_M {
             return Err(GridError::FitResidual {
@@ -208,6 +121,17 @@ impl ProjectedFrame {
             });
         }
         Ok(frame)
+    }
+
+    /// The largest horizontal distance between the map of each NED point `ned[i]` and its exact
+    /// projected position `xy[i]`, m (NaN propagates as the maximum of none: 0 for no points).
+    fn worst_misfit_m(&self, ned: &[[f64; 2]], xy: &[[f64; 2]]) -> f64 {
+        let mut worst = 0.0_f64;
+        for (p, q) in ned.iter().zip(xy) {
+            let (x, y) = self.to_projected(p[0], p[1]);
+            worst = worst.max(((x - q[0]).powi(2) + (y - q[1]).powi(2)).sqrt());
+        }
+        worst
     }
 
     /// A frame with a given affine map and WKT (no fit; residual 0). For tests and for grids
@@ -257,6 +181,126 @@ impl ProjectedFrame {
         let a = &self.affine;
         (a[1] * a[5] - a[2] * a[4]).abs().sqrt()
     }
+}
+
+/// The spatial reference of `crs` and its WKT, checked to be a projected CRS in metres.
+fn metric_projected_target(crs: &str) -> Result<(SpatialRef, String), GridError> {
+    let target = spatial_ref(crs)?;
+    if !target.is_projected() {
+        return Err(GridError::Crs {
+            crs: crs.to_string(),
+            message: "is not a projected CRS (grids need metric easting/northing)".into(),
+        });
+    }
+    let unit = target.linear_units();
+    if (unit - 1.0).abs() > 1e-12 {
+        return Err(GridError::Crs {
+            crs: crs.to_string(),
+            message: format!("linear unit is {unit} m, not metres"),
+        });
+    }
+    let crs_wkt = target.to_wkt().map_err(|e| GridError::Crs {
+        crs: crs.to_string(),
+        message: format!("cannot export WKT: {e}"),
+    })?;
+    Ok((target, crs_wkt))
+}
+
+/// `extent_m` = `[min_n, min_e, max_n, max_e]` with each axis shorter than 1 m widened to 1 m
+/// about its middle; an error when any bound is not finite.
+fn padded_extent(extent_m: [f64; 4]) -> Result<[f64; 4], GridError> {
+    if extent_m.iter().any(|v| !v.is_finite()) {
+        return Err(GridError::Input(format!(
+            "projection extent {extent_m:?} is not finite"
+        )));
+    }
+    let mut ext = extent_m;
+    for (lo, hi) in [(0, 2), (1, 3)] {
+        if ext[hi] - ext[lo] < 1.0 {
+            let mid = 0.5 * (ext[hi] + ext[lo]);
+            ext[lo] = mid - 0.5;
+            ext[hi] = mid + 0.5;
+        }
+    }
+    Ok(ext)
+}
+
+/// The `k × k` lattice of NED (n, e) points spanning `ext` corner to corner, row by row in n
+/// (`k` ≥ 2).
+fn lattice_ned(ext: [f64; 4], k: usize) -> Vec<[f64; 2]> {
+    let mut ned = Vec::with_capacity(k * k);
+    for i in 0..k {
+        for j in 0..k {
+            let s = i as f64 / (k - 1) as f64;
+            let t = j as f64 / (k - 1) as f64;
+            ned.push([
+                ext[0] + s * (ext[2] - ext[0]),
+                ext[1] + t * (ext[3] - ext[1]),
+            ]);
+        }
+    }
+    ned
+}
+
+/// The `k × k` lattice over `ext` ([`lattice_ned`]) and the exact projected (x, y) of each
+/// point: NED → geodetic by `local`, then (λ, φ) → (x, y) by `transform` (into `crs`).
+fn exact_lattice(
+    local: &LocalFrame,
+    transform: &CoordTransform,
+    crs: &str,
+    ext: [f64; 4],
+    k: usize,
+) -> Result<Lattice, GridError> {
+    let ned = lattice_ned(ext, k);
+    let mut xs = Vec::with_capacity(ned.len());
+    let mut ys = Vec::with_capacity(ned.len());
+    for p in &ned {
+        let g = local.to_geodetic([p[0], p[1], 0.0]);
+        xs.push(g[1]);
+        ys.push(g[0]);
+    }
+    transform
+        .transform_coords(&mut xs, &mut ys, &mut [])
+        .map_err(|e| GridError::Crs {
+            crs: crs.to_string(),
+            message: format!("transform of the site extent failed: {e}"),
+        })?;
+    let xy = xs.iter().zip(&ys).map(|(&x, &y)| [x, y]).collect();
+    Ok((ned, xy))
+}
+
+/// Least-squares affine map `[a0, a1, a2, b0, b1, b2]` taking the NED points `ned` to their
+/// projected `xy`, solved in coordinates centred on the middle of `ext` (and relative to the
+/// first projected point) for conditioning, then un-centred.
+fn fit_affine(ned: &[[f64; 2]], xy: &[[f64; 2]], ext: [f64; 4]) -> Result<[f64; 6], GridError> {
+    let (cn, ce) = (0.5 * (ext[0] + ext[2]), 0.5 * (ext[1] + ext[3]));
+    let mut ata = Matrix3::<f64>::zeros();
+    let mut atx = Vector3::<f64>::zeros();
+    let mut aty = Vector3::<f64>::zeros();
+    let Some(&[x0, y0]) = xy.first() else {
+        return Err(GridError::Input("affine fit without control points".into()));
+    };
+    for (p, q) in ned.iter().zip(xy) {
+        let row = Vector3::new(1.0, p[0] - cn, p[1] - ce);
+        ata += row * row.transpose();
+        atx += row * (q[0] - x0);
+        aty += row * (q[1] - y0);
+    }
+    let lu = ata.lu();
+    let (Some(sx), Some(sy)) = (lu.solve(&atx), lu.solve(&aty)) else {
+        return Err(GridError::Input(
+            "singular affine fit (degenerate extent)".into(),
+        ));
+    };
+    // Un-centre: x = x0 + sx0 + sx1 (n − cn) + sx2 (e − ce).
+    Ok([
+        x0 + sx[0] - sx[1] * cn - sx[2] * ce,
+        sx[1],
+        sx[2],
+        y0 + sy[0] - sy[1] * cn - sy[2] * ce,
+        sy[1],
+        sy[2],
+    ])
 }
 
 #[cfg(test)]
@@ -314,5 +358,76 @@ mod tests {
         assert!(matches!(err, Err(GridError::Crs { .. })), "{err:?}");
         let err = ProjectedFrame::fit(&local, "EPSG:no-such", [-1.0, -1.0, 1.0, 1.0]);
         assert!(matches!(err, Err(GridError::Crs { .. })), "{err:?}");
+    }
+    #[test]
+    fn metric_projected_target_accepts_utm_and_rejects_degrees_and_feet() {
+        let (_, wkt) = metric_projected_target("EPSG:32615").unwrap();
+        assert!(wkt.contains("UTM zone 15N"), "{wkt}");
+        let e = metric_projected_target("EPSG:4326")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("not a projected CRS"), "{e}");
+        // NAD83 / Texas South Central (ftUS).
+        let e = metric_projected_target("EPSG:2278")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("not metres"), "{e}");
+    }
+
+    #[test]
+    fn padded_extent_widens_short_axes_about_their_middle() {
+        assert_eq!(
+            padded_extent([2.0, -3.0, 2.5, 7.0]).unwrap(),
+            [1.75, -3.0, 2.75, 7.0]
+        );
+        assert_eq!(
+            padded_extent([0.0, 0.0, 5.0, 5.0]).unwrap(),
+            [0.0, 0.0, 5.0, 5.0]
+        );
+        assert!(padded_extent([0.0, f64::NAN, 1.0, 1.0]).is_err());
+    }
+
+    #[test]
+    fn lattice_ned_spans_the_extent_corner_to_corner() {
+        let l = lattice_ned([-1.0, 10.0, 1.0, 14.0], 3);
+        assert_eq!(l.len(), 9);
+        assert_eq!(l[0], [-1.0, 10.0]);
+        assert_eq!(l[1], [-1.0, 12.0]);
+        assert_eq!(l[3], [0.0, 10.0]);
+        assert_eq!(l[8], [1.0, 14.0]);
+    }
+
+    #[test]
+    fn fit_affine_recovers_an_exact_affine_map() {
+        let a = [612_345.5, 0.01, 0.9996, 3_456_789.25, 0.9996, -0.01];
+        let ext = [-50.0, -20.0, 30.0, 40.0];
+        let ned = lattice_ned(ext, 5);
+        let xy: Vec<[f64; 2]> = ned
+            .iter()
+            .map(|p| {
+                [
+                    a[0] + a[1] * p[0] + a[2] * p[1],
+                    a[3] + a[4] * p[0] + a[5] * p[1],
+                ]
+            })
+            .collect();
+        let got = fit_affine(&ned, &xy, ext).unwrap();
+        for (g, w) in got.iter().zip(&a) {
+            assert!((g - w).abs() < 1e-8, "{got:?} vs {a:?}");
+        }
+        // All control points at the extent's middle: singular.
+        let one = vec![[0.0, 0.0]; 4];
+        assert!(fit_affine(&one, &xy[..4], [-1.0, -1.0, 1.0, 1.0]).is_err());
+        assert!(fit_affine(&[], &[], ext).is_err());
+    }
+
+    #[test]
+    fn worst_misfit_is_the_largest_point_distance() {
+        let f = ProjectedFrame::from_affine("x", "", [100.0, 0.0, 1.0, 200.0, 1.0, 0.0]);
+        // (n, e) = (1, 2) maps to (102, 201): off by (3, 4) → 5; (0, 0) → (100, 200) exact.
+        let ned = [[0.0, 0.0], [1.0, 2.0]];
+        let xy = [[100.0, 200.0], [105.0, 205.0]];
+        assert_eq!(f.worst_misfit_m(&ned, &xy), 5.0);
+        assert_eq!(f.worst_misfit_m(&[], &[]), 0.0);
     }
 }
