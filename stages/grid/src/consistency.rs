@@ -88,28 +88,44 @@ pub fn consistency(
     seed: u64,
 ) -> Result<Grid<f32>, GridError> {
     pts.check()?;
-    if params.samples_per_submap == 0 || params.draws == 0 || params.min_points == 0 {
-        return Err(GridError::Input(format!(
-            "consistency: samples_per_submap ({}), draws ({}) and min_points ({}) must be ≥ 1",
-            params.samples_per_submap, params.draws, params.min_points
-        )));
-    }
-    let n_cells = spec.len();
-    if n_cells >= u32::MAX as usize {
-        return Err(GridError::Input(format!(
-            "consistency: {n_cells} cells is too many; use a larger cell_m"
-        )));
-    }
-    let binner = Binner::new(frame, spec);
-    let rows_f = spec.rows as f64;
+    check_params(params, spec.len())?;
     let z_ref = pts
         .down_m
         .iter()
         .copied()
         .find(|d| d.is_finite())
         .unwrap_or(0.0);
-    // Cell key per sounding (u32::MAX = outside or non-finite).
-    let keys: Vec<u32> = (0..pts.len())
+    let keys = cell_keys(pts, frame, spec);
+    let start = cell_starts(&keys, spec.len());
+    let mut buf = bucket_by_cell(pts, frame, spec, &keys, &start, z_ref);
+    drop(keys);
+    sort_cells_by_submap(&mut buf, &start, spec);
+    let data = cell_values(&buf, &start, spec, params, seed);
+    Ok(Grid { spec: *spec, data })
+}
+
+/// An error unless every count of `params` is at least 1 and `n_cells` fits a `u32` cell key.
+fn check_params(params: &ConsistencyParams, n_cells: usize) -> Result<(), GridError> {
+    if params.samples_per_submap == 0 || params.draws == 0 || params.min_points == 0 {
+        return Err(GridError::Input(format!(
+            "consistency: samples_per_submap ({}), draws ({}) and min_points ({}) must be ≥ 1",
+            params.samples_per_submap, params.draws, params.min_points
+        )));
+    }
+    if n_cells >= u32::MAX as usize {
+        return Err(GridError::Input(format!(
+            "consistency: {n_cells} cells is too many; use a larger cell_m"
+        )));
+    }
+    Ok(())
+}
+
+/// The row-major cell key of each sounding on `spec`, `u32::MAX` when it lies outside the grid
+/// or has no finite depth.
+fn cell_keys(pts: &Soundings, frame: &ProjectedFrame, spec: &GridSpec) -> Vec<u32> {
+    let binner = Binner::new(frame, spec);
+    let rows_f = spec.rows as f64;
+    (0..pts.len())
         .into_par_iter()
         .with_min_len(65_536)
         .map(|i| {
@@ -122,9 +138,14 @@ pub fn consistency(
                 None => u32::MAX,
             }
         })
-        .collect();
+        .collect()
+}
+
+/// Counting sort offsets: cell `k`'s soundings go to `start[k]..start[k + 1]` (keys outside
+/// `0..n_cells` are left out).
+fn cell_starts(keys: &[u32], n_cells: usize) -> Vec<usize> {
     let mut start = vec![0usize; n_cells + 1];
-    for &k in &keys {
+    for &k in keys {
         if let Some(s) = start.get_mut(k as usize + 1) {
             *s += 1;
         }
@@ -132,8 +153,22 @@ pub fn consistency(
     for i in 0..n_cells {
         start[i + 1] += start[i];
     }
-    let total = start[n_cells];
-    let mut cursor = start.clone();
+    start
+}
+
+/// The soundings with a cell key, bucketed by cell at the offsets `start` (input order inside
+/// a cell), as f32 coordinates relative to the grid's south-west corner and depths relative to
+/// `z_ref`.
+fn bucket_by_cell(
+    pts: &Soundings,
+    frame: &ProjectedFrame,
+    spec: &GridSpec,
+    keys: &[u32],
+    start: &[usize],
+    z_ref: f64,
+) -> Vec<P> {
+    let total = start.last().copied().unwrap_or(0);
+    let mut cursor = start.to_vec();
     let mut buf = vec![P::default(); total];
     for (i, &k) in keys.iter().enumerate() {
         let Some(cur) = cursor.get_mut(k as usize) else {
@@ -150,44 +185,54 @@ pub fn consistency(
         }
         *cur += 1;
     }
-    drop(keys);
-    // Sort each cell by submap (stable: keeps input order inside a submap), rows in parallel.
-    {
-        let mut rest: &mut [P] = &mut buf;
-        let mut row_slices = Vec::with_capacity(spec.rows);
-        for r in 0..spec.rows {
-            let len = start[(r + 1) * spec.cols] - start[r * spec.cols];
-            let (h, t) = std::mem::take(&mut rest).split_at_mut(len);
-            row_slices.push((r, h));
-            rest = t;
-        }
-        row_slices.into_par_iter().for_each(|(r, slice)| {
-            let base = start[r * spec.cols];
-            for c in 0..spec.cols {
-                let (lo, hi) = (
-                    start[r * spec.cols + c] - base,
-                    start[r * spec.cols + c + 1] - base,
-                );
-                if let Some(cell) = slice.get_mut(lo..hi) {
-                    cell.sort_by_key(|p| p.submap);
-                }
-            }
-        });
+    buf
+}
+
+/// Sort each cell's soundings by submap (stable: keeps input order inside a submap), rows in
+/// parallel.
+fn sort_cells_by_submap(buf: &mut [P], start: &[usize], spec: &GridSpec) {
+    let mut rest: &mut [P] = buf;
+    let mut row_slices = Vec::with_capacity(spec.rows);
+    for r in 0..spec.rows {
+        let len = start[(r + 1) * spec.cols] - start[r * spec.cols];
+        let (h, t) = std::mem::take(&mut rest).split_at_mut(len);
+        row_slices.push((r, h));
+        rest = t;
     }
-    let data: Vec<f32> = (0..spec.rows)
+    row_slices.into_par_iter().for_each(|(r, slice)| {
+        let base = start[r * spec.cols];
+        for c in 0..spec.cols {
+            let (lo, hi) = (
+                start[r * spec.cols + c] - base,
+                start[r * spec.cols + c + 1] - base,
+            );
+            if let Some(cell) = slice.get_mut(lo..hi) {
+                cell.sort_by_key(|p| p.submap);
+            }
+        }
+    });
+}
+
+/// Every cell's value ([`cell_value`]), row-major; rows in parallel, row `r` drawing from
+/// ChaCha8 seeded with `seed` on stream `r`.
+fn cell_values(
+    buf: &[P],
+    start: &[usize],
+    spec: &GridSpec,
+    params: &ConsistencyParams,
+    seed: u64,
+) -> Vec<f32> {
+    (0..spec.rows)
         .into_par_iter()
         .flat_map_iter(|r| {
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
             rng.set_stream(r as u64);
             let mut scratch = Scratch::default();
-            let cells = &start;
-            let buf = &buf;
             (0..spec.cols)
-                .map(|c| cell_value(buf, cells, spec, r, c, params, &mut rng, &mut scratch))
+                .map(|c| cell_value(buf, start, spec, r, c, params, &mut rng, &mut scratch))
                 .collect::<Vec<f32>>()
         })
-        .collect();
-    Ok(Grid { spec: *spec, data })
+        .collect()
 }
 
 #[derive(Default)]
@@ -529,5 +574,123 @@ mod tests {
             }
         }
         assert!(checked >= 10, "{checked}");
+    }
+
+    /// 2 rows × 3 columns of 1 m on an identity-like frame (easting = e, northing = n).
+    fn unit_spec() -> GridSpec {
+        GridSpec {
+            north0_m: 0.0,
+            east0_m: 0.0,
+            cell_m: 1.0,
+            rows: 2,
+            cols: 3,
+        }
+    }
+
+    fn flat_frame() -> ProjectedFrame {
+        ProjectedFrame::from_affine("ned", "", [0.0, 0.0, 1.0, 0.0, 1.0, 0.0])
+    }
+
+    #[test]
+    fn check_params_rejects_zero_counts_and_too_many_cells() {
+        let ok = ConsistencyParams::default();
+        assert!(check_params(&ok, 100).is_ok());
+        for bad in [
+            ConsistencyParams { draws: 0, ..ok },
+            ConsistencyParams {
+                samples_per_submap: 0,
+                ..ok
+            },
+            ConsistencyParams {
+                min_points: 0,
+                ..ok
+            },
+        ] {
+            let e = check_params(&bad, 100).unwrap_err().to_string();
+            assert!(e.contains("must be ≥ 1"), "{e}");
+        }
+        let e = check_params(&ok, u32::MAX as usize)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("too many"), "{e}");
+    }
+
+    #[test]
+    fn cell_keys_are_row_major_and_reject_outside_and_nan() {
+        let spec = unit_spec();
+        assert_eq!((spec.rows, spec.cols), (2, 3));
+        let mut pts = Soundings::default();
+        pts.push([0.5, 0.5, 1.0], 0.01, 0); // row 0, col 0
+        pts.push([1.5, 2.5, 1.0], 0.01, 0); // row 1, col 2
+        pts.push([0.5, 1.5, f64::NAN], 0.01, 0); // no depth
+        pts.push([5.0, 0.5, 1.0], 0.01, 0); // north of the grid
+        assert_eq!(
+            cell_keys(&pts, &flat_frame(), &spec),
+            [0, 5, u32::MAX, u32::MAX]
+        );
+    }
+
+    #[test]
+    fn cell_starts_are_the_exclusive_prefix_sum_of_the_counts() {
+        assert_eq!(cell_starts(&[1, 0, 1, u32::MAX, 3], 4), [0, 1, 3, 3, 4]);
+        assert_eq!(cell_starts(&[], 2), [0, 0, 0]);
+    }
+
+    #[test]
+    fn bucket_by_cell_orders_by_cell_and_shifts_to_the_corner() {
+        let spec = unit_spec();
+        let mut pts = Soundings::default();
+        pts.push([1.25, 2.5, 12.0], 0.01, 4); // cell 5
+        pts.push([0.5, 0.75, 10.5], 0.01, 3); // cell 0
+        pts.push([9.0, 9.0, 10.0], 0.01, 1); // outside
+        pts.push([1.5, 2.0, 11.0], 0.01, 2); // cell 5, after the first
+        let f = flat_frame();
+        let keys = cell_keys(&pts, &f, &spec);
+        let start = cell_starts(&keys, spec.len());
+        let buf = bucket_by_cell(&pts, &f, &spec, &keys, &start, 10.0);
+        let got: Vec<(f32, f32, f32, u32)> =
+            buf.iter().map(|p| (p.x, p.y, p.z, p.submap)).collect();
+        assert_eq!(
+            got,
+            [(0.75, 0.5, 0.5, 3), (2.5, 1.25, 2.0, 4), (2.0, 1.5, 1.0, 2)]
+        );
+    }
+
+    #[test]
+    fn sort_cells_by_submap_is_stable_and_stays_inside_each_cell() {
+        let spec = unit_spec();
+        let p = |z: f32, submap: u32| P {
+            x: 0.0,
+            y: 0.0,
+            z,
+            submap,
+        };
+        // Cell 0: three points, cell 4: two; the others empty.
+        let start = [0, 3, 3, 3, 3, 5, 5];
+        let mut buf = vec![p(1.0, 2), p(2.0, 1), p(3.0, 2), p(4.0, 0), p(5.0, 9)];
+        sort_cells_by_submap(&mut buf, &start, &spec);
+        let got: Vec<(f32, u32)> = buf.iter().map(|q| (q.z, q.submap)).collect();
+        assert_eq!(got, [(2.0, 1), (1.0, 2), (3.0, 2), (4.0, 0), (5.0, 9)]);
+    }
+
+    #[test]
+    fn cell_values_give_the_vertical_offset_where_two_submaps_meet() {
+        let spec = unit_spec();
+        let p = |x: f32, z: f32, submap: u32| P {
+            x,
+            y: 0.5,
+            z,
+            submap,
+        };
+        // Cell 1 (row 0, col 1): submaps 0 and 1, 0.25 m apart vertically; cell 3 one submap.
+        let buf = [p(1.5, 0.0, 0), p(1.5, 0.25, 1), p(0.5, 0.0, 0)];
+        let start = [0, 0, 2, 2, 3, 3, 3];
+        let v = cell_values(&buf, &start, &spec, &ConsistencyParams::default(), 1);
+        assert_eq!(v.len(), 6);
+        assert_eq!(v[1], 0.25);
+        assert!(
+            v.iter().enumerate().all(|(k, x)| k == 1 || x.is_nan()),
+            "{v:?}"
+        );
     }
 }
