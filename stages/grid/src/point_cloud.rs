@@ -168,7 +168,7 @@ fn truncated(s: &str, n: usize) -> String {
 }
 
 /// The header: point format 6 with 6 extra bytes, 1 mm scale, offsets at the grid's south-west
-/// corner rounded down to the kilometre, survey date from `first_ping_unix_s`.
+/// corner rounded down to the kilometre, survey date from the first ping of `sources`.
 fn header(
     frame: &ProjectedFrame,
     spec: &GridSpec,
@@ -176,23 +176,13 @@ fn header(
     sources: &[CloudSource<'_>],
     path: &Path,
 ) -> Result<las::Header, GridError> {
-    let first_ping_unix_s = sources
-        .iter()
-        .flat_map(|s| s.pings.ping_time_s.iter().copied())
-        .filter(|t| t.is_finite())
-        .fold(f64::INFINITY, f64::min);
     let mut format = las::point::Format::new(6).map_err(las_err(path))?;
     format.extra_bytes = 6;
     format.is_compressed = meta.compressed;
     let mut b = las::Builder::from((1, 4));
     b.point_format = format;
     b.gps_time_type = las::GpsTimeType::Standard;
-    b.date = if first_ping_unix_s.is_finite() {
-        chrono::DateTime::from_timestamp(first_ping_unix_s.floor() as i64, 0)
-            .map(|d| d.date_naive())
-    } else {
-        None
-    };
+    b.date = survey_date(sources);
     // One session: its id; several (an epoch): 0, "not assigned" (LAS 1.4 R15).
     b.file_source_id = match sources {
         [one] => one.session_id,
@@ -200,8 +190,37 @@ fn header(
     };
     b.system_identifier = truncated(&format!("{} {}", meta.label, meta.method), 31);
     b.generating_software = truncated(&format!("seachange {}", env!("CARGO_PKG_VERSION")), 31);
+    b.transforms = millimetre_transforms(spec);
+    b.vlrs.push(extra_bytes_vlr());
+    b.vlrs.push(info_vlr(frame, meta, sources));
+    let mut h = b.into_header().map_err(las_err(path))?;
+    let mut wkt = frame.crs_wkt.clone().into_bytes();
+    wkt.push(0);
+    h.set_wkt_crs(wkt).map_err(las_err(path))?;
+    Ok(h)
+}
+
+/// The survey date: the UTC day of the earliest finite ping time of `sources` (never the
+/// clock); `None` without one.
+fn survey_date(sources: &[CloudSource<'_>]) -> Option<chrono::NaiveDate> {
+    let first_ping_unix_s = sources
+        .iter()
+        .flat_map(|s| s.pings.ping_time_s.iter().copied())
+        .filter(|t| t.is_finite())
+        .fold(f64::INFINITY, f64::min);
+    if first_ping_unix_s.is_finite() {
+        chrono::DateTime::from_timestamp(first_ping_unix_s.floor() as i64, 0)
+            .map(|d| d.date_naive())
+    } else {
+        None
+    }
+}
+
+/// x, y, z at [`SCALE_M`] (1 mm); x and y offset to the grid's south-west corner rounded down
+/// to the kilometre, z not offset.
+fn millimetre_transforms(spec: &GridSpec) -> las::Vector<las::Transform> {
     let km = |v: f64| (v / 1000.0).floor() * 1000.0;
-    b.transforms = las::Vector {
+    las::Vector {
         x: las::Transform {
             scale: SCALE_M,
             offset: km(spec.east0_m),
@@ -214,19 +233,29 @@ fn header(
             scale: SCALE_M,
             offset: 0.0,
         },
-    };
+    }
+}
+
+/// The standard extra-bytes VLR (`LASF_Spec`, 4) describing `sigma_m` (float32) and `beam`
+/// (uint16).
+fn extra_bytes_vlr() -> las::Vlr {
     let mut eb = extra_bytes_descriptor(9, "sigma_m", "vertical 1-sigma (TPU), m");
     eb.extend(extra_bytes_descriptor(
         3,
         "beam",
         "beam number within the ping",
     ));
-    b.vlrs.push(las::Vlr {
+    las::Vlr {
         user_id: "LASF_Spec".to_string(),
         record_id: 4,
         description: "extra bytes".to_string(),
         data: eb,
-    });
+    }
+}
+
+/// The `seachange` VLR (record 1): site, label, the sessions with their point source ids,
+/// method, software, CRS and field notes as JSON.
+fn info_vlr(frame: &ProjectedFrame, meta: &CloudMeta<'_>, sources: &[CloudSource<'_>]) -> las::Vlr {
     let info = serde_json::json!({
         "site": meta.site,
         "session": meta.label,
@@ -243,17 +272,12 @@ fn header(
         "scan_angle": "beam angle in the sonar frame, degrees, + = starboard",
         "extra_bytes": ["sigma_m (float32, vertical 1-sigma, m)", "beam (uint16)"],
     });
-    b.vlrs.push(las::Vlr {
+    las::Vlr {
         user_id: "seachange".to_string(),
         record_id: 1,
         description: "site, session, method".to_string(),
         data: info.to_string().into_bytes(),
-    });
-    let mut h = b.into_header().map_err(las_err(path))?;
-    let mut wkt = frame.crs_wkt.clone().into_bytes();
-    wkt.push(0);
-    h.set_wkt_crs(wkt).map_err(las_err(path))?;
-    Ok(h)
+    }
 }
 
 /// Write the soundings of `pts` that [`crate::grid_soundings_on`] counts on `spec` (the same
@@ -612,5 +636,92 @@ mod tests {
             e.to_string().contains("24 soundings for 12 beam samples"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn survey_date_is_the_utc_day_of_the_earliest_finite_ping() {
+        let (_, a, _, _) = fixture();
+        let mut b = a.clone();
+        // 2026-06-16T23:59:59.5Z, before a's 2026-06-17 pings; a NaN time is skipped.
+        b.ping_time_s = vec![f64::NAN, 1_781_654_399.5, 1_781_654_500.0];
+        fn src(pings: &Pings) -> CloudSource<'_> {
+            CloudSource {
+                pings,
+                session_id: 1,
+                session: "s",
+            }
+        }
+        let day = |d: Option<chrono::NaiveDate>| d.map(|d| d.to_string());
+        assert_eq!(day(survey_date(&[src(&a)])).as_deref(), Some("2026-06-17"));
+        assert_eq!(
+            day(survey_date(&[src(&a), src(&b)])).as_deref(),
+            Some("2026-06-16")
+        );
+        let mut none = a.clone();
+        none.ping_time_s = vec![f64::NAN; 3];
+        assert_eq!(survey_date(&[src(&none)]), None);
+        assert_eq!(survey_date(&[]), None);
+    }
+
+    #[test]
+    fn millimetre_transforms_offset_to_the_kilometre_below_the_corner() {
+        let (_, _, _, spec) = fixture();
+        // Corner at easting 612 343.65, northing 3 456 790.0 (to the cell).
+        let t = millimetre_transforms(&spec);
+        assert_eq!(
+            (t.x.offset, t.y.offset, t.z.offset),
+            (612_000.0, 3_456_000.0, 0.0)
+        );
+        assert_eq!((t.x.scale, t.y.scale, t.z.scale), (0.001, 0.001, 0.001));
+        let neg = GridSpec::at_origin(2, 2, 1.0);
+        let neg = GridSpec {
+            north0_m: -0.5,
+            east0_m: -1500.0,
+            ..neg
+        };
+        let t = millimetre_transforms(&neg);
+        assert_eq!((t.x.offset, t.y.offset), (-2000.0, -1000.0));
+    }
+
+    #[test]
+    fn extra_bytes_vlr_describes_sigma_then_beam() {
+        let v = extra_bytes_vlr();
+        assert_eq!((v.user_id.as_str(), v.record_id), ("LASF_Spec", 4));
+        assert_eq!(v.data.len(), 2 * 192);
+        // data type 9 = float32, 3 = uint16 (LAS 1.4 R15 table 24), then the names.
+        assert_eq!((v.data[2], v.data[192 + 2]), (9, 3));
+        assert_eq!(&v.data[4..12], b"sigma_m\0");
+        assert_eq!(&v.data[196..201], b"beam\0");
+    }
+
+    #[test]
+    fn info_vlr_lists_site_label_method_and_session_ids() {
+        let (_, pings, frame, _) = fixture();
+        let meta = CloudMeta {
+            site: "wreck",
+            label: "epoch e",
+            method: "merged",
+            compressed: true,
+        };
+        let src = [
+            CloudSource {
+                pings: &pings,
+                session_id: 3,
+                session: "a",
+            },
+            CloudSource {
+                pings: &pings,
+                session_id: 5,
+                session: "b",
+            },
+        ];
+        let v = info_vlr(&frame, &meta, &src);
+        assert_eq!((v.user_id.as_str(), v.record_id), ("seachange", 1));
+        let j: serde_json::Value = serde_json::from_slice(&v.data).unwrap();
+        assert_eq!(j["site"], "wreck");
+        assert_eq!(j["session"], "epoch e");
+        assert_eq!(j["method"], "merged");
+        assert_eq!(j["crs"], "EPSG:32615");
+        assert_eq!(j["sessions"], serde_json::json!({"a": 3, "b": 5}));
     }
 }
