@@ -52,10 +52,52 @@ pub fn soundings_for(
             ping_submap.len()
         )));
     }
+    let (poses, sig, outside) = nav_at_pings(&pings.ping_time_s, nav);
+    let geo = georeference(pings, sonar, &poses)
+        .map_err(|e| GridError::Input(format!("georeferencing: {e}")))?;
+    let terms = SigmaTerms::new(noise, sonar);
+    let n = geo.len();
+    let mut sigma_m = Vec::with_capacity(n);
+    let mut sigma_h = Vec::with_capacity(n);
+    let mut submap = Vec::with_capacity(n);
+    for (i, &p) in geo.ping.iter().enumerate() {
+        let p = p as usize;
+        let (Some(q), Some(s), Some(&a), Some(&r)) = (
+            poses.get(p),
+            sig.get(p),
+            pings.angle_deg.get(i),
+            pings.range_m.get(i),
+        ) else {
+            sigma_m.push(f32::NAN);
+            sigma_h.push([f32::NAN; 2]);
+            submap.push(0);
+            continue;
+        };
+        let (v, h) = terms.sounding_sigma(*s, a, q.roll_rad, r);
+        sigma_m.push(v);
+        sigma_h.push(h);
+        submap.push(ping_submap.get(p).copied().unwrap_or(0));
+    }
+    Ok((
+        Soundings {
+            north_m: geo.north_m,
+            east_m: geo.east_m,
+            down_m: geo.down_m,
+            sigma_m,
+            submap,
+        },
+        sigma_h,
+        outside,
+    ))
+}
+
+/// The pose and the navigation 1-σ (north, east, down) at each ping time, and how many pings
+/// fall outside the navigation's time span (those get [`PoseAtPing::UNKNOWN`] and NaN σ).
+fn nav_at_pings(ping_time_s: &[f64], nav: &NavTable) -> (Vec<PoseAtPing>, Vec<[f64; 3]>, usize) {
     let mut outside = 0usize;
-    let mut poses = Vec::with_capacity(np);
-    let mut sig = Vec::with_capacity(np);
-    for &t in &pings.ping_time_s {
+    let mut poses = Vec::with_capacity(ping_time_s.len());
+    let mut sig = Vec::with_capacity(ping_time_s.len());
+    for &t in ping_time_s {
         match nav.pose_at(t) {
             Some(q) => {
                 poses.push(PoseAtPing::from(q));
@@ -73,52 +115,58 @@ pub fn soundings_for(
             }
         }
     }
-    let geo = georeference(pings, sonar, &poses)
-        .map_err(|e| GridError::Input(format!("georeferencing: {e}")))?;
-    let n = geo.len();
-    let sr = noise.range_m;
-    let srp = noise.roll_pitch_deg.to_radians();
-    let shd = noise.heading_deg.to_radians();
-    let mount_roll = sonar.mount_rpy_deg[0].to_radians();
-    let mut sigma_m = Vec::with_capacity(n);
-    let mut sigma_h = Vec::with_capacity(n);
-    let mut submap = Vec::with_capacity(n);
-    for i in 0..n {
-        let p = geo.ping.get(i).copied().unwrap_or(0) as usize;
-        let (Some(q), Some(s), Some(&a), Some(&r)) = (
-            poses.get(p),
-            sig.get(p),
-            pings.angle_deg.get(i),
-            pings.range_m.get(i),
-        ) else {
-            sigma_m.push(f32::NAN);
-            sigma_h.push([f32::NAN; 2]);
-            submap.push(0);
-            continue;
-        };
-        let th = f64::from(a).to_radians() + mount_roll + q.roll_rad;
-        let r = f64::from(r);
+    (poses, sig, outside)
+}
+
+/// The sensor noise of a [`SigmaModel`] in radians, with the sonar's mount roll: the inputs of
+/// one sounding's σ besides its navigation σ, beam angle, vehicle roll and range.
+#[derive(Debug, Clone, Copy)]
+struct SigmaTerms {
+    /// Range noise 1-σ, m.
+    range_m: f64,
+    /// Roll/pitch noise 1-σ, rad.
+    roll_pitch_rad: f64,
+    /// Heading noise 1-σ, rad.
+    heading_rad: f64,
+    /// Roll of the sonar mount, rad.
+    mount_roll_rad: f64,
+}
+
+impl SigmaTerms {
+    fn new(noise: &SigmaModel, sonar: &SensorMount) -> Self {
+        SigmaTerms {
+            range_m: noise.range_m,
+            roll_pitch_rad: noise.roll_pitch_deg.to_radians(),
+            heading_rad: noise.heading_deg.to_radians(),
+            mount_roll_rad: sonar.mount_rpy_deg[0].to_radians(),
+        }
+    }
+
+    /// The vertical 1-σ (without the slope term) and horizontal 1-σ (north, east) of a sounding
+    /// at beam angle `angle_deg` and slant range `range_m`, from a ping with navigation 1-σ
+    /// `nav_sigma_m` (north, east, down) and vehicle roll `roll_rad` (module docs' formulas).
+    fn sounding_sigma(
+        &self,
+        nav_sigma_m: [f64; 3],
+        angle_deg: f32,
+        roll_rad: f64,
+        range_m: f32,
+    ) -> (f32, [f32; 2]) {
+        let s = nav_sigma_m;
+        let th = f64::from(angle_deg).to_radians() + self.mount_roll_rad + roll_rad;
+        let r = f64::from(range_m);
         let (st, ct) = th.sin_cos();
+        let (sr, srp, shd) = (self.range_m, self.roll_pitch_rad, self.heading_rad);
         let v2 = s[2] * s[2] + (sr * ct).powi(2) + (r * st * srp).powi(2);
         let att2 = (r * ct * srp).powi(2) + (r * st * shd).powi(2);
-        sigma_m.push(v2.sqrt() as f32);
-        sigma_h.push([
-            (s[0] * s[0] + att2).sqrt() as f32,
-            (s[1] * s[1] + att2).sqrt() as f32,
-        ]);
-        submap.push(ping_submap.get(p).copied().unwrap_or(0));
+        (
+            v2.sqrt() as f32,
+            [
+                (s[0] * s[0] + att2).sqrt() as f32,
+                (s[1] * s[1] + att2).sqrt() as f32,
+            ],
+        )
     }
-    Ok((
-        Soundings {
-            north_m: geo.north_m,
-            east_m: geo.east_m,
-            down_m: geo.down_m,
-            sigma_m,
-            submap,
-        },
-        sigma_h,
-        outside,
-    ))
 }
 
 /// Add the slope term `g_n² σ_n² + g_e² σ_e²` to each sounding's vertical σ, with the slope from
@@ -326,5 +374,55 @@ mod tests {
             "{} {want} {before}",
             pts.sigma_m[i]
         );
+    }
+
+    #[test]
+    fn nav_at_pings_interpolates_sigma_and_counts_pings_outside() {
+        let mut nav = NavTable::default();
+        nav.push(10.0, [0.0, 0.0, 5.0], [0.0, 0.0, 0.0], [0.1, 0.2, 0.3]);
+        nav.push(12.0, [2.0, 0.0, 5.0], [0.0, 0.0, 0.0], [0.3, 0.4, 0.5]);
+        let (poses, sig, outside) = nav_at_pings(&[9.0, 11.0, 11.5, 13.0], &nav);
+        assert_eq!(outside, 2);
+        assert_eq!(poses.len(), 4);
+        assert!((poses[1].north_m - 1.0).abs() < 1e-12, "{:?}", poses[1]);
+        assert!(poses[0].north_m.is_nan() && poses[3].north_m.is_nan());
+        for (got, want) in sig[1].iter().zip([0.2, 0.3, 0.4]) {
+            assert!((got - want).abs() < 1e-12, "{:?}", sig[1]);
+        }
+        for (got, want) in sig[2].iter().zip([0.25, 0.35, 0.45]) {
+            assert!((got - want).abs() < 1e-12, "{:?}", sig[2]);
+        }
+        assert!(sig[0].iter().chain(&sig[3]).all(|v| v.is_nan()));
+    }
+
+    #[test]
+    fn sounding_sigma_by_hand() {
+        let terms = SigmaTerms {
+            range_m: 0.02,
+            roll_pitch_rad: 0.001,
+            heading_rad: 0.002,
+            mount_roll_rad: 0.0,
+        };
+        // Nadir beam (θ = 0), r = 10 m: σ_v² = 0.05² + 0.02², σ_att = r σ_roll = 0.01.
+        let (v, h) = terms.sounding_sigma([0.3, 0.4, 0.05], 0.0, 0.0, 10.0);
+        assert!((f64::from(v) - (0.05f64.powi(2) + 0.02f64.powi(2)).sqrt()).abs() < 1e-7);
+        assert!(
+            (f64::from(h[0]) - (0.09f64 + 1e-4).sqrt()).abs() < 1e-7,
+            "{h:?}"
+        );
+        assert!(
+            (f64::from(h[1]) - (0.16f64 + 1e-4).sqrt()).abs() < 1e-7,
+            "{h:?}"
+        );
+        // θ = 90° from a 60° beam, a 20° mount roll and 10° of vehicle roll: only the roll term
+        // remains vertically (r σ_roll = 0.01), the heading term horizontally (r σ_hdg = 0.02).
+        let tilted = SigmaTerms {
+            mount_roll_rad: 20f64.to_radians(),
+            ..terms
+        };
+        let (v, h) = tilted.sounding_sigma([0.0; 3], 60.0, 10f64.to_radians(), 10.0);
+        assert!((f64::from(v) - 0.01).abs() < 1e-7, "{v}");
+        assert!((f64::from(h[0]) - 0.02).abs() < 1e-7, "{h:?}");
+        assert!((f64::from(h[1]) - 0.02).abs() < 1e-7, "{h:?}");
     }
 }
