@@ -1,16 +1,17 @@
 //! The `grid` pipeline stage: per session and navigation method, the bathymetry and
 //! self-consistency GeoTIFFs and their summary statistics.
 
-use crate::bathy::{GridParams, grid_soundings};
+use crate::bathy::{BathyGrid, GridParams, grid_soundings};
 use crate::consistency::{ConsistencyParams, consistency};
-use crate::gapfill::{FillParams, fill_surface};
+use crate::gapfill::{FillParams, Surface, fill_surface};
 use crate::geotiff::{write_bathymetry_geotiff, write_consistency_geotiff, write_surface_geotiff};
 use crate::point_cloud::{CloudMeta, CloudSource, SoundingsFormat, write_soundings_cloud};
 use crate::projection::ProjectedFrame;
 use crate::sounding_sigma::{SigmaModel, add_slope_term, soundings_for};
-use crate::stats::stats;
-use crate::submaps::{read_submaps_csv, submap_of_pings};
+use crate::stats::{GridStats, stats};
+use crate::submaps::{SubmapSpan, read_submaps_csv, submap_of_pings};
 use seachange_core::config::{ConfigDoc, ConfigError, SiteConfig};
+use seachange_core::grid::Grid;
 use seachange_core::methods::{
     MERGED, METHOD_NAMES, NAV_METHODS, NavMethod, epoch_grid_scope, epoch_of_grid_scope,
 };
@@ -20,6 +21,7 @@ use seachange_core::stage::{
     Instance, NodeId, ParamDoc, Stage, StageContext, StageError, Warning, default_typed,
     resolve_checked, typed_checked,
 };
+use seachange_survey::types::Bundle as IngestedBundle;
 use serde::{Deserialize, Serialize};
 use serde_json::json;
 
@@ -72,6 +74,24 @@ impl GridStageParams {
     pub fn check(&self) -> Result<(), String> {
         check_typed(&PARAM_DOCS, self)?;
         NavMethod::check_list(&self.methods)
+    }
+
+    /// The gridding parameters of these (cell, median, memory guard).
+    fn grid_params(&self) -> GridParams {
+        GridParams {
+            cell_m: self.cell_m,
+            median: self.median,
+            max_cells: self.max_cells,
+        }
+    }
+
+    /// The gap-filling parameters of these (widest gap, cross-validation cells, seed).
+    fn fill_params(&self) -> FillParams {
+        FillParams {
+            max_gap_m: self.fill_max_gap_m,
+            cv_cells: self.fill_cv_cells,
+            seed: self.seed,
+        }
     }
 }
 
@@ -171,6 +191,70 @@ fn nav_file(
         .join(method.nav_file_in_artifact(session)))
 }
 
+/// The navigation tables of the node's methods present for `session` (method name, table),
+/// in method order; a missing one is warned about and skipped.
+fn present_navs(
+    ctx: &mut StageContext<'_>,
+    p: &GridStageParams,
+    session: &str,
+) -> Result<Vec<(String, NavTable)>, StageError> {
+    let mut navs: Vec<(String, NavTable)> = Vec::new();
+    for method in methods_of_node(p, session, ctx.scope) {
+        let m = method.name;
+        let path = nav_file(ctx, &method, session)?;
+        if !path.exists() {
+            ctx.warn(
+                Warning::new(
+                    "grid_method_missing",
+                    format!("session {session}: no {m} navigation; its grids are skipped"),
+                )
+                .in_file(path.display().to_string()),
+            );
+            continue;
+        }
+        let nav = NavTable::read_csv(&path).map_err(StageError::failed)?;
+        navs.push((m.to_string(), nav));
+    }
+    Ok(navs)
+}
+
+/// The session's submaps from slam's `submaps.csv`; none (with a warning: consistency then
+/// uses fixed-length submaps) when the file is missing.
+fn submap_spans(
+    ctx: &mut StageContext<'_>,
+    p: &GridStageParams,
+    session: &str,
+) -> Result<Vec<SubmapSpan>, StageError> {
+    let submaps_path = ctx.input("slam")?.join("submaps.csv");
+    if submaps_path.exists() {
+        read_submaps_csv(&submaps_path).map_err(StageError::failed)
+    } else {
+        ctx.warn(
+            Warning::new(
+                "submaps_missing",
+                format!(
+                    "session {session}: no submaps.csv; consistency uses fixed {} s submaps",
+                    p.submap_chunk_s
+                ),
+            )
+            .in_file(submaps_path.display().to_string()),
+        );
+        Ok(Vec::new())
+    }
+}
+
+/// The warning for `outside` pings of a method that fall outside its navigation's time span;
+/// `what` names the session and method (`session s1, dr`).
+pub(crate) fn outside_navigation_warning(what: &str, outside: usize) -> Warning {
+    Warning::new(
+        "pings_outside_navigation",
+        format!(
+            "{what}: {outside} pings fall outside the navigation time span and are not gridded"
+        ),
+    )
+    .with_lines(outside as u64, Vec::new())
+}
+
 /// The methods of `p` that a node of scope `scope` for `session` grids: the per-session
 /// methods in the session's own node, each site-wide method in its `<session>@<method>` node.
 fn methods_of_node(p: &GridStageParams, session: &str, scope: &str) -> Vec<NavMethod> {
@@ -230,85 +314,116 @@ pub(crate) fn grid_and_write(
     cloud: Option<CloudJob<'_>>,
 ) -> Result<GridSummary, StageError> {
     add_slope_term(&mut pts, sigma_h, frame, p.cell_m, p.max_cells).map_err(StageError::failed)?;
-    let g = grid_soundings(
-        &pts,
-        frame,
-        &GridParams {
-            cell_m: p.cell_m,
-            median: p.median,
-            max_cells: p.max_cells,
-        },
-    )
-    .map_err(StageError::failed)?;
-    let mut cloud_points = None;
-    if let Some(job) = cloud
-        && let Some(ext) = job.format.extension()
-    {
-        let name = format!("soundings_{m}.{ext}");
-        let meta = CloudMeta {
-            site: &ctx.site.site.name,
-            label: &job.label,
-            method: m,
-            compressed: job.format == SoundingsFormat::Laz,
-        };
-        let n = write_soundings_cloud(
-            &ctx.artifact_dir.join(&name),
-            &pts,
-            &job.sources,
-            frame,
-            &g.spec,
-            &meta,
-        )
-        .map_err(StageError::failed)?;
-        if n != g.soundings_used {
-            return Err(StageError::failed(crate::GridError::Input(format!(
-                "{name}: {n} points written but the grid counted {} soundings",
-                g.soundings_used
-            ))));
-        }
-        cloud_points = Some((name, n));
-    }
+    let g = grid_soundings(&pts, frame, &p.grid_params()).map_err(StageError::failed)?;
+    let cloud_points = match cloud {
+        Some(job) => write_cloud(ctx, &job, &pts, frame, &g, m)?,
+        None => None,
+    };
     let c =
         consistency(&pts, frame, &g.spec, &p.consistency, p.seed).map_err(StageError::failed)?;
     let surface = fill_surface(
         &g.spec,
         &g.elevation_m(),
         &g.uncertainty_m,
-        &FillParams {
-            max_gap_m: p.fill_max_gap_m,
-            cv_cells: p.fill_cv_cells,
-            seed: p.seed,
-        },
+        &p.fill_params(),
     )
     .map_err(StageError::failed)?;
+    let names = write_geotiffs(ctx, (&g, &c, &surface), frame, m)?;
+    for name in names.iter().chain(cloud_points.as_ref().map(|(n, _)| n)) {
+        ctx.publish(name, &format!("{publish_dir}/{name}"));
+    }
+    Ok(grid_summary(
+        p.fill_max_gap_m,
+        &g,
+        &stats(&c),
+        &surface,
+        cloud_points.map(|(_, n)| n),
+    ))
+}
+
+/// Write `soundings_<m>.<ext>` of `job` into the artifact (nothing when its format writes no
+/// cloud), checked to hold as many points as `g` counted; returns its name and point count.
+fn write_cloud(
+    ctx: &StageContext<'_>,
+    job: &CloudJob<'_>,
+    pts: &crate::soundings::Soundings,
+    frame: &ProjectedFrame,
+    g: &BathyGrid,
+    m: &str,
+) -> Result<Option<(String, u64)>, StageError> {
+    let Some(ext) = job.format.extension() else {
+        return Ok(None);
+    };
+    let name = format!("soundings_{m}.{ext}");
+    let meta = CloudMeta {
+        site: &ctx.site.site.name,
+        label: &job.label,
+        method: m,
+        compressed: job.format == SoundingsFormat::Laz,
+    };
+    let n = write_soundings_cloud(
+        &ctx.artifact_dir.join(&name),
+        pts,
+        &job.sources,
+        frame,
+        &g.spec,
+        &meta,
+    )
+    .map_err(StageError::failed)?;
+    if n != g.soundings_used {
+        return Err(StageError::failed(crate::GridError::Input(format!(
+            "{name}: {n} points written but the grid counted {} soundings",
+            g.soundings_used
+        ))));
+    }
+    Ok(Some((name, n)))
+}
+
+/// Write `bathymetry_<m>.tif`, `consistency_<m>.tif` and `surface_<m>.tif` into the artifact;
+/// returns their names in that order.
+fn write_geotiffs(
+    ctx: &StageContext<'_>,
+    (g, c, surface): (&BathyGrid, &Grid<f32>, &Surface),
+    frame: &ProjectedFrame,
+    m: &str,
+) -> Result<[String; 3], StageError> {
     let bathy_name = format!("bathymetry_{m}.tif");
     let cons_name = format!("consistency_{m}.tif");
     let surface_name = format!("surface_{m}.tif");
-    write_bathymetry_geotiff(&ctx.artifact_dir.join(&bathy_name), &g, frame)
+    write_bathymetry_geotiff(&ctx.artifact_dir.join(&bathy_name), g, frame)
         .map_err(StageError::failed)?;
-    write_consistency_geotiff(&ctx.artifact_dir.join(&cons_name), &c, frame)
+    write_consistency_geotiff(&ctx.artifact_dir.join(&cons_name), c, frame)
         .map_err(StageError::failed)?;
-    write_surface_geotiff(&ctx.artifact_dir.join(&surface_name), &surface, frame)
+    write_surface_geotiff(&ctx.artifact_dir.join(&surface_name), surface, frame)
         .map_err(StageError::failed)?;
-    ctx.publish(&bathy_name, &format!("{publish_dir}/{bathy_name}"));
-    ctx.publish(&cons_name, &format!("{publish_dir}/{cons_name}"));
-    ctx.publish(&surface_name, &format!("{publish_dir}/{surface_name}"));
-    if let Some((name, _)) = &cloud_points {
-        ctx.publish(name, &format!("{publish_dir}/{name}"));
+    Ok([bathy_name, cons_name, surface_name])
+}
+
+/// A number for summary.json: `v`, or null when it is not finite.
+fn finite_or_null(v: f64) -> serde_json::Value {
+    if v.is_finite() {
+        json!(v)
+    } else {
+        serde_json::Value::Null
     }
-    let st = stats(&c);
-    let num = |v: f64| {
-        if v.is_finite() {
-            json!(v)
-        } else {
-            serde_json::Value::Null
-        }
-    };
-    let cal = surface.calibration;
-    Ok(GridSummary {
+}
+
+/// The summary entries of one gridded method: consistency statistics `st`, the gap filling of
+/// `surface` (filled up to `fill_max_gap_m`), and the cells of `g` with the soundings exported
+/// to the point cloud (`None` without one).
+fn grid_summary(
+    fill_max_gap_m: f64,
+    g: &BathyGrid,
+    st: &GridStats,
+    surface: &Surface,
+    soundings_exported: Option<u64>,
+) -> GridSummary {
+    let num = finite_or_null;
+    let cal = &surface.calibration;
+    GridSummary {
         consistency: json!({ "median": num(st.median), "rms": num(st.rms), "p95": num(st.p95) }),
         surface: json!({
-            "fill_max_gap_m": p.fill_max_gap_m,
+            "fill_max_gap_m": fill_max_gap_m,
             "observed_cells": surface.observed_cells,
             "filled_cells": surface.filled_cells,
             "fillable_cells": surface.fillable_cells,
@@ -325,9 +440,9 @@ pub(crate) fn grid_and_write(
             "occupied": g.occupied_cells(),
             "consistency_cells": st.cells,
             "soundings_gridded": g.soundings_used,
-            "soundings_exported": cloud_points.map(|(_, n)| n),
+            "soundings_exported": soundings_exported,
         }),
-    })
+    }
 }
 
 /// The point cloud a grid node writes beside its grids.
@@ -359,6 +474,82 @@ pub(crate) struct GridSummary {
     pub(crate) cells: serde_json::Value,
     /// Gap filling: cells filled and the calibration.
     pub(crate) surface: serde_json::Value,
+}
+
+/// The [`GridSummary`] entries of a node's methods, each keyed by method name.
+#[derive(Debug, Default)]
+pub(crate) struct MethodSummaries {
+    /// Consistency statistics per method.
+    pub(crate) consistency: serde_json::Map<String, serde_json::Value>,
+    /// Grid size and occupancy per method.
+    pub(crate) cells: serde_json::Map<String, serde_json::Value>,
+    /// Gap filling per method.
+    pub(crate) surface: serde_json::Map<String, serde_json::Value>,
+}
+
+impl MethodSummaries {
+    /// File the entries of method `m`.
+    pub(crate) fn insert(&mut self, m: &str, out: GridSummary) {
+        self.consistency.insert(m.to_string(), out.consistency);
+        self.cells.insert(m.to_string(), out.cells);
+        self.surface.insert(m.to_string(), out.surface);
+    }
+}
+
+/// The noise model of a session's soundings from its ingested `[noise]`.
+pub(crate) fn sigma_model(bundle: &IngestedBundle) -> SigmaModel {
+    SigmaModel {
+        range_m: bundle.meta.noise.range_m,
+        roll_pitch_deg: bundle.meta.noise.roll_pitch_deg,
+        heading_deg: bundle.meta.noise.heading_deg,
+    }
+}
+
+/// One session's input to [`grid_session_method`]: its name, ingested bundle, 1-based id
+/// (point source id) and the submap of each of its pings.
+struct SessionInput<'a> {
+    name: &'a str,
+    bundle: &'a IngestedBundle,
+    id: u16,
+    ping_submap: &'a [u32],
+}
+
+/// Georeference the session's soundings under method `m`'s navigation `nav` (warning about
+/// pings outside it) and grid and write them on `frame` under `sessions/<session>/`.
+fn grid_session_method(
+    ctx: &mut StageContext<'_>,
+    s: &SessionInput<'_>,
+    (m, nav): (&str, &NavTable),
+    frame: &ProjectedFrame,
+    p: &GridStageParams,
+) -> Result<GridSummary, StageError> {
+    let pings = &s.bundle.pings;
+    let noise = sigma_model(s.bundle);
+    let (pts, sigma_h, outside) = soundings_for(
+        pings,
+        &s.bundle.meta.sensors.sonar,
+        nav,
+        &noise,
+        s.ping_submap,
+    )
+    .map_err(StageError::failed)?;
+    if outside > 0 {
+        ctx.warn(outside_navigation_warning(
+            &format!("session {}, {m}", s.name),
+            outside,
+        ));
+    }
+    let cloud = CloudJob {
+        sources: vec![CloudSource {
+            pings,
+            session_id: s.id,
+            session: s.name,
+        }],
+        label: s.name.to_string(),
+        format: p.soundings,
+    };
+    let publish_dir = format!("sessions/{}", s.name);
+    grid_and_write(ctx, pts, &sigma_h, frame, p, m, &publish_dir, Some(cloud))
 }
 
 impl Stage for GridStage {
@@ -466,114 +657,44 @@ impl Stage for GridStage {
         let session = ctx.session()?.name().to_string();
         let bundle = seachange_survey::artifact::read_ingested(ctx.input("ingest")?)
             .map_err(StageError::failed)?;
-        // Navigation tables of the methods present.
-        let mut navs: Vec<(String, NavTable)> = Vec::new();
-        for method in methods_of_node(&p, &session, ctx.scope) {
-            let m = method.name;
-            let path = nav_file(ctx, &method, &session)?;
-            if !path.exists() {
-                ctx.warn(
-                    Warning::new(
-                        "grid_method_missing",
-                        format!("session {session}: no {m} navigation; its grids are skipped"),
-                    )
-                    .in_file(path.display().to_string()),
-                );
-                continue;
-            }
-            let nav = NavTable::read_csv(&path).map_err(StageError::failed)?;
-            navs.push((m.to_string(), nav));
-        }
-        // Submap of each ping.
-        let submaps_path = ctx.input("slam")?.join("submaps.csv");
-        let spans = if submaps_path.exists() {
-            read_submaps_csv(&submaps_path).map_err(StageError::failed)?
-        } else {
-            ctx.warn(
-                Warning::new(
-                    "submaps_missing",
-                    format!(
-                        "session {session}: no submaps.csv; consistency uses fixed {} s submaps",
-                        p.submap_chunk_s
-                    ),
-                )
-                .in_file(submaps_path.display().to_string()),
-            );
-            Vec::new()
-        };
+        let navs = present_navs(ctx, &p, &session)?;
+        let spans = submap_spans(ctx, &p, &session)?;
         let ping_submap = submap_of_pings(&bundle.pings.ping_time_s, &spans, p.submap_chunk_s);
         // One projected frame for all methods: the extent of all tracks ± the longest range.
         let reach = max_range_m(&bundle.pings);
         let tracks: Vec<&NavTable> = navs.iter().map(|(_, n)| n).collect();
-        let mut summary_cons = serde_json::Map::new();
-        let mut summary_cells = serde_json::Map::new();
-        let mut summary_surface = serde_json::Map::new();
+        let mut sums = MethodSummaries::default();
         let Some(frame) = frame_for(ctx, &tracks, reach)? else {
             ctx.warn(Warning::new(
                 "grid_nothing",
                 format!("session {session}: no navigation to grid with"),
             ));
-            ctx.summary("consistency_m", json!(summary_cons));
+            ctx.summary("consistency_m", json!(sums.consistency));
             return Ok(());
         };
         ctx.summary("grid_projection", projection_summary(&frame));
-        let noise = SigmaModel {
-            range_m: bundle.meta.noise.range_m,
-            roll_pitch_deg: bundle.meta.noise.roll_pitch_deg,
-            heading_deg: bundle.meta.noise.heading_deg,
+        let input = SessionInput {
+            name: &session,
+            bundle: &bundle,
+            id: session_id(ctx.site, &session),
+            ping_submap: &ping_submap,
         };
-        let session_id = session_id(ctx.site, &session);
         let total = navs.len() as u64;
         for (done, (m, nav)) in navs.iter().enumerate() {
             ctx.progress(done as u64, total);
-            let (pts, sigma_h, outside) = soundings_for(
-                &bundle.pings,
-                &bundle.meta.sensors.sonar,
-                nav,
-                &noise,
-                &ping_submap,
-            )
-            .map_err(StageError::failed)?;
-            if outside > 0 {
-                ctx.warn(Warning::new(
-                    "pings_outside_navigation",
-                    format!(
-                        "session {session}, {m}: {outside} pings fall outside the navigation time span and are not gridded"
-                    ),
-                ).with_lines(outside as u64, Vec::new()));
-            }
-            let out = grid_and_write(
-                ctx,
-                pts,
-                &sigma_h,
-                &frame,
-                &p,
-                m,
-                &format!("sessions/{session}"),
-                Some(CloudJob {
-                    sources: vec![CloudSource {
-                        pings: &bundle.pings,
-                        session_id,
-                        session: &session,
-                    }],
-                    label: session.clone(),
-                    format: p.soundings,
-                }),
-            )?;
-            summary_cons.insert(m.clone(), out.consistency);
-            summary_cells.insert(m.clone(), out.cells);
-            summary_surface.insert(m.clone(), out.surface);
+            let out = grid_session_method(ctx, &input, (m, nav), &frame, &p)?;
+            sums.insert(m, out);
         }
         ctx.progress(total, total);
-        ctx.summary("consistency_m", serde_json::Value::Object(summary_cons));
-        ctx.summary("grid_cells", serde_json::Value::Object(summary_cells));
-        ctx.summary("surface", serde_json::Value::Object(summary_surface));
+        ctx.summary("consistency_m", serde_json::Value::Object(sums.consistency));
+        ctx.summary("grid_cells", serde_json::Value::Object(sums.cells));
+        ctx.summary("surface", serde_json::Value::Object(sums.surface));
         Ok(())
     }
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::consistency::Distance;
     use std::path::Path;
@@ -618,6 +739,367 @@ mod tests {
                 PARAM_DOCS.iter().any(|d| d.key == k),
                 "undocumented key {k}"
             );
+        }
+    }
+
+    /// Sessions `a` and `b` of epoch `pre`, `c` of epoch `post`.
+    pub(crate) fn three_session_site() -> SiteConfig {
+        let mut text = String::from(
+            "[site]\nname = \"t\"\norigin_lat_deg = 27.52\norigin_lon_deg = -93.47\ncrs = \"EPSG:32615\"\n\n[output]\ndir = \"out\"\n",
+        );
+        for (s, e) in [("a", "pre"), ("b", "pre"), ("c", "post")] {
+            text += &format!(
+                "\n[[sessions]]\nname = \"{s}\"\npath = \"/nowhere/{s}\"\nepoch = \"{e}\"\n"
+            );
+        }
+        let doc = ConfigDoc::from_text(Path::new("site.toml"), &text);
+        SiteConfig::from_doc(&doc).unwrap()
+    }
+
+    fn two_point_nav(north_m: f64) -> NavTable {
+        let mut nav = NavTable::default();
+        nav.push(0.0, [north_m, 2.0, 30.0], [0.0; 3], [0.1; 3]);
+        nav.push(1.0, [north_m + 0.5, 2.0, 30.0], [0.0; 3], [0.1; 3]);
+        nav
+    }
+
+    #[test]
+    fn present_navs_reads_the_methods_present_and_warns_about_the_rest() {
+        let (navd, slamd, art) = (
+            tempfile::tempdir().unwrap(),
+            tempfile::tempdir().unwrap(),
+            tempfile::tempdir().unwrap(),
+        );
+        two_point_nav(1.0)
+            .write_csv(&navd.path().join("navigation_dr.csv"))
+            .unwrap();
+        let site = three_session_site();
+        let inputs = vec![
+            (NodeId::new("navigation", "a"), navd.path().to_path_buf()),
+            (NodeId::new("slam", "a"), slamd.path().to_path_buf()),
+        ];
+        let params = json!({});
+        let progress = |_: u64, _: u64| {};
+        let mut ctx = StageContext::new(
+            &site,
+            "a",
+            Some(&site.sessions[0]),
+            &params,
+            &inputs,
+            &[],
+            art.path(),
+            &progress,
+        );
+        // merged is gridded in node `a@merged`, not here.
+        let p = GridStageParams::default();
+        let navs = present_navs(&mut ctx, &p, "a").unwrap();
+        assert_eq!(navs.len(), 1);
+        assert_eq!(navs[0].0, "dr");
+        assert_eq!(navs[0].1.north_m, [1.0, 1.5]);
+        let rec = ctx.into_record();
+        let codes: Vec<(&str, bool)> = rec
+            .warnings
+            .iter()
+            .map(|w| {
+                (
+                    w.code.as_str(),
+                    w.message.contains("no aided") || w.message.contains("no slam"),
+                )
+            })
+            .collect();
+        assert_eq!(
+            codes,
+            [("grid_method_missing", true), ("grid_method_missing", true)]
+        );
+    }
+
+    #[test]
+    fn submap_spans_reads_submaps_csv_or_warns_without_it() {
+        let (slamd, art) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+        let site = three_session_site();
+        let inputs = vec![(NodeId::new("slam", "a"), slamd.path().to_path_buf())];
+        let params = json!({});
+        let progress = |_: u64, _: u64| {};
+        let p = GridStageParams::default();
+        let mut ctx = StageContext::new(
+            &site,
+            "a",
+            Some(&site.sessions[0]),
+            &params,
+            &inputs,
+            &[],
+            art.path(),
+            &progress,
+        );
+        assert!(submap_spans(&mut ctx, &p, "a").unwrap().is_empty());
+        std::fs::write(
+            slamd.path().join("submaps.csv"),
+            "id,first_ping_time,last_ping_time,soundings\n0,1.0,2.0,5\n3,2.5,4.0,7\n",
+        )
+        .unwrap();
+        let spans = submap_spans(&mut ctx, &p, "a").unwrap();
+        let got: Vec<(u32, f64, f64)> = spans
+            .iter()
+            .map(|s| (s.id, s.first_ping_time_s, s.last_ping_time_s))
+            .collect();
+        assert_eq!(got, [(0, 1.0, 2.0), (3, 2.5, 4.0)]);
+        let rec = ctx.into_record();
+        assert_eq!(rec.warnings.len(), 1);
+        assert_eq!(rec.warnings[0].code, "submaps_missing");
+        assert!(
+            rec.warnings[0].message.contains("fixed 60 s submaps"),
+            "{}",
+            rec.warnings[0].message
+        );
+    }
+
+    #[test]
+    fn outside_navigation_warning_counts_the_pings() {
+        let w = outside_navigation_warning("session a, dr", 7);
+        assert_eq!(w.code, "pings_outside_navigation");
+        assert_eq!(
+            w.message,
+            "session a, dr: 7 pings fall outside the navigation time span and are not gridded"
+        );
+        assert_eq!(w.count, 7);
+    }
+
+    #[test]
+    fn grid_and_fill_params_copy_the_stage_keys() {
+        let p = GridStageParams {
+            cell_m: 0.25,
+            median: false,
+            max_cells: 99,
+            fill_max_gap_m: 0.5,
+            fill_cv_cells: 12,
+            seed: 7,
+            ..GridStageParams::default()
+        };
+        let g = p.grid_params();
+        assert_eq!((g.cell_m, g.median, g.max_cells), (0.25, false, 99));
+        let f = p.fill_params();
+        assert_eq!((f.max_gap_m, f.cv_cells, f.seed), (0.5, 12, 7));
+    }
+
+    #[test]
+    fn finite_or_null_keeps_numbers_and_nulls_the_rest() {
+        assert_eq!(finite_or_null(1.5), json!(1.5));
+        assert_eq!(finite_or_null(f64::NAN), serde_json::Value::Null);
+        assert_eq!(finite_or_null(f64::INFINITY), serde_json::Value::Null);
+    }
+
+    #[test]
+    fn grid_summary_reports_cells_consistency_and_surface() {
+        let spec = seachange_core::grid::GridSpec::at_origin(2, 3, 0.1);
+        let g = BathyGrid {
+            spec,
+            count: vec![0, 1, 2, 0, 0, 3],
+            mean_depth_m: vec![f32::NAN; 6],
+            median_depth_m: None,
+            std_m: vec![f32::NAN; 6],
+            min_depth_m: vec![f32::NAN; 6],
+            max_depth_m: vec![f32::NAN; 6],
+            uncertainty_m: vec![f32::NAN; 6],
+            soundings_used: 6,
+        };
+        let st = GridStats {
+            median: 0.01,
+            rms: f64::NAN,
+            p95: 0.02,
+            cells: 4,
+        };
+        let surface = Surface {
+            spec,
+            elevation_m: Vec::new(),
+            uncertainty_m: Vec::new(),
+            interpolated: Vec::new(),
+            observed_cells: 3,
+            filled_cells: 1,
+            fillable_cells: 2,
+            calibration: crate::gapfill::Calibration {
+                roughness_rate_m_per_m: 0.5,
+                fit_cells: 10,
+                test_cells: 5,
+                coverage: f64::NAN,
+                rms_error_m: 0.003,
+            },
+        };
+        let out = grid_summary(0.15, &g, &st, &surface, Some(6));
+        assert_eq!(
+            out.consistency,
+            json!({"median": 0.01, "rms": null, "p95": 0.02})
+        );
+        assert_eq!(
+            out.cells,
+            json!({"rows": 2, "cols": 3, "cell_m": 0.1, "occupied": 3, "consistency_cells": 4,
+                   "soundings_gridded": 6, "soundings_exported": 6})
+        );
+        assert_eq!(
+            out.surface,
+            json!({"fill_max_gap_m": 0.15, "observed_cells": 3, "filled_cells": 1,
+                   "fillable_cells": 2, "roughness_rate_m_per_m": 0.5, "cv_fit_cells": 10,
+                   "cv_test_cells": 5, "cv_coverage_1_96_sigma": null, "cv_rms_error_m": 0.003})
+        );
+        let none = grid_summary(0.15, &g, &st, &surface, None);
+        assert_eq!(none.cells["soundings_exported"], serde_json::Value::Null);
+    }
+
+    #[test]
+    fn method_summaries_file_each_entry_under_its_method() {
+        let mut sums = MethodSummaries::default();
+        for (m, v) in [("dr", 1), ("slam", 2)] {
+            sums.insert(
+                m,
+                GridSummary {
+                    consistency: json!(v),
+                    cells: json!(10 * v),
+                    surface: json!(100 * v),
+                },
+            );
+        }
+        assert_eq!(json!(sums.consistency), json!({"dr": 1, "slam": 2}));
+        assert_eq!(json!(sums.cells), json!({"dr": 10, "slam": 20}));
+        assert_eq!(json!(sums.surface), json!({"dr": 100, "slam": 200}));
+    }
+
+    #[test]
+    fn sigma_model_takes_the_sonar_and_attitude_noise() {
+        let mut b = seachange_survey::sample::small_bundle();
+        b.meta.noise.range_m = 0.02;
+        b.meta.noise.roll_pitch_deg = 0.05;
+        b.meta.noise.heading_deg = 0.3;
+        let m = sigma_model(&b);
+        assert_eq!(
+            (m.range_m, m.roll_pitch_deg, m.heading_deg),
+            (0.02, 0.05, 0.3)
+        );
+    }
+
+    /// One ping of three beams whose soundings sit in a 1 m grid, as a frame in UTM 15N.
+    fn gridded_ping() -> (
+        seachange_survey::types::Pings,
+        crate::soundings::Soundings,
+        ProjectedFrame,
+        BathyGrid,
+    ) {
+        let mut pings = seachange_survey::types::Pings::default();
+        let mut pts = crate::soundings::Soundings::default();
+        pings.ping_start.push(0);
+        pings.ping_time_s.push(1_781_654_400.0);
+        for b in 0..3u32 {
+            pings.beam.push(b);
+            pings.angle_deg.push(0.0);
+            pings.range_m.push(10.0);
+            pts.push([0.25 + 0.25 * f64::from(b), 0.5, 30.0], 0.05, 0);
+        }
+        pings.ping_start.push(3);
+        let wkt = gdal::spatial_ref::SpatialRef::from_epsg(32615)
+            .unwrap()
+            .to_wkt()
+            .unwrap();
+        let frame = ProjectedFrame::from_affine(
+            "EPSG:32615",
+            &wkt,
+            [500_000.0, 0.0, 1.0, 3_000_000.0, 1.0, 0.0],
+        );
+        let g = grid_soundings(
+            &pts,
+            &frame,
+            &GridParams {
+                cell_m: 1.0,
+                median: true,
+                max_cells: 100,
+            },
+        )
+        .unwrap();
+        (pings, pts, frame, g)
+    }
+
+    #[test]
+    fn write_cloud_writes_the_counted_soundings_and_checks_the_count() {
+        let (pings, pts, frame, g) = gridded_ping();
+        let art = tempfile::tempdir().unwrap();
+        let site = three_session_site();
+        let params = json!({});
+        let progress = |_: u64, _: u64| {};
+        let ctx = StageContext::new(
+            &site,
+            "a",
+            Some(&site.sessions[0]),
+            &params,
+            &[],
+            &[],
+            art.path(),
+            &progress,
+        );
+        let job = |format| CloudJob {
+            sources: vec![CloudSource {
+                pings: &pings,
+                session_id: 1,
+                session: "a",
+            }],
+            label: "a".into(),
+            format,
+        };
+        assert_eq!(
+            write_cloud(&ctx, &job(SoundingsFormat::None), &pts, &frame, &g, "dr").unwrap(),
+            None
+        );
+        assert_eq!(std::fs::read_dir(art.path()).unwrap().count(), 0);
+        let got = write_cloud(&ctx, &job(SoundingsFormat::Las), &pts, &frame, &g, "dr").unwrap();
+        assert_eq!(got, Some(("soundings_dr.las".to_string(), 3)));
+        assert!(art.path().join("soundings_dr.las").is_file());
+        let wrong = BathyGrid {
+            soundings_used: 4,
+            ..g
+        };
+        let e =
+            write_cloud(&ctx, &job(SoundingsFormat::Laz), &pts, &frame, &wrong, "dr").unwrap_err();
+        assert!(
+            e.to_string()
+                .contains("3 points written but the grid counted 4"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn write_geotiffs_writes_the_three_grids_under_the_method_names() {
+        let (_, pts, frame, g) = gridded_ping();
+        let art = tempfile::tempdir().unwrap();
+        let site = three_session_site();
+        let params = json!({});
+        let progress = |_: u64, _: u64| {};
+        let ctx = StageContext::new(
+            &site,
+            "a",
+            Some(&site.sessions[0]),
+            &params,
+            &[],
+            &[],
+            art.path(),
+            &progress,
+        );
+        let c = consistency(&pts, &frame, &g.spec, &ConsistencyParams::default(), 1).unwrap();
+        let p = GridStageParams::default();
+        let surface = fill_surface(
+            &g.spec,
+            &g.elevation_m(),
+            &g.uncertainty_m,
+            &p.fill_params(),
+        )
+        .unwrap();
+        let names = write_geotiffs(&ctx, (&g, &c, &surface), &frame, "slam").unwrap();
+        assert_eq!(
+            names,
+            [
+                "bathymetry_slam.tif",
+                "consistency_slam.tif",
+                "surface_slam.tif"
+            ]
+        );
+        for n in &names {
+            let r = crate::read_geotiff(&art.path().join(n)).unwrap();
+            assert_eq!(r.spec, g.spec, "{n}");
         }
     }
 }
