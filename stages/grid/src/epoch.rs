@@ -23,13 +23,14 @@
 //! sounding the epoch grid counted, each tagged with its session (LAS point source id), by the
 //! same writer as a session's cloud and with the same check (points = the grid's count).
 
+use crate::grid_method::{CloudJob, MethodSummaries, grid_and_write};
 use crate::point_cloud::{CloudSource, SoundingsFormat};
 use crate::projection::ProjectedFrame;
 use crate::sounding_sigma::soundings_for;
 use crate::soundings::Soundings;
 use crate::stage::{
-    CloudJob, GridStageParams, MethodSummaries, frame_for, grid_and_write, max_range_m,
-    outside_navigation_warning, projection_summary, session_id, sigma_model,
+    GridStageParams, frame_for, max_range_m, outside_navigation_warning, projection_summary,
+    session_id, sigma_model,
 };
 use seachange_core::config::SiteConfig;
 use seachange_core::methods::{MERGED, NAV_METHODS, NavMethod};
@@ -445,7 +446,7 @@ mod tests {
         let mut sums = MethodSummaries::default();
         sums.insert(
             "dr",
-            crate::stage::GridSummary {
+            crate::grid_method::GridSummary {
                 consistency: json!(1),
                 cells: json!(2),
                 surface: json!(3),

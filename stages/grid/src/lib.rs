@@ -66,6 +66,7 @@ pub mod error;
 pub mod fill_calibration;
 pub mod gapfill;
 pub mod geotiff;
+pub mod grid_method;
 pub mod point_cloud;
 pub mod projection;
 pub mod site_zones;
