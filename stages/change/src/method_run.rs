@@ -8,14 +8,17 @@ use crate::difference::{MethodResult, difference};
 use crate::error::ChangeError;
 use crate::occupancy::{Footprint, TrackPoint, occupancy_s};
 use crate::output::{
-    budget_json, write_difference, write_histogram, write_mdc, write_method_json, write_occupancy,
+    budget_json, with_fast_overview_tmp, write_difference, write_histogram, write_mdc,
+    write_method_json, write_occupancy,
 };
 use crate::params::ChangeParams;
 use crate::sigma::RelativeTerms;
 use crate::surfaces::{SessionGrid, pair_grid, read_session_grid};
 use crate::zones::Zone;
+use rayon::prelude::*;
 use seachange_core::memory::{MemoryBudget, MemoryError, array_bytes};
 use seachange_core::methods::NavMethod;
+use seachange_grid::ProjectedFrame;
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
 
@@ -190,21 +193,9 @@ pub fn process(
     };
     let (r, occupancy) = compute(job, (&from, &to), p, zones, dest.pair)?;
     let frame = from.frame(dest.crs);
-    let mut files = vec![
-        format!("difference_{m}.tif"),
-        format!("histogram_{m}.csv"),
-        format!("budget_{m}.json"),
-        format!("mdc_{m}.tif"),
-    ];
-    write_difference(&dest.dir.join(&files[0]), &r, &frame)?;
-    write_histogram(&dest.dir.join(&files[1]), &r.histogram)?;
-    write_method_json(&dest.dir.join(&files[2]), &r)?;
-    write_mdc(&dest.dir.join(&files[3]), &r, &frame)?;
+    let files = write_outputs(dest.dir, m, &r, &frame, occupancy.as_ref())?;
     let mut head = headline(&r);
     if let Some(occ) = &occupancy {
-        let name = format!("occupancy_{m}.tif");
-        write_occupancy(&dest.dir.join(&name), &r.spec, &frame, occ)?;
-        files.push(name);
         let max = |v: &[f32]| v.iter().copied().fold(0f32, f32::max);
         head["occupancy_max_s"] = json!([max(&occ[0]), max(&occ[1])]);
     }
@@ -213,6 +204,54 @@ pub fn process(
         headline: head,
         files,
     })
+}
+
+/// One output file's writer.
+type Writer<'a> = Box<dyn Fn(&Path) -> Result<(), ChangeError> + Send + Sync + 'a>;
+
+/// Write one method's files into `dir` (`difference_<m>.tif`, `histogram_<m>.csv`,
+/// `budget_<m>.json`, `mdc_<m>.tif`, and `occupancy_<m>.tif` with an occupancy map), the
+/// files in parallel (each GeoTIFF with a fast temporary overview file,
+/// [`with_fast_overview_tmp`]); returns their names in that order.
+pub fn write_outputs(
+    dir: &Path,
+    m: &str,
+    r: &MethodResult,
+    frame: &ProjectedFrame,
+    occupancy: Option<&Occupancy>,
+) -> Result<Vec<String>, ChangeError> {
+    let tif = |w: &dyn Fn() -> Result<(), seachange_grid::GridError>| {
+        with_fast_overview_tmp(w).map_err(ChangeError::from)
+    };
+    let mut writers: Vec<(String, Writer<'_>)> = vec![
+        (
+            format!("difference_{m}.tif"),
+            Box::new(move |p| tif(&|| write_difference(p, r, frame))),
+        ),
+        (
+            format!("histogram_{m}.csv"),
+            Box::new(move |p| Ok(write_histogram(p, &r.histogram)?)),
+        ),
+        (
+            format!("budget_{m}.json"),
+            Box::new(move |p| Ok(write_method_json(p, r)?)),
+        ),
+        (
+            format!("mdc_{m}.tif"),
+            Box::new(move |p| tif(&|| write_mdc(p, r, frame))),
+        ),
+    ];
+    if let Some(occ) = occupancy {
+        writers.push((
+            format!("occupancy_{m}.tif"),
+            Box::new(move |p| tif(&|| write_occupancy(p, &r.spec, frame, occ))),
+        ));
+    }
+    writers
+        .par_iter()
+        .map(|(name, write)| write(&dir.join(name)))
+        .collect::<Result<Vec<()>, ChangeError>>()?;
+    Ok(writers.into_iter().map(|(name, _)| name).collect())
 }
 
 #[cfg(test)]
