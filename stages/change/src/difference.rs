@@ -14,10 +14,12 @@ use crate::align::Alignment;
 use crate::budget::{Budget, Member, budget, by_sign};
 use crate::interpolated::{InterpolatedUse, interpolated_use};
 use crate::local_shift::{FitInputs, fit_local_shift};
-use crate::multiscale::{Inputs, Multiscale, Settings, multiscale};
+use crate::multiscale::{Inputs, Multiscale, Settings, Sums, multiscale_with};
 use crate::params::ChangeParams;
 use crate::sigma::{ErrorModel, RelativeTerms, SLOPE_CLASSES, error_model};
-use crate::significance::{Coherence, Significance, significance};
+use crate::significance::{
+    Coherence, Significance, same_sign_fraction, significance, significance_with_fraction,
+};
 use crate::stats::{Bin, Statistics, histogram, statistics};
 use crate::surfaces::PairGrid;
 use crate::variogram::{Variogram, empirical, fit};
@@ -95,9 +97,11 @@ fn stable_mask(sig: &Significance, spec: &GridSpec, window: usize) -> Vec<bool> 
         .collect()
 }
 
+/// The calibration loop ([`CALIBRATION_ROUNDS`] rounds) on `change`, whose same-sign
+/// fractions are `frac` (crate::significance::same_sign_fraction): the factors and σ_Δ.
 fn calibrate(
     model: &ErrorModel,
-    change: &[f32],
+    (change, frac): (&[f32], &[f64]),
     spec: &GridSpec,
     p: &ChangeParams,
     coherence: &Coherence,
@@ -109,7 +113,8 @@ fn calibrate(
     }
     for _ in 0..CALIBRATION_ROUNDS {
         let big = CALIBRATION_AREA_FACTOR * p.min_area_m2.max(spec.cell_m * spec.cell_m);
-        let sig = significance(change, &sigma, spec, p.confidence, coherence, big);
+        let sig =
+            significance_with_fraction(change, &sigma, frac, spec, p.confidence, coherence, big);
         let stable = stable_mask(&sig, spec, p.coherence_window_cells);
         k = model.calibration(change, &stable, MIN_CLASS_CELLS, p.calibration_quantile);
         sigma = model.calibrated(&k);
@@ -247,107 +252,366 @@ pub fn difference(
     zones: &[Zone],
 ) -> MethodResult {
     let spec = pair.spec;
-    let raw: Vec<f32> = pair
-        .from
-        .elevation_m
-        .iter()
-        .zip(&pair.to.elevation_m)
-        .map(|(f, t)| t - f)
-        .collect();
     let model = error_model(pair, &relative, p.independent_looks);
-    let coherence = Coherence {
-        window_cells: p.coherence_window_cells,
-        low: p.coherence_low,
-        high: p.coherence_high,
-    };
-    let (change_m, local_shift_median_m) = coregistered(raw, &model, &spec, p, &coherence);
-    let (calibration, sigma_m) = calibrate(&model, &change_m, &spec, p, &coherence);
-    let sig = significance(
+    let coherence = coherence_of(p);
+    let (change_m, local_shift_median_m) =
+        coregistered(raw_change(pair), &model, &spec, p, &coherence);
+    let tests = run_tests(&change_m, &model, &spec, p, &coherence);
+    let summary = summarise(
+        pair,
         &change_m,
-        &sigma_m,
-        &spec,
-        p.confidence,
-        &coherence,
-        p.min_area_m2,
-    );
-    let settings = Settings::of(p);
-    let inputs = |variogram: &Variogram, settings: &Settings| {
-        multiscale(
-            &Inputs {
-                change: &change_m,
-                sigma: &sigma_m,
-                cell_class: &sig.class,
-                model: &model,
-                k: &calibration,
-                spec: &spec,
-                variogram,
-            },
-            settings,
-        )
-    };
-    // Broad subtle change the per-cell test misses would pass for correlated error in the
-    // variogram: fit it, run the block tests, refit without what they found, run them again.
-    let detect_only = Settings {
-        mdc: false,
-        ..settings.clone()
-    };
-    let first = inputs(
-        &stable_variogram(&change_m, &sig.class, &spec),
-        &detect_only,
-    );
-    let variogram = stable_variogram(&change_m, &first.class, &spec);
-    let ms = inputs(&variogram, &settings);
-    let statistics = statistics(
-        &change_m,
-        &sigma_m,
-        &model.sigma_model_m,
-        &ms.class,
-        &pair.from.elevation_m,
-        (p.tvu_a_m, p.tvu_b),
-    );
-    let budgets = Budgets::of(
-        &Maps {
-            change: &change_m,
-            sigma: &sigma_m,
-            cell_class: &sig.class,
-            class: &ms.class,
-            spec: &spec,
-        },
-        &variogram,
+        &tests,
+        &model,
         relative.vertical_m,
-        p.coherence_window_cells / 2,
+        p,
         zones,
     );
-    let cell = spec.cell_m;
-    let histogram = histogram(
-        &change_m,
-        &ms.class,
-        cell,
-        p.histogram_bin_m,
-        p.histogram_range_m,
-    );
-    let interpolated = p
-        .use_interpolated
-        .then(|| interpolated_use(pair, &change_m, &ms.class));
     MethodResult {
-        interpolated,
+        interpolated: summary.interpolated,
         spec,
         alignment,
         relative,
         change_m,
         local_shift_median_m,
-        sigma_m,
-        sigma_model_m: model.sigma_model_m.clone(),
-        calibration,
+        sigma_m: tests.sigma_m,
+        sigma_model_m: model.sigma_model_m,
+        calibration: tests.calibration,
         slope_class_upper: model.class_upper,
+        significance: tests.significance,
+        multiscale: tests.multiscale,
+        statistics: summary.statistics,
+        budget_raw: summary.budgets.raw,
+        budget_thresholded: summary.budgets.thresholded,
+        budget_regions: summary.budgets.regions,
+        zones: summary.budgets.zones,
+        variogram: tests.variogram,
+        histogram: summary.histogram,
+    }
+}
+
+/// Δ = elevation(to) − elevation(from) per cell, before the local co-registration.
+fn raw_change(pair: &PairGrid) -> Vec<f32> {
+    pair.from
+        .elevation_m
+        .iter()
+        .zip(&pair.to.elevation_m)
+        .map(|(f, t)| t - f)
+        .collect()
+}
+
+/// The coherence filter's settings of `[change]`.
+fn coherence_of(p: &ChangeParams) -> Coherence {
+    Coherence {
+        window_cells: p.coherence_window_cells,
+        low: p.coherence_low,
+        high: p.coherence_high,
+    }
+}
+
+/// The tests of one Δ map: σ_Δ calibrated, the per-cell test, the block tests and the
+/// stable-ground variogram they end with.
+struct Tests {
+    calibration: [f64; SLOPE_CLASSES],
+    sigma_m: Vec<f32>,
+    significance: Significance,
+    multiscale: Multiscale,
+    variogram: Variogram,
+}
+
+/// The calibration loop, the per-cell test and the block tests of `change` (the coherence
+/// filter's same-sign fractions of `change` computed once for all the per-cell tests).
+fn run_tests(
+    change: &[f32],
+    model: &ErrorModel,
+    spec: &GridSpec,
+    p: &ChangeParams,
+    coherence: &Coherence,
+) -> Tests {
+    let frac = same_sign_fraction(change, spec, coherence.window_cells);
+    let (calibration, sigma_m) = calibrate(model, (change, &frac), spec, p, coherence);
+    let sig = significance_with_fraction(
+        change,
+        &sigma_m,
+        &frac,
+        spec,
+        p.confidence,
+        coherence,
+        p.min_area_m2,
+    );
+    let cell = CellTest {
+        change,
+        sigma: &sigma_m,
+        class: &sig.class,
+        k: &calibration,
+    };
+    let (multiscale, variogram) = block_tests(&cell, model, spec, p);
+    Tests {
+        calibration,
+        sigma_m,
         significance: sig,
-        multiscale: ms,
-        statistics,
-        budget_raw: budgets.raw,
-        budget_thresholded: budgets.thresholded,
-        budget_regions: budgets.regions,
-        zones: budgets.zones,
+        multiscale,
         variogram,
-        histogram,
+    }
+}
+
+/// The per-cell test's maps the block tests start from.
+struct CellTest<'a> {
+    change: &'a [f32],
+    /// Calibrated σ_Δ.
+    sigma: &'a [f32],
+    /// The per-cell test's classes.
+    class: &'a [f32],
+    /// The slope-class calibration factors.
+    k: &'a [f64; SLOPE_CLASSES],
+}
+
+/// The two block-test passes (sharing their sums, crate::multiscale::Sums): broad subtle
+/// change the per-cell test misses would pass for correlated error in the variogram, so fit
+/// it, run the block tests (flags only), refit without what they found, run them again. The
+/// second pass and its variogram.
+fn block_tests(
+    cell: &CellTest<'_>,
+    model: &ErrorModel,
+    spec: &GridSpec,
+    p: &ChangeParams,
+) -> (Multiscale, Variogram) {
+    let sums = Sums::new(cell.change, model, cell.k, spec);
+    let run = |variogram: &Variogram, settings: &Settings| {
+        let inputs = Inputs {
+            change: cell.change,
+            sigma: cell.sigma,
+            cell_class: cell.class,
+            model,
+            k: cell.k,
+            spec,
+            variogram,
+        };
+        multiscale_with(&sums, &inputs, settings)
+    };
+    let settings = Settings::of(p);
+    let detect_only = Settings {
+        mdc: false,
+        ..settings.clone()
+    };
+    let first = run(
+        &stable_variogram(cell.change, cell.class, spec),
+        &detect_only,
+    );
+    let variogram = stable_variogram(cell.change, &first.class, spec);
+    (run(&variogram, &settings), variogram)
+}
+
+/// What is reported of one method's tests.
+struct Summary {
+    statistics: Statistics,
+    budgets: Budgets,
+    histogram: Vec<Bin>,
+    interpolated: Option<InterpolatedUse>,
+}
+
+/// Statistics, budgets, histogram and gap-filled cells of the tested Δ map.
+fn summarise(
+    pair: &PairGrid,
+    change: &[f32],
+    tests: &Tests,
+    model: &ErrorModel,
+    sigma_v_m: f64,
+    p: &ChangeParams,
+    zones: &[Zone],
+) -> Summary {
+    let (sigma, class) = (&tests.sigma_m[..], &tests.multiscale.class[..]);
+    let statistics = statistics(
+        change,
+        sigma,
+        &model.sigma_model_m,
+        class,
+        &pair.from.elevation_m,
+        (p.tvu_a_m, p.tvu_b),
+    );
+    let maps = Maps {
+        change,
+        sigma,
+        cell_class: &tests.significance.class,
+        class,
+        spec: &pair.spec,
+    };
+    let grow = p.coherence_window_cells / 2;
+    let budgets = Budgets::of(&maps, &tests.variogram, sigma_v_m, grow, zones);
+    let (cell, bin, range) = (pair.spec.cell_m, p.histogram_bin_m, p.histogram_range_m);
+    Summary {
+        statistics,
+        budgets,
+        histogram: histogram(change, class, cell, bin, range),
+        interpolated: p
+            .use_interpolated
+            .then(|| interpolated_use(pair, change, class)),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::multiscale::multiscale;
+    use crate::surfaces::Cells;
+
+    const N: usize = 64;
+
+    /// Every value as printed (NaN equals NaN, unlike `==`; the shortest round-trip digits
+    /// tell every other pair of values apart).
+    fn bits(v: &impl std::fmt::Debug) -> String {
+        format!("{v:?}")
+    }
+
+    /// A deterministic wobble of ±`amp_m` per cell.
+    fn wobble(i: usize, seed: usize, amp_m: f32) -> f32 {
+        let h = (i * 2_654_435_761 + seed * 40_503) % 1000;
+        (h as f32 / 1000.0 - 0.5) * 2.0 * amp_m
+    }
+
+    /// A sloping seabed surveyed twice, with a 5 cm mound on `to` and a hole in both.
+    fn pair() -> PairGrid {
+        let spec = GridSpec::at_origin(N, N, 0.05);
+        let side = |seed: usize, mound: bool| {
+            let elevation_m = (0..N * N)
+                .map(|i| {
+                    let (r, c) = (i / N, i % N);
+                    if r < 4 && c < 4 {
+                        return f32::NAN;
+                    }
+                    let bump = mound && (20..36).contains(&r) && (20..36).contains(&c);
+                    -30.0 + 0.01 * r as f32 + wobble(i, seed, 0.01) + if bump { 0.05 } else { 0.0 }
+                })
+                .collect();
+            Cells {
+                elevation_m,
+                std_m: vec![0.01; N * N],
+                count: vec![6.0; N * N],
+                consistency_m: vec![f32::NAN; N * N],
+                ..Cells::default()
+            }
+        };
+        PairGrid {
+            spec,
+            from: side(1, false),
+            to: side(2, true),
+        }
+    }
+
+    fn relative() -> RelativeTerms {
+        RelativeTerms {
+            horizontal_m: 0.005,
+            vertical_m: 0.003,
+            environment_m: 0.0,
+        }
+    }
+
+    fn params() -> ChangeParams {
+        ChangeParams {
+            block_scales_m: vec![0.25, 0.5],
+            ..ChangeParams::default()
+        }
+    }
+
+    #[test]
+    fn raw_change_is_to_minus_from() {
+        let p = pair();
+        let d = raw_change(&p);
+        assert_eq!(d.len(), N * N);
+        assert!(d[0].is_nan());
+        let i = 30 * N + 30;
+        assert_eq!(d[i], p.to.elevation_m[i] - p.from.elevation_m[i]);
+    }
+
+    #[test]
+    fn coherence_copies_the_params() {
+        let p = params();
+        let c = coherence_of(&p);
+        assert_eq!(
+            (c.window_cells, c.low, c.high),
+            (p.coherence_window_cells, p.coherence_low, p.coherence_high)
+        );
+    }
+
+    #[test]
+    fn tests_sharing_the_fraction_equal_a_fresh_test_and_find_the_mound() {
+        let (g, p) = (pair(), params());
+        let model = error_model(&g, &relative(), p.independent_looks);
+        let change = raw_change(&g);
+        let t = run_tests(&change, &model, &g.spec, &p, &coherence_of(&p));
+        let fresh = significance(
+            &change,
+            &t.sigma_m,
+            &g.spec,
+            p.confidence,
+            &coherence_of(&p),
+            p.min_area_m2,
+        );
+        assert_eq!(bits(&t.significance), bits(&fresh));
+        let mound = 28 * N + 28;
+        assert_eq!(t.multiscale.class[mound], 1.0);
+        assert_eq!(t.multiscale.class[60 * N + 60], 0.0);
+        assert!(t.multiscale.class[0].is_nan());
+    }
+
+    #[test]
+    fn block_tests_with_shared_sums_equal_two_fresh_runs() {
+        let (g, p) = (pair(), params());
+        let model = error_model(&g, &relative(), p.independent_looks);
+        let change = raw_change(&g);
+        let sigma = model.sigma_model_m.clone();
+        let k = [1.0; SLOPE_CLASSES];
+        let sig = significance(
+            &change,
+            &sigma,
+            &g.spec,
+            p.confidence,
+            &coherence_of(&p),
+            0.0,
+        );
+        let cell = CellTest {
+            change: &change,
+            sigma: &sigma,
+            class: &sig.class,
+            k: &k,
+        };
+        let (ms, vg) = block_tests(&cell, &model, &g.spec, &p);
+        let fresh = |variogram: &Variogram, settings: &Settings| {
+            let inputs = Inputs {
+                change: &change,
+                sigma: &sigma,
+                cell_class: &sig.class,
+                model: &model,
+                k: &k,
+                spec: &g.spec,
+                variogram,
+            };
+            multiscale(&inputs, settings)
+        };
+        let settings = Settings::of(&p);
+        let detect_only = Settings {
+            mdc: false,
+            ..settings.clone()
+        };
+        let first = fresh(
+            &stable_variogram(&change, &sig.class, &g.spec),
+            &detect_only,
+        );
+        assert_eq!(vg, stable_variogram(&change, &first.class, &g.spec));
+        assert_eq!(bits(&ms), bits(&fresh(&vg, &settings)));
+    }
+
+    #[test]
+    fn summary_counts_every_compared_cell() {
+        let (g, p) = (pair(), params());
+        let model = error_model(&g, &relative(), p.independent_looks);
+        let change = raw_change(&g);
+        let t = run_tests(&change, &model, &g.spec, &p, &coherence_of(&p));
+        let s = summarise(&g, &change, &t, &model, 0.003, &p, &[]);
+        let compared = change.iter().filter(|d| d.is_finite()).count() as u64;
+        assert_eq!(s.statistics.compared_cells, compared);
+        let area: f64 = s.histogram.iter().map(|b| b.area_raw_m2).sum();
+        assert!((area - compared as f64 * 0.0025).abs() < 1e-6, "{area}");
+        assert!(s.budgets.regions.raising.volume_m3 > 0.0);
+        assert!(s.interpolated.is_none());
     }
 }

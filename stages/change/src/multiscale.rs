@@ -55,6 +55,7 @@
 use crate::sigma::ErrorModel;
 use crate::significance::{two_sided_z, z_threshold};
 use crate::variogram::{Variogram, mean_correlation};
+use rayon::prelude::*;
 use seachange_core::grid::GridSpec;
 use seachange_core::robust::{normal_cdf, normal_quantile, quantile};
 use seachange_core::summed_area::SummedArea;
@@ -152,8 +153,10 @@ pub struct Multiscale {
 }
 
 /// The error model's pieces for one pair, with the cells' calibration factors applied, as
-/// inverse-variance-weighted sums.
-struct Tables {
+/// inverse-variance-weighted sums. They do not depend on the variogram, so the two block-test
+/// passes of a method share them ([`multiscale_with`]).
+#[derive(Debug, Clone)]
+pub struct Sums {
     rows: usize,
     cols: usize,
     valid: SummedArea,
@@ -163,11 +166,19 @@ struct Tables {
     w_k2: SummedArea,
     w_gn: SummedArea,
     w_ge: SummedArea,
+    cell_m: f64,
+    horizontal_m2: f64,
+    common_m2: f64,
+}
+
+/// [`Sums`] with the variogram's correlated fraction and range.
+struct Tables<'a> {
+    sums: &'a Sums,
+    rows: usize,
+    cols: usize,
     phi: f64,
     range_m: f64,
     cell_area_m2: f64,
-    horizontal_m2: f64,
-    common_m2: f64,
 }
 
 /// A block's statistics.
@@ -181,8 +192,9 @@ struct Block {
 /// Smallest per-cell variance a weight is computed from, m² (1 mm²).
 const MIN_LOCAL_M2: f64 = 1e-6;
 
-impl Tables {
-    fn new(change: &[f32], model: &ErrorModel, k: &[f64], spec: &GridSpec, vg: &Variogram) -> Self {
+impl Sums {
+    /// The sums of `change` under `model` with the slope-class factors `k` on `spec`.
+    pub fn new(change: &[f32], model: &ErrorModel, k: &[f64], spec: &GridSpec) -> Self {
         let (rows, cols) = (spec.rows, spec.cols);
         let ok = |i: usize| change[i].is_finite() && model.sigma_model_m[i].is_finite();
         // k_i² and w_i once per cell; six tables read them.
@@ -199,7 +211,7 @@ impl Tables {
             })
             .collect();
         let sat = |f: &dyn Fn(usize) -> f64| SummedArea::new(rows, cols, f);
-        Tables {
+        Sums {
             rows,
             cols,
             valid: sat(&|i| f64::from(u8::from(ok(i)))),
@@ -209,11 +221,22 @@ impl Tables {
             w_k2: sat(&|i| w[i] * kk[i]),
             w_gn: sat(&|i| w[i] * f64::from(model.gradient.0[i])),
             w_ge: sat(&|i| w[i] * f64::from(model.gradient.1[i])),
-            phi: vg.correlated_fraction(),
-            range_m: vg.range_m,
-            cell_area_m2: spec.cell_m * spec.cell_m,
+            cell_m: spec.cell_m,
             horizontal_m2: f64::from(model.horizontal_m2),
             common_m2: f64::from(model.common_m2),
+        }
+    }
+}
+
+impl<'a> Tables<'a> {
+    fn of(sums: &'a Sums, vg: &Variogram) -> Self {
+        Tables {
+            sums,
+            rows: sums.rows,
+            cols: sums.cols,
+            phi: vg.correlated_fraction(),
+            range_m: vg.range_m,
+            cell_area_m2: sums.cell_m * sums.cell_m,
         }
     }
 
@@ -221,20 +244,21 @@ impl Tables {
     /// the inverse-variance-weighted mean and its σ (W = Σw, w = 1/(k²σ_local²); the
     /// correlated share uses the weighted mean σ_local, Σ√w / W).
     fn block(&self, r: [usize; 2], c: [usize; 2], rho: f64) -> Option<Block> {
-        let n = self.valid.sum(r[0], c[0], r[1], c[1]);
-        let w = self.w.sum(r[0], c[0], r[1], c[1]);
+        let n = self.sums.valid.sum(r[0], c[0], r[1], c[1]);
+        let w = self.sums.w.sum(r[0], c[0], r[1], c[1]);
         if n < 0.5 || w <= 0.0 {
             return None;
         }
         let s = |t: &SummedArea| t.sum(r[0], c[0], r[1], c[1]) / w;
-        let (gn, ge) = (s(&self.w_gn), s(&self.w_ge));
-        let mean_sigma = s(&self.sqrt_w);
+        let (gn, ge) = (s(&self.sums.w_gn), s(&self.sums.w_ge));
+        let mean_sigma = s(&self.sums.sqrt_w);
         let var = (1.0 - self.phi) / w
             + self.phi * rho * mean_sigma * mean_sigma
-            + s(&self.w_k2) * (self.horizontal_m2 * (gn * gn + ge * ge) + self.common_m2);
+            + s(&self.sums.w_k2)
+                * (self.sums.horizontal_m2 * (gn * gn + ge * ge) + self.sums.common_m2);
         Some(Block {
             n,
-            mean: s(&self.w_delta),
+            mean: s(&self.sums.w_delta),
             sigma: var.max(0.0).sqrt(),
         })
     }
@@ -271,7 +295,7 @@ struct Tested {
     rho: f64,
 }
 
-fn tested(t: &Tables, w: usize) -> Tested {
+fn tested(t: &Tables<'_>, w: usize) -> Tested {
     let rho = t.rho(w);
     let min_n = MIN_FILL * (w * w) as f64;
     let blocks = t
@@ -326,7 +350,7 @@ fn local_median(change: &[f32], cols: usize, r: [usize; 2], c: [usize; 2]) -> f6
 /// Flag the cells of the significant blocks of one scale into `flags` (sign; 0 = none).
 /// Returns the number of significant blocks.
 fn flag_cells(
-    t: &Tables,
+    t: &Tables<'_>,
     change: &[f32],
     blocks: &Tested,
     threshold: f64,
@@ -398,7 +422,7 @@ fn injection(blocks: &Tested, flagged: &SummedArea, z: f64, k: f64, power_z: f64
 }
 
 /// The MDC map of one scale: the block of side w centred on each cell.
-fn mdc_map(t: &Tables, w: usize, rho: f64, factor: f64, cell_ok: &[bool]) -> Vec<f32> {
+fn mdc_map(t: &Tables<'_>, w: usize, rho: f64, factor: f64, cell_ok: &[bool]) -> Vec<f32> {
     (0..t.rows * t.cols)
         .map(|i| {
             if !cell_ok[i] {
@@ -456,86 +480,152 @@ fn thresholds(alpha: f64, blocks: &[usize]) -> Vec<f64> {
 
 /// Run the multi-scale test.
 pub fn multiscale(inputs: &Inputs<'_>, settings: &Settings) -> Multiscale {
-    let Inputs {
-        change,
-        sigma,
-        cell_class,
-        model,
-        k,
-        spec,
-        variogram: vg,
-    } = *inputs;
-    let t = Tables::new(change, model, k, spec, vg);
-    let widths = block_widths(&settings.scales_m, spec.cell_m, spec.rows.max(spec.cols));
-    let scales: Vec<Tested> = widths.iter().map(|&w| tested(&t, w)).collect();
-    let power_z = normal_quantile(settings.power);
-    let z = thresholds(
-        settings.alpha,
-        &scales.iter().map(|s| s.blocks.len()).collect::<Vec<_>>(),
-    );
-    let flagged_of = |class: &[f32]| {
-        SummedArea::new(spec.rows, spec.cols, |i| {
-            f64::from(u8::from(class[i].is_finite() && class[i] != 0.0))
-        })
-    };
+    let sums = Sums::new(inputs.change, inputs.model, inputs.k, inputs.spec);
+    multiscale_with(&sums, inputs, settings)
+}
+
+/// Run the multi-scale test with the sums of `inputs`' change, model and factors already
+/// built ([`Sums::new`]): the blocks of every scale and their thresholds, the calibration
+/// and test rounds, then per scale the MDC map and the injection check.
+pub fn multiscale_with(sums: &Sums, inputs: &Inputs<'_>, settings: &Settings) -> Multiscale {
+    let pass = Pass::new(sums, inputs.variogram, inputs.spec, settings);
+    let found = detect(&pass, inputs.change, inputs.cell_class, settings);
+    let cell_ok: Vec<bool> = (0..inputs.change.len())
+        .map(|i| inputs.change[i].is_finite() && inputs.sigma[i].is_finite())
+        .collect();
+    let factor = settings.z_cell + pass.power_z;
+    let mut mdc_m = vec![cell_mdc(inputs.sigma, &cell_ok, factor)];
+    let (maps, tests) = scale_tests(&pass, &found, &cell_ok, settings);
+    mdc_m.extend(maps);
+    let scale_m = detection_scale(inputs.cell_class, &found.flags, &tests, inputs.spec.cell_m);
+    Multiscale {
+        class: found.class,
+        scale_m,
+        mdc_m,
+        tests,
+    }
+}
+
+/// One pass's fixed parts: the tables under its variogram, the tested blocks of every scale
+/// and their thresholds z_s.
+struct Pass<'a> {
+    t: Tables<'a>,
+    scales: Vec<Tested>,
+    z: Vec<f64>,
+    /// Φ⁻¹(power).
+    power_z: f64,
+}
+
+impl<'a> Pass<'a> {
+    fn new(sums: &'a Sums, vg: &Variogram, spec: &GridSpec, settings: &Settings) -> Self {
+        let t = Tables::of(sums, vg);
+        let widths = block_widths(&settings.scales_m, spec.cell_m, spec.rows.max(spec.cols));
+        let scales: Vec<Tested> = widths.par_iter().map(|&w| tested(&t, w)).collect();
+        let blocks: Vec<usize> = scales.iter().map(|s| s.blocks.len()).collect();
+        Pass {
+            t,
+            z: thresholds(settings.alpha, &blocks),
+            scales,
+            power_z: normal_quantile(settings.power),
+        }
+    }
+}
+
+/// What the calibration and test rounds found.
+struct Detection {
+    /// The union of the per-cell and the block tests (as [`Multiscale::class`]).
+    class: Vec<f32>,
+    /// Per scale: the sign each cell was flagged with (0: not).
+    flags: Vec<Vec<i8>>,
+    /// Per scale: k_s and the blocks it used.
+    factors: Vec<(f64, usize)>,
+    /// Per scale: significant blocks.
+    significant: Vec<usize>,
+}
+
+/// Flagged (±1) cells of `class` as a summed-area table.
+fn flagged_of(class: &[f32], t: &Tables<'_>) -> SummedArea {
+    SummedArea::new(t.rows, t.cols, |i| {
+        f64::from(u8::from(class[i].is_finite() && class[i] != 0.0))
+    })
+}
+
+/// The [`ROUNDS`] calibration and test rounds (scales in parallel): each calibrates on the
+/// blocks free of the previous round's flags and flags the cells of the significant blocks.
+fn detect(pass: &Pass<'_>, change: &[f32], cell_class: &[f32], settings: &Settings) -> Detection {
+    let t = &pass.t;
+    let n = pass.scales.len();
     let mut class = cell_class.to_vec();
-    let mut flags = vec![vec![0i8; change.len()]; scales.len()];
-    let mut factors = vec![(1.0, 0usize); scales.len()];
-    let mut significant = vec![0usize; scales.len()];
+    let mut flags = vec![vec![0i8; change.len()]; n];
+    let mut factors = vec![(1.0, 0usize); n];
+    let mut significant = vec![0usize; n];
     for _ in 0..ROUNDS {
-        factors = calibrate_scales(&scales, &flagged_of(&class), settings.calibration_quantile);
+        let q = settings.calibration_quantile;
+        factors = calibrate_scales(&pass.scales, &flagged_of(&class, t), q);
         let local = Membership {
             cells: settings.local_cells.max(1),
             rho: t.rho(settings.local_cells.max(1)),
             k: factors.first().map_or(1.0, |f| f.0),
         };
-        for f in &mut flags {
-            f.fill(0);
-        }
-        for (j, s) in scales.iter().enumerate() {
-            significant[j] = flag_cells(&t, change, s, z[j] * factors[j].0, local, &mut flags[j]);
-        }
+        significant = flags
+            .par_iter_mut()
+            .zip(&pass.scales)
+            .zip(&pass.z)
+            .zip(&factors)
+            .map(|(((f, s), z), k)| {
+                f.fill(0);
+                flag_cells(t, change, s, z * k.0, local, f)
+            })
+            .collect();
         class = union(cell_class, &flags);
     }
-    let flagged = flagged_of(&class);
-    let cell_ok: Vec<bool> = (0..change.len())
-        .map(|i| change[i].is_finite() && sigma[i].is_finite())
-        .collect();
-    let mut mdc_m = vec![cell_mdc(sigma, &cell_ok, settings.z_cell + power_z)];
-    let mut tests = Vec::new();
-    for (j, s) in scales.iter().enumerate() {
-        let (kf, used) = factors[j];
-        let (map, (at_mdc, at_half)) = if settings.mdc {
-            (
-                mdc_map(&t, s.w, s.rho, (z[j] + power_z) * kf, &cell_ok),
-                injection(s, &flagged, z[j], kf, power_z),
-            )
-        } else {
-            (Vec::new(), (f64::NAN, f64::NAN))
-        };
-        tests.push(ScaleTest {
-            scale_m: s.w as f64 * spec.cell_m,
-            block_cells: s.w,
-            blocks: s.blocks.len(),
-            z_threshold: z[j],
-            calibration: kf,
-            calibration_blocks: used,
-            significant_blocks: significant[j],
-            flagged_cells: flags[j].iter().filter(|&&g| g != 0).count() as u64,
-            mdc_median_m: quantile(map.iter().map(|&v| f64::from(v)), 0.5),
-            detected_at_mdc: at_mdc,
-            detected_at_half_mdc: at_half,
-            expected_at_half_mdc: detection_probability(0.5 * (z[j] + power_z), z[j]),
-        });
-        mdc_m.push(map);
-    }
-    let scale_m = detection_scale(cell_class, &flags, &tests, spec.cell_m);
-    Multiscale {
+    Detection {
         class,
-        scale_m,
-        mdc_m,
-        tests,
+        flags,
+        factors,
+        significant,
     }
+}
+
+/// Per scale (in parallel): the MDC map and the injection check (when `settings.mdc`) and the
+/// scale's [`ScaleTest`].
+fn scale_tests(
+    pass: &Pass<'_>,
+    found: &Detection,
+    cell_ok: &[bool],
+    settings: &Settings,
+) -> (Vec<Vec<f32>>, Vec<ScaleTest>) {
+    let flagged = settings.mdc.then(|| flagged_of(&found.class, &pass.t));
+    let power_z = pass.power_z;
+    pass.scales
+        .par_iter()
+        .enumerate()
+        .map(|(j, s)| {
+            let (z, (kf, used)) = (pass.z[j], found.factors[j]);
+            let (map, (at_mdc, at_half)) = match &flagged {
+                Some(flagged) => (
+                    mdc_map(&pass.t, s.w, s.rho, (z + power_z) * kf, cell_ok),
+                    injection(s, flagged, z, kf, power_z),
+                ),
+                None => (Vec::new(), (f64::NAN, f64::NAN)),
+            };
+            let test = ScaleTest {
+                scale_m: s.w as f64 * pass.t.sums.cell_m,
+                block_cells: s.w,
+                blocks: s.blocks.len(),
+                z_threshold: z,
+                calibration: kf,
+                calibration_blocks: used,
+                significant_blocks: found.significant[j],
+                flagged_cells: found.flags[j].iter().filter(|&&g| g != 0).count() as u64,
+                mdc_median_m: quantile(map.iter().map(|&v| f64::from(v)), 0.5),
+                detected_at_mdc: at_mdc,
+                detected_at_half_mdc: at_half,
+                expected_at_half_mdc: detection_probability(0.5 * (z + power_z), z),
+            };
+            (map, test)
+        })
+        .unzip()
 }
 
 /// Calibration factor and blocks used per scale; a scale with too few flag-free blocks takes
@@ -662,6 +752,109 @@ mod tests {
             },
             &settings(),
         )
+    }
+
+    /// Pure noise, a 3 cm square scour and the fixtures of [`run`].
+    fn scour(n: usize, sigma_m: f32) -> Vec<f32> {
+        let e = normals(n * n, 7);
+        (0..n * n)
+            .map(|i| {
+                let (r, c) = (i / n, i % n);
+                let dip = if (30..70).contains(&r) && (30..70).contains(&c) {
+                    -0.03
+                } else {
+                    0.0
+                };
+                e[i] as f32 * sigma_m + dip
+            })
+            .collect()
+    }
+
+    fn vg(sigma_m: f32) -> Variogram {
+        Variogram {
+            nugget_m2: f64::from(sigma_m * sigma_m),
+            correlated_m2: 0.0,
+            range_m: 0.0,
+            pairs: 1,
+        }
+    }
+
+    #[test]
+    fn shared_sums_give_the_same_result_as_fresh_ones() {
+        let (n, sigma_m) = (100, 0.015);
+        let change = scour(n, sigma_m);
+        let m = model(n, sigma_m);
+        let sums = Sums::new(&change, &m, &[1.0; SLOPE_CLASSES], &spec(n));
+        let (cell_class, sigma) = (vec![0.0f32; n * n], vec![sigma_m; n * n]);
+        for v in [vg(sigma_m), vg(2.0 * sigma_m)] {
+            let inputs = Inputs {
+                change: &change,
+                sigma: &sigma,
+                cell_class: &cell_class,
+                model: &m,
+                k: &[1.0; SLOPE_CLASSES],
+                spec: &spec(n),
+                variogram: &v,
+            };
+            assert_eq!(
+                multiscale_with(&sums, &inputs, &settings()),
+                multiscale(&inputs, &settings())
+            );
+        }
+    }
+
+    #[test]
+    fn a_pass_has_one_threshold_per_kept_scale() {
+        let n = 100;
+        let change = scour(n, 0.015);
+        let m = model(n, 0.015);
+        let sums = Sums::new(&change, &m, &[1.0; SLOPE_CLASSES], &spec(n));
+        let mut s = settings();
+        s.scales_m.push(50.0); // beyond the lattice: dropped
+        let pass = Pass::new(&sums, &vg(0.015), &spec(n), &s);
+        assert_eq!(pass.scales.len(), 3);
+        assert_eq!(pass.z.len(), 3);
+        assert!(pass.scales.iter().all(|t| !t.blocks.is_empty()));
+        assert!(pass.z.windows(2).all(|z| z[0] > z[1]), "{:?}", pass.z);
+    }
+
+    #[test]
+    fn detection_flags_the_scour_and_keeps_the_cell_classes() {
+        let n = 100;
+        let change = scour(n, 0.015);
+        let m = model(n, 0.015);
+        let sums = Sums::new(&change, &m, &[1.0; SLOPE_CLASSES], &spec(n));
+        let pass = Pass::new(&sums, &vg(0.015), &spec(n), &settings());
+        let mut cell_class = vec![0.0f32; n * n];
+        cell_class[0] = 1.0;
+        let found = detect(&pass, &change, &cell_class, &settings());
+        assert_eq!(found.class[0], 1.0);
+        assert_eq!(found.class[50 * n + 50], -1.0);
+        assert_eq!(found.flags.len(), 3);
+        assert!(found.significant.iter().any(|&k| k > 0));
+        assert_eq!(found.factors.len(), 3);
+    }
+
+    #[test]
+    fn scale_tests_without_mdc_leave_the_maps_empty() {
+        let n = 100;
+        let change = scour(n, 0.015);
+        let m = model(n, 0.015);
+        let sums = Sums::new(&change, &m, &[1.0; SLOPE_CLASSES], &spec(n));
+        let pass = Pass::new(&sums, &vg(0.015), &spec(n), &settings());
+        let found = detect(&pass, &change, &vec![0.0; n * n], &settings());
+        let ok = vec![true; n * n];
+        let (maps, tests) = scale_tests(&pass, &found, &ok, &settings());
+        assert!(maps.iter().all(|m| m.len() == n * n));
+        assert!(tests[0].detected_at_mdc.is_finite());
+        let quick = Settings {
+            mdc: false,
+            ..settings()
+        };
+        let (maps, quick_tests) = scale_tests(&pass, &found, &ok, &quick);
+        assert!(maps.iter().all(|m| m.is_empty()));
+        assert!(quick_tests[0].detected_at_mdc.is_nan());
+        assert_eq!(quick_tests[0].flagged_cells, tests[0].flagged_cells);
     }
 
     #[test]

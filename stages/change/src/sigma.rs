@@ -36,7 +36,7 @@
 //!   on the cells not flagged as changed, so it is iterated with the significance test.
 
 use crate::surfaces::{Cells, PairGrid};
-use seachange_core::robust::{median, quantile as robust_quantile, quantile_sorted, sorted_finite};
+use seachange_core::robust::{median, quantile as robust_quantile};
 use seachange_grid::sounding_sigma::slope_of;
 
 /// The relative terms of a pair.
@@ -114,17 +114,20 @@ pub fn error_model(pair: &PairGrid, rel: &RelativeTerms, looks: u32) -> ErrorMod
             (vf[i] + vt[i] + h2 * slope[i] * slope[i] + common).sqrt()
         })
         .collect();
-    let sorted = sorted_finite(
-        slope
-            .iter()
-            .zip(&pair.from.elevation_m)
-            .zip(&pair.to.elevation_m)
-            .filter(|((_, a), b)| a.is_finite() && b.is_finite())
-            .map(|((s, _), _)| f64::from(*s)),
-    );
+    let compared: Vec<f64> = slope
+        .iter()
+        .zip(&pair.from.elevation_m)
+        .zip(&pair.to.elevation_m)
+        .filter(|((_, a), b)| a.is_finite() && b.is_finite())
+        .map(|((s, _), _)| f64::from(*s))
+        .collect();
     let mut class_upper = [f32::INFINITY; SLOPE_CLASSES];
     for (k, u) in class_upper.iter_mut().enumerate().take(SLOPE_CLASSES - 1) {
-        *u = quantile_sorted(&sorted, (k + 1) as f64 / SLOPE_CLASSES as f64) as f32;
+        // A selection quantile: the same value as of the sorted slopes.
+        *u = robust_quantile(
+            compared.iter().copied(),
+            (k + 1) as f64 / SLOPE_CLASSES as f64,
+        ) as f32;
     }
     let local_m2 = vf.iter().zip(&vt).map(|(a, b)| a + b).collect();
     ErrorModel {

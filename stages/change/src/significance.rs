@@ -57,8 +57,9 @@ fn likelihood(f: f64, c: &Coherence) -> f64 {
 }
 
 /// Same-sign neighbour fraction of every cell (NaN where `change` is NaN or has no valid
-/// neighbour), by summed-area tables of the positive and valid indicators.
-fn same_sign_fraction(change: &[f32], spec: &GridSpec, window: usize) -> Vec<f64> {
+/// neighbour), by summed-area tables of the positive and valid indicators. It depends on Δ
+/// alone, so tests of one Δ with several σ share it ([`significance_with_fraction`]).
+pub fn same_sign_fraction(change: &[f32], spec: &GridSpec, window: usize) -> Vec<f64> {
     let (rows, cols) = (spec.rows, spec.cols);
     let indicator = |b: bool| f64::from(u8::from(b));
     let pos = SummedArea::new(rows, cols, |i| {
@@ -135,8 +136,30 @@ pub fn significance(
     coherence: &Coherence,
     min_area_m2: f64,
 ) -> Significance {
-    let z_thr = z_threshold(confidence);
     let frac = same_sign_fraction(change, spec, coherence.window_cells);
+    significance_with_fraction(
+        change,
+        sigma,
+        &frac,
+        spec,
+        confidence,
+        coherence,
+        min_area_m2,
+    )
+}
+
+/// [`significance`] given the same-sign fractions `frac` of `change` (from
+/// [`same_sign_fraction`] with `coherence.window_cells`).
+pub fn significance_with_fraction(
+    change: &[f32],
+    sigma: &[f32],
+    frac: &[f64],
+    spec: &GridSpec,
+    confidence: f64,
+    coherence: &Coherence,
+    min_area_m2: f64,
+) -> Significance {
+    let z_thr = z_threshold(confidence);
     let n = change.len();
     let mut probability = vec![f32::NAN; n];
     let mut class = vec![f32::NAN; n];

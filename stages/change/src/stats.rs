@@ -7,7 +7,7 @@
 //! the per-cell test alone (the calibration check) for σ_Δ and for the uncalibrated model.
 //! IHO: the share of compared cells with |Δ| ≤ TVU(d) = √(a² + (b·d)²), d the depth of `from`.
 
-use seachange_core::robust::{nmad, quantile_sorted, sorted_finite};
+use seachange_core::robust::{median, quantile};
 use serde::Serialize;
 
 /// One method's statistics.
@@ -43,6 +43,12 @@ pub struct Statistics {
     pub beyond_1_96_sigma_model: f64,
     /// Compared cells with |Δ| within the IHO TVU, fraction.
     pub within_tvu: f64,
+}
+
+/// NMAD of the finite values `v` about their median `m`: `seachange_core::robust::nmad`
+/// without sorting `v` again.
+fn nmad_about(v: &[f64], m: f64) -> f64 {
+    1.4826 * median(v.iter().map(|x| (x - m).abs()))
 }
 
 /// Statistics of `change` classified as `class`, with σ `sigma` and the model σ.
@@ -83,12 +89,14 @@ pub fn statistics(
     let frac = |k: u64, of: f64| if of > 0.0 { k as f64 / of } else { f64::NAN };
     let mean = stable.iter().sum::<f64>() / n;
     let var = stable.iter().map(|d| (d - mean).powi(2)).sum::<f64>() / (n - 1.0).max(1.0);
-    let sorted = sorted_finite(stable.iter().copied());
-    let abs = sorted_finite(stable.iter().map(|d| d.abs()));
-    let sig = sorted_finite(
+    // Selection quantiles (the same values as of the sorted samples, without the sorts).
+    let stable_median = quantile(stable.iter().copied(), 0.5);
+    let abs: Vec<f64> = stable.iter().map(|d| d.abs()).collect();
+    let sig = quantile(
         (0..change.len())
             .filter(|&i| class[i] == 0.0 && change[i].is_finite())
             .map(|i| f64::from(sigma[i])),
+        0.5,
     );
     Statistics {
         compared_cells: compared,
@@ -96,13 +104,13 @@ pub fn statistics(
         flagged_fraction: frac(flagged, compared as f64),
         stable_cells: stable.len() as u64,
         stable_mean_m: mean,
-        stable_median_m: quantile_sorted(&sorted, 0.5),
+        stable_median_m: stable_median,
         stable_std_m: var.sqrt(),
         stable_rms_m: (stable.iter().map(|d| d * d).sum::<f64>() / n).sqrt(),
-        stable_nmad_m: nmad(stable.iter().copied()),
-        stable_abs_median_m: quantile_sorted(&abs, 0.5),
-        stable_abs_p95_m: quantile_sorted(&abs, 0.95),
-        stable_sigma_median_m: quantile_sorted(&sig, 0.5),
+        stable_nmad_m: nmad_about(&stable, stable_median),
+        stable_abs_median_m: quantile(abs.iter().copied(), 0.5),
+        stable_abs_p95_m: quantile(abs.iter().copied(), 0.95),
+        stable_sigma_median_m: sig,
         beyond_1_96_sigma: frac(beyond, n),
         beyond_1_96_sigma_model: frac(beyond_model, n),
         within_tvu: frac(within, compared as f64),
@@ -158,6 +166,19 @@ pub fn histogram(change: &[f32], class: &[f32], cell_m: f64, bin_m: f64, range_m
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn selection_statistics_equal_the_sorted_ones() {
+        use seachange_core::robust::{nmad, quantile_sorted, sorted_finite};
+        let v: Vec<f64> = (0..2001u64)
+            .map(|i| ((i * 7919) % 613) as f64 * 0.25e-3 - 0.07)
+            .collect();
+        let sorted = sorted_finite(v.iter().copied());
+        let m = quantile(v.iter().copied(), 0.5);
+        assert_eq!(m, quantile_sorted(&sorted, 0.5));
+        assert_eq!(nmad_about(&v, m), nmad(v.iter().copied()));
+        assert!(nmad_about(&[], f64::NAN).is_nan());
+    }
 
     #[test]
     fn stats_and_histogram_by_hand() {

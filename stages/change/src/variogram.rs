@@ -14,6 +14,7 @@
 //! `p_R(h) = (4h / (π R²)) · (acos(h/2R) − (h/2R)·√(1 − (h/2R)²))`, R = √(A/π),
 //! by the midpoint rule on 512 steps.
 
+use rayon::prelude::*;
 use seachange_core::grid::GridSpec;
 
 /// The fitted model.
@@ -45,7 +46,7 @@ fn sph(u: f64) -> f64 {
     }
 }
 
-/// Empirical semivariogram: `(lag m, γ m², pairs)`.
+/// Empirical semivariogram: `(lag m, γ m², pairs)`; the lags in parallel.
 pub fn empirical(e: &[f32], stable: &[bool], spec: &GridSpec) -> Vec<(f64, f64, u64)> {
     let (rows, cols) = (spec.rows, spec.cols);
     let mut lags = vec![1usize, 2, 3, 4];
@@ -56,29 +57,47 @@ pub fn empirical(e: &[f32], stable: &[bool], spec: &GridSpec) -> Vec<(f64, f64, 
         }
         lags.push(next);
     }
-    let ok = |k: usize| stable[k] && e[k].is_finite();
-    lags.iter()
+    // Δ where usable (stable and finite), NaN elsewhere: one load per cell and pair end.
+    let usable: Vec<f32> = e
+        .iter()
+        .zip(stable)
+        .map(|(&v, &s)| if s && v.is_finite() { v } else { f32::NAN })
+        .collect();
+    lags.par_iter()
         .filter_map(|&k| {
-            let (mut s, mut n) = (0.0f64, 0u64);
-            for r in 0..rows {
-                for c in 0..cols {
-                    let i = r * cols + c;
-                    if !ok(i) {
-                        continue;
-                    }
-                    if c + k < cols && ok(i + k) {
-                        s += f64::from(e[i] - e[i + k]).powi(2);
-                        n += 1;
-                    }
-                    if r + k < rows && ok(i + k * cols) {
-                        s += f64::from(e[i] - e[i + k * cols]).powi(2);
-                        n += 1;
-                    }
-                }
-            }
+            let (s, n) = lag_sums(&usable, rows, cols, k);
             (n > 0).then(|| (k as f64 * spec.cell_m, 0.5 * s / n as f64, n))
         })
         .collect()
+}
+
+/// `Σ (e_i − e_j)²` and the number of pairs of finite cells of `v` (rows × cols) at lag `k`
+/// along the row and along the column, cell after cell in row-major order (row pair first).
+fn lag_sums(v: &[f32], rows: usize, cols: usize, k: usize) -> (f64, u64) {
+    let (mut s, mut n) = (0.0f64, 0u64);
+    for r in 0..rows {
+        let row = &v[r * cols..(r + 1) * cols];
+        let below = (r + k < rows).then(|| &v[(r + k) * cols..(r + k + 1) * cols]);
+        for c in 0..cols {
+            let a = row[c];
+            if !a.is_finite() {
+                continue;
+            }
+            if let Some(&b) = row.get(c + k)
+                && b.is_finite()
+            {
+                s += f64::from(a - b).powi(2);
+                n += 1;
+            }
+            if let Some(b) = below.map(|b| b[c])
+                && b.is_finite()
+            {
+                s += f64::from(a - b).powi(2);
+                n += 1;
+            }
+        }
+    }
+    (s, n)
 }
 
 /// Fit the nugget + spherical model to an empirical semivariogram.
@@ -193,6 +212,59 @@ mod tests {
             (mean_correlation(1.0, 0.5) - brute).abs() < 0.01,
             "{} {brute}",
             mean_correlation(1.0, 0.5)
+        );
+    }
+
+    /// The variogram as first written (a test per cell and pair end), for comparison.
+    fn empirical_reference(e: &[f32], stable: &[bool], spec: &GridSpec) -> Vec<(f64, f64, u64)> {
+        let (rows, cols) = (spec.rows, spec.cols);
+        let mut lags = vec![1usize, 2, 3, 4];
+        while let Some(&l) = lags.last() {
+            let next = l + l / 2;
+            if next > rows.max(cols) / 2 {
+                break;
+            }
+            lags.push(next);
+        }
+        let ok = |k: usize| stable[k] && e[k].is_finite();
+        lags.iter()
+            .filter_map(|&k| {
+                let (mut s, mut n) = (0.0f64, 0u64);
+                for r in 0..rows {
+                    for c in 0..cols {
+                        let i = r * cols + c;
+                        if !ok(i) {
+                            continue;
+                        }
+                        if c + k < cols && ok(i + k) {
+                            s += f64::from(e[i] - e[i + k]).powi(2);
+                            n += 1;
+                        }
+                        if r + k < rows && ok(i + k * cols) {
+                            s += f64::from(e[i] - e[i + k * cols]).powi(2);
+                            n += 1;
+                        }
+                    }
+                }
+                (n > 0).then(|| (k as f64 * spec.cell_m, 0.5 * s / n as f64, n))
+            })
+            .collect()
+    }
+
+    #[test]
+    fn empirical_equals_the_cell_by_cell_reference_bit_for_bit() {
+        let spec = GridSpec::at_origin(37, 53, 0.05);
+        let e: Vec<f32> = (0..spec.len())
+            .map(|i| match i % 17 {
+                3 => f32::NAN,
+                5 => f32::INFINITY,
+                _ => ((i * 7919) % 101) as f32 * 1e-3 - 0.05,
+            })
+            .collect();
+        let stable: Vec<bool> = (0..spec.len()).map(|i| i % 11 != 4).collect();
+        assert_eq!(
+            empirical(&e, &stable, &spec),
+            empirical_reference(&e, &stable, &spec)
         );
     }
 
