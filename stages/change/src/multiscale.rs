@@ -54,12 +54,16 @@
 
 use crate::sigma::ErrorModel;
 use crate::significance::{two_sided_z, z_threshold};
-use crate::variogram::{Variogram, mean_correlation};
+use crate::variogram::Variogram;
 use rayon::prelude::*;
 use seachange_core::grid::GridSpec;
 use seachange_core::robust::{normal_cdf, normal_quantile, quantile};
 use seachange_core::summed_area::SummedArea;
 use serde::Serialize;
+use tables::{Block, Tables};
+
+mod tables;
+pub use tables::Sums;
 
 /// Blocks free of flagged cells a scale needs for its own calibration factor.
 pub const MIN_CALIBRATION_BLOCKS: usize = 30;
@@ -150,137 +154,6 @@ pub struct Multiscale {
     pub mdc_m: Vec<Vec<f32>>,
     /// Per block scale.
     pub tests: Vec<ScaleTest>,
-}
-
-/// The error model's pieces for one pair, with the cells' calibration factors applied, as
-/// inverse-variance-weighted sums. They do not depend on the variogram, so the two block-test
-/// passes of a method share them ([`multiscale_with`]).
-#[derive(Debug, Clone)]
-pub struct Sums {
-    rows: usize,
-    cols: usize,
-    valid: SummedArea,
-    w: SummedArea,
-    w_delta: SummedArea,
-    sqrt_w: SummedArea,
-    w_k2: SummedArea,
-    w_gn: SummedArea,
-    w_ge: SummedArea,
-    cell_m: f64,
-    horizontal_m2: f64,
-    common_m2: f64,
-}
-
-/// [`Sums`] with the variogram's correlated fraction and range.
-struct Tables<'a> {
-    sums: &'a Sums,
-    rows: usize,
-    cols: usize,
-    phi: f64,
-    range_m: f64,
-    cell_area_m2: f64,
-}
-
-/// A block's statistics.
-#[derive(Debug, Clone, Copy)]
-struct Block {
-    n: f64,
-    mean: f64,
-    sigma: f64,
-}
-
-/// Smallest per-cell variance a weight is computed from, m² (1 mm²).
-const MIN_LOCAL_M2: f64 = 1e-6;
-
-impl Sums {
-    /// The sums of `change` under `model` with the slope-class factors `k` on `spec`.
-    pub fn new(change: &[f32], model: &ErrorModel, k: &[f64], spec: &GridSpec) -> Self {
-        let (rows, cols) = (spec.rows, spec.cols);
-        let ok = |i: usize| change[i].is_finite() && model.sigma_model_m[i].is_finite();
-        // k_i² and w_i once per cell; six tables read them.
-        let kk: Vec<f64> = (0..change.len())
-            .map(|i| k[model.class_of(i)].powi(2))
-            .collect();
-        let w: Vec<f64> = (0..change.len())
-            .map(|i| {
-                if ok(i) {
-                    1.0 / (kk[i] * f64::from(model.local_m2[i])).max(MIN_LOCAL_M2)
-                } else {
-                    0.0
-                }
-            })
-            .collect();
-        let sat = |f: &dyn Fn(usize) -> f64| SummedArea::new(rows, cols, f);
-        Sums {
-            rows,
-            cols,
-            valid: sat(&|i| f64::from(u8::from(ok(i)))),
-            w: sat(&|i| w[i]),
-            w_delta: sat(&|i| w[i] * f64::from(change[i])),
-            sqrt_w: sat(&|i| w[i].sqrt()),
-            w_k2: sat(&|i| w[i] * kk[i]),
-            w_gn: sat(&|i| w[i] * f64::from(model.gradient.0[i])),
-            w_ge: sat(&|i| w[i] * f64::from(model.gradient.1[i])),
-            cell_m: spec.cell_m,
-            horizontal_m2: f64::from(model.horizontal_m2),
-            common_m2: f64::from(model.common_m2),
-        }
-    }
-}
-
-impl<'a> Tables<'a> {
-    fn of(sums: &'a Sums, vg: &Variogram) -> Self {
-        Tables {
-            sums,
-            rows: sums.rows,
-            cols: sums.cols,
-            phi: vg.correlated_fraction(),
-            range_m: vg.range_m,
-            cell_area_m2: sums.cell_m * sums.cell_m,
-        }
-    }
-
-    /// Statistics of rows r0..r1, columns c0..c1, with ρ̄ precomputed for the block size:
-    /// the inverse-variance-weighted mean and its σ (W = Σw, w = 1/(k²σ_local²); the
-    /// correlated share uses the weighted mean σ_local, Σ√w / W).
-    fn block(&self, r: [usize; 2], c: [usize; 2], rho: f64) -> Option<Block> {
-        let n = self.sums.valid.sum(r[0], c[0], r[1], c[1]);
-        let w = self.sums.w.sum(r[0], c[0], r[1], c[1]);
-        if n < 0.5 || w <= 0.0 {
-            return None;
-        }
-        let s = |t: &SummedArea| t.sum(r[0], c[0], r[1], c[1]) / w;
-        let (gn, ge) = (s(&self.sums.w_gn), s(&self.sums.w_ge));
-        let mean_sigma = s(&self.sums.sqrt_w);
-        let var = (1.0 - self.phi) / w
-            + self.phi * rho * mean_sigma * mean_sigma
-            + s(&self.sums.w_k2)
-                * (self.sums.horizontal_m2 * (gn * gn + ge * ge) + self.sums.common_m2);
-        Some(Block {
-            n,
-            mean: s(&self.sums.w_delta),
-            sigma: var.max(0.0).sqrt(),
-        })
-    }
-
-    fn rho(&self, w: usize) -> f64 {
-        mean_correlation((w * w) as f64 * self.cell_area_m2, self.range_m)
-    }
-
-    /// Rows (or columns) of the window of side `m` centred on `i` of `len`.
-    fn centred(i: usize, m: usize, len: usize) -> [usize; 2] {
-        let lo = i.saturating_sub(m / 2);
-        [lo, (lo + m).min(len)]
-    }
-
-    /// The lattice of blocks of side `w`: `(rows, cols)` ranges.
-    fn lattice(&self, w: usize) -> Vec<([usize; 2], [usize; 2])> {
-        let stride = (w / 2).max(1);
-        let starts = |len: usize| (0..len).step_by(stride).map(move |s| [s, (s + w).min(len)]);
-        starts(self.rows)
-            .flat_map(|r| starts(self.cols).map(move |c| (r, c)))
-            .collect()
-    }
 }
 
 /// P(|N(μ, 1)| ≥ z).
