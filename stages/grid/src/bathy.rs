@@ -29,15 +29,19 @@ mod tiles;
 
 pub(crate) use binner::Binner;
 use binner::depth_ok;
-use tiles::accumulate_tiled;
+use tiles::{Robust, accumulate_tiled};
 
 /// Parameters of the gridding.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct GridParams {
     /// Cell size, m (projected CRS units).
     pub cell_m: f64,
-    /// Also compute the per-cell median (a second pass).
+    /// Also compute the per-cell robust elevation (a second pass): the median, refined by
+    /// `trim_sigma`.
     pub median: bool,
+    /// With `median`: the elevation is the mean of the cell's soundings within `trim_sigma` of
+    /// their own 1-σ from the cell median (0: the plain median).
+    pub trim_sigma: f64,
     /// Refuse grids with more cells than this (memory guard).
     pub max_cells: usize,
 }
@@ -47,6 +51,7 @@ impl Default for GridParams {
         GridParams {
             cell_m: 0.05,
             median: true,
+            trim_sigma: 3.0,
             max_cells: 400_000_000,
         }
     }
@@ -63,7 +68,8 @@ pub struct BathyGrid {
     pub count: Vec<u32>,
     /// Mean depth, m.
     pub mean_depth_m: Vec<f32>,
-    /// Median depth, m (`None` when not computed).
+    /// Robust depth, m: the median-anchored trimmed mean (the median with `trim_sigma` 0; `None`
+    /// when not computed).
     pub median_depth_m: Option<Vec<f32>>,
     /// Sample standard deviation of the depths (n − 1), m; NaN for fewer than 2 soundings.
     pub std_m: Vec<f32>,
@@ -235,7 +241,11 @@ pub fn grid_soundings_on(
         uncertainty_m: vec![0.0; n_cells],
         soundings_used: 0,
     };
-    out.soundings_used = accumulate_tiled(pts, &binner, &mut out, params.median.then_some(z_ref));
+    let robust = params.median.then_some(Robust {
+        z_ref,
+        trim_sigma: params.trim_sigma as f32,
+    });
+    out.soundings_used = accumulate_tiled(pts, &binner, &mut out, robust);
     Ok(out)
 }
 
@@ -341,7 +351,25 @@ mod tests {
             } else {
                 0.5 * (z[z.len() / 2 - 1] + z[z.len() / 2])
             };
-            assert!((f64::from(med[k]) - m).abs() < 2e-4);
+            // The robust elevation: mean of the soundings within 3σ of the median (cells with a
+            // sounding at the edge of the band, where f32 rounding decides, are skipped).
+            let trim = params.trim_sigma;
+            let near_edge = c
+                .iter()
+                .any(|v| ((v.0 - m).abs() - trim * v.1).abs() < 1e-5);
+            let kept: Vec<f64> = c
+                .iter()
+                .filter(|v| (v.0 - m).abs() <= trim * v.1)
+                .map(|v| v.0)
+                .collect();
+            let robust = if kept.is_empty() {
+                m
+            } else {
+                kept.iter().sum::<f64>() / kept.len() as f64
+            };
+            if !near_edge {
+                assert!((f64::from(med[k]) - robust).abs() < 2e-4, "cell {k}");
+            }
             assert!((f64::from(g.min_depth_m[k]) - z[0]).abs() < 2e-4);
             assert!((f64::from(g.max_depth_m[k]) - z[z.len() - 1]).abs() < 2e-4);
             let sd = if c.len() >= 2 {

@@ -250,7 +250,7 @@ pub fn read_geotiff(path: &Path) -> Result<RasterBands, GridError> {
     })
 }
 
-/// Write `bathymetry_<method>.tif`: elevation (−depth; median if computed, else mean), std,
+/// Write `bathymetry_<method>.tif`: elevation (−depth; the robust per-cell elevation if computed, else the mean), std,
 /// count and uncertainty as float32 bands.
 pub fn write_bathymetry_geotiff(
     path: &Path,

@@ -328,6 +328,7 @@ mod tests {
             &GridParams {
                 cell_m: 1.0,
                 median: true,
+                trim_sigma: 3.0,
                 max_cells: 100,
             },
         )

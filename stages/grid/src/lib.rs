@@ -55,8 +55,9 @@
 //! then, in parallel over tiles, each tile takes its soundings from every chunk in input order,
 //! accumulates them into its cache-resident 384 KiB slice of the outputs and finishes them in
 //! place (NaN for empty cells). Scattering straight into a 2.5 cm grid of millions of cells
-//! missed the cache on nearly every update. The median, in the same tile visit, is a counting
-//! sort of the tile's depths by cell plus `select_nth_unstable`. Outputs are bit-identical for
+//! missed the cache on nearly every update. The robust elevation, in the same tile visit, is a
+//! counting sort of the tile's depths by cell plus `select_nth_unstable` for the median, then
+//! the mean of the cell's soundings within `trim_sigma` of their 1-σ from it. Outputs are bit-identical for
 //! any thread count. `examples/bench_grid.rs` measures both against GMT.
 
 pub mod bathy;

@@ -184,6 +184,7 @@ pub fn add_slope_term(
         &GridParams {
             cell_m,
             median: false,
+            trim_sigma: 0.0,
             max_cells,
         },
     )?;
@@ -352,6 +353,7 @@ mod tests {
             &GridParams {
                 cell_m: 0.1,
                 median: false,
+                trim_sigma: 0.0,
                 max_cells: 1 << 20,
             },
         )

@@ -33,6 +33,8 @@ pub struct GridStageParams {
     pub methods: Vec<String>,
     /// Elevation band from the per-cell median (else the mean).
     pub median: bool,
+    /// With `median`: mean of the soundings within this many of their 1-σ of the median.
+    pub trim_sigma: f64,
     /// Submap length used when the SLAM stage gives no submaps.csv, s.
     pub submap_chunk_s: f64,
     /// Seed of the consistency draws.
@@ -55,6 +57,7 @@ impl Default for GridStageParams {
             cell_m: 0.05,
             methods: NAV_METHODS.iter().map(|m| m.name.to_string()).collect(),
             median: true,
+            trim_sigma: 3.0,
             submap_chunk_s: 60.0,
             seed: 1,
             max_cells: GridParams::default().max_cells,
@@ -74,11 +77,12 @@ impl GridStageParams {
         NavMethod::check_list(&self.methods)
     }
 
-    /// The gridding parameters of these (cell, median, memory guard).
+    /// The gridding parameters of these (cell, median and its trim, memory guard).
     pub(crate) fn grid_params(&self) -> GridParams {
         GridParams {
             cell_m: self.cell_m,
             median: self.median,
+            trim_sigma: self.trim_sigma,
             max_cells: self.max_cells,
         }
     }
@@ -94,7 +98,7 @@ impl GridStageParams {
 }
 
 /// Documentation of every key of `[grid]`.
-pub const PARAM_DOCS: [ParamDoc; 13] = [
+pub const PARAM_DOCS: [ParamDoc; 14] = [
     ParamDoc {
         key: "cell_m",
         unit: "m",
@@ -110,8 +114,14 @@ pub const PARAM_DOCS: [ParamDoc; 13] = [
     ParamDoc {
         key: "median",
         unit: "",
-        help: "elevation band from the per-cell median (true) or mean (false)",
+        help: "elevation band from the per-cell median, refined by trim_sigma (true), or the plain mean of all soundings (false)",
         allowed: Allowed::Bool,
+    },
+    ParamDoc {
+        key: "trim_sigma",
+        unit: "σ",
+        help: "with median = true: the elevation is the mean of the cell's soundings within trim_sigma × their own 1-σ of the cell median (a median-anchored trimmed mean: a spike does not move the cell, and the rest average with the mean's efficiency, ≈ 15 % less noise than the median at 3–4 soundings a cell); 0 gives the plain median",
+        allowed: Allowed::closed(0.0, 100.0),
     },
     ParamDoc {
         key: "submap_chunk_s",
@@ -367,7 +377,7 @@ impl Stage for GridStage {
     }
 
     fn version(&self) -> u32 {
-        8
+        9
     }
 
     fn about(&self) -> &'static str {
@@ -675,6 +685,7 @@ pub(crate) mod tests {
         let p = GridStageParams {
             cell_m: 0.25,
             median: false,
+            trim_sigma: 2.5,
             max_cells: 99,
             fill_max_gap_m: 0.5,
             fill_cv_cells: 12,
@@ -683,6 +694,7 @@ pub(crate) mod tests {
         };
         let g = p.grid_params();
         assert_eq!((g.cell_m, g.median, g.max_cells), (0.25, false, 99));
+        assert_eq!(g.trim_sigma, 2.5);
         let f = p.fill_params();
         assert_eq!((f.max_gap_m, f.cv_cells, f.seed), (0.5, 12, 7));
     }

@@ -68,13 +68,22 @@ fn bucket_chunk(pts: &Soundings, b: &Binner, rows: usize, lo: usize, hi: usize) 
 /// input order (so the summation order, hence every bit, is independent of the thread count)
 /// into the tile's cache-resident slice of the outputs, which is then finished in place.
 ///
-/// With `median_ref = Some(z_ref)` the tile's medians are computed in the same visit: a counting
-/// sort of its depths (as f32 offsets from `z_ref`) by cell, then `select_nth_unstable` per cell.
+/// The robust per-cell elevation: depths as f32 offsets from `z_ref`; the median, then the
+/// mean of the soundings within `trim_sigma` of their 1-σ from it (0: the median alone).
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Robust {
+    pub(super) z_ref: f64,
+    pub(super) trim_sigma: f32,
+}
+
+/// With `robust = Some(..)` the tile's robust elevations are computed in the same visit: a
+/// counting sort of its depths (as f32 offsets from `z_ref`) by cell, then
+/// `select_nth_unstable` per cell and the trimmed mean about that median.
 pub(super) fn accumulate_tiled(
     pts: &Soundings,
     b: &Binner,
     g: &mut BathyGrid,
-    median_ref: Option<f64>,
+    robust: Option<Robust>,
 ) -> u64 {
     let n = pts.len();
     let rows = g.spec.rows;
@@ -87,12 +96,12 @@ pub(super) fn accumulate_tiled(
         .map(|c| bucket_chunk(pts, b, rows, c * chunk_len, ((c + 1) * chunk_len).min(n)))
         .collect();
     let tiles = g.count.len().div_ceil(TILE_CELLS);
-    let mut med = if median_ref.is_some() {
+    let mut med = if robust.is_some() {
         vec![0.0f32; g.count.len()]
     } else {
         Vec::new()
     };
-    let med_tiles: Vec<Option<&mut [f32]>> = if median_ref.is_some() {
+    let med_tiles: Vec<Option<&mut [f32]>> = if robust.is_some() {
         med.chunks_mut(TILE_CELLS).map(Some).collect()
     } else {
         (0..tiles).map(|_| None).collect()
@@ -117,14 +126,14 @@ pub(super) fn accumulate_tiled(
                 max,
             };
             let used = accumulate_tile(&mut cells, &chunks, t);
-            if let (Some(med), Some(z_ref)) = (med, median_ref) {
-                tile_medians(&chunks, t, cells.count, z_ref, med);
+            if let (Some(med), Some(robust)) = (med, robust) {
+                tile_medians(&chunks, t, cells.count, robust, med);
             }
             cells.finish();
             used
         })
         .sum();
-    if median_ref.is_some() {
+    if robust.is_some() {
         g.median_depth_m = Some(med);
     }
     used
@@ -156,9 +165,15 @@ fn accumulate_tile(cells: &mut Cells<'_>, chunks: &[Vec<Vec<Rec>>], t: usize) ->
     used
 }
 
-/// Medians of tile `t` (NaN for empty cells) from its soundings and its cell counts.
-fn tile_medians(chunks: &[Vec<Vec<Rec>>], t: usize, count: &[u32], z_ref: f64, med: &mut [f32]) {
-    // Exclusive prefix sum of the counts: cell k's depths go to vals[off[k]..off[k + 1]].
+/// Robust elevations of tile `t` (NaN for empty cells) from its soundings and its cell counts.
+fn tile_medians(
+    chunks: &[Vec<Vec<Rec>>],
+    t: usize,
+    count: &[u32],
+    robust: Robust,
+    med: &mut [f32],
+) {
+    // Exclusive prefix sum of the counts: cell k's soundings go to vals[off[k]..off[k + 1]].
     let mut off = Vec::with_capacity(count.len() + 1);
     let mut run = 0usize;
     off.push(0);
@@ -166,27 +181,58 @@ fn tile_medians(chunks: &[Vec<Vec<Rec>>], t: usize, count: &[u32], z_ref: f64, m
         run += c as usize;
         off.push(run);
     }
-    let mut vals = vec![0.0f32; run];
+    let mut vals = vec![(0.0f32, 0.0f32); run];
     let mut cursor = off.clone();
     for ch in chunks {
         for r in ch.get(t).map_or(&[][..], |v| v.as_slice()) {
             if let Some(c) = cursor.get_mut(r.k as usize) {
                 if let Some(slot) = vals.get_mut(*c) {
-                    *slot = (r.d - z_ref) as f32;
+                    *slot = ((r.d - robust.z_ref) as f32, r.s);
                 }
                 *c += 1;
             }
         }
     }
+    let mut scratch = Vec::new();
     for (k, m) in med.iter_mut().enumerate() {
         let (Some(&lo), Some(&hi)) = (off.get(k), off.get(k + 1)) else {
             continue;
         };
         *m = vals
-            .get_mut(lo..hi)
-            .and_then(median_in_place)
-            .map_or(f32::NAN, |v| (z_ref + f64::from(v)) as f32);
+            .get(lo..hi)
+            .and_then(|cell| trimmed_mean(cell, robust.trim_sigma, &mut scratch))
+            .map_or(f32::NAN, |v| (robust.z_ref + f64::from(v)) as f32);
     }
+}
+
+/// The median-anchored trimmed mean of one cell's `(depth, 1-σ)` soundings: the mean of the
+/// depths within `trim_sigma`·σ of the median; the median itself when `trim_sigma` is 0 or
+/// when no sounding is that close (an even count whose two middle values are far apart).
+/// The median keeps a spike from moving the cell; the mean of the rest keeps the efficiency of
+/// the mean (the median's variance is ≈ 1.35× the mean's for 3–4 Gaussian soundings).
+pub(crate) fn trimmed_mean(
+    cell: &[(f32, f32)],
+    trim_sigma: f32,
+    scratch: &mut Vec<f32>,
+) -> Option<f32> {
+    scratch.clear();
+    scratch.extend(cell.iter().map(|&(d, _)| d));
+    let m = median_in_place(scratch)?;
+    if trim_sigma <= 0.0 {
+        return Some(m);
+    }
+    let (mut sum, mut n) = (0.0f64, 0u32);
+    for &(d, s) in cell {
+        if (d - m).abs() <= trim_sigma * s {
+            sum += f64::from(d);
+            n += 1;
+        }
+    }
+    Some(if n == 0 {
+        m
+    } else {
+        (sum / f64::from(n)) as f32
+    })
 }
 
 /// Median of a slice (mean of the two middle values for even lengths), reordering it.
@@ -209,6 +255,26 @@ pub(crate) fn median_in_place(v: &mut [f32]) -> Option<f32> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn trimmed_mean_rejects_a_spike_and_averages_the_rest() {
+        let mut scratch = Vec::new();
+        // Three soundings 1 cm apart and a 2 m spike: the median (0.015) is the middle, the
+        // spike is 200 σ away, the rest average to 0.01.
+        let cell = [(0.0, 0.01), (0.01, 0.01), (0.02, 0.01), (2.0, 0.01)];
+        let m = trimmed_mean(&cell, 3.0, &mut scratch).unwrap();
+        assert!((m - 0.01).abs() < 1e-7, "{m}");
+        // trim 0: the plain median.
+        assert_eq!(trimmed_mean(&cell, 0.0, &mut scratch), Some(0.015));
+        // Two soundings far apart: both outside 3σ of their midpoint, so the median (midpoint).
+        let far = [(0.0, 0.01), (1.0, 0.01)];
+        assert_eq!(trimmed_mean(&far, 3.0, &mut scratch), Some(0.5));
+        // Each sounding's own σ sets its band: a noisy one 5 cm off stays, a precise one goes.
+        let mixed = [(0.0, 0.001), (0.001, 0.001), (0.05, 0.02), (-0.05, 0.001)];
+        let m = trimmed_mean(&mixed, 3.0, &mut scratch).unwrap();
+        assert!((m - 0.051 / 3.0).abs() < 1e-6, "{m}");
+        assert_eq!(trimmed_mean(&[], 3.0, &mut scratch), None);
+    }
 
     #[test]
     fn median_in_place_even_and_odd() {
