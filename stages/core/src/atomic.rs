@@ -97,6 +97,18 @@ pub fn write_atomic_with(
 ///
 /// [`CoreError::Json`] when `value` cannot be serialised; [`CoreError::Io`] as
 /// [`write_atomic`].
+///
+/// # Examples
+///
+/// ```
+/// use seachange_core::atomic::{read_json, write_json_atomic};
+/// let dir = tempfile::tempdir()?;
+/// let path = dir.path().join("deep/summary.json"); // parent folders are created
+/// write_json_atomic(&path, &serde_json::json!({ "cells": 42 }))?;
+/// let back: serde_json::Value = read_json(&path)?;
+/// assert_eq!(back["cells"], 42);
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 pub fn write_json_atomic<T: serde::Serialize>(path: &Path, value: &T) -> Result<(), CoreError> {
     let mut bytes = serde_json::to_vec_pretty(value).map_err(|source| CoreError::Json {
         path: path.to_path_buf(),

@@ -110,6 +110,16 @@ fn chi2_pdf(dof: usize, x: f64) -> f64 {
 
 /// The χ² quantile: the x with CDF(x) = p, for dof ≥ 1 and p in (0, 1), to a relative 1e-12;
 /// NaN outside that domain (like [`normal_quantile`]).
+///
+/// # Examples
+///
+/// ```
+/// use seachange_core::chi2::{chi2_cdf, chi2_quantile};
+/// // The 99 % point of χ² with 2 degrees of freedom (a 2-D NEES gate): −2 ln 0.01.
+/// let q = chi2_quantile(2, 0.99);
+/// assert!((q - 9.2103).abs() < 1e-3);
+/// assert!((chi2_cdf(2, q) - 0.99).abs() < 1e-9);
+/// ```
 pub fn chi2_quantile(dof: usize, p: f64) -> f64 {
     if dof == 0 || !(p > 0.0 && p < 1.0) {
         return f64::NAN;

@@ -60,6 +60,19 @@ pub fn rotation_from_rpy(roll: f64, pitch: f64, yaw: f64) -> Matrix3<f64> {
 }
 
 /// Same as [`rotation_from_rpy`] with angles in degrees.
+///
+/// # Examples
+///
+/// ```
+/// use nalgebra::Vector3;
+/// use seachange_core::frames::{rotation_from_rpy_deg, rpy_from_rotation};
+/// // Heading 90°: the body's forward axis points east (world frame NED).
+/// let world_from_body = rotation_from_rpy_deg([0.0, 0.0, 90.0]);
+/// let forward = world_from_body * Vector3::new(1.0, 0.0, 0.0);
+/// assert!((forward - Vector3::new(0.0, 1.0, 0.0)).norm() < 1e-12);
+/// let rpy = rpy_from_rotation(&rotation_from_rpy_deg([10.0, -5.0, 200.0]));
+/// assert!((rpy[0].to_degrees() - 10.0).abs() < 1e-9 && (rpy[1].to_degrees() + 5.0).abs() < 1e-9);
+/// ```
 pub fn rotation_from_rpy_deg(rpy_deg: [f64; 3]) -> Matrix3<f64> {
     rotation_from_rpy(
         rpy_deg[0].to_radians(),

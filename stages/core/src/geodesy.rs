@@ -98,6 +98,17 @@ impl LocalFrame {
     }
 
     /// (lat°, lon°, depth m) → [north_m, east_m, down_m] (down = depth).
+    ///
+    /// # Examples
+    ///
+    /// ```
+    /// use seachange_core::geodesy::LocalFrame;
+    /// let site = LocalFrame::new(27.52, -93.47);
+    /// let ned = site.to_ned(27.5201, -93.47, 1300.0); // 0.0001° north of the origin
+    /// assert!((ned[0] - 11.08).abs() < 0.01 && ned[1].abs() < 1e-6 && ned[2] == 1300.0);
+    /// let back = site.to_geodetic(ned);
+    /// assert!((back[0] - 27.5201).abs() < 1e-12 && (back[1] + 93.47).abs() < 1e-12);
+    /// ```
     pub fn to_ned(&self, lat_deg: f64, lon_deg: f64, depth_m: f64) -> [f64; 3] {
         let x = geodetic_to_ecef(lat_deg.to_radians(), lon_deg.to_radians(), 0.0);
         let d = [

@@ -34,6 +34,16 @@ impl GridSpec {
     }
 
     /// Smallest grid with cell `cell_m` aligned to multiples of `cell_m` covering the box.
+    ///
+    /// # Examples
+    ///
+    /// ```
+    /// use seachange_core::grid::GridSpec;
+    /// // Cells of 0.25 m aligned to multiples of 0.25 m, covering north 0.12–0.97 m, east −0.3–0.4 m.
+    /// let spec = GridSpec::covering(0.12, -0.3, 0.97, 0.4, 0.25);
+    /// assert_eq!((spec.north0_m, spec.east0_m), (0.0, -0.5));
+    /// assert_eq!((spec.rows, spec.cols), (4, 4));
+    /// ```
     pub fn covering(min_n: f64, min_e: f64, max_n: f64, max_e: f64, cell_m: f64) -> GridSpec {
         let n0 = (min_n / cell_m).floor() * cell_m;
         let e0 = (min_e / cell_m).floor() * cell_m;
@@ -59,6 +69,16 @@ impl GridSpec {
     }
 
     /// Cell index of a point, `None` outside.
+    ///
+    /// # Examples
+    ///
+    /// ```
+    /// use seachange_core::grid::GridSpec;
+    /// let spec = GridSpec::at_origin(2, 3, 1.0); // 2 rows (north) × 3 columns (east) of 1 m
+    /// assert_eq!(spec.index(1.5, 2.2), Some(5)); // row 1, column 2, row-major
+    /// assert_eq!(spec.index(-0.1, 0.0), None); // south of the grid
+    /// assert_eq!(spec.center(1, 2), (1.5, 2.5));
+    /// ```
     pub fn index(&self, north_m: f64, east_m: f64) -> Option<usize> {
         let r = ((north_m - self.north0_m) / self.cell_m).floor();
         let c = ((east_m - self.east0_m) / self.cell_m).floor();
@@ -108,6 +128,17 @@ impl<T: Clone> Grid<T> {
 
 impl Grid<f64> {
     /// Bilinear sample at (north, east) between cell centres; NaN outside or next to NaN.
+    ///
+    /// # Examples
+    ///
+    /// ```
+    /// use seachange_core::grid::{Grid, GridSpec};
+    /// // Row 0 (south): 0, 1; row 1: 2, 3 — values at the cell centres.
+    /// let g = Grid { spec: GridSpec::at_origin(2, 2, 1.0), data: vec![0.0, 1.0, 2.0, 3.0] };
+    /// assert_eq!(g.sample_bilinear(0.5, 0.5), 0.0); // a cell centre
+    /// assert_eq!(g.sample_bilinear(1.0, 1.0), 1.5); // between the four centres
+    /// assert!(g.sample_bilinear(0.2, 0.5).is_nan()); // outside the centres' hull
+    /// ```
     pub fn sample_bilinear(&self, north_m: f64, east_m: f64) -> f64 {
         let s = &self.spec;
         let fr = (north_m - s.north0_m) / s.cell_m - 0.5;

@@ -197,6 +197,21 @@ impl NavTable {
     ///
     /// [`crate::CoreError::Io`] as [`crate::atomic::write_atomic_with`], and (kind
     /// `InvalidInput`, nothing written) when the columns do not all have the same length.
+    ///
+    /// # Examples
+    ///
+    /// ```
+    /// use seachange_core::navtable::NavTable;
+    /// let mut t = NavTable::default();
+    /// t.push(10.0, [1.0, 2.0, 1300.0], [0.0, 0.0, 1.5], [0.5, 0.5, 0.02]);
+    /// let dir = tempfile::tempdir()?;
+    /// let path = dir.path().join("navigation_dr.csv");
+    /// t.write_csv(&path)?;
+    /// let back = NavTable::read_csv(&path)?;
+    /// assert_eq!(back.len(), 1);
+    /// assert_eq!(back.down_m[0], 1300.0);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
     pub fn write_csv(&self, path: &Path) -> Result<(), crate::CoreError> {
         let n = self.len();
         let lengths = [

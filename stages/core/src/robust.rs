@@ -50,6 +50,15 @@ pub fn quantile(v: impl IntoIterator<Item = f64>, q: f64) -> f64 {
 }
 
 /// Median of the finite values; NaN when there are none.
+///
+/// # Examples
+///
+/// ```
+/// use seachange_core::robust::{median, nmad};
+/// assert_eq!(median([3.0, 1.0, f64::NAN, 2.0]), 2.0); // NaN is ignored
+/// // One gross outlier barely moves the robust σ: 1.4826 × median |x − 2|.
+/// assert!((nmad([1.0, 2.0, 3.0, 2.0, 100.0]) - 1.4826).abs() < 1e-12);
+/// ```
 pub fn median(v: impl IntoIterator<Item = f64>) -> f64 {
     quantile(v, 0.5)
 }

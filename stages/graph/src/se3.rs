@@ -87,6 +87,19 @@ impl Pose3 {
     }
 
     /// Exponential map of `ξ = [ω; v]`.
+    ///
+    /// # Examples
+    ///
+    /// ```
+    /// use nalgebra::Vector6;
+    /// use seachange_graph::Pose3;
+    /// // [ω; v]: a quarter turn about down (z) while moving 2 m.
+    /// let xi = Vector6::new(0.0, 0.0, std::f64::consts::FRAC_PI_2, 2.0, 0.0, 0.0);
+    /// let p = Pose3::exp(&xi);
+    /// assert!((p.log() - xi).norm() < 1e-12);
+    /// let identity = p.compose(&p.inverse());
+    /// assert!(identity.log().norm() < 1e-12);
+    /// ```
     pub fn exp(xi: &Vector6<f64>) -> Pose3 {
         let w = Vector3::new(xi[0], xi[1], xi[2]);
         let v = Vector3::new(xi[3], xi[4], xi[5]);

@@ -65,6 +65,23 @@ impl SonarGeometry {
 
     /// A sounding (beam angle, slant range) in the body frame: `body_from_sonar · s + l`.
     #[inline]
+    ///
+    /// # Examples
+    ///
+    /// ```
+    /// use seachange_survey::georef::{BodyPose, SonarGeometry};
+    /// use seachange_survey::SensorMount;
+    /// // A sonar 0.5 m below the body origin; a beam 30° to starboard at 10 m slant range.
+    /// let sonar = SonarGeometry::new(&SensorMount { lever_arm_m: [0.0, 0.0, 0.5], mount_rpy_deg: [0.0; 3] });
+    /// let b = sonar.body_point(30.0, 10.0);
+    /// assert!((b.y - 5.0).abs() < 1e-9 && (b.z - (0.5 + 10.0 * 30f64.to_radians().cos())).abs() < 1e-9);
+    /// // The vehicle at 100 m depth heading east: starboard is south.
+    /// let mut x = [0.0; 12];
+    /// x[seachange_core::state::D] = 100.0;
+    /// x[seachange_core::state::HEADING] = std::f64::consts::FRAC_PI_2;
+    /// let w = BodyPose::from_state(&x).apply(&b);
+    /// assert!((w.x + 5.0).abs() < 1e-9 && w.y.abs() < 1e-9 && (w.z - 100.0 - b.z).abs() < 1e-9);
+    /// ```
     pub fn body_point(&self, angle_deg: f32, range_m: f32) -> Vector3<f64> {
         let (sa, ca) = f64::from(angle_deg).to_radians().sin_cos();
         let r = f64::from(range_m);

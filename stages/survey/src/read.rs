@@ -63,6 +63,19 @@ impl IngestOptions {
 }
 
 /// Read and validate the bundle folder `dir` with the default gap thresholds.
+///
+/// # Examples
+///
+/// ```
+/// use seachange_survey::{PingFormat, read_bundle, sample::small_bundle, write_bundle};
+/// let dir = tempfile::tempdir()?;
+/// let bundle = small_bundle();
+/// write_bundle(&bundle, dir.path(), PingFormat::Csv)?;
+/// let back = read_bundle(dir.path())?;
+/// assert!(back.warnings.is_empty()); // a valid bundle reads without repairs
+/// assert_eq!(back.pings.len(), bundle.pings.len());
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 pub fn read_bundle(dir: &Path) -> Result<Bundle, SurveyError> {
     read_bundle_with(dir, &IngestOptions::default())
 }

@@ -204,6 +204,25 @@ impl Inner {
 /// meets a singular system (LM raises λ instead); [`GraphError::Linear`] when the ordering
 /// ([`crate::LinearError::Ordering`]) or symbolic factorisation
 /// ([`crate::LinearError::Symbolic`]) fails.
+///
+/// # Examples
+///
+/// ```
+/// use nalgebra::{SMatrix, Vector3, Vector6};
+/// use seachange_graph::{BetweenPose, Graph, Pose3, SolverOptions, solve};
+/// let mut g = Graph::new();
+/// let a = g.add_pose(Pose3::identity());
+/// let b = g.add_pose(Pose3::identity()); // a poor initial guess
+/// g.set_fixed(a, true); // the gauge
+/// let measured = Pose3::exp(&Vector6::new(0.0, 0.0, 0.3, 1.0, 0.5, 0.0)); // a_from_b
+/// let information = SMatrix::<f64, 6, 6>::identity() * 100.0;
+/// g.add_factor(BetweenPose { a, b, measured, information })?;
+/// let report = solve(&mut g, &SolverOptions::default())?;
+/// assert!(report.final_cost < 1e-12);
+/// let b_solved = g.pose(b).ok_or("b is a pose")?;
+/// assert!((b_solved.transform_point(&Vector3::zeros()) - measured.transform_point(&Vector3::zeros())).norm() < 1e-9);
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 pub fn solve(graph: &mut Graph, options: &SolverOptions) -> Result<SolveReport, GraphError> {
     let t0 = Instant::now();
     let mut timing = Timing::default();
