@@ -68,20 +68,21 @@ fn submap_errors(nav: &NavTable, truth: &Truth, submaps: &[Vec<String>]) -> Vec<
 
 /// Score the merge's submap links; `None` without links, truth or merged navigation.
 pub fn evaluate_links(plan: &Plan) -> Option<LinkMetrics> {
+    use seachange_core::layout::{merge_submap_links as l, slam_submaps as sm};
     let out = &plan.site.output_dir;
     let rows = read_csv_columns(
-        &out.join("merge").join("submap_links.csv"),
+        &out.join("merge").join(l::FILE),
         &[
-            "session_a",
-            "submap_a",
-            "session_b",
-            "submap_b",
-            "status",
-            "info_nn",
-            "info_ne",
-            "info_ee",
-            "residual_north_m",
-            "residual_east_m",
+            l::SESSION_A,
+            l::SUBMAP_A,
+            l::SESSION_B,
+            l::SUBMAP_B,
+            l::STATUS,
+            l::INFO_NN,
+            l::INFO_NE,
+            l::INFO_EE,
+            l::RESIDUAL_NORTH_M,
+            l::RESIDUAL_EAST_M,
         ],
     )
     .ok()?;
@@ -92,7 +93,7 @@ pub fn evaluate_links(plan: &Plan) -> Option<LinkMetrics> {
         let dir = out.join("sessions").join(s.name());
         let truth = session_truth(plan, &statuses, s.name()).ok()?;
         let nav = NavTable::read_csv(&dir.join("navigation_merged.csv")).ok()?;
-        let submaps = read_csv_columns(&dir.join("submaps.csv"), &["first_ping", "pings"]).ok()?;
+        let submaps = read_csv_columns(&dir.join(sm::FILE), &[sm::FIRST_PING, sm::PINGS]).ok()?;
         errors.insert(s.name().to_string(), submap_errors(&nav, &truth, &submaps));
     }
     let mut m = LinkMetrics {

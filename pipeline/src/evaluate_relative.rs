@@ -18,15 +18,16 @@ use std::path::Path;
 /// Fill `horizontal_nees` and `vertical_z` of the merged rows of `rel` from
 /// `<out>/merge/relative.csv`; rows without a match (or without the file) keep null.
 pub fn attach_relative_sigma(rel: &mut [RelativeOffset], out_dir: &Path) {
+    use seachange_core::layout::merge_relative as r;
     let Ok(rows) = read_csv_columns(
-        &out_dir.join("merge").join("relative.csv"),
+        &out_dir.join("merge").join(r::FILE),
         &[
-            "session_a",
-            "session_b",
-            "sigma_north_m",
-            "sigma_east_m",
-            "cov_north_east_m2",
-            "sigma_down_m",
+            r::SESSION_A,
+            r::SESSION_B,
+            r::SIGMA_NORTH_M,
+            r::SIGMA_EAST_M,
+            r::COV_NORTH_EAST_M2,
+            r::SIGMA_DOWN_M,
         ],
     ) else {
         return;

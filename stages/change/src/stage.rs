@@ -84,8 +84,6 @@ fn merge_columns(
     seachange_core::csv_columns::read_csv_columns(&merge_dir.join(name), wanted)
 }
 
-const SIGMA_COLUMNS: [&str; 3] = ["sigma_north_m", "sigma_east_m", "sigma_down_m"];
-
 fn sigmas(row: &[String]) -> [f64; 3] {
     [0, 1, 2].map(|k| row.get(k).and_then(|v| v.parse().ok()).unwrap_or(f64::NAN))
 }
@@ -106,18 +104,30 @@ fn merged_relative(
     from: &str,
     to: &str,
 ) -> Result<([f64; 3], &'static str), String> {
-    let mut wanted = vec!["session_a", "session_b", "status"];
-    wanted.extend(SIGMA_COLUMNS);
-    for row in merge_columns(merge_dir, "links.csv", &wanted)? {
+    use seachange_core::layout::{merge_anchors as an, merge_links as li, merge_relative as re};
+    let wanted = [
+        li::SESSION_A,
+        li::SESSION_B,
+        li::STATUS,
+        li::SIGMA_NORTH_M,
+        li::SIGMA_EAST_M,
+        li::SIGMA_DOWN_M,
+    ];
+    for row in merge_columns(merge_dir, li::FILE, &wanted)? {
         let pair = (row[0].as_str(), row[1].as_str());
         if (pair == (from, to) || pair == (to, from)) && row[2] == "accepted" {
             return Ok((sigmas(&row[3..]), "merge_link"));
         }
     }
-    let mut wanted = vec!["session_a", "session_b"];
-    wanted.extend(SIGMA_COLUMNS);
+    let wanted = [
+        re::SESSION_A,
+        re::SESSION_B,
+        re::SIGMA_NORTH_M,
+        re::SIGMA_EAST_M,
+        re::SIGMA_DOWN_M,
+    ];
     // Absent in merges before relative.csv existed: fall through to the anchors.
-    for row in merge_columns(merge_dir, "relative.csv", &wanted).unwrap_or_default() {
+    for row in merge_columns(merge_dir, re::FILE, &wanted).unwrap_or_default() {
         let pair = (row[0].as_str(), row[1].as_str());
         let s = sigmas(&row[2..]);
         if (pair == (from, to) || pair == (to, from))
@@ -126,16 +136,21 @@ fn merged_relative(
             return Ok((s, "merge_relative"));
         }
     }
-    let mut wanted = vec!["session"];
-    wanted.extend(SIGMA_COLUMNS);
-    let rows: Vec<[f64; 3]> = merge_columns(merge_dir, "anchors.csv", &wanted)?
+    let wanted = [
+        an::SESSION,
+        an::SIGMA_NORTH_M,
+        an::SIGMA_EAST_M,
+        an::SIGMA_DOWN_M,
+    ];
+    let rows: Vec<[f64; 3]> = merge_columns(merge_dir, an::FILE, &wanted)?
         .iter()
         .filter(|r| r[0] == from || r[0] == to)
         .map(|r| sigmas(&r[1..]))
         .collect();
     if rows.len() < 2 {
         return Err(format!(
-            "merge/anchors.csv has no anchor for `{from}` or `{to}`"
+            "merge/{} has no anchor for `{from}` or `{to}`",
+            an::FILE
         ));
     }
     let combined = [0, 1, 2].map(|k| rows.iter().map(|r| r[k] * r[k]).sum::<f64>().sqrt());

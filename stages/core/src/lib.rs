@@ -13,6 +13,8 @@
 //! * [`grid`] — a north/east raster with metre cells.
 //! * [`summed_area`] — summed-area tables: rectangle sums of a raster in four lookups.
 //! * [`navtable`] — the navigation CSV of the output contract.
+//! * [`layout`] — the file and column names of the slam and merge CSVs other crates read,
+//!   defined once for the writer and every reader.
 //! * [`robust`] — quantiles, median, NMAD and the standard normal distribution.
 //! * [`chi2`] — the χ² CDF and its exact quantile for any degrees of freedom.
 //! * [`params`] — declared allowed ranges of parameters and the one checker applying them.
@@ -34,6 +36,7 @@ pub mod error;
 pub mod frames;
 pub mod geodesy;
 pub mod grid;
+pub mod layout;
 pub mod memory;
 pub mod methods;
 pub mod navtable;

@@ -7,6 +7,7 @@ use crate::links::{
     merged_origins, read_origins, slam_links, submap_links, write_links,
 };
 use seachange_core::geodesy::LocalFrame;
+use seachange_core::layout::{merge_links, merge_submap_links, slam_links, slam_submaps};
 use seachange_core::methods::{MERGED, SLAM};
 use seachange_core::navtable::NavTable;
 use seachange_core::stage::{StageContext, StageError, Warning};
@@ -95,7 +96,7 @@ pub fn write_link_layers(ctx: &mut StageContext<'_>) -> Result<Vec<LinkLayer>, S
         let Ok(dir) = ctx.input_of(SLAM.stage, &SLAM.nav_scope(s)) else {
             continue;
         };
-        let (submaps, links) = (dir.join("submaps.csv"), dir.join("links.csv"));
+        let (submaps, links) = (dir.join(slam_submaps::FILE), dir.join(slam_links::FILE));
         if !submaps.is_file() {
             continue;
         }
@@ -123,7 +124,7 @@ pub fn write_link_layers(ctx: &mut StageContext<'_>) -> Result<Vec<LinkLayer>, S
             placed.insert(s.clone(), merged_origins(o, &nav));
         }
     }
-    let pair_csv = merge.join("links.csv");
+    let pair_csv = merge.join(merge_links::FILE);
     if pair_csv.is_file() {
         let centres: BTreeMap<String, (f64, f64)> = placed
             .iter()
@@ -138,7 +139,7 @@ pub fn write_link_layers(ctx: &mut StageContext<'_>) -> Result<Vec<LinkLayer>, S
         };
         out.push(write_one(ctx, t, found, &pair_csv)?);
     }
-    let submap_csv = merge.join("submap_links.csv");
+    let submap_csv = merge.join(merge_submap_links::FILE);
     if submap_csv.is_file() {
         let found = submap_links(&submap_csv, &placed).map_err(StageError::failed)?;
         let t = Target {

@@ -20,6 +20,8 @@ use crate::ExportError;
 use crate::gpkg::{Kind, LineFeature, Value, write_lines};
 use seachange_core::csv_columns::{number, read_csv_columns};
 use seachange_core::geodesy::LocalFrame;
+use seachange_core::layout::{merge_links as ml, merge_submap_links as msl};
+use seachange_core::layout::{slam_links as sl, slam_submaps as ss};
 use seachange_core::navtable::NavTable;
 use seachange_grid::ProjectedFrame;
 use std::collections::BTreeMap;
@@ -99,7 +101,12 @@ fn integer(path: &Path, cell: &str) -> Result<i64, ExportError> {
 pub fn read_origins(path: &Path) -> Result<BTreeMap<i64, Origin>, ExportError> {
     let rows = read_csv_columns(
         path,
-        &["id", "first_ping_time", "north_after_m", "east_after_m"],
+        &[
+            ss::ID,
+            ss::FIRST_PING_TIME,
+            ss::NORTH_AFTER_M,
+            ss::EAST_AFTER_M,
+        ],
     )
     .map_err(input)?;
     rows.iter()
@@ -121,16 +128,16 @@ pub fn slam_links(
     origins: &BTreeMap<i64, Origin>,
 ) -> Result<(Vec<LocalLink>, usize), ExportError> {
     let cols = [
-        "a",
-        "b",
-        "accepted",
-        "reason",
-        "round",
-        "sigma_x_m",
-        "sigma_y_m",
-        "sigma_z_m",
-        "residual_rms_m",
-        "overlap_fraction",
+        sl::A,
+        sl::B,
+        sl::ACCEPTED,
+        sl::REASON,
+        sl::ROUND,
+        sl::SIGMA_X_M,
+        sl::SIGMA_Y_M,
+        sl::SIGMA_Z_M,
+        sl::RESIDUAL_RMS_M,
+        sl::OVERLAP_FRACTION,
     ];
     let rows = read_csv_columns(links_csv, &cols).map_err(input)?;
     let mut out = Vec::new();
@@ -205,15 +212,15 @@ pub fn merge_links(
     centres: &BTreeMap<String, (f64, f64)>,
 ) -> Result<(Vec<LocalLink>, usize), ExportError> {
     let cols = [
-        "session_a",
-        "session_b",
-        "status",
-        "reason",
-        "sigma_north_m",
-        "sigma_east_m",
-        "sigma_down_m",
-        "residual_rms_m",
-        "chi2",
+        ml::SESSION_A,
+        ml::SESSION_B,
+        ml::STATUS,
+        ml::REASON,
+        ml::SIGMA_NORTH_M,
+        ml::SIGMA_EAST_M,
+        ml::SIGMA_DOWN_M,
+        ml::RESIDUAL_RMS_M,
+        ml::CHI2,
     ];
     let rows = read_csv_columns(links_csv, &cols).map_err(input)?;
     let mut out = Vec::new();
@@ -249,17 +256,17 @@ pub fn submap_links(
     placed: &BTreeMap<String, BTreeMap<i64, (f64, f64)>>,
 ) -> Result<(Vec<LocalLink>, usize), ExportError> {
     let cols = [
-        "session_a",
-        "submap_a",
-        "session_b",
-        "submap_b",
-        "status",
-        "info_nn",
-        "info_ne",
-        "info_ee",
-        "residual_north_m",
-        "residual_east_m",
-        "chi2",
+        msl::SESSION_A,
+        msl::SUBMAP_A,
+        msl::SESSION_B,
+        msl::SUBMAP_B,
+        msl::STATUS,
+        msl::INFO_NN,
+        msl::INFO_NE,
+        msl::INFO_EE,
+        msl::RESIDUAL_NORTH_M,
+        msl::RESIDUAL_EAST_M,
+        msl::CHI2,
     ];
     let rows = read_csv_columns(links_csv, &cols).map_err(input)?;
     let mut out = Vec::new();

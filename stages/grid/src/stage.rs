@@ -10,6 +10,7 @@ use crate::projection::ProjectedFrame;
 use crate::sounding_sigma::{SigmaModel, soundings_for};
 use crate::submaps::{SubmapSpan, read_submaps_csv, submap_of_pings};
 use seachange_core::config::{ConfigDoc, ConfigError, SiteConfig};
+use seachange_core::layout::slam_submaps;
 use seachange_core::methods::{
     MERGED, METHOD_NAMES, NAV_METHODS, NavMethod, epoch_grid_scope, epoch_of_grid_scope,
 };
@@ -233,7 +234,7 @@ fn submap_spans(
     p: &GridStageParams,
     session: &str,
 ) -> Result<Vec<SubmapSpan>, StageError> {
-    let submaps_path = ctx.input("slam")?.join("submaps.csv");
+    let submaps_path = ctx.input("slam")?.join(slam_submaps::FILE);
     if submaps_path.exists() {
         read_submaps_csv(&submaps_path).map_err(StageError::failed)
     } else {
@@ -241,7 +242,8 @@ fn submap_spans(
             Warning::new(
                 "submaps_missing",
                 format!(
-                    "session {session}: no submaps.csv; consistency uses fixed {} s submaps",
+                    "session {session}: no {}; consistency uses fixed {} s submaps",
+                    slam_submaps::FILE,
                     p.submap_chunk_s
                 ),
             )

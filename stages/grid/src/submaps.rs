@@ -1,6 +1,7 @@
 //! Submap membership of pings: from the SLAM stage's `submaps.csv`, or fixed time chunks.
 
 use crate::GridError;
+use seachange_core::layout::slam_submaps::{FIRST_PING_TIME, ID, LAST_PING_TIME};
 use std::path::Path;
 
 /// One submap's time span.
@@ -35,11 +36,7 @@ pub fn read_submaps_csv(path: &Path) -> Result<Vec<SubmapSpan>, GridError> {
             ))
         })
     };
-    let (ci, cf, cl) = (
-        find("id")?,
-        find("first_ping_time")?,
-        find("last_ping_time")?,
-    );
+    let (ci, cf, cl) = (find(ID)?, find(FIRST_PING_TIME)?, find(LAST_PING_TIME)?);
     let mut out = Vec::new();
     for (i, line) in lines {
         if line.trim().is_empty() {
@@ -57,15 +54,15 @@ pub fn read_submaps_csv(path: &Path) -> Result<Vec<SubmapSpan>, GridError> {
                 i + 1
             ))
         };
-        let id_s = get(ci, "id")?;
-        let id: u32 = id_s.parse().map_err(|_| bad("id", id_s))?;
-        let a_s = get(cf, "first_ping_time")?;
-        let a: f64 = a_s.parse().map_err(|_| bad("first_ping_time", a_s))?;
-        let b_s = get(cl, "last_ping_time")?;
-        let b: f64 = b_s.parse().map_err(|_| bad("last_ping_time", b_s))?;
+        let id_s = get(ci, ID)?;
+        let id: u32 = id_s.parse().map_err(|_| bad(ID, id_s))?;
+        let a_s = get(cf, FIRST_PING_TIME)?;
+        let a: f64 = a_s.parse().map_err(|_| bad(FIRST_PING_TIME, a_s))?;
+        let b_s = get(cl, LAST_PING_TIME)?;
+        let b: f64 = b_s.parse().map_err(|_| bad(LAST_PING_TIME, b_s))?;
         if !(a.is_finite() && b.is_finite() && b >= a) {
             return Err(GridError::Input(format!(
-                "{shown}:{}: first_ping_time {a} .. last_ping_time {b} is not a valid span",
+                "{shown}:{}: {FIRST_PING_TIME} {a} .. {LAST_PING_TIME} {b} is not a valid span",
                 i + 1
             )));
         }

@@ -55,15 +55,16 @@ type ErrorPair = (Option<[f64; 2]>, Option<[f64; 2]>);
 
 /// The accepted links of `links.csv`.
 pub fn read_accepted_links(path: &Path) -> Result<Vec<AcceptedLink>, MatchabilityError> {
+    use seachange_core::layout::slam_links as l;
     let rows = read_csv_columns(
         path,
         &[
-            "a",
-            "b",
-            "accepted",
-            "sigma_x_m",
-            "sigma_y_m",
-            "overlap_cells",
+            l::A,
+            l::B,
+            l::ACCEPTED,
+            l::SIGMA_X_M,
+            l::SIGMA_Y_M,
+            l::OVERLAP_CELLS,
         ],
     )
     .map_err(MatchabilityError::Input)?;

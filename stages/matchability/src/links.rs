@@ -2,20 +2,21 @@
 
 use crate::MatchabilityError;
 use seachange_core::csv_columns::read_csv_columns;
+use seachange_core::layout::slam_links::{ACCEPTED, RESIDUAL_RMS_M};
 use seachange_core::robust::median;
 use std::path::Path;
 
 /// Median `residual_rms_m` of the accepted links in `links.csv` and how many there are
 /// (`None` for the median without an accepted link with a finite residual).
 pub fn accepted_residual_rms(path: &Path) -> Result<(Option<f64>, usize), MatchabilityError> {
-    let rows = read_csv_columns(path, &["accepted", "residual_rms_m"])
-        .map_err(MatchabilityError::Input)?;
+    let rows =
+        read_csv_columns(path, &[ACCEPTED, RESIDUAL_RMS_M]).map_err(MatchabilityError::Input)?;
     let mut residuals = Vec::new();
     for (i, row) in rows.iter().enumerate() {
         let (accepted, residual) = (row[0].trim(), row[1].trim());
         let r: f64 = residual.parse().map_err(|_| {
             MatchabilityError::Input(format!(
-                "{}:{}: residual_rms_m = `{residual}` is not a number",
+                "{}:{}: {RESIDUAL_RMS_M} = `{residual}` is not a number",
                 path.display(),
                 i + 2
             ))

@@ -17,6 +17,7 @@ use crate::summary::summarise_map;
 use crate::window::{DepthRaster, WindowLattice};
 use seachange_core::config::{ConfigDoc, ConfigError, SiteConfig};
 use seachange_core::geodesy::LocalFrame;
+use seachange_core::layout::{slam_links, slam_submaps};
 use seachange_core::navtable::NavTable;
 use seachange_core::stage::{
     Instance, Manifest, NodeId, ParamDoc, Stage, StageContext, StageError, Warning, default_typed,
@@ -49,7 +50,7 @@ fn residual_sigma(
     ctx: &StageContext<'_>,
     p: &MatchabilityParams,
 ) -> Result<(f64, &'static str, usize), StageError> {
-    let links = ctx.input("slam")?.join("links.csv");
+    let links = ctx.input("slam")?.join(slam_links::FILE);
     if !p.residual_sigma_from_links || !links.is_file() {
         return Ok((p.residual_sigma_m, "parameter", 0));
     }
@@ -67,12 +68,16 @@ fn submap_table(
     session: &str,
 ) -> Result<Vec<SubmapRow>, StageError> {
     let slam = ctx.input("slam")?;
-    let (spans_path, nav_path) = (slam.join("submaps.csv"), slam.join("navigation_slam.csv"));
+    let (spans_path, nav_path) = (
+        slam.join(slam_submaps::FILE),
+        slam.join("navigation_slam.csv"),
+    );
     if !(spans_path.is_file() && nav_path.is_file()) {
         ctx.warn(Warning::new(
             "matchability_no_submaps",
             format!(
-                "session {session}: no submaps.csv or navigation_slam.csv; no per-submap table"
+                "session {session}: no {} or navigation_slam.csv; no per-submap table",
+                slam_submaps::FILE
             ),
         ));
         return Ok(Vec::new());
@@ -150,7 +155,10 @@ fn information_table(
     session: &str,
 ) -> Result<Option<InformationSummary>, StageError> {
     let slam = ctx.input("slam")?;
-    let (links_path, slam_path) = (slam.join("links.csv"), slam.join("navigation_slam.csv"));
+    let (links_path, slam_path) = (
+        slam.join(slam_links::FILE),
+        slam.join("navigation_slam.csv"),
+    );
     let dr_path = ctx.input("navigation")?.join(DR_FILE);
     if windows.is_empty() || !(links_path.is_file() && dr_path.is_file()) {
         return Ok(None);

@@ -16,6 +16,7 @@
 
 use nalgebra::Matrix3;
 use seachange_core::csv_columns::{number, read_csv_columns};
+use seachange_core::layout::slam_beacons as b;
 use std::collections::BTreeMap;
 use std::path::Path;
 
@@ -47,16 +48,16 @@ pub struct BeaconObs {
 
 /// The columns of slam's beacons.csv the merge reads.
 const COLUMNS: [&str; 10] = [
-    "id",
-    "north_m",
-    "east_m",
-    "down_m",
-    "relative_cov_nn_m2",
-    "relative_cov_ne_m2",
-    "relative_cov_nd_m2",
-    "relative_cov_ee_m2",
-    "relative_cov_ed_m2",
-    "relative_cov_dd_m2",
+    b::ID,
+    b::NORTH_M,
+    b::EAST_M,
+    b::DOWN_M,
+    b::RELATIVE_COV_NN_M2,
+    b::RELATIVE_COV_NE_M2,
+    b::RELATIVE_COV_ND_M2,
+    b::RELATIVE_COV_EE_M2,
+    b::RELATIVE_COV_ED_M2,
+    b::RELATIVE_COV_DD_M2,
 ];
 
 /// The beacons of session `session` from its slam `beacons.csv` (absent file: none), about

@@ -21,14 +21,16 @@ pub fn session_submaps(
     ping_of_point: &[u32],
     session: usize,
 ) -> Result<SessionSubmaps, String> {
+    use seachange_core::layout::{slam_links as l, slam_submaps as s};
+    let submaps_path = slam_dir.join(s::FILE);
     let rows = read_csv_columns(
-        &slam_dir.join("submaps.csv"),
+        &submaps_path,
         &[
-            "id",
-            "first_ping",
-            "pings",
-            "first_ping_time",
-            "last_ping_time",
+            s::ID,
+            s::FIRST_PING,
+            s::PINGS,
+            s::FIRST_PING_TIME,
+            s::LAST_PING_TIME,
         ],
     )?;
     let mut ranges = Vec::with_capacity(rows.len());
@@ -37,7 +39,7 @@ pub fn session_submaps(
         if id != k as f64 || !(first >= 0.0 && n >= 0.0) {
             return Err(format!(
                 "{}: row {} has id {} (submaps must be numbered 0, 1, … in order)",
-                slam_dir.join("submaps.csv").display(),
+                submaps_path.display(),
                 k + 2,
                 r[0]
             ));
@@ -62,8 +64,8 @@ pub fn session_submaps(
         })
         .collect();
     let links = read_csv_columns(
-        &slam_dir.join("links.csv"),
-        &["a", "b", "accepted", "sigma_x_m", "sigma_y_m"],
+        &slam_dir.join(l::FILE),
+        &[l::A, l::B, l::ACCEPTED, l::SIGMA_X_M, l::SIGMA_Y_M],
     )?
     .iter()
     .filter(|r| r[2].trim() == "1")

@@ -10,13 +10,14 @@ use crate::anchors::AnchorSolution;
 use crate::pair::PairLink;
 use seachange_core::CoreError;
 use seachange_core::atomic::write_atomic_with;
+use seachange_core::layout::{merge_anchors, merge_beacons, merge_links, merge_submap_links};
 use std::io::Write;
 use std::path::Path;
 
 /// Header of anchors.csv (output contract).
-pub const ANCHORS_HEADER: &str = "session,mode,north_m,east_m,down_m,heading_deg,sigma_north_m,sigma_east_m,sigma_down_m,sigma_heading_deg";
+pub const ANCHORS_HEADER: &str = merge_anchors::HEADER;
 /// Header of links.csv.
-pub const LINKS_HEADER: &str = "session_a,session_b,status,reason,rounds,mask_stable,north_m,east_m,down_m,yaw_deg,sigma_north_m,sigma_east_m,sigma_down_m,sigma_yaw_deg,overlap_cells,compared_cells,masked_cells,masked_area_m2,residual_rms_m,residual_sigma_m,distinctiveness,chi2,user_masked_cells";
+pub const LINKS_HEADER: &str = merge_links::HEADER;
 
 /// How a session is placed in the common frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -41,8 +42,7 @@ impl AnchorMode {
 }
 
 /// Header of beacons.csv.
-pub const BEACONS_HEADER: &str =
-    "id,session,status,north_m,east_m,down_m,residual_north_m,residual_east_m,residual_down_m,chi2";
+pub const BEACONS_HEADER: &str = merge_beacons::HEADER;
 
 /// Write beacons.csv: one row per (shared beacon, session that ranged it) — the beacon's
 /// solved position in the common frame (absolute site NED), the factor's residual
@@ -83,7 +83,7 @@ pub fn write_beacons(
 }
 
 /// Header of submap_links.csv.
-pub const SUBMAP_LINKS_HEADER: &str = "session_a,submap_a,session_b,submap_b,status,north_m,east_m,info_nn,info_ne,info_ee,residual_north_m,residual_east_m,chi2";
+pub const SUBMAP_LINKS_HEADER: &str = merge_submap_links::HEADER;
 
 /// Write submap_links.csv: every accepted inter-session submap registration and whether the
 /// joint solve kept it (`accepted`) or its χ² gate rejected it (`rejected_gate`).

@@ -19,7 +19,7 @@ use std::io::Write;
 use std::path::Path;
 
 /// Header of relative.csv (output contract).
-pub const RELATIVE_HEADER: &str = "session_a,session_b,sigma_north_m,sigma_east_m,cov_north_east_m2,sigma_down_m,sigma_heading_deg";
+pub const RELATIVE_HEADER: &str = seachange_core::layout::merge_relative::HEADER;
 
 /// The relative covariance of one session pair.
 #[derive(Debug, Clone, PartialEq)]

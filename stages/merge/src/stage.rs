@@ -21,6 +21,9 @@ use crate::session_map::{
 use crate::summary::{MaskAreas, RunView, record};
 use rayon::prelude::*;
 use seachange_core::config::{ConfigDoc, ConfigError, SiteConfig};
+use seachange_core::layout::{
+    merge_anchors, merge_beacons, merge_links, merge_relative, merge_submap_links, slam_beacons,
+};
 use seachange_core::memory::MemoryBudget;
 use seachange_core::methods::{DR, MERGED, SLAM};
 use seachange_core::navtable::NavTable;
@@ -225,24 +228,29 @@ fn write_shared_tables(
 ) -> Result<(), StageError> {
     if !t.beacons.ids.is_empty() {
         write_beacons(
-            &ctx.artifact_dir.join("beacons.csv"),
+            &ctx.artifact_dir.join(merge_beacons::FILE),
             names,
             t.beacons,
             t.solution,
             t.centre,
         )?;
-        ctx.publish("beacons.csv", "merge/beacons.csv");
+        publish_merge(ctx, merge_beacons::FILE);
     }
     if let Some((nr, owner)) = t.nonrigid {
         write_submap_links(
-            &ctx.artifact_dir.join("submap_links.csv"),
+            &ctx.artifact_dir.join(merge_submap_links::FILE),
             names,
             owner,
             &nr.links,
         )?;
-        ctx.publish("submap_links.csv", "merge/submap_links.csv");
+        publish_merge(ctx, merge_submap_links::FILE);
     }
     Ok(())
+}
+
+/// Publish the merge artifact `file` as `merge/<file>`.
+fn publish_merge(ctx: &mut StageContext<'_>, file: &str) {
+    ctx.publish(file, &format!("merge/{file}"));
 }
 
 fn write_outputs(
@@ -252,19 +260,20 @@ fn write_outputs(
     p: &MergeParams,
 ) -> Result<(), StageError> {
     let dir = ctx.artifact_dir.to_path_buf();
-    write_anchors(&dir.join("anchors.csv"), names, &r.modes, &r.solution)?;
+    write_anchors(&dir.join(merge_anchors::FILE), names, &r.modes, &r.solution)?;
     write_links(
-        &dir.join("links.csv"),
+        &dir.join(merge_links::FILE),
         names,
         &r.links,
         &r.solution,
         &r.link_index,
         p.cell_m,
     )?;
-    crate::relative::write_relative(&dir.join("relative.csv"), names, &r.solution.relative)?;
-    ctx.publish("anchors.csv", "merge/anchors.csv");
-    ctx.publish("relative.csv", "merge/relative.csv");
-    ctx.publish("links.csv", "merge/links.csv");
+    let relative = dir.join(merge_relative::FILE);
+    crate::relative::write_relative(&relative, names, &r.solution.relative)?;
+    for f in [merge_anchors::FILE, merge_relative::FILE, merge_links::FILE] {
+        publish_merge(ctx, f);
+    }
     for (name, nav) in names.iter().zip(&r.navigation) {
         let rel = MERGED.nav_file_in_artifact(name);
         let path = dir.join(&rel);
@@ -292,7 +301,7 @@ fn read_beacons(
 ) -> Result<SharedBeacons, StageError> {
     let mut all = Vec::new();
     for (s, n) in names.iter().enumerate() {
-        let path = ctx.input_of(SLAM.stage, n)?.join("beacons.csv");
+        let path = ctx.input_of(SLAM.stage, n)?.join(slam_beacons::FILE);
         let own = read_session_beacons(&path, s, centre)
             .map_err(|m| StageError::failed(MergeError::Input(format!("session {n}: {m}"))))?;
         all.extend(own);

@@ -158,10 +158,11 @@ fn histogram_chart(
 }
 
 pub(crate) fn depth_bias_table(page: &mut Page, ctx: &StageContext<'_>) {
+    use seachange_core::layout::merge_anchors as an;
     let Ok(dir) = ctx.input_of("merge", SITE_SCOPE) else {
         return;
     };
-    let Ok(a) = CsvTable::read(&dir.join("anchors.csv")) else {
+    let Ok(a) = CsvTable::read(&dir.join(an::FILE)) else {
         return;
     };
     let mut t = Table::new(
@@ -181,14 +182,14 @@ pub(crate) fn depth_bias_table(page: &mut Page, ctx: &StageContext<'_>) {
             _ => "–".into(),
         };
         t.row(vec![
-            a.col("session")
+            a.col(an::SESSION)
                 .and_then(|c| a.text(r, c))
                 .unwrap_or("?")
                 .to_string(),
-            pm("north_m", "sigma_north_m", 1.0),
-            pm("east_m", "sigma_east_m", 1.0),
-            pm("down_m", "sigma_down_m", 100.0),
-            pm("heading_deg", "sigma_heading_deg", 1.0),
+            pm(an::NORTH_M, an::SIGMA_NORTH_M, 1.0),
+            pm(an::EAST_M, an::SIGMA_EAST_M, 1.0),
+            pm(an::DOWN_M, an::SIGMA_DOWN_M, 100.0),
+            pm(an::HEADING_DEG, an::SIGMA_HEADING_DEG, 1.0),
         ]);
     }
     page.table(&t);

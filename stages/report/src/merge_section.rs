@@ -10,6 +10,8 @@ use crate::colormap::Rgb;
 use crate::figures::Builder;
 use crate::html::{Page, Table};
 use crate::inputs::{CsvTable, fmt_num};
+use seachange_core::layout::{merge_beacons as mb, merge_links as ml};
+use seachange_core::layout::{merge_submap_links as msl, slam_submaps as ss};
 use seachange_core::methods::MERGED;
 use seachange_core::navtable::NavTable;
 use seachange_core::stage::{SITE_SCOPE, StageContext};
@@ -57,7 +59,7 @@ pub(crate) fn merge_section(ctx: &StageContext<'_>, page: &mut Page, b: &mut Bui
 }
 
 fn beacon_table(page: &mut Page, dir: &Path) {
-    let Ok(t) = CsvTable::read(&dir.join("beacons.csv")) else {
+    let Ok(t) = CsvTable::read(&dir.join(mb::FILE)) else {
         return;
     };
     let mut out = Table::new(
@@ -78,16 +80,16 @@ fn beacon_table(page: &mut Page, dir: &Path) {
                 .map_or("–".into(), |v| fmt_num(100.0 * v))
         };
         out.row(vec![
-            text("id").to_string(),
-            text("session").to_string(),
-            text("status").to_string(),
+            text(mb::ID).to_string(),
+            text(mb::SESSION).to_string(),
+            text(mb::STATUS).to_string(),
             format!(
                 "{} / {} / {}",
-                cm("residual_north_m"),
-                cm("residual_east_m"),
-                cm("residual_down_m")
+                cm(mb::RESIDUAL_NORTH_M),
+                cm(mb::RESIDUAL_EAST_M),
+                cm(mb::RESIDUAL_DOWN_M)
             ),
-            t.col("chi2")
+            t.col(mb::CHI2)
                 .and_then(|c| t.f64(r, c))
                 .map_or("–".into(), fmt_num),
         ]);
@@ -96,7 +98,7 @@ fn beacon_table(page: &mut Page, dir: &Path) {
 }
 
 fn pair_link_table(page: &mut Page, dir: &Path) {
-    let Ok(t) = CsvTable::read(&dir.join("links.csv")) else {
+    let Ok(t) = CsvTable::read(&dir.join(ml::FILE)) else {
         return;
     };
     let mut out = Table::new(
@@ -119,17 +121,17 @@ fn pair_link_table(page: &mut Page, dir: &Path) {
                 .map_or("–".into(), |v| fmt_num(s * v))
         };
         out.row(vec![
-            format!("{} / {}", text("session_a"), text("session_b")),
-            text("status").to_string(),
-            text("reason").to_string(),
-            format!("{} / {}", f("north_m", 1.0), f("east_m", 1.0)),
+            format!("{} / {}", text(ml::SESSION_A), text(ml::SESSION_B)),
+            text(ml::STATUS).to_string(),
+            text(ml::REASON).to_string(),
+            format!("{} / {}", f(ml::NORTH_M, 1.0), f(ml::EAST_M, 1.0)),
             format!(
                 "{} / {}",
-                f("sigma_north_m", 100.0),
-                f("sigma_east_m", 100.0)
+                f(ml::SIGMA_NORTH_M, 100.0),
+                f(ml::SIGMA_EAST_M, 100.0)
             ),
-            f("masked_area_m2", 1.0),
-            f("chi2", 1.0),
+            f(ml::MASKED_AREA_M2, 1.0),
+            f(ml::CHI2, 1.0),
         ]);
     }
     page.table(&out);
@@ -137,7 +139,7 @@ fn pair_link_table(page: &mut Page, dir: &Path) {
 
 /// Each submap's mean merged position (east, north), by submap id.
 fn submap_positions(submaps: &CsvTable, nav: &NavTable) -> Vec<Option<(f64, f64)>> {
-    let (Some(cf), Some(cn)) = (submaps.col("first_ping"), submaps.col("pings")) else {
+    let (Some(cf), Some(cn)) = (submaps.col(ss::FIRST_PING), submaps.col(ss::PINGS)) else {
         return Vec::new();
     };
     (0..submaps.rows.len())
@@ -175,7 +177,7 @@ fn link_maps(
     dir: &Path,
     navs: &BTreeMap<String, NavTable>,
 ) {
-    let Ok(links) = CsvTable::read(&dir.join("submap_links.csv")) else {
+    let Ok(links) = CsvTable::read(&dir.join(msl::FILE)) else {
         return;
     };
     let mut positions: BTreeMap<String, Vec<Option<(f64, f64)>>> = BTreeMap::new();
@@ -183,11 +185,11 @@ fn link_maps(
         let Ok(slam) = ctx.input_of("slam", name) else {
             continue;
         };
-        if let Ok(s) = CsvTable::read(&slam.join("submaps.csv")) {
+        if let Ok(s) = CsvTable::read(&slam.join(ss::FILE)) {
             positions.insert(name.clone(), submap_positions(&s, nav));
         }
     }
-    let cols = ["session_a", "submap_a", "session_b", "status"].map(|k| links.col(k));
+    let cols = [msl::SESSION_A, msl::SUBMAP_A, msl::SESSION_B, msl::STATUS].map(|k| links.col(k));
     let [Some(ca), Some(ka), Some(cb), Some(cs)] = cols else {
         return;
     };

@@ -59,7 +59,7 @@ fn sessions_table(sessions: &[SessionData]) -> Table {
         };
         let (acc, rej) = match &s.links {
             Some(l) => {
-                let c = l.col("accepted");
+                let c = l.col(seachange_core::layout::slam_links::ACCEPTED);
                 let acc = (0..l.rows.len())
                     .filter(|&r| c.and_then(|c| l.bool(r, c)) == Some(true))
                     .count();

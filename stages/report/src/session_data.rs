@@ -256,8 +256,8 @@ fn read_slam_tables(
             None
         }
     };
-    let submaps = read("submaps.csv");
-    (submaps, read("links.csv"))
+    let submaps = read(seachange_core::layout::slam_submaps::FILE);
+    (submaps, read(seachange_core::layout::slam_links::FILE))
 }
 
 /// Method `m`'s grids from the grid folder `d`: the bathymetry map (the continuous surface,

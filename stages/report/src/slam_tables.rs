@@ -6,36 +6,37 @@ use crate::figures::Builder;
 use crate::html::{Page, Table};
 use crate::inputs::{CsvTable, display_cell, fmt_num};
 use crate::session_data::SessionData;
+use seachange_core::layout::{slam_links as sl, slam_submaps as ss};
 use std::collections::BTreeMap;
 
 /// Columns of links.csv shown (when present); the rest stay in the CSV.
 const LINK_COLUMNS: [&str; 16] = [
-    "a",
-    "b",
-    "accepted",
-    "reason",
-    "round",
-    "x_m",
-    "y_m",
-    "z_m",
-    "yaw_deg",
-    "sigma_x_m",
-    "sigma_y_m",
-    "sigma_z_m",
-    "sigma_yaw_deg",
-    "residual_rms_m",
-    "overlap_fraction",
-    "solver_weight",
+    sl::A,
+    sl::B,
+    sl::ACCEPTED,
+    sl::REASON,
+    sl::ROUND,
+    sl::X_M,
+    sl::Y_M,
+    sl::Z_M,
+    sl::YAW_DEG,
+    sl::SIGMA_X_M,
+    sl::SIGMA_Y_M,
+    sl::SIGMA_Z_M,
+    sl::SIGMA_YAW_DEG,
+    sl::RESIDUAL_RMS_M,
+    sl::OVERLAP_FRACTION,
+    sl::SOLVER_WEIGHT,
 ];
 /// Columns of submaps.csv shown (when present).
 const SUBMAP_COLUMNS: [&str; 7] = [
-    "id",
-    "first_ping_time",
-    "last_ping_time",
-    "pings",
-    "soundings",
-    "end_reason",
-    "registrable",
+    ss::ID,
+    ss::FIRST_PING_TIME,
+    ss::LAST_PING_TIME,
+    ss::PINGS,
+    ss::SOUNDINGS,
+    ss::END_REASON,
+    ss::REGISTRABLE,
 ];
 
 impl Builder<'_> {
@@ -71,7 +72,7 @@ impl Builder<'_> {
 
 /// The links of `links.csv` counted by outcome (accepted / rejected / ?) and reason, sorted.
 fn links_by_outcome(t: &CsvTable, session: &str) -> Table {
-    let (cacc, creason) = (t.col("accepted"), t.col("reason"));
+    let (cacc, creason) = (t.col(sl::ACCEPTED), t.col(sl::REASON));
     let mut by: BTreeMap<(String, String), usize> = BTreeMap::new();
     for r in 0..t.rows.len() {
         let acc = match cacc.and_then(|c| t.bool(r, c)) {

@@ -7,6 +7,7 @@ use crate::figures::{Builder, method_colour};
 use crate::html::Page;
 use crate::inputs::CsvTable;
 use crate::session_data::{METHODS, SessionData};
+use seachange_core::layout::{slam_links as sl, slam_submaps as ss};
 use seachange_core::navtable::NavTable;
 use std::collections::BTreeMap;
 
@@ -98,14 +99,17 @@ struct SubmapColumns {
 impl SubmapColumns {
     fn find(sm: &CsvTable) -> Self {
         SubmapColumns {
-            id: sm.col_like(&["id", "submap"], &[]),
-            first: sm.col_like(&["first_ping_time", "first_time"], &["first"]),
-            last: sm.col_like(&["last_ping_time", "last_time"], &["last"]),
+            id: sm.col_like(&[ss::ID, "submap"], &[]),
+            first: sm.col_like(&[ss::FIRST_PING_TIME, "first_time"], &["first"]),
+            last: sm.col_like(&[ss::LAST_PING_TIME, "last_time"], &["last"]),
             north: sm.col_like(
-                &["origin_north_after_m", "north_after_m"],
+                &["origin_north_after_m", ss::NORTH_AFTER_M],
                 &["north", "after"],
             ),
-            east: sm.col_like(&["origin_east_after_m", "east_after_m"], &["east", "after"]),
+            east: sm.col_like(
+                &["origin_east_after_m", ss::EAST_AFTER_M],
+                &["east", "after"],
+            ),
         }
     }
 }
@@ -255,7 +259,7 @@ fn odometry_series(nodes: &[Node]) -> Vec<Series> {
 /// rejected dashed vermillion, each kind labelled once; with the two counts.
 fn registration_series(l: &CsvTable, nodes: &[Node]) -> (Vec<Series>, usize, usize) {
     let pos: BTreeMap<&str, (f64, f64)> = nodes.iter().map(|(id, p)| (id.as_str(), *p)).collect();
-    let (ca, cb, cacc) = (l.col("a"), l.col("b"), l.col("accepted"));
+    let (ca, cb, cacc) = (l.col(sl::A), l.col(sl::B), l.col(sl::ACCEPTED));
     let (mut series, mut n_acc, mut n_rej) = (Vec::new(), 0usize, 0usize);
     for r in 0..l.rows.len() {
         let (Some(a), Some(b)) = (ca.and_then(|c| l.text(r, c)), cb.and_then(|c| l.text(r, c)))

@@ -9,15 +9,16 @@ use crate::slam::SlamResult;
 use seachange_core::CoreError;
 use seachange_core::atomic::write_atomic_with;
 use seachange_core::frames::wrap_360_deg;
+use seachange_core::layout::{slam_beacons, slam_links, slam_submaps};
 use std::io::Write;
 use std::path::Path;
 
 /// Header of submaps.csv.
-pub const SUBMAPS_HEADER: &str = "id,first_ping_time,last_ping_time,first_ping,pings,soundings,end_reason,registrable,north_before_m,east_before_m,down_before_m,roll_before_deg,pitch_before_deg,heading_before_deg,north_after_m,east_after_m,down_after_m,roll_after_deg,pitch_after_deg,heading_after_deg";
+pub const SUBMAPS_HEADER: &str = slam_submaps::HEADER;
 /// Header of links.csv.
-pub const LINKS_HEADER: &str = "a,b,accepted,reason,round,x_m,y_m,z_m,yaw_deg,sigma_x_m,sigma_y_m,sigma_z_m,sigma_yaw_deg,rank,residual_rms_m,overlap_fraction,overlap_cells,candidate_overlap,distinctiveness,mahalanobis2,solver_weight";
+pub const LINKS_HEADER: &str = slam_links::HEADER;
 /// Header of beacons.csv.
-pub const BEACONS_HEADER: &str = "id,given_north_m,given_east_m,given_down_m,north_m,east_m,down_m,sigma_north_m,sigma_east_m,sigma_down_m,ranges,relative_cov_nn_m2,relative_cov_ne_m2,relative_cov_nd_m2,relative_cov_ee_m2,relative_cov_ed_m2,relative_cov_dd_m2";
+pub const BEACONS_HEADER: &str = slam_beacons::HEADER;
 
 fn pose_cols(x: &[f64; 12]) -> String {
     format!(

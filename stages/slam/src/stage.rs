@@ -7,6 +7,7 @@ use crate::output;
 use crate::slam::{SlamParams, run_slam};
 use seachange_core::config::{ConfigDoc, ConfigError, SiteConfig};
 use seachange_core::geodesy::LocalFrame;
+use seachange_core::layout::{slam_beacons, slam_links, slam_submaps};
 use seachange_core::params::{Allowed, Bound};
 use seachange_core::stage::{
     Instance, NodeId, ParamDoc, Stage, StageContext, StageError, Warning, default_typed,
@@ -292,12 +293,12 @@ impl Stage for SlamStage {
         let r = run_slam(&bundle, &frame, &nav_params, &params).map_err(StageError::failed)?;
         let dir = ctx.artifact_dir.to_path_buf();
         r.navigation.write_csv(&dir.join("navigation_slam.csv"))?;
-        output::write_submaps(&dir.join("submaps.csv"), &r)?;
-        output::write_links(&dir.join("links.csv"), &r)?;
-        let mut files = vec!["navigation_slam.csv", "submaps.csv", "links.csv"];
+        output::write_submaps(&dir.join(slam_submaps::FILE), &r)?;
+        output::write_links(&dir.join(slam_links::FILE), &r)?;
+        let mut files = vec!["navigation_slam.csv", slam_submaps::FILE, slam_links::FILE];
         if bundle.lbl.is_some() && !r.beacons.is_empty() {
-            output::write_beacons(&dir.join("beacons.csv"), &r)?;
-            files.push("beacons.csv");
+            output::write_beacons(&dir.join(slam_beacons::FILE), &r)?;
+            files.push(slam_beacons::FILE);
         }
         for f in files {
             ctx.publish(f, &format!("sessions/{session}/{f}"));
