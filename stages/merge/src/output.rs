@@ -14,11 +14,6 @@ use seachange_core::layout::{merge_anchors, merge_beacons, merge_links, merge_su
 use std::io::Write;
 use std::path::Path;
 
-/// Header of anchors.csv (output contract).
-pub const ANCHORS_HEADER: &str = merge_anchors::HEADER;
-/// Header of links.csv.
-pub const LINKS_HEADER: &str = merge_links::HEADER;
-
 /// How a session is placed in the common frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum AnchorMode {
@@ -41,9 +36,6 @@ impl AnchorMode {
     }
 }
 
-/// Header of beacons.csv.
-pub const BEACONS_HEADER: &str = merge_beacons::HEADER;
-
 /// Write beacons.csv: one row per (shared beacon, session that ranged it) — the beacon's
 /// solved position in the common frame (absolute site NED), the factor's residual
 /// `θₛ(p) − bₛ` and χ², and whether the gate kept it (`accepted` | `rejected_gate`).
@@ -55,7 +47,7 @@ pub fn write_beacons(
     centre_ned_m: [f64; 3],
 ) -> Result<(), CoreError> {
     write_atomic_with(path, |w| {
-        writeln!(w, "{BEACONS_HEADER}")?;
+        writeln!(w, "{}", merge_beacons::HEADER)?;
         let mut rows: Vec<usize> = (0..beacons.obs.len()).collect();
         rows.sort_by_key(|&i| (beacons.obs[i].beacon, beacons.obs[i].session));
         for i in rows {
@@ -82,9 +74,6 @@ pub fn write_beacons(
     })
 }
 
-/// Header of submap_links.csv.
-pub const SUBMAP_LINKS_HEADER: &str = merge_submap_links::HEADER;
-
 /// Write submap_links.csv: every accepted inter-session submap registration and whether the
 /// joint solve kept it (`accepted`) or its χ² gate rejected it (`rejected_gate`).
 pub fn write_submap_links(
@@ -94,7 +83,7 @@ pub fn write_submap_links(
     links: &[crate::nonrigid::InterLink],
 ) -> Result<(), CoreError> {
     write_atomic_with(path, |w| {
-        writeln!(w, "{SUBMAP_LINKS_HEADER}")?;
+        writeln!(w, "{}", merge_submap_links::HEADER)?;
         for l in links {
             let (sa, ka) = owner[l.a];
             let (sb, kb) = owner[l.b];
@@ -141,7 +130,7 @@ pub fn write_anchors(
     sol: &AnchorSolution,
 ) -> Result<(), CoreError> {
     write_atomic_with(path, |w| {
-        writeln!(w, "{ANCHORS_HEADER}")?;
+        writeln!(w, "{}", merge_anchors::HEADER)?;
         for (i, name) in names.iter().enumerate() {
             let a = &sol.anchors[i];
             let c = &sol.covariance[i];
@@ -173,7 +162,7 @@ pub fn write_links(
     cell_m: f64,
 ) -> Result<(), CoreError> {
     write_atomic_with(path, |w| {
-        writeln!(w, "{LINKS_HEADER}")?;
+        writeln!(w, "{}", merge_links::HEADER)?;
         for (k, l) in links.iter().enumerate() {
             let r = &l.registration;
             let (active, chi2) = match link_index[k] {

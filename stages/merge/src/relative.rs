@@ -18,9 +18,6 @@ use seachange_core::atomic::write_atomic_with;
 use std::io::Write;
 use std::path::Path;
 
-/// Header of relative.csv (output contract).
-pub const RELATIVE_HEADER: &str = seachange_core::layout::merge_relative::HEADER;
-
 /// The relative covariance of one session pair.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RelativeCov {
@@ -90,7 +87,7 @@ pub fn with_nonrigid(rel: &mut [RelativeCov], horizontal: &[(usize, usize, Matri
 /// Write relative.csv: one row per session pair, in session order.
 pub fn write_relative(path: &Path, names: &[String], rel: &[RelativeCov]) -> Result<(), CoreError> {
     write_atomic_with(path, |w| {
-        writeln!(w, "{RELATIVE_HEADER}")?;
+        writeln!(w, "{}", seachange_core::layout::merge_relative::HEADER)?;
         for r in rel {
             let (Some(a), Some(b)) = (names.get(r.a), names.get(r.b)) else {
                 continue;

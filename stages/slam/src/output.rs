@@ -13,13 +13,6 @@ use seachange_core::layout::{slam_beacons, slam_links, slam_submaps};
 use std::io::Write;
 use std::path::Path;
 
-/// Header of submaps.csv.
-pub const SUBMAPS_HEADER: &str = slam_submaps::HEADER;
-/// Header of links.csv.
-pub const LINKS_HEADER: &str = slam_links::HEADER;
-/// Header of beacons.csv.
-pub const BEACONS_HEADER: &str = slam_beacons::HEADER;
-
 fn pose_cols(x: &[f64; 12]) -> String {
     format!(
         "{},{},{},{},{},{}",
@@ -35,7 +28,7 @@ fn pose_cols(x: &[f64; 12]) -> String {
 /// Write submaps.csv.
 pub fn write_submaps(path: &Path, r: &SlamResult) -> Result<(), CoreError> {
     write_atomic_with(path, |w| {
-        writeln!(w, "{SUBMAPS_HEADER}")?;
+        writeln!(w, "{}", slam_submaps::HEADER)?;
         for (m, after) in r.submaps.iter().zip(&r.origins_after) {
             writeln!(
                 w,
@@ -59,7 +52,7 @@ pub fn write_submaps(path: &Path, r: &SlamResult) -> Result<(), CoreError> {
 /// Write links.csv.
 pub fn write_links(path: &Path, r: &SlamResult) -> Result<(), CoreError> {
     write_atomic_with(path, |w| {
-        writeln!(w, "{LINKS_HEADER}")?;
+        writeln!(w, "{}", slam_links::HEADER)?;
         for l in &r.links {
             let g = &l.registration;
             let p = &g.a_from_b;
@@ -96,7 +89,7 @@ pub fn write_links(path: &Path, r: &SlamResult) -> Result<(), CoreError> {
 /// Write beacons.csv.
 pub fn write_beacons(path: &Path, r: &SlamResult) -> Result<(), CoreError> {
     write_atomic_with(path, |w| {
-        writeln!(w, "{BEACONS_HEADER}")?;
+        writeln!(w, "{}", slam_beacons::HEADER)?;
         for b in &r.beacons {
             let (g, e, s) = (b.given_ned_m, b.estimated_ned_m, b.sigma_ned_m);
             let c = b

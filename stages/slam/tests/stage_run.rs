@@ -91,6 +91,6 @@ dir = "out"
         assert!(rec.summary.contains_key(k), "{k}");
     }
     let links = std::fs::read_to_string(out.join("links.csv")).unwrap();
-    assert!(links.starts_with(seachange_slam::output::LINKS_HEADER));
+    assert!(links.starts_with(seachange_core::layout::slam_links::HEADER));
     println!("summary {:?}", rec.summary);
 }
