@@ -10,13 +10,9 @@ use crate::anchors::AnchorSolution;
 use crate::pair::PairLink;
 use seachange_core::CoreError;
 use seachange_core::atomic::write_atomic_with;
+use seachange_core::layout::{merge_anchors, merge_beacons, merge_links, merge_submap_links};
 use std::io::Write;
 use std::path::Path;
-
-/// Header of anchors.csv (output contract).
-pub const ANCHORS_HEADER: &str = "session,mode,north_m,east_m,down_m,heading_deg,sigma_north_m,sigma_east_m,sigma_down_m,sigma_heading_deg";
-/// Header of links.csv.
-pub const LINKS_HEADER: &str = "session_a,session_b,status,reason,rounds,mask_stable,north_m,east_m,down_m,yaw_deg,sigma_north_m,sigma_east_m,sigma_down_m,sigma_yaw_deg,overlap_cells,compared_cells,masked_cells,masked_area_m2,residual_rms_m,residual_sigma_m,distinctiveness,chi2,user_masked_cells";
 
 /// How a session is placed in the common frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -40,10 +36,6 @@ impl AnchorMode {
     }
 }
 
-/// Header of beacons.csv.
-pub const BEACONS_HEADER: &str =
-    "id,session,status,north_m,east_m,down_m,residual_north_m,residual_east_m,residual_down_m,chi2";
-
 /// Write beacons.csv: one row per (shared beacon, session that ranged it) — the beacon's
 /// solved position in the common frame (absolute site NED), the factor's residual
 /// `θₛ(p) − bₛ` and χ², and whether the gate kept it (`accepted` | `rejected_gate`).
@@ -55,7 +47,7 @@ pub fn write_beacons(
     centre_ned_m: [f64; 3],
 ) -> Result<(), CoreError> {
     write_atomic_with(path, |w| {
-        writeln!(w, "{BEACONS_HEADER}")?;
+        writeln!(w, "{}", merge_beacons::HEADER)?;
         let mut rows: Vec<usize> = (0..beacons.obs.len()).collect();
         rows.sort_by_key(|&i| (beacons.obs[i].beacon, beacons.obs[i].session));
         for i in rows {
@@ -82,9 +74,6 @@ pub fn write_beacons(
     })
 }
 
-/// Header of submap_links.csv.
-pub const SUBMAP_LINKS_HEADER: &str = "session_a,submap_a,session_b,submap_b,status,north_m,east_m,info_nn,info_ne,info_ee,residual_north_m,residual_east_m,chi2";
-
 /// Write submap_links.csv: every accepted inter-session submap registration and whether the
 /// joint solve kept it (`accepted`) or its χ² gate rejected it (`rejected_gate`).
 pub fn write_submap_links(
@@ -94,7 +83,7 @@ pub fn write_submap_links(
     links: &[crate::nonrigid::InterLink],
 ) -> Result<(), CoreError> {
     write_atomic_with(path, |w| {
-        writeln!(w, "{SUBMAP_LINKS_HEADER}")?;
+        writeln!(w, "{}", merge_submap_links::HEADER)?;
         for l in links {
             let (sa, ka) = owner[l.a];
             let (sb, kb) = owner[l.b];
@@ -141,7 +130,7 @@ pub fn write_anchors(
     sol: &AnchorSolution,
 ) -> Result<(), CoreError> {
     write_atomic_with(path, |w| {
-        writeln!(w, "{ANCHORS_HEADER}")?;
+        writeln!(w, "{}", merge_anchors::HEADER)?;
         for (i, name) in names.iter().enumerate() {
             let a = &sol.anchors[i];
             let c = &sol.covariance[i];
@@ -173,7 +162,7 @@ pub fn write_links(
     cell_m: f64,
 ) -> Result<(), CoreError> {
     write_atomic_with(path, |w| {
-        writeln!(w, "{LINKS_HEADER}")?;
+        writeln!(w, "{}", merge_links::HEADER)?;
         for (k, l) in links.iter().enumerate() {
             let r = &l.registration;
             let (active, chi2) = match link_index[k] {
