@@ -64,21 +64,34 @@ pub struct NavTable {
     pub sigma_down_m: Vec<f64>,
 }
 
-/// One interpolated pose.
+/// One interpolated pose of the vehicle (body origin).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct NavPose {
-    /// North, m.
+    /// North of the site origin, m.
     pub north_m: f64,
-    /// East, m.
+    /// East of the site origin, m.
     pub east_m: f64,
-    /// Down, m.
+    /// Down (depth below the vertical datum), m.
     pub down_m: f64,
     /// Roll, rad.
     pub roll_rad: f64,
     /// Pitch, rad.
     pub pitch_rad: f64,
-    /// Heading, rad.
+    /// Heading (true, clockwise from north), rad.
     pub heading_rad: f64,
+}
+
+impl NavPose {
+    /// No pose (a time outside the navigation): NaN position, zero attitude, so whatever is
+    /// placed with it is NaN.
+    pub const UNKNOWN: NavPose = NavPose {
+        north_m: f64::NAN,
+        east_m: f64::NAN,
+        down_m: f64::NAN,
+        roll_rad: 0.0,
+        pitch_rad: 0.0,
+        heading_rad: 0.0,
+    };
 }
 
 /// The ping-weighted mean of per-session offsets `(mean, pings)`; `None` without pings.

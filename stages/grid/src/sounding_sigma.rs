@@ -100,7 +100,7 @@ fn nav_at_pings(ping_time_s: &[f64], nav: &NavTable) -> (Vec<PoseAtPing>, Vec<[f
     for &t in ping_time_s {
         match nav.pose_at(t) {
             Some(q) => {
-                poses.push(PoseAtPing::from(q));
+                poses.push(q);
                 let s = |v: &[f64]| interp_linear(&nav.time_s, v, t).unwrap_or(f64::NAN);
                 sig.push([
                     s(&nav.sigma_north_m),

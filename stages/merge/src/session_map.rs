@@ -67,10 +67,7 @@ pub fn session_points_by_ping(
         .pings
         .ping_time_s
         .iter()
-        .map(|&t| match nav.pose_at(t) {
-            Some(q) => PoseAtPing::from(q),
-            None => PoseAtPing::UNKNOWN,
-        })
+        .map(|&t| nav.pose_at(t).unwrap_or(PoseAtPing::UNKNOWN))
         .collect();
     let s = georeference(&bundle.pings, &bundle.meta.sensors.sonar, &poses)
         .map_err(|e| MergeError::Input(e.to_string()))?;

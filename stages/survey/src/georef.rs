@@ -108,55 +108,18 @@ impl SonarGeometry {
     }
 }
 
-/// The vehicle pose (body origin) at one ping time.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct PoseAtPing {
-    /// North of the site origin, m.
-    pub north_m: f64,
-    /// East of the site origin, m.
-    pub east_m: f64,
-    /// Down (depth below the vertical datum), m.
-    pub down_m: f64,
-    /// Roll, rad.
-    pub roll_rad: f64,
-    /// Pitch, rad.
-    pub pitch_rad: f64,
-    /// Heading (true, clockwise from north), rad.
-    pub heading_rad: f64,
-}
+/// The vehicle pose (body origin) at one ping time: the navigation table's interpolated pose,
+/// one type for both ([`seachange_core::navtable::NavPose`]; `PoseAtPing::UNKNOWN` for a ping
+/// outside the navigation, whose soundings georeference to NaN).
+pub use seachange_core::navtable::NavPose as PoseAtPing;
 
-impl PoseAtPing {
-    /// No pose (the ping is outside the navigation): its soundings georeference to NaN.
-    pub const UNKNOWN: PoseAtPing = PoseAtPing {
-        north_m: f64::NAN,
-        east_m: f64::NAN,
-        down_m: f64::NAN,
-        roll_rad: 0.0,
-        pitch_rad: 0.0,
-        heading_rad: 0.0,
-    };
-}
-
-impl PoseAtPing {
+impl BodyPose {
     /// The pose as a rigid transform: position `(north, east, down)` and
     /// `world_from_body = R(roll, pitch, heading)`.
-    pub fn body_pose(&self) -> BodyPose {
+    pub fn from_pose(p: &PoseAtPing) -> BodyPose {
         BodyPose {
-            position: Vector3::new(self.north_m, self.east_m, self.down_m),
-            rotation: rotation_from_rpy(self.roll_rad, self.pitch_rad, self.heading_rad),
-        }
-    }
-}
-
-impl From<seachange_core::navtable::NavPose> for PoseAtPing {
-    fn from(q: seachange_core::navtable::NavPose) -> Self {
-        PoseAtPing {
-            north_m: q.north_m,
-            east_m: q.east_m,
-            down_m: q.down_m,
-            roll_rad: q.roll_rad,
-            pitch_rad: q.pitch_rad,
-            heading_rad: q.heading_rad,
+            position: Vector3::new(p.north_m, p.east_m, p.down_m),
+            rotation: rotation_from_rpy(p.roll_rad, p.pitch_rad, p.heading_rad),
         }
     }
 }
@@ -205,7 +168,7 @@ pub fn georeference(
         )));
     }
     let geometry = SonarGeometry::new(sonar);
-    let world_from_body: Vec<BodyPose> = poses.par_iter().map(PoseAtPing::body_pose).collect();
+    let world_from_body: Vec<BodyPose> = poses.par_iter().map(BodyPose::from_pose).collect();
     let mut ping = Vec::with_capacity(pings.soundings());
     for p in 0..pings.len() {
         ping.extend(std::iter::repeat_n(p as u32, pings.range_of(p).len()));
