@@ -59,7 +59,7 @@ fn bathy_for(
         .output_dir
         .join("sessions")
         .join(session)
-        .join(format!("bathymetry_{method}.tif"));
+        .join(seachange_core::layout::products::bathymetry_tif(method));
     let view = seachange_report::GridView::read_geotiff(&tif, 1).map_err(|e| e.to_string())?;
     let terrain = truth.session_terrain().map_err(|e| e.to_string())?;
     let frame = truth_frame(plan, terrain)?;

@@ -167,15 +167,17 @@ pub fn evaluate_changes_with_truth(
         };
         let dir = plan.site.output_dir.join("changes").join(pair.scope());
         for method in crate::evaluate::METHODS {
-            let Ok(r) = seachange_grid::read_geotiff(&dir.join(format!("difference_{method}.tif")))
-            else {
+            let Ok(r) = seachange_grid::read_geotiff(
+                &dir.join(seachange_core::layout::products::difference_tif(method)),
+            ) else {
                 continue;
             };
-            let budget: serde_json::Value =
-                std::fs::read_to_string(dir.join(format!("budget_{method}.json")))
-                    .ok()
-                    .and_then(|t| serde_json::from_str(&t).ok())
-                    .unwrap_or_default();
+            let budget: serde_json::Value = std::fs::read_to_string(
+                dir.join(seachange_core::layout::products::budget_json(method)),
+            )
+            .ok()
+            .and_then(|t| serde_json::from_str(&t).ok())
+            .unwrap_or_default();
             let off = side_offset(evals, &sf, method);
             let (m, truth_m) = score(pair.scope(), method, &r, &budget, &frame, off, d_from, d_to);
             let truth = TruthMap {

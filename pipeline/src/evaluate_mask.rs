@@ -86,7 +86,11 @@ pub fn evaluate_mask(plan: &Plan, evals: &[SessionEvaluation]) -> Vec<MaskMetric
                 continue;
             };
             let grid = |s: &str| {
-                Coverage::read(&out.join("sessions").join(s).join("bathymetry_merged.tif"))
+                Coverage::read(
+                    &out.join("sessions")
+                        .join(s)
+                        .join(seachange_core::layout::products::bathymetry_tif("merged")),
+                )
             };
             let (Some(ga), Some(gb)) = (grid(sa.name()), grid(sb.name())) else {
                 continue;

@@ -34,7 +34,7 @@ pub struct InterpolatedUse {
 /// folder's bathymetry): elevation and fill σ where the bathymetry is empty and the surface's
 /// flag is 1. Returns the number of cells added; an error names the file.
 pub fn add_surface(grid: &mut SessionGrid, dir: &Path, method: &str) -> Result<usize, String> {
-    let path = dir.join(format!("surface_{method}.tif"));
+    let path = dir.join(seachange_core::layout::products::surface_tif(method));
     let s = read_geotiff(&path).map_err(|e| e.to_string())?;
     if s.spec != grid.spec || s.bands.len() < 3 {
         return Err(format!(

@@ -225,19 +225,19 @@ pub fn write_outputs(
     };
     let mut writers: Vec<(String, Writer<'_>)> = vec![
         (
-            format!("difference_{m}.tif"),
+            seachange_core::layout::products::difference_tif(m),
             Box::new(move |p| tif(&|| write_difference(p, r, frame))),
         ),
         (
-            format!("histogram_{m}.csv"),
+            seachange_core::layout::products::histogram_csv(m),
             Box::new(move |p| Ok(write_histogram(p, &r.histogram)?)),
         ),
         (
-            format!("budget_{m}.json"),
+            seachange_core::layout::products::budget_json(m),
             Box::new(move |p| Ok(write_method_json(p, r)?)),
         ),
         (
-            format!("mdc_{m}.tif"),
+            seachange_core::layout::products::mdc_tif(m),
             Box::new(move |p| tif(&|| write_mdc(p, r, frame))),
         ),
     ];

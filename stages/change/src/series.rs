@@ -230,7 +230,7 @@ pub fn run_series(ctx: &mut StageContext<'_>, p: &ChangeParams) -> Result<(), St
         for pair in &pairs {
             let path = ctx
                 .input_of("change", &pair.scope())?
-                .join(format!("budget_{m}.json"));
+                .join(seachange_core::layout::products::budget_json(m));
             let v = std::fs::read_to_string(&path)
                 .ok()
                 .and_then(|t| serde_json::from_str::<Value>(&t).ok())
@@ -268,8 +268,15 @@ pub fn run_series(ctx: &mut StageContext<'_>, p: &ChangeParams) -> Result<(), St
         );
         rows.push((m.to_string(), r));
     }
-    write_rows(&ctx.artifact_dir.join("series.csv"), &rows)?;
-    ctx.publish("series.csv", "changes/series.csv");
+    write_rows(
+        &ctx.artifact_dir
+            .join(seachange_core::layout::products::SERIES_CSV),
+        &rows,
+    )?;
+    ctx.publish(
+        seachange_core::layout::products::SERIES_CSV,
+        &format!("changes/{}", seachange_core::layout::products::SERIES_CSV),
+    );
     summary.insert("epochs".into(), json!(epochs));
     summary.insert("first_ping_time_s".into(), json!(times));
     ctx.summary("series", Value::Object(summary));

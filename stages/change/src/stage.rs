@@ -500,8 +500,18 @@ impl Stage for ChangeStage {
             .collect();
         let (rows, mut summary) = collect_results(ctx, &jobs, results, &scope)?;
         let refs: Vec<(String, &MethodResult)> = rows.iter().map(|(m, r)| (m.clone(), r)).collect();
-        write_statistics(&ctx.artifact_dir.join("statistics.csv"), &refs)?;
-        ctx.publish("statistics.csv", &format!("changes/{scope}/statistics.csv"));
+        write_statistics(
+            &ctx.artifact_dir
+                .join(seachange_core::layout::products::STATISTICS_CSV),
+            &refs,
+        )?;
+        ctx.publish(
+            seachange_core::layout::products::STATISTICS_CSV,
+            &format!(
+                "changes/{scope}/{}",
+                seachange_core::layout::products::STATISTICS_CSV
+            ),
+        );
         summary.insert("from".into(), json!(from));
         summary.insert("to".into(), json!(to));
         summary.insert("kind".into(), json!(pair.kind));

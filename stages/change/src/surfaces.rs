@@ -69,8 +69,8 @@ pub fn read_session_grid(
 }
 
 fn read_observed(dir: &Path, method: &str) -> Result<SessionGrid, String> {
-    let bathy =
-        read_geotiff(&dir.join(format!("bathymetry_{method}.tif"))).map_err(|e| e.to_string())?;
+    let bathy = read_geotiff(&dir.join(seachange_core::layout::products::bathymetry_tif(method)))
+        .map_err(|e| e.to_string())?;
     if bathy.bands.len() < 3 {
         return Err(format!(
             "bathymetry_{method}.tif has {} bands, expected elevation, std, count, uncertainty",

@@ -203,6 +203,54 @@ pub mod merge_relative {
     }
 }
 
+/// The per-method products of the grid, change and matchability stages: one function per file
+/// name (method = `dr`, `aided`, `slam`, `merged`), used by the writers and every reader.
+pub mod products {
+    /// `bathymetry_<method>.tif` (grid: elevation, std, count, uncertainty).
+    pub const BATHYMETRY_PREFIX: &str = "bathymetry_";
+    /// `consistency_<method>.tif` (grid: self-consistency).
+    pub const CONSISTENCY_PREFIX: &str = "consistency_";
+    /// `surface_<method>.tif` (grid: the gap-filled surface).
+    pub const SURFACE_PREFIX: &str = "surface_";
+    /// `difference_<method>.tif` (change: Δ, σ, significance, probability).
+    pub const DIFFERENCE_PREFIX: &str = "difference_";
+    /// `changes/<pair>/statistics.csv` (change: one row per method).
+    pub const STATISTICS_CSV: &str = "statistics.csv";
+    /// `changes/series.csv` (change: the monitoring series).
+    pub const SERIES_CSV: &str = "series.csv";
+    /// `sessions/<s>/matchability.tif` (matchability: the planning map).
+    pub const MATCHABILITY_TIF: &str = "matchability.tif";
+
+    /// `bathymetry_<method>.tif`.
+    pub fn bathymetry_tif(method: &str) -> String {
+        format!("{BATHYMETRY_PREFIX}{method}.tif")
+    }
+    /// `consistency_<method>.tif`.
+    pub fn consistency_tif(method: &str) -> String {
+        format!("{CONSISTENCY_PREFIX}{method}.tif")
+    }
+    /// `surface_<method>.tif`.
+    pub fn surface_tif(method: &str) -> String {
+        format!("{SURFACE_PREFIX}{method}.tif")
+    }
+    /// `difference_<method>.tif`.
+    pub fn difference_tif(method: &str) -> String {
+        format!("{DIFFERENCE_PREFIX}{method}.tif")
+    }
+    /// `budget_<method>.json` (change: alignment, error model, budgets, multiscale).
+    pub fn budget_json(method: &str) -> String {
+        format!("budget_{method}.json")
+    }
+    /// `histogram_<method>.csv` (change: elevation-change distribution).
+    pub fn histogram_csv(method: &str) -> String {
+        format!("histogram_{method}.csv")
+    }
+    /// `mdc_<method>.tif` (change: minimum detectable change per scale).
+    pub fn mdc_tif(method: &str) -> String {
+        format!("mdc_{method}.tif")
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -230,5 +278,21 @@ mod tests {
         assert_eq!(merge_submap_links::FILE, "submap_links.csv");
         assert!(slam_links::HEADER.starts_with("a,b,accepted,reason,round,x_m,"));
         assert!(slam_submaps::HEADER.starts_with("id,first_ping_time,last_ping_time,first_ping,"));
+    }
+
+    #[test]
+    fn product_names_pin_the_contract() {
+        use products::*;
+        assert_eq!(bathymetry_tif("merged"), "bathymetry_merged.tif");
+        assert_eq!(consistency_tif("dr"), "consistency_dr.tif");
+        assert_eq!(surface_tif("slam"), "surface_slam.tif");
+        assert_eq!(difference_tif("aided"), "difference_aided.tif");
+        assert_eq!(budget_json("dr"), "budget_dr.json");
+        assert_eq!(histogram_csv("dr"), "histogram_dr.csv");
+        assert_eq!(mdc_tif("merged"), "mdc_merged.tif");
+        assert_eq!(
+            (STATISTICS_CSV, SERIES_CSV, MATCHABILITY_TIF),
+            ("statistics.csv", "series.csv", "matchability.tif")
+        );
     }
 }

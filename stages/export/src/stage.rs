@@ -94,14 +94,17 @@ fn grid_jobs(
 ) -> Result<Vec<GridJob>, StageError> {
     let mut jobs = Vec::new();
     for (scope, dir) in ctx.inputs_of("grid") {
-        let consistency = published_tifs(dir, "consistency_")?;
-        let surfaces = published_tifs(dir, "surface_")?;
+        let consistency =
+            published_tifs(dir, seachange_core::layout::products::CONSISTENCY_PREFIX)?;
+        let surfaces = published_tifs(dir, seachange_core::layout::products::SURFACE_PREFIX)?;
         let clouds = published_with(dir, "soundings_", &[".laz", ".las"])?;
         let t = sessions_of(ctx.site, scope)
             .iter()
             .filter_map(|s| firsts.get(s).copied())
             .fold(f64::INFINITY, f64::min);
-        for (from, to, method) in published_tifs(dir, "bathymetry_")? {
+        for (from, to, method) in
+            published_tifs(dir, seachange_core::layout::products::BATHYMETRY_PREFIX)?
+        {
             jobs.push(GridJob {
                 scope: scope.to_string(),
                 consistency: consistency
@@ -126,7 +129,9 @@ fn change_layers(ctx: &StageContext<'_>) -> Result<Vec<ChangeLayer>, StageError>
         if scope == SERIES_SCOPE {
             continue;
         }
-        for (from, to, method) in published_tifs(dir, "difference_")? {
+        for (from, to, method) in
+            published_tifs(dir, seachange_core::layout::products::DIFFERENCE_PREFIX)?
+        {
             let d = seachange_grid::read_geotiff(&dir.join(from)).map_err(StageError::failed)?;
             let abs = d.bands.first().map_or(Vec::new(), |b| {
                 b.iter().map(|&v| f64::from(v).abs()).collect::<Vec<f64>>()

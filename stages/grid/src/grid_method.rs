@@ -106,9 +106,9 @@ fn write_geotiffs(
     frame: &ProjectedFrame,
     m: &str,
 ) -> Result<[String; 3], StageError> {
-    let bathy_name = format!("bathymetry_{m}.tif");
-    let cons_name = format!("consistency_{m}.tif");
-    let surface_name = format!("surface_{m}.tif");
+    let bathy_name = seachange_core::layout::products::bathymetry_tif(m);
+    let cons_name = seachange_core::layout::products::consistency_tif(m);
+    let surface_name = seachange_core::layout::products::surface_tif(m);
     write_bathymetry_geotiff(&ctx.artifact_dir.join(&bathy_name), g, frame)
         .map_err(StageError::failed)?;
     write_consistency_geotiff(&ctx.artifact_dir.join(&cons_name), c, frame)

@@ -38,7 +38,7 @@ pub fn quick_look(
         path: out_dir.to_path_buf(),
         source,
     })?;
-    let path = out_dir.join("matchability.tif");
+    let path = out_dir.join(seachange_core::layout::products::MATCHABILITY_TIF);
     let crs = grid.display().to_string();
     write_map(&path, &map, &crs, &src.meta.crs_wkt)?;
     Ok(QuickLook {

@@ -226,7 +226,7 @@ impl Stage for MatchabilityStage {
         let p: MatchabilityParams = ctx.params()?;
         p.check().map_err(StageError::Params)?;
         let session = ctx.session()?.name().to_string();
-        let tif = format!("bathymetry_{}.tif", p.method);
+        let tif = seachange_core::layout::products::bathymetry_tif(&p.method);
         let Some(grid) = published(ctx.input("grid")?, &tif)? else {
             ctx.warn(Warning::new(
                 "matchability_no_grid",
@@ -242,7 +242,9 @@ impl Stage for MatchabilityStage {
         };
         let model = Model::new(&p, sigma);
         let map = matchability_map(&raster, &model).map_err(StageError::failed)?;
-        let out = ctx.artifact_dir.join("matchability.tif");
+        let out = ctx
+            .artifact_dir
+            .join(seachange_core::layout::products::MATCHABILITY_TIF);
         write_map(&out, &map, &ctx.site.site.crs, &src.meta.crs_wkt).map_err(StageError::failed)?;
         ctx.publish(
             "matchability.tif",

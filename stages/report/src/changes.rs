@@ -124,7 +124,8 @@ fn histogram_chart(
 ) {
     let mut series = Vec::new();
     for (i, m) in methods.iter().enumerate() {
-        let Ok(h) = CsvTable::read(&dir.join(format!("histogram_{m}.csv"))) else {
+        let Ok(h) = CsvTable::read(&dir.join(seachange_core::layout::products::histogram_csv(m)))
+        else {
             continue;
         };
         let (Some(lo), Some(hi), Some(a)) = (
@@ -233,7 +234,11 @@ fn from_surface(ctx: &StageContext<'_>, pair: &ChangePair, method: &str) -> Opti
         PairKind::Epochs => epoch_grid_scope(pair.from()),
     };
     let dir = ctx.input_of("grid", &scope).ok()?;
-    GridView::read_geotiff(&dir.join(format!("bathymetry_{method}.tif")), 1).ok()
+    GridView::read_geotiff(
+        &dir.join(seachange_core::layout::products::bathymetry_tif(method)),
+        1,
+    )
+    .ok()
 }
 
 /// Vehicle occupancy of both sessions (log-scaled seconds) with `method`'s significant change
@@ -257,7 +262,11 @@ fn occupancy_map(b: &mut Builder<'_>, page: &mut Page, dir: &Path, method: &str,
         .unwrap_or(1.0)
         .max(0.5)
         .ceil();
-    let class = GridView::read_geotiff(&dir.join(format!("difference_{method}.tif")), 3).ok();
+    let class = GridView::read_geotiff(
+        &dir.join(seachange_core::layout::products::difference_tif(method)),
+        3,
+    )
+    .ok();
     let style = site_map(
         b.p.figure_width_px,
         (g.west_m, g.south_m()),
@@ -326,7 +335,7 @@ fn pair_subsection(
     }
     page.end_row();
     histogram_chart(b, page, dir, &methods, &format!("histogram_{slug}"), &scope);
-    match CsvTable::read(&dir.join("statistics.csv")) {
+    match CsvTable::read(&dir.join(seachange_core::layout::products::STATISTICS_CSV)) {
         Ok(stats) => tables(page, &stats),
         Err(e) => {
             page.not_available("statistics", &e.to_string());
@@ -355,7 +364,10 @@ fn difference_methods(dir: &Path) -> Vec<&'static str> {
     NAV_METHODS
         .iter()
         .map(|m| m.name)
-        .filter(|m| dir.join(format!("difference_{m}.tif")).is_file())
+        .filter(|m| {
+            dir.join(seachange_core::layout::products::difference_tif(m))
+                .is_file()
+        })
         .collect()
 }
 
@@ -368,7 +380,7 @@ fn difference_views(
     methods
         .iter()
         .filter_map(|m| {
-            let p = dir.join(format!("difference_{m}.tif"));
+            let p = dir.join(seachange_core::layout::products::difference_tif(m));
             Some((
                 *m,
                 GridView::read_geotiff(&p, 1).ok()?,
@@ -409,7 +421,10 @@ fn change_maps(
 
 /// The posterior probability of real change of method `m` (band 4), when readable.
 fn probability_map(b: &mut Builder<'_>, page: &mut Page, dir: &Path, m: &str, slug: &str) {
-    let Ok(prob) = GridView::read_geotiff(&dir.join(format!("difference_{m}.tif")), 4) else {
+    let Ok(prob) = GridView::read_geotiff(
+        &dir.join(seachange_core::layout::products::difference_tif(m)),
+        4,
+    ) else {
         return;
     };
     let style = site_map(

@@ -79,7 +79,10 @@ fn epoch_surfaces(ctx: &StageContext<'_>, page: &mut Page, b: &mut Builder<'_>) 
         let Ok(dir) = ctx.input_of("grid", &epoch_grid_scope(&e)) else {
             continue;
         };
-        let Ok(g) = GridView::read_geotiff(&dir.join("consistency_merged.tif"), 1) else {
+        let Ok(g) = GridView::read_geotiff(
+            &dir.join(seachange_core::layout::products::consistency_tif("merged")),
+            1,
+        ) else {
             continue;
         };
         let style = site_map(
@@ -200,7 +203,7 @@ fn small_multiples(ctx: &StageContext<'_>, page: &mut Page, b: &mut Builder<'_>)
         .take(epochs.len().saturating_sub(1))
         .filter_map(|p| {
             let dir = ctx.input_of("change", &p.scope()).ok()?;
-            let path = dir.join("difference_merged.tif");
+            let path = dir.join(seachange_core::layout::products::difference_tif("merged"));
             Some((
                 p.scope(),
                 GridView::read_geotiff(&path, 1).ok()?,
@@ -251,11 +254,9 @@ pub(crate) fn epochs_section(ctx: &StageContext<'_>, page: &mut Page, b: &mut Bu
     page.section("epochs", "Epochs");
     page.paragraph("An epoch is every session with one `epoch` label (e.g. all pre-excavation dives). After the merge its sessions share one frame and are gridded together; [[changes]] with `from_epoch`/`to_epoch` difference epoch surfaces, and `[change] series = true` compares every consecutive epoch pair (epochs in order of their first pings).");
     epoch_surfaces(ctx, page, b);
-    let Some(text) = ctx
-        .input_of("change", SERIES_SCOPE)
-        .ok()
-        .and_then(|d| std::fs::read_to_string(d.join("series.csv")).ok())
-    else {
+    let Some(text) = ctx.input_of("change", SERIES_SCOPE).ok().and_then(|d| {
+        std::fs::read_to_string(d.join(seachange_core::layout::products::SERIES_CSV)).ok()
+    }) else {
         return;
     };
     page.subsection("Monitoring series");

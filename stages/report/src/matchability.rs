@@ -189,7 +189,7 @@ fn matchability_inputs<'a>(ctx: &StageContext<'a>) -> Vec<(String, &'a Path)> {
         .iter()
         .filter_map(|s| {
             let d = ctx.input_of("matchability", s.name()).ok()?;
-            d.join("matchability.tif")
+            d.join(seachange_core::layout::products::MATCHABILITY_TIF)
                 .is_file()
                 .then(|| (s.name().to_string(), d))
         })
@@ -224,7 +224,7 @@ fn read_session_maps(name: &str, dir: &Path) -> Option<(SessionMaps, Value)> {
         .unwrap_or(Value::Null);
     let entry = &summary["matchability"];
     let method = entry["method"].as_str().unwrap_or("slam").to_string();
-    let tif = dir.join("matchability.tif");
+    let tif = dir.join(seachange_core::layout::products::MATCHABILITY_TIF);
     let band = |k: usize| GridView::read_geotiff(&tif, k).ok();
     let (Some(sigma), Some(strong), Some(zvar), Some(rug), Some(amb), Some(normal)) =
         (band(1), band(2), band(4), band(5), band(6), band(7))

@@ -266,11 +266,11 @@ fn read_slam_tables(
 /// consistency map.
 fn read_method_grids(s: &mut SessionData, m: &'static str, d: &Path, notes: &mut Notes) {
     let name = s.name.clone();
-    let file = format!("bathymetry_{m}.tif");
+    let file = seachange_core::layout::products::bathymetry_tif(m);
     let p = d.join(&file);
     match GridView::read_geotiff(&p, 1) {
         Ok(g) => {
-            match read_filled_surface(&d.join(format!("surface_{m}.tif"))) {
+            match read_filled_surface(&d.join(seachange_core::layout::products::surface_tif(m))) {
                 Some((n, sg)) => {
                     s.filled.insert(m, n);
                     s.bathy.insert(m, sg);
@@ -288,7 +288,7 @@ fn read_method_grids(s: &mut SessionData, m: &'static str, d: &Path, notes: &mut
         }
         Err(e) => notes.missing(&name, &file, e.to_string()),
     }
-    let file = format!("consistency_{m}.tif");
+    let file = seachange_core::layout::products::consistency_tif(m);
     match GridView::read_geotiff(&d.join(&file), 1) {
         Ok(g) => {
             s.consistency.insert(m, g);

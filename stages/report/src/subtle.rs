@@ -20,7 +20,9 @@ fn band_near_one_metre(scales: &[serde_json::Value]) -> Option<(usize, f64)> {
 }
 
 fn read_budget(dir: &Path, method: &str) -> Option<serde_json::Value> {
-    let text = std::fs::read_to_string(dir.join(format!("budget_{method}.json"))).ok()?;
+    let text =
+        std::fs::read_to_string(dir.join(seachange_core::layout::products::budget_json(method)))
+            .ok()?;
     serde_json::from_str(&text).ok()
 }
 
@@ -31,14 +33,21 @@ pub(crate) fn mdc_map(b: &mut Builder<'_>, page: &mut Page, dir: &Path, method: 
     };
     let scales = budget["multiscale"].as_array().cloned().unwrap_or_default();
     let (band, scale) = band_near_one_metre(&scales).unwrap_or((1, f64::NAN));
-    let Ok(g) = GridView::read_geotiff(&dir.join(format!("mdc_{method}.tif")), band) else {
+    let Ok(g) = GridView::read_geotiff(
+        &dir.join(seachange_core::layout::products::mdc_tif(method)),
+        band,
+    ) else {
         return;
     };
     let sorted = g.sorted_finite();
     let Some(&p95) = sorted.get(sorted.len().saturating_sub(1) * 95 / 100) else {
         return;
     };
-    let class = GridView::read_geotiff(&dir.join(format!("difference_{method}.tif")), 3).ok();
+    let class = GridView::read_geotiff(
+        &dir.join(seachange_core::layout::products::difference_tif(method)),
+        3,
+    )
+    .ok();
     let what = if scale.is_finite() {
         format!("{scale:.2} m blocks")
     } else {
