@@ -156,13 +156,14 @@ pub fn evaluate(plan: &Plan) -> Result<Vec<SessionEvaluation>, PipelineError> {
                 continue;
             }
         };
-        for m in METHODS {
+        for nav_method in [DR, AIDED, SLAM, MERGED] {
+            let m = nav_method.name;
             let csv = plan
                 .site
                 .output_dir
                 .join("sessions")
                 .join(&name)
-                .join(format!("navigation_{m}.csv"));
+                .join(nav_method.nav_file);
             let offset = match nav_metrics_file(&truth, &csv) {
                 Ok(nm) => {
                     let off = [nm.offset_north_m, nm.offset_east_m];

@@ -92,7 +92,7 @@ pub fn evaluate_links(plan: &Plan) -> Option<LinkMetrics> {
     for s in &plan.site.sessions {
         let dir = out.join("sessions").join(s.name());
         let truth = session_truth(plan, &statuses, s.name()).ok()?;
-        let nav = NavTable::read_csv(&dir.join("navigation_merged.csv")).ok()?;
+        let nav = NavTable::read_csv(&dir.join(seachange_core::methods::MERGED.nav_file)).ok()?;
         let submaps = read_csv_columns(&dir.join(sm::FILE), &[sm::FIRST_PING, sm::PINGS]).ok()?;
         errors.insert(s.name().to_string(), submap_errors(&nav, &truth, &submaps));
     }

@@ -155,7 +155,7 @@ fn epoch_times(ctx: &StageContext<'_>, epochs: &[String]) -> Result<Vec<f64>, St
         for s in ctx.site.epoch_sessions(e) {
             let path = ctx
                 .input_of("navigation", s.name())?
-                .join("navigation_dr.csv");
+                .join(seachange_core::methods::DR.nav_file);
             let nav = NavTable::read_csv(&path).map_err(StageError::failed)?;
             t = nav.time_s.iter().copied().fold(t, f64::min);
         }

@@ -17,6 +17,9 @@ pub struct NavMethod {
     pub stage: &'static str,
     /// True when that stage runs once over all sessions (scope `site`).
     pub site_wide: bool,
+    /// The navigation table's file name, `navigation_<name>.csv` (one definition for the
+    /// writer and every reader).
+    pub nav_file: &'static str,
 }
 
 /// Dead reckoning (navigation stage).
@@ -24,24 +27,28 @@ pub const DR: NavMethod = NavMethod {
     name: "dr",
     stage: "navigation",
     site_wide: false,
+    nav_file: "navigation_dr.csv",
 };
 /// USBL/LBL-aided filter and smoother (navigation stage).
 pub const AIDED: NavMethod = NavMethod {
     name: "aided",
     stage: "navigation",
     site_wide: false,
+    nav_file: "navigation_aided.csv",
 };
 /// Single-session submap SLAM (slam stage).
 pub const SLAM: NavMethod = NavMethod {
     name: "slam",
     stage: "slam",
     site_wide: false,
+    nav_file: "navigation_slam.csv",
 };
 /// All sessions in one frame (merge stage).
 pub const MERGED: NavMethod = NavMethod {
     name: "merged",
     stage: "merge",
     site_wide: true,
+    nav_file: "navigation_merged.csv",
 };
 
 /// Every method, in report order.
@@ -110,7 +117,7 @@ impl NavMethod {
 
     /// File name of the navigation table, `navigation_<name>.csv`.
     pub fn nav_file_name(&self) -> String {
-        format!("navigation_{}.csv", self.name)
+        self.nav_file.to_string()
     }
 
     /// Path of a session's navigation table inside the producing stage's artifact folder.
@@ -164,6 +171,9 @@ mod tests {
             PathBuf::from("sessions/pre/navigation_merged.csv")
         );
         assert_eq!(MERGED.nav_scope("pre"), "site");
+        for m in NAV_METHODS {
+            assert_eq!(m.nav_file, format!("navigation_{}.csv", m.name));
+        }
         assert_eq!(SLAM.grid_scope("pre"), "pre");
         assert_eq!(MERGED.grid_scope("pre"), "pre@merged");
         assert_eq!(epoch_grid_scope("pre"), "pre@epoch");

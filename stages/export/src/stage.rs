@@ -31,7 +31,8 @@ pub struct ExportStage;
 fn dr_tables(ctx: &StageContext<'_>) -> Result<BTreeMap<String, NavTable>, StageError> {
     let mut out = BTreeMap::new();
     for (scope, dir) in ctx.inputs_of("navigation") {
-        let nav = NavTable::read_csv(&dir.join("navigation_dr.csv")).map_err(StageError::failed)?;
+        let nav = NavTable::read_csv(&dir.join(seachange_core::methods::DR.nav_file))
+            .map_err(StageError::failed)?;
         out.insert(scope.to_string(), nav);
     }
     Ok(out)

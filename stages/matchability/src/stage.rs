@@ -29,7 +29,7 @@ use seachange_survey::artifact::ingested_bundle_dir;
 use std::path::{Path, PathBuf};
 
 /// The navigation stage's dead-reckoning table.
-const DR_FILE: &str = "navigation_dr.csv";
+const DR_FILE: &str = seachange_core::methods::DR.nav_file;
 
 /// The matchability stage.
 #[derive(Debug, Clone, Copy, Default)]
@@ -70,7 +70,7 @@ fn submap_table(
     let slam = ctx.input("slam")?;
     let (spans_path, nav_path) = (
         slam.join(slam_submaps::FILE),
-        slam.join("navigation_slam.csv"),
+        slam.join(seachange_core::methods::SLAM.nav_file),
     );
     if !(spans_path.is_file() && nav_path.is_file()) {
         ctx.warn(Warning::new(
@@ -157,7 +157,7 @@ fn information_table(
     let slam = ctx.input("slam")?;
     let (links_path, slam_path) = (
         slam.join(slam_links::FILE),
-        slam.join("navigation_slam.csv"),
+        slam.join(seachange_core::methods::SLAM.nav_file),
     );
     let dr_path = ctx.input("navigation")?.join(DR_FILE);
     if windows.is_empty() || !(links_path.is_file() && dr_path.is_file()) {

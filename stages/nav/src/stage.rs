@@ -16,9 +16,9 @@ use std::io::Write;
 pub struct NavigationStage;
 
 /// Files written into the artifact folder.
-pub const DR_FILE: &str = "navigation_dr.csv";
+pub const DR_FILE: &str = seachange_core::methods::DR.nav_file;
 /// Aided solution file.
-pub const AIDED_FILE: &str = "navigation_aided.csv";
+pub const AIDED_FILE: &str = seachange_core::methods::AIDED.nav_file;
 /// Φ-diagonal table file.
 pub const PHI_FILE: &str = "phi_diagonal.csv";
 /// Depth corrections over time.

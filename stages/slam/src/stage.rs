@@ -292,10 +292,15 @@ impl Stage for SlamStage {
         let frame = LocalFrame::new(ctx.site.site.origin_lat_deg, ctx.site.site.origin_lon_deg);
         let r = run_slam(&bundle, &frame, &nav_params, &params).map_err(StageError::failed)?;
         let dir = ctx.artifact_dir.to_path_buf();
-        r.navigation.write_csv(&dir.join("navigation_slam.csv"))?;
+        r.navigation
+            .write_csv(&dir.join(seachange_core::methods::SLAM.nav_file))?;
         output::write_submaps(&dir.join(slam_submaps::FILE), &r)?;
         output::write_links(&dir.join(slam_links::FILE), &r)?;
-        let mut files = vec!["navigation_slam.csv", slam_submaps::FILE, slam_links::FILE];
+        let mut files = vec![
+            seachange_core::methods::SLAM.nav_file,
+            slam_submaps::FILE,
+            slam_links::FILE,
+        ];
         if bundle.lbl.is_some() && !r.beacons.is_empty() {
             output::write_beacons(&dir.join(slam_beacons::FILE), &r)?;
             files.push(slam_beacons::FILE);
