@@ -62,7 +62,10 @@ impl Coverage {
 /// Score the merge's mask for every session pair; empty without a mask, truth or grids.
 pub fn evaluate_mask(plan: &Plan, evals: &[SessionEvaluation]) -> Vec<MaskMetrics> {
     let out = &plan.site.output_dir;
-    let Ok(mask) = seachange_grid::read_geotiff(&out.join("merge").join("mask.tif")) else {
+    let Ok(mask) = seachange_grid::read_geotiff(
+        &out.join("merge")
+            .join(seachange_core::layout::products::MERGE_MASK_TIF),
+    ) else {
         return Vec::new();
     };
     let stat = StatCache::load(out);

@@ -243,7 +243,7 @@ pub fn write_outputs(
     ];
     if let Some(occ) = occupancy {
         writers.push((
-            format!("occupancy_{m}.tif"),
+            seachange_core::layout::products::occupancy_tif(m),
             Box::new(move |p| tif(&|| write_occupancy(p, &r.spec, frame, occ))),
         ));
     }

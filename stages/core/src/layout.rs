@@ -220,6 +220,8 @@ pub mod products {
     pub const SERIES_CSV: &str = "series.csv";
     /// `sessions/<s>/matchability.tif` (matchability: the planning map).
     pub const MATCHABILITY_TIF: &str = "matchability.tif";
+    /// `merge/mask.tif` (merge: cells excluded as changed).
+    pub const MERGE_MASK_TIF: &str = "mask.tif";
 
     /// `bathymetry_<method>.tif`.
     pub fn bathymetry_tif(method: &str) -> String {
@@ -244,6 +246,10 @@ pub mod products {
     /// `histogram_<method>.csv` (change: elevation-change distribution).
     pub fn histogram_csv(method: &str) -> String {
         format!("histogram_{method}.csv")
+    }
+    /// `occupancy_<method>.tif` (change: the vehicle's time over each cell, both sessions).
+    pub fn occupancy_tif(method: &str) -> String {
+        format!("occupancy_{method}.tif")
     }
     /// `mdc_<method>.tif` (change: minimum detectable change per scale).
     pub fn mdc_tif(method: &str) -> String {
@@ -290,6 +296,8 @@ mod tests {
         assert_eq!(budget_json("dr"), "budget_dr.json");
         assert_eq!(histogram_csv("dr"), "histogram_dr.csv");
         assert_eq!(mdc_tif("merged"), "mdc_merged.tif");
+        assert_eq!(occupancy_tif("dr"), "occupancy_dr.tif");
+        assert_eq!(MERGE_MASK_TIF, "mask.tif");
         assert_eq!(
             (STATISTICS_CSV, SERIES_CSV, MATCHABILITY_TIF),
             ("statistics.csv", "series.csv", "matchability.tif")

@@ -456,7 +456,9 @@ fn write_mask(
     let Some(m) = mask else {
         return Ok(MaskAreas::default());
     };
-    let path = ctx.artifact_dir.join("mask.tif");
+    let path = ctx
+        .artifact_dir
+        .join(seachange_core::layout::products::MERGE_MASK_TIF);
     write_geotiff(
         &path,
         &m.spec,
@@ -475,7 +477,10 @@ fn write_mask(
         ],
     )
     .map_err(StageError::failed)?;
-    ctx.publish("mask.tif", "merge/mask.tif");
+    ctx.publish(
+        seachange_core::layout::products::MERGE_MASK_TIF,
+        &format!("merge/{}", seachange_core::layout::products::MERGE_MASK_TIF),
+    );
     let area =
         |v: &[f32]| v.iter().filter(|&&x| x == 1.0).count() as f64 * m.spec.cell_m * m.spec.cell_m;
     Ok(MaskAreas {

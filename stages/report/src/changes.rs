@@ -244,7 +244,7 @@ fn from_surface(ctx: &StageContext<'_>, pair: &ChangePair, method: &str) -> Opti
 /// Vehicle occupancy of both sessions (log-scaled seconds) with `method`'s significant change
 /// outlined (the dissertation's Fig. 36).
 fn occupancy_map(b: &mut Builder<'_>, page: &mut Page, dir: &Path, method: &str, slug: &str) {
-    let path = dir.join(format!("occupancy_{method}.tif"));
+    let path = dir.join(seachange_core::layout::products::occupancy_tif(method));
     let (Ok(mut g), Ok(to)) = (
         GridView::read_geotiff(&path, 1),
         GridView::read_geotiff(&path, 2),
