@@ -115,19 +115,12 @@ impl NavMethod {
         Ok(())
     }
 
-    /// File name of the navigation table, `navigation_<name>.csv`.
-    pub fn nav_file_name(&self) -> String {
-        self.nav_file.to_string()
-    }
-
     /// Path of a session's navigation table inside the producing stage's artifact folder.
     pub fn nav_file_in_artifact(&self, session: &str) -> PathBuf {
         if self.site_wide {
-            PathBuf::from("sessions")
-                .join(session)
-                .join(self.nav_file_name())
+            PathBuf::from("sessions").join(session).join(self.nav_file)
         } else {
-            PathBuf::from(self.nav_file_name())
+            PathBuf::from(self.nav_file)
         }
     }
 

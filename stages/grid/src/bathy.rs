@@ -70,7 +70,7 @@ pub struct BathyGrid {
     pub mean_depth_m: Vec<f32>,
     /// Robust depth, m: the median-anchored trimmed mean (the median with `trim_sigma` 0; `None`
     /// when not computed).
-    pub median_depth_m: Option<Vec<f32>>,
+    pub robust_depth_m: Option<Vec<f32>>,
     /// Sample standard deviation of the depths (n − 1), m; NaN for fewer than 2 soundings.
     pub std_m: Vec<f32>,
     /// Shallowest depth, m.
@@ -84,9 +84,10 @@ pub struct BathyGrid {
 }
 
 impl BathyGrid {
-    /// Elevation (positive up, = −depth) of each cell: the median when computed, else the mean.
+    /// Elevation (positive up, = −depth) of each cell: the robust elevation (the median-anchored
+    /// trimmed mean) when computed, else the mean.
     pub fn elevation_m(&self) -> Vec<f32> {
-        self.median_depth_m
+        self.robust_depth_m
             .as_ref()
             .unwrap_or(&self.mean_depth_m)
             .iter()
@@ -234,7 +235,7 @@ pub fn grid_soundings_on(
         spec,
         count: vec![0; n_cells],
         mean_depth_m: vec![0.0; n_cells],
-        median_depth_m: None,
+        robust_depth_m: None,
         std_m: vec![0.0; n_cells],
         min_depth_m: vec![0.0; n_cells],
         max_depth_m: vec![0.0; n_cells],
@@ -333,7 +334,7 @@ mod tests {
         let used: usize = cells.iter().map(Vec::len).sum();
         assert_eq!(used as u64, g.soundings_used);
         assert_eq!(used, pts.len() - 2);
-        let med = g.median_depth_m.as_ref().unwrap();
+        let med = g.robust_depth_m.as_ref().unwrap();
         let mut checked = 0;
         for (k, c) in cells.iter().enumerate() {
             assert_eq!(g.count[k] as usize, c.len(), "cell {k}");
@@ -425,8 +426,8 @@ mod tests {
             assert!(same_bits(&g.max_depth_m, &g1.max_depth_m));
             assert!(same_bits(&g.uncertainty_m, &g1.uncertainty_m));
             let (a, b) = (
-                g.median_depth_m.unwrap(),
-                g1.median_depth_m.as_ref().unwrap().clone(),
+                g.robust_depth_m.unwrap(),
+                g1.robust_depth_m.as_ref().unwrap().clone(),
             );
             assert!(same_bits(&a, &b));
         }

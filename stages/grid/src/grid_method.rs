@@ -228,7 +228,7 @@ mod tests {
             spec,
             count: vec![0, 1, 2, 0, 0, 3],
             mean_depth_m: vec![f32::NAN; 6],
-            median_depth_m: None,
+            robust_depth_m: None,
             std_m: vec![f32::NAN; 6],
             min_depth_m: vec![f32::NAN; 6],
             max_depth_m: vec![f32::NAN; 6],

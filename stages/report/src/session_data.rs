@@ -198,11 +198,10 @@ fn read_nav_tables(
 ) -> BTreeMap<&'static str, NavTable> {
     let mut nav = BTreeMap::new();
     for method in NAV_METHODS {
-        let (m, file) = (method.name, method.nav_file_name());
+        let (m, file) = (method.name, method.nav_file);
         let Ok(d) = ctx.input_of(method.stage, &method.nav_scope(name)) else {
             continue;
         };
-        let file = file.as_str();
         match NavTable::read_csv(&d.join(method.nav_file_in_artifact(name))) {
             Ok(t) if !t.is_empty() => {
                 nav.insert(m, t);

@@ -58,6 +58,14 @@ fn bucket_chunk(pts: &Soundings, b: &Binner, rows: usize, lo: usize, hi: usize) 
     buckets
 }
 
+/// The robust per-cell elevation: depths as f32 offsets from `z_ref`; the median, then the
+/// mean of the soundings within `trim_sigma` of their 1-σ from it (0: the median alone).
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Robust {
+    pub(super) z_ref: f64,
+    pub(super) trim_sigma: f32,
+}
+
 /// Accumulate all soundings into the (zero-filled) output arrays of `g` and finish them; returns
 /// the number of soundings used.
 ///
@@ -68,14 +76,6 @@ fn bucket_chunk(pts: &Soundings, b: &Binner, rows: usize, lo: usize, hi: usize) 
 /// input order (so the summation order, hence every bit, is independent of the thread count)
 /// into the tile's cache-resident slice of the outputs, which is then finished in place.
 ///
-/// The robust per-cell elevation: depths as f32 offsets from `z_ref`; the median, then the
-/// mean of the soundings within `trim_sigma` of their 1-σ from it (0: the median alone).
-#[derive(Debug, Clone, Copy)]
-pub(super) struct Robust {
-    pub(super) z_ref: f64,
-    pub(super) trim_sigma: f32,
-}
-
 /// With `robust = Some(..)` the tile's robust elevations are computed in the same visit: a
 /// counting sort of its depths (as f32 offsets from `z_ref`) by cell, then
 /// `select_nth_unstable` per cell and the trimmed mean about that median.
@@ -127,14 +127,14 @@ pub(super) fn accumulate_tiled(
             };
             let used = accumulate_tile(&mut cells, &chunks, t);
             if let (Some(med), Some(robust)) = (med, robust) {
-                tile_medians(&chunks, t, cells.count, robust, med);
+                tile_robust_depths(&chunks, t, cells.count, robust, med);
             }
             cells.finish();
             used
         })
         .sum();
     if robust.is_some() {
-        g.median_depth_m = Some(med);
+        g.robust_depth_m = Some(med);
     }
     used
 }
@@ -166,7 +166,7 @@ fn accumulate_tile(cells: &mut Cells<'_>, chunks: &[Vec<Vec<Rec>>], t: usize) ->
 }
 
 /// Robust elevations of tile `t` (NaN for empty cells) from its soundings and its cell counts.
-fn tile_medians(
+fn tile_robust_depths(
     chunks: &[Vec<Vec<Rec>>],
     t: usize,
     count: &[u32],
