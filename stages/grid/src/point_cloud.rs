@@ -20,17 +20,19 @@
 //! GUID is zero; a VLR (`seachange`, record 1) holds site, session (or `epoch <e>`), the
 //! sessions with their point source ids, method and field notes as JSON; the CRS is an
 //! OGC WKT VLR (`LASF_Projection`, 2112), the extra bytes are described by the standard VLR
-//! (`LASF_Spec`, 4). Points are written in input order (ping by ping, beam by beam), streamed
-//! from the soundings, so the same inputs give the same bytes.
+//! (`LASF_Spec`, 4). Points are written in input order (ping by ping, beam by beam), encoded
+//! from the soundings in waves of pings ([`records`]), so the same inputs give the same bytes
+//! whatever the thread count; the header's bounds are those of the stored (millimetre)
+//! coordinates.
+
+mod records;
 
 use crate::GridError;
-use crate::bathy::Binner;
 use crate::projection::ProjectedFrame;
 use crate::soundings::Soundings;
 use seachange_core::grid::GridSpec;
 use seachange_survey::types::Pings;
 use serde::{Deserialize, Serialize};
-use std::io::{BufWriter, Write};
 use std::path::Path;
 
 /// Which point cloud the grid stage writes per session and method (`[grid] soundings`).
@@ -320,103 +322,9 @@ pub fn write_soundings_cloud(
     }
     seachange_core::atomic::write_via_temp(
         path,
-        |tmp| write_points(tmp, header, pts, sources, frame, spec),
+        |tmp| records::write_points(tmp, header, pts, sources, frame, spec),
         io_err(path),
     )
-}
-
-fn write_points(
-    tmp: &Path,
-    header: las::Header,
-    pts: &Soundings,
-    sources: &[CloudSource<'_>],
-    frame: &ProjectedFrame,
-    spec: &GridSpec,
-) -> Result<u64, GridError> {
-    let file = std::fs::File::create(tmp).map_err(io_err(tmp))?;
-    let mut w = las::Writer::new(BufWriter::new(file), header).map_err(las_err(tmp))?;
-    let binner = Binner::new(frame, spec);
-    let class = las::point::Classification::new(CLASS_BATHYMETRY).map_err(las_err(tmp))?;
-    let mut written = 0u64;
-    let mut base = 0usize;
-    for src in sources {
-        let pings = src.pings;
-        for (span, &t) in pings.ping_start.windows(2).zip(&pings.ping_time_s) {
-            let gps = adjusted_gps_time(t);
-            for i in span[0] as usize..span[1] as usize {
-                let Some(point) = point_of(pts, base + i, pings, i, (frame, &binner), tmp)? else {
-                    continue;
-                };
-                let point = las::Point {
-                    classification: class,
-                    point_source_id: src.session_id,
-                    gps_time: Some(gps),
-                    ..point
-                };
-                w.write_point(point).map_err(las_err(tmp))?;
-                written += 1;
-            }
-        }
-        base += pings.beam.len();
-    }
-    let buf = w.into_inner().map_err(las_err(tmp))?;
-    let mut file = buf.into_inner().map_err(|e| io_err(tmp)(e.into_error()))?;
-    file.flush().map_err(io_err(tmp))?;
-    file.sync_all().map_err(io_err(tmp))?;
-    Ok(written)
-}
-
-/// Sounding `k` of `pts` (beam sample `i` of `pings`) as a point (position, z, scan angle,
-/// returns, extra bytes), or `None` when the grid does not count it.
-fn point_of(
-    pts: &Soundings,
-    k: usize,
-    pings: &Pings,
-    i: usize,
-    (frame, binner): (&ProjectedFrame, &Binner),
-    tmp: &Path,
-) -> Result<Option<las::Point>, GridError> {
-    let (Some(&n), Some(&e), Some(&d), Some(&s), Some(&beam)) = (
-        pts.north_m.get(k),
-        pts.east_m.get(k),
-        pts.down_m.get(k),
-        pts.sigma_m.get(k),
-        pings.beam.get(i),
-    ) else {
-        return Err(GridError::Input(format!(
-            "{}: ping offsets run past the {} soundings",
-            tmp.display(),
-            pts.len()
-        )));
-    };
-    if !binner.gridded(n, e, d) {
-        return Ok(None);
-    }
-    let beam = u16::try_from(beam).map_err(|_| {
-        GridError::Input(format!(
-            "{}: beam number {beam} does not fit the uint16 `beam` attribute",
-            tmp.display()
-        ))
-    })?;
-    let (x, y) = frame.to_projected(n, e);
-    let mut extra = Vec::with_capacity(6);
-    extra.extend_from_slice(&s.to_le_bytes());
-    extra.extend_from_slice(&beam.to_le_bytes());
-    let angle = pings.angle_deg.get(i).copied().unwrap_or(0.0);
-    Ok(Some(las::Point {
-        x,
-        y,
-        z: -d,
-        return_number: 1,
-        number_of_returns: 1,
-        scan_angle: if angle.is_finite() {
-            angle.clamp(-180.0, 180.0)
-        } else {
-            0.0
-        },
-        extra_bytes: extra,
-        ..Default::default()
-    }))
 }
 
 #[cfg(test)]
