@@ -34,20 +34,17 @@ pub(crate) fn grid_and_write(
 ) -> Result<GridSummary, StageError> {
     add_slope_term(&mut pts, sigma_h, frame, p.cell_m, p.max_cells).map_err(StageError::failed)?;
     let g = grid_soundings(&pts, frame, &p.grid_params()).map_err(StageError::failed)?;
-    let cloud_points = match cloud {
-        Some(job) => write_cloud(ctx, &job, &pts, frame, &g, m)?,
-        None => None,
-    };
-    let c =
-        consistency(&pts, frame, &g.spec, &p.consistency, p.seed).map_err(StageError::failed)?;
-    let surface = fill_surface(
-        &g.spec,
-        &g.elevation_m(),
-        &g.uncertainty_m,
-        &p.fill_params(),
-    )
-    .map_err(StageError::failed)?;
-    let names = write_geotiffs(ctx, (&g, &c, &surface), frame, m)?;
+    // The point cloud is written while the other products are computed and written.
+    let shared: &StageContext<'_> = ctx;
+    let (cloud_points, products) = rayon::join(
+        || match cloud {
+            Some(job) => write_cloud(shared, &job, &pts, frame, &g, m),
+            None => Ok(None),
+        },
+        || products(shared, &pts, &g, frame, p, m),
+    );
+    let cloud_points = cloud_points?;
+    let (names, c, surface) = products?;
     for name in names.iter().chain(cloud_points.as_ref().map(|(n, _)| n)) {
         ctx.publish(name, &format!("{publish_dir}/{name}"));
     }
@@ -98,24 +95,45 @@ fn write_cloud(
     Ok(Some((name, n)))
 }
 
-/// Write `bathymetry_<m>.tif`, `consistency_<m>.tif` and `surface_<m>.tif` into the artifact;
-/// returns their names in that order.
-fn write_geotiffs(
+/// The consistency grid of `pts` on `g`'s cells and `g`'s gap-filled surface, with
+/// `bathymetry_<m>.tif`, `consistency_<m>.tif` and `surface_<m>.tif` written into the artifact
+/// (the bathymetry's while the consistency is computed, the other two side by side); returns
+/// the three names in that order, the consistency grid and the surface.
+fn products(
     ctx: &StageContext<'_>,
-    (g, c, surface): (&BathyGrid, &Grid<f32>, &Surface),
+    pts: &crate::soundings::Soundings,
+    g: &BathyGrid,
     frame: &ProjectedFrame,
+    p: &GridStageParams,
     m: &str,
-) -> Result<[String; 3], StageError> {
+) -> Result<([String; 3], Grid<f32>, Surface), StageError> {
     let bathy_name = seachange_core::layout::products::bathymetry_tif(m);
     let cons_name = seachange_core::layout::products::consistency_tif(m);
     let surface_name = seachange_core::layout::products::surface_tif(m);
-    write_bathymetry_geotiff(&ctx.artifact_dir.join(&bathy_name), g, frame)
-        .map_err(StageError::failed)?;
-    write_consistency_geotiff(&ctx.artifact_dir.join(&cons_name), c, frame)
-        .map_err(StageError::failed)?;
-    write_surface_geotiff(&ctx.artifact_dir.join(&surface_name), surface, frame)
-        .map_err(StageError::failed)?;
-    Ok([bathy_name, cons_name, surface_name])
+    let (bathy, rest) = rayon::join(
+        || write_bathymetry_geotiff(&ctx.artifact_dir.join(&bathy_name), g, frame),
+        || -> Result<_, StageError> {
+            let c = consistency(pts, frame, &g.spec, &p.consistency, p.seed)
+                .map_err(StageError::failed)?;
+            let surface = fill_surface(
+                &g.spec,
+                &g.elevation_m(),
+                &g.uncertainty_m,
+                &p.fill_params(),
+            )
+            .map_err(StageError::failed)?;
+            let (cons, surf) = rayon::join(
+                || write_consistency_geotiff(&ctx.artifact_dir.join(&cons_name), &c, frame),
+                || write_surface_geotiff(&ctx.artifact_dir.join(&surface_name), &surface, frame),
+            );
+            cons.map_err(StageError::failed)?;
+            surf.map_err(StageError::failed)?;
+            Ok((c, surface))
+        },
+    );
+    bathy.map_err(StageError::failed)?;
+    let (c, surface) = rest?;
+    Ok(([bathy_name, cons_name, surface_name], c, surface))
 }
 
 /// A number for summary.json: `v`, or null when it is not finite.
@@ -384,7 +402,7 @@ mod tests {
     }
 
     #[test]
-    fn write_geotiffs_writes_the_three_grids_under_the_method_names() {
+    fn products_computes_and_writes_the_three_grids_under_the_method_names() {
         let (_, pts, frame, g) = gridded_ping();
         let art = tempfile::tempdir().unwrap();
         let site = three_session_site();
@@ -409,7 +427,11 @@ mod tests {
             &p.fill_params(),
         )
         .unwrap();
-        let names = write_geotiffs(&ctx, (&g, &c, &surface), &frame, "slam").unwrap();
+        let (names, got_c, got_surface) = products(&ctx, &pts, &g, &frame, &p, "slam").unwrap();
+        // The consistency and surface are those computed on their own.
+        let same = |a: &[f32], b: &[f32]| a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits());
+        assert!(same(&got_c.data, &c.data));
+        assert!(same(&got_surface.elevation_m, &surface.elevation_m));
         assert_eq!(
             names,
             [
