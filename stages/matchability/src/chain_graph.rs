@@ -14,7 +14,12 @@
 //! a chain anchored at 0 halves the variance of submap 1.
 
 use crate::MatchabilityError;
-use nalgebra::{DMatrix, Matrix2};
+use faer::linalg::solvers::Solve;
+use faer::sparse::linalg::solvers::Llt;
+use faer::sparse::{SparseColMat, Triplet};
+use faer::{Mat, Side};
+use nalgebra::Matrix2;
+use std::collections::BTreeMap;
 
 /// Smallest chain variance, m² (as the merge's non-rigid solve).
 pub const MIN_CHAIN_VAR_M2: f64 = 1e-6;
@@ -45,20 +50,26 @@ impl ChainGraph {
         self.chain_var_m2.len() + 1
     }
 
-    /// The normal-equation (information) matrix over `[δ₀ₙ, δ₀ₑ, δ₁ₙ, …]`.
-    fn information(&self, n: usize) -> DMatrix<f64> {
-        let mut h = DMatrix::zeros(2 * n, 2 * n);
+    /// The lower triangle of the normal-equation (information) matrix over
+    /// `[δ₀ₙ, δ₀ₑ, δ₁ₙ, …]`, as (row, column) → value.
+    fn information(&self, n: usize) -> BTreeMap<(usize, usize), f64> {
+        let mut h = BTreeMap::new();
+        let mut put = |r: usize, c: usize, v: f64| {
+            if r >= c {
+                *h.entry((r, c)).or_insert(0.0) += v;
+            }
+        };
         for a in 0..2 {
-            h[(a, a)] += 1.0 / self.first_var_m2[a].max(MIN_CHAIN_VAR_M2);
+            put(a, a, 1.0 / self.first_var_m2[a].max(MIN_CHAIN_VAR_M2));
         }
         let mut add = |i: usize, j: usize, l: &Matrix2<f64>| {
             for r in 0..2 {
                 for c in 0..2 {
                     let v = l[(r, c)];
-                    h[(2 * i + r, 2 * i + c)] += v;
-                    h[(2 * j + r, 2 * j + c)] += v;
-                    h[(2 * i + r, 2 * j + c)] -= v;
-                    h[(2 * j + r, 2 * i + c)] -= v;
+                    put(2 * i + r, 2 * i + c, v);
+                    put(2 * j + r, 2 * j + c, v);
+                    put(2 * i + r, 2 * j + c, -v);
+                    put(2 * j + r, 2 * i + c, -v);
                 }
             }
         };
@@ -81,6 +92,13 @@ impl ChainGraph {
 
     /// The marginals; `compared[k]` says which submaps the offset is removed over (all when
     /// empty).
+    ///
+    /// `H` (chain, prior and links) is factored once by a sparse Cholesky; the diagonal 2 × 2
+    /// blocks of `Σ = H⁻¹` come from solves against unit columns, and the offset-removed
+    /// blocks from `Σ`'s products with the two member indicators `sₐ` (1 on axis `a` of the
+    /// compared submaps): with `uₐ = Σ sₐ` and `m` compared submaps,
+    /// `(C Σ Cᵀ)ᵢ[r, c] = Σᵢ[r, c] − (u_c[2i + r] + u_r[2i + c]) / m + s_rᵀ u_c / m²`.
+    /// The cost grows with the factor's fill, not with the cube of the submap count.
     pub fn marginals(&self, compared: &[bool]) -> Result<Marginals, MatchabilityError> {
         let n = self.submaps();
         let bad = |v: f64| !(v.is_finite() && v >= 0.0);
@@ -91,49 +109,82 @@ impl ChainGraph {
                 "graph: a prior or chain variance is not a finite non-negative number".into(),
             ));
         }
-        let cov = self
+        let not_positive =
+            || MatchabilityError::Input("graph: the information matrix is not positive".into());
+        let triplets: Vec<Triplet<usize, usize, f64>> = self
             .information(n)
-            .cholesky()
-            .ok_or_else(|| {
-                MatchabilityError::Input("graph: the information matrix is not positive".into())
-            })?
-            .inverse();
-        let block = |m: &DMatrix<f64>, i: usize| {
-            Matrix2::new(
-                m[(2 * i, 2 * i)],
-                m[(2 * i, 2 * i + 1)],
-                m[(2 * i + 1, 2 * i)],
-                m[(2 * i + 1, 2 * i + 1)],
-            )
-        };
-        let absolute = (0..n).map(|i| block(&cov, i)).collect();
+            .into_iter()
+            .map(|((row, col), val)| Triplet::new(row, col, val))
+            .collect();
+        let llt = SparseColMat::<usize, f64>::try_new_from_triplets(2 * n, 2 * n, &triplets)
+            .map_err(|_| not_positive())?
+            .sp_cholesky(Side::Lower)
+            .map_err(|_| not_positive())?;
         let member: Vec<bool> = (0..n)
             .map(|k| compared.is_empty() || compared.get(k).copied().unwrap_or(false))
             .collect();
+        let absolute = diagonal_blocks(&llt, n);
         let m = member.iter().filter(|v| **v).count();
-        let mut c = DMatrix::zeros(2 * n, 2 * n);
-        for i in 0..n {
-            for a in 0..2 {
-                c[(2 * i + a, 2 * i + a)] = 1.0;
-                if member[i] {
-                    for j in (0..n).filter(|&j| member[j]) {
-                        c[(2 * i + a, 2 * j + a)] -= 1.0 / m as f64;
-                    }
+        if m == 0 {
+            let relative = vec![Matrix2::from_element(f64::NAN); n];
+            return Ok(Marginals { absolute, relative });
+        }
+        // u = Σ [s₀ s₁].
+        let mut u = Mat::<f64>::zeros(2 * n, 2);
+        for (i, _) in member.iter().enumerate().filter(|(_, v)| **v) {
+            u[(2 * i, 0)] = 1.0;
+            u[(2 * i + 1, 1)] = 1.0;
+        }
+        llt.solve_in_place(u.as_mut());
+        let mf = m as f64;
+        let mut s_u = [[0.0; 2]; 2];
+        for (i, _) in member.iter().enumerate().filter(|(_, v)| **v) {
+            for (r, row) in s_u.iter_mut().enumerate() {
+                for (c, v) in row.iter_mut().enumerate() {
+                    *v += u[(2 * i + r, c)];
                 }
             }
         }
-        let rel = &c * cov * c.transpose();
         let relative = (0..n)
             .map(|i| {
-                if member[i] {
-                    block(&rel, i)
-                } else {
-                    Matrix2::from_element(f64::NAN)
+                if !member[i] {
+                    return Matrix2::from_element(f64::NAN);
                 }
+                Matrix2::from_fn(|r, c| {
+                    absolute[i][(r, c)] - (u[(2 * i + r, c)] + u[(2 * i + c, r)]) / mf
+                        + s_u[r][c] / (mf * mf)
+                })
             })
             .collect();
         Ok(Marginals { absolute, relative })
     }
+}
+
+/// Unit columns solved per batch.
+const BATCH_COLUMNS: usize = 64;
+
+/// The diagonal 2 × 2 blocks of `H⁻¹` for the `n` submaps, from solves of `H X = E` with
+/// batches of unit columns `E` (symmetrised).
+fn diagonal_blocks(llt: &Llt<usize, f64>, n: usize) -> Vec<Matrix2<f64>> {
+    let dim = 2 * n;
+    let mut out = Vec::with_capacity(n);
+    let mut rhs = Mat::<f64>::zeros(dim, BATCH_COLUMNS);
+    for first in (0..dim).step_by(BATCH_COLUMNS) {
+        let cols = BATCH_COLUMNS.min(dim - first);
+        let mut x = rhs.as_mut().subcols_mut(0, cols);
+        x.fill(0.0);
+        for k in 0..cols {
+            x[(first + k, k)] = 1.0;
+        }
+        llt.solve_in_place(x.as_mut());
+        // Batches hold whole submaps (an even number of columns from an even start).
+        for k in (0..cols).step_by(2) {
+            let g = first + k;
+            let off = 0.5 * (x[(g, k + 1)] + x[(g + 1, k)]);
+            out.push(Matrix2::new(x[(g, k)], off, off, x[(g + 1, k + 1)]));
+        }
+    }
+    out
 }
 
 /// The RMS 1-σ per axis of a 2 × 2 covariance, `√(tr/2)`, m.
@@ -153,6 +204,105 @@ pub fn nees(e: [f64; 2], cov: &Matrix2<f64>) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The oracle: the dense information matrix inverted, and `C Σ Cᵀ` formed explicitly.
+    fn dense_marginals(g: &ChainGraph, compared: &[bool]) -> Marginals {
+        let n = g.submaps();
+        let mut h = nalgebra::DMatrix::<f64>::zeros(2 * n, 2 * n);
+        for ((r, c), v) in g.information(n) {
+            h[(r, c)] += v;
+            if r != c {
+                h[(c, r)] += v;
+            }
+        }
+        let cov = h.try_inverse().unwrap();
+        let member: Vec<bool> = (0..n).map(|k| compared.is_empty() || compared[k]).collect();
+        let m = member.iter().filter(|v| **v).count() as f64;
+        let mut c = nalgebra::DMatrix::<f64>::identity(2 * n, 2 * n);
+        for i in (0..n).filter(|&i| member[i]) {
+            for j in (0..n).filter(|&j| member[j]) {
+                for a in 0..2 {
+                    c[(2 * i + a, 2 * j + a)] -= 1.0 / m;
+                }
+            }
+        }
+        let rel = &c * &cov * c.transpose();
+        let block = |x: &nalgebra::DMatrix<f64>, i: usize| {
+            Matrix2::new(
+                x[(2 * i, 2 * i)],
+                x[(2 * i, 2 * i + 1)],
+                x[(2 * i + 1, 2 * i)],
+                x[(2 * i + 1, 2 * i + 1)],
+            )
+        };
+        Marginals {
+            absolute: (0..n).map(|i| block(&cov, i)).collect(),
+            relative: (0..n)
+                .map(|i| {
+                    if member[i] {
+                        block(&rel, i)
+                    } else {
+                        Matrix2::from_element(f64::NAN)
+                    }
+                })
+                .collect(),
+        }
+    }
+
+    #[test]
+    fn sparse_marginals_match_the_dense_inverse() {
+        // 150 submaps (more than two batches of unit columns), correlated links of all
+        // spans, variances over six decades, a third of the submaps left out of the offset.
+        let mut x = 0.37_f64;
+        let mut next = || {
+            x = 3.97 * x * (1.0 - x);
+            x
+        };
+        let n = 150;
+        let mut g = ChainGraph {
+            first_var_m2: [4.0, 0.5],
+            chain_var_m2: (0..n - 1)
+                .map(|_| [1e-4 * 10f64.powf(4.0 * next()), 1e-3 * (0.1 + next())])
+                .collect(),
+            links: Vec::new(),
+        };
+        for _ in 0..40 {
+            let a = (next() * n as f64) as usize % n;
+            let b = (next() * n as f64) as usize % n;
+            let (l1, l2, rho) = (
+                1e2 * 10f64.powf(3.0 * next()),
+                10.0 + 1e3 * next(),
+                0.9 * (2.0 * next() - 1.0),
+            );
+            let off = rho * (l1 * l2).sqrt();
+            g.links.push((a, b, Matrix2::new(l1, off, off, l2)));
+        }
+        let compared: Vec<bool> = (0..n).map(|k| k % 3 != 1).collect();
+        for cmp in [&compared[..], &[][..]] {
+            let (got, want) = (g.marginals(cmp).unwrap(), dense_marginals(&g, cmp));
+            for k in 0..n {
+                let scale = want.absolute[k].abs().max();
+                assert!(
+                    (got.absolute[k] - want.absolute[k]).abs().max() <= 1e-9 * scale,
+                    "{k}"
+                );
+                if cmp.is_empty() || cmp[k] {
+                    let scale = want.relative[k].abs().max();
+                    assert!(
+                        (got.relative[k] - want.relative[k]).abs().max() <= 1e-8 * scale,
+                        "{k}: {} vs {}",
+                        got.relative[k],
+                        want.relative[k]
+                    );
+                } else {
+                    assert!(got.relative[k][(0, 0)].is_nan());
+                }
+            }
+        }
+        // Nothing compared: every offset-removed block is NaN.
+        let none = g.marginals(&vec![false; n]).unwrap();
+        assert!(none.relative.iter().all(|r| r[(0, 0)].is_nan()));
+    }
 
     fn close(a: f64, b: f64, tol: f64) -> bool {
         (a - b).abs() <= tol * b.abs().max(1e-12)
