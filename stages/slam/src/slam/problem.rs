@@ -36,6 +36,46 @@ pub(super) struct Solved {
     pub(super) report: seachange_graph::SolveReport,
 }
 
+/// A solved graph whose marginals are not computed yet.
+pub(super) struct Unfinished {
+    session: String,
+    g: Graph,
+    vars: Vec<VarId>,
+    lbl: LblTerms,
+    link_ids: Vec<LinkFactor>,
+    report: seachange_graph::SolveReport,
+    /// Solved origin states, one per submap.
+    pub(super) states: Vec<[f64; 12]>,
+    usbl_used: usize,
+    usbl_rejected: usize,
+}
+
+impl Unfinished {
+    /// The marginals of the states and beacons, and everything read back from the graph.
+    pub(super) fn finish(self) -> Result<Solved, SlamError> {
+        let mut all: Vec<VarId> = self.vars.clone();
+        all.extend(self.lbl.beacon_vars.iter().map(|b| b.1));
+        let marg =
+            seachange_graph::marginals(&self.g, &all).map_err(|source| SlamError::Graph {
+                session: self.session.clone(),
+                source,
+            })?;
+        let marg12 = state_marginals(&marg, self.vars.len());
+        let beacons = beacons_of(&self.g, &self.lbl, &marg, self.vars.len(), &self.states);
+        let link_weights = link_weights(&self.link_ids, &self.report.downweighted);
+        Ok(Solved {
+            states: self.states,
+            marg: marg12,
+            beacons,
+            link_weights,
+            usbl_used: self.usbl_used,
+            usbl_rejected: self.usbl_rejected,
+            lbl_used: self.lbl.used,
+            report: self.report,
+        })
+    }
+}
+
 impl Problem<'_> {
     fn submap_of(&self, t: f64) -> Option<usize> {
         let first = self.maps.first()?;
@@ -65,8 +105,13 @@ impl Problem<'_> {
 
     /// Solve the session's graph from `init` (one origin state per submap) with the
     /// registration `links`: DR chain, USBL fixes, initial prior, LBL beacons and ranges,
-    /// links — added in that order — then the marginals of the states and beacons.
-    pub(super) fn solve(&self, init: &[[f64; 12]], links: &[&Link]) -> Result<Solved, SlamError> {
+    /// links — added in that order. The marginals of the states and beacons are left to
+    /// [`Unfinished::finish`]: the rounds need them only from their last solve.
+    pub(super) fn solve(
+        &self,
+        init: &[[f64; 12]],
+        links: &[&Link],
+    ) -> Result<Unfinished, SlamError> {
         let session = self.bundle.meta.name.clone();
         let gerr = |source| SlamError::Graph {
             session: session.clone(),
@@ -81,26 +126,21 @@ impl Problem<'_> {
         let lbl = self.add_lbl(&mut g, &vars).map_err(gerr)?;
         let link_ids = self.add_links(&mut g, &vars, links).map_err(gerr)?;
         let report = seachange_graph::solve(&mut g, &SolverOptions::default()).map_err(gerr)?;
-        let mut all: Vec<VarId> = vars.clone();
-        all.extend(lbl.beacon_vars.iter().map(|b| b.1));
-        let marg = seachange_graph::marginals(&g, &all).map_err(gerr)?;
         let states: Vec<[f64; 12]> = vars
             .iter()
             .zip(init)
             .map(|(v, x)| g.state12(*v).unwrap_or(*x))
             .collect();
-        let marg12 = state_marginals(&marg, vars.len());
-        let beacons = beacons_of(&g, &lbl, &marg, vars.len(), &states);
-        let link_weights = link_weights(&link_ids, &report.downweighted);
-        Ok(Solved {
+        Ok(Unfinished {
+            session,
+            g,
+            vars,
+            lbl,
+            link_ids,
+            report,
             states,
-            marg: marg12,
-            beacons,
-            link_weights,
             usbl_used,
             usbl_rejected,
-            lbl_used: lbl.used,
-            report,
         })
     }
 

@@ -1,7 +1,7 @@
 //! The rounds of a SLAM pass: candidate pairs under the current estimate, registration of
 //! the new (or moved, retryable) pairs, and a solve whenever the accepted link set changes.
 
-use super::problem::{Problem, Solved};
+use super::problem::{Problem, Solved, Unfinished};
 use super::{Link, SlamError, SlamParams, dr_relative_cov, internal_growth_m2, world_from_level};
 use crate::misalignment;
 use crate::pairs::{self, Candidate};
@@ -53,7 +53,7 @@ impl Registrar<'_> {
         let mut est = self.dr_origins.clone();
         let mut cache: LinkCache = BTreeMap::new();
         let mut accepted_prev: Option<BTreeSet<(usize, usize)>> = None;
-        let mut solved: Option<Solved> = None;
+        let mut solved: Option<Unfinished> = None;
         let mut rounds = 0;
         for round in 0..self.params.max_rounds.max(1) {
             rounds = round + 1;
@@ -86,6 +86,7 @@ impl Registrar<'_> {
             solved = Some(s);
             accepted_prev = Some(accepted);
         }
+        let solved = solved.map(Unfinished::finish).transpose()?;
         Ok((cache, solved, rounds))
     }
 
