@@ -85,39 +85,32 @@ pub fn export_grid(
             grid.bands.len()
         )));
     };
-    let bag = if p.bag {
-        Some(export_bag(
-            &job,
-            &grid,
-            (elevation, uncertainty),
-            artifact,
-            site,
-        )?)
-    } else {
-        None
-    };
-    let hillshade = if p.hillshade {
-        Some(export_hillshade(
-            &job,
-            &grid,
-            elevation,
-            artifact,
-            &light_of(p),
-        )?)
-    } else {
-        None
-    };
-    let contour_file = if p.contours {
-        Some(export_contours(
-            &job,
-            &grid,
-            elevation,
-            artifact,
-            p.contour_interval_m,
-        )?)
-    } else {
-        None
-    };
+    // The three products side by side (a site's grids are exported in parallel too, and
+    // three grids on two cores would leave one idle for a third of the time otherwise).
+    let (bag, (hillshade, contour_file)) = rayon::join(
+        || {
+            p.bag
+                .then(|| export_bag(&job, &grid, (elevation, uncertainty), artifact, site))
+                .transpose()
+        },
+        || {
+            rayon::join(
+                || {
+                    p.hillshade
+                        .then(|| export_hillshade(&job, &grid, elevation, artifact, &light_of(p)))
+                        .transpose()
+                },
+                || {
+                    p.contours
+                        .then(|| {
+                            export_contours(&job, &grid, elevation, artifact, p.contour_interval_m)
+                        })
+                        .transpose()
+                },
+            )
+        },
+    );
+    let (bag, hillshade, contour_file) = (bag?, hillshade?, contour_file?);
     let (elevation_range_m, uncertainty_p98_m) = styling_ranges(elevation, uncertainty);
     Ok(GridProducts {
         elevation_range_m,
