@@ -10,7 +10,12 @@
 //!   from the two submaps' windows (`matchability_<method>.csv`): `Λ = s·½(Λ_a + Λ_b)`, `Λ_w =
 //!   u_w u_wᵀ/σ_weak² + u_s u_sᵀ/σ_strong²` (the predicted σ along the weak/strong directions,
 //!   `unconstrained_sigma_m` where unobserved), scaled by `s` = the link's `overlap_cells` over
-//!   the window's observed cells (information is a sum over the overlap);
+//!   the window's observed cells (information is a sum over the overlap), then put through
+//!   slam's link noise model ([`link_information`]): no direction more certain than slam's
+//!   link floor σ_f (`[slam] registration.min_sigma_m` or the sonar's range noise), and the
+//!   submaps' internal DR growth `G = (g_a + g_b)/3` (g = growth of the DR variance from a
+//!   submap's first to its last ping, per axis) added to the covariance, as slam adds it to a
+//!   registered link: `Σ = U diag(max(1/λᵢ, σ_f²)) Uᵀ + G` over the observed directions;
 //! * **registered**: the same links with the registration's own `sigma_x_m`/`sigma_y_m`
 //!   (`inf` = no information).
 //!
@@ -253,6 +258,59 @@ fn dr_chain(nodes: &[Node]) -> ChainGraph {
     }
 }
 
+/// What a predicted link's noise model needs besides the windows.
+#[derive(Debug, Clone, Copy)]
+pub struct LinkModel<'a> {
+    /// The DR navigation (its σ gives each submap's internal growth).
+    pub dr: &'a NavTable,
+    /// Slam's link floor σ_f, m (`seachange_slam::slam::link_sigma_floor_m`).
+    pub sigma_floor_m: f64,
+    /// Cells of a full window.
+    pub window_cells: f64,
+}
+
+/// Growth of the DR variance (north, east) from the first to the last ping of `w`'s submap,
+/// m² (0 where the DR has no σ there).
+fn internal_growth_m2(w: &SubmapRow, dr: &NavTable) -> [f64; 2] {
+    match (
+        var_at(dr, w.span.first_ping_time_s),
+        var_at(dr, w.span.last_ping_time_s),
+    ) {
+        (Some(a), Some(b)) => [(b[0] - a[0]).max(0.0), (b[1] - a[1]).max(0.0)],
+        _ => [0.0; 2],
+    }
+}
+
+/// A predicted link's information under slam's link noise model: each observed direction
+/// (eigenvalue λ > 0 of `windows_info`) no more certain than `floor_m`, plus one third of the
+/// two submaps' internal DR growth `growth_m2` (north, east) on the covariance. With one
+/// direction unobserved the information stays along the other, `u uᵀ / (σ² + uᵀ G u)` (the
+/// limit of the sum as the unobserved variance grows without bound).
+pub fn link_information(
+    windows_info: &Matrix2<f64>,
+    floor_m: f64,
+    growth_m2: [f64; 2],
+) -> Matrix2<f64> {
+    let g = Matrix2::new(growth_m2[0] / 3.0, 0.0, 0.0, growth_m2[1] / 3.0);
+    let eig = nalgebra::SymmetricEigen::new(*windows_info);
+    let floor2 = floor_m * floor_m;
+    let observed: Vec<(f64, Vector2<f64>)> = (0..2)
+        .filter(|&k| eig.eigenvalues[k].is_finite() && eig.eigenvalues[k] > 0.0)
+        .map(|k| {
+            let u: Vector2<f64> = eig.eigenvectors.column(k).into_owned();
+            ((1.0 / eig.eigenvalues[k]).max(floor2), u)
+        })
+        .collect();
+    match observed.as_slice() {
+        [(v, u)] => u * u.transpose() / (v + (u.transpose() * g * u)[(0, 0)]),
+        [(v0, u0), (v1, u1)] => {
+            let cov = u0 * u0.transpose() * *v0 + u1 * u1.transpose() * *v1 + g;
+            cov.try_inverse().unwrap_or_else(Matrix2::zeros)
+        }
+        _ => Matrix2::zeros(),
+    }
+}
+
 /// The predicted and registered graphs: `dr_graph` plus the accepted `links` between submaps
 /// in `nodes`, and the number of predicted links per node.
 struct LinkedGraphs {
@@ -272,8 +330,9 @@ fn link_graphs(
     links: &[AcceptedLink],
     nodes: &[Node],
     dr_graph: &ChainGraph,
-    window_cells: f64,
+    model: &LinkModel<'_>,
 ) -> LinkedGraphs {
+    let growth = |k: usize| internal_growth_m2(&windows[k], model.dr);
     let index_of = |id: u32| nodes.iter().position(|&(k, _, _)| windows[k].span.id == id);
     let mut g = LinkedGraphs {
         predicted: dr_graph.clone(),
@@ -299,13 +358,19 @@ fn link_graphs(
         let (Some(wa), Some(wb)) = (wa, wb) else {
             continue;
         };
-        let cells = 0.5 * (wa.coverage + wb.coverage) * window_cells;
+        let cells = 0.5 * (wa.coverage + wb.coverage) * model.window_cells;
         let s = if l.overlap_cells.is_finite() && l.overlap_cells > 0.0 && cells > 0.0 {
             l.overlap_cells / cells
         } else {
             1.0
         };
-        let info = (window_information(wa) + window_information(wb)) * (0.5 * s);
+        let windows_info = (window_information(wa) + window_information(wb)) * (0.5 * s);
+        let (ga, gb) = (growth(nodes[a].0), growth(nodes[b].0));
+        let info = link_information(
+            &windows_info,
+            model.sigma_floor_m,
+            [ga[0] + gb[0], ga[1] + gb[1]],
+        );
         g.predicted.links.push((a, b, info));
         g.per_submap[a] += 1;
         g.per_submap[b] += 1;
@@ -469,23 +534,24 @@ fn summarise_rows(
 }
 
 /// The information view's rows and summary. `windows` are the per-submap rows of
-/// [`crate::submaps::score_submaps`] (submaps.csv order), `window_cells` the cells of a full
-/// window, `truth` the true trajectory when the bundle has one.
+/// [`crate::submaps::score_submaps`] (submaps.csv order), `model` the DR navigation, slam's
+/// link floor and the cells of a full window, `truth` the true trajectory when the bundle has
+/// one.
 pub fn information_view(
     windows: &[SubmapRow],
     links: &[AcceptedLink],
-    dr: &NavTable,
+    model: &LinkModel<'_>,
     slam: &NavTable,
     truth: Option<&NavTable>,
-    window_cells: f64,
 ) -> Result<(Vec<InformationRow>, InformationSummary), MatchabilityError> {
+    let dr = model.dr;
     let mut summary = empty_summary(links.len());
     let nodes = graph_nodes(windows, dr);
     if nodes.is_empty() {
         return Ok((Vec::new(), summary));
     }
     let dr_graph = dr_chain(&nodes);
-    let linked = link_graphs(windows, links, &nodes, &dr_graph, window_cells);
+    let linked = link_graphs(windows, links, &nodes, &dr_graph, model);
     summary.links_predicted = linked.links_predicted;
     let errors = truth_errors(&nodes, dr, slam, truth);
     let solved = Solved {

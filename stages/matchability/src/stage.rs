@@ -4,7 +4,7 @@
 //! table `matchability_<method>.csv`, published to `sessions/<s>/`.
 
 use crate::information_view::{
-    InformationSummary, information_view, read_accepted_links, write_information_csv,
+    InformationSummary, LinkModel, information_view, read_accepted_links, write_information_csv,
 };
 use crate::links::accepted_residual_rms;
 use crate::map::matchability_map;
@@ -146,6 +146,22 @@ fn truth_trajectory(
     }
 }
 
+/// The smallest 1-σ slam lets a link of this session report: its `[slam]` registration floor
+/// or the session's sonar range noise ([`seachange_slam::slam::link_sigma_floor_m`]).
+fn link_sigma_floor(ctx: &StageContext<'_>) -> Result<f64, StageError> {
+    let v = seachange_slam::SlamStage
+        .resolve_params(&ctx.site.doc)
+        .map_err(|e| StageError::Params(e.to_string()))?;
+    let slam: seachange_slam::slam::SlamParams =
+        serde_json::from_value(v).map_err(|e| StageError::Params(e.to_string()))?;
+    let meta = seachange_survey::artifact::read_ingested_meta(ctx.input("ingest")?)
+        .map_err(StageError::failed)?;
+    Ok(seachange_slam::slam::link_sigma_floor_m(
+        &slam,
+        meta.noise.range_m,
+    ))
+}
+
 /// The information view (`information_<method>.csv`) of the session; its summary.
 fn information_table(
     ctx: &mut StageContext<'_>,
@@ -169,9 +185,13 @@ fn information_table(
     let truth = truth_trajectory(ctx, session)?;
     let cell_m = model.params.cell_m.max(raster.spec.cell_m);
     let side = WindowLattice::new(0.0, 0.0, model.params.window_m, cell_m).cells as f64;
-    let (rows, summary) =
-        information_view(windows, &links, &dr, &slam_nav, truth.as_ref(), side * side)
-            .map_err(StageError::failed)?;
+    let link_model = LinkModel {
+        dr: &dr,
+        sigma_floor_m: link_sigma_floor(ctx)?,
+        window_cells: side * side,
+    };
+    let (rows, summary) = information_view(windows, &links, &link_model, &slam_nav, truth.as_ref())
+        .map_err(StageError::failed)?;
     let name = format!("information_{}.csv", model.params.method);
     write_information_csv(&ctx.artifact_dir.join(&name), &rows).map_err(StageError::failed)?;
     ctx.publish(&name, &format!("sessions/{session}/{name}"));

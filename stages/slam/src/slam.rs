@@ -531,11 +531,20 @@ fn build_submaps(
 /// (Monte Carlo in docs/slam.md).
 fn link_registration_params(params: &SlamParams, bundle: &Bundle) -> RegistrationParams {
     let mut registration_params = params.registration.clone();
-    let range_m = bundle.meta.noise.range_m;
-    if range_m.is_finite() && range_m > registration_params.min_sigma_m {
-        registration_params.min_sigma_m = range_m;
-    }
+    registration_params.min_sigma_m = link_sigma_floor_m(params, bundle.meta.noise.range_m);
     registration_params
+}
+
+/// The smallest 1-σ a link of the session reports in any direction, m: the registration's
+/// `min_sigma_m`, or the sonar's range noise `range_m` when that is larger (see
+/// [`link_registration_params`]; matchability's predicted links use the same floor).
+pub fn link_sigma_floor_m(params: &SlamParams, range_m: f64) -> f64 {
+    let floor = params.registration.min_sigma_m;
+    if range_m.is_finite() && range_m > floor {
+        range_m
+    } else {
+        floor
+    }
 }
 
 /// The links in submap-pair order, accepted ones with their weight from the last solve.

@@ -394,13 +394,23 @@ pub fn ingested_bundle_dir(dir: &Path) -> Result<PathBuf, SurveyError> {
     Ok(s.bundle_dir)
 }
 
-/// Read an ingest artifact folder back into the [`Bundle`] that was written.
-pub fn read_ingested(dir: &Path) -> Result<Bundle, SurveyError> {
+/// The session metadata (`session.toml`: sensors, noise, …) of an ingest artifact, without
+/// reading its records.
+///
+/// # Errors
+///
+/// [`SurveyError`] when `session.toml` is missing or does not parse.
+pub fn read_ingested_meta(dir: &Path) -> Result<crate::types::SessionMeta, SurveyError> {
     let session = dir.join(SESSION_FILE);
-    let meta = crate::session::parse_session(
+    crate::session::parse_session(
         &std::fs::read_to_string(&session).map_err(|e| SurveyError::io(&session, "reading", e))?,
         &session,
-    )?;
+    )
+}
+
+/// Read an ingest artifact folder back into the [`Bundle`] that was written.
+pub fn read_ingested(dir: &Path) -> Result<Bundle, SurveyError> {
+    let meta = read_ingested_meta(dir)?;
     let warnings: Vec<Warning> = read_json(&dir.join(WARNINGS_FILE))?;
     Ok(Bundle {
         meta,

@@ -22,12 +22,13 @@ fn nav(offset_m: [f64; 2], wobble: f64) -> NavTable {
     t
 }
 
+/// A submap whose pings all sit at `t0 + 5` (no internal DR growth).
 fn row(id: u32, t0: f64, metrics: Option<WindowMetrics>) -> SubmapRow {
     SubmapRow {
         span: SubmapSpan {
             id,
-            first_ping_time_s: t0,
-            last_ping_time_s: t0 + 10.0,
+            first_ping_time_s: t0 + 5.0,
+            last_ping_time_s: t0 + 5.0,
         },
         ned_m: [t0, 0.0],
         projected_m: [t0, 0.0],
@@ -66,7 +67,12 @@ fn the_view_is_the_dr_chain_plus_the_predicted_links() {
     ];
     let (dr, slam) = (nav([0.0; 2], 0.2), nav([0.3, -0.1], 0.0));
     let truth = nav([1.0, 2.0], 0.0);
-    let (rows, s) = information_view(&windows, &links, &dr, &slam, Some(&truth), cells).unwrap();
+    let lm = LinkModel {
+        dr: &dr,
+        sigma_floor_m: 0.0,
+        window_cells: cells,
+    };
+    let (rows, s) = information_view(&windows, &links, &lm, &slam, Some(&truth)).unwrap();
     assert_eq!(rows.len(), 3);
     assert_eq!((s.links, s.links_predicted, s.truth_submaps), (2, 1, 3));
     // DR σ at the middle times 5, 15, 25 s; the predicted absolute σ of the first is DR's.
@@ -104,11 +110,44 @@ fn the_view_is_the_dr_chain_plus_the_predicted_links() {
     }
     assert!(s.dr_rms_error_m.unwrap() > 0.05 && s.nees_mean.unwrap() < 1e-9);
     // Without truth the errors are NaN, the σ the same.
-    let (none, s2) = information_view(&windows, &links, &dr, &slam, None, cells).unwrap();
+    let (none, s2) = information_view(&windows, &links, &lm, &slam, None).unwrap();
     assert!(none[1].nees.is_nan() && s2.nees_mean.is_none() && s2.truth_submaps == 0);
     assert_eq!(
         none[2].predicted_relative_sigma_m,
         rows[2].predicted_relative_sigma_m
+    );
+}
+
+#[test]
+fn predicted_links_follow_slams_link_noise_model() {
+    let close = |a: &Matrix2<f64>, b: &Matrix2<f64>| (a - b).abs().max() <= 1e-9 * b.abs().max();
+    // Isotropic 1 cm windows: no floor, no growth → unchanged.
+    let info = Matrix2::identity() * 1e4;
+    assert!(close(&link_information(&info, 0.0, [0.0; 2]), &info));
+    // A 2 cm floor caps both directions at 1/(2 cm)².
+    let capped = link_information(&info, 0.02, [0.0; 2]);
+    assert!(close(&capped, &(Matrix2::identity() * 2500.0)));
+    // Growth of 3e-4 m² north over both submaps adds 1e-4 m² to the north variance.
+    let grown = link_information(&info, 0.0, [3e-4, 0.0]);
+    assert!(close(&grown, &Matrix2::new(5e3, 0.0, 0.0, 1e4)));
+    // Correlated information: Σ = Λ⁻¹ + G exactly (no eigenvalue at the floor).
+    let corr = Matrix2::new(4e4, 1e4, 1e4, 2e4);
+    let g = [2e-4, 6e-4];
+    let want = (corr.try_inverse().unwrap() + Matrix2::new(g[0] / 3.0, 0.0, 0.0, g[1] / 3.0))
+        .try_inverse()
+        .unwrap();
+    assert!(close(&link_information(&corr, 0.001, g), &want));
+    // Information along 30° only (ripples): it stays there, 1/(σ² + uᵀGu).
+    let (c, s) = (30f64.to_radians().cos(), 30f64.to_radians().sin());
+    let u = Vector2::new(c, s);
+    let rank1 = u * u.transpose() * 1e4;
+    let got = link_information(&rank1, 0.02, [3e-4, 3e-4]);
+    let want = u * u.transpose() / (4e-4 + 1e-4);
+    assert!(close(&got, &want), "{got} vs {want}");
+    // No information: none.
+    assert_eq!(
+        link_information(&Matrix2::zeros(), 0.02, [1.0; 2]),
+        Matrix2::zeros()
     );
 }
 
@@ -197,14 +236,22 @@ fn links_are_registered_always_and_predicted_with_both_windows() {
             overlap_cells: 10.0,
         },
     ];
-    let g = link_graphs(&windows, &links, &nodes, &dr_chain(&nodes), 100.0);
+    let dr = nav([0.0; 2], 0.0);
+    let lm = LinkModel {
+        dr: &dr,
+        sigma_floor_m: 0.0,
+        window_cells: 100.0,
+    };
+    let g = link_graphs(&windows, &links, &nodes, &dr_chain(&nodes), &lm);
     assert_eq!(g.links_predicted, 1);
     assert_eq!(g.per_submap, vec![1, 0, 1]);
     assert_eq!(g.registered.links.len(), 2);
     assert_eq!(g.registered.links[0].2, Matrix2::new(4.0, 0.0, 0.0, 0.0));
     assert_eq!(g.predicted.links.len(), 1);
-    // No overlap count: the scale is 1, so the information is the windows' mean.
-    assert_eq!(g.predicted.links[0].2, window_information(&w));
+    // No overlap count: the scale is 1, so the information is the windows' mean (no floor,
+    // and the submaps have no internal growth).
+    let want = window_information(&w);
+    assert!((g.predicted.links[0].2 - want).abs().max() <= 1e-9 * want.abs().max());
 }
 
 #[test]
