@@ -8,6 +8,7 @@ use crate::error::{GraphError, LinearError};
 use crate::graph::{Graph, VarId};
 use crate::linear::System;
 use nalgebra::DMatrix;
+use rayon::prelude::*;
 
 /// Tangent-space covariance of each requested variable, in request order.
 ///
@@ -41,6 +42,9 @@ pub fn marginals(graph: &Graph, vars: &[VarId]) -> Result<Vec<DMatrix<f64>>, Gra
             Some(o) => pending.push((idx, o, d)),
         }
     }
+    // Batches of at most ~64 columns, solved in parallel (each on its own scratch, the bits of
+    // a sequential solve), at most one batch per worker in memory at a time.
+    let mut batches: Vec<&[(usize, usize, usize)]> = Vec::new();
     let mut start = 0;
     while start < pending.len() {
         let mut end = start;
@@ -49,31 +53,55 @@ pub fn marginals(graph: &Graph, vars: &[VarId]) -> Result<Vec<DMatrix<f64>>, Gra
             cols += pending[end].2;
             end += 1;
         }
-        let mut rhs = vec![0.0; n * cols];
-        let mut c = 0;
-        for &(_, o, d) in &pending[start..end] {
-            for k in 0..d {
-                rhs[(c + k) * n + o + k] = 1.0;
-            }
-            c += d;
-        }
-        sys.solve_in_place(&mut rhs, cols)?;
-        let mut c = 0;
-        for &(idx, o, d) in &pending[start..end] {
-            let mut m = DMatrix::zeros(d, d);
-            for j in 0..d {
-                for i in 0..d {
-                    m[(i, j)] = rhs[(c + j) * n + o + i];
-                }
-            }
-            let sym = (&m + m.transpose()) * 0.5;
-            results[idx] = Some(sym);
-            c += d;
-        }
+        batches.push(&pending[start..end]);
         start = end;
+    }
+    let solved: Vec<Result<Blocks, GraphError>> = batches
+        .par_iter()
+        .map(|batch| batch_marginals(&sys, n, batch))
+        .collect();
+    for blocks in solved {
+        for (idx, m) in blocks? {
+            results[idx] = Some(m);
+        }
     }
     for (r, v) in results.into_iter().zip(vars) {
         out.push(r.ok_or(LinearError::MarginalMissing { var: v.0 })?);
+    }
+    Ok(out)
+}
+
+/// Covariance blocks by request index.
+type Blocks = Vec<(usize, DMatrix<f64>)>;
+
+/// The covariance blocks of one batch of requested variables `(request idx, offset, dim)`:
+/// `H X = E` for their unit columns, each block symmetrised.
+fn batch_marginals(
+    sys: &System,
+    n: usize,
+    batch: &[(usize, usize, usize)],
+) -> Result<Blocks, GraphError> {
+    let cols: usize = batch.iter().map(|b| b.2).sum();
+    let mut rhs = vec![0.0; n * cols];
+    let mut c = 0;
+    for &(_, o, d) in batch {
+        for k in 0..d {
+            rhs[(c + k) * n + o + k] = 1.0;
+        }
+        c += d;
+    }
+    sys.solve_detached(&mut rhs, cols)?;
+    let mut out = Vec::with_capacity(batch.len());
+    let mut c = 0;
+    for &(idx, o, d) in batch {
+        let mut m = DMatrix::zeros(d, d);
+        for j in 0..d {
+            for i in 0..d {
+                m[(i, j)] = rhs[(c + j) * n + o + i];
+            }
+        }
+        out.push((idx, (&m + m.transpose()) * 0.5));
+        c += d;
     }
     Ok(out)
 }

@@ -329,6 +329,28 @@ impl System {
             })
     }
 
+    /// Solve with the last factorisation on scratch of its own, sequentially, in place (`rhs`
+    /// column-major n × k): the factor is only read, so solves of independent right-hand sides
+    /// can run in parallel, each with the bits of a sequential solve.
+    pub(crate) fn solve_detached(&self, rhs: &mut [f64], k: usize) -> Result<(), GraphError> {
+        if rhs.len() != self.n * k {
+            return Err(LinearError::RhsLength {
+                len: rhs.len(),
+                n: self.n,
+                k,
+            }
+            .into());
+        }
+        let mut buffer = MemBuffer::new(self.symbolic.solve_in_place_scratch::<f64>(k, Par::Seq));
+        let llt = faer::sparse::linalg::cholesky::LltRef::<'_, usize, f64>::new(
+            &self.symbolic,
+            &self.l_values,
+        );
+        let m = MatMut::from_column_major_slice_mut(rhs, self.n, k);
+        llt.solve_in_place_with_conj(Conj::No, m, Par::Seq, MemStack::new(&mut buffer));
+        Ok(())
+    }
+
     /// Solve with the last factorisation, in place; `rhs` is column-major n × k.
     pub(crate) fn solve_in_place(&mut self, rhs: &mut [f64], k: usize) -> Result<(), GraphError> {
         if rhs.len() != self.n * k {
