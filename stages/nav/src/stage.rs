@@ -96,17 +96,26 @@ impl Stage for NavigationStage {
         ctx.progress(0, 4);
         let bundle = seachange_survey::artifact::read_ingested(dir).map_err(StageError::failed)?;
         let frame = LocalFrame::new(ctx.site.site.origin_lat_deg, ctx.site.site.origin_lon_deg);
-        let dr = run_navigation(&bundle, &frame, &params, Mode::Dr).map_err(StageError::failed)?;
-        ctx.progress(1, 4);
-        let aided =
-            run_navigation(&bundle, &frame, &params, Mode::Aided).map_err(StageError::failed)?;
+        // The DR and aided filters and the Φ table are independent runs over the bundle.
+        let (dr, (aided, table)) = rayon::join(
+            || run_navigation(&bundle, &frame, &params, Mode::Dr),
+            || {
+                rayon::join(
+                    || run_navigation(&bundle, &frame, &params, Mode::Aided),
+                    || phi_table(&bundle, &frame, &params, &params.phi_table_intervals_s),
+                )
+            },
+        );
+        let (dr, aided, table) = (
+            dr.map_err(StageError::failed)?,
+            aided.map_err(StageError::failed)?,
+            table.map_err(StageError::failed)?,
+        );
         ctx.progress(2, 4);
         let art = ctx.artifact_dir;
         navtable(&dr).write_csv(&art.join(DR_FILE))?;
         navtable(&aided).write_csv(&art.join(AIDED_FILE))?;
         write_depth_csv(&dr, &art.join(DEPTH_FILE))?;
-        let table = phi_table(&bundle, &frame, &params, &params.phi_table_intervals_s)
-            .map_err(StageError::failed)?;
         seachange_core::atomic::write_atomic(&art.join(PHI_FILE), table.to_csv().as_bytes())?;
         ctx.progress(3, 4);
         for f in [DR_FILE, AIDED_FILE, PHI_FILE] {
