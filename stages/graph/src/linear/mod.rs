@@ -333,46 +333,55 @@ impl System {
     /// column-major n × k): the factor is only read, so solves of independent right-hand sides
     /// can run in parallel, each with the bits of a sequential solve.
     pub(crate) fn solve_detached(&self, rhs: &mut [f64], k: usize) -> Result<(), GraphError> {
-        if rhs.len() != self.n * k {
-            return Err(LinearError::RhsLength {
-                len: rhs.len(),
-                n: self.n,
-                k,
-            }
-            .into());
-        }
         let mut buffer = MemBuffer::new(self.symbolic.solve_in_place_scratch::<f64>(k, Par::Seq));
-        let llt = faer::sparse::linalg::cholesky::LltRef::<'_, usize, f64>::new(
-            &self.symbolic,
-            &self.l_values,
-        );
-        let m = MatMut::from_column_major_slice_mut(rhs, self.n, k);
-        llt.solve_in_place_with_conj(Conj::No, m, Par::Seq, MemStack::new(&mut buffer));
-        Ok(())
+        let stack = MemStack::new(&mut buffer);
+        llt_solve(
+            (&self.symbolic, &self.l_values, self.n),
+            rhs,
+            k,
+            Par::Seq,
+            stack,
+        )
     }
 
     /// Solve with the last factorisation, in place; `rhs` is column-major n × k.
     pub(crate) fn solve_in_place(&mut self, rhs: &mut [f64], k: usize) -> Result<(), GraphError> {
-        if rhs.len() != self.n * k {
-            return Err(LinearError::RhsLength {
-                len: rhs.len(),
-                n: self.n,
-                k,
-            }
-            .into());
-        }
         if k > self.buffer_rhs {
             self.buffer = Scratch(MemBuffer::new(Self::scratch(&self.symbolic, self.par, k)));
             self.buffer_rhs = k;
         }
-        let llt = faer::sparse::linalg::cholesky::LltRef::<'_, usize, f64>::new(
-            &self.symbolic,
-            &self.l_values,
-        );
-        let m = MatMut::from_column_major_slice_mut(rhs, self.n, k);
-        llt.solve_in_place_with_conj(Conj::No, m, self.par, MemStack::new(&mut self.buffer.0));
-        Ok(())
+        let stack = MemStack::new(&mut self.buffer.0);
+        llt_solve(
+            (&self.symbolic, &self.l_values, self.n),
+            rhs,
+            k,
+            self.par,
+            stack,
+        )
     }
+}
+
+/// `H X = rhs` in place with the factor (`symbolic`, `l_values`) of the n-unknown system,
+/// `rhs` column-major n × k, on `stack`.
+fn llt_solve(
+    (symbolic, l_values, n): (&SymbolicCholesky<usize>, &[f64], usize),
+    rhs: &mut [f64],
+    k: usize,
+    par: Par,
+    stack: &mut MemStack,
+) -> Result<(), GraphError> {
+    if rhs.len() != n * k {
+        return Err(LinearError::RhsLength {
+            len: rhs.len(),
+            n,
+            k,
+        }
+        .into());
+    }
+    let llt = faer::sparse::linalg::cholesky::LltRef::<'_, usize, f64>::new(symbolic, l_values);
+    let m = MatMut::from_column_major_slice_mut(rhs, n, k);
+    llt.solve_in_place_with_conj(Conj::No, m, par, stack);
+    Ok(())
 }
 
 #[cfg(test)]
