@@ -174,22 +174,26 @@ impl Encoder<'_> {
             ) else {
                 continue;
             };
-            let gps_time = adjusted_gps_time(t);
+            let ping = (src.session_id, adjusted_gps_time(t));
             for i in lo as usize..hi as usize {
-                let Some(mut r) = self.record(base + i, pings, i)? else {
+                let Some(r) = self.record(base + i, pings, i, ping)? else {
                     continue;
                 };
-                r.point_source_id = src.session_id;
-                r.gps_time = gps_time;
                 push_record(&mut out, &r, &self.transforms).map_err(las_err(self.tmp))?;
             }
         }
         Ok(out)
     }
 
-    /// Sounding `k` of `pts` (beam sample `i` of `pings`) as a record (point source id and
-    /// GPS time left 0), or `None` when the grid does not count it.
-    fn record(&self, k: usize, pings: &Pings, i: usize) -> Result<Option<Record>, GridError> {
+    /// Sounding `k` of `pts` (beam sample `i` of `pings`, of the ping with point source id and
+    /// GPS time `ping`) as a record, or `None` when the grid does not count it.
+    fn record(
+        &self,
+        k: usize,
+        pings: &Pings,
+        i: usize,
+        (point_source_id, gps_time): (u16, f64),
+    ) -> Result<Option<Record>, GridError> {
         let pts = self.pts;
         let (Some(&n), Some(&e), Some(&d), Some(&s), Some(&beam)) = (
             pts.north_m.get(k),
@@ -224,8 +228,8 @@ impl Encoder<'_> {
             } else {
                 0.0
             },
-            point_source_id: 0,
-            gps_time: 0.0,
+            point_source_id,
+            gps_time,
             sigma_m: s,
             beam,
         }))
