@@ -26,15 +26,21 @@
 //! the predicted offset-removed covariance (`nees`, 2 dof: 2 when calibrated); slam's own
 //! graph also has the USBL/LBL, which can only make its error smaller than predicted.
 
+mod link_model;
+
+pub use link_model::{LinkModel, link_information};
+
 use crate::MatchabilityError;
 use crate::chain_graph::{ChainGraph, MIN_CHAIN_VAR_M2, Marginals, nees, rms_sigma_m};
 use crate::metrics::WindowMetrics;
 use crate::submaps::SubmapRow;
+use link_model::internal_growth_m2;
 use nalgebra::{Matrix2, Vector2};
 use seachange_core::atomic::write_atomic_with;
 use seachange_core::csv_columns::{number, read_csv_columns};
 use seachange_core::navtable::NavTable;
 use seachange_core::robust::median;
+use seachange_slam::slam::internal_growth_covariance;
 use serde::Serialize;
 use std::io::Write;
 use std::path::Path;
@@ -258,59 +264,6 @@ fn dr_chain(nodes: &[Node]) -> ChainGraph {
     }
 }
 
-/// What a predicted link's noise model needs besides the windows.
-#[derive(Debug, Clone, Copy)]
-pub struct LinkModel<'a> {
-    /// The DR navigation (its σ gives each submap's internal growth).
-    pub dr: &'a NavTable,
-    /// Slam's link floor σ_f, m (`seachange_slam::slam::link_sigma_floor_m`).
-    pub sigma_floor_m: f64,
-    /// Cells of a full window.
-    pub window_cells: f64,
-}
-
-/// Growth of the DR variance (north, east) from the first to the last ping of `w`'s submap,
-/// m² (0 where the DR has no σ there).
-fn internal_growth_m2(w: &SubmapRow, dr: &NavTable) -> [f64; 2] {
-    match (
-        var_at(dr, w.span.first_ping_time_s),
-        var_at(dr, w.span.last_ping_time_s),
-    ) {
-        (Some(a), Some(b)) => [(b[0] - a[0]).max(0.0), (b[1] - a[1]).max(0.0)],
-        _ => [0.0; 2],
-    }
-}
-
-/// A predicted link's information under slam's link noise model: each observed direction
-/// (eigenvalue λ > 0 of `windows_info`) no more certain than `floor_m`, plus one third of the
-/// two submaps' internal DR growth `growth_m2` (north, east) on the covariance. With one
-/// direction unobserved the information stays along the other, `u uᵀ / (σ² + uᵀ G u)` (the
-/// limit of the sum as the unobserved variance grows without bound).
-pub fn link_information(
-    windows_info: &Matrix2<f64>,
-    floor_m: f64,
-    growth_m2: [f64; 2],
-) -> Matrix2<f64> {
-    let g = Matrix2::new(growth_m2[0] / 3.0, 0.0, 0.0, growth_m2[1] / 3.0);
-    let eig = nalgebra::SymmetricEigen::new(*windows_info);
-    let floor2 = floor_m * floor_m;
-    let observed: Vec<(f64, Vector2<f64>)> = (0..2)
-        .filter(|&k| eig.eigenvalues[k].is_finite() && eig.eigenvalues[k] > 0.0)
-        .map(|k| {
-            let u: Vector2<f64> = eig.eigenvectors.column(k).into_owned();
-            ((1.0 / eig.eigenvalues[k]).max(floor2), u)
-        })
-        .collect();
-    match observed.as_slice() {
-        [(v, u)] => u * u.transpose() / (v + (u.transpose() * g * u)[(0, 0)]),
-        [(v0, u0), (v1, u1)] => {
-            let cov = u0 * u0.transpose() * *v0 + u1 * u1.transpose() * *v1 + g;
-            cov.try_inverse().unwrap_or_else(Matrix2::zeros)
-        }
-        _ => Matrix2::zeros(),
-    }
-}
-
 /// The predicted and registered graphs: `dr_graph` plus the accepted `links` between submaps
 /// in `nodes`, and the number of predicted links per node.
 struct LinkedGraphs {
@@ -369,7 +322,7 @@ fn link_graphs(
         let info = link_information(
             &windows_info,
             model.sigma_floor_m,
-            [ga[0] + gb[0], ga[1] + gb[1]],
+            &internal_growth_covariance(ga, gb),
         );
         g.predicted.links.push((a, b, info));
         g.per_submap[a] += 1;

@@ -242,6 +242,14 @@ fn internal_growth_m2(dr: &NavSolution, m: &Submap) -> [f64; 2] {
     }
 }
 
+/// The horizontal covariance the internal DR growth `ga`, `gb` (north, east, m², as
+/// [`internal_growth_m2`]) of a link's two submaps adds to the link: one third of each growth
+/// per axis (the variance of a Wiener process's mean). Matchability's predicted links add the
+/// same.
+pub fn internal_growth_covariance(ga: [f64; 2], gb: [f64; 2]) -> nalgebra::Matrix2<f64> {
+    nalgebra::Matrix2::new((ga[0] + gb[0]) / 3.0, 0.0, 0.0, (ga[1] + gb[1]) / 3.0)
+}
+
 /// DR pose and horizontal variance at an arbitrary time, interpolated between pings.
 fn dr_at(dr: &NavSolution, t: f64) -> Option<(BodyPose, [f64; 3])> {
     let i = bracket(&dr.time_s, t)?;

@@ -121,14 +121,16 @@ fn the_view_is_the_dr_chain_plus_the_predicted_links() {
 #[test]
 fn predicted_links_follow_slams_link_noise_model() {
     let close = |a: &Matrix2<f64>, b: &Matrix2<f64>| (a - b).abs().max() <= 1e-9 * b.abs().max();
+    // The growth of both submaps together, as slam adds it to a link.
+    let grow = |g: [f64; 2]| internal_growth_covariance(g, [0.0; 2]);
     // Isotropic 1 cm windows: no floor, no growth → unchanged.
     let info = Matrix2::identity() * 1e4;
-    assert!(close(&link_information(&info, 0.0, [0.0; 2]), &info));
+    assert!(close(&link_information(&info, 0.0, &grow([0.0; 2])), &info));
     // A 2 cm floor caps both directions at 1/(2 cm)².
-    let capped = link_information(&info, 0.02, [0.0; 2]);
+    let capped = link_information(&info, 0.02, &grow([0.0; 2]));
     assert!(close(&capped, &(Matrix2::identity() * 2500.0)));
     // Growth of 3e-4 m² north over both submaps adds 1e-4 m² to the north variance.
-    let grown = link_information(&info, 0.0, [3e-4, 0.0]);
+    let grown = link_information(&info, 0.0, &grow([3e-4, 0.0]));
     assert!(close(&grown, &Matrix2::new(5e3, 0.0, 0.0, 1e4)));
     // Correlated information: Σ = Λ⁻¹ + G exactly (no eigenvalue at the floor).
     let corr = Matrix2::new(4e4, 1e4, 1e4, 2e4);
@@ -136,17 +138,17 @@ fn predicted_links_follow_slams_link_noise_model() {
     let want = (corr.try_inverse().unwrap() + Matrix2::new(g[0] / 3.0, 0.0, 0.0, g[1] / 3.0))
         .try_inverse()
         .unwrap();
-    assert!(close(&link_information(&corr, 0.001, g), &want));
+    assert!(close(&link_information(&corr, 0.001, &grow(g)), &want));
     // Information along 30° only (ripples): it stays there, 1/(σ² + uᵀGu).
     let (c, s) = (30f64.to_radians().cos(), 30f64.to_radians().sin());
     let u = Vector2::new(c, s);
     let rank1 = u * u.transpose() * 1e4;
-    let got = link_information(&rank1, 0.02, [3e-4, 3e-4]);
+    let got = link_information(&rank1, 0.02, &grow([3e-4, 3e-4]));
     let want = u * u.transpose() / (4e-4 + 1e-4);
     assert!(close(&got, &want), "{got} vs {want}");
     // No information: none.
     assert_eq!(
-        link_information(&Matrix2::zeros(), 0.02, [1.0; 2]),
+        link_information(&Matrix2::zeros(), 0.02, &grow([1.0; 2])),
         Matrix2::zeros()
     );
 }

@@ -2,13 +2,16 @@
 //! the new (or moved, retryable) pairs, and a solve whenever the accepted link set changes.
 
 use super::problem::{Problem, Solved, Unfinished};
-use super::{Link, SlamError, SlamParams, dr_relative_cov, internal_growth_m2, world_from_level};
+use super::{
+    Link, SlamError, SlamParams, dr_relative_cov, internal_growth_covariance, internal_growth_m2,
+    world_from_level,
+};
 use crate::misalignment;
 use crate::pairs::{self, Candidate};
 use crate::pose4::Pose4;
 use crate::registration::{self, LinkReason, Prior, RegistrationParams};
 use crate::submaps::Submap;
-use nalgebra::{Matrix2, SMatrix};
+use nalgebra::SMatrix;
 use rayon::prelude::*;
 use seachange_nav::NavSolution;
 use std::collections::{BTreeMap, BTreeSet};
@@ -128,12 +131,7 @@ impl Registrar<'_> {
         if r.accepted() {
             let g = |m: &Submap| internal_growth_m2(self.dr, m);
             let (ga, gb) = (g(&maps[c.a]), g(&maps[c.b]));
-            r.add_horizontal_covariance(&Matrix2::new(
-                (ga[0] + gb[0]) / 3.0,
-                0.0,
-                0.0,
-                (ga[1] + gb[1]) / 3.0,
-            ));
+            r.add_horizontal_covariance(&internal_growth_covariance(ga, gb));
         }
         Some((
             (c.a, c.b),
