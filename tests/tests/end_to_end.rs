@@ -95,8 +95,9 @@ fn tiny_survey_end_to_end_against_truth() {
     }
     // The information view (issue 13): the links predicted from matchability shrink the
     // offset-removed σ below dead reckoning's, the DR chain is calibrated against truth, and
-    // the predicted σ is within a factor ~3 of SLAM's achieved error (tiny, seeds 7/8,
-    // 2026-12-17: DR NEES 1.24/1.72, predicted NEES 6.96/4.68; 2 when calibrated).
+    // the predicted σ is calibrated against SLAM's achieved error (tiny, seeds 7/8,
+    // 2026-12-18: predicted NEES 2.27/2.11, DR 1.02/1.45; 2 when calibrated; without the
+    // session-wide rotation and scale modes 4–7, with the windows' information alone 6.96/4.68).
     for s in ["pre", "post"] {
         let i = &summary["sessions"][s]["matchability"]["information"];
         let get = |k: &str| i[k].as_f64().unwrap_or(f64::NAN);
@@ -111,7 +112,7 @@ fn tiny_survey_end_to_end_against_truth() {
             "{i}"
         );
         assert!((0.5..=4.0).contains(&get("dr_nees_mean")), "{i}");
-        assert!((0.5..=18.0).contains(&get("nees_mean")), "{i}");
+        assert!((1.0..=4.0).contains(&get("nees_mean")), "{i}");
     }
     let slam_consistency = summary["sessions"]["pre"]["consistency_m"]["slam"]["median"]
         .as_f64()

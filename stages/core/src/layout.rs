@@ -76,6 +76,8 @@ pub mod slam_links {
         DISTINCTIVENESS = "distinctiveness",
         MAHALANOBIS2 = "mahalanobis2",
         SOLVER_WEIGHT = "solver_weight",
+        MISALIGNMENT_JACOBIAN_X = "misalignment_jacobian_x_m_per_rad",
+        MISALIGNMENT_JACOBIAN_Y = "misalignment_jacobian_y_m_per_rad",
     }
 }
 

@@ -15,7 +15,8 @@
 //!   link floor σ_f (`[slam] registration.min_sigma_m` or the sonar's range noise), and the
 //!   submaps' internal DR growth `G = (g_a + g_b)/3` (g = growth of the DR variance from a
 //!   submap's first to its last ping, per axis) added to the covariance, as slam adds it to a
-//!   registered link: `Σ = U diag(max(1/λᵢ, σ_f²)) Uᵀ + G` over the observed directions;
+//!   registered link, and slam's DVL-misalignment term `σ_m² J Jᵀ` (`J` from `links.csv`):
+//!   `Σ = U diag(max(1/λᵢ, σ_f²)) Uᵀ + G + σ_m² J Jᵀ` over the observed directions;
 //! * **registered**: the same links with the registration's own `sigma_x_m`/`sigma_y_m`
 //!   (`inf` = no information).
 //!
@@ -24,11 +25,15 @@
 //! covariance of `δₖ − mean δ`. With truth, the SLAM error at each submap's middle time
 //! (navigation_slam.csv − truth, offset removed over the submaps compared) is scored against
 //! the predicted offset-removed covariance (`nees`, 2 dof: 2 when calibrated); slam's own
-//! graph also has the USBL/LBL, which can only make its error smaller than predicted.
+//! graph also has the USBL/LBL, which can only make its error smaller than predicted. Every
+//! graph's offset-removed covariance also carries the session-wide rotation and scale of the
+//! track that no link observes ([`RigidModes`]: heading bias, DVL misalignment, DVL scale).
 
 mod link_model;
+mod rigid_modes;
 
 pub use link_model::{LinkModel, link_information};
+pub use rigid_modes::RigidModes;
 
 use crate::MatchabilityError;
 use crate::chain_graph::{ChainGraph, MIN_CHAIN_VAR_M2, Marginals, nees, rms_sigma_m};
@@ -59,6 +64,9 @@ pub struct AcceptedLink {
     pub sigma_m: [f64; 2],
     /// Overlapping cells at the finest level.
     pub overlap_cells: f64,
+    /// Bias of the link offset per radian of DVL yaw misalignment (slam's
+    /// `misalignment_jacobian_*_m_per_rad`, north/east), m/rad; NaN where slam has none.
+    pub misalignment_jacobian_m: [f64; 2],
 }
 
 /// A submap's (SLAM, DR) horizontal errors against truth (north, east), m.
@@ -76,6 +84,8 @@ pub fn read_accepted_links(path: &Path) -> Result<Vec<AcceptedLink>, Matchabilit
             l::SIGMA_X_M,
             l::SIGMA_Y_M,
             l::OVERLAP_CELLS,
+            l::MISALIGNMENT_JACOBIAN_X,
+            l::MISALIGNMENT_JACOBIAN_Y,
         ],
     )
     .map_err(MatchabilityError::Input)?;
@@ -99,6 +109,7 @@ pub fn read_accepted_links(path: &Path) -> Result<Vec<AcceptedLink>, Matchabilit
             b,
             sigma_m: [number(&r[3]), number(&r[4])],
             overlap_cells: number(&r[5]),
+            misalignment_jacobian_m: [number(&r[6]), number(&r[7])],
         });
     }
     Ok(out)
@@ -322,7 +333,7 @@ fn link_graphs(
         let info = link_information(
             &windows_info,
             model.sigma_floor_m,
-            &internal_growth_covariance(ga, gb),
+            &(internal_growth_covariance(ga, gb) + model.misalignment_covariance(l)),
         );
         g.predicted.links.push((a, b, info));
         g.per_submap[a] += 1;
@@ -507,10 +518,22 @@ pub fn information_view(
     let linked = link_graphs(windows, links, &nodes, &dr_graph, model);
     summary.links_predicted = linked.links_predicted;
     let errors = truth_errors(&nodes, dr, slam, truth);
+    let positions: Vec<[f64; 2]> = nodes.iter().map(|n| windows[n.0].ned_m).collect();
+    let member: Vec<bool> = (0..nodes.len())
+        .map(|k| errors.over.is_empty() || errors.over[k])
+        .collect();
+    let modes = model.rigid_modes.covariances(&positions, &member);
+    let solve = |g: &ChainGraph| -> Result<Marginals, MatchabilityError> {
+        let mut m = g.marginals(&errors.over)?;
+        for (r, c) in m.relative.iter_mut().zip(&modes) {
+            *r += c;
+        }
+        Ok(m)
+    };
     let solved = Solved {
-        dr: dr_graph.marginals(&errors.over)?,
-        predicted: linked.predicted.marginals(&errors.over)?,
-        registered: linked.registered.marginals(&errors.over)?,
+        dr: solve(&dr_graph)?,
+        predicted: solve(&linked.predicted)?,
+        registered: solve(&linked.registered)?,
     };
     let (rows, samples) = information_rows(
         windows,

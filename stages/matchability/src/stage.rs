@@ -4,7 +4,8 @@
 //! table `matchability_<method>.csv`, published to `sessions/<s>/`.
 
 use crate::information_view::{
-    InformationSummary, LinkModel, information_view, read_accepted_links, write_information_csv,
+    InformationSummary, LinkModel, RigidModes, information_view, read_accepted_links,
+    write_information_csv,
 };
 use crate::links::accepted_residual_rms;
 use crate::map::matchability_map;
@@ -146,19 +147,29 @@ fn truth_trajectory(
     }
 }
 
-/// The smallest 1-σ slam lets a link of this session report: its `[slam]` registration floor
-/// or the session's sonar range noise ([`seachange_slam::slam::link_sigma_floor_m`]).
-fn link_sigma_floor(ctx: &StageContext<'_>) -> Result<f64, StageError> {
+/// Slam's link noise parameters for this session: the smallest 1-σ a link reports (its
+/// `[slam]` registration floor or the sonar range noise,
+/// [`seachange_slam::slam::link_sigma_floor_m`]), the DVL yaw-misalignment 1-σ
+/// ([`seachange_slam::slam::link_misalignment_sigma_rad`]), and the session-wide rotation
+/// (heading σ and misalignment σ in quadrature) and scale (`noise.dvl_scale`) no link observes.
+fn link_noise(ctx: &StageContext<'_>) -> Result<(f64, f64, RigidModes), StageError> {
     let v = seachange_slam::SlamStage
         .resolve_params(&ctx.site.doc)
         .map_err(|e| StageError::Params(e.to_string()))?;
     let slam: seachange_slam::slam::SlamParams =
         serde_json::from_value(v).map_err(|e| StageError::Params(e.to_string()))?;
-    let meta = seachange_survey::artifact::read_ingested_meta(ctx.input("ingest")?)
-        .map_err(StageError::failed)?;
-    Ok(seachange_slam::slam::link_sigma_floor_m(
-        &slam,
-        meta.noise.range_m,
+    let noise = seachange_survey::artifact::read_ingested_meta(ctx.input("ingest")?)
+        .map_err(StageError::failed)?
+        .noise;
+    let misalignment = seachange_slam::slam::link_misalignment_sigma_rad(&slam, noise.heading_deg);
+    let modes = RigidModes {
+        rotation_sigma_rad: noise.heading_deg.to_radians().hypot(misalignment),
+        scale_sigma: noise.dvl_scale,
+    };
+    Ok((
+        seachange_slam::slam::link_sigma_floor_m(&slam, noise.range_m),
+        misalignment,
+        modes,
     ))
 }
 
@@ -185,10 +196,13 @@ fn information_table(
     let truth = truth_trajectory(ctx, session)?;
     let cell_m = model.params.cell_m.max(raster.spec.cell_m);
     let side = WindowLattice::new(0.0, 0.0, model.params.window_m, cell_m).cells as f64;
+    let (sigma_floor_m, misalignment_sigma_rad, rigid_modes) = link_noise(ctx)?;
     let link_model = LinkModel {
         dr: &dr,
-        sigma_floor_m: link_sigma_floor(ctx)?,
+        sigma_floor_m,
         window_cells: side * side,
+        misalignment_sigma_rad,
+        rigid_modes,
     };
     let (rows, summary) = information_view(windows, &links, &link_model, &slam_nav, truth.as_ref())
         .map_err(StageError::failed)?;
@@ -203,7 +217,7 @@ impl Stage for MatchabilityStage {
         "matchability"
     }
     fn version(&self) -> u32 {
-        2
+        3
     }
     fn package(&self) -> &'static str {
         env!("CARGO_PKG_NAME")

@@ -58,18 +58,19 @@ pub fn link_jacobian(a: &Submap, b: &Submap, a_from_b_xy: [f64; 2]) -> Option<[f
     (n > 0).then(|| [sx / n as f64, sy / n as f64])
 }
 
+/// The link-offset covariance `σ² J Jᵀ` (horizontal, m²) of an alignment error of 1-σ
+/// `sigma_rad` on a link with jacobian `J` (m/rad).
+pub fn covariance(jacobian: [f64; 2], sigma_rad: f64) -> Matrix2<f64> {
+    let j = Vector2::new(jacobian[0], jacobian[1]);
+    j * j.transpose() * (sigma_rad * sigma_rad)
+}
+
 /// Add the link-offset uncertainty of an alignment error of 1-σ `sigma_rad` to a link:
-/// covariance `Σ' = Σ + σ² J Jᵀ` (horizontal block) in the rank-safe information form
-/// `Λ' = Λ (I + S Λ)⁻¹`, `S = σ² J Jᵀ`; unobserved directions stay unobserved. The 1-σ of
-/// finite horizontal axes grow by `σ |J_axis|` in quadrature.
+/// covariance `Σ' = Σ + σ² J Jᵀ` (horizontal block, [`covariance`]) in the rank-safe
+/// information form `Λ' = Λ (I + S Λ)⁻¹`, `S = σ² J Jᵀ`; unobserved directions stay
+/// unobserved. The 1-σ of finite horizontal axes grow by `σ |J_axis|` in quadrature.
 pub fn inflate(reg: &mut crate::registration::Registration, jacobian: [f64; 2], sigma_rad: f64) {
-    let s = nalgebra::Matrix2::new(
-        jacobian[0] * jacobian[0],
-        jacobian[0] * jacobian[1],
-        jacobian[1] * jacobian[0],
-        jacobian[1] * jacobian[1],
-    ) * (sigma_rad * sigma_rad);
-    reg.add_horizontal_covariance(&s);
+    reg.add_horizontal_covariance(&covariance(jacobian, sigma_rad));
 }
 
 /// One link's contribution: `J`, the disagreement `d` with DR, the horizontal link

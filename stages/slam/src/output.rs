@@ -56,9 +56,10 @@ pub fn write_links(path: &Path, r: &SlamResult) -> Result<(), CoreError> {
         for l in &r.links {
             let g = &l.registration;
             let p = &g.a_from_b;
+            let jacobian = l.misalignment_jacobian_m.unwrap_or([f64::NAN; 2]);
             writeln!(
                 w,
-                "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+                "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
                 l.a,
                 l.b,
                 u8::from(g.accepted()),
@@ -79,7 +80,9 @@ pub fn write_links(path: &Path, r: &SlamResult) -> Result<(), CoreError> {
                 l.candidate_overlap,
                 g.distinctiveness,
                 g.mahalanobis2,
-                l.solver_weight
+                l.solver_weight,
+                jacobian[0],
+                jacobian[1]
             )?;
         }
         Ok(())

@@ -154,6 +154,10 @@ pub struct Link {
     pub registration: Registration,
     /// Final robust weight in the solve (1 = fully trusted), NaN when not in the graph.
     pub solver_weight: f64,
+    /// Bias of the registered offset per radian of DVL yaw misalignment
+    /// ([`misalignment::link_jacobian`], m/rad, level-frame x/y) of an accepted 3-DoF link;
+    /// `None` otherwise or without swath vectors in the overlap.
+    pub misalignment_jacobian_m: Option<[f64; 2]>,
 }
 
 /// An LBL beacon estimate.
@@ -359,7 +363,7 @@ fn estimate_misalignment(r: &SlamResult) -> Option<misalignment::Estimate> {
         .filter_map(|l| {
             let (a, b) = (r.submaps.get(l.a)?, r.submaps.get(l.b)?);
             let t = &l.registration.a_from_b;
-            let jacobian = misalignment::link_jacobian(a, b, [t.x_m, t.y_m])?;
+            let jacobian = l.misalignment_jacobian_m?;
             let pa = r.dr_covariance_at_origin.get(l.a)?;
             let pb = r.dr_covariance_at_origin.get(l.b)?;
             let c = dr_relative_cov(pa, pb);
@@ -411,7 +415,7 @@ fn run_slam_pass(
         maps: &maps,
         dr_origins: maps.iter().map(|m| m.origin).collect(),
         registration: link_registration_params(params, bundle),
-        alignment_sigma_rad: bundle.meta.noise.heading_deg.to_radians(),
+        alignment_sigma_rad: link_misalignment_sigma_rad(params, bundle.meta.noise.heading_deg),
         with_yaw,
     };
     let (cache, solved, rounds) = registrar.rounds(&prob)?;
@@ -552,6 +556,18 @@ pub fn link_sigma_floor_m(params: &SlamParams, range_m: f64) -> f64 {
         range_m
     } else {
         floor
+    }
+}
+
+/// 1-σ of the DVL yaw misalignment a 3-DoF link's covariance allows for
+/// ([`misalignment::inflate`]), rad: the heading sensor's σ (session.toml
+/// `noise.heading_deg`), 0 with `alignment_uncertainty = false` (matchability's predicted links
+/// use the same).
+pub fn link_misalignment_sigma_rad(params: &SlamParams, heading_deg: f64) -> f64 {
+    if params.alignment_uncertainty {
+        heading_deg.to_radians()
+    } else {
+        0.0
     }
 }
 

@@ -1,7 +1,8 @@
 //! Slam's link noise model applied to a predicted link (see the information view's module
-//! docs): the link floor and the submaps' internal DR growth.
+//! docs): the link floor, the submaps' internal DR growth and the DVL misalignment's `σ² J Jᵀ`;
+//! and the session-wide modes no link observes.
 
-use super::var_at;
+use super::{AcceptedLink, RigidModes, var_at};
 use crate::submaps::SubmapRow;
 use nalgebra::{Matrix2, Vector2};
 use seachange_core::navtable::NavTable;
@@ -15,6 +16,25 @@ pub struct LinkModel<'a> {
     pub sigma_floor_m: f64,
     /// Cells of a full window.
     pub window_cells: f64,
+    /// Slam's DVL yaw-misalignment 1-σ, rad
+    /// (`seachange_slam::slam::link_misalignment_sigma_rad`).
+    pub misalignment_sigma_rad: f64,
+    /// The session-wide rotation and scale no link observes, added to every graph's
+    /// offset-removed marginal ([`RigidModes`]).
+    pub rigid_modes: RigidModes,
+}
+
+impl LinkModel<'_> {
+    /// The link-offset covariance of the DVL yaw misalignment slam adds to link `l`,
+    /// `σ² J Jᵀ` (`seachange_slam::misalignment::covariance`); zero where slam has no `J`.
+    pub fn misalignment_covariance(&self, l: &AcceptedLink) -> Matrix2<f64> {
+        let j = l.misalignment_jacobian_m;
+        if j.iter().all(|v| v.is_finite()) {
+            seachange_slam::misalignment::covariance(j, self.misalignment_sigma_rad)
+        } else {
+            Matrix2::zeros()
+        }
+    }
 }
 
 /// Growth of the DR variance (north, east) from the first to the last ping of `w`'s submap,

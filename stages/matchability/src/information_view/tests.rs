@@ -56,6 +56,7 @@ fn the_view_is_the_dr_chain_plus_the_predicted_links() {
             b: 2,
             sigma_m: [f64::INFINITY; 2],
             overlap_cells: w.coverage * cells,
+            misalignment_jacobian_m: [f64::NAN; 2],
         },
         // Touches a submap without a scored window: registered only.
         AcceptedLink {
@@ -63,6 +64,7 @@ fn the_view_is_the_dr_chain_plus_the_predicted_links() {
             b: 2,
             sigma_m: [0.05, f64::INFINITY],
             overlap_cells: 100.0,
+            misalignment_jacobian_m: [f64::NAN; 2],
         },
     ];
     let (dr, slam) = (nav([0.0; 2], 0.2), nav([0.3, -0.1], 0.0));
@@ -71,6 +73,8 @@ fn the_view_is_the_dr_chain_plus_the_predicted_links() {
         dr: &dr,
         sigma_floor_m: 0.0,
         window_cells: cells,
+        misalignment_sigma_rad: 0.0,
+        rigid_modes: RigidModes::default(),
     };
     let (rows, s) = information_view(&windows, &links, &lm, &slam, Some(&truth)).unwrap();
     assert_eq!(rows.len(), 3);
@@ -159,16 +163,19 @@ fn accepted_links_are_read_and_bad_ids_refused() {
     let p = dir.path().join("links.csv");
     std::fs::write(
         &p,
-        "a,b,accepted,sigma_x_m,sigma_y_m,overlap_cells\n0,1,1,0.02,inf,500\n1,2,0,inf,inf,0\n",
+        "a,b,accepted,sigma_x_m,sigma_y_m,overlap_cells,misalignment_jacobian_x_m_per_rad,\
+         misalignment_jacobian_y_m_per_rad\n0,1,1,0.02,inf,500,2.5,-0.5\n1,2,0,inf,inf,0,NaN,NaN\n",
     )
     .unwrap();
     let l = read_accepted_links(&p).unwrap();
     assert_eq!(l.len(), 1);
     assert_eq!((l[0].a, l[0].b, l[0].overlap_cells), (0, 1, 500.0));
     assert!(l[0].sigma_m[1].is_infinite());
+    assert_eq!(l[0].misalignment_jacobian_m, [2.5, -0.5]);
     std::fs::write(
         &p,
-        "a,b,accepted,sigma_x_m,sigma_y_m,overlap_cells\nx,1,1,0,0,0\n",
+        "a,b,accepted,sigma_x_m,sigma_y_m,overlap_cells,misalignment_jacobian_x_m_per_rad,\
+         misalignment_jacobian_y_m_per_rad\nx,1,1,0,0,0,0,0\n",
     )
     .unwrap();
     assert!(
@@ -223,12 +230,14 @@ fn links_are_registered_always_and_predicted_with_both_windows() {
             b: 2,
             sigma_m: [0.5, f64::INFINITY],
             overlap_cells: f64::NAN,
+            misalignment_jacobian_m: [f64::NAN; 2],
         },
         AcceptedLink {
             a: 1,
             b: 2,
             sigma_m: [0.1; 2],
             overlap_cells: 10.0,
+            misalignment_jacobian_m: [f64::NAN; 2],
         },
         // Unknown submap: skipped.
         AcceptedLink {
@@ -236,6 +245,7 @@ fn links_are_registered_always_and_predicted_with_both_windows() {
             b: 2,
             sigma_m: [0.1; 2],
             overlap_cells: 10.0,
+            misalignment_jacobian_m: [f64::NAN; 2],
         },
     ];
     let dr = nav([0.0; 2], 0.0);
@@ -243,6 +253,8 @@ fn links_are_registered_always_and_predicted_with_both_windows() {
         dr: &dr,
         sigma_floor_m: 0.0,
         window_cells: 100.0,
+        misalignment_sigma_rad: 0.0,
+        rigid_modes: RigidModes::default(),
     };
     let g = link_graphs(&windows, &links, &nodes, &dr_chain(&nodes), &lm);
     assert_eq!(g.links_predicted, 1);
@@ -254,6 +266,23 @@ fn links_are_registered_always_and_predicted_with_both_windows() {
     // and the submaps have no internal growth).
     let want = window_information(&w);
     assert!((g.predicted.links[0].2 - want).abs().max() <= 1e-9 * want.abs().max());
+    // With slam's misalignment J on the link, σ² J Jᵀ joins the covariance; without J or with
+    // σ = 0 nothing changes.
+    let mut with_j = links;
+    with_j[0].misalignment_jacobian_m = [2.0, -1.0];
+    let sigma_rad = 0.01;
+    let lm_j = LinkModel {
+        misalignment_sigma_rad: sigma_rad,
+        ..lm
+    };
+    let gj = link_graphs(&windows, &with_j, &nodes, &dr_chain(&nodes), &lm_j);
+    let j = nalgebra::Vector2::new(2.0, -1.0);
+    let cov = want.try_inverse().unwrap() + j * j.transpose() * (sigma_rad * sigma_rad);
+    let want_j = cov.try_inverse().unwrap();
+    assert!((gj.predicted.links[0].2 - want_j).abs().max() <= 1e-9 * want_j.abs().max());
+    assert!(want_j.determinant() < 0.99 * want.determinant());
+    let g0 = link_graphs(&windows, &with_j, &nodes, &dr_chain(&nodes), &lm);
+    assert!((g0.predicted.links[0].2 - want).abs().max() <= 1e-9 * want.abs().max());
 }
 
 #[test]

@@ -120,11 +120,16 @@ impl Registrar<'_> {
         let mut r = registration::register(sa, sb, &prior, &self.registration);
         // Submap internal distortion from an unmodelled yaw misalignment of the DVL
         // relative to the heading sensor, 1-σ taken as the heading sensor's σ.
-        if r.accepted() && !with_yaw && self.params.alignment_uncertainty {
-            let t = [r.a_from_b.x_m, r.a_from_b.y_m];
-            if let Some(j) = misalignment::link_jacobian(&maps[c.a], &maps[c.b], t) {
-                misalignment::inflate(&mut r, j, self.alignment_sigma_rad);
-            }
+        let jacobian = (r.accepted() && !with_yaw)
+            .then(|| {
+                let t = [r.a_from_b.x_m, r.a_from_b.y_m];
+                misalignment::link_jacobian(&maps[c.a], &maps[c.b], t)
+            })
+            .flatten();
+        if let Some(j) = jacobian
+            && self.params.alignment_uncertainty
+        {
+            misalignment::inflate(&mut r, j, self.alignment_sigma_rad);
         }
         // The submaps' internal DR drift: their clouds are rigid only up to the DR
         // growth from each origin to its last ping.
@@ -144,6 +149,7 @@ impl Registrar<'_> {
                     candidate_overlap: c.overlap_fraction,
                     registration: r,
                     solver_weight: f64::NAN,
+                    misalignment_jacobian_m: jacobian,
                 },
             ),
         ))
@@ -207,6 +213,7 @@ pub(super) mod tests {
                 reason,
             ),
             solver_weight: f64::NAN,
+            misalignment_jacobian_m: None,
         }
     }
 
