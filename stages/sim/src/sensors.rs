@@ -103,6 +103,15 @@ pub struct Biases {
     pub range_spikes: u64,
 }
 
+impl Biases {
+    /// The rotation of the session's dead-reckoned map against truth that terrain cannot
+    /// observe, rad: the heading bias plus the DVL yaw misalignment (both turn the DR track;
+    /// `seachange_slam::link_truth` explains why registered links share it).
+    pub fn dr_frame_rotation_rad(&self) -> f64 {
+        (self.heading_bias_deg + self.dvl_misalignment_deg).to_radians()
+    }
+}
+
 fn normal(rng: &mut ChaCha8Rng) -> f64 {
     rng.sample(StandardNormal)
 }

@@ -56,10 +56,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut params = SlamParams::default();
     params.submaps.split_at_dvl_dropouts = std::env::var("MC_NO_DROPOUT_SPLIT").is_err();
     println!(
-        "| seed | dropouts | DR rms / max (m) | SLAM rms / max (m) | max/rms | worst after-dropout |e|/σ_rel | links | beyond 3σ | to dropout submaps |"
+        "| seed | dropouts | DR rms / max (m) | SLAM rms / max (m) | max/rms | worst after-dropout |e|/σ_rel | links | beyond 3σ (DR frame) | beyond 3σ (unrotated truth) | to dropout submaps |"
     );
-    println!("|---:|---:|---|---|---:|---:|---:|---:|---:|");
-    let (mut links, mut beyond, mut ratios) = (0, 0, Vec::new());
+    println!("|---:|---:|---|---|---:|---:|---:|---:|---:|---:|");
+    let (mut links, mut beyond, mut beyond_unrotated, mut ratios) = (0, 0, 0, Vec::new());
     for seed in 1..=runs {
         let (bundle, truth) = simulate_session(&scenario, session, seed)?;
         let frame = LocalFrame::new(truth.meta.origin_lat_deg, truth.meta.origin_lon_deg);
@@ -82,8 +82,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
         }
         let truth_ned = |t: f64| truth.pose_at(t).map(|p| [p.north_m, p.east_m, p.down_m]);
-        let le = accepted_link_errors(&r, &truth_ned);
+        // Judged in the DR frame (the truth rotated by the heading bias plus the DVL
+        // misalignment, which no link can observe; `link_truth`), and against the unrotated
+        // truth for comparison.
+        let le = accepted_link_errors(&r, &truth_ned, truth.biases().dr_frame_rotation_rad());
         let b = le.iter().filter(|l| l.beyond_3_sigma()).count();
+        let b_unrotated = accepted_link_errors(&r, &truth_ned, 0.0)
+            .iter()
+            .filter(|l| l.beyond_3_sigma())
+            .count();
         let touching = le
             .iter()
             .filter(|l| r.submaps[l.a].dropout || r.submaps[l.b].dropout)
@@ -115,9 +122,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
         links += le.len();
         beyond += b;
+        beyond_unrotated += b_unrotated;
         ratios.push(sm / sr);
         println!(
-            "| {seed} | {} | {dr:.3} / {dm:.3} | {sr:.3} / {sm:.3} | {:.1} | {worst:.1} | {} | {b} | {touching} |",
+            "| {seed} | {} | {dr:.3} / {dm:.3} | {sr:.3} / {sm:.3} | {:.1} | {worst:.1} | {} | {b} | {b_unrotated} | {touching} |",
             r.dropouts.len(),
             sm / sr,
             le.len()
@@ -125,9 +133,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     ratios.sort_by(f64::total_cmp);
     println!(
-        "median max/rms {:.2}; accepted links beyond 3σ: {beyond} of {links} ({:.2} %)",
+        "median max/rms {:.2}; accepted links beyond 3σ: {beyond} of {links} ({:.2} %) in the DR frame, {beyond_unrotated} ({:.2} %) against the unrotated truth",
         ratios.get(ratios.len() / 2).copied().unwrap_or(f64::NAN),
-        100.0 * beyond as f64 / links.max(1) as f64
+        100.0 * beyond as f64 / links.max(1) as f64,
+        100.0 * beyond_unrotated as f64 / links.max(1) as f64
     );
     Ok(())
 }

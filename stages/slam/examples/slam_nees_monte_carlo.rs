@@ -15,11 +15,12 @@ use seachange_sim::{Scenario, Truth, simulate_session};
 use seachange_slam::link_truth::accepted_link_errors;
 use seachange_slam::slam::{SlamParams, SlamResult, run_slam};
 
-/// Accepted links and those beyond the 99.73 % point, judged against truth
-/// ([`seachange_slam::link_truth`]).
+/// Accepted links and those beyond the 99.73 % point, judged against truth in the DR frame
+/// (rotated by the session's heading bias plus DVL misalignment,
+/// [`seachange_slam::link_truth`]).
 fn link_calibration(r: &SlamResult, truth: &Truth) -> (usize, usize) {
     let truth_ned = |t: f64| truth.pose_at(t).map(|p| [p.north_m, p.east_m, p.down_m]);
-    let errors = accepted_link_errors(r, &truth_ned);
+    let errors = accepted_link_errors(r, &truth_ned, truth.biases().dr_frame_rotation_rad());
     let verbose = std::env::var("MC_VERBOSE").is_ok();
     let mut beyond = 0;
     for le in errors.iter().filter(|le| le.beyond_3_sigma()) {

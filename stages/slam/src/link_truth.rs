@@ -4,6 +4,15 @@
 //! so its "true pose" is its DR origin moved by the mean DR error over its pings (translation only: links are 3-DoF by
 //! default). A link's error is `a_from_b ⊖ (true_a⁻¹ ∘ true_b)`, judged in its own
 //! information: `d² = eᵀ Λ e`, beyond "3σ" when above the χ² 99.73 % point for its rank.
+//!
+//! A heading bias `b` and a DVL yaw misalignment `m` rotate every submap's cloud about its
+//! origin by `θ = b + m` (the DR track by `b + m`, the swaths by `b`; the difference is the
+//! `m·J` term slam carries in the link noise, `crate::misalignment`), so a correct
+//! registration measures the true offset *rotated by θ*: the offset the DR frame, which terrain
+//! cannot rotate back, needs. [`accepted_link_errors`] takes that rotation (in simulation the
+//! truth's `heading_bias_deg + dvl_misalignment_deg`) and judges each link against
+//! `R(θ)·(true_b − true_a)`; with `θ = 0` against the unrotated truth, where a link between
+//! origins `d` apart is "wrong" by `θ·d` (0.35° over 10 m: 6 cm) however good it is.
 
 use crate::pose4::Pose4;
 use crate::slam::SlamResult;
@@ -68,11 +77,23 @@ impl LinkError {
     }
 }
 
+/// `p` with its horizontal offset rotated by `theta_rad` (heading sense: north towards east).
+fn rotated(p: Pose4, theta_rad: f64) -> Pose4 {
+    let (s, c) = theta_rad.sin_cos();
+    Pose4 {
+        x_m: c * p.x_m - s * p.y_m,
+        y_m: s * p.x_m + c * p.y_m,
+        ..p
+    }
+}
+
 /// Every accepted link of `r` judged against truth (links whose submaps lack truth are
-/// skipped).
+/// skipped), the true offset rotated by `frame_rotation_rad`, the rotation of the DR frame
+/// against truth that no link observes (module docs; 0 to judge against the unrotated truth).
 pub fn accepted_link_errors(
     r: &SlamResult,
     truth_ned: &dyn Fn(f64) -> Option<[f64; 3]>,
+    frame_rotation_rad: f64,
 ) -> Vec<LinkError> {
     r.links
         .iter()
@@ -80,7 +101,7 @@ pub fn accepted_link_errors(
         .filter_map(|l| {
             let ta = true_submap_pose(r, l.a, truth_ned)?;
             let tb = true_submap_pose(r, l.b, truth_ned)?;
-            let truth = ta.inverse().compose(&tb);
+            let truth = rotated(ta.inverse().compose(&tb), frame_rotation_rad);
             let error = l.registration.a_from_b.difference(&truth);
             let d2 = (error.transpose() * l.registration.information * error)[(0, 0)];
             Some(LinkError {
@@ -105,5 +126,21 @@ mod tests {
             assert!((beyond_3sigma_d2(k + 1) - t).abs() < 5e-3, "rank {}", k + 1);
         }
         assert!((beyond_3sigma_d2(1) - 9.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_positive_rotation_turns_north_towards_east() {
+        let p = Pose4 {
+            x_m: 10.0,
+            y_m: 0.0,
+            z_m: 0.5,
+            yaw_rad: 0.0,
+        };
+        let q = rotated(p, 0.01);
+        assert!((q.x_m - 10.0 * 0.01f64.cos()).abs() < 1e-12);
+        assert!((q.y_m - 10.0 * 0.01f64.sin()).abs() < 1e-12);
+        assert_eq!((q.z_m, q.yaw_rad), (0.5, 0.0));
+        let back = rotated(q, -0.01);
+        assert!((back.x_m - 10.0).abs() < 1e-12 && back.y_m.abs() < 1e-12);
     }
 }

@@ -2,15 +2,13 @@
 //! SLAM accuracy against simulated truth on the demo scenario (heavy: `--ignored`,
 //! preferably `--release`). Prints the measured values.
 
-use nalgebra::{Matrix4, Vector4};
 use seachange_core::frames::wrap_pi;
 use seachange_core::geodesy::LocalFrame;
 use seachange_core::navtable::NavTable;
 use seachange_nav::NavParams;
 use seachange_sim::evaluate::{RigidFit, horizontal_rigid_fit};
 use seachange_sim::{Scenario, simulate_session};
-use seachange_slam::link_truth::{CHI2_3SIGMA, accepted_link_errors};
-use seachange_slam::pose4::Pose4;
+use seachange_slam::link_truth::accepted_link_errors;
 use seachange_slam::slam::{SlamParams, run_slam};
 
 struct Stats {
@@ -111,12 +109,15 @@ fn demo_pre_large_accuracy() {
 
     // Link errors against truth in the links' own covariance (`link_truth`).
     let truth_ned = |t: f64| truth.pose_at(t).map(|p| [p.north_m, p.east_m, p.down_m]);
-    let link_errors = accepted_link_errors(&r, &truth_ned);
+    let link_errors = accepted_link_errors(&r, &truth_ned, 0.0);
     // Links measure offsets in the DR frame, which a constant heading bias plus DVL
     // misalignment rotates rigidly against truth (unobservable by terrain): also judge them
     // against truth rotated into that frame (est ≈ R(−φ_DR)·truth).
     let phi_dr = dr.rigid_rotation_deg.to_radians();
-    let mut beyond_rot = 0usize;
+    let beyond_rot = accepted_link_errors(&r, &truth_ned, -phi_dr)
+        .iter()
+        .filter(|le| le.beyond_3_sigma())
+        .count();
     let acc = link_errors.len();
     let beyond = link_errors.iter().filter(|le| le.beyond_3_sigma()).count();
     let mut worst: f64 = 0.0;
@@ -162,21 +163,6 @@ fn demo_pre_large_accuracy() {
                 l.registration.sigma[0],
                 l.registration.sigma[1]
             );
-        }
-        {
-            let (s, c) = (-phi_dr).sin_cos();
-            let (tx, ty) = (le.truth.x_m, le.truth.y_m);
-            let rot = Pose4 {
-                x_m: c * tx - s * ty,
-                y_m: s * tx + c * ty,
-                ..le.truth
-            };
-            let er: Vector4<f64> = l.registration.a_from_b.difference(&rot);
-            let om: Matrix4<f64> = l.registration.information;
-            let d2r = (er.transpose() * om * er)[(0, 0)];
-            if d2r > CHI2_3SIGMA[le.rank.clamp(1, 4) - 1] {
-                beyond_rot += 1;
-            }
         }
         worst = worst.max(d2);
     }
@@ -382,7 +368,7 @@ fn tiny_sessions_accuracy() {
             let unlinked = errors(&r0.navigation, &truth);
             let dr = errors(&r.dead_reckoning, &truth);
             let truth_ned = |t: f64| truth.pose_at(t).map(|p| [p.north_m, p.east_m, p.down_m]);
-            let link_errors = accepted_link_errors(&r, &truth_ned);
+            let link_errors = accepted_link_errors(&r, &truth_ned, 0.0);
             let acc = link_errors.len();
             let beyond = link_errors.iter().filter(|le| le.beyond_3_sigma()).count();
             println!(
