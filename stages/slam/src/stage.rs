@@ -245,7 +245,7 @@ impl Stage for SlamStage {
         "slam"
     }
     fn version(&self) -> u32 {
-        15
+        16
     }
     fn about(&self) -> &'static str {
         "Submap SLAM: terrain-registered submaps + DR, USBL and LBL factors, solved per session."

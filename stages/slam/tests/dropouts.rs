@@ -45,9 +45,9 @@ fn slam(scenario: &Scenario, seed: u64, split: bool) -> (NavTable, Truth, usize)
     (r.navigation, truth, r.dropouts.len())
 }
 
-/// No local failure: the worst error within 25 cm and within 4.5× the session's RMS.
+/// No local failure: the worst error within 16 cm and within 3.5× the session's RMS.
 fn bounded(rms: f64, max: f64) -> bool {
-    max <= 0.25 && max <= 4.5 * rms
+    max <= 0.16 && max <= 3.5 * rms
 }
 
 #[test]
@@ -58,9 +58,10 @@ fn no_local_failure_after_dvl_dropouts() {
     let (rms, max) = rms_max(&truth, &nav);
     println!("with dropout handling: rms {rms:.3} m, max {max:.3} m");
     assert!(bounded(rms, max), "rms {rms:.3} max {max:.3}");
-    // Without the dropout handling the same session fails locally (0.28 m at 5 cm RMS since
-    // submaps are built on the smoothed DR; 2.2 m on the forward filter's), so the check
-    // above fails on that behaviour.
+    // Seed 2 (2026-12-18): 0.135 m at 4.4 cm RMS; with the body velocity held through each
+    // dropout instead of interpolated between its ends 0.192 m at 5.1 cm (3.8×), and without
+    // the dropout handling 0.28 m at 5 cm RMS (2.2 m on the forward filter's shapes): the check
+    // above fails on both.
     let (nav, truth, _) = slam(&s, 2, false);
     let (rms0, max0) = rms_max(&truth, &nav);
     println!("without: rms {rms0:.3} m, max {max0:.3} m");

@@ -12,9 +12,10 @@ use seachange_survey::georef::BodyPose;
 
 /// The navigation of a dropout submap's pings, bridged between the corrected origins of the
 /// dropout submap and of the next one: from the first corrected origin along a track with the
-/// body-frame velocity held (`held_track`), plus the track's miss of the next corrected origin
+/// body-frame velocity interpolated between the dropout's two ends (`bridged_track`), plus
+/// the track's miss of the next corrected origin
 /// spread linearly in time (the graph placed the next origin with the links after the
-/// dropout, so what the held track gets wrong is distributed over the dropout instead of
+/// dropout, so what the bridged track gets wrong is distributed over the dropout instead of
 /// appearing as a jump at lock regain). Attitude stays the DR attitude (absolute
 /// measurements). σ² per axis: the two origins' marginal variances interpolated,
 /// plus the Brownian-bridge variance `a·b/(a + b)` of the DR growth `a` since the first origin
@@ -29,20 +30,33 @@ pub(super) struct Bridge<'a> {
 
 impl Bridge<'_> {
     /// The dropout track relative to the first origin at each ping and at the next origin's
-    /// time: the horizontal body-frame velocity at the dropout's start held and turned with the
-    /// measured heading (an ROV keeps its surge and sway through a bottom-lock loss far better
-    /// than its north and east velocity when it turns), depth from the DR (pressure).
-    fn held_track(
+    /// time: the horizontal body-frame velocity, linear in time from the dropout's start (the
+    /// last locked DVL) to the next origin (the first locked one, so a slow-down for a turn
+    /// or a change of sway is followed), turned with the measured heading (an ROV keeps its
+    /// surge and sway through a bottom-lock loss far better than its north and east velocity
+    /// when it turns), depth from the DR (pressure).
+    fn bridged_track(
         &self,
         pings: std::ops::Range<usize>,
         tb: f64,
     ) -> (Vec<Vector3<f64>>, Vector3<f64>) {
         let (ma, ..) = self.from;
+        let (mb, ..) = self.to;
         let x0 = &ma.origin;
-        let (s0, c0) = x0[state::HEADING].sin_cos();
-        let (vn, ve) = (x0[state::VN], x0[state::VE]);
-        let body = [c0 * vn + s0 * ve, -s0 * vn + c0 * ve];
-        let ned = |psi: f64| {
+        let body_of = |x: &[f64; 12]| {
+            let (s, c) = x[state::HEADING].sin_cos();
+            let (vn, ve) = (x[state::VN], x[state::VE]);
+            [c * vn + s * ve, -s * vn + c * ve]
+        };
+        let (b0, b1) = (body_of(x0), body_of(&mb.origin));
+        let (ta, span) = (ma.first_time_s, (tb - ma.first_time_s).max(0.0));
+        let ned = |psi: f64, t: f64| {
+            let w = if span > 0.0 {
+                ((t - ta) / span).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            let body = [b0[0] + w * (b1[0] - b0[0]), b0[1] + w * (b1[1] - b0[1])];
             let (s, c) = psi.sin_cos();
             [c * body[0] - s * body[1], s * body[0] + c * body[1]]
         };
@@ -53,7 +67,7 @@ impl Bridge<'_> {
             let (t, psi) = (self.dr.time_s[i], self.dr.state[i][state::HEADING]);
             if let Some((tp, pp)) = prev {
                 let mid = pp + 0.5 * wrap_pi(psi - pp);
-                let v = ned(mid);
+                let v = ned(mid, 0.5 * (t + tp));
                 q.x += v[0] * (t - tp);
                 q.y += v[1] * (t - tp);
             }
@@ -63,7 +77,7 @@ impl Bridge<'_> {
         }
         let mut end = q;
         if let Some((tp, pp)) = prev {
-            let v = ned(pp);
+            let v = ned(pp, 0.5 * (tb + tp));
             end.x += v[0] * (tb - tp);
             end.y += v[1] * (tb - tp);
         }
@@ -76,8 +90,8 @@ impl Bridge<'_> {
         let pos = |x: &[f64; 12]| Vector3::new(x[state::N], x[state::E], x[state::D]);
         let (ta, tb) = (ma.first_time_s, mb.first_time_s);
         let last = ma.end_ping.saturating_sub(1).max(ma.first_ping);
-        let (track, end) = self.held_track(pings.clone(), tb);
-        // The held track misses the next (corrected) origin by `miss`; spread it over the
+        let (track, end) = self.bridged_track(pings.clone(), tb);
+        // The bridged track misses the next (corrected) origin by `miss`; spread it over the
         // dropout linearly in time.
         let mut miss = pos(xb) - (from_new + end);
         // Depth is absolute (pressure): only the origins' depth corrections are interpolated.
