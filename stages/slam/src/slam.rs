@@ -74,6 +74,10 @@ pub struct SlamParams {
     /// Add the link-offset uncertainty of a DVL/heading-sensor yaw misalignment of 1-σ =
     /// session.toml `noise.heading_deg` to every 3-DoF link ([`misalignment::inflate`]).
     pub alignment_uncertainty: bool,
+    /// A link's vertical offset must agree with the dead-reckoned (pressure) depth difference
+    /// of its origins within this chi-square value (1 dof, the two origins' DR depth variances;
+    /// 9 = 3σ); 0 = off.
+    pub depth_gate_chi2: f64,
 }
 
 impl Default for SlamParams {
@@ -90,6 +94,7 @@ impl Default for SlamParams {
             absolute_kernel_scale: 3.0,
             usbl_gate_chi2: 13.82,
             alignment_uncertainty: true,
+            depth_gate_chi2: 9.0,
         }
     }
 }

@@ -235,6 +235,12 @@ pub const PARAM_DOCS: &[ParamDoc] = &[
         help: "Add to every 3-DoF link the offset uncertainty of a DVL yaw misalignment of 1-sigma = session.toml noise.heading_deg.",
         allowed: Allowed::Bool,
     },
+    ParamDoc {
+        key: "depth_gate_chi2",
+        unit: "",
+        help: "A registration is refused when its vertical offset disagrees with the dead-reckoned (pressure) depth difference of the two submap origins beyond this chi-square value (1 dof, the two origins' DR depth variances; 9 = 3 sigma): the clouds overlay at a depth the depth sensor contradicts, so it matched the wrong place. 0 = off.",
+        allowed: Allowed::closed(0.0, 10_000.0),
+    },
 ];
 
 impl Stage for SlamStage {
@@ -245,7 +251,7 @@ impl Stage for SlamStage {
         "slam"
     }
     fn version(&self) -> u32 {
-        16
+        17
     }
     fn about(&self) -> &'static str {
         "Submap SLAM: terrain-registered submaps + DR, USBL and LBL factors, solved per session."

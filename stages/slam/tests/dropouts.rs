@@ -8,6 +8,7 @@ use seachange_core::geodesy::LocalFrame;
 use seachange_core::navtable::NavTable;
 use seachange_nav::NavParams;
 use seachange_sim::{Scenario, Truth, simulate_session};
+use seachange_slam::link_truth::accepted_link_errors;
 use seachange_slam::slam::{SlamParams, run_slam};
 
 fn scenario() -> Scenario {
@@ -58,7 +59,7 @@ fn no_local_failure_after_dvl_dropouts() {
     let (rms, max) = rms_max(&truth, &nav);
     println!("with dropout handling: rms {rms:.3} m, max {max:.3} m");
     assert!(bounded(rms, max), "rms {rms:.3} max {max:.3}");
-    // Seed 2 (2026-12-18): 0.135 m at 4.4 cm RMS; with the body velocity held through each
+    // Seed 2 (2026-12-18): 0.132 m at 4.3 cm RMS; with the body velocity held through each
     // dropout instead of interpolated between its ends 0.192 m at 5.1 cm (3.8×), and without
     // the dropout handling 0.28 m at 5 cm RMS (2.2 m on the forward filter's shapes): the check
     // above fails on both.
@@ -76,4 +77,31 @@ fn sessions_without_dropouts_are_unchanged() {
     assert_eq!(n, 0);
     let (b, _, _) = slam(&s, 3, false);
     assert_eq!(a, b);
+}
+
+/// Accepted links and those beyond their 3σ point against truth in the DR frame.
+fn links_beyond_3_sigma(scenario: &Scenario, seed: u64, depth_gate_chi2: f64) -> (usize, usize) {
+    let (bundle, truth) = simulate_session(scenario, "survey", seed).unwrap();
+    let frame = LocalFrame::new(truth.meta.origin_lat_deg, truth.meta.origin_lon_deg);
+    let p = SlamParams {
+        depth_gate_chi2,
+        ..SlamParams::default()
+    };
+    let r = run_slam(&bundle, &frame, &NavParams::default(), &p).unwrap();
+    let truth_ned = |t: f64| truth.pose_at(t).map(|p| [p.north_m, p.east_m, p.down_m]);
+    let e = accepted_link_errors(&r, &truth_ned, truth.biases().dr_frame_rotation_rad());
+    (e.len(), e.iter().filter(|l| l.beyond_3_sigma()).count())
+}
+
+#[test]
+fn the_depth_gate_refuses_wrong_matches_after_dropouts() {
+    // Seed 2 (2026-12-18): 19 accepted links, none beyond 3σ; without the depth gate 21, two
+    // of them 22–46 cm off with a 2 cm σ, both at depth offsets 4–8 cm from the pressure depth.
+    let s = scenario();
+    let (links, beyond) = links_beyond_3_sigma(&s, 2, SlamParams::default().depth_gate_chi2);
+    println!("with the depth gate: {beyond} of {links} beyond 3σ");
+    assert!(links >= 15 && beyond == 0, "{beyond} of {links}");
+    let (links0, beyond0) = links_beyond_3_sigma(&s, 2, 0.0);
+    println!("without: {beyond0} of {links0}");
+    assert!(beyond0 >= 1, "{beyond0} of {links0}");
 }

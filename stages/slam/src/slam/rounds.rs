@@ -13,6 +13,7 @@ use crate::registration::{self, LinkReason, Prior, RegistrationParams};
 use crate::submaps::Submap;
 use nalgebra::SMatrix;
 use rayon::prelude::*;
+use seachange_core::state;
 use seachange_nav::NavSolution;
 use std::collections::{BTreeMap, BTreeSet};
 
@@ -118,6 +119,16 @@ impl Registrar<'_> {
             gate: Some((gate_mean, dr_relative_cov(&pa, &pb))),
         };
         let mut r = registration::register(sa, sb, &prior, &self.registration);
+        if r.accepted()
+            && !depth_consistent(
+                r.a_from_b.z_m,
+                dr_origins[c.b][state::D] - dr_origins[c.a][state::D],
+                pa[(2, 2)] + pb[(2, 2)],
+                self.params.depth_gate_chi2,
+            )
+        {
+            r.reason = LinkReason::InconsistentWithPrior;
+        }
         // Submap internal distortion from an unmodelled yaw misalignment of the DVL
         // relative to the heading sensor, 1-σ taken as the heading sensor's σ.
         let jacobian = (r.accepted() && !with_yaw)
@@ -154,6 +165,19 @@ impl Registrar<'_> {
             ),
         ))
     }
+}
+
+/// Whether a link's vertical offset `link_dz_m` agrees with the dead-reckoned depth difference
+/// of its origins `dr_dz_m` (pressure depth: absolute, so the two origins' DR depth variances
+/// `dr_var_m2` are its whole uncertainty; the registration's own z is far more precise): a
+/// 1-dof χ² test at `chi2` (0 = off). A registration whose clouds overlay at a depth offset
+/// the depth sensor contradicts has matched the wrong place, however good its fit.
+pub(super) fn depth_consistent(link_dz_m: f64, dr_dz_m: f64, dr_var_m2: f64, chi2: f64) -> bool {
+    if chi2 <= 0.0 || !(dr_var_m2.is_finite() && dr_var_m2 > 0.0) {
+        return true;
+    }
+    let d = link_dz_m - dr_dz_m;
+    d * d <= chi2 * dr_var_m2
 }
 
 /// The candidates to register this round, with their initial `a_from_b` under the current
@@ -248,6 +272,17 @@ pub(super) mod tests {
         assert_eq!(pairs, vec![(1, 3), (3, 5)]);
         assert_eq!(todo[1].1, init(3, 5));
         assert!((todo[1].1.x_m - 20.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_depth_gate_is_one_dof_against_the_dr_depth_variance() {
+        // σ = 1 cm: 2.9 cm passes at 3σ, 3.1 cm does not; off at 0; no variance, no test.
+        assert!(depth_consistent(0.529, 0.5, 1e-4, 9.0));
+        assert!(!depth_consistent(0.531, 0.5, 1e-4, 9.0));
+        assert!(!depth_consistent(0.469, 0.5, 1e-4, 9.0));
+        assert!(depth_consistent(0.9, 0.5, 1e-4, 0.0));
+        assert!(depth_consistent(0.9, 0.5, f64::NAN, 9.0));
+        assert!(depth_consistent(0.9, 0.5, 0.0, 9.0));
     }
 
     #[test]
