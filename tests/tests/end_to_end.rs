@@ -244,12 +244,14 @@ fn tiny_survey_end_to_end_against_truth() {
     assert!(merged.false_change_fraction <= 0.015, "{merged:?}");
     assert!(dr.false_change_fraction <= 0.025, "{dr:?}");
     // The single-session methods are aligned from the merge's placement (no blind search):
-    // every one finds the excavation.
+    // every one finds the excavation. Half of this site's raised ≥ 10 cm cells are stones of
+    // 2–8 cells, below the minimum area: the strong-cell test keeps them (99.0–99.2 % found;
+    // 95.3–96.9 % with the area filter alone).
     for m in ["aided", "slam"] {
-        assert!(get(m).detected_fraction >= 0.88, "{:?}", get(m));
+        assert!(get(m).detected_fraction >= 0.98, "{:?}", get(m));
     }
     for r in [dr, merged] {
-        assert!(r.detected_fraction >= 0.88, "{r:?}");
+        assert!(r.detected_fraction >= 0.98, "{r:?}");
         assert!(
             (r.removed_m3 - r.true_removed_m3).abs() <= 0.1 * r.true_removed_m3,
             "{r:?}"

@@ -18,7 +18,7 @@ use crate::multiscale::{Inputs, Multiscale, Settings, Sums, multiscale_with};
 use crate::params::ChangeParams;
 use crate::sigma::{ErrorModel, RelativeTerms, SLOPE_CLASSES, error_model};
 use crate::significance::{
-    Coherence, Significance, same_sign_fraction, significance, significance_with_fraction,
+    Coherence, Patches, Significance, same_sign_fraction, significance, significance_with_fraction,
 };
 use crate::stats::{Bin, Statistics, histogram, statistics};
 use crate::surfaces::PairGrid;
@@ -113,8 +113,15 @@ fn calibrate(
     }
     for _ in 0..CALIBRATION_ROUNDS {
         let big = CALIBRATION_AREA_FACTOR * p.min_area_m2.max(spec.cell_m * spec.cell_m);
-        let sig =
-            significance_with_fraction(change, &sigma, frac, spec, p.confidence, coherence, big);
+        let sig = significance_with_fraction(
+            change,
+            &sigma,
+            frac,
+            spec,
+            p.confidence,
+            coherence,
+            Patches::area(big),
+        );
         let stable = stable_mask(&sig, spec, p.coherence_window_cells);
         k = model.calibration(change, &stable, MIN_CLASS_CELLS, p.calibration_quantile);
         sigma = model.calibrated(&k);
@@ -139,7 +146,14 @@ fn coregistered(
     let all = vec![true; raw.len()];
     let sigma =
         model.calibrated(&model.calibration(&raw, &all, MIN_CLASS_CELLS, p.calibration_quantile));
-    let sig = significance(&raw, &sigma, spec, p.confidence, coherence, p.min_area_m2);
+    let sig = significance(
+        &raw,
+        &sigma,
+        spec,
+        p.confidence,
+        coherence,
+        Patches::area(p.min_area_m2),
+    );
     let usable = stable_mask(&sig, spec, p.coherence_window_cells);
     let gradient = (&model.gradient.0[..], &model.gradient.1[..]);
     let block = ((p.local_shift_block_m / spec.cell_m).round() as usize).max(2);
@@ -308,6 +322,15 @@ fn coherence_of(p: &ChangeParams) -> Coherence {
     }
 }
 
+/// The final per-cell test's patch filter of `[change]`: the minimum area, overridden by the
+/// strong-cell test.
+fn patches_of(p: &ChangeParams) -> Patches {
+    Patches {
+        min_area_m2: p.min_area_m2,
+        strong_alpha: p.strong_cell_alpha,
+    }
+}
+
 /// The tests of one Δ map: σ_Δ calibrated, the per-cell test, the block tests and the
 /// stable-ground variogram they end with.
 struct Tests {
@@ -336,7 +359,7 @@ fn run_tests(
         spec,
         p.confidence,
         coherence,
-        p.min_area_m2,
+        patches_of(p),
     );
     let cell = CellTest {
         change,
@@ -544,7 +567,7 @@ mod tests {
             &g.spec,
             p.confidence,
             &coherence_of(&p),
-            p.min_area_m2,
+            patches_of(&p),
         );
         assert_eq!(bits(&t.significance), bits(&fresh));
         let mound = 28 * N + 28;
@@ -566,7 +589,7 @@ mod tests {
             &g.spec,
             p.confidence,
             &coherence_of(&p),
-            0.0,
+            Patches::area(0.0),
         );
         let cell = CellTest {
             change: &change,

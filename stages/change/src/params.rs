@@ -21,6 +21,9 @@ pub struct ChangeParams {
     pub coherence_high: f64,
     /// Smallest area of a connected patch of significant change, m².
     pub min_area_m2: f64,
+    /// Family-wise false-alarm probability of the strong-cell test that keeps a patch smaller
+    /// than `min_area_m2` (0: off).
+    pub strong_cell_alpha: f64,
     /// Independent looks a cell's soundings count as at most (beams of one ping share attitude
     /// error; a cell's median does not average down beyond a few passes).
     pub independent_looks: u32,
@@ -77,6 +80,7 @@ impl Default for ChangeParams {
             coherence_low: 0.5,
             coherence_high: 0.85,
             min_area_m2: 0.05,
+            strong_cell_alpha: 0.05,
             independent_looks: 4,
             tide_residual_m: 0.005,
             barometer_residual_hpa: 0.2,
@@ -186,6 +190,12 @@ pub const PARAM_DOCS: &[ParamDoc] = &[
         unit: "m²",
         help: "smallest connected patch of significant change kept (smaller patches are cleared)",
         allowed: Allowed::closed(0.0, 1_000_000.0),
+    },
+    ParamDoc {
+        key: "strong_cell_alpha",
+        unit: "",
+        help: "a patch smaller than min_area_m2 is kept when it holds at least two cells with |Δ|/σ_Δ ≥ Φ⁻¹(1 − α/(2N)), N the compared cells: by Bonferroni such a cell appears on stable ground with probability ≤ α per pair and method, so a small object (a dropped stone, a recovered artefact) counts as change however small; 0 = off",
+        allowed: Allowed::closed(0.0, 0.5),
     },
     ParamDoc {
         key: "independent_looks",

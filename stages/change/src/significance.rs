@@ -10,8 +10,13 @@
 //! ```
 //!
 //! A cell is significant when `p(C|E) ≥ confidence`; significant cells of one sign are grouped
-//! into 8-connected patches and patches smaller than `min_area_m2` are cleared. The result is
-//! −1 (lowering), 0 (no detectable change), +1 (raising); NaN where either map is empty.
+//! into 8-connected patches and patches smaller than `min_area_m2` are cleared, unless a patch
+//! holds at least [`MIN_STRONG_CELLS`] *strong* cells, `|z| ≥ z_s = Φ⁻¹(1 − α_s / (2N))` over
+//! the N compared cells (α_s = `strong_cell_alpha`): by Bonferroni, on stable ground such a
+//! cell turns up anywhere in the map with probability ≤ α_s, so a small object that is there
+//! (a dropped stone, a recovered artefact, a sandbag) is change however small its patch. The
+//! result is −1 (lowering), 0 (no detectable change), +1 (raising); NaN where either map is
+//! empty.
 //! The per-cell test alone (`|z| ≥ Φ⁻¹((1 + confidence)/2)`) is kept for the calibration
 //! statistics, which are taken before the coherence filter.
 
@@ -44,6 +49,39 @@ pub struct Significance {
 /// The two-sided z threshold of `confidence` (also: the |z| quantile q of a unit normal).
 pub fn z_threshold(confidence: f64) -> f64 {
     normal_quantile(0.5 * (1.0 + confidence))
+}
+
+/// Strong cells a patch below the minimum area needs to be kept (one cell alone may be a
+/// sounding blunder; an object under a 5 cm grid covers several cells, since the beam
+/// footprint does).
+pub const MIN_STRONG_CELLS: usize = 2;
+
+/// The patch filter: the minimum area, and the strong-cell test that overrides it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Patches {
+    /// Smallest patch kept, m².
+    pub min_area_m2: f64,
+    /// Family-wise false-alarm probability of the strong-cell test (0: off).
+    pub strong_alpha: f64,
+}
+
+impl Patches {
+    /// The minimum area alone.
+    pub fn area(min_area_m2: f64) -> Self {
+        Patches {
+            min_area_m2,
+            strong_alpha: 0.0,
+        }
+    }
+
+    /// The strong-cell threshold over `n` compared cells (∞ when off or none).
+    pub fn strong_z(&self, n: usize) -> f64 {
+        if self.strong_alpha > 0.0 && n > 0 {
+            two_sided_z(self.strong_alpha / n as f64)
+        } else {
+            f64::INFINITY
+        }
+    }
 }
 
 /// The same threshold given the total tail probability `alpha` = 1 − confidence, from the
@@ -88,8 +126,9 @@ pub fn same_sign_fraction(change: &[f32], spec: &GridSpec, window: usize) -> Vec
     out
 }
 
-/// Clear 8-connected same-sign patches of `class` smaller than `min_cells`.
-fn drop_small_patches(class: &mut [f32], spec: &GridSpec, min_cells: usize) {
+/// Clear 8-connected same-sign patches of `class` smaller than `min_cells` that hold fewer
+/// than [`MIN_STRONG_CELLS`] cells marked in `strong`.
+fn drop_small_patches(class: &mut [f32], strong: &[bool], spec: &GridSpec, min_cells: usize) {
     let (rows, cols) = (spec.rows, spec.cols);
     let mut seen = vec![false; class.len()];
     let mut stack = Vec::new();
@@ -119,7 +158,8 @@ fn drop_small_patches(class: &mut [f32], spec: &GridSpec, min_cells: usize) {
                 }
             }
         }
-        if patch.len() < min_cells {
+        let strong_cells = patch.iter().filter(|&&k| strong[k]).count();
+        if patch.len() < min_cells && strong_cells < MIN_STRONG_CELLS {
             for &k in &patch {
                 class[k] = 0.0;
             }
@@ -134,18 +174,10 @@ pub fn significance(
     spec: &GridSpec,
     confidence: f64,
     coherence: &Coherence,
-    min_area_m2: f64,
+    patches: Patches,
 ) -> Significance {
     let frac = same_sign_fraction(change, spec, coherence.window_cells);
-    significance_with_fraction(
-        change,
-        sigma,
-        &frac,
-        spec,
-        confidence,
-        coherence,
-        min_area_m2,
-    )
+    significance_with_fraction(change, sigma, &frac, spec, confidence, coherence, patches)
 }
 
 /// [`significance`] given the same-sign fractions `frac` of `change` (from
@@ -157,13 +189,20 @@ pub fn significance_with_fraction(
     spec: &GridSpec,
     confidence: f64,
     coherence: &Coherence,
-    min_area_m2: f64,
+    patches: Patches,
 ) -> Significance {
     let z_thr = z_threshold(confidence);
     let n = change.len();
+    let compared = change
+        .iter()
+        .zip(sigma)
+        .filter(|&(d, s)| d.is_finite() && s.is_finite() && *s > 0.0)
+        .count();
+    let z_strong = patches.strong_z(compared);
     let mut probability = vec![f32::NAN; n];
     let mut class = vec![f32::NAN; n];
     let mut per_cell = vec![false; n];
+    let mut strong = vec![false; n];
     for i in 0..n {
         let (d, s) = (f64::from(change[i]), f64::from(sigma[i]));
         if !(d.is_finite() && s.is_finite() && s > 0.0) {
@@ -171,6 +210,7 @@ pub fn significance_with_fraction(
         }
         let z = d.abs() / s;
         per_cell[i] = z >= z_thr;
+        strong[i] = z >= z_strong;
         let prior = (2.0 * normal_cdf(z) - 1.0).clamp(0.0, 1.0);
         let e = if frac[i].is_finite() {
             likelihood(frac[i], coherence)
@@ -187,8 +227,8 @@ pub fn significance_with_fraction(
             0.0
         };
     }
-    let min_cells = (min_area_m2 / (spec.cell_m * spec.cell_m)).ceil() as usize;
-    drop_small_patches(&mut class, spec, min_cells);
+    let min_cells = (patches.min_area_m2 / (spec.cell_m * spec.cell_m)).ceil() as usize;
+    drop_small_patches(&mut class, &strong, spec, min_cells);
     Significance {
         probability,
         class,
@@ -249,6 +289,49 @@ mod tests {
     }
 
     #[test]
+    fn a_small_strong_object_survives_the_minimum_area_and_a_lone_spike_does_not() {
+        let n = 80;
+        let s = spec(n);
+        // Mild ±0.5σ checkerboard noise, a 3 × 3-cell stone 10σ high (9 cells, below the
+        // 20-cell minimum area) and a one-cell 10σ spike.
+        let mut change: Vec<f32> = (0..n * n)
+            .map(|i| {
+                if (i / n + i % n) % 2 == 0 {
+                    0.005
+                } else {
+                    -0.005
+                }
+            })
+            .collect();
+        for r in 40..43 {
+            for c in 40..43 {
+                change[r * n + c] = 0.1;
+            }
+        }
+        change[10 * n + 10] = 0.1;
+        let sigma = vec![0.01f32; n * n];
+        let coh = Coherence {
+            window_cells: 5,
+            low: 0.5,
+            high: 0.85,
+        };
+        let area = significance(&change, &sigma, &s, 0.95, &coh, Patches::area(0.05));
+        assert_eq!(area.class[41 * n + 41], 0.0, "area filter alone clears it");
+        let strong = Patches {
+            min_area_m2: 0.05,
+            strong_alpha: 0.05,
+        };
+        // z_s over 6 400 cells ≈ 4.6 < 10.
+        assert!(strong.strong_z(n * n) < 5.0 && strong.strong_z(n * n) > 4.0);
+        let sig = significance(&change, &sigma, &s, 0.95, &coh, strong);
+        assert_eq!(sig.class[41 * n + 41], 1.0, "the stone is kept");
+        assert_eq!(sig.class[10 * n + 10], 0.0, "a lone spike is not");
+        let flagged = sig.class.iter().filter(|c| **c != 0.0).count();
+        assert_eq!(flagged, 9, "only the stone");
+        assert!(Patches::area(0.05).strong_z(100).is_infinite());
+    }
+
+    #[test]
     fn a_coherent_pit_is_found_and_isolated_spikes_are_not() {
         let n = 60;
         let s = spec(n);
@@ -276,7 +359,7 @@ mod tests {
             low: 0.5,
             high: 0.85,
         };
-        let sig = significance(&change, &sigma, &s, 0.95, &coh, 0.05);
+        let sig = significance(&change, &sigma, &s, 0.95, &coh, Patches::area(0.05));
         assert_eq!(sig.class[25 * n + 35], -1.0);
         assert_eq!(sig.class[5 * n + 5], 0.0);
         assert_eq!(sig.class[50 * n + 9], 0.0);
