@@ -22,7 +22,8 @@
 //! correlated share φ with range L (the stable-ground variogram, mean correlation ρ̄ over the
 //! block as in the volume budget); the relative horizontal error acts as one shift over the
 //! block, so it enters through the block's *mean* gradient (it cancels on flat or rippled
-//! ground); the vertical and environmental terms do not average at all. `k_i` is the cell's
+//! ground; ∇z is `to`'s, as in crate::sigma); the vertical and environmental terms do not
+//! average at all. `k_i` is the cell's
 //! slope-class calibration factor (crate::sigma).
 //!
 //! **Calibration per scale.** On blocks that hold no flagged cell, `k_s = Q_q(|Δ̄_B| / σ_B) /
@@ -582,6 +583,7 @@ mod tests {
             class_upper: [f32::INFINITY; SLOPE_CLASSES],
             local_m2: vec![sigma_m * sigma_m; n * n],
             gradient: (vec![0.0; n * n], vec![0.0; n * n]),
+            gradient_to: (vec![0.0; n * n], vec![0.0; n * n]),
             horizontal_m2: 0.0,
             common_m2: 0.0,
         }

@@ -21,7 +21,10 @@
 //! * `σ_h`, `σ_v`: the relative horizontal and vertical σ of the two sessions — from the
 //!   rigid alignment's registration covariance for dr/aided/slam (the level of detection from
 //!   the registration covariance of M3C2-EP), from the merge link's covariance for merged;
-//!   `|∇z|` the slope of `from`.
+//!   `|∇z|` the slope of `to`: with `from` as the reference, a relative shift δ of `to` makes
+//!   the error `∇z_t · δ` (on stable ground the two slopes agree; on changed ground — a pit
+//!   wall dug into flat sediment — only `to`'s is right). The slope classes of the
+//!   calibration stay those of `from`.
 //! * `σ_env`: the environmental corrections' residual varying within a session (the
 //!   constant part is a vertical offset, aligned away); user-set (`tide_residual_m`,
 //!   `barometer_residual_hpa`) since no sensor measures it.
@@ -66,6 +69,9 @@ pub struct ErrorModel {
     pub local_m2: Vec<f32>,
     /// ∇z of `from` (north, east components) per cell.
     pub gradient: (Vec<f32>, Vec<f32>),
+    /// ∇z of `to` (north, east components) per cell: the slope a relative horizontal error
+    /// of `to` against `from` acts on.
+    pub gradient_to: (Vec<f32>, Vec<f32>),
     /// σ_h², m².
     pub horizontal_m2: f32,
     /// σ_v² + 2σ_env², common to every cell, m².
@@ -104,6 +110,8 @@ pub fn error_model(pair: &PairGrid, rel: &RelativeTerms, looks: u32) -> ErrorMod
     let vt = session_variance(&pair.to, looks);
     let (gn, ge) = slope_of(&pair.spec, &pair.from.elevation_m);
     let slope: Vec<f32> = gn.iter().zip(&ge).map(|(a, b)| a.hypot(*b)).collect();
+    let (tn, te) = slope_of(&pair.spec, &pair.to.elevation_m);
+    let slope_to: Vec<f32> = tn.iter().zip(&te).map(|(a, b)| a.hypot(*b)).collect();
     let common = (rel.vertical_m.powi(2) + 2.0 * rel.environment_m.powi(2)) as f32;
     let h2 = rel.horizontal_m.powi(2) as f32;
     let sigma_model_m = (0..pair.spec.len())
@@ -111,7 +119,7 @@ pub fn error_model(pair: &PairGrid, rel: &RelativeTerms, looks: u32) -> ErrorMod
             if !(pair.from.elevation_m[i].is_finite() && pair.to.elevation_m[i].is_finite()) {
                 return f32::NAN;
             }
-            (vf[i] + vt[i] + h2 * slope[i] * slope[i] + common).sqrt()
+            (vf[i] + vt[i] + h2 * slope_to[i] * slope_to[i] + common).sqrt()
         })
         .collect();
     let compared: Vec<f64> = slope
@@ -136,6 +144,7 @@ pub fn error_model(pair: &PairGrid, rel: &RelativeTerms, looks: u32) -> ErrorMod
         class_upper,
         local_m2,
         gradient: (gn, ge),
+        gradient_to: (tn, te),
         horizontal_m2: h2,
         common_m2: common,
     }
@@ -227,6 +236,32 @@ mod tests {
             "{}",
             m.sigma_model_m[50]
         );
+    }
+
+    #[test]
+    fn the_slope_term_is_that_of_the_to_map() {
+        // `from` flat; `to` dug into a ramp of slope 0.5 (a pit wall): a relative horizontal
+        // error of `to` acts on its own slope, so σ has the slope term there although `from`
+        // is flat.
+        let n = 20;
+        let mut p = flat_pair(n, 0.02, 9.0);
+        for r in 0..n {
+            for c in 0..n {
+                p.to.elevation_m[r * n + c] = -10.0 - 0.5 * 0.05 * c as f32;
+            }
+        }
+        let rel = RelativeTerms {
+            horizontal_m: 0.01,
+            vertical_m: 0.0,
+            environment_m: 0.0,
+        };
+        let m = error_model(&p, &rel, 4);
+        let local = 2.0 * std::f64::consts::FRAC_PI_2 * 0.0004 / 4.0;
+        let want = (local + (0.01f64 * 0.5).powi(2)).sqrt();
+        let got = f64::from(m.sigma_model_m[10 * n + 10]);
+        assert!((got - want).abs() < 1e-6, "{got} vs {want}");
+        assert_eq!(m.slope[10 * n + 10], 0.0, "the slope classes stay `from`'s");
+        assert!((m.gradient_to.1[10 * n + 10] + 0.5).abs() < 1e-5);
     }
 
     #[test]
