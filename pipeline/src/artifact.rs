@@ -27,23 +27,22 @@ fn walk(root: &Path, dir: &Path, out: &mut Vec<String>) -> Result<(), CoreError>
 
 /// Every file of an artifact folder except its manifest, with size and BLAKE3.
 pub fn file_list(dir: &Path) -> Result<BTreeMap<String, ArtifactFile>, CoreError> {
+    use rayon::prelude::*;
     let mut rels = Vec::new();
     walk(dir, dir, &mut rels)?;
-    let mut out = BTreeMap::new();
-    for rel in rels.into_iter().filter(|r| r != MANIFEST_FILE) {
-        let path = dir.join(&rel);
-        let size_bytes = std::fs::metadata(&path)
-            .map_err(|e| CoreError::io(&path, "reading the size of", e))?
-            .len();
-        out.insert(
-            rel,
-            ArtifactFile {
-                size_bytes,
-                blake3: hash_file(&path)?,
-            },
-        );
-    }
-    Ok(out)
+    rels.retain(|r| r != MANIFEST_FILE);
+    // Files are hashed in parallel (an artifact holds a few large GeoTIFFs); the map is
+    // ordered by name whatever the order they finish in.
+    rels.into_par_iter()
+        .map(|rel| {
+            let path = dir.join(&rel);
+            let size_bytes = std::fs::metadata(&path)
+                .map_err(|e| CoreError::io(&path, "reading the size of", e))?
+                .len();
+            let blake3 = hash_file(&path)?;
+            Ok((rel, ArtifactFile { size_bytes, blake3 }))
+        })
+        .collect()
 }
 
 /// Problems of an artifact folder against its manifest's file list, empty when it is intact.

@@ -251,16 +251,23 @@ fn not_writable(out_dir: &Path, what: &Path, source: std::io::Error) -> Pipeline
     }
 }
 
-/// Copy a published file into the output tree atomically (skipped when identical).
-fn publish_file(src: &Path, dst: &Path) -> Result<(), seachange_core::CoreError> {
+/// Copy a published file into the output tree atomically (skipped when identical). Both
+/// hashes come from the stat cache: the artifact's files were recorded when it was committed,
+/// and a published copy is recorded when it is written, so an unchanged file is not reread.
+fn publish_file(src: &Path, dst: &Path, stat: &StatCache) -> Result<(), PipelineError> {
+    let src_hash = stat.hash(src)?;
     if let (Ok(a), Ok(b)) = (std::fs::metadata(src), std::fs::metadata(dst))
         && a.len() == b.len()
-        && cache::hash_file(src)? == cache::hash_file(dst)?
+        && stat.hash(dst)? == src_hash
     {
         return Ok(());
     }
-    let bytes = std::fs::read(src).map_err(|e| seachange_core::CoreError::io(src, "reading", e))?;
-    seachange_core::atomic::write_atomic(dst, &bytes)
+    let mut from =
+        std::fs::File::open(src).map_err(|e| seachange_core::CoreError::io(src, "opening", e))?;
+    // Streamed (the kernel copies file to file where it can), not read whole into memory.
+    seachange_core::atomic::write_atomic_with(dst, |w| std::io::copy(&mut from, w).map(|_| ()))?;
+    stat.record(dst, &src_hash);
+    Ok(())
 }
 
 /// Publish every node's files in topological order, then write summary.json, state.json and
@@ -277,7 +284,11 @@ fn publish_and_record(
         if let Some(rec) = &nr.record {
             for p in &rec.publish {
                 let _commit = crate::interrupt::commit_guard();
-                publish_file(&nr.status.artifact.join(&p.from), &out_dir.join(&p.to))?;
+                publish_file(
+                    &nr.status.artifact.join(&p.from),
+                    &out_dir.join(&p.to),
+                    stat,
+                )?;
             }
         }
     }

@@ -114,19 +114,21 @@ fn converged(step: &Vector4<f64>) -> bool {
 
 /// Robust Gauss–Newton of `pts` (b's cells) against `a` from `th`, at most `max_iterations`
 /// steps from the eigen-truncated pseudo-inverse of `JᵀWJ` (yaw scaled by `rho`). Returns
-/// the estimate and the iterations taken.
+/// the estimate, the iterations taken and the residuals at the estimate. The residuals
+/// evaluated after a step (for the robust σ) are those the next step starts from, so each
+/// pose is evaluated once.
 pub(super) fn refine_level(
     a: &HeightField,
     pts: &[[f64; 3]],
     th: Pose4,
     rho: f64,
     p: &RegistrationParams,
-) -> (Pose4, usize) {
+) -> (Pose4, usize, Residuals) {
     let mut th = th;
     let mut iterations = 0;
     let mut sigma = f64::NAN;
+    let mut res = residuals(a, pts, &th, p.estimate_yaw);
     for it in 0..p.max_iterations.max(1) {
-        let res = residuals(a, pts, &th, p.estimate_yaw);
         if it == 0 || !sigma.is_finite() {
             sigma = robust_sigma(&res);
         }
@@ -141,12 +143,13 @@ pub(super) fn refine_level(
         let spec = Spectrum::new(&nm.h, rho, 1e6, 1e-9, f64::INFINITY, None);
         let step = -(spec.pinv() * nm.g);
         th = Pose4::from_vector(&(th.to_vector() + step));
-        sigma = robust_sigma(&residuals(a, pts, &th, p.estimate_yaw));
+        res = residuals(a, pts, &th, p.estimate_yaw);
+        sigma = robust_sigma(&res);
         if converged(&step) {
             break;
         }
     }
-    (th, iterations)
+    (th, iterations, res)
 }
 
 /// Coarse-to-fine refinement of `th` over the first `levels` levels of both pyramids, then
@@ -167,11 +170,10 @@ pub(super) fn refine(
         let (al, bl) = (&a.levels[lvl], &b.levels[lvl]);
         let idx = occupied_cells(bl);
         let pts = cell_points(bl, &idx);
-        let (t, n) = refine_level(al, &pts, th, rho, p);
+        let (t, n, res) = refine_level(al, &pts, th, rho, p);
         th = t;
         iterations += n;
         if lvl == 0 {
-            let res = residuals(al, &pts, &th, p.estimate_yaw);
             let sg = robust_sigma(&res);
             let nm = normal(&res, sg, p.huber_k);
             last = Some(FinalLevel {
