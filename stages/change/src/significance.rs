@@ -244,6 +244,15 @@ mod tests {
         GridSpec::at_origin(n, n, 0.05)
     }
 
+    /// The default 5 × 5 coherence filter.
+    fn gcd_coherence() -> Coherence {
+        Coherence {
+            window_cells: 5,
+            low: 0.5,
+            high: 0.85,
+        }
+    }
+
     #[test]
     fn threshold_matches_the_normal_table() {
         assert!((z_threshold(0.95) - 1.959_964).abs() < 1e-5);
@@ -310,11 +319,7 @@ mod tests {
         }
         change[10 * n + 10] = 0.1;
         let sigma = vec![0.01f32; n * n];
-        let coh = Coherence {
-            window_cells: 5,
-            low: 0.5,
-            high: 0.85,
-        };
+        let coh = gcd_coherence();
         let area = significance(&change, &sigma, &s, 0.95, &coh, Patches::area(0.05));
         assert_eq!(area.class[41 * n + 41], 0.0, "area filter alone clears it");
         let strong = Patches {
@@ -354,11 +359,7 @@ mod tests {
             }
         }
         let sigma = vec![0.01f32; n * n];
-        let coh = Coherence {
-            window_cells: 5,
-            low: 0.5,
-            high: 0.85,
-        };
+        let coh = gcd_coherence();
         let sig = significance(&change, &sigma, &s, 0.95, &coh, Patches::area(0.05));
         assert_eq!(sig.class[25 * n + 35], -1.0);
         assert_eq!(sig.class[5 * n + 5], 0.0);
