@@ -108,15 +108,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     .fold(f64::INFINITY, f64::min)
             };
             for l in le.iter().filter(|l| l.beyond_3_sigma()) {
+                let yaw = |k: usize| r.submaps[k].origin[5].to_degrees().rem_euclid(360.0);
                 println!(
-                    "  seed {seed} link {}-{} d2 {:.1} error [{:.3} {:.3}] m; seconds to nearest dropout: {:.0} / {:.0}",
+                    "  seed {seed} link {}-{} d2 {:.1} error [{:.3} {:.3}] m; seconds to nearest dropout: {:.0} / {:.0}; headings {:.0} / {:.0} deg",
                     l.a,
                     l.b,
                     l.d2,
                     l.error[0],
                     l.error[1],
                     near(l.a),
-                    near(l.b)
+                    near(l.b),
+                    yaw(l.a),
+                    yaw(l.b)
                 );
             }
         }
