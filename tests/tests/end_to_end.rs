@@ -268,6 +268,9 @@ fn tiny_survey_end_to_end_against_truth() {
     let budget: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(pair.join("budget_merged.json")).unwrap())
             .unwrap();
+    // The stones below the minimum area are kept by the strong-cell test (13 patches here).
+    let kept = budget["strong_cells"]["patches_kept"].as_u64().unwrap();
+    assert!(kept >= 5, "{}", budget["strong_cells"]);
     let scales = budget["multiscale"].as_array().unwrap();
     assert!(scales.len() >= 3, "{budget}");
     for t in scales {

@@ -224,6 +224,11 @@ pub fn method_json(r: &MethodResult) -> Value {
         "raw": budget_json(&r.budget_raw),
         "thresholded": budget_json(&r.budget_thresholded),
         "regions": budget_json(&r.budget_regions),
+        "strong_cells": {
+            "z_threshold": num(r.significance.strong.z_threshold),
+            "patches_kept": r.significance.strong.patches,
+            "cells_kept": r.significance.strong.cells,
+        },
         "multiscale": serde_json::to_value(&r.multiscale.tests).unwrap_or(Value::Null),
         "zones": zones,
         "statistics": serde_json::to_value(r.statistics).unwrap_or(Value::Null),

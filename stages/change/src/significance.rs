@@ -44,6 +44,19 @@ pub struct Significance {
     pub class: Vec<f32>,
     /// Cells beyond the per-cell threshold, before coherence and area filters.
     pub per_cell: Vec<bool>,
+    /// What the strong-cell test kept below the minimum area.
+    pub strong: StrongKept,
+}
+
+/// The patches below the minimum area that the strong-cell test kept.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct StrongKept {
+    /// The strong-cell threshold |Δ|/σ_Δ (∞ when the test is off).
+    pub z_threshold: f64,
+    /// Patches kept.
+    pub patches: usize,
+    /// Their cells.
+    pub cells: usize,
 }
 
 /// The two-sided z threshold of `confidence` (also: the |z| quantile q of a unit normal).
@@ -127,8 +140,15 @@ pub fn same_sign_fraction(change: &[f32], spec: &GridSpec, window: usize) -> Vec
 }
 
 /// Clear 8-connected same-sign patches of `class` smaller than `min_cells` that hold fewer
-/// than [`MIN_STRONG_CELLS`] cells marked in `strong`.
-fn drop_small_patches(class: &mut [f32], strong: &[bool], spec: &GridSpec, min_cells: usize) {
+/// than [`MIN_STRONG_CELLS`] cells marked in `strong`. Returns the patches (and their cells)
+/// kept below `min_cells` because of their strong cells.
+fn drop_small_patches(
+    class: &mut [f32],
+    strong: &[bool],
+    spec: &GridSpec,
+    min_cells: usize,
+) -> (usize, usize) {
+    let mut kept = (0, 0);
     let (rows, cols) = (spec.rows, spec.cols);
     let mut seen = vec![false; class.len()];
     let mut stack = Vec::new();
@@ -158,13 +178,18 @@ fn drop_small_patches(class: &mut [f32], strong: &[bool], spec: &GridSpec, min_c
                 }
             }
         }
-        let strong_cells = patch.iter().filter(|&&k| strong[k]).count();
-        if patch.len() < min_cells && strong_cells < MIN_STRONG_CELLS {
+        if patch.len() >= min_cells {
+            continue;
+        }
+        if patch.iter().filter(|&&k| strong[k]).count() >= MIN_STRONG_CELLS {
+            kept = (kept.0 + 1, kept.1 + patch.len());
+        } else {
             for &k in &patch {
                 class[k] = 0.0;
             }
         }
     }
+    kept
 }
 
 /// Classify every cell of `change` with σ `sigma`.
@@ -228,11 +253,16 @@ pub fn significance_with_fraction(
         };
     }
     let min_cells = (patches.min_area_m2 / (spec.cell_m * spec.cell_m)).ceil() as usize;
-    drop_small_patches(&mut class, &strong, spec, min_cells);
+    let (patches, cells) = drop_small_patches(&mut class, &strong, spec, min_cells);
     Significance {
         probability,
         class,
         per_cell,
+        strong: StrongKept {
+            z_threshold: z_strong,
+            patches,
+            cells,
+        },
     }
 }
 
@@ -330,6 +360,8 @@ mod tests {
         assert!(strong.strong_z(n * n) < 5.0 && strong.strong_z(n * n) > 4.0);
         let sig = significance(&change, &sigma, &s, 0.95, &coh, strong);
         assert_eq!(sig.class[41 * n + 41], 1.0, "the stone is kept");
+        assert_eq!((sig.strong.patches, sig.strong.cells), (1, 9));
+        assert_eq!((area.strong.patches, area.strong.cells), (0, 0));
         assert_eq!(sig.class[10 * n + 10], 0.0, "a lone spike is not");
         let flagged = sig.class.iter().filter(|c| **c != 0.0).count();
         assert_eq!(flagged, 9, "only the stone");
