@@ -109,6 +109,30 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             };
             for l in le.iter().filter(|l| l.beyond_3_sigma()) {
                 let yaw = |k: usize| r.submaps[k].origin[5].to_degrees().rem_euclid(360.0);
+                // Spread of the DR error (truth − submap DR) over the submap's pings: the link
+                // truth uses its mean.
+                let spread = |k: usize| {
+                    let m = &r.submaps[k];
+                    let d = &r.submap_navigation;
+                    let e: Vec<[f64; 2]> = (m.first_ping..m.end_ping)
+                        .filter_map(|i| {
+                            let t = truth_ned(d.time_s[i])?;
+                            Some([t[0] - d.north_m[i], t[1] - d.east_m[i]])
+                        })
+                        .collect();
+                    let span = |j: usize| {
+                        let (lo, hi) = e.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |a, v| {
+                            (a.0.min(v[j]), a.1.max(v[j]))
+                        });
+                        hi - lo
+                    };
+                    (span(0), span(1), m.last_time_s - m.first_time_s)
+                };
+                let (sa, sb) = (spread(l.a), spread(l.b));
+                println!(
+                    "    DR error spread within a: [{:.3} {:.3}] m over {:.0} s; b: [{:.3} {:.3}] m over {:.0} s",
+                    sa.0, sa.1, sa.2, sb.0, sb.1, sb.2
+                );
                 println!(
                     "  seed {seed} link {}-{} d2 {:.1} error [{:.3} {:.3}] m; seconds to nearest dropout: {:.0} / {:.0}; headings {:.0} / {:.0} deg",
                     l.a,
