@@ -36,6 +36,27 @@ fn row(id: u32, t0: f64, metrics: Option<WindowMetrics>) -> SubmapRow {
     }
 }
 
+/// A predicted link 0–2 over `overlap_cells` and a registered-only link 1–2 (5 cm north).
+fn two_links(overlap_cells: f64) -> [AcceptedLink; 2] {
+    [
+        AcceptedLink {
+            a: 0,
+            b: 2,
+            sigma_m: [f64::INFINITY; 2],
+            overlap_cells,
+            misalignment_jacobian_m: [f64::NAN; 2],
+        },
+        // Touches a submap without a scored window: registered only.
+        AcceptedLink {
+            a: 1,
+            b: 2,
+            sigma_m: [0.05, f64::INFINITY],
+            overlap_cells: 100.0,
+            misalignment_jacobian_m: [f64::NAN; 2],
+        },
+    ]
+}
+
 #[test]
 fn the_view_is_the_dr_chain_plus_the_predicted_links() {
     let m = model();
@@ -50,23 +71,7 @@ fn the_view_is_the_dr_chain_plus_the_predicted_links() {
         row(2, 20.0, Some(w)),
     ];
     let cells = 1600.0;
-    let links = [
-        AcceptedLink {
-            a: 0,
-            b: 2,
-            sigma_m: [f64::INFINITY; 2],
-            overlap_cells: w.coverage * cells,
-            misalignment_jacobian_m: [f64::NAN; 2],
-        },
-        // Touches a submap without a scored window: registered only.
-        AcceptedLink {
-            a: 1,
-            b: 2,
-            sigma_m: [0.05, f64::INFINITY],
-            overlap_cells: 100.0,
-            misalignment_jacobian_m: [f64::NAN; 2],
-        },
-    ];
+    let links = two_links(w.coverage * cells);
     let (dr, slam) = (nav([0.0; 2], 0.2), nav([0.3, -0.1], 0.0));
     let truth = nav([1.0, 2.0], 0.0);
     let lm = LinkModel {
