@@ -108,7 +108,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     .fold(f64::INFINITY, f64::min)
             };
             for l in le.iter().filter(|l| l.beyond_3_sigma()) {
-                let yaw = |k: usize| r.submaps[k].origin[5].to_degrees().rem_euclid(360.0);
+                let yaw = |k: usize| {
+                    r.submaps[k].origin[seachange_core::state::HEADING]
+                        .to_degrees()
+                        .rem_euclid(360.0)
+                };
                 // Spread of the DR error (truth − submap DR) over the submap's pings: the link
                 // truth uses its mean.
                 let spread = |k: usize| {
@@ -128,11 +132,6 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     };
                     (span(0), span(1), m.last_time_s - m.first_time_s)
                 };
-                let (sa, sb) = (spread(l.a), spread(l.b));
-                println!(
-                    "    DR error spread within a: [{:.3} {:.3}] m over {:.0} s; b: [{:.3} {:.3}] m over {:.0} s",
-                    sa.0, sa.1, sa.2, sb.0, sb.1, sb.2
-                );
                 println!(
                     "  seed {seed} link {}-{} d2 {:.1} error [{:.3} {:.3}] m; seconds to nearest dropout: {:.0} / {:.0}; headings {:.0} / {:.0} deg",
                     l.a,
@@ -144,6 +143,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     near(l.b),
                     yaw(l.a),
                     yaw(l.b)
+                );
+                let (sa, sb) = (spread(l.a), spread(l.b));
+                println!(
+                    "    DR error spread within a: [{:.3} {:.3}] m over {:.0} s; b: [{:.3} {:.3}] m over {:.0} s",
+                    sa.0, sa.1, sa.2, sb.0, sb.1, sb.2
                 );
             }
         }

@@ -1,6 +1,6 @@
 //! Slam's link noise model applied to a predicted link (see the information view's module
-//! docs): the link floor, the submaps' internal DR growth and the DVL misalignment's `σ² J Jᵀ`;
-//! and the session-wide modes no link observes.
+//! docs): the link floor, the submaps' internal DR growth and the DVL misalignment's `σ² J Jᵀ`.
+//! The session-wide modes no link observes are in `rigid_modes`.
 
 use super::{AcceptedLink, RigidModes, var_at};
 use crate::submaps::SubmapRow;
