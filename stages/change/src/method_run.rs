@@ -8,8 +8,7 @@ use crate::difference::{MethodResult, difference};
 use crate::error::ChangeError;
 use crate::occupancy::{Footprint, TrackPoint, occupancy_s};
 use crate::output::{
-    budget_json, with_fast_overview_tmp, write_difference, write_histogram, write_mdc,
-    write_method_json, write_occupancy,
+    budget_json, write_difference, write_histogram, write_mdc, write_method_json, write_occupancy,
 };
 use crate::params::ChangeParams;
 use crate::sigma::RelativeTerms;
@@ -211,8 +210,7 @@ type Writer<'a> = Box<dyn Fn(&Path) -> Result<(), ChangeError> + Send + Sync + '
 
 /// Write one method's files into `dir` (`difference_<m>.tif`, `histogram_<m>.csv`,
 /// `budget_<m>.json`, `mdc_<m>.tif`, and `occupancy_<m>.tif` with an occupancy map), the
-/// files in parallel (each GeoTIFF with a fast temporary overview file,
-/// [`with_fast_overview_tmp`]); returns their names in that order.
+/// files in parallel; returns their names in that order.
 pub fn write_outputs(
     dir: &Path,
     m: &str,
@@ -220,9 +218,8 @@ pub fn write_outputs(
     frame: &ProjectedFrame,
     occupancy: Option<&Occupancy>,
 ) -> Result<Vec<String>, ChangeError> {
-    let tif = |w: &dyn Fn() -> Result<(), seachange_grid::GridError>| {
-        with_fast_overview_tmp(w).map_err(ChangeError::from)
-    };
+    let tif =
+        |w: &dyn Fn() -> Result<(), seachange_grid::GridError>| w().map_err(ChangeError::from);
     let mut writers: Vec<(String, Writer<'_>)> = vec![
         (
             seachange_core::layout::products::difference_tif(m),

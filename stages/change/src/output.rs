@@ -6,39 +6,17 @@ use crate::difference::MethodResult;
 use crate::stats::Bin;
 use seachange_core::CoreError;
 use seachange_core::atomic::{write_atomic_with, write_json_atomic};
-use seachange_grid::{Band, GridError, ProjectedFrame, write_geotiff};
+use seachange_grid::{
+    Band, Encoding, GridError, ProjectedFrame, write_geotiff, write_geotiff_with,
+};
 use serde_json::{Value, json};
 use std::io::Write;
 use std::path::Path;
 
-/// GDAL's configuration option for the ZSTD level of the temporary overview file the COG
-/// writer builds its overviews in (GDAL's default level, 9, took about a sixth of the stage).
-pub const TMP_OVERVIEW_LEVEL_OPTION: &str = "ZSTD_LEVEL_OVERVIEW";
-/// The level used for it: the file is read back losslessly and deleted, so a GeoTIFF's bytes do
-/// not depend on it.
-pub const TMP_OVERVIEW_ZSTD_LEVEL: &str = "1";
-
-/// Run `write` (GeoTIFF writes) with [`TMP_OVERVIEW_LEVEL_OPTION`] at
-/// [`TMP_OVERVIEW_ZSTD_LEVEL`] on this thread, restoring the thread's previous setting after.
-pub fn with_fast_overview_tmp<T>(write: impl FnOnce() -> T) -> T {
-    use gdal::config::{
-        clear_thread_local_config_option, get_thread_local_config_option,
-        set_thread_local_config_option,
-    };
-    let key = TMP_OVERVIEW_LEVEL_OPTION;
-    let previous = get_thread_local_config_option(key, "").unwrap_or_default();
-    let set = set_thread_local_config_option(key, TMP_OVERVIEW_ZSTD_LEVEL).is_ok();
-    let out = write();
-    if set {
-        // Restoring cannot fail for a key and value that were accepted above; ignore it.
-        let _ = if previous.is_empty() {
-            clear_thread_local_config_option(key)
-        } else {
-            set_thread_local_config_option(key, &previous)
-        };
-    }
-    out
-}
+/// The encoding of the smooth or mostly constant maps (MDC, occupancy).
+const SMOOTH: Encoding = Encoding {
+    float_predictor: true,
+};
 
 /// Band descriptions of `difference_<method>.tif`, in band order.
 pub const DIFFERENCE_BANDS: [&str; 5] = [
@@ -119,7 +97,9 @@ pub fn write_mdc(path: &Path, r: &MethodResult, frame: &ProjectedFrame) -> Resul
             data,
         })
         .collect();
-    write_geotiff(path, &r.spec, frame, &bands)
+    // Smooth maps: the floating-point predictor makes them smaller (crate docs of
+    // seachange_grid::geotiff).
+    write_geotiff_with(path, &r.spec, frame, &bands, SMOOTH)
 }
 
 /// Band descriptions of `occupancy_<method>.tif`, in band order.
@@ -140,7 +120,7 @@ pub fn write_occupancy(
         unit: "s",
         data: &seconds[k],
     });
-    write_geotiff(path, spec, frame, &bands)
+    write_geotiff_with(path, spec, frame, &bands, SMOOTH)
 }
 
 /// Write a histogram CSV.
@@ -301,21 +281,4 @@ pub fn write_statistics(path: &Path, rows: &[(String, &MethodResult)]) -> Result
         }
         Ok(())
     })
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use gdal::config::{get_thread_local_config_option, set_thread_local_config_option};
-
-    #[test]
-    fn fast_overview_tmp_is_set_inside_and_restored_after() {
-        let key = TMP_OVERVIEW_LEVEL_OPTION;
-        let inside = || get_thread_local_config_option(key, "").unwrap();
-        assert_eq!(with_fast_overview_tmp(inside), TMP_OVERVIEW_ZSTD_LEVEL);
-        assert_eq!(inside(), "");
-        set_thread_local_config_option(key, "5").unwrap();
-        assert_eq!(with_fast_overview_tmp(inside), TMP_OVERVIEW_ZSTD_LEVEL);
-        assert_eq!(inside(), "5");
-    }
 }

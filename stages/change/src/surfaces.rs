@@ -11,7 +11,7 @@
 //! (crate::interpolated); `to`'s sample is interpolated when any cell it draws on is.
 
 use seachange_core::grid::GridSpec;
-use seachange_grid::read_geotiff;
+use seachange_grid::read_geotiff_first;
 use std::path::Path;
 
 /// The bands of one cell set, south row first.
@@ -69,8 +69,9 @@ pub fn read_session_grid(
 }
 
 fn read_observed(dir: &Path, method: &str) -> Result<SessionGrid, String> {
-    let bathy = read_geotiff(&dir.join(seachange_core::layout::products::bathymetry_tif(method)))
-        .map_err(|e| e.to_string())?;
+    // Elevation, std and count: the uncertainty band (the fourth) is not used here.
+    let path = dir.join(seachange_core::layout::products::bathymetry_tif(method));
+    let bathy = read_geotiff_first(&path, 3).map_err(|e| e.to_string())?;
     if bathy.bands.len() < 3 {
         return Err(format!(
             "bathymetry_{method}.tif has {} bands, expected elevation, std, count, uncertainty",
@@ -78,16 +79,20 @@ fn read_observed(dir: &Path, method: &str) -> Result<SessionGrid, String> {
         ));
     }
     let cons_path = dir.join(format!("consistency_{method}.tif"));
-    let consistency_m = match read_geotiff(&cons_path) {
-        Ok(c) if c.spec == bathy.spec && !c.bands.is_empty() => c.bands[0].clone(),
-        _ => vec![f32::NAN; bathy.spec.len()],
-    };
+    let consistency_m = match read_geotiff_first(&cons_path, 1) {
+        Ok(c) if c.spec == bathy.spec && !c.bands.is_empty() => c.bands.into_iter().next(),
+        _ => None,
+    }
+    .unwrap_or_else(|| vec![f32::NAN; bathy.spec.len()]);
+    let mut bands = bathy.bands.into_iter();
+    let mut next = || bands.next().unwrap_or_default();
+    let (elevation_m, std_m, count) = (next(), next(), next());
     Ok(SessionGrid {
         spec: bathy.spec,
         cells: Cells {
-            elevation_m: bathy.bands[0].clone(),
-            std_m: bathy.bands[1].clone(),
-            count: bathy.bands[2].clone(),
+            elevation_m,
+            std_m,
+            count,
             consistency_m,
             ..Cells::default()
         },

@@ -68,6 +68,7 @@ pub mod fill_calibration;
 pub mod gapfill;
 pub mod geotiff;
 pub mod grid_method;
+pub mod overviews;
 pub mod point_cloud;
 pub mod projection;
 pub mod site_zones;
@@ -82,8 +83,9 @@ pub use consistency::{ConsistencyParams, Distance, consistency};
 pub use error::GridError;
 pub use gapfill::{Calibration, FillParams, Surface, fill_surface};
 pub use geotiff::{
-    Band, RasterBands, mem_dataset, read_geotiff, write_bathymetry_geotiff,
-    write_consistency_geotiff, write_geotiff, write_surface_geotiff,
+    Band, Encoding, RasterBands, mem_dataset, read_geotiff, read_geotiff_first,
+    write_bathymetry_geotiff, write_consistency_geotiff, write_geotiff, write_geotiff_with,
+    write_surface_geotiff,
 };
 pub use point_cloud::{CloudMeta, SoundingsFormat, write_soundings_cloud};
 pub use projection::ProjectedFrame;

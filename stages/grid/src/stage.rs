@@ -379,7 +379,7 @@ impl Stage for GridStage {
     }
 
     fn version(&self) -> u32 {
-        9
+        10
     }
 
     fn about(&self) -> &'static str {

@@ -217,7 +217,7 @@ impl Stage for MatchabilityStage {
         "matchability"
     }
     fn version(&self) -> u32 {
-        3
+        4
     }
     fn package(&self) -> &'static str {
         env!("CARGO_PKG_NAME")
