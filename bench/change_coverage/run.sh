@@ -79,9 +79,15 @@ TOML
   if [ "${KEEP_OUTPUTS:-0}" != 1 ]; then
     mkdir -p "$dir/merge"
     cp "$dir"/out/merge/*.csv "$dir/merge/" 2>/dev/null || true
+    # The budgets (MDC injection check per scale, strong cells) of every pair.
+    for b in "$dir"/out/changes/*/budget_*.json; do
+      [ -e "$b" ] || continue
+      pair=$(basename "$(dirname "$b")"); mkdir -p "$dir/budgets/$pair"; cp "$b" "$dir/budgets/$pair/"
+    done
     find "$dir/out" -mindepth 1 -maxdepth 1 ! -name 'evaluation*.json' -exec rm -rf {} +
   fi
   echo "seed $k done ($(( $(date +%s) - start )) s)"
 done
 python3 "$here/coverage.py" "$out"/seed_*/out/evaluation_change.json
 python3 "$here/nees.py" "$out"/seed_*/out
+python3 "$here/mdc.py" "$out"/seed_*/budgets

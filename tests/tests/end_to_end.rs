@@ -273,10 +273,15 @@ fn tiny_survey_end_to_end_against_truth() {
     assert!(kept >= 5, "{}", budget["strong_cells"]);
     let scales = budget["multiscale"].as_array().unwrap();
     assert!(scales.len() >= 3, "{budget}");
+    // Sharp (`sharp_mdc`): every block test's z ≥ 3Φ⁻¹(0.95), so half the MDC is flagged
+    // ≤ 5 % of the time (here 0–5 %; 7–10 % at the coarse scales without the floor).
     for t in scales {
+        assert!(t["z_threshold"].as_f64().unwrap() >= 4.934, "{t}");
         if t["calibration_blocks"].as_u64().unwrap() >= 100 {
             let d = t["detected_at_mdc"].as_f64().unwrap();
-            assert!((0.88..=1.0).contains(&d), "MDC check {t}");
+            assert!((0.92..=1.0).contains(&d), "MDC check {t}");
+            let h = t["detected_at_half_mdc"].as_f64().unwrap();
+            assert!(h <= 0.07, "MDC/2 check {t}");
         }
     }
 

@@ -28,7 +28,11 @@
 //!
 //! **Calibration per scale.** On blocks that hold no flagged cell, `k_s = Q_q(|Δ̄_B| / σ_B) /
 //! Φ⁻¹((1 + q)/2)` with q = `calibration_quantile` (as per cell); with fewer than
-//! [`MIN_CALIBRATION_BLOCKS`] such blocks, k_s = 1 (reported).
+//! [`MIN_CALIBRATION_BLOCKS`] such blocks, k_s = 1 (reported). With `sharp_mdc` the quantile
+//! is taken at its one-sided upper confidence bound at the MDC's power P, level
+//! `q + Φ⁻¹(P)·√(q(1 − q)/(M/4))` over the M half-overlapping blocks ([`upper_quantile_level`]):
+//! an underestimated k_s would make both MDC statements below wrong at once, an overestimated
+//! one only makes the test conservative.
 //!
 //! **Test and false-alarm control.** A block is significant when |Δ̄_B| ≥ z_s · k_s · σ_B with
 //! `z_s = Φ⁻¹(1 − α / (2 · S · M_s))`: S active scales, M_s blocks tested at scale s, α =
@@ -51,7 +55,10 @@
 //! (expected Φ(MDC/2σ − z) + Φ(−MDC/2σ − z), in σ_B units). Both expectations follow from the
 //! Gaussian test: with MDC = z + z_P (σ units) the rate at MDC/2 is ≤ 1 − P only when
 //! z − MDC/2 ≥ z_P, i.e. z ≥ 3 z_P (4.93 for P = 0.95); the expected value is reported beside
-//! the measured one.
+//! the measured one. With `sharp_mdc` ([`Settings::sharp`]) every z_s is at least 3 z_P
+//! ([`sharp_mdc_z`]). At z_s = 3 z_P the two injections are mirrored events (block noise
+//! beyond −z_P, beyond +z_P), so only a k_s that does not underestimate the noise keeps both
+//! on the right side of P and 1 − P — hence the upper-bound calibration.
 
 use crate::sigma::ErrorModel;
 use crate::significance::{two_sided_z, z_threshold};
@@ -98,6 +105,9 @@ pub struct Settings {
     /// Compute the MDC maps and the injection check (false: detection only, MDC maps empty
     /// and the check NaN — for a pass whose flags alone are needed).
     pub mdc: bool,
+    /// Floor every block test's z at 3·Φ⁻¹(`power`) and calibrate each scale at the upper
+    /// `power` confidence bound of its quantile (`[change] sharp_mdc`).
+    pub sharp: bool,
 }
 
 impl Settings {
@@ -111,6 +121,7 @@ impl Settings {
             z_cell: z_threshold(p.confidence),
             local_cells: p.coherence_window_cells,
             mdc: true,
+            sharp: p.sharp_mdc,
         }
     }
 }
@@ -181,8 +192,17 @@ fn tested(t: &Tables<'_>, w: usize) -> Tested {
     Tested { w, blocks, rho }
 }
 
-/// Calibration factor and the number of blocks it used: blocks with no flagged cell.
-fn calibrate(blocks: &Tested, flagged: &SummedArea, q: f64) -> (f64, usize) {
+/// Quantile level whose sample quantile over `n` half-overlapping blocks is the one-sided
+/// upper confidence bound (`bound_z` standard errors, binomial order statistic) of their
+/// q-quantile: `q + bound_z·√(q(1 − q)/(n/4))`, each cell lying in four blocks; at most 0.99.
+pub fn upper_quantile_level(q: f64, n: usize, bound_z: f64) -> f64 {
+    let independent = (n as f64 / 4.0).max(1.0);
+    (q + bound_z.max(0.0) * (q * (1.0 - q) / independent).sqrt()).min(0.99)
+}
+
+/// Calibration factor and the number of blocks it used: blocks with no flagged cell; with
+/// `bound_z` > 0 the quantile's upper confidence bound ([`upper_quantile_level`]).
+fn calibrate(blocks: &Tested, flagged: &SummedArea, q: f64, bound_z: f64) -> (f64, usize) {
     let z: Vec<f64> = blocks
         .blocks
         .iter()
@@ -193,7 +213,7 @@ fn calibrate(blocks: &Tested, flagged: &SummedArea, q: f64) -> (f64, usize) {
         return (1.0, z.len());
     }
     let n = z.len();
-    let k = quantile(z, q) / z_threshold(q);
+    let k = quantile(z, upper_quantile_level(q, n, bound_z)) / z_threshold(q);
     (if k.is_finite() && k > 0.0 { k } else { 1.0 }, n)
 }
 
@@ -343,13 +363,19 @@ fn block_widths(scales_m: &[f64], cell_m: f64, max_cells: usize) -> Vec<usize> {
 }
 
 /// Two-sided z threshold per scale: `alpha` Bonferroni-split over the scales and over each
-/// scale's `blocks` (at least one of each).
-fn thresholds(alpha: f64, blocks: &[usize]) -> Vec<f64> {
+/// scale's `blocks` (at least one of each), raised to `floor` where lower.
+fn thresholds(alpha: f64, blocks: &[usize], floor: f64) -> Vec<f64> {
     let active = blocks.len().max(1) as f64;
     blocks
         .iter()
-        .map(|&b| two_sided_z(alpha / (active * b.max(1) as f64)))
+        .map(|&b| two_sided_z(alpha / (active * b.max(1) as f64)).max(floor))
         .collect()
+}
+
+/// The smallest z for which a Gaussian test's MDC at power P (z + z_P, in σ) is flagged at
+/// most 1 − P of the time at half of it: (z + z_P)/2 ≤ z − z_P, i.e. z ≥ 3 z_P.
+pub fn sharp_mdc_z(power: f64) -> f64 {
+    3.0 * normal_quantile(power)
 }
 
 /// Run the multi-scale test.
@@ -396,9 +422,14 @@ impl<'a> Pass<'a> {
         let widths = block_widths(&settings.scales_m, spec.cell_m, spec.rows.max(spec.cols));
         let scales: Vec<Tested> = widths.par_iter().map(|&w| tested(&t, w)).collect();
         let blocks: Vec<usize> = scales.iter().map(|s| s.blocks.len()).collect();
+        let floor = if settings.sharp {
+            sharp_mdc_z(settings.power)
+        } else {
+            0.0
+        };
         Pass {
             t,
-            z: thresholds(settings.alpha, &blocks),
+            z: thresholds(settings.alpha, &blocks, floor),
             scales,
             power_z: normal_quantile(settings.power),
         }
@@ -435,7 +466,10 @@ fn detect(pass: &Pass<'_>, change: &[f32], cell_class: &[f32], settings: &Settin
     let mut significant = vec![0usize; n];
     for _ in 0..ROUNDS {
         let q = settings.calibration_quantile;
-        factors = calibrate_scales(&pass.scales, &flagged_of(&class, t), q);
+        // Sharp MDC: the factor's upper confidence bound at the MDC's power, so that the
+        // estimation error of k_s does not eat the MDC's margins.
+        let bound_z = if settings.sharp { pass.power_z } else { 0.0 };
+        factors = calibrate_scales(&pass.scales, &flagged_of(&class, t), q, bound_z);
         let local = Membership {
             cells: settings.local_cells.max(1),
             rho: t.rho(settings.local_cells.max(1)),
@@ -504,12 +538,17 @@ fn scale_tests(
 
 /// Calibration factor and blocks used per scale; a scale with too few flag-free blocks takes
 /// the next finer scale's factor (1 for the finest).
-fn calibrate_scales(scales: &[Tested], flagged: &SummedArea, q: f64) -> Vec<(f64, usize)> {
+fn calibrate_scales(
+    scales: &[Tested],
+    flagged: &SummedArea,
+    q: f64,
+    bound_z: f64,
+) -> Vec<(f64, usize)> {
     let mut inherited = 1.0;
     scales
         .iter()
         .map(|s| {
-            let (mut k, used) = calibrate(s, flagged, q);
+            let (mut k, used) = calibrate(s, flagged, q, bound_z);
             if used < MIN_CALIBRATION_BLOCKS {
                 k = inherited;
             }
@@ -602,10 +641,15 @@ mod tests {
             z_cell: 1.96,
             local_cells: 5,
             mdc: true,
+            sharp: false,
         }
     }
 
     fn run(change: &[f32], n: usize, sigma_m: f32) -> Multiscale {
+        run_with(change, n, sigma_m, &settings())
+    }
+
+    fn run_with(change: &[f32], n: usize, sigma_m: f32, settings: &Settings) -> Multiscale {
         let m = model(n, sigma_m);
         let vg = Variogram {
             nugget_m2: f64::from(sigma_m * sigma_m),
@@ -625,7 +669,7 @@ mod tests {
                 spec: &spec(n),
                 variogram: &vg,
             },
-            &settings(),
+            settings,
         )
     }
 
@@ -802,6 +846,43 @@ mod tests {
     }
 
     #[test]
+    fn the_upper_bound_level_shrinks_with_more_blocks() {
+        assert_eq!(upper_quantile_level(0.8, 100, 0.0), 0.8);
+        // 400 half-overlapping blocks count as 100: 0.8 + 1.645 · √(0.16 / 100).
+        let l = upper_quantile_level(0.8, 400, 1.644_853_6);
+        assert!((l - (0.8 + 1.644_853_6 * 0.04)).abs() < 1e-12);
+        assert!(upper_quantile_level(0.8, 40_000, 1.645) < l);
+        assert_eq!(upper_quantile_level(0.8, 1, 10.0), 0.99);
+    }
+
+    #[test]
+    fn sharp_mdc_flags_half_the_mdc_at_most_one_minus_the_power() {
+        let n = 200;
+        let noise = normals(n * n, 11);
+        let change: Vec<f32> = noise.iter().map(|v| (0.01 * v) as f32).collect();
+        // Without the floor the coarse scales' Bonferroni z is below 4.93, and half their MDC
+        // is flagged more than 5 % of the time.
+        let loose = run(&change, n, 0.01);
+        assert!(loose.tests.iter().any(|t| t.z_threshold < 4.9));
+        assert!(loose.tests.iter().any(|t| t.expected_at_half_mdc > 0.06));
+        let sharp = Settings {
+            sharp: true,
+            ..settings()
+        };
+        let r = run_with(&change, n, 0.01, &sharp);
+        assert!((sharp_mdc_z(0.95) - 4.934_561).abs() < 1e-5);
+        for (t, l) in r.tests.iter().zip(&loose.tests) {
+            assert!(t.z_threshold >= sharp_mdc_z(0.95) - 1e-12, "{t:?}");
+            assert!(t.expected_at_half_mdc <= 0.05 + 1e-9, "{t:?}");
+            // The factor at its upper bound: never below the point estimate, so both rates
+            // keep a margin.
+            assert!(t.calibration >= l.calibration, "{t:?} {l:?}");
+            assert!(t.detected_at_half_mdc <= 0.05, "{t:?}");
+            assert!(t.detected_at_mdc >= 0.95, "{t:?}");
+        }
+    }
+
+    #[test]
     fn block_widths_round_and_drop_scales_off_the_lattice() {
         // 0.5 m cells: 0.4 m → 1 cell (too small), 1.2 m → 2, 5.1 m → 10, 60 m → 120 (> 100).
         assert_eq!(block_widths(&[0.4, 1.2, 5.1, 60.0], 0.5, 100), vec![2, 10]);
@@ -810,13 +891,17 @@ mod tests {
 
     #[test]
     fn thresholds_split_alpha_over_scales_and_blocks() {
-        let z = thresholds(0.05, &[1, 4, 0]);
+        let z = thresholds(0.05, &[1, 4, 0], 0.0);
         assert_eq!(z.len(), 3);
         assert_eq!(z[0], two_sided_z(0.05 / 3.0));
         assert_eq!(z[1], two_sided_z(0.05 / 12.0));
         // No blocks counts as one.
         assert_eq!(z[2], z[0]);
         assert!(z[1] > z[0]);
-        assert!((thresholds(0.05, &[1])[0] - 1.959_964).abs() < 1e-5);
+        assert!((thresholds(0.05, &[1], 0.0)[0] - 1.959_964).abs() < 1e-5);
+        // The floor lifts the low thresholds only.
+        let floored = thresholds(0.05, &[1, 1_000_000], 4.0);
+        assert_eq!(floored[0], 4.0);
+        assert_eq!(floored[1], two_sided_z(0.05 / 2e6));
     }
 }

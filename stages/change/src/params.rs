@@ -59,6 +59,11 @@ pub struct ChangeParams {
     pub multiscale_alpha: f64,
     /// Detection probability the minimum detectable change is defined at.
     pub mdc_power: f64,
+    /// Keep every block test's threshold at or above 3·Φ⁻¹(`mdc_power`) (4.93 at 0.95) and
+    /// calibrate each block scale at the upper `mdc_power` confidence bound of its quantile, so
+    /// a change at the MDC is detected at least `mdc_power` of the time and one of half of it
+    /// at most 1 − `mdc_power`.
+    pub sharp_mdc: bool,
     /// Block side of the local horizontal co-registration, m (0: off).
     pub local_shift_block_m: f64,
     /// Prior 1-σ of the local horizontal shift, m.
@@ -97,6 +102,7 @@ impl Default for ChangeParams {
             block_scales_m: vec![0.25, 0.5, 1.0, 2.0],
             multiscale_alpha: 0.05,
             mdc_power: 0.95,
+            sharp_mdc: true,
             local_shift_block_m: 2.0,
             local_shift_sigma_m: 0.02,
             series: false,
@@ -292,6 +298,12 @@ pub const PARAM_DOCS: &[ParamDoc] = &[
         unit: "",
         help: "detection probability at the minimum detectable change (mdc_<method>.tif)",
         allowed: Allowed::closed(0.5, 0.999),
+    },
+    ParamDoc {
+        key: "sharp_mdc",
+        unit: "",
+        help: "every block test's z at least 3·Φ⁻¹(mdc_power) (4.93) and each scale's calibration factor at its upper mdc_power confidence bound, so a change at the MDC is detected at least mdc_power of the time and one of half of it at most 1 − mdc_power (false: Bonferroni's z and the point estimate alone)",
+        allowed: Allowed::Bool,
     },
     ParamDoc {
         key: "local_shift_block_m",
