@@ -820,11 +820,19 @@ mod tests {
         assert!((t.mdc_median_m - want).abs() < 0.1 * want, "{t:?}");
     }
 
+    /// 200 × 200 cells of white noise, σ 1 cm.
+    fn white_noise() -> (usize, Vec<f32>) {
+        let n = 200;
+        let change = normals(n * n, 11)
+            .iter()
+            .map(|v| (0.01 * v) as f32)
+            .collect();
+        (n, change)
+    }
+
     #[test]
     fn injection_at_the_mdc_is_detected_at_the_power() {
-        let n = 200;
-        let noise = normals(n * n, 11);
-        let change: Vec<f32> = noise.iter().map(|v| (0.01 * v) as f32).collect();
+        let (n, change) = white_noise();
         let r = run(&change, n, 0.01);
         for t in &r.tests {
             assert!(
@@ -857,9 +865,7 @@ mod tests {
 
     #[test]
     fn sharp_mdc_flags_half_the_mdc_at_most_one_minus_the_power() {
-        let n = 200;
-        let noise = normals(n * n, 11);
-        let change: Vec<f32> = noise.iter().map(|v| (0.01 * v) as f32).collect();
+        let (n, change) = white_noise();
         // Without the floor the coarse scales' Bonferroni z is below 4.93, and half their MDC
         // is flagged more than 5 % of the time.
         let loose = run(&change, n, 0.01);

@@ -174,35 +174,37 @@ fn add_overviews(
         .collect();
     for (b, pyramid) in pyramids.into_iter().enumerate() {
         for (k, data) in pyramid.into_iter().enumerate() {
-            write_overview(ds, (b, k, factors[k]), data, spec, shown)?;
+            if !write_overview(ds, (b, k, factors[k]), data, spec, shown)? {
+                // A GDAL that sizes overviews otherwise: let it average them itself.
+                return ds
+                    .build_overviews("AVERAGE", &levels, &[])
+                    .map_err(GridError::gdal(format!("overviews of {shown}")));
+            }
         }
     }
     Ok(())
 }
 
-/// Write overview `k` (factor `f`) of band `b` (0-based), north-up `data`.
+/// Write overview `k` (factor `f`) of band `b` (0-based), north-up `data`; false (nothing
+/// written) when GDAL allocated it with another size than ⌈cols/f⌉ × ⌈rows/f⌉.
 fn write_overview(
     ds: &gdal::Dataset,
     (b, k, f): (usize, usize, usize),
     data: Vec<f32>,
     spec: &GridSpec,
     shown: &str,
-) -> Result<(), GridError> {
+) -> Result<bool, GridError> {
     let context = || format!("overview {} of band {} of {shown}", k + 1, b + 1);
     let band = ds.rasterband(b + 1).map_err(GridError::gdal(context()))?;
     let mut ov = band.overview(k).map_err(GridError::gdal(context()))?;
     let (w, h) = ov.size();
     if (w, h) != (spec.cols.div_ceil(f), spec.rows.div_ceil(f)) || data.len() != w * h {
-        return Err(GridError::Input(format!(
-            "{}: GDAL allocated {w} × {h}, expected ⌈{} / {f}⌉ × ⌈{} / {f}⌉",
-            context(),
-            spec.cols,
-            spec.rows
-        )));
+        return Ok(false);
     }
     let mut buf = Buffer::new((w, h), data);
     ov.write((0, 0), (w, h), &mut buf)
-        .map_err(GridError::gdal(context()))
+        .map_err(GridError::gdal(context()))?;
+    Ok(true)
 }
 
 fn write_to(
