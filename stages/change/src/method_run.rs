@@ -218,12 +218,10 @@ pub fn write_outputs(
     frame: &ProjectedFrame,
     occupancy: Option<&Occupancy>,
 ) -> Result<Vec<String>, ChangeError> {
-    let tif =
-        |w: &dyn Fn() -> Result<(), seachange_grid::GridError>| w().map_err(ChangeError::from);
     let mut writers: Vec<(String, Writer<'_>)> = vec![
         (
             seachange_core::layout::products::difference_tif(m),
-            Box::new(move |p| tif(&|| write_difference(p, r, frame))),
+            Box::new(move |p| Ok(write_difference(p, r, frame)?)),
         ),
         (
             seachange_core::layout::products::histogram_csv(m),
@@ -235,13 +233,13 @@ pub fn write_outputs(
         ),
         (
             seachange_core::layout::products::mdc_tif(m),
-            Box::new(move |p| tif(&|| write_mdc(p, r, frame))),
+            Box::new(move |p| Ok(write_mdc(p, r, frame)?)),
         ),
     ];
     if let Some(occ) = occupancy {
         writers.push((
             seachange_core::layout::products::occupancy_tif(m),
-            Box::new(move |p| tif(&|| write_occupancy(p, &r.spec, frame, occ))),
+            Box::new(move |p| Ok(write_occupancy(p, &r.spec, frame, occ)?)),
         ));
     }
     writers

@@ -414,6 +414,9 @@ struct Pass<'a> {
     z: Vec<f64>,
     /// Φ⁻¹(power).
     power_z: f64,
+    /// Standard errors of the calibration quantile's upper bound (Φ⁻¹(power) with
+    /// `sharp_mdc`, else 0: the point estimate).
+    bound_z: f64,
 }
 
 impl<'a> Pass<'a> {
@@ -422,16 +425,20 @@ impl<'a> Pass<'a> {
         let widths = block_widths(&settings.scales_m, spec.cell_m, spec.rows.max(spec.cols));
         let scales: Vec<Tested> = widths.par_iter().map(|&w| tested(&t, w)).collect();
         let blocks: Vec<usize> = scales.iter().map(|s| s.blocks.len()).collect();
-        let floor = if settings.sharp {
-            sharp_mdc_z(settings.power)
+        let power_z = normal_quantile(settings.power);
+        // Sharp MDC: z floored at 3·Φ⁻¹(P), and k_s at its upper confidence bound so that its
+        // estimation error does not eat the MDC's margins.
+        let (floor, bound_z) = if settings.sharp {
+            (sharp_mdc_z(settings.power), power_z)
         } else {
-            0.0
+            (0.0, 0.0)
         };
         Pass {
             t,
             z: thresholds(settings.alpha, &blocks, floor),
             scales,
-            power_z: normal_quantile(settings.power),
+            power_z,
+            bound_z,
         }
     }
 }
@@ -466,10 +473,7 @@ fn detect(pass: &Pass<'_>, change: &[f32], cell_class: &[f32], settings: &Settin
     let mut significant = vec![0usize; n];
     for _ in 0..ROUNDS {
         let q = settings.calibration_quantile;
-        // Sharp MDC: the factor's upper confidence bound at the MDC's power, so that the
-        // estimation error of k_s does not eat the MDC's margins.
-        let bound_z = if settings.sharp { pass.power_z } else { 0.0 };
-        factors = calibrate_scales(&pass.scales, &flagged_of(&class, t), q, bound_z);
+        factors = calibrate_scales(&pass.scales, &flagged_of(&class, t), q, pass.bound_z);
         let local = Membership {
             cells: settings.local_cells.max(1),
             rho: t.rho(settings.local_cells.max(1)),

@@ -192,6 +192,11 @@ fn drop_small_patches(
     kept
 }
 
+/// A cell the test can judge: finite Δ and a finite, positive σ_Δ.
+fn comparable(change: f32, sigma: f32) -> bool {
+    change.is_finite() && sigma.is_finite() && sigma > 0.0
+}
+
 /// Classify every cell of `change` with σ `sigma`.
 pub fn significance(
     change: &[f32],
@@ -221,7 +226,7 @@ pub fn significance_with_fraction(
     let compared = change
         .iter()
         .zip(sigma)
-        .filter(|&(d, s)| d.is_finite() && s.is_finite() && *s > 0.0)
+        .filter(|&(&d, &s)| comparable(d, s))
         .count();
     let z_strong = patches.strong_z(compared);
     let mut probability = vec![f32::NAN; n];
@@ -229,10 +234,10 @@ pub fn significance_with_fraction(
     let mut per_cell = vec![false; n];
     let mut strong = vec![false; n];
     for i in 0..n {
-        let (d, s) = (f64::from(change[i]), f64::from(sigma[i]));
-        if !(d.is_finite() && s.is_finite() && s > 0.0) {
+        if !comparable(change[i], sigma[i]) {
             continue;
         }
+        let (d, s) = (f64::from(change[i]), f64::from(sigma[i]));
         let z = d.abs() / s;
         per_cell[i] = z >= z_thr;
         strong[i] = z >= z_strong;

@@ -172,13 +172,19 @@ fn add_overviews(
         .par_iter()
         .map(|b| overviews_north_up(b.data, spec.rows, spec.cols, factors.len()))
         .collect();
+    // Every allocated level is written, or GDAL averages them all itself (a pyramid short of
+    // levels, or a GDAL that sizes overviews otherwise than ⌈n/f⌉).
+    let gdal_average = |ds: &mut gdal::Dataset| {
+        ds.build_overviews("AVERAGE", &levels, &[])
+            .map_err(GridError::gdal(format!("overviews of {shown}")))
+    };
+    if pyramids.iter().any(|p| p.len() != factors.len()) {
+        return gdal_average(ds);
+    }
     for (b, pyramid) in pyramids.into_iter().enumerate() {
         for (k, data) in pyramid.into_iter().enumerate() {
             if !write_overview(ds, (b, k, factors[k]), data, spec, shown)? {
-                // A GDAL that sizes overviews otherwise: let it average them itself.
-                return ds
-                    .build_overviews("AVERAGE", &levels, &[])
-                    .map_err(GridError::gdal(format!("overviews of {shown}")));
+                return gdal_average(ds);
             }
         }
     }

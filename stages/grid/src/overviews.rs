@@ -30,21 +30,25 @@ struct Level {
 }
 
 impl Level {
-    /// The base grid, north-up (row 0 north).
-    fn base(data: &[f32], rows: usize, cols: usize) -> Self {
-        let mut sum = Vec::with_capacity(rows * cols);
-        let mut count = Vec::with_capacity(rows * cols);
+    /// The first level (factor 2) straight from the base data (row 0 south), north-up: each
+    /// cell the sum and count of the finite base cells of its 2 × 2 window.
+    fn first(data: &[f32], rows: usize, cols: usize) -> Self {
+        let (half_rows, half_cols) = (rows.div_ceil(2), cols.div_ceil(2));
+        let mut sum = vec![0f64; half_rows * half_cols];
+        let mut count = vec![0u32; half_rows * half_cols];
         for q in 0..rows {
             let south = rows - 1 - q;
-            for v in &data[south * cols..(south + 1) * cols] {
-                let finite = v.is_finite();
-                sum.push(if finite { f64::from(*v) } else { 0.0 });
-                count.push(u32::from(finite));
+            let dst = (q / 2) * half_cols;
+            for (c, v) in data[south * cols..(south + 1) * cols].iter().enumerate() {
+                if v.is_finite() {
+                    sum[dst + c / 2] += f64::from(*v);
+                    count[dst + c / 2] += 1;
+                }
             }
         }
         Level {
-            rows,
-            cols,
+            rows: half_rows,
+            cols: half_cols,
             sum,
             count,
         }
@@ -95,8 +99,9 @@ pub fn overviews_north_up(data: &[f32], rows: usize, cols: usize, levels: usize)
     if levels == 0 || rows == 0 || cols == 0 || data.len() != rows * cols {
         return out;
     }
-    let mut level = Level::base(data, rows, cols);
-    for _ in 0..levels {
+    let mut level = Level::first(data, rows, cols);
+    out.push(level.means());
+    for _ in 1..levels {
         level = level.halved();
         out.push(level.means());
     }
