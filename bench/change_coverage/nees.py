@@ -43,8 +43,10 @@ def main(dirs):
                 rel_cal.append((r["horizontal_nees"], r.get("vertical_z")))
             m = r["method"]
             h, v = r["horizontal_m"], r["vertical_m"]
-            w = worst.get(m, (0.0, 0.0))
-            worst[m] = (max(w[0], h), max(w[1], v))
+            o = r.get("overlap_horizontal_m")
+            w = worst.get(m, (0.0, 0.0, None))
+            o = w[2] if o is None else max(o, w[2] or 0.0)
+            worst[m] = (max(w[0], h), max(w[1], v), o)
         for m, w in worst.items():
             rel.setdefault(m, []).append(w)
         try:
@@ -60,12 +62,16 @@ def main(dirs):
         ok = "in" if lo <= mean <= hi else "OUT"
         print(f"{m:8} {len(v):8d} {mean:10.2f}  [{lo:.2f}, {hi:.2f}] {ok:3}  {tail:.1%}")
     print()
-    print("method   runs  worst pair horizontal m (median / max)   vertical cm (median / max)")
+    print("method   runs  worst pair horizontal m (median / max)   vertical cm (median / max)"
+          "   over the overlap m (median / max)")
     for m in sorted(rel):
         h = sorted(x[0] for x in rel[m])
         v = sorted(x[1] for x in rel[m])
+        o = sorted(x[2] for x in rel[m] if x[2] is not None)
         med = lambda a: a[len(a) // 2]
-        print(f"{m:8} {len(h):5d}  {med(h):8.4f} / {h[-1]:8.4f}                  {100 * med(v):6.2f} / {100 * v[-1]:6.2f}")
+        over = f"{med(o):8.4f} / {o[-1]:8.4f} ({len(o)} runs)" if o else "-"
+        print(f"{m:8} {len(h):5d}  {med(h):8.4f} / {h[-1]:8.4f}                  "
+              f"{100 * med(v):6.2f} / {100 * v[-1]:6.2f}                 {over}")
     print_relative(rel_cal)
     print_links(links)
 
@@ -98,6 +104,17 @@ def print_links(links):
           f"{acc} accepted, {rej} rejected by the gate; accepted beyond 3 sigma of truth: "
           f"{beyond} ({100 * beyond / max(acc, 1):.2f} %); per-run mean link NEES "
           f"{sum(nees) / max(len(nees), 1):.2f}; median |error| {med[len(med) // 2] if med else float('nan'):.4f} m")
+    ground = [l["changed_ground"] for l in links if l.get("changed_ground")]
+    if ground:
+        on = sum(g["on_changed_ground"] for g in ground)
+        prot = sum(g["rejected"] + g["masked"] for g in ground)
+        full = sum(g["fully_masked"] for g in ground)
+        worst = max(g["worst_unmasked_changed_share"] for g in ground)
+        low = min(g["protected_fraction"] for g in ground if g["on_changed_ground"])
+        print(f"links on truly changed ground (>= 5 cm): {on} of {sum(g['links_scored'] for g in ground)} "
+              f"scored; protected (rejected or >= 95 % of changed cells masked) {prot} "
+              f"({100 * prot / max(on, 1):.1f} %, worst run {100 * low:.1f} %), every changed cell "
+              f"masked {full}; worst unmasked changed share of an accepted link {100 * worst:.2f} %")
 
 
 if __name__ == "__main__":

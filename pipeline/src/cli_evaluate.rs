@@ -35,15 +35,22 @@ pub(crate) fn cmd_evaluate(config: &Path) -> anyhow::Result<ExitCode> {
     let out = &plan.site.output_dir;
     let mut rel = seachange_pipeline::evaluate::relative_offsets(&evals);
     seachange_pipeline::evaluate_relative::attach_relative_sigma(&mut rel, out);
+    seachange_pipeline::evaluate_overlap::attach_overlap_offsets(&plan, &mut rel);
     if !rel.is_empty() {
         let table = seachange_pipeline::evaluate::format_relative(&rel);
         publish(out, "evaluation_relative.json", &table, &rel)?;
     }
-    if let Some(links) = seachange_pipeline::evaluate_links::evaluate_links(&plan) {
+    let mask_truth = seachange_pipeline::evaluate_mask::MaskTruth::load(&plan, &evals);
+    if let Some(links) =
+        seachange_pipeline::evaluate_links::evaluate_links(&plan, mask_truth.as_ref())
+    {
         let table = seachange_pipeline::evaluate_links::format_links(&links);
         publish(out, "evaluation_links.json", &table, &links)?;
     }
-    let mask = seachange_pipeline::evaluate_mask::evaluate_mask(&plan, &evals);
+    let mask = mask_truth
+        .as_ref()
+        .map(seachange_pipeline::evaluate_mask::evaluate_mask)
+        .unwrap_or_default();
     if !mask.is_empty() {
         let table = seachange_pipeline::evaluate_mask::format_mask(&mask);
         publish(out, "evaluation_mask.json", &table, &mask)?;

@@ -294,6 +294,13 @@ pub struct RelativeOffset {
     /// `|Δ down| / σ_rel,down` against the same file (merged only): the depth-bias
     /// difference's error in σ.
     pub vertical_z: Option<f64>,
+    /// The horizontal offset over the pings that lie over the other session's map
+    /// ([`crate::evaluate_overlap`]), m; null with fewer than its minimum of pings.
+    pub overlap_horizontal_m: Option<f64>,
+    /// The signed overlap offset `ō_b − ō_a` (north, east), m.
+    pub overlap_error_ne_m: Option<[f64; 2]>,
+    /// Pings of a over b's map and of b over a's map.
+    pub overlap_pings: Option<[usize; 2]>,
 }
 
 /// Relative offsets of every pair of evaluated sessions, per method, sorted by method order.
@@ -319,6 +326,9 @@ pub fn relative_offsets(evals: &[SessionEvaluation]) -> Vec<RelativeOffset> {
                     ],
                     horizontal_nees: None,
                     vertical_z: None,
+                    overlap_horizontal_m: None,
+                    overlap_error_ne_m: None,
+                    overlap_pings: None,
                 });
             }
         }
@@ -329,20 +339,29 @@ pub fn relative_offsets(evals: &[SessionEvaluation]) -> Vec<RelativeOffset> {
 /// A plain-text table of the relative offsets with each method's worst pair.
 pub fn format_relative(rel: &[RelativeOffset]) -> String {
     let mut t = format!(
-        "{:<8} {:<12} {:<12} {:>14} {:>12} {:>8} {:>8}\n",
-        "method", "session_a", "session_b", "horizontal_m", "vertical_m", "nees_h", "z_v"
+        "{:<8} {:<12} {:<12} {:>14} {:>12} {:>8} {:>8} {:>10}\n",
+        "method",
+        "session_a",
+        "session_b",
+        "horizontal_m",
+        "vertical_m",
+        "nees_h",
+        "z_v",
+        "overlap_m"
     );
     let opt = |v: Option<f64>| v.map_or_else(|| "-".to_string(), |x| format!("{x:.2}"));
     for r in rel {
         t.push_str(&format!(
-            "{:<8} {:<12} {:<12} {:>14.4} {:>12.4} {:>8} {:>8}\n",
+            "{:<8} {:<12} {:<12} {:>14.4} {:>12.4} {:>8} {:>8} {:>10}\n",
             r.method,
             r.a,
             r.b,
             r.horizontal_m,
             r.vertical_m,
             opt(r.horizontal_nees),
-            opt(r.vertical_z)
+            opt(r.vertical_z),
+            r.overlap_horizontal_m
+                .map_or_else(|| "-".to_string(), |x| format!("{x:.4}"))
         ));
     }
     t

@@ -12,6 +12,8 @@
 use crate::cache::StatCache;
 use crate::engine;
 use crate::evaluate::session_truth;
+use crate::evaluate_link_ground::{changed_ground, format_changed_ground};
+use crate::evaluate_mask::MaskTruth;
 use crate::plan::Plan;
 use seachange_core::csv_columns::{number, read_csv_columns};
 use seachange_core::navtable::NavTable;
@@ -41,6 +43,8 @@ pub struct LinkMetrics {
     pub accepted_error_median_m: f64,
     /// Mean `εᵀΛε / 2` of accepted links (1 when the link σ is calibrated).
     pub accepted_nees_mean: f64,
+    /// The links over truly changed ground (with the merge's mask and truth).
+    pub changed_ground: Option<crate::evaluate_link_ground::ChangedGround>,
 }
 
 /// Every submap's mean horizontal error of `nav` against `truth`, by submap id.
@@ -66,8 +70,9 @@ fn submap_errors(nav: &NavTable, truth: &Truth, submaps: &[Vec<String>]) -> Vec<
         .collect()
 }
 
-/// Score the merge's submap links; `None` without links, truth or merged navigation.
-pub fn evaluate_links(plan: &Plan) -> Option<LinkMetrics> {
+/// Score the merge's submap links (and, with `mask`, the ground under them); `None` without
+/// links, truth or merged navigation.
+pub fn evaluate_links(plan: &Plan, mask: Option<&MaskTruth>) -> Option<LinkMetrics> {
     use seachange_core::layout::{merge_submap_links as l, slam_submaps as sm};
     let out = &plan.site.output_dir;
     let rows = read_csv_columns(
@@ -124,6 +129,7 @@ pub fn evaluate_links(plan: &Plan) -> Option<LinkMetrics> {
             m.rejected_beyond_3sigma += usize::from(chi2 > limit);
         }
     }
+    m.changed_ground = mask.and_then(|mt| changed_ground(plan, mt));
     m.accepted_error_median_m = seachange_core::robust::median(abs);
     m.accepted_nees_mean = if nees.is_empty() {
         f64::NAN
@@ -133,16 +139,21 @@ pub fn evaluate_links(plan: &Plan) -> Option<LinkMetrics> {
     Some(m)
 }
 
-/// One line of text.
+/// One line of text (two with the changed-ground score).
 pub fn format_links(m: &LinkMetrics) -> String {
-    format!(
-        "merge submap links: {} ({} accepted); accepted beyond 3σ of truth: {} ({:.2} %); rejected that were beyond: {}; median |error| {:.4} m; mean NEES {:.2}\n",
-        m.links,
-        m.accepted,
-        m.accepted_beyond_3sigma,
-        100.0 * m.accepted_beyond_3sigma as f64 / m.accepted.max(1) as f64,
-        m.rejected_beyond_3sigma,
-        m.accepted_error_median_m,
-        m.accepted_nees_mean
-    )
+    let ground = m
+        .changed_ground
+        .as_ref()
+        .map_or_else(String::new, format_changed_ground);
+    ground
+        + &format!(
+            "merge submap links: {} ({} accepted); accepted beyond 3σ of truth: {} ({:.2} %); rejected that were beyond: {}; median |error| {:.4} m; mean NEES {:.2}\n",
+            m.links,
+            m.accepted,
+            m.accepted_beyond_3sigma,
+            100.0 * m.accepted_beyond_3sigma as f64 / m.accepted.max(1) as f64,
+            m.rejected_beyond_3sigma,
+            m.accepted_error_median_m,
+            m.accepted_nees_mean
+        )
 }

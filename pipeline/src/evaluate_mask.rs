@@ -44,13 +44,15 @@ pub struct MaskMetrics {
 }
 
 /// Band 1 of a merged bathymetry GeoTIFF as a has-data test on projected coordinates.
-struct Coverage(seachange_grid::RasterBands);
+pub struct Coverage(seachange_grid::RasterBands);
 
 impl Coverage {
-    fn read(path: &std::path::Path) -> Option<Coverage> {
+    /// Band 1 of the GeoTIFF at `path`; `None` when it does not read.
+    pub fn read(path: &std::path::Path) -> Option<Coverage> {
         seachange_grid::read_geotiff(path).ok().map(Coverage)
     }
-    fn has_data(&self, northing: f64, easting: f64) -> bool {
+    /// The raster has a finite value at site-CRS `(northing, easting)`.
+    pub fn has_data(&self, northing: f64, easting: f64) -> bool {
         self.0
             .spec
             .index(northing, easting)
@@ -59,56 +61,117 @@ impl Coverage {
     }
 }
 
-/// Score the merge's mask for every session pair; empty without a mask, truth or grids.
-pub fn evaluate_mask(plan: &Plan, evals: &[SessionEvaluation]) -> Vec<MaskMetrics> {
-    let out = &plan.site.output_dir;
-    let Ok(mask) = seachange_grid::read_geotiff(
-        &out.join("merge")
-            .join(seachange_core::layout::products::MERGE_MASK_TIF),
-    ) else {
-        return Vec::new();
-    };
-    let stat = StatCache::load(out);
-    let Ok(statuses) = engine::decide(plan, &stat, &[]) else {
-        return Vec::new();
-    };
-    let sessions = &plan.site.sessions;
-    let mut rows = Vec::new();
-    for (i, sa) in sessions.iter().enumerate() {
-        for sb in &sessions[i + 1..] {
-            let (Ok(ta), Ok(tb)) = (
-                session_truth(plan, &statuses, sa.name()),
-                session_truth(plan, &statuses, sb.name()),
-            ) else {
-                continue;
-            };
-            let (Ok(da), Ok(db)) = (tb.terrain(&ta.meta.epoch), tb.terrain(&tb.meta.epoch)) else {
-                continue;
-            };
-            let Ok(frame) = truth_frame(plan, da) else {
-                continue;
-            };
-            let grid = |s: &str| {
-                Coverage::read(
-                    &out.join("sessions")
-                        .join(s)
-                        .join(seachange_core::layout::products::bathymetry_tif("merged")),
-                )
-            };
-            let (Some(ga), Some(gb)) = (grid(sa.name()), grid(sb.name())) else {
-                continue;
-            };
-            let off = crate::evaluate_change::side_offset(evals, &[sa], "merged");
-            let truth = |northing: f64, easting: f64| {
-                let (n, e) = frame.to_ned(easting, northing)?;
-                let t = db.sample_bilinear(n - off[0], e - off[1])
-                    - da.sample_bilinear(n - off[0], e - off[1]);
-                t.is_finite().then_some(t)
-            };
-            rows.push(score(sa.name(), sb.name(), &mask, [&ga, &gb], &truth));
-        }
+/// The merge's mask raster and, per session pair, what truly changed: the shared context of
+/// the mask's and the links' scores against truth.
+pub struct MaskTruth {
+    /// `merge/mask.tif` (band 1 changed, band 2 user zones).
+    pub mask: seachange_grid::RasterBands,
+    /// Every session pair with truth and merged grids.
+    pub pairs: Vec<PairTruth>,
+}
+
+/// One session pair: both merged maps' coverage and the true change between their epochs.
+pub struct PairTruth {
+    /// Session a.
+    pub a: String,
+    /// Session b.
+    pub b: String,
+    /// Has-data of a's and b's merged bathymetry.
+    grids: [Coverage; 2],
+    before: seachange_core::grid::Grid<f64>,
+    after: seachange_core::grid::Grid<f64>,
+    /// The truth's NED ↔ site CRS.
+    pub frame: seachange_grid::ProjectedFrame,
+    offset_m: [f64; 2],
+}
+
+impl PairTruth {
+    /// True change `terrain(epoch b) − terrain(epoch a)` at site-CRS `(northing, easting)`,
+    /// moved by the merged frame's mean offset from truth (as the change evaluation does).
+    pub fn change_at(&self, northing: f64, easting: f64) -> Option<f64> {
+        let (n, e) = self.frame.to_ned(easting, northing)?;
+        let (n, e) = (n - self.offset_m[0], e - self.offset_m[1]);
+        let t = self.after.sample_bilinear(n, e) - self.before.sample_bilinear(n, e);
+        t.is_finite().then_some(t)
     }
-    rows
+    /// Both merged maps have data at `(northing, easting)`.
+    pub fn in_both(&self, northing: f64, easting: f64) -> bool {
+        self.grids.iter().all(|g| g.has_data(northing, easting))
+    }
+}
+
+impl MaskTruth {
+    /// `None` without a mask or engine state; pairs without truth or grids are left out.
+    pub fn load(plan: &Plan, evals: &[SessionEvaluation]) -> Option<MaskTruth> {
+        let out = &plan.site.output_dir;
+        let mask = seachange_grid::read_geotiff(
+            &out.join("merge")
+                .join(seachange_core::layout::products::MERGE_MASK_TIF),
+        )
+        .ok()?;
+        let stat = StatCache::load(out);
+        let statuses = engine::decide(plan, &stat, &[]).ok()?;
+        let sessions = &plan.site.sessions;
+        let mut pairs = Vec::new();
+        for (i, sa) in sessions.iter().enumerate() {
+            for sb in &sessions[i + 1..] {
+                if let Some(p) = pair_truth(plan, &statuses, evals, sa, sb) {
+                    pairs.push(p);
+                }
+            }
+        }
+        Some(MaskTruth { mask, pairs })
+    }
+
+    /// The mask flags site-CRS `(northing, easting)` (either band).
+    pub fn masked(&self, northing: f64, easting: f64) -> bool {
+        self.mask
+            .spec
+            .index(northing, easting)
+            .is_some_and(|k| self.mask.bands.iter().any(|band| band.get(k) == Some(&1.0)))
+    }
+}
+
+fn pair_truth(
+    plan: &Plan,
+    statuses: &[engine::NodeStatus],
+    evals: &[SessionEvaluation],
+    sa: &seachange_core::config::Session,
+    sb: &seachange_core::config::Session,
+) -> Option<PairTruth> {
+    let out = &plan.site.output_dir;
+    let ta = session_truth(plan, statuses, sa.name()).ok()?;
+    let tb = session_truth(plan, statuses, sb.name()).ok()?;
+    let before = tb.terrain(&ta.meta.epoch).ok()?.clone();
+    let after = tb.terrain(&tb.meta.epoch).ok()?.clone();
+    let frame = truth_frame(plan, &before).ok()?;
+    let grid = |s: &str| {
+        Coverage::read(
+            &out.join("sessions")
+                .join(s)
+                .join(seachange_core::layout::products::bathymetry_tif("merged")),
+        )
+    };
+    Some(PairTruth {
+        a: sa.name().to_string(),
+        b: sb.name().to_string(),
+        grids: [grid(sa.name())?, grid(sb.name())?],
+        before,
+        after,
+        frame,
+        offset_m: crate::evaluate_change::side_offset(evals, &[sa], "merged"),
+    })
+}
+
+/// Score the merge's mask for every session pair of `mt`.
+pub fn evaluate_mask(mt: &MaskTruth) -> Vec<MaskMetrics> {
+    mt.pairs
+        .iter()
+        .map(|p| {
+            let truth = |northing: f64, easting: f64| p.change_at(northing, easting);
+            score(&p.a, &p.b, &mt.mask, [&p.grids[0], &p.grids[1]], &truth)
+        })
+        .collect()
 }
 
 fn score(

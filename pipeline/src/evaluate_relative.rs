@@ -93,6 +93,9 @@ mod tests {
             error_ned_m: [0.01, 0.02, -0.003],
             horizontal_nees: None,
             vertical_z: None,
+            overlap_horizontal_m: None,
+            overlap_error_ne_m: None,
+            overlap_pings: None,
         };
         let mut rel = vec![row("merged", "b", "a"), row("dr", "a", "b")];
         attach_relative_sigma(&mut rel, dir.path());

@@ -191,6 +191,16 @@ fn tiny_survey_end_to_end_against_truth() {
     );
     // pre → post has true change (pits, spoil, recovered objects): some ground is masked.
     assert!(m["excluded_area_m2"].as_f64().unwrap() >= 1.0, "{m}");
+    // Links over truly changed ground never saw it: rejected, or its changed cells masked
+    // (tiny, seeds 7/8: 26 of 30 links on changed ground, every changed cell masked). Without
+    // the mask none would be protected.
+    let mask_truth = seachange_pipeline::evaluate_mask::MaskTruth::load(&p, &evals).unwrap();
+    let links = seachange_pipeline::evaluate_links::evaluate_links(&p, Some(&mask_truth)).unwrap();
+    let ground = links.changed_ground.unwrap();
+    println!("{ground:?}");
+    assert!(ground.on_changed_ground >= 5, "{ground:?}");
+    assert!(ground.protected_fraction >= 0.95, "{ground:?}");
+    assert!(ground.worst_unmasked_changed_share <= 0.05, "{ground:?}");
     for ev in &evals {
         // The merged σ is honest about the common frame: NEES not wildly off for one draw.
         let n = ev.navigation["merged"].horizontal_nees_mean;

@@ -188,6 +188,12 @@ pub mod merge_submap_links {
         RESIDUAL_NORTH_M = "residual_north_m",
         RESIDUAL_EAST_M = "residual_east_m",
         CHI2 = "chi2",
+        OVERLAP_CELLS = "overlap_cells",
+        MASKED_CELLS = "masked_cells",
+        OVERLAP_NORTH_MIN_M = "overlap_north_min_m",
+        OVERLAP_EAST_MIN_M = "overlap_east_min_m",
+        OVERLAP_NORTH_MAX_M = "overlap_north_max_m",
+        OVERLAP_EAST_MAX_M = "overlap_east_max_m",
     }
 }
 

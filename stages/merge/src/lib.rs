@@ -51,6 +51,7 @@ pub mod beacons;
 pub mod dense_llt;
 pub mod global_search;
 pub mod link_information;
+pub mod link_overlap;
 pub mod mask_raster;
 pub mod merge;
 pub mod nonrigid;

@@ -99,6 +99,8 @@ pub struct InterLink {
     pub gate_chi2: f64,
     /// Kept in the solve.
     pub active: bool,
+    /// The cells both submaps cover and how many of them the mask left out.
+    pub overlap: crate::link_overlap::LinkOverlap,
 }
 
 /// A session pair `(a, b)`, a < b, and the covariance of its relative `(t_north, t_east, ψ)`.
@@ -637,6 +639,7 @@ mod tests {
             chi2: f64::NAN,
             gate_chi2: LINK_GATE_CHI2,
             active: true,
+            overlap: crate::link_overlap::LinkOverlap::default(),
         }
     }
 

@@ -3,6 +3,7 @@
 //! distance, and their terrain registrations with the change mask left out.
 
 use crate::link_information::{gate_for, horizontal_information};
+use crate::link_overlap::{occupied_cells, overlap};
 use crate::nonrigid::{
     InterLink, LINK_DISTANCE_M, LINK_MIN_SIGMA_M, LINK_SEARCH_RADIUS_M, LINKS_PER_SUBMAP,
     SessionSubmaps, SubmapCloud,
@@ -93,6 +94,7 @@ pub fn inter_links(
         ..RegistrationParams::default()
     };
     let surfaces: Vec<Option<Surface>> = common.par_iter().map(|p| surface(p, masked)).collect();
+    let cells: Vec<Vec<(i32, i32)>> = common.par_iter().map(|p| occupied_cells(p)).collect();
     let links = pairs
         .par_iter()
         .filter_map(|&(a, b)| {
@@ -115,6 +117,7 @@ pub fn inter_links(
                 residual_m: [f64::NAN; 2],
                 chi2: f64::NAN,
                 active: true,
+                overlap: overlap(&cells[a], &cells[b], masked),
             })
         })
         .collect();

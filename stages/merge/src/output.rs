@@ -74,31 +74,40 @@ pub fn write_beacons(
     })
 }
 
-/// Write submap_links.csv: every accepted inter-session submap registration and whether the
-/// joint solve kept it (`accepted`) or its χ² gate rejected it (`rejected_gate`).
+/// Write submap_links.csv: every accepted inter-session submap registration, whether the
+/// joint solve kept it (`accepted`) or its χ² gate rejected it (`rejected_gate`), and its
+/// overlap (bounds in site NED: the common frame plus `centre`).
 pub fn write_submap_links(
     path: &Path,
     names: &[String],
     owner: &[(usize, usize)],
     links: &[crate::nonrigid::InterLink],
+    centre: [f64; 3],
 ) -> Result<(), CoreError> {
     write_atomic_with(path, |w| {
         writeln!(w, "{}", merge_submap_links::HEADER)?;
         for l in links {
             let (sa, ka) = owner[l.a];
             let (sb, kb) = owner[l.b];
+            let status = if l.active {
+                "accepted"
+            } else {
+                "rejected_gate"
+            };
+            let o = &l.overlap;
+            let b = [
+                o.bounds_m[0] + centre[0],
+                o.bounds_m[1] + centre[1],
+                o.bounds_m[2] + centre[0],
+                o.bounds_m[3] + centre[1],
+            ];
             writeln!(
                 w,
-                "{},{},{},{},{},{},{},{},{},{},{},{},{}",
+                "{},{},{},{},{status},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
                 names[sa],
                 ka,
                 names[sb],
                 kb,
-                if l.active {
-                    "accepted"
-                } else {
-                    "rejected_gate"
-                },
                 l.m[0],
                 l.m[1],
                 l.info[(0, 0)],
@@ -106,7 +115,13 @@ pub fn write_submap_links(
                 l.info[(1, 1)],
                 l.residual_m[0],
                 l.residual_m[1],
-                l.chi2
+                l.chi2,
+                o.cells,
+                o.masked,
+                b[0],
+                b[1],
+                b[2],
+                b[3]
             )?;
         }
         Ok(())

@@ -65,7 +65,7 @@ impl Stage for MergeStage {
         "merge"
     }
     fn version(&self) -> u32 {
-        9
+        10
     }
     fn about(&self) -> &'static str {
         "All sessions in one frame: session maps registered with a change mask, one anchor per session, merged navigation."
@@ -242,6 +242,7 @@ fn write_shared_tables(
             names,
             owner,
             &nr.links,
+            t.centre,
         )?;
         publish_merge(ctx, merge_submap_links::FILE);
     }
