@@ -8,7 +8,8 @@
 # usage: bench/change_coverage/run.sh [SEEDS=20] [METHODS="dr merged"]   (from anywhere)
 # Outputs under bench/out/change_coverage/ (git-ignored); ~1 min per seed on 2 cores. Each
 # seed's run is ~0.7 GB: after its evaluation only evaluation*.json and merge/*.csv are kept,
-# unless KEEP_OUTPUTS=1 (then the next run of the same seed is cached).
+# unless KEEP_OUTPUTS=1 (then the next run of the same seed is cached). SEACHANGE_EXE: a binary
+# to use instead of building one (bench/lib.sh).
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 root="$(cd "$here/../.." && pwd)"
@@ -16,14 +17,8 @@ seeds="${1:-20}"
 methods="${2:-dr merged}"
 out="$root/bench/out/change_coverage"
 mkdir -p "$out"
-# SEACHANGE_EXE: a binary to use instead of building one (e.g. a copy, so the workspace can
-# be rebuilt while the benchmark runs).
-if [ -n "${SEACHANGE_EXE:-}" ]; then
-  exe="$SEACHANGE_EXE"
-else
-  (cd "$root" && cargo build --release --locked -p seachange-pipeline)
-  exe="${CARGO_TARGET_DIR:-$root/target}/release/seachange"
-fi
+source "$root/bench/lib.sh"
+exe="$(seachange_exe "$root")"
 list=$(printf '"%s",' $methods); list="[${list%,}]"
 echo "machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2- | sed 's/^ *//'), $(date -u +%Y-%m-%d)"
 start=$(date +%s)

@@ -9,12 +9,8 @@ here="$(cd "$(dirname "$0")" && pwd)"
 root="$(cd "$here/../.." && pwd)"
 out="$root/bench/out/merge_scale"
 mkdir -p "$out"
-if [ -n "${SEACHANGE_EXE:-}" ]; then
-  exe="$SEACHANGE_EXE"
-else
-  (cd "$root" && cargo build --release --locked -p seachange-pipeline)
-  exe="${CARGO_TARGET_DIR:-$root/target}/release/seachange"
-fi
+source "$root/bench/lib.sh"
+exe="$(seachange_exe "$root")"
 {
   cat <<TOML
 [site]

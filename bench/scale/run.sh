@@ -15,12 +15,8 @@ here="$(cd "$(dirname "$0")" && pwd)"
 root="$(cd "$here/../.." && pwd)"
 sizes=("$@")
 [ ${#sizes[@]} -eq 0 ] && sizes=(1 5 20 50)
-if [ -n "${SEACHANGE_EXE:-}" ]; then
-  exe="$SEACHANGE_EXE"
-else
-  (cd "$root" && cargo build --release --locked -p seachange-pipeline)
-  exe="${CARGO_TARGET_DIR:-$root/target}/release/seachange"
-fi
+source "$root/bench/lib.sh"
+exe="$(seachange_exe "$root")"
 echo "machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2- | sed 's/^ *//'), $(free -g | awk '/Mem:/ {print $2}') GiB, $(date -u '+%Y-%m-%d %H:%M UTC')"
 for m in "${sizes[@]}"; do
   if [ "$m" = site ]; then
