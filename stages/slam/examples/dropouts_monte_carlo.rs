@@ -6,7 +6,8 @@
 //!
 //! `cargo run --release -p seachange-slam --example dropouts_monte_carlo -- [runs] [scenario] [session]`
 //! (defaults: 20 runs of `data/scenarios/dropouts.toml`'s `survey`; `MC_NO_DROPOUT_SPLIT=1` runs
-//! the submap rules without the dropout handling, for comparison; `MC_VERBOSE=1` lists the
+//! the submap rules without the dropout handling, `MC_NO_SOLUTION_GATE=1` without the
+//! post-solve link gate, for comparison; `MC_VERBOSE=1` lists the
 //! links beyond 3σ with their distance in time to the nearest dropout).
 
 use seachange_core::geodesy::LocalFrame;
@@ -55,6 +56,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let scenario = Scenario::load(name)?;
     let mut params = SlamParams::default();
     params.submaps.split_at_dvl_dropouts = std::env::var("MC_NO_DROPOUT_SPLIT").is_err();
+    params.solution_gate = std::env::var("MC_NO_SOLUTION_GATE").is_err();
     println!(
         "| seed | dropouts | DR rms / max (m) | SLAM rms / max (m) | max/rms | worst after-dropout |e|/σ_rel | links | beyond 3σ (DR frame) | beyond 3σ (unrotated truth) | to dropout submaps |"
     );
@@ -144,6 +146,23 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     yaw(l.a),
                     yaw(l.b)
                 );
+                if let Some(k) = r.links.iter().find(|k| k.a == l.a && k.b == l.b) {
+                    let g = &k.registration;
+                    println!(
+                        "    registration: distinctiveness {:.2} (scores {:.2e} / {:.2e} m²), overlap {} cells ({:.0} %), rank {}, σ [{:.3} {:.3}] m, residual rms {:.3} m, round {}, solver weight {:.2}",
+                        g.distinctiveness,
+                        g.best_score_m2,
+                        g.second_score_m2,
+                        g.overlap_cells,
+                        100.0 * g.overlap_fraction,
+                        g.rank,
+                        g.sigma[0],
+                        g.sigma[1],
+                        g.residual_rms_m,
+                        k.round,
+                        k.solver_weight
+                    );
+                }
                 let (sa, sb) = (spread(l.a), spread(l.b));
                 println!(
                     "    DR error spread within a: [{:.3} {:.3}] m over {:.0} s; b: [{:.3} {:.3}] m over {:.0} s",

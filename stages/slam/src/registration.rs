@@ -128,6 +128,9 @@ pub enum LinkReason {
     Ambiguous,
     /// The estimate is inconsistent with the prior (Mahalanobis gate).
     InconsistentWithPrior,
+    /// The session's solution contradicts the link (its residual there is beyond 3σ of its
+    /// rank): the graph rejected it.
+    InconsistentWithSolution,
 }
 
 impl LinkReason {
@@ -142,6 +145,7 @@ impl LinkReason {
             LinkReason::Featureless => "featureless",
             LinkReason::Ambiguous => "ambiguous",
             LinkReason::InconsistentWithPrior => "inconsistent_with_prior",
+            LinkReason::InconsistentWithSolution => "inconsistent_with_solution",
         }
     }
 }

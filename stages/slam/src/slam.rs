@@ -78,6 +78,10 @@ pub struct SlamParams {
     /// of its origins within this chi-square value (1 dof, the two origins' DR depth variances;
     /// 9 = 3σ); 0 = off.
     pub depth_gate_chi2: f64,
+    /// After each solve, reject the accepted links the solution contradicts: squared
+    /// whitened residual beyond the χ² 99.73 % point of the link's rank (worst first, all
+    /// beyond four times at once), then solve again ([`rounds`]).
+    pub solution_gate: bool,
 }
 
 impl Default for SlamParams {
@@ -95,6 +99,7 @@ impl Default for SlamParams {
             usbl_gate_chi2: 13.82,
             alignment_uncertainty: true,
             depth_gate_chi2: 9.0,
+            solution_gate: true,
         }
     }
 }

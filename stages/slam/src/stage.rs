@@ -241,6 +241,12 @@ pub const PARAM_DOCS: &[ParamDoc] = &[
         help: "A registration is refused when its vertical offset disagrees with the dead-reckoned (pressure) depth difference of the two submap origins beyond this chi-square value (1 dof, the two origins' DR depth variances; 9 = 3 sigma): the clouds overlay at a depth the depth sensor contradicts, so it matched the wrong place. 0 = off.",
         allowed: Allowed::closed(0.0, 10_000.0),
     },
+    ParamDoc {
+        key: "solution_gate",
+        unit: "",
+        help: "After each solve, reject the accepted links whose residual at the solution is beyond the chi-square 99.73 % point of their rank (the robust kernel's outliers), worst first, and solve again.",
+        allowed: Allowed::Bool,
+    },
 ];
 
 impl Stage for SlamStage {
@@ -251,7 +257,7 @@ impl Stage for SlamStage {
         "slam"
     }
     fn version(&self) -> u32 {
-        17
+        18
     }
     fn about(&self) -> &'static str {
         "Submap SLAM: terrain-registered submaps + DR, USBL and LBL factors, solved per session."

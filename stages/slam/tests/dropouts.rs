@@ -80,14 +80,10 @@ fn sessions_without_dropouts_are_unchanged() {
 }
 
 /// Accepted links and those beyond their 3σ point against truth in the DR frame.
-fn links_beyond_3_sigma(scenario: &Scenario, seed: u64, depth_gate_chi2: f64) -> (usize, usize) {
+fn links_beyond_3_sigma(scenario: &Scenario, seed: u64, p: &SlamParams) -> (usize, usize) {
     let (bundle, truth) = simulate_session(scenario, "survey", seed).unwrap();
     let frame = LocalFrame::new(truth.meta.origin_lat_deg, truth.meta.origin_lon_deg);
-    let p = SlamParams {
-        depth_gate_chi2,
-        ..SlamParams::default()
-    };
-    let r = run_slam(&bundle, &frame, &NavParams::default(), &p).unwrap();
+    let r = run_slam(&bundle, &frame, &NavParams::default(), p).unwrap();
     let truth_ned = |t: f64| truth.pose_at(t).map(|p| [p.north_m, p.east_m, p.down_m]);
     let e = accepted_link_errors(&r, &truth_ned, truth.biases().dr_frame_rotation_rad());
     (e.len(), e.iter().filter(|l| l.beyond_3_sigma()).count())
@@ -97,11 +93,39 @@ fn links_beyond_3_sigma(scenario: &Scenario, seed: u64, depth_gate_chi2: f64) ->
 fn the_depth_gate_refuses_wrong_matches_after_dropouts() {
     // Seed 2 (2026-12-18): 19 accepted links, none beyond 3σ; without the depth gate 21, two
     // of them 22–46 cm off with a 2 cm σ, both at depth offsets 4–8 cm from the pressure depth.
+    // (The solution gate, off here, would reject both as well.)
     let s = scenario();
-    let (links, beyond) = links_beyond_3_sigma(&s, 2, SlamParams::default().depth_gate_chi2);
+    let depth_only = SlamParams {
+        solution_gate: false,
+        ..SlamParams::default()
+    };
+    let (links, beyond) = links_beyond_3_sigma(&s, 2, &depth_only);
     println!("with the depth gate: {beyond} of {links} beyond 3σ");
     assert!(links >= 15 && beyond == 0, "{beyond} of {links}");
-    let (links0, beyond0) = links_beyond_3_sigma(&s, 2, 0.0);
+    let no_gate = SlamParams {
+        depth_gate_chi2: 0.0,
+        ..depth_only
+    };
+    let (links0, beyond0) = links_beyond_3_sigma(&s, 2, &no_gate);
     println!("without: {beyond0} of {links0}");
     assert!(beyond0 >= 1, "{beyond0} of {links0}");
+}
+
+#[test]
+fn the_solution_gate_rejects_links_the_solution_contradicts() {
+    // Seed 3 (2026-12-18): without the gate 5 accepted links, one of them 23 cm off (0.09,
+    // 0.21 m) with a 2 cm σ along the one direction it observes, which the robust kernel held
+    // at weight 0.43; with the gate that link is rejected (`inconsistent_with_solution`) and
+    // none of the 4 left is beyond 3σ.
+    let s = scenario();
+    let (links, beyond) = links_beyond_3_sigma(&s, 3, &SlamParams::default());
+    println!("with the solution gate: {beyond} of {links} beyond 3σ");
+    assert!(links >= 3 && beyond == 0, "{beyond} of {links}");
+    let no_gate = SlamParams {
+        solution_gate: false,
+        ..SlamParams::default()
+    };
+    let (links0, beyond0) = links_beyond_3_sigma(&s, 3, &no_gate);
+    println!("without: {beyond0} of {links0}");
+    assert!(beyond0 >= 1 && links0 > links, "{beyond0} of {links0}");
 }

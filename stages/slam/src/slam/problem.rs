@@ -51,6 +51,27 @@ pub(super) struct Unfinished {
 }
 
 impl Unfinished {
+    /// Each link's squared whitened residual `rᵀΩr` at the solution and its rank (the rows
+    /// of its square-root information), by submap pair.
+    pub(super) fn link_chi2(&self) -> Result<LinkChi2, SlamError> {
+        let mut out = BTreeMap::new();
+        for (ab, id) in &self.link_ids {
+            let Some(f) = self.g.factor(*id) else {
+                continue;
+            };
+            let mut e = vec![0.0; f.error_dim()];
+            f.evaluate(self.g.values(), &mut e, None)
+                .map_err(|source| SlamError::Graph {
+                    session: self.session.clone(),
+                    source,
+                })?;
+            let w = f.sqrt_information();
+            let we = w * nalgebra::DVector::from_vec(e);
+            out.insert(*ab, (we.norm_squared(), w.nrows()));
+        }
+        Ok(out)
+    }
+
     /// The marginals of the states and beacons, and everything read back from the graph.
     pub(super) fn finish(self) -> Result<Solved, SlamError> {
         let mut all: Vec<VarId> = self.vars.clone();
@@ -358,6 +379,9 @@ impl Problem<'_> {
 
 /// A link's submap pair `(a, b)` and its factor in the graph.
 type LinkFactor = ((usize, usize), FactorId);
+
+/// Each link's `rᵀΩr` at a solution and its rank, by submap pair.
+pub(super) type LinkChi2 = BTreeMap<(usize, usize), (f64, usize)>;
 
 /// What [`Problem::add_lbl`] added: beacons (id, variable, given NED position, ranges),
 /// the ranges as used, and their count.

@@ -1,11 +1,12 @@
 //! The rounds of a SLAM pass: candidate pairs under the current estimate, registration of
 //! the new (or moved, retryable) pairs, and a solve whenever the accepted link set changes.
 
-use super::problem::{Problem, Solved, Unfinished};
+use super::problem::{LinkChi2, Problem, Solved, Unfinished};
 use super::{
     Link, SlamError, SlamParams, dr_relative_cov, internal_growth_covariance, internal_growth_m2,
     world_from_level,
 };
+use crate::link_truth::beyond_3sigma_d2;
 use crate::misalignment;
 use crate::pairs::{self, Candidate};
 use crate::pose4::Pose4;
@@ -85,7 +86,10 @@ impl Registrar<'_> {
                 .filter(|(_, l)| l.registration.accepted())
                 .map(|(_, l)| l)
                 .collect();
-            let s = prob.solve(&est, &links)?;
+            let mut s = prob.solve(&est, &links)?;
+            if self.params.solution_gate {
+                s = gate_on_solution(prob, &est, &mut cache, s)?;
+            }
             est = s.states.clone();
             solved = Some(s);
             accepted_prev = Some(accepted);
@@ -165,6 +169,57 @@ impl Registrar<'_> {
             ),
         ))
     }
+}
+
+/// Most re-solves of [`gate_on_solution`] per solve.
+pub(super) const MAX_SOLUTION_GATE_SOLVES: usize = 30;
+
+/// The accepted links of `cache` that solution `s` contradicts: squared whitened residual
+/// `rᵀΩr` beyond the χ² 99.73 % point of the link's rank ([`beyond_3sigma_d2`]), as
+/// `(pair, rᵀΩr / limit)`, worst first.
+pub(super) fn contradicted(chi2: &LinkChi2) -> Vec<((usize, usize), f64)> {
+    let mut out: Vec<((usize, usize), f64)> = chi2
+        .iter()
+        .filter_map(|(ab, &(c, dof))| {
+            let ratio = c / beyond_3sigma_d2(dof.max(1));
+            (ratio > 1.0).then_some((*ab, ratio))
+        })
+        .collect();
+    out.sort_by(|x, y| y.1.total_cmp(&x.1).then(x.0.cmp(&y.0)));
+    out
+}
+
+/// Reject the links the solution contradicts and solve again, until it contradicts none (at
+/// most [`MAX_SOLUTION_GATE_SOLVES`] times): the worst each time, and every link beyond four
+/// times its limit at once. The robust kernel has already reduced such a link's pull; this
+/// takes it out of the graph (`inconsistent_with_solution`), so the accepted links are the
+/// ones the solution agrees with.
+fn gate_on_solution(
+    prob: &Problem<'_>,
+    est: &[[f64; 12]],
+    cache: &mut LinkCache,
+    mut s: Unfinished,
+) -> Result<Unfinished, SlamError> {
+    for _ in 0..MAX_SOLUTION_GATE_SOLVES {
+        let bad = contradicted(&s.link_chi2()?);
+        let Some(&(_, worst)) = bad.first() else {
+            break;
+        };
+        for (ab, ratio) in &bad {
+            if *ratio >= worst.min(4.0)
+                && let Some((_, l)) = cache.get_mut(ab)
+            {
+                l.registration.reason = LinkReason::InconsistentWithSolution;
+            }
+        }
+        let links: Vec<&Link> = cache
+            .values()
+            .filter(|(_, l)| l.registration.accepted())
+            .map(|(_, l)| l)
+            .collect();
+        s = prob.solve(est, &links)?;
+    }
+    Ok(s)
 }
 
 /// Whether a link's vertical offset `link_dz_m` agrees with the dead-reckoned depth difference
@@ -283,6 +338,26 @@ pub(super) mod tests {
         assert!(depth_consistent(0.9, 0.5, 1e-4, 0.0));
         assert!(depth_consistent(0.9, 0.5, f64::NAN, 9.0));
         assert!(depth_consistent(0.9, 0.5, 0.0, 9.0));
+    }
+
+    #[test]
+    fn contradicted_links_are_those_beyond_their_ranks_3_sigma_worst_first() {
+        // 3σ points: rank 1 9.0, rank 2 11.83, rank 3 14.16.
+        let chi2: BTreeMap<(usize, usize), (f64, usize)> = [
+            ((0, 1), (8.9, 1)),
+            ((0, 2), (9.1, 1)),
+            ((1, 2), (11.0, 2)),
+            ((1, 3), (47.3, 2)),
+            ((2, 3), (15.0, 3)),
+            ((2, 4), (f64::NAN, 3)),
+        ]
+        .into_iter()
+        .collect();
+        let bad = contradicted(&chi2);
+        let pairs: Vec<(usize, usize)> = bad.iter().map(|b| b.0).collect();
+        assert_eq!(pairs, vec![(1, 3), (2, 3), (0, 2)]);
+        assert!((bad[0].1 - 47.3 / beyond_3sigma_d2(2)).abs() < 1e-12);
+        assert!(bad.iter().all(|b| b.1 > 1.0));
     }
 
     #[test]
