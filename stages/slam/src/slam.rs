@@ -78,9 +78,8 @@ pub struct SlamParams {
     /// of its origins within this chi-square value (1 dof, the two origins' DR depth variances;
     /// 9 = 3σ); 0 = off.
     pub depth_gate_chi2: f64,
-    /// After each solve, reject the accepted links the solution contradicts: squared
-    /// whitened residual beyond the χ² 99.73 % point of the link's rank (worst first, all
-    /// beyond four times at once), then solve again ([`rounds`]).
+    /// After each solve, reject the links the solution contradicts (rᵀΩr beyond the χ²
+    /// 99.73 % point of their rank) and solve again (`rounds::gate_on_solution`).
     pub solution_gate: bool,
 }
 
