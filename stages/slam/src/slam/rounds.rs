@@ -92,7 +92,8 @@ impl Registrar<'_> {
             }
             est = s.states.clone();
             solved = Some(s);
-            accepted_prev = Some(accepted);
+            // The set the last solve used (the gate may have taken links out of it).
+            accepted_prev = Some(accepted_pairs(&cache));
         }
         let solved = solved.map(Unfinished::finish).transpose()?;
         Ok((cache, solved, rounds))
