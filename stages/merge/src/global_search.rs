@@ -27,6 +27,8 @@ pub struct GlobalOffset {
     /// Best score of another local minimum more than 2 coarse cells from the best (∞ when
     /// none).
     pub second_score: f64,
+    /// That minimum's offset (north, east), m (NaN when none).
+    pub second_ne_m: [f64; 2],
     /// Cells compared at the best offset.
     pub overlap_cells: usize,
 }
@@ -219,8 +221,11 @@ pub fn global_offset(
         .filter(|(_, g)| ok(g))
         .min_by(|x, y| x.1.0.total_cmp(&y.1.0))?;
     let (bi, bj) = ((kbest / w) as i64 - rad, (kbest % w) as i64 - rad);
-    let second = second_minimum(&grid, w, rad, (bi, bj), &ok);
+    let (second, at) = second_minimum(&grid, w, rad, (bi, bj), &ok);
     let (on, oe) = (frac_x + bi as f64 * cell, frac_y + bj as f64 * cell);
+    let second_ne_m = at.map_or([f64::NAN; 2], |(i, j)| {
+        [frac_x + i as f64 * cell, frac_y + j as f64 * cell]
+    });
     // The plane offset at the centre of a's cells: the raw maps' vertical offset.
     let (cx, cy) = da.centre;
     let plane_gap =
@@ -231,20 +236,21 @@ pub fn global_offset(
         down_m: best.2 + plane_gap,
         score: best.0,
         second_score: second,
+        second_ne_m,
         overlap_cells: best.1,
     })
 }
 
 /// Best score of another *local minimum* (no better valid neighbour) more than 2 cells from
-/// the best offset `(bi, bj)`: a valley of the score along a weakly observed direction is not
-/// a second solution. ∞ when there is none.
+/// the best offset `(bi, bj)`, and its offset index: a valley of the score along a weakly
+/// observed direction is not a second solution. (∞, None) when there is none.
 fn second_minimum(
     grid: &[(f64, usize, f64)],
     w: usize,
     rad: i64,
     (bi, bj): (i64, i64),
     ok: &dyn Fn(&(f64, usize, f64)) -> bool,
-) -> f64 {
+) -> (f64, Option<(i64, i64)>) {
     let local_min = |k: usize| {
         let (i, j) = ((k / w) as i64, (k % w) as i64);
         let sk = grid[k].0;
@@ -265,8 +271,10 @@ fn second_minimum(
             let (i, j) = ((*k / w) as i64 - rad, (*k % w) as i64 - rad);
             ok(g) && (i - bi).abs().max((j - bj).abs()) > 2 && local_min(*k)
         })
-        .map(|(_, g)| g.0)
-        .fold(f64::INFINITY, f64::min)
+        .min_by(|x, y| x.1.0.total_cmp(&y.1.0).then(x.0.cmp(&y.0)))
+        .map_or((f64::INFINITY, None), |(k, g)| {
+            (g.0, Some(((k / w) as i64 - rad, (k % w) as i64 - rad)))
+        })
 }
 
 #[cfg(test)]

@@ -275,6 +275,8 @@ struct Start {
     radius_m: f64,
     /// The global search's distinctiveness (1 when not judged).
     distinctiveness: f64,
+    /// The global search's second minimum (`None` when there is none or it was not run).
+    rival: Option<Pose4>,
 }
 
 /// The first round's start: the global search's offset of `b` onto `a` (pyramid levels of the
@@ -288,18 +290,23 @@ fn global_start(a: &HeightField, b: &HeightField, search_radius_m: f64) -> Start
             prior: Pose4::translation(g.north_m, g.east_m, g.down_m),
             radius_m: 0.0,
             distinctiveness: distinctiveness_of(&g),
+            rival: rival_of(&g),
         },
         None => Start {
             prior: Pose4::default(),
             radius_m: search_radius_m,
             distinctiveness: 1.0,
+            rival: None,
         },
     }
 }
 
-/// One round's registration of `b` onto `a` from `start`: an accepted link whose global
-/// search was not distinctive enough (`min_distinctiveness`) is ambiguous, and the link's
-/// distinctiveness is the smaller of the two.
+/// One round's registration of `b` onto `a` from `start`. A registration judged ambiguous —
+/// by the global search's coarse lattice (`min_distinctiveness`) or by the registration's own
+/// tests — is decided between its candidates instead ([`decide_between`]): the global
+/// search's second minimum and the registration's are refined, the best fit wins, and the
+/// pair stays ambiguous unless the others fit clearly worse. The link's distinctiveness is the
+/// smaller of the registration's own and the search's (the refined one when it was decided).
 fn register_round(a: &Surface, b: &Surface, start: &Start, p: &MergeParams) -> Registration {
     let mut reg = register(
         a,
@@ -310,11 +317,100 @@ fn register_round(a: &Surface, b: &Surface, start: &Start, p: &MergeParams) -> R
         },
         &registration_params(p, start.radius_m),
     );
-    if reg.accepted() && start.distinctiveness < p.min_distinctiveness {
-        reg.reason = LinkReason::Ambiguous;
+    let coarse_ambiguous = start.distinctiveness < p.min_distinctiveness;
+    let ambiguous = reg.reason == LinkReason::Ambiguous || (reg.accepted() && coarse_ambiguous);
+    if !ambiguous {
+        reg.distinctiveness = reg.distinctiveness.min(start.distinctiveness);
+        return reg;
     }
-    reg.distinctiveness = reg.distinctiveness.min(start.distinctiveness);
-    reg
+    let rivals: Vec<Pose4> = [start.rival, reg.rival_a_from_b]
+        .into_iter()
+        .flatten()
+        .collect();
+    match decide_between(a, b, reg.clone(), &rivals, p) {
+        Some(won) => won,
+        None => {
+            reg.reason = LinkReason::Ambiguous;
+            reg.distinctiveness = reg.distinctiveness.min(start.distinctiveness);
+            reg
+        }
+    }
+}
+
+/// The candidates of an ambiguous registration judged on their refined fits: `b` is
+/// registered again from each `rival` (Gauss–Newton only); a rival that refines onto another
+/// candidate (within two cells of the search level) or fails to register is no second
+/// solution (without any, the best is accepted with distinctiveness 1). Otherwise the
+/// candidate with the least residual RMS wins when every other candidate's
+/// `(r² − r_win²)/r²` — the search's `(s₂ − s₁)/s₂` at the finest level, after refinement — is
+/// at least the registration's own `min_distinctiveness`; it is returned accepted with that
+/// distinctiveness. `None`: still ambiguous (or the winner fails for another reason).
+fn decide_between(
+    a: &Surface,
+    b: &Surface,
+    best: Registration,
+    rivals: &[Pose4],
+    p: &MergeParams,
+) -> Option<Registration> {
+    if rivals.is_empty() {
+        // Nothing to compare with: the ambiguity cannot be decided.
+        return None;
+    }
+    let bound = RegistrationParams::default().min_distinctiveness;
+    let cell = a
+        .levels
+        .get(p.search_level)
+        .or(a.levels.last())
+        .map_or(0.0, |l| l.cell_m);
+    let fits = |r: &Registration| {
+        r.residual_rms_m.is_finite()
+            && r.residual_rms_m > 0.0
+            && matches!(r.reason, LinkReason::Accepted | LinkReason::Ambiguous)
+    };
+    let mut cands: Vec<Registration> = vec![best];
+    for rival in rivals {
+        let r = register(
+            a,
+            b,
+            &Prior {
+                a_from_b: *rival,
+                gate: None,
+            },
+            &registration_params(p, 0.0),
+        );
+        let apart = |c: &Registration| {
+            (r.a_from_b.x_m - c.a_from_b.x_m).hypot(r.a_from_b.y_m - c.a_from_b.y_m) > 2.0 * cell
+        };
+        if fits(&r) && cands.iter().all(apart) {
+            cands.push(r);
+        }
+    }
+    if !fits(&cands[0]) {
+        return None;
+    }
+    if cands.len() < 2 {
+        // Every rival refined onto the best or failed to register: no second solution.
+        let mut won = cands.swap_remove(0);
+        won.reason = LinkReason::Accepted;
+        won.distinctiveness = 1.0;
+        return Some(won);
+    }
+    let win = (0..cands.len())
+        .min_by(|&i, &j| cands[i].residual_rms_m.total_cmp(&cands[j].residual_rms_m))?;
+    let r1 = cands[win].residual_rms_m;
+    let d = cands
+        .iter()
+        .enumerate()
+        .filter(|(k, _)| *k != win)
+        .map(|(_, c)| (c.residual_rms_m.powi(2) - r1 * r1) / c.residual_rms_m.powi(2))
+        .fold(f64::INFINITY, f64::min);
+    if d < bound {
+        return None;
+    }
+    let mut won = cands.swap_remove(win);
+    won.reason = LinkReason::Accepted;
+    won.distinctiveness = d;
+    Some(won)
 }
 
 /// What a pair's mask loop works on and does not change.
@@ -383,7 +479,7 @@ fn mask_loop(
         // global search look ambiguous: judge its distinctiveness again without that ground,
         // and only if it still finds the current estimate.
         if start.distinctiveness < p.min_distinctiveness {
-            start.distinctiveness = masked_distinctiveness(
+            (start.distinctiveness, start.rival) = masked_distinctiveness(
                 &pair.surface_a,
                 &surface_b,
                 pair.search_level,
@@ -411,23 +507,34 @@ fn distinctiveness_of(g: &crate::global_search::GlobalOffset) -> f64 {
     }
 }
 
-/// The global search's distinctiveness on the masked maps, when its best offset is within two
-/// search cells of `estimate`; 0 (ambiguous) when it lands elsewhere or finds nothing.
+/// The second minimum of a global search as a registration start (`None` without one).
+fn rival_of(g: &crate::global_search::GlobalOffset) -> Option<Pose4> {
+    let [n, e] = g.second_ne_m;
+    (n.is_finite() && e.is_finite()).then(|| Pose4::translation(n, e, g.down_m))
+}
+
+/// The global search's distinctiveness and second minimum on the masked maps, when its best
+/// offset is within two search cells of `estimate`; 0 (ambiguous, no rival) when it lands
+/// elsewhere or finds nothing.
 fn masked_distinctiveness(
     a: &Surface,
     b: &Surface,
     lvl: usize,
     estimate: &Pose4,
     p: &MergeParams,
-) -> f64 {
+) -> (f64, Option<Pose4>) {
     let (Some(la), Some(lb)) = (a.levels.get(lvl), b.levels.get(lvl)) else {
-        return 0.0;
+        return (0.0, None);
     };
     let Some(g) = global_offset(la, lb, p.search_radius_m, 20) else {
-        return 0.0;
+        return (0.0, None);
     };
     let near = (g.north_m - estimate.x_m).hypot(g.east_m - estimate.y_m) <= 2.0 * la.cell_m;
-    if near { distinctiveness_of(&g) } else { 0.0 }
+    if near {
+        (distinctiveness_of(&g), rival_of(&g))
+    } else {
+        (0.0, None)
+    }
 }
 
 /// Session pairs whose finest extents, dilated by the search radius, overlap.
@@ -538,7 +645,9 @@ mod tests {
         let raw = distinctiveness_of(&g);
         let link = register_pair(&maps, 0, 1, &p);
         let masked = maps[1].masked_surface(&link.mask, lvl + 1).unwrap();
-        let clean = masked_distinctiveness(sa, &masked, lvl, &link.registration.a_from_b, &p);
+        let (clean, rival) =
+            masked_distinctiveness(sa, &masked, lvl, &link.registration.a_from_b, &p);
+        assert!(rival.is_some());
         assert!(
             clean > raw,
             "masking the pit must make the search more distinctive"
@@ -555,7 +664,10 @@ mod tests {
         );
         // Far from the estimate, the masked search does not vouch for it.
         let far = Pose4::translation(0.0, 0.0, 0.0);
-        assert_eq!(masked_distinctiveness(sa, &masked, lvl, &far, &p), 0.0);
+        assert_eq!(
+            masked_distinctiveness(sa, &masked, lvl, &far, &p),
+            (0.0, None)
+        );
     }
 
     #[test]
@@ -647,6 +759,7 @@ mod tests {
             prior: Pose4::translation(g.north_m, g.east_m, g.down_m),
             radius_m: 0.0,
             distinctiveness: distinctiveness_of(&g),
+            rival: rival_of(&g),
         };
         assert_eq!(start, want);
         // p_a = p_b + t: t undoes the shift, to the search lattice's cell.
@@ -658,6 +771,7 @@ mod tests {
             prior: Pose4::default(),
             radius_m: 2.0,
             distinctiveness: 1.0,
+            rival: None,
         };
         assert_eq!(none, identity);
     }
@@ -675,8 +789,10 @@ mod tests {
             "{:?}",
             good.a_from_b
         );
+        // Without a rival to refine, a coarse search below the bound stays ambiguous.
         let weak = Start {
             distinctiveness: 0.5 * p.min_distinctiveness,
+            rival: None,
             ..start
         };
         let r = register_round(&sa, &sb, &weak, &p);
@@ -688,6 +804,54 @@ mod tests {
             good.distinctiveness.min(weak.distinctiveness)
         );
         assert_eq!(r.a_from_b, good.a_from_b);
+    }
+
+    #[test]
+    fn an_ambiguous_pair_is_decided_between_its_refined_candidates() {
+        let (a, b, start) = shifted_pair();
+        let p = MergeParams::default();
+        let levels = p.search_level + 1;
+        let (sa, sb) = (truncated(&a.surface, levels), truncated(&b.surface, levels));
+        let good = register_round(&sa, &sb, &start, &p);
+        // The coarse search called it close, but the rival 0.6 m off refines to a far worse
+        // fit on this texture: accepted, at the right offset, with the refined distinctiveness.
+        let rival = Pose4::translation(start.prior.x_m + 0.6, start.prior.y_m, start.prior.z_m);
+        let weak = Start {
+            distinctiveness: 0.5 * p.min_distinctiveness,
+            rival: Some(rival),
+            ..start
+        };
+        let r = register_round(&sa, &sb, &weak, &p);
+        assert!(r.accepted(), "{:?}", r.reason);
+        assert!(
+            (r.a_from_b.x_m - good.a_from_b.x_m).abs() < 1e-9,
+            "{:?}",
+            r.a_from_b
+        );
+        let bound = RegistrationParams::default().min_distinctiveness;
+        assert!(
+            r.distinctiveness >= bound && r.distinctiveness <= 1.0,
+            "{r:?}"
+        );
+        // Started from the rival instead, the right offset still wins the comparison.
+        let wrong = register(
+            &sa,
+            &sb,
+            &Prior {
+                a_from_b: rival,
+                gate: None,
+            },
+            &registration_params(&p, 0.0),
+        );
+        let won = decide_between(&sa, &sb, wrong, &[good.a_from_b], &p).unwrap();
+        assert!(
+            (won.a_from_b.x_m - good.a_from_b.x_m).abs() < 0.01,
+            "{:?}",
+            won.a_from_b
+        );
+        // A rival at the best itself is no second solution.
+        let same = decide_between(&sa, &sb, good.clone(), &[good.a_from_b], &p).unwrap();
+        assert_eq!((same.a_from_b, same.distinctiveness), (good.a_from_b, 1.0));
     }
 
     #[test]

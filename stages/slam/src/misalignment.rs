@@ -213,6 +213,7 @@ mod tests {
             overlap_cells: 1000,
             best_score_m2: 0.0,
             second_score_m2: 1.0,
+            rival_a_from_b: None,
             distinctiveness: 1.0,
             mahalanobis2: 0.0,
             iterations: 1,

@@ -211,6 +211,9 @@ pub struct Registration {
     pub second_score_m2: f64,
     /// `(s₂ − s₁)/s₂`.
     pub distinctiveness: f64,
+    /// Where the second minimum that decided `distinctiveness` lies, as an `a_from_b` to
+    /// register from (`None` without one): a caller can refine it and compare the two fits.
+    pub rival_a_from_b: Option<Pose4>,
     /// Squared Mahalanobis distance to the prior in the informative subspace (NaN without).
     pub mahalanobis2: f64,
     /// Gauss–Newton iterations, all levels.
@@ -240,6 +243,7 @@ impl Registration {
             best_score_m2: f64::NAN,
             second_score_m2: f64::NAN,
             distinctiveness: f64::NAN,
+            rival_a_from_b: None,
             mahalanobis2: f64::NAN,
             iterations: 0,
             reason,
@@ -337,7 +341,20 @@ pub fn register(a: &Surface, b: &Surface, prior: &Prior, p: &RegistrationParams)
 
     // 4. Ambiguity: best qualifying local minimum separated along an observable direction.
     let informative = ambiguity::informative_directions(&information, p.max_sigma_m);
-    let amb = ambiguity::assess(&map, (bi, bj), best_score, &informative, (a0, b0), &th, p);
+    let amb = ambiguity::assess(
+        (&map, &prior.a_from_b),
+        (bi, bj),
+        best_score,
+        &informative,
+        (a0, b0),
+        &th,
+        p,
+    );
+    let rival_a_from_b = amb.rival_cells.map(|(centre, i, j, cell)| Pose4 {
+        x_m: centre.x_m + i as f64 * cell,
+        y_m: centre.y_m + j as f64 * cell,
+        ..centre
+    });
 
     // 5. Validation.
     let (mahalanobis2, gate_fail) =
@@ -364,6 +381,7 @@ pub fn register(a: &Surface, b: &Surface, prior: &Prior, p: &RegistrationParams)
         best_score_m2: amb.best_score_m2,
         second_score_m2: amb.second_score_m2,
         distinctiveness: amb.distinctiveness,
+        rival_a_from_b,
         mahalanobis2,
         iterations,
         reason: gate::decide(&checks, p),

@@ -13,8 +13,17 @@ use nalgebra::{Matrix4, SymmetricEigen, Vector2};
 /// The lowest local minimum of `map` (lower than its 8 neighbours) separated from `best` by
 /// more than 1.5 cells along an observable direction (`informative`, unit vectors).
 pub fn second_minimum(map: &SearchMap, best: (i64, i64), informative: &[Vector2<f64>]) -> f64 {
+    second_minimum_at(map, best, informative).0
+}
+
+/// [`second_minimum`] and its offset `(i, j)` in cells (`None` when there is none).
+pub fn second_minimum_at(
+    map: &SearchMap,
+    best: (i64, i64),
+    informative: &[Vector2<f64>],
+) -> (f64, Option<(i64, i64)>) {
     let rad = map.radius_cells;
-    let mut second = f64::INFINITY;
+    let mut second = (f64::INFINITY, None);
     for i in -rad..=rad {
         for j in -rad..=rad {
             let s = map.at(i, j);
@@ -36,8 +45,8 @@ pub fn second_minimum(map: &SearchMap, best: (i64, i64), informative: &[Vector2<
                 .map(|u| u.dot(&dv).powi(2))
                 .sum::<f64>()
                 .sqrt();
-            if along > 1.5 * map.cell_m {
-                second = second.min(s);
+            if along > 1.5 * map.cell_m && s < second.0 {
+                second = (s, Some((i, j)));
             }
         }
     }
@@ -77,6 +86,9 @@ pub(super) struct Ambiguity {
     pub second_score_m2: f64,
     /// `(s₂ − s₁)/s₂`.
     pub distinctiveness: f64,
+    /// The deciding second minimum: the search's centre pose, its offset `(i, j)` in cells
+    /// and the cell size (`None` without one).
+    pub rival_cells: Option<(Pose4, i64, i64, f64)>,
 }
 
 /// The ambiguity of the coarse `map`'s `best` offset (score `best_score`) along the
@@ -84,7 +96,7 @@ pub(super) struct Ambiguity {
 /// observed — of the finest level around the refined `th`; the less distinctive of the two
 /// is reported, with both scores from the level that decided.
 pub(super) fn assess(
-    map: &SearchMap,
+    (map, centre): (&SearchMap, &Pose4),
     best: (i64, i64),
     best_score: f64,
     informative: &[Vector2<f64>],
@@ -94,9 +106,9 @@ pub(super) fn assess(
 ) -> Ambiguity {
     let (a0, b0) = finest;
     let mut best_score = best_score;
-    let second = second_minimum(map, best, informative);
+    let (mut second, at) = second_minimum_at(map, best, informative);
     let mut distinctiveness = distinctiveness_of(best_score, second);
-    let mut second = second;
+    let mut rival_cells = at.map(|(i, j)| (*centre, i, j, map.cell_m));
     // The same test at the finest level around the refined offset (aliased short texture).
     if p.fine_ambiguity_radius_m > 0.0 && !informative.is_empty() {
         // Every other row and column: the score is a mean over the overlap, and ripples of
@@ -110,13 +122,14 @@ pub(super) fn assess(
             2,
         );
         if let Some((fi, fj, fs)) = fine.best_near_centre() {
-            let f2 = second_minimum(&fine, (fi, fj), informative);
+            let (f2, fat) = second_minimum_at(&fine, (fi, fj), informative);
             let d = distinctiveness_of(fs, f2);
             if d < distinctiveness {
                 // report the pair of scores that decided, both from the finest level
                 distinctiveness = d;
                 best_score = fs;
                 second = f2;
+                rival_cells = fat.map(|(i, j)| (*th, i, j, fine.cell_m));
             }
         }
     }
@@ -124,6 +137,7 @@ pub(super) fn assess(
         best_score_m2: best_score,
         second_score_m2: second,
         distinctiveness,
+        rival_cells,
     }
 }
 
@@ -158,7 +172,7 @@ mod tests {
             let map = search(&a.levels[1], &b.levels[1], &truth, 3.0, 100, 1);
             let best = best_offset(&map).expect("overlap");
             let amb = assess(
-                &map,
+                (&map, &truth),
                 best,
                 map.at(best.0, best.1),
                 &both_axes(),
@@ -177,7 +191,7 @@ mod tests {
             }
             // Nothing observed horizontally: no second minimum qualifies.
             let none = assess(
-                &map,
+                (&map, &truth),
                 best,
                 map.at(best.0, best.1),
                 &[],
