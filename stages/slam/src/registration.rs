@@ -341,20 +341,8 @@ pub fn register(a: &Surface, b: &Surface, prior: &Prior, p: &RegistrationParams)
 
     // 4. Ambiguity: best qualifying local minimum separated along an observable direction.
     let informative = ambiguity::informative_directions(&information, p.max_sigma_m);
-    let amb = ambiguity::assess(
-        (&map, &prior.a_from_b),
-        (bi, bj),
-        best_score,
-        &informative,
-        (a0, b0),
-        &th,
-        p,
-    );
-    let rival_a_from_b = amb.rival_cells.map(|(centre, i, j, cell)| Pose4 {
-        x_m: centre.x_m + i as f64 * cell,
-        y_m: centre.y_m + j as f64 * cell,
-        ..centre
-    });
+    let coarse = (&map, &prior.a_from_b);
+    let amb = ambiguity::assess(coarse, (bi, bj), best_score, &informative, (a0, b0), &th, p);
 
     // 5. Validation.
     let (mahalanobis2, gate_fail) =
@@ -381,7 +369,7 @@ pub fn register(a: &Surface, b: &Surface, prior: &Prior, p: &RegistrationParams)
         best_score_m2: amb.best_score_m2,
         second_score_m2: amb.second_score_m2,
         distinctiveness: amb.distinctiveness,
-        rival_a_from_b,
+        rival_a_from_b: amb.rival(),
         mahalanobis2,
         iterations,
         reason: gate::decide(&checks, p),

@@ -91,6 +91,17 @@ pub(super) struct Ambiguity {
     pub rival_cells: Option<(Pose4, i64, i64, f64)>,
 }
 
+impl Ambiguity {
+    /// The deciding second minimum as an `a_from_b` to register from.
+    pub fn rival(&self) -> Option<Pose4> {
+        self.rival_cells.map(|(centre, i, j, cell)| Pose4 {
+            x_m: centre.x_m + i as f64 * cell,
+            y_m: centre.y_m + j as f64 * cell,
+            ..centre
+        })
+    }
+}
+
 /// The ambiguity of the coarse `map`'s `best` offset (score `best_score`) along the
 /// `informative` directions, then — when `fine_ambiguity_radius_m > 0` and some direction is
 /// observed — of the finest level around the refined `th`; the less distinctive of the two
