@@ -177,6 +177,32 @@ pub fn sigma_probability(n_sigma: f64) -> f64 {
     chi2_cdf(1, n_sigma * n_sigma)
 }
 
+/// Above this χ²/gate a factor is rejected without waiting for the worse ones to go first.
+pub const GATE_FAR_RATIO: f64 = 4.0;
+
+/// One round of a worst-first χ² gate: of the factors beyond their gate (`beyond`: each one's
+/// key and χ²/gate > 1, in a fixed order), every one beyond [`GATE_FAR_RATIO`] times its gate
+/// at once, or, when there is none, the worst alone (the first of equals). One wrong factor
+/// can push a good one over its gate; taking the worst out and solving again lets the good
+/// one come back, while factors far beyond are wrong whatever the rest does.
+pub fn gate_rejections<K: Copy>(beyond: &[(K, f64)]) -> Vec<K> {
+    let far: Vec<K> = beyond
+        .iter()
+        .filter(|(_, r)| *r > GATE_FAR_RATIO)
+        .map(|(k, _)| *k)
+        .collect();
+    if !far.is_empty() {
+        return far;
+    }
+    let mut worst: Option<(K, f64)> = None;
+    for &(k, r) in beyond {
+        if worst.is_none_or(|w| r > w.1) {
+            worst = Some((k, r));
+        }
+    }
+    worst.map(|w| w.0).into_iter().collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -263,5 +289,14 @@ mod tests {
         assert!((ln_gamma(0.5) - std::f64::consts::PI.sqrt().ln()).abs() < 1e-13);
         assert!((ln_gamma(10.0) - 362_880f64.ln()).abs() < 1e-12);
         assert!(ln_gamma(1.0).abs() < 1e-14);
+    }
+
+    #[test]
+    fn gate_rejections_take_every_far_factor_or_the_worst() {
+        assert_eq!(gate_rejections(&[(1, 1.5), (2, 4.5), (3, 9.0)]), vec![2, 3]);
+        assert_eq!(gate_rejections(&[(1, 1.5), (2, 3.9), (3, 3.9)]), vec![2]);
+        assert_eq!(gate_rejections::<u8>(&[]), Vec::<u8>::new());
+        // Exactly four times the gate is not yet far.
+        assert_eq!(gate_rejections(&[(1, 4.0), (2, 1.2)]), vec![1]);
     }
 }

@@ -448,20 +448,17 @@ fn score_links(links: &mut [InterLink], rows: &[LinkRow], x: &DVector<f64>) -> G
     GateCheck { worst, beyond }
 }
 
-/// Deactivate every link beyond four times its gate, or, when there is none, the worst.
+/// Deactivate the links one round of the worst-first gate takes out
+/// ([`seachange_core::chi2::gate_rejections`]): every link beyond four times its gate, or,
+/// when there is none, the worst.
 fn reject_links(links: &mut [InterLink], gate: &GateCheck) {
-    let far: Vec<usize> = gate
+    let beyond: Vec<(usize, f64)> = gate
         .beyond
         .iter()
-        .copied()
-        .filter(|&i| links[i].chi2 > 4.0 * links[i].gate_chi2)
+        .map(|&i| (i, links[i].chi2 / links[i].gate_chi2))
         .collect();
-    if far.is_empty() {
-        if let Some((_, i)) = gate.worst {
-            links[i].active = false;
-        }
-    } else {
-        far.iter().for_each(|&i| links[i].active = false);
+    for i in seachange_core::chi2::gate_rejections(&beyond) {
+        links[i].active = false;
     }
 }
 

@@ -14,6 +14,7 @@ use crate::registration::{self, LinkReason, Prior, RegistrationParams};
 use crate::submaps::Submap;
 use nalgebra::SMatrix;
 use rayon::prelude::*;
+use seachange_core::chi2::gate_rejections;
 use seachange_core::state;
 use seachange_nav::NavSolution;
 use std::collections::{BTreeMap, BTreeSet};
@@ -81,12 +82,7 @@ impl Registrar<'_> {
             if solved.is_some() && accepted_prev.as_ref() == Some(&accepted) {
                 break;
             }
-            let links: Vec<&Link> = cache
-                .values()
-                .filter(|(_, l)| l.registration.accepted())
-                .map(|(_, l)| l)
-                .collect();
-            let mut s = prob.solve(&est, &links)?;
+            let mut s = prob.solve(&est, &accepted_links(&cache))?;
             if self.params.solution_gate {
                 s = gate_on_solution(prob, &est, &mut cache, s)?;
             }
@@ -191,8 +187,9 @@ pub(super) fn contradicted(chi2: &LinkChi2) -> Vec<((usize, usize), f64)> {
 }
 
 /// Reject the links the solution contradicts and solve again, until it contradicts none (at
-/// most [`MAX_SOLUTION_GATE_SOLVES`] times): the worst each time, and every link beyond four
-/// times its limit at once. The robust kernel has already reduced such a link's pull; this
+/// most [`MAX_SOLUTION_GATE_SOLVES`] times), one round of the worst-first gate at a time
+/// ([`gate_rejections`]: every link beyond four times its limit, or else the worst). The
+/// robust kernel has already reduced such a link's pull; this
 /// takes it out of the graph (`inconsistent_with_solution`), so the accepted links are the
 /// ones the solution agrees with.
 fn gate_on_solution(
@@ -203,22 +200,15 @@ fn gate_on_solution(
 ) -> Result<Unfinished, SlamError> {
     for _ in 0..MAX_SOLUTION_GATE_SOLVES {
         let bad = contradicted(&s.link_chi2()?);
-        let Some(&(_, worst)) = bad.first() else {
+        if bad.is_empty() {
             break;
-        };
-        for (ab, ratio) in &bad {
-            if *ratio >= worst.min(4.0)
-                && let Some((_, l)) = cache.get_mut(ab)
-            {
+        }
+        for ab in gate_rejections(&bad) {
+            if let Some((_, l)) = cache.get_mut(&ab) {
                 l.registration.reason = LinkReason::InconsistentWithSolution;
             }
         }
-        let links: Vec<&Link> = cache
-            .values()
-            .filter(|(_, l)| l.registration.accepted())
-            .map(|(_, l)| l)
-            .collect();
-        s = prob.solve(est, &links)?;
+        s = prob.solve(est, &accepted_links(cache))?;
     }
     Ok(s)
 }
@@ -261,6 +251,15 @@ pub(super) fn to_register(
                 }
             }
         })
+        .collect()
+}
+
+/// The accepted links of `cache`, in submap-pair order: what a solve uses.
+fn accepted_links(cache: &LinkCache) -> Vec<&Link> {
+    cache
+        .values()
+        .filter(|(_, l)| l.registration.accepted())
+        .map(|(_, l)| l)
         .collect()
 }
 
