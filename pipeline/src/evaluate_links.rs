@@ -14,6 +14,7 @@ use crate::engine;
 use crate::evaluate::session_truth;
 use crate::evaluate_link_ground::{changed_ground, format_changed_ground};
 use crate::evaluate_mask::MaskTruth;
+use crate::evaluate_overlap::mean_error_over;
 use crate::plan::Plan;
 use seachange_core::csv_columns::{number, read_csv_columns};
 use seachange_core::navtable::NavTable;
@@ -47,25 +48,16 @@ pub struct LinkMetrics {
     pub changed_ground: Option<crate::evaluate_link_ground::ChangedGround>,
 }
 
-/// Every submap's mean horizontal error of `nav` against `truth`, by submap id.
+/// Every submap's mean horizontal error of `nav` against `truth` over its pings
+/// ([`crate::evaluate_overlap::mean_error_over`]), by submap id.
 fn submap_errors(nav: &NavTable, truth: &Truth, submaps: &[Vec<String>]) -> Vec<Option<[f64; 2]>> {
+    let truth_at = |t: f64| truth.pose_at(t).map(|p| [p.north_m, p.east_m]);
     submaps
         .iter()
         .map(|r| {
             let (first, n) = (number(&r[0]) as usize, number(&r[1]) as usize);
-            let (mut acc, mut k) = ([0.0; 2], 0usize);
-            for i in first..(first + n).min(nav.len()) {
-                let Some(t) = truth.pose_at(nav.time_s[i]) else {
-                    continue;
-                };
-                let e = [nav.north_m[i] - t.north_m, nav.east_m[i] - t.east_m];
-                if e.iter().all(|v| v.is_finite()) {
-                    acc[0] += e[0];
-                    acc[1] += e[1];
-                    k += 1;
-                }
-            }
-            (k > 0).then(|| acc.map(|v| v / k as f64))
+            let (e, k) = mean_error_over(nav, first..first + n, &truth_at, &|_, _| true);
+            (k > 0).then_some(e)
         })
         .collect()
 }

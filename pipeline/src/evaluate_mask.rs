@@ -128,7 +128,7 @@ impl MaskTruth {
         self.mask
             .spec
             .index(northing, easting)
-            .is_some_and(|k| self.mask.bands.iter().any(|band| band.get(k) == Some(&1.0)))
+            .is_some_and(|k| masked_cell(&self.mask, k))
     }
 }
 
@@ -174,6 +174,11 @@ pub fn evaluate_mask(mt: &MaskTruth) -> Vec<MaskMetrics> {
         .collect()
 }
 
+/// Cell `k` of `merge/mask.tif` is masked (either band: changed ground or a user zone).
+fn masked_cell(mask: &seachange_grid::RasterBands, k: usize) -> bool {
+    mask.bands.iter().any(|band| band.get(k) == Some(&1.0))
+}
+
 fn score(
     a: &str,
     b: &str,
@@ -194,7 +199,7 @@ fn score(
                 continue;
             };
             let k = row * s.cols + col;
-            let masked = mask.bands.iter().any(|band| band.get(k) == Some(&1.0));
+            let masked = masked_cell(mask, k);
             overlap += 1;
             if t.abs() >= CHANGED_M {
                 changed += 1;

@@ -30,15 +30,17 @@ use std::collections::BTreeMap;
 /// Fewest pings over the other session's map for an overlap offset.
 pub const MIN_PINGS: usize = 20;
 
-/// Mean horizontal error of the pings of `nav` whose estimated position (north, east) is
-/// `over` the other map, against `truth_at(time)` → true (north, east); and their count.
-fn mean_error_over(
+/// Mean horizontal error of the rows `rows` of `nav` whose estimated position (north, east)
+/// is `over` the other map, against `truth_at(time)` → true (north, east); and their count
+/// (NaN without any). Rows past the table's end are left out.
+pub(crate) fn mean_error_over(
     nav: &NavTable,
+    rows: std::ops::Range<usize>,
     truth_at: &dyn Fn(f64) -> Option<[f64; 2]>,
     over: &dyn Fn(f64, f64) -> bool,
 ) -> ([f64; 2], usize) {
     let (mut acc, mut n) = ([0.0; 2], 0usize);
-    for i in 0..nav.len() {
+    for i in rows.start..rows.end.min(nav.len()) {
         let (Some(p), Some(t)) = (nav.pose(i), truth_at(nav.time_s[i])) else {
             continue;
         };
@@ -64,7 +66,7 @@ fn session_error_over(
         let (easting, northing) = frame.to_projected(n, e);
         other.has_data(northing, easting)
     };
-    mean_error_over(nav, &truth_at, &over)
+    mean_error_over(nav, 0..nav.len(), &truth_at, &over)
 }
 
 /// Fill `overlap_horizontal_m` and `overlap_pings` of every row of `rel` whose sessions have
@@ -130,10 +132,10 @@ mod tests {
         }
         let truth_at = |t: f64| Some([0.0, t]);
         let over = |_n: f64, e: f64| e < 4.5;
-        let (e, k) = mean_error_over(&nav, &truth_at, &over);
+        let (e, k) = mean_error_over(&nav, 0..nav.len(), &truth_at, &over);
         assert_eq!(k, 5);
         assert!((e[0] - 0.01).abs() < 1e-12 && e[1].abs() < 1e-12, "{e:?}");
-        let (e, k) = mean_error_over(&nav, &truth_at, &|_, _| false);
+        let (e, k) = mean_error_over(&nav, 0..nav.len(), &truth_at, &|_, _| false);
         assert_eq!(k, 0);
         assert!(e[0].is_nan());
     }

@@ -318,23 +318,18 @@ fn register_round(a: &Surface, b: &Surface, start: &Start, p: &MergeParams) -> R
         &registration_params(p, start.radius_m),
     );
     let coarse_ambiguous = start.distinctiveness < p.min_distinctiveness;
-    let ambiguous = reg.reason == LinkReason::Ambiguous || (reg.accepted() && coarse_ambiguous);
-    if !ambiguous {
-        reg.distinctiveness = reg.distinctiveness.min(start.distinctiveness);
-        return reg;
-    }
-    let rivals: Vec<Pose4> = [start.rival, reg.rival_a_from_b]
-        .into_iter()
-        .flatten()
-        .collect();
-    match decide_between(a, b, reg.clone(), &rivals, p) {
-        Some(won) => won,
-        None => {
-            reg.reason = LinkReason::Ambiguous;
-            reg.distinctiveness = reg.distinctiveness.min(start.distinctiveness);
-            reg
+    if reg.reason == LinkReason::Ambiguous || (reg.accepted() && coarse_ambiguous) {
+        let rivals: Vec<Pose4> = [start.rival, reg.rival_a_from_b]
+            .into_iter()
+            .flatten()
+            .collect();
+        if let Some(won) = decide_between(a, b, reg.clone(), &rivals, p) {
+            return won;
         }
+        reg.reason = LinkReason::Ambiguous;
     }
+    reg.distinctiveness = reg.distinctiveness.min(start.distinctiveness);
+    reg
 }
 
 /// The candidates of an ambiguous registration judged on their refined fits: `b` is
@@ -388,22 +383,16 @@ fn decide_between(
     if !fits(&cands[0]) {
         return None;
     }
-    if cands.len() < 2 {
-        // Every rival refined onto the best or failed to register: no second solution.
-        let mut won = cands.swap_remove(0);
-        won.reason = LinkReason::Accepted;
-        won.distinctiveness = 1.0;
-        return Some(won);
-    }
     let win = (0..cands.len())
         .min_by(|&i, &j| cands[i].residual_rms_m.total_cmp(&cands[j].residual_rms_m))?;
     let r1 = cands[win].residual_rms_m;
+    // Without another candidate (every rival refined onto the best or failed): 1.
     let d = cands
         .iter()
         .enumerate()
         .filter(|(k, _)| *k != win)
         .map(|(_, c)| (c.residual_rms_m.powi(2) - r1 * r1) / c.residual_rms_m.powi(2))
-        .fold(f64::INFINITY, f64::min);
+        .fold(1.0, f64::min);
     if d < bound {
         return None;
     }
