@@ -107,7 +107,6 @@ pub fn changed_ground(plan: &Plan, mt: &MaskTruth) -> Option<ChangedGround> {
     )
     .ok()?;
     let mut g = ChangedGround::default();
-    let (mut protected, mut worst) = (0usize, 0.0f64);
     for r in &rows {
         let Some(pair) = mt
             .pairs
@@ -127,7 +126,8 @@ pub fn changed_ground(plan: &Plan, mt: &MaskTruth) -> Option<ChangedGround> {
         g.links_scored += 1;
         let accepted = r[4] == "accepted";
         if accepted {
-            worst = worst.max(f64::from(changed - masked) / f64::from(cells));
+            let share = f64::from(changed - masked) / f64::from(cells);
+            g.worst_unmasked_changed_share = g.worst_unmasked_changed_share.max(share);
         }
         if changed == 0 {
             continue;
@@ -135,11 +135,9 @@ pub fn changed_ground(plan: &Plan, mt: &MaskTruth) -> Option<ChangedGround> {
         g.on_changed_ground += 1;
         if !accepted {
             g.rejected += 1;
-            protected += 1;
         } else if f64::from(masked) >= PROTECTED_MASKED_FRACTION * f64::from(changed) {
             g.masked += 1;
             g.fully_masked += usize::from(masked == changed);
-            protected += 1;
         } else {
             g.unprotected.push(UnprotectedLink {
                 session_a: r[0].clone(),
@@ -153,11 +151,10 @@ pub fn changed_ground(plan: &Plan, mt: &MaskTruth) -> Option<ChangedGround> {
         }
     }
     g.protected_fraction = if g.on_changed_ground > 0 {
-        protected as f64 / g.on_changed_ground as f64
+        (g.rejected + g.masked) as f64 / g.on_changed_ground as f64
     } else {
         f64::NAN
     };
-    g.worst_unmasked_changed_share = worst;
     Some(g)
 }
 
