@@ -43,7 +43,7 @@ pub struct MaskMetrics {
     pub stable_masked_fraction: f64,
 }
 
-/// Band 1 of a merged bathymetry GeoTIFF as a has-data test on projected coordinates.
+/// Band 1 of a bathymetry GeoTIFF as a has-data test on projected coordinates.
 pub struct Coverage(seachange_grid::RasterBands);
 
 impl Coverage {
