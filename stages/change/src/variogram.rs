@@ -72,32 +72,52 @@ pub fn empirical(e: &[f32], stable: &[bool], spec: &GridSpec) -> Vec<(f64, f64, 
 }
 
 /// `Σ (e_i − e_j)²` and the number of pairs of finite cells of `v` (rows × cols) at lag `k`
-/// along the row and along the column, cell after cell in row-major order (row pair first).
+/// along the row and along the column, row by row.
 fn lag_sums(v: &[f32], rows: usize, cols: usize, k: usize) -> (f64, u64) {
     let (mut s, mut n) = (0.0f64, 0u64);
     for r in 0..rows {
         let row = &v[r * cols..(r + 1) * cols];
-        let below = (r + k < rows).then(|| &v[(r + k) * cols..(r + k + 1) * cols]);
-        for c in 0..cols {
-            let a = row[c];
-            if !a.is_finite() {
-                continue;
-            }
-            if let Some(&b) = row.get(c + k)
-                && b.is_finite()
-            {
-                s += f64::from(a - b).powi(2);
-                n += 1;
-            }
-            if let Some(b) = below.map(|b| b[c])
-                && b.is_finite()
-            {
-                s += f64::from(a - b).powi(2);
-                n += 1;
-            }
+        if k < cols {
+            let (ds, dn) = pair_sums(&row[..cols - k], &row[k..]);
+            s += ds;
+            n += dn;
+        }
+        if r + k < rows {
+            let (ds, dn) = pair_sums(row, &v[(r + k) * cols..(r + k + 1) * cols]);
+            s += ds;
+            n += dn;
         }
     }
     (s, n)
+}
+
+/// Lanes of [`pair_sums`]: independent accumulators, so that the sum is not one chain of
+/// dependent additions (and vectorises).
+const LANES: usize = 8;
+
+/// `Σ (a_i − b_i)²` (the difference in f32, squared in f64) and the count over the pairs where
+/// neither is NaN; the sum in [`LANES`] fixed lanes added in order (deterministic).
+fn pair_sums(a: &[f32], b: &[f32]) -> (f64, u64) {
+    let mut s = [0.0f64; LANES];
+    let mut n = [0u64; LANES];
+    let (ca, cb) = (a.chunks_exact(LANES), b.chunks_exact(LANES));
+    let tail = ca.remainder().iter().zip(cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for j in 0..LANES {
+            let d = f64::from(x[j] - y[j]);
+            let ok = !d.is_nan();
+            s[j] += if ok { d * d } else { 0.0 };
+            n[j] += u64::from(ok);
+        }
+    }
+    for (j, (x, y)) in tail.enumerate() {
+        let d = f64::from(x - y);
+        if !d.is_nan() {
+            s[j] += d * d;
+            n[j] += 1;
+        }
+    }
+    (s.iter().sum(), n.iter().sum())
 }
 
 /// Fit the nugget + spherical model to an empirical semivariogram.
@@ -252,7 +272,7 @@ mod tests {
     }
 
     #[test]
-    fn empirical_equals_the_cell_by_cell_reference_bit_for_bit() {
+    fn empirical_equals_the_cell_by_cell_reference() {
         let spec = GridSpec::at_origin(37, 53, 0.05);
         let e: Vec<f32> = (0..spec.len())
             .map(|i| match i % 17 {
@@ -262,10 +282,16 @@ mod tests {
             })
             .collect();
         let stable: Vec<bool> = (0..spec.len()).map(|i| i % 11 != 4).collect();
-        assert_eq!(
+        let (fast, slow) = (
             empirical(&e, &stable, &spec),
-            empirical_reference(&e, &stable, &spec)
+            empirical_reference(&e, &stable, &spec),
         );
+        assert_eq!(fast.len(), slow.len());
+        for (f, s) in fast.iter().zip(&slow) {
+            // The same pairs; the sums in another order (lanes), so equal to rounding.
+            assert_eq!((f.0, f.2), (s.0, s.2));
+            assert!((f.1 - s.1).abs() <= 1e-12 * s.1.abs(), "{f:?} {s:?}");
+        }
     }
 
     #[test]

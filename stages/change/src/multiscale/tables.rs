@@ -5,7 +5,7 @@
 use crate::sigma::ErrorModel;
 use crate::variogram::{Variogram, mean_correlation};
 use seachange_core::grid::GridSpec;
-use seachange_core::summed_area::SummedArea;
+use seachange_core::summed_area::SummedAreas;
 
 /// The error model's pieces for one pair, with the cells' calibration factors applied, as
 /// inverse-variance-weighted sums. They do not depend on the variogram, so the two block-test
@@ -14,13 +14,9 @@ use seachange_core::summed_area::SummedArea;
 pub struct Sums {
     pub(super) rows: usize,
     pub(super) cols: usize,
-    pub(super) valid: SummedArea,
-    pub(super) w: SummedArea,
-    pub(super) w_delta: SummedArea,
-    pub(super) sqrt_w: SummedArea,
-    pub(super) w_k2: SummedArea,
-    pub(super) w_gn: SummedArea,
-    pub(super) w_ge: SummedArea,
+    /// Interleaved tables, channels [`VALID`], [`W`], [`W_DELTA`], [`SQRT_W`], [`W_K2`],
+    /// [`W_GN`], [`W_GE`]: 1 per usable cell, w, w·Δ, √w, w·k², w·∂z/∂n, w·∂z/∂e of `to`.
+    pub(super) tables: SummedAreas<CHANNELS>,
     pub(super) cell_m: f64,
     pub(super) horizontal_m2: f64,
     pub(super) common_m2: f64,
@@ -44,6 +40,16 @@ pub(super) struct Block {
     pub(super) sigma: f64,
 }
 
+/// Channels of [`Sums::tables`].
+const CHANNELS: usize = 7;
+const VALID: usize = 0;
+const W: usize = 1;
+const W_DELTA: usize = 2;
+const SQRT_W: usize = 3;
+const W_K2: usize = 4;
+const W_GN: usize = 5;
+const W_GE: usize = 6;
+
 /// Smallest per-cell variance a weight is computed from, m² (1 mm²).
 const MIN_LOCAL_M2: f64 = 1e-6;
 
@@ -65,17 +71,21 @@ impl Sums {
                 }
             })
             .collect();
-        let sat = |f: &dyn Fn(usize) -> f64| SummedArea::new(rows, cols, f);
+        let tables = SummedAreas::new(rows, cols, |i| {
+            let mut v = [0.0; CHANNELS];
+            v[VALID] = f64::from(u8::from(ok(i)));
+            v[W] = w[i];
+            v[W_DELTA] = w[i] * f64::from(change[i]);
+            v[SQRT_W] = w[i].sqrt();
+            v[W_K2] = w[i] * kk[i];
+            v[W_GN] = w[i] * f64::from(model.gradient_to.0[i]);
+            v[W_GE] = w[i] * f64::from(model.gradient_to.1[i]);
+            v
+        });
         Sums {
             rows,
             cols,
-            valid: sat(&|i| f64::from(u8::from(ok(i)))),
-            w: sat(&|i| w[i]),
-            w_delta: sat(&|i| w[i] * f64::from(change[i])),
-            sqrt_w: sat(&|i| w[i].sqrt()),
-            w_k2: sat(&|i| w[i] * kk[i]),
-            w_gn: sat(&|i| w[i] * f64::from(model.gradient_to.0[i])),
-            w_ge: sat(&|i| w[i] * f64::from(model.gradient_to.1[i])),
+            tables,
             cell_m: spec.cell_m,
             horizontal_m2: f64::from(model.horizontal_m2),
             common_m2: f64::from(model.common_m2),
@@ -99,21 +109,20 @@ impl<'a> Tables<'a> {
     /// the inverse-variance-weighted mean and its σ (W = Σw, w = 1/(k²σ_local²); the
     /// correlated share uses the weighted mean σ_local, Σ√w / W).
     pub(super) fn block(&self, r: [usize; 2], c: [usize; 2], rho: f64) -> Option<Block> {
-        let n = self.sums.valid.sum(r[0], c[0], r[1], c[1]);
-        let w = self.sums.w.sum(r[0], c[0], r[1], c[1]);
+        let sum = self.sums.tables.sum(r[0], c[0], r[1], c[1]);
+        let (n, w) = (sum[VALID], sum[W]);
         if n < 0.5 || w <= 0.0 {
             return None;
         }
-        let s = |t: &SummedArea| t.sum(r[0], c[0], r[1], c[1]) / w;
-        let (gn, ge) = (s(&self.sums.w_gn), s(&self.sums.w_ge));
-        let mean_sigma = s(&self.sums.sqrt_w);
+        let s = |k: usize| sum[k] / w;
+        let (gn, ge) = (s(W_GN), s(W_GE));
+        let mean_sigma = s(SQRT_W);
         let var = (1.0 - self.phi) / w
             + self.phi * rho * mean_sigma * mean_sigma
-            + s(&self.sums.w_k2)
-                * (self.sums.horizontal_m2 * (gn * gn + ge * ge) + self.sums.common_m2);
+            + s(W_K2) * (self.sums.horizontal_m2 * (gn * gn + ge * ge) + self.sums.common_m2);
         Some(Block {
             n,
-            mean: s(&self.sums.w_delta),
+            mean: s(W_DELTA),
             sigma: var.max(0.0).sqrt(),
         })
     }
