@@ -413,7 +413,7 @@ impl Stage for ChangeStage {
         "change"
     }
     fn version(&self) -> u32 {
-        19
+        20
     }
     fn about(&self) -> &'static str {
         "Change between two sessions or two epochs per navigation method: difference GeoTIFFs with σ, significance and probability, budgets, statistics, histograms; and the monitoring series over epochs."

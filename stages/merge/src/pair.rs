@@ -8,8 +8,11 @@
 //! computed and averaged over a `change_window_m` box (change is spatially coherent, sonar
 //! noise and single-cell artifacts on steep edges are not); cells whose averaged residual
 //! exceeds `max(k·σ̂, min_change_m)` (σ̂ = 1.4826·MAD of the averaged residuals of the
-//! unmasked cells) are changed ground — excavated or deposited between the sessions — and,
-//! dilated by `mask_dilation_m`, join the mask. Round n + 1 registers again without the masked
+//! unmasked cells) are changed ground — excavated or deposited between the sessions. The same
+//! test over a second, `small_change_window_m` box (its own σ̂, and the floor raised by
+//! √(n_main/n_small) for its fewer cells) catches small objects moved or removed (stones,
+//! artefacts) that the main box averages below its threshold. The changed
+//! cells, dilated by `mask_dilation_m`, join the mask. Round n + 1 registers again without the masked
 //! cells, from round n's estimate with a small search window. The mask only grows, so the loop
 //! ends when it is stable or after `max_rounds`.
 
@@ -171,8 +174,9 @@ struct MaskUpdate {
     compared: usize,
 }
 
-/// Residuals of `b`'s finest cells under `a_from_b`, box-averaged; cells beyond the change
-/// threshold, dilated, are added to `mask`.
+/// Residuals of `b`'s finest cells under `a_from_b`, box-averaged over `change_window_m`
+/// (and, when set, over `small_change_window_m`); cells beyond a box's change threshold,
+/// dilated, are added to `mask`. The reported σ is the main box's.
 fn grow_mask(
     a: &HeightField,
     b: &HeightField,
@@ -181,18 +185,56 @@ fn grow_mask(
     p: &MergeParams,
 ) -> MaskUpdate {
     let dilation_cells = (p.mask_dilation_m / b.cell_m).round() as usize;
-    let window_half = (0.5 * p.change_window_m / b.cell_m).floor() as usize;
     let raw = cell_residuals(a, b, a_from_b);
-    let res = box_mean(&raw, b.rows, b.cols, window_half);
-    let unmasked = || res.iter().zip(mask).filter(|(_, m)| !**m).map(|(r, _)| *r);
-    let sigma_m = robust_sigma(unmasked());
-    let compared = unmasked().filter(|r| r.is_finite()).count();
-    let thr = (p.change_threshold_sigma * sigma_m).max(p.min_change_m);
-    let flagged: Vec<bool> = res.iter().map(|r| r.abs() > thr).collect();
+    let main = changed_at(&raw, b, mask, p.change_window_m, p);
+    let mut flagged = main.flagged;
+    if p.small_change_window_m > 0.0 {
+        let small = changed_at(&raw, b, mask, p.small_change_window_m, p);
+        for (f, s) in flagged.iter_mut().zip(small.flagged) {
+            *f |= s;
+        }
+    }
     let grown = dilate(&flagged, b.rows, b.cols, dilation_cells);
     let next = grown.iter().zip(mask).map(|(g, m)| *g || *m).collect();
     MaskUpdate {
         next,
+        sigma_m: main.sigma_m,
+        compared: main.compared,
+    }
+}
+
+/// One box's change test on the residuals `raw` of `b`'s cells.
+struct BoxTest {
+    flagged: Vec<bool>,
+    /// Robust σ of the box means over the unmasked cells, m.
+    sigma_m: f64,
+    /// Unmasked cells with a residual.
+    compared: usize,
+}
+
+/// Cells whose residual averaged over a box `window_m` wide (n cells) exceeds
+/// `max(change_threshold_sigma · σ̂, min_change_m · √(n_main / n))`, σ̂ the robust σ of the box
+/// means of the cells outside `mask` and n_main the cells of the `change_window_m` box.
+fn changed_at(
+    raw: &[f64],
+    b: &HeightField,
+    mask: &[bool],
+    window_m: f64,
+    p: &MergeParams,
+) -> BoxTest {
+    let half = |w: f64| (0.5 * w / b.cell_m).floor() as usize;
+    let window_half = half(window_m);
+    let res = box_mean(raw, b.rows, b.cols, window_half);
+    let unmasked = || res.iter().zip(mask).filter(|(_, m)| !**m).map(|(r, _)| *r);
+    let sigma_m = robust_sigma(unmasked());
+    let compared = unmasked().filter(|r| r.is_finite()).count();
+    // The floor is for the main box; a box of fewer cells averages less of the cells' own
+    // artefacts (steep edges, single bad cells), so its floor is higher by √(n_main / n).
+    let cells = |h: usize| ((2 * h + 1) * (2 * h + 1)) as f64;
+    let floor = p.min_change_m * (cells(half(p.change_window_m)) / cells(window_half)).sqrt();
+    let thr = (p.change_threshold_sigma * sigma_m).max(floor);
+    BoxTest {
+        flagged: res.iter().map(|r| r.abs() > thr).collect(),
         sigma_m,
         compared,
     }
@@ -841,6 +883,49 @@ mod tests {
         // A rival at the best itself is no second solution.
         let same = decide_between(&sa, &sb, good.clone(), &[good.a_from_b], &p).unwrap();
         assert_eq!((same.a_from_b, same.distinctiveness), (good.a_from_b, 1.0));
+    }
+
+    /// An unshifted map of [`depth`] with a stone of `height_m` on the 0.3 m × 0.3 m square
+    /// n ∈ [2.0, 2.3), e ∈ [−3.0, −2.7) (exactly 3 × 3 cells of 0.1 m).
+    fn stone_map(name: &str, height_m: f64) -> SessionMap {
+        let (step, half) = (0.04, 5.0);
+        let k = (2.0 * half / step) as i64;
+        let mut pts = Vec::new();
+        for i in 0..k {
+            for j in 0..k {
+                let (n, e) = (-half + i as f64 * step, -half + j as f64 * step);
+                let on = (1.99..2.29).contains(&n) && (-3.01..-2.71).contains(&e);
+                let d = depth(n, e) - if on { height_m } else { 0.0 };
+                pts.push([n as f32, e as f32, d as f32]);
+            }
+        }
+        session_map(name, pts, 0.1, 4).unwrap()
+    }
+
+    #[test]
+    fn the_small_window_masks_a_removed_stone_the_main_window_averages_away() {
+        // 8 cm over 9 cells: 2.9 cm in the main 5 × 5 box (below its 3 cm floor), 8 cm in
+        // the small 3 × 3 box (above its 3·√(25/9) = 5 cm floor).
+        let (a, b) = (stone_map("a", 0.08), stone_map("b", 0.0));
+        let (fa, fb) = (a.finest(), b.finest());
+        let none = vec![false; fb.count.len()];
+        let centre = fb.cell_index(2.15, -2.85).unwrap();
+        let at = Pose4::translation(0.0, 0.0, 0.0);
+        let main_only = MergeParams {
+            small_change_window_m: 0.0,
+            ..MergeParams::default()
+        };
+        let without = grow_mask(fa, fb, &at, &none, &main_only);
+        assert!(
+            without.next.iter().all(|m| !m),
+            "the main box alone flags nothing"
+        );
+        let with = grow_mask(fa, fb, &at, &none, &MergeParams::default());
+        assert!(with.next[centre], "the stone is masked");
+        // Only the stone, dilated by 0.3 m: 3 × 3 cells grown by 3 cells (a disk).
+        let masked = with.next.iter().filter(|m| **m).count();
+        assert!((9..=100).contains(&masked), "masked {masked}");
+        assert_eq!(with.sigma_m, without.sigma_m, "σ is the main box's");
     }
 
     #[test]

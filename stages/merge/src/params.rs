@@ -31,6 +31,9 @@ pub struct MergeParams {
     pub min_change_m: f64,
     /// Residuals are averaged over a box of this width before the test, m.
     pub change_window_m: f64,
+    /// A second, smaller box for small objects (stones, artefacts) that the main box
+    /// averages below the threshold, m (0: off).
+    pub small_change_window_m: f64,
     /// Masked cells are dilated by this distance, m.
     pub mask_dilation_m: f64,
     /// Minimum overlapping finest cells for a session-pair link.
@@ -66,6 +69,7 @@ impl Default for MergeParams {
             change_threshold_sigma: 3.0,
             min_change_m: 0.03,
             change_window_m: 0.5,
+            small_change_window_m: 0.3,
             mask_dilation_m: 0.3,
             min_overlap_cells: 2000,
             min_sigma_m: 0.005,
@@ -167,6 +171,12 @@ pub const PARAM_DOCS: &[ParamDoc] = &[
         key: "change_window_m",
         unit: "m",
         help: "Height residuals are averaged over a box this wide before the change test (change is spatially coherent; noise is not).",
+        allowed: Allowed::closed(0.0, 10.0),
+    },
+    ParamDoc {
+        key: "small_change_window_m",
+        unit: "m",
+        help: "A second, smaller box for the change test (its own robust sigma and threshold), so small objects moved or removed between sessions (stones, artefacts) that the main box averages below the threshold are masked too; 0 = off.",
         allowed: Allowed::closed(0.0, 10.0),
     },
     ParamDoc {
