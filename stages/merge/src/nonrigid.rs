@@ -45,8 +45,8 @@ use seachange_slam::pose4::Pose4;
 /// Search radius of an inter-session submap registration about the rigid merge's placement, m.
 pub const LINK_SEARCH_RADIUS_M: f64 = 0.3;
 /// Largest distance between two submaps' centroids (common frame) for a candidate link, m.
-pub const LINK_DISTANCE_M: f64 = 2.0;
-/// Inter-session links kept per submap (nearest first).
+pub const LINK_DISTANCE_M: f64 = 8.0;
+/// Inter-session links kept per submap of each later session (most overlap first).
 pub const LINKS_PER_SUBMAP: usize = 3;
 /// Floor of an inter-session link's 1-σ per axis, m: the class of the multibeam's range
 /// noise, as slam's own links (`noise.range_m`, 2 cm). With slam's 1 cm floor 11.7 % of the

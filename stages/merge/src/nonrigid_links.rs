@@ -48,22 +48,38 @@ fn surface(points: &[[f32; 3]], masked: &(dyn Fn(f64, f64) -> bool + Sync)) -> O
     Some(Surface::from_finest(f, 3))
 }
 
-/// Candidate inter-session pairs: each submap of a later session with its nearest submaps of
-/// every earlier session within [`LINK_DISTANCE_M`].
-fn candidates(centroids: &[Option<[f64; 2]>], session_of: &[usize]) -> Vec<(usize, usize)> {
+/// Candidate inter-session pairs: each submap of a later session with the submaps of every
+/// earlier session it overlaps most ([`LINKS_PER_SUBMAP`]), among those whose common cells of
+/// `cells` ([`crate::link_overlap::occupied_cells`]) pass the registration's own overlap test
+/// (`min.0` cells and a fraction `min.1` of the smaller submap); only submaps whose centroids
+/// lie within [`LINK_DISTANCE_M`] are compared.
+fn candidates(
+    centroids: &[Option<[f64; 2]>],
+    session_of: &[usize],
+    cells: &[Vec<(i32, i32)>],
+    min: (usize, f64),
+) -> Vec<(usize, usize)> {
+    let none = |_: f64, _: f64| false;
+    let enough = |a: usize, b: usize, common: u32| {
+        let smaller = cells[a].len().min(cells[b].len()).max(1);
+        common as usize >= min.0 && f64::from(common) >= min.1 * smaller as f64
+    };
     let mut out = Vec::new();
     for b in 0..centroids.len() {
         let Some(cb) = centroids[b] else { continue };
-        let mut near: Vec<(f64, usize)> = (0..centroids.len())
+        let mut best: Vec<(u32, usize)> = (0..centroids.len())
             .filter(|&a| session_of[a] < session_of[b])
             .filter_map(|a| {
                 let ca = centroids[a]?;
-                let d = (ca[0] - cb[0]).hypot(ca[1] - cb[1]);
-                (d <= LINK_DISTANCE_M).then_some((d, a))
+                if (ca[0] - cb[0]).hypot(ca[1] - cb[1]) > LINK_DISTANCE_M {
+                    return None;
+                }
+                let common = overlap(&cells[a], &cells[b], &none).cells;
+                enough(a, b, common).then_some((common, a))
             })
             .collect();
-        near.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
-        out.extend(near.iter().take(LINKS_PER_SUBMAP).map(|&(_, a)| (a, b)));
+        best.sort_by(|x, y| y.0.cmp(&x.0).then(x.1.cmp(&y.1)));
+        out.extend(best.iter().take(LINKS_PER_SUBMAP).map(|&(_, a)| (a, b)));
     }
     out
 }
@@ -83,7 +99,6 @@ pub fn inter_links(
         .collect();
     let centroids: Vec<Option<[f64; 2]>> = common.iter().map(|p| centroid(p)).collect();
     let session_of: Vec<usize> = flat.iter().map(|c| c.session).collect();
-    let pairs = candidates(&centroids, &session_of);
     // The finest-level ambiguity search needs to look no farther than the search window:
     // a second minimum beyond it cannot be chosen.
     let params = RegistrationParams {
@@ -93,8 +108,10 @@ pub fn inter_links(
         estimate_yaw: false,
         ..RegistrationParams::default()
     };
-    let surfaces: Vec<Option<Surface>> = common.par_iter().map(|p| surface(p, masked)).collect();
     let cells: Vec<Vec<(i32, i32)>> = common.par_iter().map(|p| occupied_cells(p)).collect();
+    let min = (params.min_overlap_cells, params.min_overlap_fraction);
+    let pairs = candidates(&centroids, &session_of, &cells, min);
+    let surfaces: Vec<Option<Surface>> = common.par_iter().map(|p| surface(p, masked)).collect();
     let links = pairs
         .par_iter()
         .filter_map(|&(a, b)| {
@@ -126,4 +143,48 @@ pub fn inter_links(
         .map(|c| c.unwrap_or([0.0; 2]))
         .collect();
     (links, centroids)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The cells of rows r0..r1, columns c0..c1, sorted.
+    fn block(r: [i32; 2], c: [i32; 2]) -> Vec<(i32, i32)> {
+        (r[0]..r[1])
+            .flat_map(|i| (c[0]..c[1]).map(move |j| (i, j)))
+            .collect()
+    }
+
+    #[test]
+    fn candidates_are_the_most_overlapping_earlier_submaps() {
+        // Submap 0 (session 1) covers rows 0..40 × cols 0..40 (1 600 cells); session 0's
+        // submaps 1–5 overlap it by 600, 800, 150 (below 200 cells), 720 and 560 cells, and
+        // one (6) overlaps it by 1 600 cells with its centroid beyond LINK_DISTANCE_M; 7 is of
+        // session 1 (it gets the same candidates; no link within a session).
+        let cells = vec![
+            block([0, 40], [0, 40]),
+            block([0, 15], [0, 40]),
+            block([0, 20], [0, 40]),
+            block([30, 50], [0, 15]),
+            block([0, 40], [0, 18]),
+            block([26, 40], [0, 40]),
+            block([0, 40], [0, 40]),
+            block([0, 40], [0, 40]),
+        ];
+        let at = |n: f64| Some([n, 0.0]);
+        let centroids = vec![
+            at(0.0),
+            at(1.0),
+            at(1.0),
+            at(2.0),
+            at(0.5),
+            at(3.0),
+            at(LINK_DISTANCE_M + 0.5),
+            at(0.0),
+        ];
+        let session_of = [1, 0, 0, 0, 0, 0, 0, 1];
+        let got = candidates(&centroids, &session_of, &cells, (200, 0.25));
+        assert_eq!(got, vec![(2, 0), (4, 0), (1, 0), (2, 7), (4, 7), (1, 7)]);
+    }
 }
