@@ -176,7 +176,7 @@ pub const PARAM_DOCS: &[ParamDoc] = &[
     ParamDoc {
         key: "small_change_window_m",
         unit: "m",
-        help: "A second, smaller box for the change test (its own robust sigma and threshold), so small objects moved or removed between sessions (stones, artefacts) that the main box averages below the threshold are masked too; 0 = off.",
+        help: "A second, smaller box for the change test, so small objects moved or removed between sessions (stones, artefacts) that the main box averages below its threshold are masked too: its own robust sigma, and the floor min_change_m raised by sqrt(cells of the main box / cells of this box); 0 = off.",
         allowed: Allowed::closed(0.0, 10.0),
     },
     ParamDoc {
