@@ -46,6 +46,69 @@ pub struct LinkMetrics {
     pub accepted_nees_mean: f64,
     /// The links over truly changed ground (with the merge's mask and truth).
     pub changed_ground: Option<crate::evaluate_link_ground::ChangedGround>,
+    /// Per session pair, the accepted links' errors together ([`PairLinkErrors`]).
+    pub pairs: Vec<PairLinkErrors>,
+}
+
+/// The accepted links of one session pair: is there a common bias the solve cannot average
+/// away?
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct PairLinkErrors {
+    /// Session a.
+    pub session_a: String,
+    /// Session b.
+    pub session_b: String,
+    /// Accepted links (full rank or not).
+    pub accepted: usize,
+    /// Mean ε (north, east), m.
+    pub mean_error_ne_m: [f64; 2],
+    /// The information-weighted mean `(ΣΛ)⁻¹ ΣΛε` (what the links together pull by), m;
+    /// NaN when ΣΛ is singular.
+    pub weighted_error_ne_m: [f64; 2],
+    /// Its 1-σ from `(ΣΛ)⁻¹` if the links were independent, m.
+    pub weighted_sigma_ne_m: [f64; 2],
+}
+
+/// Running sums of one pair's accepted links.
+#[derive(Default)]
+struct PairSums {
+    n: usize,
+    eps: [f64; 2],
+    info: [f64; 3],
+    info_eps: [f64; 2],
+}
+
+impl PairSums {
+    fn add(&mut self, eps: [f64; 2], (a, b, c): (f64, f64, f64)) {
+        self.n += 1;
+        self.eps = [self.eps[0] + eps[0], self.eps[1] + eps[1]];
+        self.info = [self.info[0] + a, self.info[1] + b, self.info[2] + c];
+        self.info_eps[0] += a * eps[0] + b * eps[1];
+        self.info_eps[1] += b * eps[0] + c * eps[1];
+    }
+
+    fn finish(&self, session_a: &str, session_b: &str) -> PairLinkErrors {
+        let [a, b, c] = self.info;
+        let det = a * c - b * b;
+        let n = self.n.max(1) as f64;
+        let (weighted, sigma) = if det > 1e-12 * (a * c).max(f64::MIN_POSITIVE) {
+            let [u, v] = self.info_eps;
+            (
+                [(c * u - b * v) / det, (a * v - b * u) / det],
+                [(c / det).sqrt(), (a / det).sqrt()],
+            )
+        } else {
+            ([f64::NAN; 2], [f64::NAN; 2])
+        };
+        PairLinkErrors {
+            session_a: session_a.to_string(),
+            session_b: session_b.to_string(),
+            accepted: self.n,
+            mean_error_ne_m: [self.eps[0] / n, self.eps[1] / n],
+            weighted_error_ne_m: weighted,
+            weighted_sigma_ne_m: sigma,
+        }
+    }
 }
 
 /// Every submap's mean horizontal error of `nav` against `truth` over its pings
@@ -98,6 +161,7 @@ pub fn evaluate_links(plan: &Plan, mask: Option<&MaskTruth>) -> Option<LinkMetri
         ..LinkMetrics::default()
     };
     let (mut abs, mut nees) = (Vec::new(), Vec::new());
+    let mut pairs: BTreeMap<(String, String), PairSums> = BTreeMap::new();
     for r in &rows {
         let e = |s: &str, k: &str| errors.get(s)?.get(number(k) as usize).copied().flatten();
         let (Some(ea), Some(eb)) = (e(&r[0], &r[1]), e(&r[2], &r[3])) else {
@@ -117,10 +181,13 @@ pub fn evaluate_links(plan: &Plan, mask: Option<&MaskTruth>) -> Option<LinkMetri
             m.accepted_beyond_3sigma += usize::from(chi2 > limit);
             abs.push(eps[0].hypot(eps[1]));
             nees.push(chi2 / dof);
+            let key = (r[0].clone(), r[2].clone());
+            pairs.entry(key).or_default().add(eps, (a, b, c));
         } else {
             m.rejected_beyond_3sigma += usize::from(chi2 > limit);
         }
     }
+    m.pairs = pairs.iter().map(|((a, b), p)| p.finish(a, b)).collect();
     m.changed_ground = mask.and_then(|mt| changed_ground(plan, mt));
     m.accepted_error_median_m = seachange_core::robust::median(abs);
     m.accepted_nees_mean = if nees.is_empty() {
@@ -137,6 +204,24 @@ pub fn format_links(m: &LinkMetrics) -> String {
         .changed_ground
         .as_ref()
         .map_or_else(String::new, format_changed_ground);
+    let pairs: String = m
+        .pairs
+        .iter()
+        .map(|p| {
+            format!(
+                "  {} / {}: {} accepted links, mean error ({:+.4}, {:+.4}) m, information-weighted ({:+.4}, {:+.4}) ± ({:.4}, {:.4}) m\n",
+                p.session_a,
+                p.session_b,
+                p.accepted,
+                p.mean_error_ne_m[0],
+                p.mean_error_ne_m[1],
+                p.weighted_error_ne_m[0],
+                p.weighted_error_ne_m[1],
+                p.weighted_sigma_ne_m[0],
+                p.weighted_sigma_ne_m[1]
+            )
+        })
+        .collect();
     ground
         + &format!(
             "merge submap links: {} ({} accepted); accepted beyond 3σ of truth: {} ({:.2} %); rejected that were beyond: {}; median |error| {:.4} m; mean NEES {:.2}\n",
@@ -148,4 +233,30 @@ pub fn format_links(m: &LinkMetrics) -> String {
             m.accepted_error_median_m,
             m.accepted_nees_mean
         )
+        + &pairs
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_pair_s_weighted_error_is_the_information_weighted_mean() {
+        let mut p = PairSums::default();
+        // Two links: one knows north only (a ridge), one both directions, equally.
+        p.add([0.02, 0.5], (1e4, 0.0, 0.0));
+        p.add([0.0, 0.01], (1e4, 0.0, 1e4));
+        let e = p.finish("a", "b");
+        assert_eq!(e.accepted, 2);
+        assert!((e.mean_error_ne_m[0] - 0.01).abs() < 1e-12);
+        assert!((e.mean_error_ne_m[1] - 0.255).abs() < 1e-12);
+        // North: (1e4·0.02 + 1e4·0)/2e4 = 0.01; east only from the second link: 0.01.
+        assert!((e.weighted_error_ne_m[0] - 0.01).abs() < 1e-12, "{e:?}");
+        assert!((e.weighted_error_ne_m[1] - 0.01).abs() < 1e-12, "{e:?}");
+        assert!((e.weighted_sigma_ne_m[0] - (0.5e-4f64).sqrt()).abs() < 1e-12);
+        assert!((e.weighted_sigma_ne_m[1] - 0.01).abs() < 1e-12);
+        let mut ridge = PairSums::default();
+        ridge.add([0.01, 0.0], (1e4, 0.0, 0.0));
+        assert!(ridge.finish("a", "b").weighted_error_ne_m[0].is_nan());
+    }
 }
