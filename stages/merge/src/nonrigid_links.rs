@@ -12,6 +12,7 @@ use rayon::prelude::*;
 use seachange_slam::heightfield::HeightField;
 use seachange_slam::pose4::Pose4;
 use seachange_slam::registration::{Prior, RegistrationParams, Surface, register};
+use std::collections::BTreeMap;
 
 /// The common-frame points of a submap under `anchor` (about the centre).
 fn common_points(c: &SubmapCloud, anchor: &Pose4) -> Vec<[f32; 3]> {
@@ -48,11 +49,12 @@ fn surface(points: &[[f32; 3]], masked: &(dyn Fn(f64, f64) -> bool + Sync)) -> O
     Some(Surface::from_finest(f, 3))
 }
 
-/// Candidate inter-session pairs: each submap of a later session with the submaps of every
-/// earlier session it overlaps most ([`LINKS_PER_SUBMAP`]), among those whose common cells of
+/// Candidate inter-session pairs between submaps of different sessions whose common cells of
 /// `cells` ([`crate::link_overlap::occupied_cells`]) pass the registration's own overlap test
-/// (`min.0` cells and a fraction `min.1` of the smaller submap); only submaps whose centroids
-/// lie within [`LINK_DISTANCE_M`] are compared.
+/// (`min.0` cells and a fraction `min.1` of the smaller submap), centroids within
+/// [`LINK_DISTANCE_M`]: a pair is kept when it is among the [`LINKS_PER_SUBMAP`] most
+/// overlapping partners in the other session of either of its submaps (so short submaps
+/// of one session under a long one of another are linked too). `(earlier, later)`, sorted.
 fn candidates(
     centroids: &[Option<[f64; 2]>],
     session_of: &[usize],
@@ -64,24 +66,46 @@ fn candidates(
         let smaller = cells[a].len().min(cells[b].len()).max(1);
         common as usize >= min.0 && f64::from(common) >= min.1 * smaller as f64
     };
-    let mut out = Vec::new();
+    // Every passing pair (a earlier, b later) with its common cells.
+    let mut all: Vec<(usize, usize, u32)> = Vec::new();
     for b in 0..centroids.len() {
         let Some(cb) = centroids[b] else { continue };
-        let mut best: Vec<(u32, usize)> = (0..centroids.len())
-            .filter(|&a| session_of[a] < session_of[b])
-            .filter_map(|a| {
-                let ca = centroids[a]?;
-                if (ca[0] - cb[0]).hypot(ca[1] - cb[1]) > LINK_DISTANCE_M {
-                    return None;
-                }
-                let common = overlap(&cells[a], &cells[b], &none).cells;
-                enough(a, b, common).then_some((common, a))
-            })
-            .collect();
-        best.sort_by(|x, y| y.0.cmp(&x.0).then(x.1.cmp(&y.1)));
-        out.extend(best.iter().take(LINKS_PER_SUBMAP).map(|&(_, a)| (a, b)));
+        for a in (0..centroids.len()).filter(|&a| session_of[a] < session_of[b]) {
+            let Some(ca) = centroids[a] else { continue };
+            if (ca[0] - cb[0]).hypot(ca[1] - cb[1]) > LINK_DISTANCE_M {
+                continue;
+            }
+            let common = overlap(&cells[a], &cells[b], &none).cells;
+            if enough(a, b, common) {
+                all.push((a, b, common));
+            }
+        }
     }
-    out
+    // Each submap's partners per other session, most overlap first.
+    let mut partners: BTreeMap<(usize, usize), Vec<(u32, usize)>> = BTreeMap::new();
+    for &(a, b, common) in &all {
+        partners
+            .entry((a, session_of[b]))
+            .or_default()
+            .push((common, b));
+        partners
+            .entry((b, session_of[a]))
+            .or_default()
+            .push((common, a));
+    }
+    let mut keep = std::collections::BTreeSet::new();
+    for ((k, _), mut list) in partners {
+        list.sort_by(|x, y| y.0.cmp(&x.0).then(x.1.cmp(&y.1)));
+        for &(_, other) in list.iter().take(LINKS_PER_SUBMAP) {
+            let pair = if session_of[k] < session_of[other] {
+                (k, other)
+            } else {
+                (other, k)
+            };
+            keep.insert(pair);
+        }
+    }
+    keep.into_iter().collect()
 }
 
 /// Register every candidate pair in the common frame under the rigid anchors; also returns
@@ -157,11 +181,13 @@ mod tests {
     }
 
     #[test]
-    fn candidates_are_the_most_overlapping_earlier_submaps() {
+    fn candidates_are_each_submap_s_most_overlapping_partners() {
         // Submap 0 (session 1) covers rows 0..40 × cols 0..40 (1 600 cells); session 0's
         // submaps 1–5 overlap it by 600, 800, 150 (below 200 cells), 720 and 560 cells, and
         // one (6) overlaps it by 1 600 cells with its centroid beyond LINK_DISTANCE_M; 7 is of
-        // session 1 (it gets the same candidates; no link within a session).
+        // session 1 (the same overlaps; no link within a session). Submap 0's three best are
+        // 2, 4 and 1; 5 (560 cells, fourth for 0) is kept too, since 0 and 7 are its own
+        // best partners in session 1.
         let cells = vec![
             block([0, 40], [0, 40]),
             block([0, 15], [0, 40]),
@@ -185,6 +211,16 @@ mod tests {
         ];
         let session_of = [1, 0, 0, 0, 0, 0, 0, 1];
         let got = candidates(&centroids, &session_of, &cells, (200, 0.25));
-        assert_eq!(got, vec![(2, 0), (4, 0), (1, 0), (2, 7), (4, 7), (1, 7)]);
+        let want = vec![
+            (1, 0),
+            (1, 7),
+            (2, 0),
+            (2, 7),
+            (4, 0),
+            (4, 7),
+            (5, 0),
+            (5, 7),
+        ];
+        assert_eq!(got, want);
     }
 }

@@ -65,7 +65,7 @@ impl Stage for MergeStage {
         "merge"
     }
     fn version(&self) -> u32 {
-        13
+        14
     }
     fn about(&self) -> &'static str {
         "All sessions in one frame: session maps registered with a change mask, one anchor per session, merged navigation."
