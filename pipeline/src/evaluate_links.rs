@@ -63,7 +63,7 @@ pub struct PairLinkErrors {
     /// Mean ε (north, east), m.
     pub mean_error_ne_m: [f64; 2],
     /// The information-weighted mean `(ΣΛ)⁻¹ ΣΛε` (what the links together pull by), m;
-    /// NaN when ΣΛ is singular.
+    /// NaN when ΣΛ is not of full rank (`information_rank`, as the merge judges its links).
     pub weighted_error_ne_m: [f64; 2],
     /// Its 1-σ from `(ΣΛ)⁻¹` if the links were independent, m.
     pub weighted_sigma_ne_m: [f64; 2],
@@ -91,7 +91,7 @@ impl PairSums {
         let [a, b, c] = self.info;
         let det = a * c - b * b;
         let n = self.n.max(1) as f64;
-        let (weighted, sigma) = if det > 1e-12 * (a * c).max(f64::MIN_POSITIVE) {
+        let (weighted, sigma) = if information_rank(a, b, c) == 2 {
             let [u, v] = self.info_eps;
             (
                 [(c * u - b * v) / det, (a * v - b * u) / det],

@@ -2,43 +2,28 @@
 //! sum in four lookups, `S(r0..r1, c0..c1) = T[r1][c1] − T[r0][c1] − T[r1][c0] + T[r0][c0]`
 //! with `T[r][c] = Σ_{r' < r, c' < c} v[r'][c']` (Crow 1984).
 
-/// A summed-area table of `rows × cols` values.
+/// A summed-area table of `rows × cols` values (one channel of [`SummedAreas`]).
 #[derive(Debug, Clone)]
-pub struct SummedArea {
-    cols: usize,
-    table: Vec<f64>,
-}
+pub struct SummedArea(SummedAreas<1>);
 
 impl SummedArea {
     /// The table of `value(i)` for every cell index `i = r·cols + c` (non-finite values count
     /// as 0).
     pub fn new(rows: usize, cols: usize, value: impl Fn(usize) -> f64) -> Self {
-        let w = cols + 1;
-        let mut table = vec![0.0f64; (rows + 1) * w];
-        for r in 0..rows {
-            let mut row_sum = 0.0;
-            for c in 0..cols {
-                let v = value(r * cols + c);
-                row_sum += if v.is_finite() { v } else { 0.0 };
-                table[(r + 1) * w + c + 1] = table[r * w + c + 1] + row_sum;
-            }
-        }
-        SummedArea { cols, table }
+        SummedArea(SummedAreas::new(rows, cols, |i| [value(i)]))
     }
 
     /// Sum over rows `r0..r1` and columns `c0..c1` (half-open; bounds must lie within the
     /// raster, `r0 ≤ r1`, `c0 ≤ c1`).
     #[inline]
     pub fn sum(&self, r0: usize, c0: usize, r1: usize, c1: usize) -> f64 {
-        let w = self.cols + 1;
-        self.table[r1 * w + c1] - self.table[r0 * w + c1] - self.table[r1 * w + c0]
-            + self.table[r0 * w + c0]
+        self.0.sum(r0, c0, r1, c1)[0]
     }
 }
 
 /// `N` summed-area tables over one raster, interleaved: one rectangle's `N` sums read four
-/// neighbouring entries instead of `4N` scattered ones. Each channel's sums are bit-identical
-/// to a [`SummedArea`] of that channel.
+/// neighbouring entries instead of `4N` scattered ones. Each channel is summed exactly as a
+/// [`SummedArea`] of that channel (which is the one-channel case).
 #[derive(Debug, Clone)]
 pub struct SummedAreas<const N: usize> {
     cols: usize,
@@ -66,7 +51,8 @@ impl<const N: usize> SummedAreas<N> {
         SummedAreas { cols, table }
     }
 
-    /// Every channel's sum over rows `r0..r1` and columns `c0..c1` (as [`SummedArea::sum`]).
+    /// Every channel's sum over rows `r0..r1` and columns `c0..c1` (half-open; bounds must lie
+    /// within the raster, `r0 ≤ r1`, `c0 ≤ c1`).
     #[inline]
     pub fn sum(&self, r0: usize, c0: usize, r1: usize, c1: usize) -> [f64; N] {
         let w = self.cols + 1;

@@ -46,7 +46,8 @@ use seachange_slam::pose4::Pose4;
 pub const LINK_SEARCH_RADIUS_M: f64 = 0.3;
 /// Largest distance between two submaps' centroids (common frame) for a candidate link, m.
 pub const LINK_DISTANCE_M: f64 = 8.0;
-/// Inter-session links kept per submap of each later session (most overlap first).
+/// Most overlapping partners a submap keeps per other session (a pair is a candidate when
+/// either of its submaps keeps it; crate::nonrigid_links).
 pub const LINKS_PER_SUBMAP: usize = 3;
 /// Floor of an inter-session link's 1-σ per axis, m: the class of the multibeam's range
 /// noise, as slam's own links (`noise.range_m`, 2 cm). With slam's 1 cm floor 11.7 % of the
@@ -332,7 +333,7 @@ pub fn solve(
         let chol = crate::dense_llt::DenseLlt::new(&pb.h)?;
         let x = chol.solve_vector(&pb.g);
         let gate = score_links(&mut links, &rows, &x);
-        if gate.worst.is_none() || rounds >= MAX_GATE_ROUNDS {
+        if gate.beyond.is_empty() || rounds >= MAX_GATE_ROUNDS {
             let (anchor_cov, relative) = anchor_covariances(&chol, &lay, sessions.len());
             return Some(NonRigid {
                 delta_m: submap_deltas(&x, &lay, &owner),
@@ -417,8 +418,6 @@ fn add_link_factors(pb: &mut Problem, links: &[InterLink], rows: &[LinkRow]) {
 /// The active links beyond their gate after a solve.
 #[derive(Debug, Clone, PartialEq)]
 struct GateCheck {
-    /// The largest `χ²/gate` and its link.
-    worst: Option<(f64, usize)>,
     /// Every active link with `χ² > gate`, in order.
     beyond: Vec<usize>,
 }
@@ -426,7 +425,6 @@ struct GateCheck {
 /// Every link's residual and `χ²` at the solution `x` (inactive ones too, for the report), and
 /// the active links beyond their gate.
 fn score_links(links: &mut [InterLink], rows: &[LinkRow], x: &DVector<f64>) -> GateCheck {
-    let mut worst: Option<(f64, usize)> = None;
     let mut beyond = Vec::new();
     for (i, (l, t)) in links.iter_mut().zip(rows).enumerate() {
         let mut pred = Vector2::zeros();
@@ -439,13 +437,9 @@ fn score_links(links: &mut [InterLink], rows: &[LinkRow], x: &DVector<f64>) -> G
         l.chi2 = (e.transpose() * l.info * e)[(0, 0)];
         if l.active && l.chi2 > l.gate_chi2 {
             beyond.push(i);
-            let excess = l.chi2 / l.gate_chi2;
-            if worst.is_none_or(|w| excess > w.0) {
-                worst = Some((excess, i));
-            }
         }
     }
-    GateCheck { worst, beyond }
+    GateCheck { beyond }
 }
 
 /// Deactivate the links one round of the worst-first gate takes out
@@ -750,10 +744,7 @@ mod tests {
         assert_eq!(links[1].residual_m, [-links[1].m[0], 0.0]);
         assert!(links[2].chi2 > 0.0, "inactive links are scored too");
         assert_eq!(gate.beyond, vec![1]);
-        assert!(
-            gate.worst
-                .is_some_and(|(e, i)| i == 1 && (e - 2.0).abs() < 1e-9)
-        );
+        assert!((links[1].chi2 / links[1].gate_chi2 - 2.0).abs() < 1e-9);
         reject_links(&mut links, &gate);
         assert_eq!(
             links.iter().map(|l| l.active).collect::<Vec<_>>(),
@@ -776,13 +767,7 @@ mod tests {
         let mut quiet = vec![link(0, 2, m(0.5 * g))];
         let rows = rows_for(&quiet, &lay, &anchors, &centroids);
         let gate = score_links(&mut quiet, &rows, &x);
-        assert_eq!(
-            gate,
-            GateCheck {
-                worst: None,
-                beyond: Vec::new()
-            }
-        );
+        assert_eq!(gate, GateCheck { beyond: Vec::new() });
     }
 
     fn rows_for(

@@ -51,7 +51,7 @@ fn surface(points: &[[f32; 3]], masked: &(dyn Fn(f64, f64) -> bool + Sync)) -> O
 
 /// Candidate inter-session pairs between submaps of different sessions whose common cells of
 /// `cells` ([`crate::link_overlap::occupied_cells`]) pass the registration's own overlap test
-/// (`min.0` cells and a fraction `min.1` of the smaller submap), centroids within
+/// (`params`, [`RegistrationParams::overlap_enough`] on the smaller submap), centroids within
 /// [`LINK_DISTANCE_M`]: a pair is kept when it is among the [`LINKS_PER_SUBMAP`] most
 /// overlapping partners in the other session of either of its submaps (so short submaps
 /// of one session under a long one of another are linked too). `(earlier, later)`, sorted.
@@ -59,12 +59,12 @@ fn candidates(
     centroids: &[Option<[f64; 2]>],
     session_of: &[usize],
     cells: &[Vec<(i32, i32)>],
-    min: (usize, f64),
+    params: &RegistrationParams,
 ) -> Vec<(usize, usize)> {
     let none = |_: f64, _: f64| false;
     let enough = |a: usize, b: usize, common: u32| {
         let smaller = cells[a].len().min(cells[b].len()).max(1);
-        common as usize >= min.0 && f64::from(common) >= min.1 * smaller as f64
+        params.overlap_enough(common as usize, f64::from(common) / smaller as f64)
     };
     // Every passing pair (a earlier, b later) with its common cells.
     let mut all: Vec<(usize, usize, u32)> = Vec::new();
@@ -133,8 +133,7 @@ pub fn inter_links(
         ..RegistrationParams::default()
     };
     let cells: Vec<Vec<(i32, i32)>> = common.par_iter().map(|p| occupied_cells(p)).collect();
-    let min = (params.min_overlap_cells, params.min_overlap_fraction);
-    let pairs = candidates(&centroids, &session_of, &cells, min);
+    let pairs = candidates(&centroids, &session_of, &cells, &params);
     let surfaces: Vec<Option<Surface>> = common.par_iter().map(|p| surface(p, masked)).collect();
     let links = pairs
         .par_iter()
@@ -210,7 +209,12 @@ mod tests {
             at(0.0),
         ];
         let session_of = [1, 0, 0, 0, 0, 0, 0, 1];
-        let got = candidates(&centroids, &session_of, &cells, (200, 0.25));
+        let params = RegistrationParams {
+            min_overlap_cells: 200,
+            min_overlap_fraction: 0.25,
+            ..RegistrationParams::default()
+        };
+        let got = candidates(&centroids, &session_of, &cells, &params);
         let want = vec![
             (1, 0),
             (1, 7),

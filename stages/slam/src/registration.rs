@@ -87,6 +87,14 @@ pub struct RegistrationParams {
     pub gate_probability: f64,
 }
 
+impl RegistrationParams {
+    /// An overlap of `cells` finest cells, a fraction `fraction` of the smaller submap's, is
+    /// enough to register on (`min_overlap_cells`, `min_overlap_fraction`).
+    pub fn overlap_enough(&self, cells: usize, fraction: f64) -> bool {
+        cells >= self.min_overlap_cells && fraction >= self.min_overlap_fraction
+    }
+}
+
 impl Default for RegistrationParams {
     fn default() -> Self {
         RegistrationParams {

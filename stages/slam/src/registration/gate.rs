@@ -89,7 +89,7 @@ pub(super) struct Checks {
 /// The first failed check, in order: overlap, features, search edge, residual, ambiguity,
 /// the prior's gate; [`LinkReason::Accepted`] when none fails.
 pub(super) fn decide(c: &Checks, p: &RegistrationParams) -> LinkReason {
-    if c.overlap_cells < p.min_overlap_cells || c.overlap_fraction < p.min_overlap_fraction {
+    if !p.overlap_enough(c.overlap_cells, c.overlap_fraction) {
         LinkReason::LowOverlap
     } else if c.horizontal_rank == 0 {
         LinkReason::Featureless
